@@ -1,0 +1,134 @@
+"""NumPy twins of the GLSL lighting functions in shaders/lighting.glsl (float64).
+
+Same names, same formulas, same guards: the reference renderer and the tests
+shade with these, the GPU with the GLSL. docs/lighting.md states the formula.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Vectors shorter than this are treated as zero (normalize would divide by ~0).
+# The same constant is written in shaders/lighting.glsl.
+MIN_LENGTH_SQUARED = 1e-24
+
+LIGHT_POINT, LIGHT_DIRECTIONAL, LIGHT_SPOT = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class EyeLight:
+    """One light as uploaded: eye-space position/axis, colours, attenuation, spot terms."""
+    kind: int                  # LIGHT_POINT | LIGHT_DIRECTIONAL | LIGHT_SPOT
+    position: np.ndarray       # (3,) eye space; for directional: unit vector *towards* the light
+    axis: np.ndarray           # (3,) eye space unit spot axis (the way the light points); zeros otherwise
+    ambient: np.ndarray        # (3,) La
+    diffuse: np.ndarray        # (3,) Ld
+    specular: np.ndarray       # (3,) Ls
+    attenuation: np.ndarray    # (3,) a, b, c of 1 / (a + b d + c d^2); (1, 0, 0) for directional
+    cos_cutoff: float          # cos of the spot half-angle; -1 for non-spot lights
+    exponent: float            # spot falloff exponent; 0 for non-spot lights
+
+
+@dataclass(frozen=True)
+class EyeMaterial:
+    ambient: np.ndarray        # (3,) ka
+    diffuse: np.ndarray        # (3,) kd
+    specular: np.ndarray       # (3,) ks
+    emissive: np.ndarray       # (3,) ke
+    shininess: float
+    alpha: float
+
+
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+def safe_normalize(v: np.ndarray) -> np.ndarray:
+    """v / |v| for (..., 3) arrays; the zero vector where |v|^2 <= MIN_LENGTH_SQUARED (never NaN)."""
+    v = np.asarray(v, dtype=np.float64)
+    length_squared = dot3(v, v)
+    ok = length_squared > MIN_LENGTH_SQUARED
+    scale = np.where(ok, 1.0 / np.sqrt(np.where(ok, length_squared, 1.0)), 0.0)
+    return v * scale[..., None]
+
+
+def safe_pow(x: np.ndarray, e: float) -> np.ndarray:
+    """x**e for x > 0; for x <= 0 the limit from above: 1 if e == 0 else 0 (GLSL pow is undefined there)."""
+    x = np.asarray(x, dtype=np.float64)
+    positive = x > 0.0
+    powered = np.power(np.where(positive, x, 1.0), e)
+    return np.where(positive, powered, 1.0 if e == 0.0 else 0.0)
+
+
+def light_vector(light: EyeLight, position: np.ndarray):
+    """Unit vector l from the surface towards the light, and the distance d, for (N, 3) eye positions."""
+    if light.kind == LIGHT_DIRECTIONAL:
+        l = np.broadcast_to(light.position, position.shape)
+        return l, np.zeros(position.shape[:-1])
+    to_light = light.position - position
+    return safe_normalize(to_light), np.sqrt(dot3(to_light, to_light))
+
+
+def attenuation_factor(light: EyeLight, distance: np.ndarray) -> np.ndarray:
+    """1 / (a + b d + c d^2); scene validation guarantees a > 0, b, c >= 0, so never a division by 0."""
+    if light.kind == LIGHT_DIRECTIONAL:
+        return np.ones_like(distance)
+    a, b, c = light.attenuation
+    return 1.0 / (a + distance * (b + c * distance))
+
+
+def spot_factor(light: EyeLight, l: np.ndarray) -> np.ndarray:
+    """max(-l.axis, 0)^exponent inside the cone (-l.axis >= cos cutoff), 0 outside; 1 for other lights."""
+    if light.kind != LIGHT_SPOT:
+        return np.ones(l.shape[:-1])
+    cos_angle = -dot3(l, light.axis)
+    return np.where(cos_angle >= light.cos_cutoff, safe_pow(cos_angle, light.exponent), 0.0)
+
+
+def specular_term(n, l, v, shininess: float, blinn: bool) -> np.ndarray:
+    """S = max(r.v, 0)^shininess (Phong) or max(n.h, 0)^shininess (Blinn); 0 where l.n <= 0."""
+    l_dot_n = dot3(l, n)
+    if blinn:
+        cos_spec = dot3(n, safe_normalize(l + v))
+    else:
+        r = 2.0 * l_dot_n[..., None] * n - l
+        cos_spec = dot3(r, v)
+    s = safe_pow(np.maximum(cos_spec, 0.0), shininess)
+    return np.where(l_dot_n > 0.0, s, 0.0)
+
+
+def shade(position, normal, view, material: EyeMaterial, lights, global_ambient, blinn: bool) -> np.ndarray:
+    """The lighting formula of docs/lighting.md at (N, 3) eye-space points; returns (N, 4) RGBA in [0, 1].
+
+    normal: (N, 3), need not be unit (it is normalized here, as per fragment in GLSL);
+    view: (N, 3) vectors towards the eye (normalized here).
+    """
+    position = np.asarray(position, dtype=np.float64)
+    n = safe_normalize(normal)
+    v = safe_normalize(view)
+    rgb = np.broadcast_to(material.emissive + material.ambient * np.asarray(global_ambient), position.shape).copy()
+    for light in lights:
+        l, distance = light_vector(light, position)
+        f = attenuation_factor(light, distance) * spot_factor(light, l)
+        diffuse = np.maximum(dot3(l, n), 0.0)
+        specular = specular_term(n, l, v, material.shininess, blinn)
+        rgb += material.ambient * light.ambient
+        rgb += f[..., None] * (material.diffuse * light.diffuse * diffuse[..., None]
+                               + material.specular * light.specular * specular[..., None])
+    rgba = np.empty(position.shape[:-1] + (4,))
+    rgba[..., :3] = np.clip(rgb, 0.0, 1.0)
+    rgba[..., 3] = material.alpha
+    return rgba
+
+
+def view_vectors(position: np.ndarray, viewer_at_infinity: bool) -> np.ndarray:
+    """Vector towards the eye: -p for a perspective camera, +z for ortho (the eye is at infinity)."""
+    if viewer_at_infinity:
+        return np.broadcast_to(np.array([0.0, 0.0, 1.0]), np.shape(position))
+    return -np.asarray(position, dtype=np.float64)
+
+
+def to_unorm8(color: np.ndarray) -> np.ndarray:
+    """Float colour in [0, 1] to 8 bits as GL does for a UNORM8 target: round(clip(c) * 255), halves up."""
+    return np.floor(np.clip(color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)

@@ -1,0 +1,94 @@
+// Lighting shared by every shading variant; NumPy twins in renderer/shading.py
+// (same names, same guards). The formula is written out in docs/lighting.md.
+// Defines: NUM_LIGHTS (0..8), BLINN, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY.
+
+#define LIGHT_POINT 0
+#define LIGHT_DIRECTIONAL 1
+#define LIGHT_SPOT 2
+#define MIN_LENGTH_SQUARED 1e-24
+
+#if NUM_LIGHTS > 0
+uniform int u_light_kind[NUM_LIGHTS];
+uniform vec3 u_light_position[NUM_LIGHTS];    // eye space; directional: unit vector towards the light
+uniform vec3 u_light_ambient[NUM_LIGHTS];
+uniform vec3 u_light_diffuse[NUM_LIGHTS];
+uniform vec3 u_light_specular[NUM_LIGHTS];
+#ifdef HAS_ATTENUATION
+uniform vec3 u_light_attenuation[NUM_LIGHTS]; // a, b, c; validation guarantees a > 0, b, c >= 0
+#endif
+#ifdef HAS_SPOT
+uniform vec3 u_light_axis[NUM_LIGHTS];        // eye space unit spot axis
+uniform float u_light_cos_cutoff[NUM_LIGHTS];
+uniform float u_light_exponent[NUM_LIGHTS];
+#endif
+#endif
+
+uniform vec3 u_global_ambient;
+uniform vec3 u_ka;
+uniform vec3 u_kd;
+uniform vec3 u_ks;
+uniform vec3 u_ke;
+uniform float u_shininess;
+uniform float u_alpha;
+
+// normalize() of a zero vector is undefined in GLSL: return zero instead.
+vec3 safe_normalize(vec3 v) {
+    float length_squared = dot(v, v);
+    return length_squared > MIN_LENGTH_SQUARED ? v * inversesqrt(length_squared) : vec3(0.0);
+}
+
+// pow(x, e) is undefined for x <= 0 (Mesa and NumPy disagree): use the limit from above.
+float safe_pow(float x, float e) {
+    return x > 0.0 ? pow(x, e) : (e == 0.0 ? 1.0 : 0.0);
+}
+
+vec3 view_vector(vec3 position) {
+#ifdef VIEWER_AT_INFINITY
+    return vec3(0.0, 0.0, 1.0);
+#else
+    return -position;
+#endif
+}
+
+// The lighting formula at an eye-space point; n and view need not be unit.
+vec4 shade(vec3 position, vec3 normal, vec3 view) {
+    vec3 n = safe_normalize(normal);
+    vec3 v = safe_normalize(view);
+    vec3 rgb = u_ke + u_ka * u_global_ambient;
+#if NUM_LIGHTS > 0
+    for (int i = 0; i < NUM_LIGHTS; ++i) {
+        vec3 l;
+        float f = 1.0;
+        if (u_light_kind[i] == LIGHT_DIRECTIONAL) {
+            l = u_light_position[i];
+        } else {
+            vec3 to_light = u_light_position[i] - position;
+            l = safe_normalize(to_light);
+#ifdef HAS_ATTENUATION
+            float d = length(to_light);
+            vec3 abc = u_light_attenuation[i];
+            f = 1.0 / (abc.x + d * (abc.y + abc.z * d));
+#endif
+#ifdef HAS_SPOT
+            if (u_light_kind[i] == LIGHT_SPOT) {
+                float cos_angle = -dot(l, u_light_axis[i]);
+                f *= cos_angle >= u_light_cos_cutoff[i] ? safe_pow(cos_angle, u_light_exponent[i]) : 0.0;
+            }
+#endif
+        }
+        float l_dot_n = dot(l, n);
+        vec3 lit = u_kd * u_light_diffuse[i] * max(l_dot_n, 0.0);
+#ifdef HAS_SPECULAR
+#ifdef BLINN
+        float cos_spec = dot(n, safe_normalize(l + v));
+#else
+        float cos_spec = dot(2.0 * l_dot_n * n - l, v);
+#endif
+        float s = l_dot_n > 0.0 ? safe_pow(max(cos_spec, 0.0), u_shininess) : 0.0;
+        lit += u_ks * u_light_specular[i] * s;
+#endif
+        rgb += u_ka * u_light_ambient[i] + f * lit;
+    }
+#endif
+    return vec4(clamp(rgb, 0.0, 1.0), u_alpha);
+}

@@ -1,0 +1,43 @@
+#version 330 core
+// One vertex shader for every shading variant (SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG).
+// Gouraud and flat light here, per vertex; Phong passes eye-space position and normal on.
+#include "lighting.glsl"
+
+in vec3 in_position;
+in vec3 in_normal;
+
+uniform mat4 u_mvp;            // P @ V @ M, built in float64, uploaded once as float32
+uniform mat4 u_model_view;     // V @ M (camera-relative: the eye is subtracted in float64)
+uniform mat3 u_normal_matrix;  // inverse transpose of the model-view's upper 3x3
+
+#if defined(SHADING_PHONG)
+out vec3 v_position;
+out vec3 v_normal;
+#elif defined(SHADING_GOURAUD)
+out vec4 v_color_front;
+#ifdef TWO_SIDED
+out vec4 v_color_back;
+#endif
+#else
+// Flat: the colour of the provoking (last) vertex, lit with the face normal the mesh carries.
+flat out vec4 v_color_front;
+#ifdef TWO_SIDED
+flat out vec4 v_color_back;
+#endif
+#endif
+
+void main() {
+    vec3 position = (u_model_view * vec4(in_position, 1.0)).xyz;
+    vec3 normal = u_normal_matrix * in_normal;
+    gl_Position = u_mvp * vec4(in_position, 1.0);
+#if defined(SHADING_PHONG)
+    v_position = position;
+    v_normal = normal;
+#else
+    vec3 view = view_vector(position);
+    v_color_front = shade(position, normal, view);
+#ifdef TWO_SIDED
+    v_color_back = shade(position, -normal, view);
+#endif
+#endif
+}
