@@ -1,0 +1,384 @@
+"""4x4 transform and projection matrices (float64 NumPy) with glm's meanings.
+
+Right-handed world, camera looks down -z, column vectors (clip = P @ V @ M @ p),
+NDC z in [-1, 1] (reverse-Z, when asked for, maps to [0, 1] with glClipControl),
+counter-clockwise front faces, depth test LESS, colours linear floats in [0, 1]
+until the final round(clip(c) * 255), images (H, W, 4) uint8 with row 0 at the
+top. NumPy matrices are float64 in mathematical order everywhere; they are
+transposed and cast to float32 in exactly one place, the uniform upload (see
+`to_gl`).
+
+This module owns the model, view and projection matrix builders, the normal
+matrix and the float32 column-major conversion for uniforms (`to_gl`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "translate",
+    "scale",
+    "rotate",
+    "look_at",
+    "frustum",
+    "perspective",
+    "ortho",
+    "normal_matrix",
+    "to_gl",
+]
+
+# |up x n| below this (with both unit length) means up gives no usable
+# horizontal axis: u = normalize(up x n) would be dominated by rounding.
+_PARALLEL_TOL = 1e-12
+# Smallest/largest singular value ratio below which a 3x3 block counts as
+# singular: its inverse would carry no correct digits in float64.
+_SINGULAR_RTOL = 1e-12
+
+
+# --------------------------------------------------------------------------
+# Input checking. Every public function names itself and the parameter.
+
+
+def _fmt_num(x: float) -> str:
+    """A float as in messages: integral values without '.0' inside vectors."""
+    if math.isfinite(x) and float(x).is_integer() and abs(x) < 1e16:
+        return str(int(x))
+    return repr(float(x))
+
+
+def _fmt_vec(v: np.ndarray) -> str:
+    return "[" + ", ".join(_fmt_num(float(x)) for x in np.ravel(v)) + "]"
+
+
+def _scalar(func: str, name: str, value, *, allow_inf: bool = False) -> float:
+    """`value` as a finite Python float (or +inf where `allow_inf`)."""
+    if isinstance(value, (str, bytes)) or np.ndim(value) != 0:
+        raise TypeError(f"{func}: {name} must be a real number, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"{func}: {name} must be a real number, got {value!r}"
+        ) from None
+    if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)):
+        expected = "finite or math.inf" if allow_inf else "finite"
+        raise ValueError(f"{func}: {name} must be {expected}, got {x!r}")
+    return x
+
+
+def _array(func: str, name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    """`value` as a finite float64 array of exactly `shape` (a copy)."""
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"{func}: {name} must be numeric, got {value!r}")
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{func}: {name} must be numeric, got {value!r}") from None
+    if a.shape != shape:
+        raise ValueError(
+            f"{func}: {name} must have shape {shape}, got shape {a.shape} "
+            f"({value!r})"
+        )
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{func}: {name} must be finite, got {_fmt_vec(a)}")
+    return a
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
+    """(v / |v|, |v|); scaled by max|v_i| first so tiny vectors do not underflow."""
+    m = float(np.max(np.abs(v)))
+    if m == 0.0:
+        return v.copy(), 0.0
+    w = v / m
+    n = float(np.sqrt(w @ w))
+    return w / n, n * m
+
+
+def _check_result(func: str, m: np.ndarray) -> np.ndarray:
+    # Finite inputs can still overflow (e.g. near * far beyond 1e308).
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f"{func}: parameters give a non-finite matrix:\n{m!r}")
+    return m
+
+
+# --------------------------------------------------------------------------
+# Model transforms.
+
+
+def translate(v) -> np.ndarray:
+    """Translation by v, a 3-vector (world units), as glm.translate(I, v).
+
+    Returns a (4, 4) float64 matrix with v in column 3.
+    """
+    t = _array("translate", "v", v, (3,))
+    m = np.eye(4)
+    m[:3, 3] = t
+    return m
+
+
+def scale(v) -> np.ndarray:
+    """Axis-aligned scale by v (a 3-vector, or a scalar for uniform scale).
+
+    As glm.scale(I, v). Returns a (4, 4) float64 diagonal matrix
+    diag(vx, vy, vz, 1). Zero factors are allowed (the matrix is singular).
+    """
+    if np.ndim(v) == 0:
+        s = _scalar("scale", "v", v)
+        f = np.array([s, s, s])
+    else:
+        f = _array("scale", "v", v, (3,))
+    return np.diag([f[0], f[1], f[2], 1.0])
+
+
+def rotate(angle_deg, axis) -> np.ndarray:
+    """Right-handed rotation by angle_deg (degrees) about axis (a 3-vector).
+
+    The axis is normalized first; positive angles turn counter-clockwise when
+    looking from the tip of the axis towards the origin. Equals
+    glm.rotate(I, radians(angle_deg), axis). Returns a (4, 4) float64 matrix.
+    Raises ValueError for an axis of zero length.
+    """
+    a = _scalar("rotate", "angle_deg", angle_deg)
+    ax = _array("rotate", "axis", axis, (3,))
+    k, length = _unit(ax)
+    if length == 0.0:
+        raise ValueError(f"rotate: axis must have nonzero length, got {_fmt_vec(ax)}")
+    theta = math.radians(a)
+    c, s = math.cos(theta), math.sin(theta)
+    # Rodrigues: R = c I + s [k]x + (1 - c) k k^T, the same terms glm sums.
+    kx = np.array(
+        [
+            [0.0, -k[2], k[1]],
+            [k[2], 0.0, -k[0]],
+            [-k[1], k[0], 0.0],
+        ]
+    )
+    m = np.eye(4)
+    m[:3, :3] = c * np.eye(3) + s * kx + (1.0 - c) * np.outer(k, k)
+    return m
+
+
+# --------------------------------------------------------------------------
+# View transform.
+
+
+def look_at(eye, target, up) -> np.ndarray:
+    """World-to-eye matrix of a camera at eye looking at target (3-vectors).
+
+    Camera frame: n = normalize(eye - target) (the camera looks down -n, i.e.
+    down -z in eye space), u = normalize(up x n) (right), v = n x u (true up).
+    The rows of the upper 3x3 block are u, v, n and the translation column is
+    (-eye.u, -eye.v, -eye.n). Equals glm.lookAt / gluLookAt. Returns a (4, 4)
+    float64 rigid transform. Raises ValueError if eye == target, up is zero or
+    (nearly, |up x n| < 1e-12 |up|) parallel to the view direction.
+    """
+    e = _array("look_at", "eye", eye, (3,))
+    t = _array("look_at", "target", target, (3,))
+    up_v = _array("look_at", "up", up, (3,))
+    # The seed slide writes n = at - eye; with rows u, v, n that frame looks
+    # down +z, behind OpenGL's projection (which keeps points with z_e < 0).
+    # Angel's text and gluLookAt use n = normalize(eye - at): the camera then
+    # looks down -z as the projections below expect.
+    n, dist = _unit(e - t)
+    if dist == 0.0:
+        raise ValueError(
+            f"look_at: eye and target must differ, got eye={_fmt_vec(e)}, "
+            f"target={_fmt_vec(t)}"
+        )
+    up_hat, up_len = _unit(up_v)
+    if up_len == 0.0:
+        raise ValueError(f"look_at: up must be nonzero, got up={_fmt_vec(up_v)}")
+    u_raw = np.cross(up_hat, n)
+    if float(np.sqrt(u_raw @ u_raw)) < _PARALLEL_TOL:
+        raise ValueError(
+            "look_at: up is parallel to the view direction "
+            f"(up={_fmt_vec(up_v)}, view={_fmt_vec(t - e)})"
+        )
+    u, _ = _unit(u_raw)
+    v = np.cross(n, u)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = u, v, n
+    m[:3, 3] = -(m[:3, :3] @ e)
+    return m
+
+
+# --------------------------------------------------------------------------
+# Projections.
+
+
+def _check_depth_range(func: str, near: float, far: float) -> None:
+    if near <= 0.0:
+        raise ValueError(f"{func}: near must be > 0, got {near!r}")
+    if far <= near:
+        raise ValueError(f"{func}: far must be > near ({near!r}), got {far!r}")
+
+
+def _check_extent(func: str, lo_name: str, lo: float, hi_name: str, hi: float) -> None:
+    if lo == hi:
+        raise ValueError(
+            f"{func}: {lo_name} and {hi_name} must differ, got "
+            f"{lo_name}={lo!r}, {hi_name}={hi!r}"
+        )
+
+
+def _frustum_matrix(
+    l: float, r: float, b: float, t: float, n: float, f: float, reverse_z: bool
+) -> np.ndarray:
+    m = np.zeros((4, 4))
+    m[0, 0] = 2.0 * n / (r - l)
+    m[0, 2] = (r + l) / (r - l)
+    m[1, 1] = 2.0 * n / (t - b)
+    m[1, 2] = (t + b) / (t - b)
+    m[3, 2] = -1.0  # w_clip = -z_e: distance in front of the camera
+    # Row 2 [0, 0, A, B] gives window depth d = (A z_e + B) / -z_e.
+    if not reverse_z:
+        # d(-n) = -1, d(-f) = +1 (the seed's P.6 final matrix).
+        if math.isinf(f):
+            # Limit F -> inf of -(F+N)/(F-N) and -2FN/(F-N); the finite
+            # formula would evaluate inf/inf = NaN.
+            m[2, 2], m[2, 3] = -1.0, -2.0 * n
+        else:
+            m[2, 2] = -(f + n) / (f - n)
+            m[2, 3] = -2.0 * f * n / (f - n)
+    else:
+        # d(-n) = 1, d(-f) = 0 in the [0, 1] clip range of
+        # glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE):
+        #   (-A n + B) / n = 1 and (-A f + B) / f = 0
+        #   => B = A f, A (f - n) = n => A = n / (f - n), B = n f / (f - n).
+        # As f -> inf: A -> 0, B -> n, so d = n / -z_e.
+        if math.isinf(f):
+            m[2, 2], m[2, 3] = 0.0, n
+        else:
+            m[2, 2] = n / (f - n)
+            m[2, 3] = n * f / (f - n)
+    return m
+
+
+def frustum(left, right, bottom, top, near, far, *, reverse_z: bool = False) -> np.ndarray:
+    """Perspective projection of the view volume given by the near-plane window.
+
+    left, right, bottom, top are eye-space x and y on the near plane; near and
+    far are distances (> 0) in front of the camera, far may be math.inf. As
+    glFrustum / glm.frustum: eye z = -near maps to NDC z -1, -far to +1. With
+    reverse_z=True the depth d = z_clip / w_clip is 1 at near and 0 at far (for
+    a [0, 1] clip range, glClipControl ZERO_TO_ONE; use depth test GREATER).
+    Returns a (4, 4) float64 matrix.
+    """
+    func = "frustum"
+    l = _scalar(func, "left", left)
+    r = _scalar(func, "right", right)
+    b = _scalar(func, "bottom", bottom)
+    t = _scalar(func, "top", top)
+    n = _scalar(func, "near", near)
+    f = _scalar(func, "far", far, allow_inf=True)
+    _check_extent(func, "left", l, "right", r)
+    _check_extent(func, "bottom", b, "top", t)
+    _check_depth_range(func, n, f)
+    return _check_result(func, _frustum_matrix(l, r, b, t, n, f, bool(reverse_z)))
+
+
+def perspective(fovy_deg, aspect, near, far, *, reverse_z: bool = False) -> np.ndarray:
+    """Symmetric perspective projection, as gluPerspective / glm.perspective.
+
+    fovy_deg is the VERTICAL field of view in degrees, in (0, 180); aspect is
+    width / height (> 0); near, far as in `frustum` (far may be math.inf).
+    Equals frustum(-r, r, -t, t, near, far) with t = near tan(fovy / 2),
+    r = t aspect. Returns a (4, 4) float64 matrix.
+    """
+    # The seed's tutorial comment calls glm::perspective's first argument the
+    # horizontal field of view; in OpenGL and glm it is the vertical one.
+    func = "perspective"
+    fovy = _scalar(func, "fovy_deg", fovy_deg)
+    a = _scalar(func, "aspect", aspect)
+    n = _scalar(func, "near", near)
+    f = _scalar(func, "far", far, allow_inf=True)
+    if not 0.0 < fovy < 180.0:
+        raise ValueError(f"{func}: fovy_deg must be in (0, 180), got {fovy!r}")
+    if a <= 0.0:
+        raise ValueError(f"{func}: aspect must be > 0, got {a!r}")
+    _check_depth_range(func, n, f)
+    t = n * math.tan(math.radians(fovy) / 2.0)
+    r = t * a
+    return _check_result(func, _frustum_matrix(-r, r, -t, t, n, f, bool(reverse_z)))
+
+
+def ortho(left, right, bottom, top, near, far, *, reverse_z: bool = False) -> np.ndarray:
+    """Orthographic projection, as glOrtho / glm.ortho.
+
+    The box [left, right] x [bottom, top] x [-far, -near] in eye space maps to
+    the NDC cube; eye z = -near maps to NDC z -1 and -far to +1. near may be
+    zero or negative (glOrtho allows it) but far must be finite and > near.
+    With reverse_z=True, depth is 1 at near and 0 at far in [0, 1].
+    Returns a (4, 4) float64 matrix.
+    """
+    func = "ortho"
+    l = _scalar(func, "left", left)
+    r = _scalar(func, "right", right)
+    b = _scalar(func, "bottom", bottom)
+    t = _scalar(func, "top", top)
+    n = _scalar(func, "near", near)
+    # No infinite far plane for ortho: depth is affine in z_e, so every
+    # finite point would map to the near end.
+    f = _scalar(func, "far", far)
+    _check_extent(func, "left", l, "right", r)
+    _check_extent(func, "bottom", b, "top", t)
+    if f <= n:
+        raise ValueError(f"{func}: far must be > near ({n!r}), got {f!r}")
+    m = np.eye(4)
+    m[0, 0] = 2.0 / (r - l)
+    m[0, 3] = -(r + l) / (r - l)
+    m[1, 1] = 2.0 / (t - b)
+    m[1, 3] = -(t + b) / (t - b)
+    if not reverse_z:
+        m[2, 2] = -2.0 / (f - n)
+        m[2, 3] = -(f + n) / (f - n)
+    else:
+        # d = A z_e + B with d(-n) = 1, d(-f) = 0 => A = 1/(f-n), B = f/(f-n).
+        m[2, 2] = 1.0 / (f - n)
+        m[2, 3] = f / (f - n)
+    return _check_result(func, m)
+
+
+# --------------------------------------------------------------------------
+# Derived matrices and upload.
+
+
+def normal_matrix(model_view) -> np.ndarray:
+    """(3, 3) float64 inverse transpose of the upper-left 3x3 of model_view.
+
+    model_view is (4, 4) (or already (3, 3)). Normals transformed by it stay
+    perpendicular to surfaces under non-uniform scale; renormalize after use.
+    Raises ValueError if the block is singular (smallest / largest singular
+    value < 1e-12).
+    """
+    func = "normal_matrix"
+    if np.shape(model_view) == (3, 3):
+        a = _array(func, "model_view", model_view, (3, 3))
+    else:
+        a = _array(func, "model_view", model_view, (4, 4))[:3, :3]
+    sv = np.linalg.svd(a, compute_uv=False)
+    if sv[0] == 0.0 or sv[-1] < _SINGULAR_RTOL * sv[0]:
+        raise ValueError(
+            f"{func}: upper-left 3x3 of model_view is singular "
+            f"(singular values {_fmt_vec(sv)}), got\n{a!r}"
+        )
+    return np.linalg.inv(a).T
+
+
+def to_gl(matrix) -> bytes:
+    """Bytes for ModernGL's uniform.write: float32, column-major (GLSL order).
+
+    matrix is a (4, 4) or (3, 3) array in mathematical order (p' = M @ p).
+    This is the only place a matrix is transposed and cast to float32.
+    """
+    func = "to_gl"
+    shape = np.shape(matrix)
+    if shape not in ((4, 4), (3, 3)):
+        raise ValueError(f"{func}: matrix must have shape (4, 4) or (3, 3), got shape {shape}")
+    m = _array(func, "matrix", matrix, shape)
+    if np.any(np.abs(m) > np.finfo(np.float32).max):
+        raise ValueError(f"{func}: matrix has entries beyond float32 range, got\n{m!r}")
+    return np.ascontiguousarray(m.T, dtype=np.float32).tobytes()
