@@ -1,0 +1,431 @@
+"""Headless OpenGL 3.3 core contexts: EGL (through glcontext) and OSMesa (through ctypes).
+
+Owns backend selection (argument, RENDERER_GL_BACKEND, "auto"), the OSMesa loader that
+hands ModernGL its GL functions, switching between several live contexts, the
+diagnostics in ContextInfo, and the one ContextError that lists every backend tried.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import dataclasses
+import os
+from dataclasses import dataclass
+
+import moderngl
+
+from renderer.errors import ContextError
+
+__all__ = [
+    "BACKENDS",
+    "ContextInfo",
+    "GLContext",
+    "available_backends",
+    "create_context",
+    "is_software_renderer",
+]
+
+#: Backend names accepted by create_context, in the order "auto" tries them.
+BACKENDS = ("egl", "osmesa")
+ENV_VAR = "RENDERER_GL_BACKEND"
+REQUIRED_GL = 330  # ModernGL version code: OpenGL 3.3
+
+# Substrings of GL_RENDERER (lower-cased) that mean the CPU rasterizes.
+_SOFTWARE_MARKERS = ("llvmpipe", "softpipe", "swrast", "lavapipe", "software rasterizer")
+
+# What to install when a backend is missing (Debian/Ubuntu package names).
+_PACKAGES = {
+    "egl": "Debian packages libegl1 and libegl-mesa0 (Mesa), or the NVIDIA driver",
+    "osmesa": "Debian package libosmesa6 (Mesa 25.1 and later no longer ship OSMesa)",
+}
+
+# Constants from Mesa's GL/osmesa.h (the header ships in libosmesa6-dev, which we
+# do not need: the values are part of the stable ABI).
+_OSMESA_FORMAT = 0x22
+_OSMESA_DEPTH_BITS = 0x30
+_OSMESA_STENCIL_BITS = 0x31
+_OSMESA_PROFILE = 0x33
+_OSMESA_CORE_PROFILE = 0x34
+_OSMESA_CONTEXT_MAJOR_VERSION = 0x36
+_OSMESA_CONTEXT_MINOR_VERSION = 0x37
+_GL_RGBA = 0x1908  # OSMESA_RGBA
+_GL_UNSIGNED_BYTE = 0x1401
+_GL_CONTEXT_CORE_PROFILE_BIT = 0x1
+
+# OSMesa needs a colour buffer to make a context current; we always render into
+# FBOs, so a tiny buffer owned by the context is enough.
+_OSMESA_BUFFER_SIZE = 16
+
+
+@dataclass(frozen=True)
+class ContextInfo:
+    """What a created context is: the strings `renderer info` prints and Frames record."""
+
+    backend: str  # "egl" | "osmesa"
+    vendor: str  # GL_VENDOR
+    renderer: str  # GL_RENDERER
+    version: str  # GL_VERSION
+    max_samples: int  # GL_MAX_SAMPLES, the largest MSAA sample count
+    software: bool  # True when GL_RENDERER is a CPU rasterizer (llvmpipe, softpipe, ...)
+    device: int | None  # EGL device index asked for; None: the default (GLCONTEXT_DEVICE_INDEX or 0)
+
+    def as_dict(self) -> dict:
+        """A plain dict of the fields (JSON-serialisable), for `renderer info --json`."""
+        return dataclasses.asdict(self)
+
+
+def is_software_renderer(gl_renderer: str) -> bool:
+    """True when a GL_RENDERER string names a software rasterizer (llvmpipe, softpipe, ...)."""
+    lowered = gl_renderer.lower()
+    return any(marker in lowered for marker in _SOFTWARE_MARKERS)
+
+
+# --------------------------------------------------------------------------- EGL
+
+_egl_lib: ctypes.CDLL | None = None
+
+
+def _egl_library() -> ctypes.CDLL | None:
+    """libEGL as glcontext loads it (same resolution), or None where there is none.
+
+    Only a successful load is cached, so a missing library is looked for again.
+    """
+    global _egl_lib
+    if _egl_lib is None:
+        name = os.environ.get("GLCONTEXT_LINUX_LIBEGL") or ctypes.util.find_library("EGL")
+        if not name:
+            return None
+        try:
+            lib = ctypes.CDLL(name)
+        except OSError:
+            return None
+        lib.eglGetCurrentDisplay.restype = ctypes.c_void_p
+        lib.eglGetCurrentDisplay.argtypes = []
+        lib.eglGetCurrentContext.restype = ctypes.c_void_p
+        lib.eglGetCurrentContext.argtypes = []
+        lib.eglMakeCurrent.restype = ctypes.c_uint
+        lib.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+        _egl_lib = lib
+    return _egl_lib
+
+
+def _current_egl_context() -> int | None:
+    lib = _egl_library()
+    return lib.eglGetCurrentContext() if lib is not None else None
+
+
+def _release_current_egl() -> None:
+    """Unbind whatever EGL context is current on this thread.
+
+    OSMesa and Mesa's EGL driver share one GL dispatch (libglapi), but EGL keeps its
+    own idea of what is current: after OSMesaMakeCurrent, eglMakeCurrent of the EGL
+    context EGL still thinks current is skipped, and its GL calls would land in the
+    OSMesa context. Unbinding first makes every switch a real one.
+    """
+    lib = _egl_library()
+    if lib is None:
+        return
+    display = lib.eglGetCurrentDisplay()
+    if display and not lib.eglMakeCurrent(display, None, None, None):
+        raise ContextError("eglMakeCurrent(EGL_NO_CONTEXT) failed while switching GL contexts")
+
+
+def _create_egl(device: int | None) -> moderngl.Context:
+    """An EGL context on `device` (glcontext's device_index; its default is device 0)."""
+    _release_current_egl()
+    kwargs = {"backend": "egl", "require": REQUIRED_GL}
+    if device is not None:
+        kwargs["device_index"] = device
+    # glcontext picks the display with eglQueryDevicesEXT/EGL_PLATFORM_DEVICE_EXT, so
+    # no X server or DISPLAY is involved.
+    return moderngl.create_standalone_context(**kwargs)
+
+
+# ------------------------------------------------------------------------ OSMesa
+# OSMesa is the fallback for systems without a working EGL. Mesa 25.1 removed it,
+# so newer distributions have no libOSMesa; there EGL (with llvmpipe on the CPU)
+# is the headless path.
+
+# find_library first (honours the linker cache), then the sonames of Mesa >= 10 and older.
+_OSMESA_CANDIDATES: tuple[str | None, ...] = (
+    ctypes.util.find_library("OSMesa"), "libOSMesa.so.8", "libOSMesa.so.6",
+)
+_osmesa_lib: ctypes.CDLL | None = None
+
+
+def _osmesa_library() -> ctypes.CDLL:
+    """Load libOSMesa once per process; OSError lists every name tried and why it failed."""
+    global _osmesa_lib
+    if _osmesa_lib is not None:
+        return _osmesa_lib
+    failures = []
+    for name in dict.fromkeys(n for n in _OSMESA_CANDIDATES if n):
+        try:
+            lib = ctypes.CDLL(name)
+        except OSError as exc:
+            failures.append(str(exc))
+            continue
+        if not hasattr(lib, "OSMesaCreateContextAttribs"):
+            # OSMesa before Mesa 11.2 cannot make core-profile contexts.
+            failures.append(f"{name}: no OSMesaCreateContextAttribs (OSMesa older than Mesa 11.2)")
+            continue
+        lib.OSMesaCreateContextAttribs.restype = ctypes.c_void_p
+        lib.OSMesaCreateContextAttribs.argtypes = [ctypes.POINTER(ctypes.c_int), ctypes.c_void_p]
+        lib.OSMesaMakeCurrent.restype = ctypes.c_ubyte
+        lib.OSMesaMakeCurrent.argtypes = [
+            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_int,
+        ]
+        lib.OSMesaGetProcAddress.restype = ctypes.c_void_p
+        lib.OSMesaGetProcAddress.argtypes = [ctypes.c_char_p]
+        lib.OSMesaDestroyContext.restype = None
+        lib.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
+        _osmesa_lib = lib
+        return lib
+    raise OSError("could not load libOSMesa: " + "; ".join(failures or ["no library name found"]))
+
+
+class _OSMesaLoader:
+    """The glcontext-style object ModernGL drives: load_opengl_function, enter, exit, release.
+
+    Owns the native OSMesa context and the colour buffer it is bound to.
+    """
+
+    def __init__(self) -> None:
+        self._lib = _osmesa_library()
+        attribs = (ctypes.c_int * 13)(
+            _OSMESA_FORMAT, _GL_RGBA,
+            _OSMESA_DEPTH_BITS, 24,
+            _OSMESA_STENCIL_BITS, 8,
+            _OSMESA_PROFILE, _OSMESA_CORE_PROFILE,
+            _OSMESA_CONTEXT_MAJOR_VERSION, 3,
+            _OSMESA_CONTEXT_MINOR_VERSION, 3,
+            0,
+        )
+        self._handle = self._lib.OSMesaCreateContextAttribs(attribs, None)
+        if not self._handle:
+            raise OSError("OSMesaCreateContextAttribs returned NULL for an OpenGL 3.3 core profile")
+        size = _OSMESA_BUFFER_SIZE
+        self._buffer = ctypes.create_string_buffer(size * size * 4)
+        try:
+            self.__enter__()
+        except BaseException:
+            self.release()
+            raise
+
+    def load_opengl_function(self, name: str) -> int:
+        return self._lib.OSMesaGetProcAddress(name.encode("ascii")) or 0
+
+    def __enter__(self) -> None:
+        if not self._handle:
+            raise ContextError("the OSMesa context was released")
+        _release_current_egl()
+        size = _OSMESA_BUFFER_SIZE
+        if not self._lib.OSMesaMakeCurrent(self._handle, self._buffer, _GL_UNSIGNED_BYTE, size, size):
+            raise ContextError("OSMesaMakeCurrent failed")
+
+    def __exit__(self, *exc_info) -> None:
+        # Switching is explicit (GLContext.make_current); there is no previous
+        # context to restore that OSMesa could know about.
+        return None
+
+    def release(self) -> None:
+        if self._handle:
+            self._lib.OSMesaDestroyContext(self._handle)
+            self._handle = None
+
+
+def _create_osmesa() -> tuple[moderngl.Context, _OSMesaLoader]:
+    loader = _OSMesaLoader()
+    try:
+        # standalone=True: like EGL, no default framebuffer is wrapped (we use FBOs).
+        ctx = moderngl.create_context(require=REQUIRED_GL, standalone=True, context=loader)
+    except BaseException:
+        loader.release()
+        raise
+    return ctx, loader
+
+
+# ----------------------------------------------------------------------- public
+
+
+class GLContext:
+    """One headless OpenGL context: the ModernGL `ctx`, its `info`, and its native handle.
+
+    Several may live in one process (an EGL and an OSMesa one included), but only
+    one is current on a thread at a time: call make_current() before using `ctx`
+    whenever another GLContext may have been used or created since.
+    """
+
+    def __init__(self, ctx: moderngl.Context, info: ContextInfo, osmesa: _OSMesaLoader | None = None):
+        self.ctx = ctx
+        self.info = info
+        self._osmesa = osmesa
+        # The EGL handle, so release() can unbind it: EGL defers destroying a
+        # context that is still current.
+        self._egl_handle = _current_egl_context() if osmesa is None else None
+        self._released = False
+
+    @property
+    def released(self) -> bool:
+        return self._released
+
+    def make_current(self) -> None:
+        """Make this context current on the calling thread (unbinding any other first)."""
+        if self._released:
+            raise ContextError(f"make_current: the {self.info.backend} context was released")
+        _release_current_egl()
+        self.ctx.__enter__()
+
+    def release(self) -> None:
+        """Release the ModernGL context, every GL object made on it, and the native context.
+
+        Idempotent. Does not make this context current, so a context current on
+        this thread stays current unless it is the one released.
+        """
+        if self._released:
+            return
+        self._released = True
+        egl_was_current = self._egl_handle is not None and _current_egl_context() == self._egl_handle
+        try:
+            self.ctx.release()  # calls the glcontext/OSMesa loader's release()
+        finally:
+            if self._osmesa is not None:
+                self._osmesa.release()  # no-op when ModernGL already called it
+            if egl_was_current:
+                _release_current_egl()
+
+    def __enter__(self) -> GLContext:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.release()
+
+    def __repr__(self) -> str:
+        state = "released" if self._released else "live"
+        return f"<GLContext {self.info.backend} {self.info.renderer!r} {state}>"
+
+
+def _resolve_backend(backend: str | None) -> str:
+    source = "backend"
+    if backend is None:
+        env = os.environ.get(ENV_VAR, "").strip()
+        if not env:
+            return "auto"
+        backend, source = env, ENV_VAR
+    if not isinstance(backend, str):
+        raise TypeError(f"backend: expected a str or None, got {type(backend).__name__} {backend!r}")
+    name = backend.strip().lower()
+    choices = ("auto",) + BACKENDS
+    if name not in choices:
+        listed = ", ".join(map(repr, choices))
+        raise ValueError(f"{source}: unknown GL backend {backend!r}; choose one of {listed}")
+    return name
+
+
+def _check_device(device: int | None) -> int | None:
+    if device is None:
+        return None
+    if isinstance(device, bool) or not isinstance(device, int):
+        raise TypeError(
+            f"device: expected an int EGL device index or None, got {type(device).__name__} {device!r}"
+        )
+    if device < 0:
+        raise ValueError(f"device: must be >= 0, got {device}")
+    env = os.environ.get("GLCONTEXT_DEVICE_INDEX")
+    if env and env.strip() != str(device):
+        # glcontext lets this variable override the keyword; refuse the contradiction.
+        raise ValueError(f"device: {device} contradicts GLCONTEXT_DEVICE_INDEX={env}")
+    return device
+
+
+def _info_of(ctx: moderngl.Context, backend: str, device: int | None) -> ContextInfo:
+    info = ctx.info
+    renderer = str(info["GL_RENDERER"])
+    return ContextInfo(
+        backend=backend,
+        vendor=str(info["GL_VENDOR"]),
+        renderer=renderer,
+        version=str(info["GL_VERSION"]),
+        max_samples=int(ctx.max_samples),
+        software=is_software_renderer(renderer),
+        device=device,
+    )
+
+
+def _create_one(backend: str, device: int | None, require_gpu: bool) -> GLContext:
+    if backend == "egl":
+        ctx, loader = _create_egl(device), None
+    else:
+        ctx, loader = _create_osmesa()
+    try:
+        info = _info_of(ctx, backend, device if backend == "egl" else None)
+    except BaseException:
+        ctx.release()
+        if loader is not None:
+            loader.release()
+        raise
+    gl = GLContext(ctx, info, osmesa=loader)
+    try:
+        profile = int(ctx.info.get("GL_CONTEXT_PROFILE_MASK", 0))
+        if ctx.version_code < REQUIRED_GL or not profile & _GL_CONTEXT_CORE_PROFILE_BIT:
+            raise ContextError(
+                f"got GL_VERSION {info.version!r} (profile mask {profile:#x}), need OpenGL 3.3 core"
+            )
+        if require_gpu and info.software:
+            raise ContextError(
+                f"GL_RENDERER {info.renderer!r} is a software rasterizer and a GPU was required (require_gpu)"
+            )
+    except BaseException:
+        gl.release()
+        raise
+    return gl
+
+
+def create_context(
+    backend: str | None = None, device: int | None = None, require_gpu: bool = False
+) -> GLContext:
+    """Create a headless OpenGL >= 3.3 core context and make it current.
+
+    backend: "auto" (EGL, then OSMesa), "egl" or "osmesa"; None reads the environment
+        variable RENDERER_GL_BACKEND and defaults to "auto".
+    device: EGL device index (eglQueryDevicesEXT order) for machines with several
+        GPUs; None is glcontext's default (device 0). With a device, "auto" tries EGL
+        only, since OSMesa would silently render on the CPU instead.
+    require_gpu: raise ContextError instead of returning a software rasterizer.
+    Raises ValueError/TypeError for bad arguments, ContextError naming every backend
+    tried, its message and the Debian packages that provide it when none works.
+    """
+    name = _resolve_backend(backend)
+    device = _check_device(device)
+    if name == "osmesa" and device is not None:
+        raise ValueError(f"device: OSMesa has no devices (device applies to backend 'egl'), got {device}")
+    candidates = BACKENDS if name == "auto" else (name,)
+    failures: list[str] = []
+    for candidate in candidates:
+        if candidate == "osmesa" and device is not None:
+            failures.append(f"osmesa: not tried, device={device} asks for an EGL device")
+            continue
+        try:
+            return _create_one(candidate, device, require_gpu)
+        except ContextError as exc:
+            failures.append(f"{candidate}: {exc}")
+        except Exception as exc:  # whatever the native layers raise; reported, not swallowed
+            message = str(exc).strip() or type(exc).__name__
+            failures.append(f"{candidate}: {message} [{_PACKAGES[candidate]}]")
+    what = "an OpenGL 3.3 core context on a GPU" if require_gpu else "an OpenGL 3.3 core context"
+    raise ContextError(
+        f"could not create {what} (backend={name!r}); tried:\n  " + "\n  ".join(failures)
+    )
+
+
+def available_backends() -> list[str]:
+    """The backends that can create a 3.3 core context here, in "auto" order (creates and releases each)."""
+    found = []
+    for backend in BACKENDS:
+        try:
+            _create_one(backend, None, False).release()
+        except Exception:  # noqa: BLE001 - a backend that fails is simply not available
+            continue
+        found.append(backend)
+    return found
