@@ -130,5 +130,10 @@ def view_vectors(position: np.ndarray, viewer_at_infinity: bool) -> np.ndarray:
 
 
 def to_unorm8(color: np.ndarray) -> np.ndarray:
-    """Float colour in [0, 1] to 8 bits as GL does for a UNORM8 target: round(clip(c) * 255), halves up."""
-    return np.floor(np.clip(color, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    """Float colour in [0, 1] to 8 bits as llvmpipe stores it in a UNORM8 target.
+
+    round(clip(c) * 255) with the product taken in float32 and ties to even (GL allows
+    either tie rule; llvmpipe clears 0.3 to 76, not 77, and this matches it exactly).
+    """
+    scaled = np.clip(np.asarray(color, dtype=np.float32), 0.0, 1.0) * np.float32(255.0)
+    return np.rint(scaled).astype(np.uint8)

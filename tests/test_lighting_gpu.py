@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from renderer.scene import Scene
+from renderer.shading import to_unorm8
 
 SIZE = 256
 HALF = 4.0            # the plane is scaled to [-4, 4]^2
@@ -104,7 +105,7 @@ def plane_hits(scene: Scene, width: int, height: int):
 def assert_matches(frame_color, expected_rgb, mask, *, exclude=None):
     mask = mask & ~exclude if exclude is not None else mask
     assert mask.sum() > 0.2 * mask.size, "the plane should cover a good part of the image"
-    expected = np.floor(expected_rgb * 255 + 0.5)
+    expected = to_unorm8(expected_rgb).astype(int)
     got = frame_color[..., :3].astype(int)
     error = np.abs(got - expected)[mask]
     worst = np.unravel_index(np.argmax(np.abs(got - expected).max(-1) * mask), mask.shape)

@@ -1,0 +1,97 @@
+"""The `renderer` command end to end: exit codes, one-line errors, atomic outputs."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from renderer.cli import main
+from renderer.frame import load_png
+
+DATA = Path(__file__).parent / "data" / "scenes"
+BAD = sorted(DATA.glob("bad_*.toml"))
+
+
+def expectations(path: Path) -> tuple[str, str]:
+    lines = path.read_text().splitlines()
+    path_line = next(l for l in lines if l.startswith("# expect-path:"))
+    value_line = next(l for l in lines if l.startswith("# expect-value:"))
+    return path_line.split(":", 1)[1].strip(), value_line.split(":", 1)[1].strip()
+
+
+def test_render_writes_png_of_the_right_size(tmp_path, backend, capsys):
+    out = tmp_path / "out.png"
+    code = main(["render", str(DATA / "minimal.toml"), "-o", str(out), "--width", "80", "--height", "60",
+                 "--backend", backend])
+    assert code == 0, capsys.readouterr().err
+    image = load_png(out)
+    assert image.shape == (60, 80, 4)
+    assert len(np.unique(image.reshape(-1, 4), axis=0)) > 20       # not a uniform image
+
+
+def test_render_depth_and_shading_options(tmp_path, backend):
+    out, depth = tmp_path / "out.png", tmp_path / "depth.npy"
+    assert main(["render", str(DATA / "minimal.toml"), "-o", str(out), "--width", "40", "--height", "30",
+                 "--shading", "flat", "--samples", "4", "--depth", str(depth), "--backend", backend]) == 0
+    values = np.load(depth)
+    assert values.shape == (30, 40) and values.dtype == np.float32
+    assert values.min() < 1.0 and values.max() == 1.0
+
+
+@pytest.mark.parametrize("bad", BAD, ids=[p.stem for p in BAD])
+def test_bad_scene_files_exit_2_naming_the_field(tmp_path, bad, capsys):
+    out = tmp_path / "out.png"
+    out.write_bytes(b"previous image")
+    code = main(["render", str(bad), "-o", str(out)])
+    err = capsys.readouterr().err
+    field, value = expectations(bad)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1, err
+    assert field in err and value in err, err
+    assert out.read_bytes() == b"previous image"          # never touched on bad input
+    assert not any(p.name.startswith(".out.png") for p in tmp_path.iterdir())
+
+
+def test_missing_scene_file_and_output_directory(tmp_path, capsys):
+    assert main(["render", str(tmp_path / "nope.toml"), "-o", str(tmp_path / "a.png")]) == 2
+    assert "nope.toml" in capsys.readouterr().err
+    assert main(["render", str(DATA / "minimal.toml"), "-o", str(tmp_path / "no" / "dir" / "a.png")]) == 2
+    assert "directory does not exist" in capsys.readouterr().err
+
+
+def test_bad_arguments_exit_2():
+    with pytest.raises(SystemExit) as exit_info:
+        main(["render", "-o", "x.png", "--width", "-3"])
+    assert exit_info.value.code == 2
+
+
+def test_info_json(backend, capsys):
+    assert main(["info", "--json", "--backend", backend]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["backend"] == backend
+    for key in ("vendor", "renderer", "version", "max_samples", "software"):
+        assert key in info
+    assert info["software"] is ("llvmpipe" in info["renderer"])
+
+
+def test_info_require_gpu_fails_on_software(backend, capsys):
+    info = subprocess.run([sys.executable, "-m", "renderer", "info", "--json", "--backend", backend],
+                          capture_output=True, text=True, check=True)
+    if not json.loads(info.stdout)["software"]:
+        pytest.skip("a hardware GL renderer is present: nothing to refuse")
+    assert main(["info", "--require-gpu", "--backend", backend]) == 2
+    err = capsys.readouterr().err
+    assert "llvmpipe" in err or "software" in err
+
+
+def test_python_dash_m_renders(tmp_path):
+    out = tmp_path / "m.png"
+    result = subprocess.run([sys.executable, "-m", "renderer", "render", str(DATA / "minimal.toml"),
+                             "-o", str(out), "--width", "32", "--height", "24"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert load_png(out).shape == (24, 32, 4)

@@ -1,0 +1,134 @@
+"""The Python API: Frame layout, depth, MSAA, caches, and that 500 frames leak nothing."""
+from __future__ import annotations
+
+import gc
+import os
+
+import numpy as np
+import pytest
+
+from renderer import transforms
+from renderer.scene import Scene
+from renderer.shading import to_unorm8
+
+
+def scene_dict(**camera):
+    return {
+        "background": [0.1, 0.2, 0.3, 1.0],
+        "camera": {"eye": [0, 0, 6], "target": [0, 0, 0], "up": [0, 1, 0], "fovy": 40.0,
+                   "near": 1.0, "far": 20.0, **camera},
+        "lights": [{"type": "point", "position": [3, 4, 5], "diffuse": [1, 1, 1], "specular": [1, 1, 1]}],
+        "materials": {"red": {"diffuse": [0.9, 0.1, 0.1], "specular": [0.5, 0.5, 0.5]}},
+        "objects": [{"mesh": "sphere", "material": "red", "translate": [0, 1, 0], "scale": [0.8, 0.8, 0.8]},
+                    {"mesh": "cube", "material": "red", "translate": [0, -1.2, 0], "scale": [0.5, 0.5, 0.5]}],
+    }
+
+
+def test_frame_layout_row_zero_is_top(renderer_for):
+    frame = renderer_for(64, 48).render(Scene.from_dict(scene_dict()))
+    assert frame.color.shape == (48, 64, 4) and frame.color.dtype == np.uint8
+    background = to_unorm8(np.array([0.1, 0.2, 0.3, 1.0]))
+    assert (frame.color[0, 0] == background).all()
+    covered = (frame.color != background).any(-1)
+    rows = np.nonzero(covered.any(axis=1))[0]
+    # the sphere (translated +y) is larger than the cube: more covered pixels in the top half
+    assert covered[:24].sum() > covered[24:].sum()
+    assert frame.gl_renderer
+    assert frame.depth is None                      # no depth read-back unless asked
+    assert rows.min() > 0 and rows.max() < 47       # the objects fit in the frame
+
+
+def test_depth_and_linear_depth(renderer_for):
+    frame = renderer_for(64, 48).render(Scene.from_dict(scene_dict()), depth=True)
+    assert frame.depth.shape == (48, 64) and frame.depth.dtype == np.float32
+    # the sphere's front point (0, 1, 0.8) in the top half: nearest covered pixel ~ 6 - 0.8 from the eye
+    distance = frame.linear_depth()
+    assert np.isinf(distance[0, 0])                  # background
+    assert abs(np.min(distance) - (6 - 0.8)) < 0.05
+    # ortho: linear depth is exact too (a plane facing the camera at z = 0, eye at z = 6)
+    ortho = scene_dict(projection="ortho", left=-2, right=2, bottom=-1.5, top=1.5, near=1.0, far=20.0)
+    del ortho["camera"]["fovy"]
+    ortho["objects"] = [{"mesh": "plane", "material": "red", "rotate": [90, 1, 0, 0]}]
+    frame = renderer_for(64, 48).render(Scene.from_dict(ortho), depth=True)
+    assert np.allclose(frame.linear_depth()[24, 32], 6.0, atol=1e-4)
+
+
+@pytest.mark.parametrize("samples", [2, 4])
+def test_msaa_smooths_edges_only(renderer_for, samples):
+    scene = Scene.from_dict(scene_dict())
+    single = renderer_for(96, 72).render(scene).color.astype(int)
+    multi = renderer_for(96, 72, samples).render(scene).color.astype(int)
+    changed = np.abs(single - multi).max(-1) > 3
+    # anti-aliasing changes silhouette pixels (intermediate values) and little else
+    assert 0 < changed.sum() < 0.1 * changed.size
+    edge_values = multi[changed][:, 2]
+    assert ((edge_values > 0) & (edge_values < 255)).all()
+
+
+def test_second_frame_reuses_geometry_and_programs(renderer_for):
+    renderer = renderer_for(64, 48)
+    renderer.render(Scene.from_dict(scene_dict()))
+    meshes, objects = len(renderer.mesh_cache), renderer.live_object_count()
+    moved = scene_dict(eye=[1, 2, 6])
+    renderer.render(Scene.from_dict(moved))
+    assert len(renderer.mesh_cache) == meshes and renderer.live_object_count() == objects
+
+
+def _live_moderngl_objects() -> int:
+    import moderngl
+
+    kinds = (moderngl.Buffer, moderngl.VertexArray, moderngl.Program, moderngl.Framebuffer,
+             moderngl.Renderbuffer, moderngl.Texture)
+    return sum(isinstance(obj, kinds) for obj in gc.get_objects())
+
+
+def _rss_kib() -> int:
+    """Current resident set size (Linux /proc), not the peak."""
+    with open("/proc/self/statm") as handle:
+        return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+
+
+def test_500_frames_do_not_grow_objects_or_memory(backend):
+    from renderer.gl import Renderer
+
+    scene = Scene.from_dict(scene_dict())
+    with Renderer(64, 48, backend=backend) as renderer:
+        for _ in range(20):                       # warm up caches and allocator
+            renderer.render(scene)
+        gc.collect()
+        objects_before = _live_moderngl_objects()
+        rss_before = _rss_kib()
+        for i in range(500):
+            eye = [6 * np.sin(i * 0.01), 0.5, 6 * np.cos(i * 0.01)]
+            renderer.render(Scene.from_dict(scene_dict(eye=eye)))
+        gc.collect()
+        assert _live_moderngl_objects() == objects_before
+        grown_kib = _rss_kib() - rss_before
+        assert grown_kib < 16 * 1024, f"RSS grew by {grown_kib} KiB over 500 frames"
+        print(f"500 frames on {backend}: RSS {grown_kib:+d} KiB, live moderngl objects {objects_before}")
+    assert renderer.live_object_count() == 0      # close() released every cached GPU object
+
+
+def test_close_is_idempotent_and_render_after_close_fails(backend):
+    from renderer.gl import Renderer
+
+    renderer = Renderer(16, 16, backend=backend)
+    renderer.render(Scene.from_dict(scene_dict()))
+    renderer.close()
+    renderer.close()
+    with pytest.raises(RuntimeError, match="after close"):
+        renderer.render(Scene.from_dict(scene_dict()))
+
+
+def test_module_level_render_accepts_dict_and_path(tmp_path):
+    import renderer
+
+    frame = renderer.render(scene_dict(), width=32, height=24)
+    assert frame.color.shape == (24, 32, 4)
+    assert isinstance(frame, renderer.Frame)
+
+
+def test_matrices_upload_column_major():
+    m = transforms.translate([1, 2, 3])
+    values = np.frombuffer(transforms.to_gl(m), dtype=np.float32)
+    assert list(values[12:15]) == [1, 2, 3]       # the translation is the 4th column, stored last
