@@ -277,6 +277,18 @@ class GLContext:
         _release_current_egl()
         self.ctx.__enter__()
 
+    def proc_address(self, name: str) -> int:
+        """Address of GL entry point `name` in this context (0 if absent), for the few calls
+        ModernGL does not wrap (glClipControl, float depth storage)."""
+        if self._osmesa is not None:
+            return self._osmesa.load_opengl_function(name)
+        lib = _egl_library()
+        if lib is None:
+            return 0
+        lib.eglGetProcAddress.restype = ctypes.c_void_p
+        lib.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+        return lib.eglGetProcAddress(name.encode("ascii")) or 0
+
     def release(self) -> None:
         """Release the ModernGL context, every GL object made on it, and the native context.
 

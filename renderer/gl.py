@@ -6,6 +6,7 @@ Scene objects never hold GPU handles; close() releases everything and is idempot
 """
 from __future__ import annotations
 
+import ctypes
 import os
 
 import numpy as np
@@ -19,6 +20,33 @@ from .shaders import build_program
 from .errors import ContextError
 
 SAMPLE_COUNTS = (1, 2, 4)
+
+# GL enums for the two calls ModernGL does not wrap.
+_GL_RENDERBUFFER = 0x8D41
+_GL_DEPTH_COMPONENT32F = 0x8CAC
+_GL_LOWER_LEFT = 0x8CA1
+_GL_NEGATIVE_ONE_TO_ONE = 0x935E
+_GL_ZERO_TO_ONE = 0x935F
+
+
+class _RawGL:
+    """glClipControl and float depth storage, resolved from the context's own loader."""
+
+    def __init__(self, gl_context):
+        def function(name, *argtypes):
+            address = gl_context.proc_address(name)
+            return ctypes.CFUNCTYPE(None, *argtypes)(address) if address else None
+        self.clip_control = function("glClipControl", ctypes.c_uint, ctypes.c_uint)
+        self.bind_renderbuffer = function("glBindRenderbuffer", ctypes.c_uint, ctypes.c_uint)
+        self.renderbuffer_storage_multisample = function(
+            "glRenderbufferStorageMultisample", ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_int,
+            ctypes.c_int)
+
+    def float_depth(self, renderbuffer, samples: int, width: int, height: int) -> None:
+        """Re-specify a ModernGL depth renderbuffer as 32-bit float (reverse-Z needs the precision)."""
+        self.bind_renderbuffer(_GL_RENDERBUFFER, renderbuffer.glo)
+        self.renderbuffer_storage_multisample(_GL_RENDERBUFFER, samples, _GL_DEPTH_COMPONENT32F, width, height)
+        self.bind_renderbuffer(_GL_RENDERBUFFER, 0)
 
 
 class Renderer:
@@ -38,6 +66,7 @@ class Renderer:
         if samples > ctx.max_samples:
             self._gl.release()
             raise ContextError(f"samples: {samples} requested, {self.info.renderer} supports {ctx.max_samples}")
+        self._raw = _RawGL(self._gl)
         self.mesh_cache = MeshCache()
         self._buffers: dict[str, tuple] = {}      # mesh key -> (vbo, ibo)
         self._programs: dict[tuple, object] = {}  # sorted defines -> Program
@@ -86,6 +115,12 @@ class Renderer:
                              f"renderer is {self.width}x{self.height}")
         self._gl.make_current()
         ctx = self.ctx
+        if prepared.reverse_z and self._raw.clip_control is None:
+            raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
+                               f"{self.info.renderer}; without it reverse-Z gains little")
+        if self._raw.clip_control is not None:
+            # Reverse-Z uses the [0, 1] clip range so that depth = n / z keeps float32's precision.
+            self._raw.clip_control(_GL_LOWER_LEFT, _GL_ZERO_TO_ONE if prepared.reverse_z else _GL_NEGATIVE_ONE_TO_ONE)
         draw_fbo, resolve_fbo = self._framebuffers(prepared.reverse_z)
         draw_fbo.use()
         ctx.viewport = (0, 0, self.width, self.height)
@@ -120,11 +155,15 @@ class Renderer:
             samples = self.samples if self.samples > 1 else 0
             color = ctx.renderbuffer(size, components=4, samples=samples)
             depth = ctx.depth_renderbuffer(size, samples=samples)
+            if reverse_z:
+                self._raw.float_depth(depth, samples, *size)
             draw_fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
             resolve_color = resolve_depth = resolve_fbo = None
             if samples:
                 resolve_color = ctx.renderbuffer(size, components=4)
                 resolve_depth = ctx.depth_renderbuffer(size)
+                if reverse_z:
+                    self._raw.float_depth(resolve_depth, 0, *size)
                 resolve_fbo = ctx.framebuffer(color_attachments=[resolve_color], depth_attachment=resolve_depth)
             target = self._targets[reverse_z] = (draw_fbo, resolve_fbo, color, depth,
                                                  resolve_color, resolve_depth)

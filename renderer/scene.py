@@ -1,0 +1,742 @@
+"""The scene model: validated, GL-free dataclasses for what one frame shows.
+
+Owns Camera, Light, Material, SceneObject and Scene, their validation (every
+error is a SceneError naming the field path and the bad value), the dict round
+trip ``Scene.from_dict`` / ``Scene.to_dict`` and the TOML loader ``load_scene``.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import numbers
+import os
+from contextlib import contextmanager
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
+    import tomli as tomllib  # type: ignore[no-redef]
+
+from renderer.errors import SceneError
+
+__all__ = [
+    "Camera",
+    "Light",
+    "Material",
+    "SceneObject",
+    "Scene",
+    "load_scene",
+    "MAX_LIGHTS",
+    "BUILTIN_MESHES",
+    "BUILTIN_BEZIERS",
+    "MESH_EXTENSIONS",
+    "BEZIER_EXTENSIONS",
+]
+
+MAX_LIGHTS = 8                                   # the shader's uniform arrays hold 8 lights
+BUILTIN_MESHES = ("sphere", "cube", "plane")
+BUILTIN_BEZIERS = ("teapot",)
+MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what trimesh loads for us
+BEZIER_EXTENSIONS = (".bpt",)
+PROJECTIONS = ("perspective", "frustum", "ortho")
+LIGHT_TYPES = ("point", "directional", "spot")
+LIGHT_SPACES = ("world", "camera")
+SHADINGS = ("flat", "gouraud", "phong")
+LIGHTING_MODELS = ("phong", "blinn")
+
+# |up x dir| <= _PARALLEL_TOL * |up| |dir| counts as parallel: look_at would divide by ~0.
+_PARALLEL_TOL = 1e-12
+_SHOW_LIMIT = 80                                 # longest value shown in a message
+
+
+# --------------------------------------------------------------------------- messages
+
+def _show(value: Any) -> str:
+    """The value as the user wrote it: lists in TOML style, floats by repr, bools as TOML."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    elif isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, (list, tuple)):
+        text = "[" + ", ".join(_show(v) for v in value) + "]"
+    elif isinstance(value, Mapping):
+        text = "a table {" + ", ".join(f"{k}: {_show(v)}" for k, v in value.items()) + "}"
+    else:
+        text = repr(value)
+    if len(text) > _SHOW_LIMIT:
+        text = text[: _SHOW_LIMIT - 3] + "..."
+    return text
+
+
+def _err(field_path: str, message: str) -> SceneError:
+    return SceneError(f"{field_path}: {message}" if field_path else message)
+
+
+@contextmanager
+def _within(prefix: str) -> Iterator[None]:
+    """Prefix the field path of any SceneError raised inside (``near`` -> ``camera.near``)."""
+    try:
+        yield
+    except SceneError as err:
+        raise SceneError(f"{prefix}.{err}") from None
+
+
+# --------------------------------------------------------------------------- value checks
+
+def _is_number(value: Any) -> bool:
+    # bool is an int subclass in Python, but `fovy = true` is a mistake, not 1.0
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _to_float(value: Any, name: str, shown: Any) -> float:
+    try:
+        return float(value)
+    except OverflowError:  # a TOML integer too large for a double
+        raise _err(name, f"must be finite, got {_show(shown)}") from None
+
+
+def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
+    """A finite Python float (or +-inf where allowed); bools and strings are rejected."""
+    if not _is_number(value):
+        raise _err(name, f"expected a number, got {_show(value)}")
+    x = _to_float(value, name, value)
+    if math.isnan(x) or (math.isinf(x) and not allow_inf):
+        raise _err(name, f"must be finite, got {_show(value)}")
+    return x
+
+
+def _vector(value: Any, n: int, name: str) -> tuple[float, ...]:
+    """A tuple of n finite Python floats from a list, tuple or 1-D array."""
+    if isinstance(value, np.ndarray):
+        items = value.tolist() if value.ndim == 1 else None
+    elif isinstance(value, (list, tuple)):
+        items = list(value)
+    else:
+        items = None
+    if items is None or len(items) != n or not all(_is_number(v) for v in items):
+        raise _err(name, f"expected {n} numbers, got {_show(value)}")
+    xs = tuple(_to_float(v, name, value) for v in items)
+    if not all(math.isfinite(x) for x in xs):
+        raise _err(name, f"must be finite, got {_show(value)}")
+    return xs
+
+
+def _colour(value: Any, n: int, name: str, *, upper: float | None = None) -> tuple[float, ...]:
+    xs = _vector(value, n, name)
+    if any(x < 0.0 for x in xs):
+        raise _err(name, f"colour components must be >= 0, got {_show(value)}")
+    if upper is not None and any(x > upper for x in xs):
+        raise _err(name, f"colour components must be in [0, {upper:g}], got {_show(value)}")
+    return xs
+
+
+def _choice(value: Any, allowed: tuple[str, ...], name: str) -> str:
+    if not isinstance(value, str):
+        raise _err(name, f"expected a string, got {_show(value)}")
+    if value not in allowed:
+        raise _err(name, f"unknown value {value!r} (allowed: {', '.join(allowed)})")
+    return value
+
+
+def _flag(value: Any, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise _err(name, f"expected true or false, got {_show(value)}")
+    return bool(value)
+
+
+def _integer(value: Any, name: str, minimum: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise _err(name, f"expected an integer, got {_show(value)}")
+    k = int(value)
+    if k < minimum:
+        raise _err(name, f"must be >= {minimum}, got {_show(value)}")
+    return k
+
+
+def _norm(v: tuple[float, ...]) -> float:
+    return math.hypot(*v)      # hypot neither overflows nor underflows on the way
+
+
+def _cross(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _file_source(value: Any, name: str, builtins: tuple[str, ...],
+                 extensions: tuple[str, ...], kind: str) -> str:
+    """A built-in name unchanged, or an existing file with a known extension as an absolute path."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str) or not value:
+        raise _err(name, f"expected a built-in {kind} name ({', '.join(builtins)}) "
+                         f"or a file path, got {_show(value)}")
+    if value in builtins:
+        return value
+    path = Path(value).expanduser()
+    if not path.is_absolute():        # direct construction: relative to the working directory
+        path = Path.cwd() / path
+    path = path.resolve()
+    if path.suffix.lower() not in extensions:
+        raise _err(name, f"unsupported {kind} file extension {path.suffix!r} "
+                         f"(allowed: {', '.join(extensions)}; or a built-in: "
+                         f"{', '.join(builtins)}), got {str(path)!r}")
+    if not path.is_file():
+        raise _err(name, f"file not found: {path}")
+    return str(path)
+
+
+def _set(obj: Any, name: str, value: Any) -> None:
+    object.__setattr__(obj, name, value)     # frozen dataclasses normalise in __post_init__
+
+
+# --------------------------------------------------------------------------- dataclasses
+
+@dataclass(frozen=True)
+class Camera:
+    """Viewer and projection. Vectors are world-space (x, y, z); angles in degrees.
+
+    perspective uses fovy (vertical, degrees) and aspect (None: width / height of
+    the render); frustum and ortho use left/right/bottom/top on the near plane.
+    far may be math.inf for perspective and frustum (the infinite far plane).
+    """
+    eye: tuple[float, float, float] = (0.0, 0.0, 5.0)
+    target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    up: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    projection: str = "perspective"
+    fovy: float = 45.0
+    aspect: float | None = None
+    near: float = 0.1
+    far: float = 100.0
+    left: float | None = None
+    right: float | None = None
+    bottom: float | None = None
+    top: float | None = None
+    reverse_z: bool = False
+
+    def __post_init__(self) -> None:
+        p = "camera."
+        raw = {f.name: getattr(self, f.name) for f in fields(self)}   # as given, for messages
+        projection = _choice(self.projection, PROJECTIONS, p + "projection")
+        _set(self, "projection", projection)
+        eye = _vector(self.eye, 3, p + "eye")
+        target = _vector(self.target, 3, p + "target")
+        up = _vector(self.up, 3, p + "up")
+        _set(self, "eye", eye)
+        _set(self, "target", target)
+        _set(self, "up", up)
+
+        fovy = _number(self.fovy, p + "fovy")
+        if not 0.0 < fovy < 180.0:
+            raise _err(p + "fovy", f"must be in (0, 180) degrees, got {_show(self.fovy)}")
+        _set(self, "fovy", fovy)
+        if self.aspect is not None:
+            if projection != "perspective":
+                raise _err(p + "aspect", f"only for the perspective projection (frustum and ortho "
+                                         f"take left/right/bottom/top), "
+                                         f"got {_show(self.aspect)}")
+            aspect = _number(self.aspect, p + "aspect")
+            if aspect <= 0.0:
+                raise _err(p + "aspect", f"must be > 0, got {_show(self.aspect)}")
+            _set(self, "aspect", aspect)
+
+        near = _number(self.near, p + "near")
+        far = _number(self.far, p + "far", allow_inf=True)
+        if far == -math.inf:
+            raise _err(p + "far", f"must be finite or inf, got {_show(self.far)}")
+        if far == math.inf and projection == "ortho":
+            raise _err(p + "far", f"must be finite for the ortho projection (inf is only for "
+                                  f"perspective and frustum), got {_show(self.far)}")
+        if projection != "ortho" and near <= 0.0:
+            raise _err(p + "near", f"must be > 0, got {_show(self.near)}")
+        if far <= near:
+            raise _err(p + "far", f"must be > near = {near!r}, got {_show(self.far)}")
+        _set(self, "near", near)
+        _set(self, "far", far)
+
+        bounds = ("left", "right", "bottom", "top")
+        for b in bounds:
+            value = getattr(self, b)
+            if projection == "perspective":
+                if value is not None:
+                    raise _err(p + b, f"only for the frustum and ortho projections "
+                                      f"(perspective takes fovy and aspect), got {_show(value)}")
+            elif value is None:
+                raise _err(p + b, f"required for the {projection} projection")
+            else:
+                _set(self, b, _number(value, p + b))
+        if projection != "perspective":
+            if self.left == self.right:
+                raise _err(p + "right", f"must differ from left = {_show(raw['left'])}, "
+                                        f"got {_show(raw['right'])}")
+            if self.bottom == self.top:
+                raise _err(p + "top", f"must differ from bottom = {_show(raw['bottom'])}, "
+                                      f"got {_show(raw['top'])}")
+
+        _set(self, "reverse_z", _flag(self.reverse_z, p + "reverse_z"))
+
+        direction = tuple(t - e for t, e in zip(target, eye))
+        if not all(math.isfinite(x) for x in direction):
+            raise _err(p + "target", f"target - eye overflows, got target {_show(raw['target'])} "
+                                     f"and eye {_show(raw['eye'])}")
+        dir_len = _norm(direction)
+        if dir_len == 0.0:
+            raise _err(p + "target", f"must differ from camera.eye, got {_show(raw['target'])}")
+        up_len = _norm(up)
+        if up_len == 0.0:
+            raise _err(p + "up", f"must be non-zero, got {_show(raw['up'])}")
+        # Normalise first so the cross product cannot overflow for huge vectors.
+        u = tuple(x / up_len for x in up)
+        d = tuple(x / dir_len for x in direction)
+        if _norm(_cross(u, d)) <= _PARALLEL_TOL:
+            raise _err(p + "up", f"must not be parallel to the view direction target - eye = "
+                                 f"{_show(list(direction))}, got {_show(raw['up'])}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML-shaped table; only the fields that this projection uses."""
+        d: dict[str, Any] = {"eye": list(self.eye), "target": list(self.target),
+                             "up": list(self.up), "projection": self.projection}
+        if self.projection == "perspective":
+            d["fovy"] = self.fovy
+            if self.aspect is not None:
+                d["aspect"] = self.aspect
+        else:
+            d.update(left=self.left, right=self.right, bottom=self.bottom, top=self.top)
+        d.update(near=self.near, far=self.far, reverse_z=self.reverse_z)
+        return d
+
+
+@dataclass(frozen=True)
+class Light:
+    """One light. Colours are linear RGB >= 0; angles in degrees.
+
+    point: position; directional: direction (the way the light travels);
+    spot: position, direction (its axis), cutoff (cone half-angle in (0, 90])
+    and exponent (falloff cos^exponent, >= 0). attenuation (a, b, c) gives
+    1 / (a + b d + c d^2) for point and spot lights. space "camera" means the
+    position and direction are in eye space (the light moves with the camera).
+    """
+    type: str
+    position: tuple[float, float, float] | None = None
+    direction: tuple[float, float, float] | None = None
+    ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    diffuse: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    specular: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    attenuation: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    cutoff: float = 30.0
+    exponent: float = 10.0
+    space: str = "world"
+
+    def __post_init__(self) -> None:
+        kind = _choice(self.type, LIGHT_TYPES, "type")
+        _set(self, "type", kind)
+        if kind == "directional":
+            if self.position is not None:
+                raise _err("position", f"not used by directional lights (give direction), "
+                                       f"got {_show(self.position)}")
+        elif self.position is None:
+            raise _err("position", f"required for {kind} lights")
+        else:
+            _set(self, "position", _vector(self.position, 3, "position"))
+        if kind == "point":
+            if self.direction is not None:
+                raise _err("direction", f"not used by point lights, got {_show(self.direction)}")
+        elif self.direction is None:
+            raise _err("direction", f"required for {kind} lights")
+        else:
+            direction = _vector(self.direction, 3, "direction")
+            if _norm(direction) == 0.0:
+                raise _err("direction", f"must be non-zero, got {_show(self.direction)}")
+            _set(self, "direction", direction)
+
+        for name in ("ambient", "diffuse", "specular"):
+            _set(self, name, _colour(getattr(self, name), 3, name))
+
+        att = _vector(self.attenuation, 3, "attenuation")
+        a, b, c = att
+        if kind == "directional" and att != (1.0, 0.0, 0.0):
+            raise _err("attenuation", f"not used by directional lights (only point and spot), "
+                                      f"got {_show(self.attenuation)}")
+        # The denominator must stay positive for every d >= 0, d = 0 included
+        # (a light exactly on the surface), so a > 0 and b, c >= 0.
+        if a <= 0.0:
+            raise _err("attenuation", f"a + b*d + c*d^2 must be > 0 for all d >= 0; the constant "
+                                      f"term a must be > 0, got {_show(self.attenuation)}")
+        if b < 0.0 or c < 0.0:
+            raise _err("attenuation", f"a + b*d + c*d^2 must be > 0 for all d >= 0; the "
+                                      f"coefficients b and c must be >= 0, "
+                                      f"got {_show(self.attenuation)}")
+        _set(self, "attenuation", att)
+
+        cutoff = _number(self.cutoff, "cutoff")
+        if not 0.0 < cutoff <= 90.0:
+            raise _err("cutoff", f"must be in (0, 90] degrees, got {_show(self.cutoff)}")
+        _set(self, "cutoff", cutoff)
+        exponent = _number(self.exponent, "exponent")
+        if exponent < 0.0:
+            raise _err("exponent", f"must be >= 0, got {_show(self.exponent)}")
+        _set(self, "exponent", exponent)
+        _set(self, "space", _choice(self.space, LIGHT_SPACES, "space"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML-shaped table; only the fields that this light type uses."""
+        d: dict[str, Any] = {"type": self.type}
+        if self.position is not None:
+            d["position"] = list(self.position)
+        if self.direction is not None:
+            d["direction"] = list(self.direction)
+        d.update(ambient=list(self.ambient), diffuse=list(self.diffuse),
+                 specular=list(self.specular))
+        if self.type != "directional":
+            d["attenuation"] = list(self.attenuation)
+        if self.type == "spot":
+            d.update(cutoff=self.cutoff, exponent=self.exponent)
+        d["space"] = self.space
+        return d
+
+
+@dataclass(frozen=True)
+class Material:
+    """Surface reflectances (linear RGB, each >= 0; above 1 allowed, the shader clamps).
+
+    shininess is the specular exponent (>= 0); alpha in [0, 1] (< 1 blends).
+    """
+    ambient: tuple[float, float, float] = (0.2, 0.2, 0.2)
+    diffuse: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    specular: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    emissive: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    shininess: float = 32.0
+    alpha: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("ambient", "diffuse", "specular", "emissive"):
+            _set(self, name, _colour(getattr(self, name), 3, name))
+        shininess = _number(self.shininess, "shininess")
+        if shininess < 0.0:
+            raise _err("shininess", f"must be >= 0, got {_show(self.shininess)}")
+        _set(self, "shininess", shininess)
+        alpha = _number(self.alpha, "alpha")
+        if not 0.0 <= alpha <= 1.0:
+            raise _err("alpha", f"must be in [0, 1], got {_show(self.alpha)}")
+        _set(self, "alpha", alpha)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"ambient": list(self.ambient), "diffuse": list(self.diffuse),
+                "specular": list(self.specular), "emissive": list(self.emissive),
+                "shininess": self.shininess, "alpha": self.alpha}
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One drawable: a mesh (built-in or file) or a Bezier surface, its material and pose.
+
+    model = T @ R @ S with translate (x, y, z), rotate (angle_deg, ax, ay, az)
+    and scale (sx, sy, sz). File paths are stored absolute. segments is for the
+    built-in sphere; subdivisions / tolerance (world units) / tolerance_px
+    (pixels) choose how a Bezier surface is tessellated, at most one of them.
+    """
+    mesh: str | None = None
+    bezier: str | None = None
+    material: str = "default"
+    shading: str = "phong"
+    two_sided: bool = False
+    translate: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotate: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.0)
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    segments: int | None = None
+    subdivisions: int | None = None
+    tolerance: float | None = None
+    tolerance_px: float | None = None
+
+    def __post_init__(self) -> None:
+        if (self.mesh is None) == (self.bezier is None):
+            got = ("neither" if self.mesh is None else
+                   f"both (mesh = {_show(self.mesh)}, bezier = {_show(self.bezier)})")
+            raise _err("mesh", f"give exactly one of mesh and bezier, got {got}")
+        if self.mesh is not None:
+            _set(self, "mesh", _file_source(self.mesh, "mesh", BUILTIN_MESHES,
+                                            MESH_EXTENSIONS, "mesh"))
+        else:
+            _set(self, "bezier", _file_source(self.bezier, "bezier", BUILTIN_BEZIERS,
+                                              BEZIER_EXTENSIONS, "bezier"))
+        if not isinstance(self.material, str) or not self.material:
+            raise _err("material", f"expected a material name, got {_show(self.material)}")
+        _set(self, "shading", _choice(self.shading, SHADINGS, "shading"))
+        _set(self, "two_sided", _flag(self.two_sided, "two_sided"))
+
+        _set(self, "translate", _vector(self.translate, 3, "translate"))
+        rotate = _vector(self.rotate, 4, "rotate")
+        if rotate[0] != 0.0 and _norm(rotate[1:]) == 0.0:
+            raise _err("rotate", f"the axis (ax, ay, az) must be non-zero when the angle is "
+                                 f"not 0, got {_show(self.rotate)}")
+        _set(self, "rotate", rotate)
+        scale = _vector(self.scale, 3, "scale")
+        if any(s == 0.0 for s in scale):
+            raise _err("scale", f"each factor must be non-zero, got {_show(self.scale)}")
+        _set(self, "scale", scale)
+
+        if self.segments is not None:
+            if self.mesh != "sphere":
+                raise _err("segments", f"only for mesh = 'sphere', got {_show(self.segments)} "
+                                       f"for {self._source_text()}")
+            _set(self, "segments", _integer(self.segments, "segments", 3))
+        given = [n for n in ("subdivisions", "tolerance", "tolerance_px")
+                 if getattr(self, n) is not None]
+        for name in given:
+            if self.bezier is None:
+                raise _err(name, f"only for bezier objects, got {_show(getattr(self, name))} "
+                                 f"for {self._source_text()}")
+        if len(given) > 1:
+            shown = " and ".join(f"{n} = {_show(getattr(self, n))}" for n in given)
+            raise _err(given[1], f"give at most one of subdivisions, tolerance and "
+                                 f"tolerance_px, got {shown}")
+        if self.subdivisions is not None:
+            _set(self, "subdivisions", _integer(self.subdivisions, "subdivisions", 1))
+        for name in ("tolerance", "tolerance_px"):
+            value = getattr(self, name)
+            if value is not None:
+                x = _number(value, name)
+                if x <= 0.0:
+                    raise _err(name, f"must be > 0, got {_show(value)}")
+                _set(self, name, x)
+
+    def _source_text(self) -> str:
+        return f"mesh {self.mesh!r}" if self.mesh is not None else f"bezier {self.bezier!r}"
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = ({"mesh": self.mesh} if self.mesh is not None
+                             else {"bezier": self.bezier})
+        d.update(material=self.material, shading=self.shading, two_sided=self.two_sided,
+                 translate=list(self.translate), rotate=list(self.rotate),
+                 scale=list(self.scale))
+        for name in ("segments", "subdivisions", "tolerance", "tolerance_px"):
+            value = getattr(self, name)
+            if value is not None:
+                d[name] = value
+        return d
+
+
+def _default_materials() -> dict[str, Material]:
+    return {"default": Material()}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything one frame needs: background (RGBA in [0, 1]), global ambient (RGB >= 0),
+    the lighting model, camera, up to MAX_LIGHTS lights, named materials and objects.
+
+    ``materials`` always holds "default" (Material() unless the scene defines it).
+    ``source`` is the file the scene came from; it does not take part in ==.
+    """
+    background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    lighting: str = "phong"
+    camera: Camera = field(default_factory=Camera)
+    lights: tuple[Light, ...] = ()
+    materials: dict[str, Material] = field(default_factory=_default_materials)
+    objects: tuple[SceneObject, ...] = ()
+    source: Path | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        _set(self, "background", _colour(self.background, 4, "background", upper=1.0))
+        _set(self, "ambient", _colour(self.ambient, 3, "ambient"))
+        _set(self, "lighting", _choice(self.lighting, LIGHTING_MODELS, "lighting"))
+        if not isinstance(self.camera, Camera):
+            raise _err("camera", f"expected a Camera, got {_show(self.camera)}")
+
+        lights = self._sequence(self.lights, "lights", Light)
+        if len(lights) > MAX_LIGHTS:
+            raise _err("lights", f"at most {MAX_LIGHTS} lights are supported (the shader's "
+                                 f"limit), got {len(lights)}")
+        _set(self, "lights", lights)
+
+        if not isinstance(self.materials, Mapping):
+            raise _err("materials", f"expected a table of materials, got {_show(self.materials)}")
+        materials = {"default": Material()}
+        for name, material in self.materials.items():
+            if not isinstance(name, str) or not name:
+                raise _err("materials", f"names must be non-empty strings, got {_show(name)}")
+            if not isinstance(material, Material):
+                raise _err(f"materials.{name}", f"expected a Material, got {_show(material)}")
+            materials[name] = material
+        _set(self, "materials", materials)
+
+        objects = self._sequence(self.objects, "objects", SceneObject)
+        for i, obj in enumerate(objects):
+            if obj.material not in materials:
+                raise _err(f"objects[{i}].material",
+                           f"unknown material {obj.material!r} "
+                           f"(defined: {', '.join(sorted(materials))})")
+        _set(self, "objects", objects)
+        if self.source is not None:
+            _set(self, "source", Path(self.source))
+
+    @staticmethod
+    def _sequence(value: Any, name: str, kind: type) -> tuple:
+        if not isinstance(value, (list, tuple)):
+            raise _err(name, f"expected a list of {kind.__name__}, got {_show(value)}")
+        for i, item in enumerate(value):
+            if not isinstance(item, kind):
+                raise _err(f"{name}[{i}]", f"expected a {kind.__name__}, got {_show(item)}")
+        return tuple(value)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], base_dir: str | os.PathLike | None = None) -> Scene:
+        """Build and validate a Scene from the TOML-shaped dict (see docs/scene-format.md).
+
+        Relative mesh and bezier paths are resolved against base_dir (the
+        working directory if None). Raises SceneError naming the field path.
+        """
+        return _scene_from_dict(d, base_dir, source=None)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML-shaped dict; ``Scene.from_dict(s.to_dict()) == s``."""
+        return {
+            "background": list(self.background),
+            "ambient": list(self.ambient),
+            "lighting": self.lighting,
+            "camera": self.camera.to_dict(),
+            "lights": [light.to_dict() for light in self.lights],
+            "materials": {name: m.to_dict() for name, m in self.materials.items()},
+            "objects": [obj.to_dict() for obj in self.objects],
+        }
+
+
+# --------------------------------------------------------------------------- dict parsing
+
+_SCENE_KEYS = ("background", "ambient", "lighting", "camera", "lights", "materials", "objects")
+_CAMERA_KEYS = tuple(f.name for f in fields(Camera))
+_LIGHT_KEYS = tuple(f.name for f in fields(Light))
+_MATERIAL_KEYS = tuple(f.name for f in fields(Material))
+_OBJECT_KEYS = tuple(f.name for f in fields(SceneObject))
+# Keys that are valid for some variants but have no effect on others: an error, like a typo.
+_LIGHT_UNUSED = {"point": ("direction", "cutoff", "exponent"),
+                 "directional": ("position", "attenuation", "cutoff", "exponent"),
+                 "spot": ()}
+
+
+def _table(value: Any, path: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise _err(path, f"expected a table, got {_show(value)}")
+    return value
+
+
+def _check_keys(table: Mapping[str, Any], allowed: tuple[str, ...], path: str) -> None:
+    for key in table:
+        if not isinstance(key, str):
+            raise _err(path, f"keys must be strings, got {_show(key)}")
+        if key not in allowed:
+            hint = difflib.get_close_matches(key, allowed, n=1)
+            message = f"unknown key {key!r} (allowed: {', '.join(allowed)})"
+            if hint:
+                message += f"; did you mean {hint[0]!r}?"
+            raise _err(path, message)
+
+
+def _array_of_tables(value: Any, name: str) -> list[Mapping[str, Any]]:
+    if isinstance(value, Mapping):
+        raise _err(name, f"expected an array of tables ([[{name}]]), got a single table")
+    if not isinstance(value, (list, tuple)):
+        raise _err(name, f"expected an array of tables ([[{name}]]), got {_show(value)}")
+    return [_table(item, f"{name}[{i}]") for i, item in enumerate(value)]
+
+
+def _resolve(value: Any, builtins: tuple[str, ...], base_dir: Path) -> Any:
+    """Make a relative file path absolute against base_dir; anything else passes through."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str) or not value or value in builtins:
+        return value
+    path = Path(value).expanduser()
+    return str((path if path.is_absolute() else base_dir / path).resolve())
+
+
+def _camera_from_dict(value: Any) -> Camera:
+    table = _table(value, "camera")
+    _check_keys(table, _CAMERA_KEYS, "camera")
+    projection = table.get("projection", "perspective")
+    if projection in ("frustum", "ortho") and "fovy" in table:
+        raise _err("camera.fovy", f"only for the perspective projection ({projection} takes "
+                                  f"left/right/bottom/top), got {_show(table['fovy'])}")
+    return Camera(**table)         # Camera's messages already start with "camera."
+
+
+def _light_from_dict(table: Mapping[str, Any], path: str) -> Light:
+    _check_keys(table, _LIGHT_KEYS, path)
+    if "type" not in table:
+        raise _err(path + ".type", f"missing (one of {', '.join(LIGHT_TYPES)})")
+    kind = _choice(table["type"], LIGHT_TYPES, path + ".type")
+    for key in _LIGHT_UNUSED[kind]:
+        if key in table:
+            users = [t for t, unused in _LIGHT_UNUSED.items() if key not in unused]
+            raise _err(f"{path}.{key}", f"not used by {kind} lights (only "
+                                        f"{' and '.join(users)}), got {_show(table[key])}")
+    with _within(path):
+        return Light(**table)
+
+
+def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | None) -> Scene:
+    base = Path(base_dir).expanduser().resolve() if base_dir is not None else Path.cwd()
+    top = _table(d, "scene")
+    _check_keys(top, _SCENE_KEYS, "")
+
+    kwargs: dict[str, Any] = {k: top[k] for k in ("background", "ambient", "lighting") if k in top}
+    if "camera" in top:
+        kwargs["camera"] = _camera_from_dict(top["camera"])
+    if "lights" in top:
+        kwargs["lights"] = tuple(_light_from_dict(t, f"lights[{i}]")
+                                 for i, t in enumerate(_array_of_tables(top["lights"], "lights")))
+    if "materials" in top:
+        materials = {}
+        for name, table in _table(top["materials"], "materials").items():
+            path = f"materials.{name}"
+            table = _table(table, path)
+            _check_keys(table, _MATERIAL_KEYS, path)
+            with _within(path):
+                materials[name] = Material(**table)
+        kwargs["materials"] = materials
+    if "objects" in top:
+        objects = []
+        for i, table in enumerate(_array_of_tables(top["objects"], "objects")):
+            path = f"objects[{i}]"
+            _check_keys(table, _OBJECT_KEYS, path)
+            table = dict(table)
+            if "mesh" in table:
+                table["mesh"] = _resolve(table["mesh"], BUILTIN_MESHES, base)
+            if "bezier" in table:
+                table["bezier"] = _resolve(table["bezier"], BUILTIN_BEZIERS, base)
+            with _within(path):
+                objects.append(SceneObject(**table))
+        kwargs["objects"] = tuple(objects)
+    return Scene(**kwargs, source=source)
+
+
+def load_scene(path: str | os.PathLike) -> Scene:
+    """Read and validate a TOML scene file; relative paths in it are relative to the file.
+
+    Every error is a SceneError whose message starts with the file name, then the
+    field path and value (or tomllib's message for a syntax error).
+    """
+    path = Path(path).expanduser()
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise SceneError(f"{path}: scene file not found") from None
+    except OSError as err:
+        raise SceneError(f"{path}: cannot read the scene file: {err.strerror or err}") from None
+    try:
+        d = tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise SceneError(f"{path}: not UTF-8 text ({err})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SceneError(f"{path}: TOML syntax error: {err}") from None
+    source = path.resolve()
+    try:
+        return _scene_from_dict(d, source.parent, source=source)
+    except SceneError as err:
+        raise SceneError(f"{path}: {err}") from None

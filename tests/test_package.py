@@ -1,0 +1,47 @@
+"""A built wheel carries shaders/ and scenes/ and renders from outside the source tree."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("dist")
+    result = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                             "-q", "-w", str(out), str(ROOT)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    return next(out.glob("renderer-*.whl"))
+
+
+def test_wheel_contains_shaders_and_scenes(wheel):
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for required in ("renderer/shaders/mesh.vert", "renderer/shaders/mesh.frag", "renderer/shaders/lighting.glsl",
+                     "renderer/scenes/teapot.toml", "renderer/scenes/teapot.bpt"):
+        assert required in names, f"{required} missing from {wheel.name}"
+
+
+def test_installed_wheel_renders_the_default_scene(wheel, tmp_path):
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
+                   check=True, capture_output=True)
+    out = tmp_path / "teapot.png"
+    # -P and a foreign cwd keep the source tree off sys.path; PYTHONPATH puts the wheel's copy first
+    script = ("import sys, renderer, renderer.cli as cli; "
+              f"assert renderer.__file__.startswith({str(target)!r}), renderer.__file__; "
+              f"sys.exit(cli.main(['render', '-o', {str(out)!r}, '--width', '64', '--height', '48']))")
+    result = subprocess.run([sys.executable, "-P", "-c", script], cwd=tmp_path, capture_output=True, text=True,
+                            env={"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin",
+                                 **({"RENDERER_GL_BACKEND": v} if (v := __import__("os").environ.get(
+                                     "RENDERER_GL_BACKEND")) else {})})
+    assert result.returncode == 0, result.stderr
+    from renderer.frame import load_png
+
+    image = load_png(out)
+    assert image.shape == (48, 64, 4) and len({tuple(p) for p in image.reshape(-1, 4)}) > 10
