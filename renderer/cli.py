@@ -8,9 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from .errors import RendererError
@@ -76,16 +74,9 @@ def _scene_path(arg: str | None) -> Path:
 def _write_npy(array, path: str) -> None:
     import numpy as np
 
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent if str(target.parent) else ".")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.save(handle, array)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from .frame import atomic_write
+
+    atomic_write(path, lambda handle: np.save(handle, array))
 
 
 def _check_output_dir(path: str, field: str) -> None:

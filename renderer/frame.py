@@ -57,25 +57,42 @@ class Frame:
         return save_png(self.color, path)
 
 
-def save_png(image: np.ndarray, path: str | os.PathLike) -> Path:
-    """Write an (H, W, 3|4) uint8 image to `path` atomically (temporary file, then rename)."""
-    from PIL import Image
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
+
+def atomic_write(path: str | os.PathLike, write) -> Path:
+    """Call write(binary_file) on a temporary file beside `path`, then rename it over `path`.
+
+    A reader never sees a half-written file, and a failed write leaves `path` untouched.
+    The file gets the usual permissions (0666 less the umask), not mkstemp's 0600.
+    """
     path = Path(path)
-    image = np.ascontiguousarray(image)
-    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
-        raise ValueError(f"image: expected (H, W, 3|4) uint8, got {image.shape} {image.dtype}")
     directory = path.parent if str(path.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as handle:
-            Image.fromarray(image, "RGBA" if image.shape[2] == 4 else "RGB").save(handle, format="PNG")
+            write(handle)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def save_png(image: np.ndarray, path: str | os.PathLike) -> Path:
+    """Write an (H, W, 3|4) uint8 image to `path` atomically (temporary file, then rename)."""
+    from PIL import Image
+
+    image = np.ascontiguousarray(image)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
+        raise ValueError(f"image: expected (H, W, 3|4) uint8, got {image.shape} {image.dtype}")
+    mode = "RGBA" if image.shape[2] == 4 else "RGB"
+    return atomic_write(path, lambda handle: Image.fromarray(image, mode).save(handle, format="PNG"))
 
 
 def load_png(path: str | os.PathLike) -> np.ndarray:
