@@ -44,9 +44,25 @@ def _patches(obj, field: str, cache) -> tuple[np.ndarray, str]:
     return cache.get(key, with_digest)
 
 
-def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, height: int) -> Mesh:
-    """The tessellated Mesh of a Bezier object (positions and analytic normals as float32)."""
+def visible_patches(patches: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.ndarray:
+    """(N,) bool: patches whose control net is not wholly outside one clip plane (a patch lies in
+    the convex hull of its control points, so the others cannot be seen)."""
+    from .prepare import outside_frustum
+
+    return np.array([not outside_frustum(patch.reshape(-1, 3), mvp, reverse_z) for patch in patches])
+
+
+def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, height: int,
+                reverse_z: bool = False) -> Mesh | None:
+    """The tessellated Mesh of a Bezier object's visible patches (float32 positions, analytic
+    normals), or None when no patch is in view."""
     patches, digest = _patches(obj, field, cache)
+    visible = visible_patches(patches, projection @ model_view, reverse_z)
+    if not visible.any():
+        return None
+    if not visible.all():
+        patches = patches[visible]
+        digest = f"{digest}:{np.packbits(visible).tobytes().hex()}"
     try:
         if obj.subdivisions is not None:
             grid = np.full((len(patches), 2), int(obj.subdivisions), dtype=np.int32)

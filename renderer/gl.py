@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+from collections import OrderedDict
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from .shaders import build_program
 from .errors import ContextError
 
 SAMPLE_COUNTS = (1, 2, 4)
+GPU_MESH_CAPACITY = 32      # meshes kept on the GPU; the least recently drawn beyond it are released
 
 # GL enums for the two calls ModernGL does not wrap.
 _GL_RENDERBUFFER = 0x8D41
@@ -68,7 +70,7 @@ class Renderer:
             raise ContextError(f"samples: {samples} requested, {self.info.renderer} supports {ctx.max_samples}")
         self._raw = _RawGL(self._gl)
         self.mesh_cache = MeshCache()
-        self._buffers: dict[str, tuple] = {}      # mesh key -> (vbo, ibo)
+        self._buffers: OrderedDict[str, tuple] = OrderedDict()   # mesh key -> (vbo, ibo), LRU
         self._programs: dict[tuple, object] = {}  # sorted defines -> Program
         self._arrays: dict[tuple, object] = {}    # (mesh key, program key) -> VertexArray
         self._targets: dict[bool, tuple] = {}     # reverse_z -> framebuffers
@@ -182,12 +184,24 @@ class Renderer:
             interleaved = np.hstack([mesh.positions, mesh.normals]).astype("f4")
             buffers = self._buffers[mesh.key] = (self.ctx.buffer(interleaved.tobytes()),
                                                  self.ctx.buffer(mesh.indices.tobytes()))
+            while len(self._buffers) > GPU_MESH_CAPACITY:
+                self._evict(next(iter(self._buffers)))
+        else:
+            self._buffers.move_to_end(mesh.key)
         vao = self._arrays.get((mesh.key, program_key))
         if vao is None:
             vbo, ibo = buffers
             vao = self._arrays[(mesh.key, program_key)] = self.ctx.vertex_array(
                 program, [(vbo, "3f 3f", "in_position", "in_normal")], index_buffer=ibo, index_element_size=4)
         return vao
+
+    def _evict(self, mesh_key: str) -> None:
+        """Release one mesh's buffers and every vertex array that reads them."""
+        vbo, ibo = self._buffers.pop(mesh_key)
+        for key in [k for k in self._arrays if k[0] == mesh_key]:
+            self._arrays.pop(key).release()
+        vbo.release()
+        ibo.release()
 
     def _draw(self, prepared: PreparedFrame, draw, fbo) -> None:
         ctx = self.ctx

@@ -21,11 +21,14 @@ class Mesh:
     indices: np.ndarray     # (T, 3) uint32, counter-clockwise seen from the front
     closed: bool = False    # watertight and consistently wound: back faces are never visible
     key: str = field(default="")   # content hash: the GPU buffer cache key
+    bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)), repr=False)  # (2, 3) min, max
 
     def __post_init__(self):
         object.__setattr__(self, "positions", np.ascontiguousarray(self.positions, dtype=np.float32))
         object.__setattr__(self, "normals", np.ascontiguousarray(self.normals, dtype=np.float32))
         object.__setattr__(self, "indices", np.ascontiguousarray(self.indices, dtype=np.uint32).reshape(-1, 3))
+        if len(self.positions):
+            object.__setattr__(self, "bounds", np.stack([self.positions.min(0), self.positions.max(0)]))
         if not self.key:
             digest = hashlib.blake2b(digest_size=16)
             for array in (self.positions, self.normals, self.indices):

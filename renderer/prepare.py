@@ -6,6 +6,7 @@ reference (reference.py) can never disagree because they were fed different inpu
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,6 +73,22 @@ class PreparedFrame:
         return defines
 
 
+def outside_frustum(points: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> bool:
+    """True when (K, 3) object-space points all lie outside one clip plane, so nothing of their
+    convex hull (a mesh's bounding box, a Bezier patch's control net) can be visible."""
+    clip = np.asarray(points, dtype=np.float64) @ mvp[:3, :3].T + mvp[:3, 3]
+    w = np.asarray(points, dtype=np.float64) @ mvp[3, :3] + mvp[3, 3]
+    z_low = 0.0 if reverse_z else -1.0     # the [0, 1] clip range of reverse-Z
+    return bool((clip[:, 0] > w).all() or (clip[:, 0] < -w).all() or (clip[:, 1] > w).all()
+                or (clip[:, 1] < -w).all() or (clip[:, 2] > w).all() or (clip[:, 2] < z_low * w).all())
+
+
+def box_corners(bounds: np.ndarray) -> np.ndarray:
+    """The 8 corners (8, 3) of an axis-aligned box given as (2, 3) min, max."""
+    index = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])
+    return np.where(index == 0, bounds[0], bounds[1])
+
+
 def projection_matrix(camera, width: int, height: int) -> np.ndarray:
     """The camera's projection (4, 4) float64; aspect defaults to width / height."""
     if camera.projection == "perspective":
@@ -122,23 +139,32 @@ def eye_material(material) -> EyeMaterial:
 
 
 class MeshCache:
-    """Meshes by content key, so a second frame of the same scene builds no geometry."""
+    """Meshes (and patch data) by content key, so a second frame of the same scene builds no
+    geometry. Least recently used entries beyond `capacity` are dropped: a camera flight with
+    pixel tolerances makes new grids, and memory must not grow with the number of frames."""
 
-    def __init__(self):
-        self._meshes: dict[tuple, meshes.Mesh] = {}
+    def __init__(self, capacity: int = 64):
+        self.capacity = capacity
+        self._meshes: OrderedDict[tuple, object] = OrderedDict()
 
-    def get(self, key: tuple, build) -> meshes.Mesh:
+    def get(self, key: tuple, build):
         found = self._meshes.get(key)
         if found is None:
             found = self._meshes[key] = build()
+            while len(self._meshes) > self.capacity:
+                self._meshes.popitem(last=False)
+        else:
+            self._meshes.move_to_end(key)
         return found
 
     def __len__(self) -> int:
         return len(self._meshes)
 
 
-def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width, height) -> meshes.Mesh:
-    """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache."""
+def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width, height,
+                reverse_z: bool = False) -> meshes.Mesh | None:
+    """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache;
+    None for a Bezier object whose every patch lies outside the view."""
     field = f"objects[{index}]"
     if obj.mesh is not None:
         if obj.mesh == "plane":
@@ -156,7 +182,7 @@ def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width
         return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
                          lambda: meshes.load_mesh_file(path, f"{field}.mesh"))
     from .bezier_objects import bezier_mesh   # tessellation code only for scenes that have patches
-    return bezier_mesh(obj, field, cache, model_view, projection, width, height)
+    return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z)
 
 
 def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
@@ -188,7 +214,10 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         except ValueError as error:
             raise SceneError(f"objects[{index}].scale: {error}") from error
         object_shading = shading or obj.shading
-        mesh = object_mesh(obj, index, cache, model_view, projection, width, height)
+        mvp = projection @ model_view
+        mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z)
+        if mesh is None or outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z):
+            continue                      # frustum culling: nothing of this object can be seen
         if object_shading == "flat":
             base = mesh
             mesh = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
@@ -196,7 +225,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                         cull_back=mesh.closed and not obj.two_sided,
                         mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
                         material=eye_material(scene.materials[obj.material]),
-                        model_view=model_view, mvp=projection @ model_view, normal_matrix=normal_matrix)
+                        model_view=model_view, mvp=mvp, normal_matrix=normal_matrix)
         (transparent if draw.transparent else opaque).append(draw)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),

@@ -132,3 +132,35 @@ def test_matrices_upload_column_major():
     m = transforms.translate([1, 2, 3])
     values = np.frombuffer(transforms.to_gl(m), dtype=np.float32)
     assert list(values[12:15]) == [1, 2, 3]       # the translation is the 4th column, stored last
+
+
+def test_frustum_culling_skips_objects_and_patches_out_of_view():
+    from renderer.prepare import prepare_frame
+
+    d = scene_dict()
+    d["objects"].append({"mesh": "sphere", "material": "red", "translate": [40, 0, 0]})   # far off to the side
+    d["objects"].append({"bezier": "teapot", "material": "red", "translate": [0, 0, 30]})   # behind the eye
+    prepared = prepare_frame(Scene.from_dict(d), 64, 48)
+    assert len(prepared.draws) == 2                  # only the two visible objects are drawn
+    # a teapot half out of the left edge: only the patches whose control net reaches the view remain
+    d = scene_dict()
+    d["objects"] = [{"bezier": "teapot", "material": "red", "subdivisions": 4, "rotate": [-90, 1, 0, 0],
+                     "translate": [-3.4, 0, 0]}]
+    partial = prepare_frame(Scene.from_dict(d), 64, 48).draws[0].mesh
+    d["objects"][0]["translate"] = [0, 0, 0]
+    whole = prepare_frame(Scene.from_dict(d), 64, 48).draws[0].mesh
+    assert 0 < partial.triangle_count < whole.triangle_count
+
+
+def test_gpu_mesh_cache_is_bounded(backend):
+    """A flight through many distinct meshes keeps at most GPU_MESH_CAPACITY meshes on the GPU."""
+    from renderer.gl import GPU_MESH_CAPACITY, Renderer
+
+    with Renderer(32, 24, backend=backend) as renderer:
+        for segments in range(3, 3 + GPU_MESH_CAPACITY + 10):
+            d = scene_dict()
+            d["objects"] = [{"mesh": "sphere", "material": "red", "segments": segments}]
+            renderer.render(Scene.from_dict(d))
+        assert len(renderer._buffers) == GPU_MESH_CAPACITY
+        assert all(key[0] in renderer._buffers for key in renderer._arrays)
+        assert renderer.ctx.error == "GL_NO_ERROR"
