@@ -49,7 +49,15 @@ def visible_patches(patches: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np
     the convex hull of its control points, so the others cannot be seen)."""
     from .prepare import outside_frustum
 
-    return np.array([not outside_frustum(patch.reshape(-1, 3), mvp, reverse_z) for patch in patches])
+    return ~outside_frustum(patches.reshape(len(patches), 16, 3), mvp, reverse_z)
+
+
+def _subset(mesh: Mesh, tessellated, visible: np.ndarray) -> Mesh:
+    """The triangles of the visible patches only, vertices compacted. Grids, seam welding and seam
+    normals come from the whole object, so the visible pixels are exactly those of the full mesh."""
+    triangles = mesh.indices[visible[tessellated.triangle_patch]]
+    used, compact = np.unique(triangles, return_inverse=True)
+    return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3).astype(np.uint32))
 
 
 def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, height: int,
@@ -60,9 +68,6 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
     visible = visible_patches(patches, projection @ model_view, reverse_z)
     if not visible.any():
         return None
-    if not visible.all():
-        patches = patches[visible]
-        digest = f"{digest}:{np.packbits(visible).tobytes().hex()}"
     try:
         if obj.subdivisions is not None:
             grid = np.full((len(patches), 2), int(obj.subdivisions), dtype=np.int32)
@@ -78,8 +83,12 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
             "tolerance" if obj.tolerance is not None else "tolerance_px")
         raise SceneError(f"{field}.{option}: {error}") from error
 
-    def build() -> Mesh:
+    def build():
         tessellated = tessellate.tessellate(patches, subdivisions=grid)
-        return Mesh(tessellated.positions, tessellated.normals, tessellated.indices)
+        return tessellated, Mesh(tessellated.positions, tessellated.normals, tessellated.indices)
 
-    return cache.get(("bezier", digest, grid.tobytes()), build)
+    key = ("bezier", digest, grid.tobytes())
+    tessellated, whole = cache.get(key, build)
+    if visible.all():
+        return whole
+    return cache.get(key + (np.packbits(visible).tobytes(),), lambda: _subset(whole, tessellated, visible))

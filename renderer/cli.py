@@ -1,4 +1,4 @@
-"""The `renderer` command: render, info, compare, check.
+"""The `renderer` command: render, info, compare, check, bench.
 
 main(argv) returns the exit code: 0 success, 1 failed comparison (compare/check) or an
 internal error (a traceback), 2 bad input with a one-line message. Only the project's own
@@ -57,6 +57,12 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None)
     check.add_argument("--shading", choices=("flat", "gouraud", "phong"))
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
+
+    bench = commands.add_parser("bench", help="measure run time against error (docs/benchmarks.md)")
+    bench.add_argument("--quick", action="store_true", help="fewer sizes and repeats (about a minute)")
+    bench.add_argument("--output", metavar="MD", help="write the tables as Markdown (e.g. docs/benchmarks.md)")
+    bench.add_argument("--plot", metavar="DIR", help="write plots as PNG (needs matplotlib: the 'bench' extra)")
+    bench.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None)
     return parser
 
 
@@ -145,9 +151,16 @@ def _cmd_check(args) -> int:
     return 0 if report.passed else 1
 
 
+def _cmd_bench(args) -> int:
+    from .bench import run
+
+    return run(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check}[args.command]
+    handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check,
+               "bench": _cmd_bench}[args.command]
     try:
         return handler(args)
     except (RendererError, OSError) as error:

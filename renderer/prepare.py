@@ -73,14 +73,16 @@ class PreparedFrame:
         return defines
 
 
-def outside_frustum(points: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> bool:
-    """True when (K, 3) object-space points all lie outside one clip plane, so nothing of their
-    convex hull (a mesh's bounding box, a Bezier patch's control net) can be visible."""
-    clip = np.asarray(points, dtype=np.float64) @ mvp[:3, :3].T + mvp[:3, 3]
-    w = np.asarray(points, dtype=np.float64) @ mvp[3, :3] + mvp[3, 3]
-    z_low = 0.0 if reverse_z else -1.0     # the [0, 1] clip range of reverse-Z
-    return bool((clip[:, 0] > w).all() or (clip[:, 0] < -w).all() or (clip[:, 1] > w).all()
-                or (clip[:, 1] < -w).all() or (clip[:, 2] > w).all() or (clip[:, 2] < z_low * w).all())
+def outside_frustum(points: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.ndarray:
+    """True where (..., K, 3) object-space point sets lie wholly outside one clip plane, so nothing
+    of their convex hull (a mesh's bounding box, a Bezier patch's control net) can be visible.
+    Returns a bool array of shape (...)."""
+    points = np.asarray(points, dtype=np.float64)
+    clip = points @ mvp[:, :3].T + mvp[:, 3]          # (..., K, 4)
+    x, y, z, w = np.moveaxis(clip, -1, 0)
+    z_low = 0.0 if reverse_z else -1.0                # the [0, 1] clip range of reverse-Z
+    return ((x > w).all(-1) | (x < -w).all(-1) | (y > w).all(-1) | (y < -w).all(-1)
+            | (z > w).all(-1) | (z < z_low * w).all(-1))
 
 
 def box_corners(bounds: np.ndarray) -> np.ndarray:
@@ -185,6 +187,18 @@ def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width
     return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z)
 
 
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _check_float32(field: str, what: str, values, hint: str) -> None:
+    """The GPU gets every matrix and light as float32: a finite float64 value beyond float32's
+    range would be rejected by the upload (to_gl) or silently become inf (light uniforms)."""
+    largest = float(np.max(np.abs(values)))
+    if largest > _FLOAT32_MAX:
+        raise SceneError(f"{field}: {what} has entries beyond float32 range (largest {largest:.3g} > "
+                         f"{_FLOAT32_MAX:.3g}); {hint}")
+
+
 def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                   cache: MeshCache | None = None) -> PreparedFrame:
     """Everything a frame needs, in float64, from a validated Scene.
@@ -203,7 +217,11 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         projection = projection_matrix(camera, width, height)
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
+    _check_float32("camera", "the projection matrix", projection,
+                   "check fovy, aspect, near, far (or left, right, bottom, top)")
     lights = tuple(eye_light(light, view) for light in scene.lights)
+    for index, light in enumerate(lights):
+        _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
     if len(lights) > MAX_LIGHTS:
         raise SceneError(f"lights: at most {MAX_LIGHTS} lights, got {len(lights)}")
     opaque, transparent = [], []
@@ -215,8 +233,11 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             raise SceneError(f"objects[{index}].scale: {error}") from error
         object_shading = shading or obj.shading
         mvp = projection @ model_view
+        for what, matrix in (("the model-view matrix", model_view), ("the normal matrix", normal_matrix),
+                             ("the model-view-projection matrix", mvp)):
+            _check_float32(f"objects[{index}]", what, matrix, "check scale and translate")
         mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z)
-        if mesh is None or outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z):
+        if mesh is None or bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen
         if object_shading == "flat":
             base = mesh

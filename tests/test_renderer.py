@@ -164,3 +164,21 @@ def test_gpu_mesh_cache_is_bounded(backend):
         assert len(renderer._buffers) == GPU_MESH_CAPACITY
         assert all(key[0] in renderer._buffers for key in renderer._arrays)
         assert renderer.ctx.error == "GL_NO_ERROR"
+
+
+def test_patch_culling_does_not_change_a_pixel(renderer_for, monkeypatch):
+    """Culled patches lie wholly outside the view, and the visible ones keep the whole object's
+    grids and seam normals: the image is bit-identical to drawing every patch."""
+    import renderer.bezier_objects as bezier_objects
+
+    d = scene_dict()
+    d["objects"] = [{"bezier": "teapot", "material": "red", "rotate": [-90, 1, 0, 0], "translate": [-3.2, -1, 0],
+                     "shading": "gouraud", "tolerance_px": 1.0}]
+    scene = Scene.from_dict(d)
+    r = renderer_for(96, 72)
+    culled = r.render(scene)
+    monkeypatch.setattr(bezier_objects, "visible_patches", lambda patches, mvp, reverse_z: np.ones(len(patches), bool))
+    r.mesh_cache = type(r.mesh_cache)()
+    full = r.render(scene)
+    assert (culled.color == full.color).all()
+    assert (culled.color != culled.color[0, 0]).any(-1).sum() > 500      # the teapot is in the picture
