@@ -1,0 +1,514 @@
+"""The NumPy reference renderer: the GPU pipeline of gl.py re-done in float64.
+
+Owns clipping, viewport, sub-pixel snapping, rasterization with llvmpipe's fill rule,
+depth test, perspective-correct interpolation, 8-bit output and blending, and the
+silhouette edge mask. Lighting only through renderer.shading; inputs only from prepare.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .frame import Frame
+from .prepare import DrawItem, PreparedFrame, prepare_frame
+from .scene_input import as_scene
+from .shading import shade, to_unorm8, view_vectors
+
+GL_RENDERER = "reference (NumPy float64)"
+
+# llvmpipe snaps window positions to 1/2^FIXED_ORDER of a pixel (FIXED_ORDER = 8) before
+# it evaluates its integer edge functions; coverage only matches when we snap the same way.
+SUBPIXEL_BITS = 8
+SUBPIXEL = 1 << SUBPIXEL_BITS
+
+# Pixels tested per vectorized rasterization chunk (bounds the temporary arrays).
+_CHUNK_PIXELS = 1 << 20
+
+# Edge-mask sampling step along a silhouette segment, in pixels (< 1 so no pixel is skipped).
+_EDGE_STEP = 0.25
+
+
+# --- clip space -----------------------------------------------------------------------------------
+def clip_coordinates(draw: DrawItem) -> np.ndarray:
+    """(V, 4) float64 clip coordinates: draw.mvp @ [p, 1], the float32 positions cast to float64."""
+    p = draw.mesh.positions.astype(np.float64)
+    return np.hstack([p, np.ones((len(p), 1))]) @ draw.mvp.T
+
+
+def clip_planes(reverse_z: bool) -> np.ndarray:
+    """(6, 4) planes h with h . c >= 0 inside the view volume (GL's -w <= x, y <= w, and z).
+
+    For reverse_z the depth range is glClipControl's ZERO_TO_ONE: 0 <= z <= w.
+    """
+    near = [0.0, 0.0, 1.0, 0.0] if reverse_z else [0.0, 0.0, 1.0, 1.0]
+    return np.array([[1.0, 0.0, 0.0, 1.0], [-1.0, 0.0, 0.0, 1.0],
+                     [0.0, 1.0, 0.0, 1.0], [0.0, -1.0, 0.0, 1.0],
+                     near, [0.0, 0.0, -1.0, 1.0]])
+
+
+def clip_polygon(polygon: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman clipping of an (n, 4) clip-space polygon against each plane in turn.
+
+    Returns the (m, 4) clipped polygon (m may be 0). GL clips in homogeneous clip space, so
+    the part of a triangle behind the eye (w <= 0) can never reach the rasterizer.
+    """
+    for plane in planes:
+        if len(polygon) == 0:
+            break
+        d = polygon @ plane
+        out = []
+        for i in range(len(polygon)):
+            j = (i + 1) % len(polygon)
+            if d[i] >= 0.0:
+                out.append(polygon[i])
+            if (d[i] >= 0.0) != (d[j] >= 0.0):
+                t = d[i] / (d[i] - d[j])
+                out.append(polygon[i] + t * (polygon[j] - polygon[i]))
+        polygon = np.array(out).reshape(-1, 4)
+    return polygon
+
+
+def window_xy(clip: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(..., 2) window x, y (GL: origin bottom-left, pixel i spans [i, i+1]) from (..., 4), w > 0."""
+    w = clip[..., 3]
+    x = (clip[..., 0] / w + 1.0) * (0.5 * width)
+    y = (clip[..., 1] / w + 1.0) * (0.5 * height)
+    return np.stack([x, y], axis=-1)
+
+
+def snap(window: np.ndarray) -> np.ndarray:
+    """Window coordinates to llvmpipe's fixed point: round((x - 0.5) * 256), ties to even (SSE cvtps).
+
+    Subtracting the pixel-centre offset first puts pixel i's centre at the integer i * 256.
+    """
+    return np.rint((window - 0.5) * SUBPIXEL).astype(np.int64)
+
+
+# --- rasterization --------------------------------------------------------------------------------
+def _next_pow2(n: np.ndarray) -> np.ndarray:
+    return np.left_shift(1, np.ceil(np.log2(np.maximum(n, 1))).astype(np.int64))
+
+
+def rasterize(X: np.ndarray, Y: np.ndarray, width: int, height: int):
+    """Pixels whose centres a set of snapped triangles cover, by integer edge functions.
+
+    X, Y: (N, 3) int64 fixed-point vertex coordinates from `snap`, counter-clockwise in GL's
+    y-up window space (positive area). Fill rule (llvmpipe's for framebuffer objects, measured:
+    "top-left" in the returned image, whose row 0 is GL's top): a centre exactly on an edge is
+    inside only when the edge is a left edge (going down in GL's y-up window) or a horizontal
+    edge with the interior above it in GL's window (the image's top edge), so a pixel on an
+    edge shared by two triangles is drawn exactly once.
+    Returns (tri, x, y): (F,) int64 triangle index and pixel column / GL row of each fragment.
+    """
+    X = np.asarray(X, dtype=np.int64)
+    Y = np.asarray(Y, dtype=np.int64)
+    # Bounding box of covered centres: centre i is at i * SUBPIXEL.
+    x0 = np.maximum(-(-X.min(axis=1) // SUBPIXEL), 0)
+    x1 = np.minimum(X.max(axis=1) // SUBPIXEL, width - 1)
+    y0 = np.maximum(-(-Y.min(axis=1) // SUBPIXEL), 0)
+    y1 = np.minimum(Y.max(axis=1) // SUBPIXEL, height - 1)
+    live = np.flatnonzero((x1 >= x0) & (y1 >= y0))
+    if live.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty
+    # Edge k goes from vertex k to k+1 (interior on its left); a left edge (dy < 0) or an edge
+    # with the interior above it (dy == 0, dx > 0) gets a bias of 1 so that E == 0 passes.
+    dx = np.roll(X, -1, axis=1) - X
+    dy = np.roll(Y, -1, axis=1) - Y
+    bias = ((dy < 0) | ((dy == 0) & (dx > 0))).astype(np.int64)
+    bw = _next_pow2(x1[live] - x0[live] + 1)
+    bh = _next_pow2(y1[live] - y0[live] + 1)
+    tris, xs, ys = [], [], []
+    # Bucket triangles by bounding-box size class so each chunk is one dense (n, bh, bw) array.
+    classes = bw * (1 << 32) + bh
+    order = np.argsort(classes, kind="stable")
+    bounds = np.flatnonzero(np.diff(classes[order])) + 1
+    for group in np.split(order, bounds):
+        cw, ch = int(bw[group[0]]), int(bh[group[0]])
+        per_chunk = max(1, _CHUNK_PIXELS // (cw * ch))
+        ox = np.arange(cw, dtype=np.int64)[None, None, :]
+        oy = np.arange(ch, dtype=np.int64)[None, :, None]
+        for start in range(0, len(group), per_chunk):
+            t = live[group[start:start + per_chunk]]
+            px = x0[t][:, None, None] + ox
+            py = y0[t][:, None, None] + oy
+            inside = (px <= x1[t][:, None, None]) & (py <= y1[t][:, None, None])
+            sx = px * SUBPIXEL
+            sy = py * SUBPIXEL
+            for k in range(3):
+                e = (dx[t, k][:, None, None] * (sy - Y[t, k][:, None, None])
+                     - dy[t, k][:, None, None] * (sx - X[t, k][:, None, None]))
+                inside &= (e + bias[t, k][:, None, None]) > 0
+            n, j, i = np.nonzero(inside)
+            tris.append(t[n])
+            xs.append(x0[t][n] + i)
+            ys.append(y0[t][n] + j)
+    return np.concatenate(tris), np.concatenate(xs), np.concatenate(ys)
+
+
+# --- one draw's geometry --------------------------------------------------------------------------
+@dataclass
+class _DrawGeometry:
+    """Clip coordinates and the window-space triangles a draw hands to the rasterizer."""
+    clip: np.ndarray        # (V, 4) float64
+    X: np.ndarray           # (N, 3) int64 snapped, counter-clockwise
+    Y: np.ndarray           # (N, 3)
+    parent: np.ndarray      # (N,) triangle index in draw.mesh.indices
+    front: np.ndarray       # (N,) bool: gl_FrontFacing
+
+
+def _draw_geometry(draw: DrawItem, prepared: PreparedFrame) -> _DrawGeometry:
+    """Clip (only the triangles that cross a plane), snap, orient and cull one draw's triangles."""
+    width, height = prepared.width, prepared.height
+    clip = clip_coordinates(draw)
+    indices = draw.mesh.indices.astype(np.int64)
+    planes = clip_planes(prepared.reverse_z)
+    outside = (clip @ planes.T) < 0.0                      # (V, 6)
+    tri_out = outside[indices]                             # (T, 3, 6)
+    culled_whole = tri_out.all(axis=1).any(axis=1)         # all three beyond one plane
+    needs_clip = tri_out.any(axis=(1, 2)) & ~culled_whole
+    simple = np.flatnonzero(~tri_out.any(axis=(1, 2)))
+    windows = [window_xy(clip[indices[simple]], width, height)]   # (n, 3, 2)
+    parents = [simple]
+    for t in np.flatnonzero(needs_clip):
+        polygon = clip_polygon(clip[indices[t]], planes)
+        if len(polygon) < 3:
+            continue
+        wxy = window_xy(polygon, width, height)
+        # Fan (v0, v_i, v_i+1), as Mesa's clipper emits a clipped polygon.
+        fan = np.stack([np.zeros(len(wxy) - 2, dtype=np.int64),
+                        np.arange(1, len(wxy) - 1), np.arange(2, len(wxy))], axis=1)
+        windows.append(wxy[fan])
+        parents.append(np.full(len(fan), t, dtype=np.int64))
+    window = np.concatenate(windows).reshape(-1, 3, 2)
+    parent = np.concatenate(parents).astype(np.int64)
+    fixed = snap(window)
+    X, Y = fixed[..., 0], fixed[..., 1]
+    area = (X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0]) - (X[:, 2] - X[:, 0]) * (Y[:, 1] - Y[:, 0])
+    ccw = area > 0
+    front = ccw != draw.mirrored                           # glFrontFace(GL_CW) for mirrored draws
+    keep = area != 0                                       # zero-area triangles produce no fragments
+    if draw.cull_back:
+        keep &= front
+    X, Y, parent, front, ccw = X[keep], Y[keep], parent[keep], front[keep], ccw[keep]
+    # The rasterizer wants counter-clockwise: swap vertices 1 and 2 of the clockwise ones.
+    cw = ~ccw
+    X[cw, 1], X[cw, 2] = X[cw, 2].copy(), X[cw, 1].copy()
+    Y[cw, 1], Y[cw, 2] = Y[cw, 2].copy(), Y[cw, 1].copy()
+    return _DrawGeometry(clip=clip, X=X, Y=Y, parent=parent, front=front)
+
+
+def _barycentrics(clip: np.ndarray, indices: np.ndarray, tri: np.ndarray, x: np.ndarray, y: np.ndarray,
+                  width: int, height: int) -> np.ndarray:
+    """(F, 3) perspective-correct barycentrics of pixel centres in their (unclipped) triangles.
+
+    Homogeneous form: the surface point seen through NDC (x, y) is sum b_i c_i with
+    b proportional to adj([x_i y_i w_i]) @ (x, y, 1). This equals clipping first and then
+    interpolating with 1/w, and holds for vertices behind the eye. Computed from the
+    unsnapped positions, as GL's attribute interpolation is.
+    """
+    c = clip[indices[tri]][..., [0, 1, 3]]               # (F, 3 vertices, 3)
+    q = np.stack([(2.0 * (x + 0.5) / width - 1.0), (2.0 * (y + 0.5) / height - 1.0),
+                  np.ones(len(x))], axis=1)
+    lam = np.stack([np.einsum("fi,fi->f", np.cross(c[:, 1], c[:, 2]), q),
+                    np.einsum("fi,fi->f", np.cross(c[:, 2], c[:, 0]), q),
+                    np.einsum("fi,fi->f", np.cross(c[:, 0], c[:, 1]), q)], axis=1)
+    total = lam.sum(axis=1)
+    return lam / np.where(total != 0.0, total, 1.0)[:, None]
+
+
+def _window_depth(clip: np.ndarray, indices: np.ndarray, tri: np.ndarray, b: np.ndarray,
+                  reverse_z: bool) -> np.ndarray:
+    """(F,) window depth: z_ndc of the surface point (linear in window space, as GL's depth is)."""
+    c = clip[indices[tri]]                                 # (F, 3, 4)
+    z = np.einsum("fk,fk->f", b, c[..., 2])
+    w = np.einsum("fk,fk->f", b, c[..., 3])
+    z_ndc = z / w
+    depth = z_ndc if reverse_z else 0.5 * z_ndc + 0.5
+    return np.clip(depth, 0.0, 1.0)                        # GL clamps to the depth range
+
+
+# --- shading --------------------------------------------------------------------------------------
+class _DrawShader:
+    """Vertex-stage values of one draw (eye positions, normals, lit vertex colours), made once."""
+
+    def __init__(self, draw: DrawItem, prepared: PreparedFrame):
+        self.draw = draw
+        self.prepared = prepared
+        p = draw.mesh.positions.astype(np.float64)
+        self.eye_position = p @ draw.model_view[:3, :3].T + draw.model_view[:3, 3]
+        self.eye_normal = draw.mesh.normals.astype(np.float64) @ draw.normal_matrix.T
+        self.indices = draw.mesh.indices.astype(np.int64)
+        self._colors: dict[tuple, np.ndarray] = {}
+
+    def _shade(self, position, normal) -> np.ndarray:
+        prepared = self.prepared
+        return shade(position, normal, view_vectors(position, prepared.viewer_at_infinity),
+                     self.draw.material, prepared.lights, prepared.global_ambient, prepared.blinn)
+
+    def _vertex_colors(self, kind: str, which: np.ndarray, back: bool) -> np.ndarray:
+        """Colours the vertex shader computes for vertices `which` (back: with -normal), cached by kind."""
+        key = (kind, back)
+        found = self._colors.get(key)
+        if found is None:
+            sign = -1.0 if back else 1.0
+            found = self._colors[key] = self._shade(self.eye_position[which], sign * self.eye_normal[which])
+        return found
+
+    def colors(self, tri: np.ndarray, b: np.ndarray, front: np.ndarray) -> np.ndarray:
+        """(F, 4) float RGBA fragment colours for fragments of triangles tri with barycentrics b."""
+        draw = self.draw
+        idx = self.indices[tri]                            # (F, 3)
+        back = ~front if draw.two_sided else np.zeros(len(tri), dtype=bool)
+        if draw.shading == "phong":
+            position = np.einsum("fk,fki->fi", b, self.eye_position[idx])
+            normal = np.einsum("fk,fki->fi", b, self.eye_normal[idx])
+            normal[back] *= -1.0
+            return self._shade(position, normal)
+        out = np.empty((len(tri), 4))
+        all_vertices = np.arange(len(self.eye_position))
+        for is_back in (False, True):
+            sel = back == is_back
+            if not sel.any():
+                continue
+            if draw.shading == "flat":
+                # The provoking (last) vertex's colour, lit with the face normal it carries.
+                provoking = self.indices[:, 2]
+                out[sel] = self._vertex_colors("provoking", provoking, is_back)[tri[sel]]
+            else:                                          # gouraud: interpolate clamped vertex colours
+                vertex = self._vertex_colors("all", all_vertices, is_back)
+                out[sel] = np.einsum("fk,fkc->fc", b[sel], vertex[idx[sel]])
+        return out
+
+
+# --- blending -------------------------------------------------------------------------------------
+def _mul_unorm8(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a * b / 255 for 8-bit integers, as llvmpipe's lp_build_mul_norm: (ab + (ab >> 8) + 128) >> 8."""
+    ab = a * b
+    return (ab + (ab >> 8) + 128) >> 8
+
+
+def blend_unorm8(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """glBlendFunc(SRC_ALPHA, ONE_MINUS_SRC_ALPHA) onto an RGBA8 target, (N, 4) float src, (N, 4) uint8 dst.
+
+    llvmpipe blends a UNORM8 target in 8-bit integers: the fragment colour and its alpha are
+    first stored as 8 bits (to_unorm8), then s*a and d*(255 - a) are each divided by 255 with
+    its rounding and added with saturation. Measured bit-exact on Mesa 22.3 (16k random cases);
+    it stays within 2 levels of the real-number blend (s a + d/255 (1 - a)) * 255.
+    Returns (N, 4) uint8.
+    """
+    s8 = to_unorm8(src).astype(np.int64)
+    a8 = s8[:, 3:4]
+    d8 = np.asarray(dst).astype(np.int64)
+    return np.minimum(_mul_unorm8(s8, a8) + _mul_unorm8(d8, 255 - a8), 255).astype(np.uint8)
+
+
+# --- edge mask ------------------------------------------------------------------------------------
+def _dilate(mask: np.ndarray) -> np.ndarray:
+    h, w = mask.shape
+    padded = np.pad(mask, 1)
+    out = np.zeros_like(mask)
+    for dy in range(3):
+        for dx in range(3):
+            out |= padded[dy:dy + h, dx:dx + w]
+    return out
+
+
+def _label_changes(labels: np.ndarray) -> np.ndarray:
+    """True where the 3x3 neighbourhood holds a label different from the pixel's own."""
+    h, w = labels.shape
+    padded = np.pad(labels, 1, mode="edge")
+    out = np.zeros(labels.shape, dtype=bool)
+    for dy in range(3):
+        for dx in range(3):
+            out |= padded[dy:dy + h, dx:dx + w] != labels
+    return out
+
+
+def silhouette_edges(draw: DrawItem, clip: np.ndarray) -> np.ndarray:
+    """(E, 2, 4) clip coordinates of a draw's silhouette edges.
+
+    An edge (vertices welded by position, so seams and flat meshes count as joined)
+    is a silhouette when it has one triangle (mesh boundary), more than two (non-manifold),
+    or joins a front-facing and a back-facing (or edge-on) triangle. Facing is the sign of
+    det[x y w] of the clip coordinates: the window-space orientation of the visible part,
+    valid even for triangles that cross the near plane. Hidden silhouettes are included.
+    """
+    indices = draw.mesh.indices.astype(np.int64)
+    # Weld on a grid of 1e-6 of the mesh size: a seam's duplicated vertices agree only to rounding.
+    positions = draw.mesh.positions.astype(np.float64)
+    extent = float(np.ptp(positions, axis=0).max()) if len(positions) else 0.0
+    grid = np.round(positions / max(extent * 1e-6, 1e-30))
+    _, weld = np.unique(grid, axis=0, return_inverse=True)
+    weld = weld.reshape(-1)
+    c = clip[indices][..., [0, 1, 3]]
+    facing = np.sign(np.einsum("ti,ti->t", np.cross(c[:, 0], c[:, 1]), c[:, 2]))
+    a = weld[indices]
+    edges = np.concatenate([a[:, [0, 1]], a[:, [1, 2]], a[:, [2, 0]]])
+    corner = np.concatenate([indices[:, [0, 1]], indices[:, [1, 2]], indices[:, [2, 0]]])
+    edge_facing = np.tile(facing, 3)
+    key = np.sort(edges, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    fmin = np.full(len(counts), 2.0)
+    fmax = np.full(len(counts), -2.0)
+    np.minimum.at(fmin, inverse, edge_facing)
+    np.maximum.at(fmax, inverse, edge_facing)
+    silhouette = (counts != 2) | (fmin != fmax) | (fmin == 0)
+    chosen = silhouette[inverse] & (key[:, 0] != key[:, 1])
+    # One representative per unique edge is enough; duplicates just mark the same pixels.
+    _, first = np.unique(inverse[chosen], return_index=True)
+    pick = np.flatnonzero(chosen)[first]
+    return clip[corner[pick]]
+
+
+def _mark_segments(segments: np.ndarray, prepared: PreparedFrame, mask: np.ndarray) -> None:
+    """Set mask (GL rows) at every pixel a clip-space segment (E, 2, 4) passes through."""
+    if len(segments) == 0:
+        return
+    a, b = segments[:, 0], segments[:, 1]
+    t0 = np.zeros(len(a))
+    t1 = np.ones(len(a))
+    for plane in clip_planes(prepared.reverse_z):      # Liang-Barsky in clip space
+        da, db = a @ plane, b @ plane
+        entering = (da < 0) & (db >= 0)
+        leaving = (da >= 0) & (db < 0)
+        t = da / np.where(da != db, da - db, 1.0)
+        t0 = np.where(entering, np.maximum(t0, t), t0)
+        t1 = np.where(leaving, np.minimum(t1, t), t1)
+        t1 = np.where((da < 0) & (db < 0), -1.0, t1)
+    keep = t1 >= t0
+    a, b, t0, t1 = a[keep], b[keep], t0[keep], t1[keep]
+    pa = window_xy(a + t0[:, None] * (b - a), prepared.width, prepared.height)
+    pb = window_xy(a + t1[:, None] * (b - a), prepared.width, prepared.height)
+    steps = np.ceil(np.linalg.norm(pb - pa, axis=1) / _EDGE_STEP).astype(np.int64) + 1
+    seg = np.repeat(np.arange(len(pa)), steps)
+    offsets = np.arange(steps.sum()) - np.repeat(np.cumsum(steps) - steps, steps)
+    s = offsets / np.maximum(steps - 1, 1)[seg]
+    p = pa[seg] + s[:, None] * (pb - pa)[seg]
+    ix = np.floor(p[:, 0]).astype(np.int64)
+    iy = np.floor(p[:, 1]).astype(np.int64)
+    ok = (ix >= 0) & (ix < prepared.width) & (iy >= 0) & (iy < prepared.height)
+    mask[iy[ok], ix[ok]] = True
+
+
+# --- the frame ------------------------------------------------------------------------------------
+def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: dict | None = None) -> Frame:
+    """Render a PreparedFrame exactly as gl.py's GPU path does, in float64. Returns a Frame.
+
+    Frame.color (H, W, 4) uint8 row 0 at the top; Frame.depth (H, W) float32 window depth
+    when depth=True; Frame.edge_mask (H, W) bool, the pixels to leave out of a comparison:
+    a pixel is marked when (a) its 3x3 neighbourhood holds a different visible opaque object
+    (or background) or a different topmost transparent object, or (b) it is within one pixel
+    (3x3) of a pixel crossed by a silhouette edge of any draw (`silhouette_edges`, clipped to
+    the view volume). timings, when given, receives seconds for "rasterize", "shade", "edges".
+    """
+    if not isinstance(prepared, PreparedFrame):
+        raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
+    start = time.perf_counter()
+    width, height = prepared.width, prepared.height
+    n_pixels = width * height
+    clear_depth = 0.0 if prepared.reverse_z else 1.0
+    color = np.empty((n_pixels, 4), dtype=np.uint8)
+    color[:] = to_unorm8(np.asarray(prepared.background, dtype=np.float64))
+    depth_buffer = np.full(n_pixels, clear_depth)
+
+    # Rasterize every draw: fragments with (draw, triangle, pixel, barycentrics, depth, facing).
+    fragments = []
+    geometries = []
+    for d, draw in enumerate(prepared.draws):
+        geometry = _draw_geometry(draw, prepared)
+        geometries.append(geometry)
+        tri, x, y = rasterize(geometry.X, geometry.Y, width, height)
+        parent = geometry.parent[tri]
+        indices = draw.mesh.indices.astype(np.int64)
+        b = _barycentrics(geometry.clip, indices, parent, x, y, width, height)
+        z = _window_depth(geometry.clip, indices, parent, b, prepared.reverse_z)
+        fragments.append((parent, y * width + x, b, z, geometry.front[tri]))
+    rasterized = time.perf_counter()
+
+    shaders = [_DrawShader(draw, prepared) for draw in prepared.draws]
+    opaque_label = np.full(n_pixels, -1, dtype=np.int64)
+    transparent_label = np.full(n_pixels, -1, dtype=np.int64)
+    opaque = [d for d, draw in enumerate(prepared.draws) if not draw.transparent]
+    transparent = [d for d, draw in enumerate(prepared.draws) if draw.transparent]
+
+    # Opaque: depth test + write, no blending. The surviving fragment of a pixel is the first
+    # drawn among those of least depth (LESS; GREATER for reverse-Z), so resolve all at once
+    # and shade each pixel once (deferred), which gives the same image as drawing in order.
+    if opaque:
+        draw_id = np.concatenate([np.full(len(fragments[d][0]), d) for d in opaque])
+        parent = np.concatenate([fragments[d][0] for d in opaque])
+        pixel = np.concatenate([fragments[d][1] for d in opaque])
+        b = np.concatenate([fragments[d][2] for d in opaque])
+        z = np.concatenate([fragments[d][3] for d in opaque])
+        front = np.concatenate([fragments[d][4] for d in opaque])
+        passes = z > clear_depth if prepared.reverse_z else z < clear_depth
+        draw_id, parent, pixel, b, z, front = (a[passes] for a in (draw_id, parent, pixel, b, z, front))
+        order_key = -z if prepared.reverse_z else z
+        order = np.lexsort((parent, draw_id, order_key, pixel))
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = pixel[order][1:] != pixel[order][:-1]
+        win = order[first]
+        depth_buffer[pixel[win]] = z[win]
+        opaque_label[pixel[win]] = draw_id[win]
+        for d in opaque:
+            sel = win[draw_id[win] == d]
+            if sel.size:
+                color[pixel[sel]] = to_unorm8(shaders[d].colors(parent[sel], b[sel], front[sel]))
+
+    # Transparent: depth test against the opaque depth, no depth write, blending
+    # (SRC_ALPHA, ONE_MINUS_SRC_ALPHA) onto the 8-bit target in draw and triangle order
+    # (`blend_unorm8`), one layer of fragments per pixel at a time.
+    if transparent:
+        draw_id = np.concatenate([np.full(len(fragments[d][0]), d) for d in transparent])
+        parent = np.concatenate([fragments[d][0] for d in transparent])
+        pixel = np.concatenate([fragments[d][1] for d in transparent])
+        b = np.concatenate([fragments[d][2] for d in transparent])
+        z = np.concatenate([fragments[d][3] for d in transparent])
+        front = np.concatenate([fragments[d][4] for d in transparent])
+        stored = depth_buffer[pixel]
+        passes = z > stored if prepared.reverse_z else z < stored
+        draw_id, parent, pixel, b, front = (a[passes] for a in (draw_id, parent, pixel, b, front))
+        src = np.empty((len(pixel), 4))
+        for d in transparent:
+            sel = draw_id == d
+            if sel.any():
+                src[sel] = shaders[d].colors(parent[sel], b[sel], front[sel])
+        order = np.lexsort((parent, draw_id, pixel))
+        sorted_pixel = pixel[order]
+        starts = np.ones(len(order), dtype=bool)
+        starts[1:] = sorted_pixel[1:] != sorted_pixel[:-1]
+        group_start = np.maximum.accumulate(np.where(starts, np.arange(len(order)), 0))
+        layer = np.arange(len(order)) - group_start
+        np.maximum.at(transparent_label, pixel, draw_id)
+        for k in range(int(layer.max()) + 1 if len(layer) else 0):
+            sel = order[layer == k]                        # at most one fragment per pixel
+            color[pixel[sel]] = blend_unorm8(src[sel], color[pixel[sel]])
+    shaded = time.perf_counter()
+
+    # Edge mask, built in GL rows and flipped with the image.
+    edges = np.zeros((height, width), dtype=bool)
+    for draw, geometry in zip(prepared.draws, geometries):
+        _mark_segments(silhouette_edges(draw, geometry.clip), prepared, edges)
+    edges = _dilate(edges)
+    edges |= _label_changes(opaque_label.reshape(height, width))
+    edges |= _label_changes(transparent_label.reshape(height, width))
+    finished = time.perf_counter()
+    if timings is not None:
+        timings.update(rasterize=rasterized - start, shade=shaded - rasterized, edges=finished - shaded)
+
+    depth_image = depth_buffer.reshape(height, width)[::-1].astype(np.float32) if depth else None
+    return Frame(color=color.reshape(height, width, 4)[::-1].copy(), depth=depth_image,
+                 gl_renderer=GL_RENDERER, projection=prepared.projection, reverse_z=prepared.reverse_z,
+                 edge_mask=edges[::-1].copy())
+
+
+def render(scene, width: int = 640, height: int = 480, *, shading: str | None = None,
+           depth: bool = False) -> Frame:
+    """Render a Scene, dict or .toml path with the reference; the same inputs as renderer.render."""
+    prepared = prepare_frame(as_scene(scene), width, height, shading=shading)
+    return render_prepared(prepared, depth=depth)
+
