@@ -95,3 +95,17 @@ def test_python_dash_m_renders(tmp_path):
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert load_png(out).shape == (24, 32, 4)
+
+
+def test_check_compares_gpu_with_reference(tmp_path, backend, capsys):
+    diff = tmp_path / "diff.png"
+    code = main(["check", "--width", "160", "--height", "120", "--backend", backend, "--diff", str(diff)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "reference (NumPy float64)" in out and "PASS" in out
+    assert load_png(diff).shape == (120, 160, 4)
+
+
+def test_check_bad_scene_exits_2(capsys):
+    assert main(["check", str(DATA / "bad_near.toml")]) == 2
+    assert "camera.near" in capsys.readouterr().err
