@@ -359,19 +359,12 @@ def write_bpt(path, patches) -> None:
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-def scenes_dir() -> Path:
-    """The scenes/ folder: inside the package (installed wheel) or beside it (source tree)."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "scenes", here.parent / "scenes"):
-        if candidate.is_dir():
-            return candidate
-    raise FileNotFoundError(f"scenes/ not found in {here} or {here.parent}")
-
-
 def teapot_patches() -> np.ndarray:
     """Newell's Utah teapot: 32 bicubic patches, (32, 4, 4, 3) float64, z up, spout at +x.
 
     Read from scenes/teapot.bpt (the classic data: 306 indexed control points, 290
     distinct among the 302 the patches use); p_u x p_v points out of the teapot.
     """
+    from .scene_input import scenes_dir
+
     return load_bpt(scenes_dir() / "teapot.bpt")
