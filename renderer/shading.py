@@ -12,6 +12,11 @@ import numpy as np
 # Vectors shorter than this are treated as zero (normalize would divide by ~0).
 # The same constant is written in shaders/lighting.glsl.
 MIN_LENGTH_SQUARED = 1e-24
+MIN_LENGTH = 1e-12             # sqrt(MIN_LENGTH_SQUARED); safe_normalize compares lengths
+# A light nearer to the surface point than this fraction of their distance from the eye is AT
+# the point (l = 0): on the GPU the float32 rounding of the two eye-space positions (~1e-7 of
+# it) would otherwise give l a random direction where it is undefined. Same in lighting.glsl.
+POSITION_REL_EPS = 1e-6
 
 LIGHT_POINT, LIGHT_DIRECTIONAL, LIGHT_SPOT = 0, 1, 2
 
@@ -44,12 +49,21 @@ def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", a, b)
 
 
-def safe_normalize(v: np.ndarray) -> np.ndarray:
-    """v / |v| for (..., 3) arrays; the zero vector where |v|^2 <= MIN_LENGTH_SQUARED (never NaN)."""
+def safe_length(v: np.ndarray) -> np.ndarray:
+    """|v| for (..., 3) arrays, scaled by the largest component so the square cannot overflow
+    or underflow (as in GLSL, where dot(v, v) overflows float32 once |v| > 1.8e19)."""
     v = np.asarray(v, dtype=np.float64)
-    length_squared = dot3(v, v)
-    ok = length_squared > MIN_LENGTH_SQUARED
-    scale = np.where(ok, 1.0 / np.sqrt(np.where(ok, length_squared, 1.0)), 0.0)
+    m = np.max(np.abs(v), axis=-1)
+    scaled = v / np.where(m > 0.0, m, 1.0)[..., None]
+    return m * np.sqrt(dot3(scaled, scaled))
+
+
+def safe_normalize(v: np.ndarray) -> np.ndarray:
+    """v / |v| for (..., 3) arrays; the zero vector where |v| <= MIN_LENGTH (never NaN)."""
+    v = np.asarray(v, dtype=np.float64)
+    length = safe_length(v)
+    ok = length > MIN_LENGTH
+    scale = np.where(ok, 1.0 / np.where(ok, length, 1.0), 0.0)
     return v * scale[..., None]
 
 
@@ -67,7 +81,10 @@ def light_vector(light: EyeLight, position: np.ndarray):
         l = np.broadcast_to(light.position, position.shape)
         return l, np.zeros(position.shape[:-1])
     to_light = light.position - position
-    return safe_normalize(to_light), np.sqrt(dot3(to_light, to_light))
+    distance = safe_length(to_light)
+    resolution = POSITION_REL_EPS * np.maximum(safe_length(light.position), safe_length(position))
+    l = np.where((distance > resolution)[..., None], safe_normalize(to_light), 0.0)
+    return l, distance
 
 
 def attenuation_factor(light: EyeLight, distance: np.ndarray) -> np.ndarray:

@@ -6,6 +6,11 @@
 #define LIGHT_DIRECTIONAL 1
 #define LIGHT_SPOT 2
 #define MIN_LENGTH_SQUARED 1e-24
+#define MIN_LENGTH 1e-12                      // sqrt(MIN_LENGTH_SQUARED)
+// A light nearer to the surface point than this fraction of their distance from the eye is
+// AT the point: the float32 rounding of the two eye-space positions (~1e-7 of it) would
+// otherwise give l a random direction where it is undefined.
+#define POSITION_REL_EPS 1e-6
 
 #if NUM_LIGHTS > 0
 uniform int u_light_kind[NUM_LIGHTS];
@@ -31,10 +36,18 @@ uniform vec3 u_ke;
 uniform float u_shininess;
 uniform float u_alpha;
 
-// normalize() of a zero vector is undefined in GLSL: return zero instead.
+// |v| without overflow or underflow in the square: dot(v, v) is inf in float32 once
+// |v| > 1.8e19 (a far light), which made normalize give 0 and the attenuation NaN.
+float safe_length(vec3 v) {
+    float m = max(max(abs(v.x), abs(v.y)), abs(v.z));
+    return m > 0.0 ? m * length(v / m) : 0.0;
+}
+
+// normalize() of a zero vector is undefined in GLSL: return zero instead
+// (|v| <= MIN_LENGTH, i.e. |v|^2 <= MIN_LENGTH_SQUARED).
 vec3 safe_normalize(vec3 v) {
-    float length_squared = dot(v, v);
-    return length_squared > MIN_LENGTH_SQUARED ? v * inversesqrt(length_squared) : vec3(0.0);
+    float len = safe_length(v);
+    return len > MIN_LENGTH ? v / len : vec3(0.0);
 }
 
 // pow(x, e) is undefined for x <= 0 (Mesa and NumPy disagree): use the limit from above.
@@ -63,9 +76,10 @@ vec4 shade(vec3 position, vec3 normal, vec3 view) {
             l = u_light_position[i];
         } else {
             vec3 to_light = u_light_position[i] - position;
-            l = safe_normalize(to_light);
+            float d = safe_length(to_light);
+            float resolution = POSITION_REL_EPS * max(safe_length(u_light_position[i]), safe_length(position));
+            l = d > resolution ? safe_normalize(to_light) : vec3(0.0);
 #ifdef HAS_ATTENUATION
-            float d = length(to_light);
             vec3 abc = u_light_attenuation[i];
             f = 1.0 / (abc.x + d * (abc.y + abc.z * d));
 #endif
