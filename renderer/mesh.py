@@ -129,13 +129,30 @@ def sphere(segments: int = 32) -> Mesh:
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
 
 
+def _file_normals(loaded) -> np.ndarray | None:
+    """The vertex normals the file itself stored, or None. trimesh computes normals lazily, so
+    only those already in its cache at load time came from the file (it keeps them only when
+    loading without force="mesh")."""
+    stored = loaded._cache.cache.get("vertex_normals")
+    if stored is None or len(stored) != len(loaded.vertices):
+        return None
+    stored = np.asarray(stored, dtype=np.float64)
+    length = np.linalg.norm(stored, axis=1, keepdims=True)
+    if not np.isfinite(stored).all() or (length == 0).any():
+        return None                       # a file with unusable normals: fall back to our own
+    return stored / length
+
+
 def load_mesh_file(path: str | Path, field_path: str = "mesh") -> Mesh:
     """A mesh file through trimesh (imported only here); file normals when present, else vertex_normals."""
     import trimesh
 
     path = Path(path)
     try:
-        loaded = trimesh.load(path, force="mesh", process=False)
+        loaded = trimesh.load(path, process=False)
+        if isinstance(loaded, trimesh.Scene):       # glTF/GLB and multi-object files
+            parts = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+            loaded = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts) if parts else None
     except Exception as error:   # trimesh raises many types for unreadable files; report them all the same way
         raise SceneError(f"{field_path}: cannot load mesh {str(path)!r}: {error}") from error
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
@@ -144,11 +161,8 @@ def load_mesh_file(path: str | Path, field_path: str = "mesh") -> Mesh:
     indices = np.asarray(loaded.faces, dtype=np.int64)
     if not np.isfinite(positions).all():
         raise SceneError(f"{field_path}: non-finite vertex positions in {str(path)!r}")
-    # trimesh computes normals lazily when a file has none: only trust those it read.
-    stored = loaded._cache.cache.get("vertex_normals") if hasattr(loaded, "_cache") else None
-    if stored is not None and len(stored) == len(positions) and np.isfinite(stored).all():
-        normals = stored / np.maximum(np.linalg.norm(stored, axis=1, keepdims=True), 1e-300)
-    else:
+    normals = _file_normals(loaded)
+    if normals is None:
         normals = vertex_normals(positions, indices)
     closed = bool(loaded.is_watertight and loaded.is_winding_consistent)
     return Mesh(positions, normals, indices, closed=closed)

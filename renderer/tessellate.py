@@ -105,11 +105,14 @@ def error_bound(patches, n_u, n_v) -> np.ndarray:
 
 
 def grid_for_tolerance(patches, tolerance, max_segments: int = 1024) -> np.ndarray:
-    """Smallest-area grids (n_u, n_v) per patch whose error bound is <= tolerance, (N, 2) int32.
+    """Smallest grids (n_u, n_v) per patch, fewest cells n_u n_v, whose error bound is <= tolerance,
+    (N, 2) int32.
 
-    tolerance: object units, a scalar or (N,) array, > 0. The product n_u n_v is minimised
-    where h_u^2 M_uu = h_v^2 M_vv; both counts are then rounded up and checked. Raises
-    ValueError if a patch would need more than max_segments segments in one direction.
+    tolerance: object units, a scalar or (N,) array, > 0. Every n_u in 1..max_segments is tried:
+    for each, the largest h_v with M_vv h_v^2 + 2 M_uv h_u h_v <= 8 tol - M_uu h_u^2 is taken in
+    the cancellation-free form rest / (sqrt((M_uv h_u)^2 + M_vv rest) + M_uv h_u), which also holds
+    where M_vv = 0 (a ruled, twisted patch). Raises ValueError if a patch would need more than
+    max_segments segments in one direction.
     """
     P = _check_patches(patches)
     n = P.shape[0]
@@ -117,39 +120,31 @@ def grid_for_tolerance(patches, tolerance, max_segments: int = 1024) -> np.ndarr
     if not np.all(np.isfinite(tol)) or np.any(tol <= 0.0):
         raise ValueError(f"tolerance: must be finite and > 0, got {tolerance!r}")
     m = second_derivative_bounds(P)
-    a, b, c = m[:, 0], m[:, 1], m[:, 2]
-    budget = 8.0 * tol
-    tiny = 1e-300
-    ra, rc = np.sqrt(a), np.sqrt(c)
+    a, b, c = (m[:, k:k + 1] for k in range(3))              # (N, 1) each
+    candidates = np.arange(1, max_segments + 1, dtype=np.float64)[None, :]
+    hu = 1.0 / candidates                                      # (1, S)
+    rest = 8.0 * tol[:, None] - a * hu * hu                    # (N, S)
     with np.errstate(divide="ignore", invalid="ignore"):
-        # With h_u = k / sqrt(A), h_v = k / sqrt(C): the bound is k^2 (2 + 2 B / sqrt(AC)) / 8.
-        k2 = budget / (2.0 + 2.0 * b / np.maximum(ra * rc, tiny))
-        nu = np.where(a > 0.0, np.ceil(ra / np.sqrt(k2)), 1.0)
-        nu = np.where(np.isfinite(nu), np.maximum(nu, 1.0), float(max_segments + 1))
-        hu = 1.0 / nu
-        rest = budget - a * hu * hu
-        # Largest h_v with C h_v^2 + 2 B h_u h_v <= rest.
-        disc = np.sqrt(np.maximum((b * hu) ** 2 + c * rest, 0.0))
-        hv_max = np.where(c > 0.0, (disc - b * hu) / np.maximum(c, tiny),
-                          np.where(b > 0.0, rest / np.maximum(2.0 * b * hu, tiny), np.inf))
-        nv = np.where(hv_max > 0.0, np.ceil(1.0 / hv_max), float(max_segments + 1))
-    nv = np.maximum(nv, 1.0)
-    nu = np.minimum(nu, max_segments + 1)
-    nv = np.minimum(nv, max_segments + 1)
-    # Rounding of the closed forms: step up where the bound is still (barely) exceeded.
+        root = np.sqrt((b * hu) ** 2 + c * np.maximum(rest, 0.0)) + b * hu
+        hv_max = np.where(root > 0.0, rest / root, np.inf)     # no v curvature nor twist: any h_v
+        nv = np.where(rest > 0.0, np.maximum(np.ceil(1.0 / hv_max), 1.0), np.inf)
+    # Rounding of the closed form: step n_v up where the bound is still (barely) exceeded.
+    finite = np.isfinite(nv)
     for _ in range(4):
-        over = error_bound(P, nu, nv) > tol
+        bound = 0.125 * (a * hu * hu + 2.0 * b * hu / np.where(finite, nv, 1.0) + c / np.where(finite, nv, 1.0) ** 2)
+        over = finite & (bound > tol[:, None])
         if not over.any():
             break
-        nu = np.where(over, nu + 1.0, nu)
         nv = np.where(over, nv + 1.0, nv)
-    grid = np.stack([nu, nv], axis=1).astype(np.int64)
-    too_many = np.flatnonzero(grid.max(axis=1) > max_segments)
-    if too_many.size:
-        p = int(too_many[0])
+    nv = np.where(nv <= max_segments, nv, np.inf)
+    cells = candidates * nv
+    best = np.argmin(cells, axis=1)                            # first (smallest n_u) on ties
+    rows = np.arange(n)
+    if not np.all(np.isfinite(cells[rows, best])):
+        p = int(np.flatnonzero(~np.isfinite(cells[rows, best]))[0])
         raise ValueError(f"tolerance: {float(tol[p])!r} needs more than max_segments="
                          f"{max_segments} segments on patch {p} (bounds {m[p].tolist()})")
-    return grid.astype(np.int32)
+    return np.stack([best + 1, nv[rows, best]], axis=1).astype(np.int32)
 
 
 def patch_tolerances_from_pixels(patches, model_view, projection, width: int, height: int,

@@ -262,7 +262,11 @@ Fixed while writing the suite (each has a case below that fails without the fix)
   upload inf); `prepare_frame` now raises a SceneError naming `camera`, `objects[i]` or
   `lights[i]`.
 
-Known and left as they are (the cases marked "documented limit" or "xfail"):
+Fixed after the suite found it: `tessellate.grid_for_tolerance` raised for a ruled, twisted
+patch (p_vv = 0, p_uv != 0): its balanced closed form asked for ~1e5 segments. It now tries
+every n_u and takes the cancellation-free largest h_v, keeping the grid with the fewest cells.
+
+Known and left as they are (the cases marked "documented limit"):
 
 - Standard depth loses objects beyond ~n 2^24 (1 - n/z rounds to 1 in D24): use reverse-Z.
   The NumPy reference keeps float64 depth, so there it still shows them.
@@ -272,8 +276,6 @@ Known and left as they are (the cases marked "documented limit" or "xfail"):
   by rounding there, so GPU and reference may disagree on such pixels (the cases use ks = 0).
 - safe_normalize treats |v| <= 1e-12 as zero, so a whole scene scaled below ~1e-12 world
   units loses its lighting (1e-6 is tested and exact).
-- `tessellate.grid_for_tolerance` raises for a patch with p_vv = 0 and a twist (a ruled
-  patch): its balanced closed form asks for ~1e5 segments (xfail cases).
 
 ## Cases
 

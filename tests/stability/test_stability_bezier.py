@@ -66,12 +66,9 @@ CASES = {
     "very curved (heights +-1 on a unit square)": very_curved,
     "ruled and twisted (p_vv = 0, p_uv != 0)": ruled_twisted,
 }
-# tessellate.grid_for_tolerance balances h_u = k / sqrt(M_uu), h_v = k / sqrt(M_vv); with
-# M_vv = 0 (or rounding noise) and M_uv > 0 that asks for ~1e5 segments and raises. Reported
-# with a fix (search n_u, take the cancellation-free h_v = rest / (disc + M_uv h_u)).
-KNOWN_BUG = {"ruled and twisted (p_vv = 0, p_uv != 0)": pytest.mark.xfail(
-    strict=True, raises=ValueError,
-    reason="grid_for_tolerance: p_vv = 0 with a twist needs > max_segments (tessellate.py bug)")}
+# The ruled, twisted patch (M_vv = 0, M_uv > 0) once made grid_for_tolerance ask for ~1e5
+# segments; it now searches n_u and takes the cancellation-free h_v. No case is a known bug.
+KNOWN_BUG: dict = {}
 
 
 def case_params(names):
