@@ -182,3 +182,19 @@ def test_patch_culling_does_not_change_a_pixel(renderer_for, monkeypatch):
     full = r.render(scene)
     assert (culled.color == full.color).all()
     assert (culled.color != culled.color[0, 0]).any(-1).sum() > 500      # the teapot is in the picture
+
+
+def test_second_render_of_a_bezier_scene_does_not_tessellate(renderer_for, monkeypatch):
+    import renderer.tessellate as tessellate
+
+    calls = []
+    original = tessellate.tessellate
+    monkeypatch.setattr(tessellate, "tessellate", lambda *a, **k: calls.append(1) or original(*a, **k))
+    d = scene_dict()
+    d["objects"] = [{"bezier": "teapot", "material": "red", "subdivisions": 5, "rotate": [-90, 1, 0, 0]}]
+    r = renderer_for(48, 36)
+    r.mesh_cache = type(r.mesh_cache)()
+    r.render(Scene.from_dict(d))
+    d["camera"]["eye"] = [1, 1, 6]                 # a new camera: same grid, so the same mesh
+    r.render(Scene.from_dict(d))
+    assert len(calls) == 1
