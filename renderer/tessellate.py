@@ -108,8 +108,8 @@ def grid_for_tolerance(patches, tolerance, max_segments: int = 1024) -> np.ndarr
     """Smallest grids (n_u, n_v) per patch, fewest cells n_u n_v, whose error bound is <= tolerance,
     (N, 2) int32.
 
-    tolerance: object units, a scalar or (N,) array, > 0. Every n_u in 1..max_segments is tried:
-    for each, the largest h_v with M_vv h_v^2 + 2 M_uv h_u h_v <= 8 tol - M_uu h_u^2 is taken in
+    tolerance: object units, a scalar or (N,) array, > 0. Every n_u from 1 to four times the
+    smallest admissible one is tried: for each, the largest h_v with M_vv h_v^2 + 2 M_uv h_u h_v <= 8 tol - M_uu h_u^2 is taken in
     the cancellation-free form rest / (sqrt((M_uv h_u)^2 + M_vv rest) + M_uv h_u), which also holds
     where M_vv = 0 (a ruled, twisted patch). Raises ValueError if a patch would need more than
     max_segments segments in one direction.
@@ -121,7 +121,11 @@ def grid_for_tolerance(patches, tolerance, max_segments: int = 1024) -> np.ndarr
         raise ValueError(f"tolerance: must be finite and > 0, got {tolerance!r}")
     m = second_derivative_bounds(P)
     a, b, c = (m[:, k:k + 1] for k in range(3))              # (N, 1) each
-    candidates = np.arange(1, max_segments + 1, dtype=np.float64)[None, :]
+    # n_u below sqrt(M_uu / (8 tol)) leaves no budget for v; far above it the cells only grow (or,
+    # with M_vv = 0, fall by under 7 % beyond 4x): search 1 .. 4x the smallest admissible n_u.
+    smallest = np.ceil(np.sqrt(a[:, 0] / (8.0 * tol)))
+    count = int(min(max_segments, 4.0 * smallest.max() + 4.0))
+    candidates = np.arange(1, count + 1, dtype=np.float64)[None, :]
     hu = 1.0 / candidates                                      # (1, S)
     rest = 8.0 * tol[:, None] - a * hu * hu                    # (N, S)
     with np.errstate(divide="ignore", invalid="ignore"):
