@@ -58,11 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--shading", choices=("flat", "gouraud", "phong"))
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
-    bench = commands.add_parser("bench", help="measure run time against error (docs/benchmarks.md)")
-    bench.add_argument("--quick", action="store_true", help="fewer sizes and repeats (about a minute)")
-    bench.add_argument("--output", metavar="MD", help="write the tables as Markdown (e.g. docs/benchmarks.md)")
-    bench.add_argument("--plot", metavar="DIR", help="write plots as PNG (needs matplotlib: the 'bench' extra)")
-    bench.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None)
+    from .bench import add_arguments as bench_arguments   # light: argparse and NumPy only
+
+    bench_arguments(commands.add_parser("bench", help="measure run time against error (docs/benchmarks.md)"))
     return parser
 
 

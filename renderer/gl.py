@@ -1,7 +1,8 @@
 """The only module that draws with ModernGL: context, framebuffers, buffers, programs.
 
-A Renderer owns one context for its lifetime and caches GPU buffers by mesh content and
-programs by shader variant, so a second frame with a new camera only re-uploads uniforms.
+A Renderer owns one context for its lifetime and caches GPU buffers by mesh content,
+programs by shader variant, the prepared frame of an unchanged scene and the uniform values
+each program holds, so a second frame re-uploads only what changed (docs/benchmarks.md).
 Scene objects never hold GPU handles; close() releases everything and is idempotent.
 """
 from __future__ import annotations
@@ -16,6 +17,7 @@ from . import transforms
 from .context import create_context
 from .frame import Frame
 from .prepare import MeshCache, PreparedFrame, prepare_frame
+from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES
 from .scene_input import as_scene
 from .shaders import build_program
 from .errors import ContextError
@@ -29,6 +31,7 @@ _GL_DEPTH_COMPONENT32F = 0x8CAC
 _GL_LOWER_LEFT = 0x8CA1
 _GL_NEGATIVE_ONE_TO_ONE = 0x935E
 _GL_ZERO_TO_ONE = 0x935F
+_GL_PACK_INVERT_MESA = 0x8758   # GL_MESA_pack_invert: glReadPixels returns the top row first
 
 
 class _RawGL:
@@ -43,6 +46,7 @@ class _RawGL:
         self.renderbuffer_storage_multisample = function(
             "glRenderbufferStorageMultisample", ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_int,
             ctypes.c_int)
+        self.pixel_store = function("glPixelStorei", ctypes.c_uint, ctypes.c_int)
 
     def float_depth(self, renderbuffer, samples: int, width: int, height: int) -> None:
         """Re-specify a ModernGL depth renderbuffer as 32-bit float (reverse-Z needs the precision)."""
@@ -74,7 +78,14 @@ class Renderer:
         self._programs: dict[tuple, object] = {}  # sorted defines -> Program
         self._arrays: dict[tuple, object] = {}    # (mesh key, program key) -> VertexArray
         self._targets: dict[bool, tuple] = {}     # reverse_z -> framebuffers
-        self._color = np.empty((self.height, self.width, 4), dtype=np.uint8)   # read-back target
+        # program key -> {uniform name: [Uniform, bytes last written]}: unchanged values are not re-sent
+        self._uniform_slots: dict[tuple, dict[str, list]] = {}
+        self._payloads: tuple = (None, {})       # (PreparedFrame, {draw index: uniform bytes}) of the last frame
+        self._last_prepared: tuple | None = None # (scene, key, PreparedFrame): an unchanged scene is not re-prepared
+        self._clip_mode: int | None = None       # glClipControl depth mode last set
+        # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
+        self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
+        self._color = None if self._pack_invert else np.empty((self.height, self.width, 4), dtype=np.uint8)
         self._closed = False
 
     # --- lifetime -------------------------------------------------------------------------------
@@ -94,6 +105,8 @@ class Renderer:
                 if obj is not None:
                     obj.release()
         self._arrays.clear(), self._buffers.clear(), self._programs.clear(), self._targets.clear()
+        self._uniform_slots.clear()
+        self._payloads, self._last_prepared = (None, {}), None
         self._gl.release()
 
     def __enter__(self) -> "Renderer":
@@ -104,10 +117,24 @@ class Renderer:
 
     # --- rendering ------------------------------------------------------------------------------
     def render(self, scene, *, shading: str | None = None, depth: bool = False) -> Frame:
-        """Render a Scene (or dict, or path to a .toml) to a Frame of this renderer's size."""
-        prepared = prepare_frame(as_scene(scene), self.width, self.height, shading=shading,
-                                 cache=self.mesh_cache)
-        return self.render_prepared(prepared, depth=depth)
+        """Render a Scene (or dict, or path to a .toml) to a Frame of this renderer's size.
+
+        The prepared frame of the previous call is reused when the scene is equal to it (same
+        materials, same mesh and patch files on disk) and shading is the same: a repeated frame
+        costs no Python geometry work. Any change (camera, light, object) prepares afresh.
+        """
+        return self.render_prepared(self._prepare(as_scene(scene), shading), depth=depth)
+
+    def _prepare(self, scene, shading: str | None) -> PreparedFrame:
+        stamps = _file_stamps(scene)
+        key = (shading, tuple(scene.materials.items()), stamps)
+        last = self._last_prepared
+        # The key holds a copy of the materials: the one mutable part of a frozen Scene.
+        if stamps is not None and last is not None and last[1] == key and (last[0] is scene or last[0] == scene):
+            return last[2]
+        prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache)
+        self._last_prepared = (scene, key, prepared) if stamps is not None else None
+        return prepared
 
     def render_prepared(self, prepared: PreparedFrame, *, depth: bool = False) -> Frame:
         if self._closed:
@@ -120,12 +147,14 @@ class Renderer:
         if prepared.reverse_z and self._raw.clip_control is None:
             raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
                                f"{self.info.renderer}; without it reverse-Z gains little")
-        if self._raw.clip_control is not None:
+        clip_mode = _GL_ZERO_TO_ONE if prepared.reverse_z else _GL_NEGATIVE_ONE_TO_ONE
+        if self._raw.clip_control is not None and clip_mode != self._clip_mode:
             # Reverse-Z uses the [0, 1] clip range so that depth = n / z keeps float32's precision.
-            self._raw.clip_control(_GL_LOWER_LEFT, _GL_ZERO_TO_ONE if prepared.reverse_z else _GL_NEGATIVE_ONE_TO_ONE)
+            # The context is this renderer's own, so the mode it set last is still in force.
+            self._raw.clip_control(_GL_LOWER_LEFT, clip_mode)
+            self._clip_mode = clip_mode
         draw_fbo, resolve_fbo = self._framebuffers(prepared.reverse_z)
-        draw_fbo.use()
-        ctx.viewport = (0, 0, self.width, self.height)
+        draw_fbo.use()                           # also sets the viewport to the whole framebuffer
         ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
         ctx.disable(ctx.BLEND)
         ctx.enable(ctx.DEPTH_TEST)
@@ -133,23 +162,49 @@ class Renderer:
         draw_fbo.depth_mask = True
         r, g, b, a = (float(c) for c in np.clip(prepared.background, 0.0, 1.0))
         draw_fbo.clear(r, g, b, a, depth=0.0 if prepared.reverse_z else 1.0)
-        for draw in prepared.draws:
-            self._draw(prepared, draw, draw_fbo)
+        payloads = self._draw_payloads(prepared)
+        for index, draw in enumerate(prepared.draws):
+            self._draw(prepared, draw, index, payloads, draw_fbo)
         draw_fbo.depth_mask = True
         source = draw_fbo
         if resolve_fbo is not None:              # MSAA only: resolve into single-sample storage
             ctx.copy_framebuffer(resolve_fbo, draw_fbo)
             source = resolve_fbo
-        source.read_into(self._color, components=4, alignment=1)
-        color = self._color[::-1].copy()         # GL's row 0 is the bottom of the image
-        depth_image = None
-        if depth:
-            raw = source.read(components=1, attachment=-1, dtype="f4", alignment=1)
-            depth_image = np.frombuffer(raw, dtype=np.float32).reshape(self.height, self.width)[::-1].copy()
+        color, depth_image = self._read(source, depth)
         return Frame(color=color, depth=depth_image, gl_renderer=self.info.renderer,
                      projection=prepared.projection, reverse_z=prepared.reverse_z)
 
     # --- internals ------------------------------------------------------------------------------
+    def _read(self, source, depth: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Colour (H, W, 4) uint8 and, if asked, depth (H, W) float32, row 0 at the top, each a
+        new array. GL's row 0 is the bottom: with GL_MESA_pack_invert the driver writes the rows
+        top first straight into the result; elsewhere a flipped copy of a preallocated read."""
+        shape = (self.height, self.width)
+        if self._pack_invert:
+            color = np.empty(shape + (4,), dtype=np.uint8)
+            depth_image = np.empty(shape, dtype=np.float32) if depth else None
+            self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
+            try:
+                source.read_into(color, components=4, alignment=1)
+                if depth:
+                    source.read_into(depth_image, components=1, attachment=-1, dtype="f4", alignment=1)
+            finally:                             # leave the pack state as GL's default for others
+                self._raw.pixel_store(_GL_PACK_INVERT_MESA, 0)
+            return color, depth_image
+        source.read_into(self._color, components=4, alignment=1)
+        color = self._color[::-1].copy()
+        depth_image = None
+        if depth:
+            raw = source.read(components=1, attachment=-1, dtype="f4", alignment=1)
+            depth_image = np.frombuffer(raw, dtype=np.float32).reshape(shape)[::-1].copy()
+        return color, depth_image
+
+    def _draw_payloads(self, prepared: PreparedFrame) -> dict:
+        """Uniform bytes by draw index, built once per PreparedFrame (a repeated frame reuses them)."""
+        if self._payloads[0] is not prepared:
+            self._payloads = (prepared, {})
+        return self._payloads[1]
+
     def _framebuffers(self, reverse_z: bool):
         target = self._targets.get(reverse_z)
         if target is None:
@@ -191,8 +246,13 @@ class Renderer:
         vao = self._arrays.get((mesh.key, program_key))
         if vao is None:
             vbo, ibo = buffers
+            # A variant without lights compiles in_normal out: skip its 12 bytes instead.
+            if program.get("in_normal", None) is None:
+                layout = (vbo, "3f 3x4", "in_position")
+            else:
+                layout = (vbo, "3f 3f", "in_position", "in_normal")
             vao = self._arrays[(mesh.key, program_key)] = self.ctx.vertex_array(
-                program, [(vbo, "3f 3f", "in_position", "in_normal")], index_buffer=ibo, index_element_size=4)
+                program, [layout], index_buffer=ibo, index_element_size=4)
         return vao
 
     def _evict(self, mesh_key: str) -> None:
@@ -203,10 +263,24 @@ class Renderer:
         vbo.release()
         ibo.release()
 
-    def _draw(self, prepared: PreparedFrame, draw, fbo) -> None:
+    def _draw(self, prepared: PreparedFrame, draw, index: int, payloads: dict, fbo) -> None:
         ctx = self.ctx
-        program_key, program = self._program(prepared.defines(draw))
-        upload_uniforms(program, prepared, draw)
+        cached = payloads.get(index)
+        if cached is None:
+            cached = payloads[index] = (prepared.defines(draw), uniform_values(prepared, draw))
+        defines, values = cached
+        program_key, program = self._program(defines)
+        slots = self._uniform_slots.get(program_key)
+        if slots is None:
+            slots = self._uniform_slots[program_key] = {}
+        for name, data in values:
+            slot = slots.get(name)
+            if slot is None:
+                # A uniform the variant compiled out (or the GLSL compiler removed) is simply absent.
+                slot = slots[name] = [program.get(name, None), None]
+            if slot[0] is not None and slot[1] != data:   # bytes compare: identity first, then memcmp
+                slot[0].write(data)
+                slot[1] = data
         if draw.transparent:
             ctx.enable(ctx.BLEND)
             ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
@@ -235,28 +309,56 @@ def _set(program, name: str, value: bytes) -> None:
         uniform.write(value)
 
 
-def upload_uniforms(program, prepared: PreparedFrame, draw) -> None:
-    """All uniforms for one draw: matrices through transforms.to_gl (the one float64 -> float32 place)."""
-    _set(program, "u_mvp", transforms.to_gl(draw.mvp))
-    _set(program, "u_model_view", transforms.to_gl(draw.model_view))
-    _set(program, "u_normal_matrix", transforms.to_gl(draw.normal_matrix))
+def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
+    """(uniform name, bytes) for one draw: matrices through transforms.to_gl (the one
+    float64 -> float32 place), colours and light arrays as float32, light kinds as int32."""
     material = draw.material
     f32 = lambda values: np.asarray(values, dtype="f4").tobytes()   # noqa: E731
-    _set(program, "u_global_ambient", f32(prepared.global_ambient))
-    _set(program, "u_ka", f32(material.ambient))
-    _set(program, "u_kd", f32(material.diffuse))
-    _set(program, "u_ks", f32(material.specular))
-    _set(program, "u_ke", f32(material.emissive))
-    _set(program, "u_shininess", f32([material.shininess]))
-    _set(program, "u_alpha", f32([material.alpha]))
+    values = [
+        ("u_mvp", transforms.to_gl(draw.mvp)),
+        ("u_model_view", transforms.to_gl(draw.model_view)),
+        ("u_normal_matrix", transforms.to_gl(draw.normal_matrix)),
+        ("u_global_ambient", f32(prepared.global_ambient)),
+        ("u_ka", f32(material.ambient)),
+        ("u_kd", f32(material.diffuse)),
+        ("u_ks", f32(material.specular)),
+        ("u_ke", f32(material.emissive)),
+        ("u_shininess", f32([material.shininess])),
+        ("u_alpha", f32([material.alpha])),
+    ]
     lights = prepared.lights
     if lights:
-        _set(program, "u_light_kind", np.asarray([l.kind for l in lights], dtype="i4").tobytes())
-        for name, attribute in (("position", "position"), ("ambient", "ambient"), ("diffuse", "diffuse"),
-                                ("specular", "specular"), ("attenuation", "attenuation"), ("axis", "axis")):
-            _set(program, f"u_light_{name}", f32([getattr(l, attribute) for l in lights]))
-        _set(program, "u_light_cos_cutoff", f32([l.cos_cutoff for l in lights]))
-        _set(program, "u_light_exponent", f32([l.exponent for l in lights]))
+        values.append(("u_light_kind", np.asarray([l.kind for l in lights], dtype="i4").tobytes()))
+        for name in ("position", "ambient", "diffuse", "specular", "attenuation", "axis"):
+            values.append((f"u_light_{name}", f32([getattr(l, name) for l in lights])))
+        values.append(("u_light_cos_cutoff", f32([l.cos_cutoff for l in lights])))
+        values.append(("u_light_exponent", f32([l.exponent for l in lights])))
+    return values
+
+
+def upload_uniforms(program, prepared: PreparedFrame, draw) -> None:
+    """Write every uniform of one draw into `program` (no caching: for programs outside a Renderer)."""
+    for name, data in uniform_values(prepared, draw):
+        _set(program, name, data)
+
+
+def _file_stamps(scene) -> tuple | None:
+    """(path, mtime_ns, size) of every mesh and patch file the scene reads; None if one is
+    missing (prepare_frame then reports it). A changed file makes the scene a new one."""
+    stamps = []
+    for obj in scene.objects:
+        for source in (obj.mesh, obj.bezier):
+            if source is None or source in _BUILTIN_SOURCES:
+                continue
+            try:
+                stat = os.stat(source)
+            except OSError:
+                return None
+            stamps.append((source, stat.st_mtime_ns, stat.st_size))
+    return tuple(stamps)
+
+
+_BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)
 
 
 _default_renderers: dict[tuple, Renderer] = {}
