@@ -2,7 +2,8 @@
 
 The grid comes from `subdivisions`, an object-space `tolerance`, or `tolerance_px` (pixels
 for this camera and image size; the default, 0.5 px). Meshes are cached by (patch data,
-grid), so a camera move that keeps every patch's grid does not tessellate again.
+grid); a pixel-tolerance object keeps its last grid while that is fine enough and at most
+twice as fine as needed, so a camera move does not tessellate again.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from .errors import SceneError
 from .mesh import Mesh
 
 DEFAULT_TOLERANCE_PX = 0.5
+HEADROOM = 0.8      # new pixel-tolerance grids are built for 0.8 of the tolerance (_pixel_tolerance_grid)
 
 
 def _patches(obj, field: str, cache) -> tuple[np.ndarray, str]:
@@ -60,6 +62,23 @@ def _subset(mesh: Mesh, tessellated, visible: np.ndarray) -> Mesh:
     return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3).astype(np.uint32))
 
 
+def _pixel_tolerance_grid(cache, digest: str, patches: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
+    """A pixel tolerance asks for a new grid whenever the camera moves. The grid last used for
+    these patches is kept while its error bound still meets every patch's tolerance and it has at
+    most four times the cells needed (twice as fine a side), so a camera move re-uploads only
+    uniforms and a large zoom-out still coarsens the mesh. A new grid is built for HEADROOM of the
+    tolerance, so that small moves towards the object keep it too."""
+    last = cache.get(("bezier-last-grid", digest), dict)   # one mutable slot per patch set
+    previous = last.get("grid")
+    if previous is not None:
+        needed = tessellate.grid_for_tolerance(patches, tolerance)
+        fine_enough = np.all(tessellate.error_bound(patches, previous[:, 0], previous[:, 1]) <= tolerance)
+        if fine_enough and previous.prod(axis=1).sum() <= 4 * needed.prod(axis=1).sum():
+            return previous
+    last["grid"] = tessellate.grid_for_tolerance(patches, HEADROOM * tolerance)
+    return last["grid"]
+
+
 def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, height: int,
                 reverse_z: bool = False) -> Mesh | None:
     """The tessellated Mesh of a Bezier object's visible patches (float32 positions, analytic
@@ -71,13 +90,12 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
     try:
         if obj.subdivisions is not None:
             grid = np.full((len(patches), 2), int(obj.subdivisions), dtype=np.int32)
+        elif obj.tolerance is not None:
+            grid = tessellate.grid_for_tolerance(patches, obj.tolerance)
         else:
-            if obj.tolerance is not None:
-                tolerance = obj.tolerance
-            else:
-                tolerance = tessellate.patch_tolerances_from_pixels(
-                    patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)
-            grid = tessellate.grid_for_tolerance(patches, tolerance)
+            tolerance = tessellate.patch_tolerances_from_pixels(
+                patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)
+            grid = _pixel_tolerance_grid(cache, digest, patches, tolerance)
     except ValueError as error:
         option = "subdivisions" if obj.subdivisions is not None else (
             "tolerance" if obj.tolerance is not None else "tolerance_px")

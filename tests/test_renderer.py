@@ -198,3 +198,36 @@ def test_second_render_of_a_bezier_scene_does_not_tessellate(renderer_for, monke
     d["camera"]["eye"] = [1, 1, 6]                 # a new camera: same grid, so the same mesh
     r.render(Scene.from_dict(d))
     assert len(calls) == 1
+
+
+def test_pixel_tolerance_keeps_a_fine_enough_grid_across_camera_moves(renderer_for):
+    """A small camera move keeps the last (still fine enough) grid: no new mesh. A large zoom-out
+    coarsens it; zooming back in refines it again. The grid used always meets the tolerance."""
+    from renderer.bezier import teapot_patches
+    from renderer.prepare import MeshCache, prepare_frame
+    from renderer.tessellate import error_bound, patch_tolerances_from_pixels
+
+    d = scene_dict()
+    d["objects"] = [{"bezier": "teapot", "material": "red", "tolerance_px": 0.5, "rotate": [-90, 1, 0, 0],
+                     "scale": [0.5, 0.5, 0.5]}]
+    d["camera"]["far"] = 400.0
+    cache = MeshCache()
+    patches = teapot_patches()
+
+    def mesh_at(eye):
+        d["camera"]["eye"] = eye
+        prepared = prepare_frame(Scene.from_dict(d), 160, 120, cache=cache)
+        draw = prepared.draws[0]
+        tolerance = patch_tolerances_from_pixels(patches, draw.model_view, prepared.projection, 160, 120, 0.5)
+        digest = cache.get(("patches", "teapot"), None)[1]
+        grid = cache.get(("bezier-last-grid", digest), None)["grid"]
+        assert np.all(error_bound(patches, grid[:, 0], grid[:, 1]) <= tolerance)
+        return draw.mesh
+
+    first = mesh_at([0, 0, 6])
+    for eye in ([0.3, 0.2, 5.9], [-0.4, 0.1, 5.8], [0.0, 0.5, 6.3]):
+        assert mesh_at(eye) is first             # small moves: same mesh, only uniforms change
+    far = mesh_at([0, 0, 60])
+    assert far.triangle_count < first.triangle_count / 4
+    back = mesh_at([0, 0, 6])
+    assert back.triangle_count >= first.triangle_count * 0.9
