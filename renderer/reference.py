@@ -1,8 +1,9 @@
 """The NumPy reference renderer: the GPU pipeline of gl.py re-done in float64.
 
 Owns clipping, viewport, sub-pixel snapping, rasterization with llvmpipe's fill rule,
-depth test, perspective-correct interpolation, 8-bit output and blending, and the
-silhouette edge mask. Lighting only through renderer.shading; inputs only from prepare.
+the depth test in the GPU's depth formats (24-bit UNORM, or float32 for reverse-Z),
+perspective-correct interpolation, 8-bit output and blending, and the silhouette edge mask.
+Geometry is float64 up to the window depth. Lighting only through renderer.shading.
 """
 from __future__ import annotations
 
@@ -22,6 +23,10 @@ GL_RENDERER = "reference (NumPy float64)"
 # it evaluates its integer edge functions; coverage only matches when we snap the same way.
 SUBPIXEL_BITS = 8
 SUBPIXEL = 1 << SUBPIXEL_BITS
+
+# gl.py's depth renderbuffers: GL_DEPTH_COMPONENT24 (standard) and GL_DEPTH_COMPONENT32F (reverse-Z).
+D24_BITS = 24
+D24_MAX = (1 << D24_BITS) - 1          # the UNORM value of depth 1.0, the standard clear value
 
 # Pixels tested per vectorized rasterization chunk (bounds the temporary arrays).
 _CHUNK_PIXELS = 1 << 20
@@ -230,6 +235,36 @@ def _window_depth(clip: np.ndarray, indices: np.ndarray, tri: np.ndarray, b: np.
     return np.clip(depth, 0.0, 1.0)                        # GL clamps to the depth range
 
 
+def stored_depth(window_depth: np.ndarray, reverse_z: bool) -> np.ndarray:
+    """The values the depth test compares and the depth buffer holds, from window depth in [0, 1].
+
+    Standard frames, D24: llvmpipe's lp_build_clamped_float_to_unsigned_norm for 24 bits
+    (= float32's mantissa + 1): the float32 depth times 16777215 in float32, rounded to the
+    nearest integer, ties to even (cvtps2dq). Measured bit-exact on Mesa 22.3 (EGL and OSMesa)
+    for 2^20 depths, a fifth of them at or next to float32 product ties; rounding the float64
+    product got 7 % of those wrong, truncation 24 %. Returns int64 in [0, D24_MAX], same shape.
+    Reverse-Z frames, D32F: the window depth as float32. Either way a depth within float32
+    rounding of 1 becomes 1.0, which for D24 is the cleared value (LESS fails).
+    """
+    z32 = np.asarray(window_depth, dtype=np.float64).astype(np.float32)
+    if reverse_z:
+        return z32
+    return np.rint(z32 * np.float32(D24_MAX)).astype(np.int64)
+
+
+def read_back_depth(stored: np.ndarray, reverse_z: bool) -> np.ndarray:
+    """float32 depth, same shape, as glReadPixels(GL_DEPTH_COMPONENT, GL_FLOAT) returns `stored_depth`.
+
+    D24: Mesa's unpack of Z24 to float, (float)(d / 16777215.0) in double: measured bit-exact
+    for every d in [0, 2^24) reached from a float32 depth; it inverts stored_depth exactly.
+    D32F: the stored float32 itself.
+    """
+    stored = np.asarray(stored)
+    if reverse_z:
+        return stored.astype(np.float32)
+    return (stored.astype(np.float64) / D24_MAX).astype(np.float32)
+
+
 # --- shading --------------------------------------------------------------------------------------
 class _DrawShader:
     """Vertex-stage values of one draw (eye positions, normals, lit vertex colours), made once."""
@@ -398,22 +433,25 @@ def _mark_segments(segments: np.ndarray, prepared: PreparedFrame, mask: np.ndarr
 def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: dict | None = None) -> Frame:
     """Render a PreparedFrame exactly as gl.py's GPU path does, in float64. Returns a Frame.
 
-    Frame.color (H, W, 4) uint8 row 0 at the top; Frame.depth (H, W) float32 window depth
-    when depth=True; Frame.edge_mask (H, W) bool, the pixels to leave out of a comparison:
-    a pixel is marked when (a) its 3x3 neighbourhood holds a different visible opaque object
-    (or background) or a different topmost transparent object, or (b) it is within one pixel
-    (3x3) of a pixel crossed by a silhouette edge of any draw (`silhouette_edges`, clipped to
-    the view volume). timings, when given, receives seconds for "rasterize", "shade", "edges".
+    Frame.color (H, W, 4) uint8 row 0 at the top; Frame.depth (H, W) float32 when depth=True,
+    the depth buffer as the GPU reads it back (`read_back_depth`: D24 / 16777215, or D32F);
+    Frame.edge_mask (H, W) bool, the pixels to leave out of a comparison: a pixel is marked
+    when (a) its 3x3 neighbourhood holds a different visible opaque object (or background) or
+    a different topmost transparent object, or (b) it is within one pixel (3x3) of a pixel
+    crossed by a silhouette edge of any draw (`silhouette_edges`, clipped to the view
+    volume). timings, when given, receives seconds for "rasterize", "shade", "edges".
     """
     if not isinstance(prepared, PreparedFrame):
         raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
     start = time.perf_counter()
     width, height = prepared.width, prepared.height
     n_pixels = width * height
-    clear_depth = 0.0 if prepared.reverse_z else 1.0
+    # The depth buffer in the GPU's format: D32F cleared to 0, or D24 cleared to 1.0 (D24_MAX).
+    reverse_z = prepared.reverse_z
+    clear_depth = np.float32(0.0) if reverse_z else D24_MAX
     color = np.empty((n_pixels, 4), dtype=np.uint8)
     color[:] = to_unorm8(np.asarray(prepared.background, dtype=np.float64))
-    depth_buffer = np.full(n_pixels, clear_depth)
+    depth_buffer = np.full(n_pixels, clear_depth, dtype=np.float32 if reverse_z else np.int64)
 
     # Rasterize every draw: fragments with (draw, triangle, pixel, barycentrics, depth, facing).
     fragments = []
@@ -425,7 +463,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
         parent = geometry.parent[tri]
         indices = draw.mesh.indices.astype(np.int64)
         b = _barycentrics(geometry.clip, indices, parent, x, y, width, height)
-        z = _window_depth(geometry.clip, indices, parent, b, prepared.reverse_z)
+        z = stored_depth(_window_depth(geometry.clip, indices, parent, b, reverse_z), reverse_z)
         fragments.append((parent, y * width + x, b, z, geometry.front[tri]))
     rasterized = time.perf_counter()
 
@@ -436,8 +474,9 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     transparent = [d for d, draw in enumerate(prepared.draws) if draw.transparent]
 
     # Opaque: depth test + write, no blending. The surviving fragment of a pixel is the first
-    # drawn among those of least depth (LESS; GREATER for reverse-Z), so resolve all at once
-    # and shade each pixel once (deferred), which gives the same image as drawing in order.
+    # drawn among those of least stored depth (LESS; GREATER for reverse-Z), so resolve all at
+    # once and shade each pixel once (deferred), which gives the same image as drawing in order.
+    # Stored depth, not float64 depth: fragments that round to one D24 (or float32) value tie.
     if opaque:
         draw_id = np.concatenate([np.full(len(fragments[d][0]), d) for d in opaque])
         parent = np.concatenate([fragments[d][0] for d in opaque])
@@ -445,9 +484,9 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
         b = np.concatenate([fragments[d][2] for d in opaque])
         z = np.concatenate([fragments[d][3] for d in opaque])
         front = np.concatenate([fragments[d][4] for d in opaque])
-        passes = z > clear_depth if prepared.reverse_z else z < clear_depth
+        passes = z > clear_depth if reverse_z else z < clear_depth
         draw_id, parent, pixel, b, z, front = (a[passes] for a in (draw_id, parent, pixel, b, z, front))
-        order_key = -z if prepared.reverse_z else z
+        order_key = -z if reverse_z else z
         order = np.lexsort((parent, draw_id, order_key, pixel))
         first = np.ones(len(order), dtype=bool)
         first[1:] = pixel[order][1:] != pixel[order][:-1]
@@ -470,7 +509,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
         z = np.concatenate([fragments[d][3] for d in transparent])
         front = np.concatenate([fragments[d][4] for d in transparent])
         stored = depth_buffer[pixel]
-        passes = z > stored if prepared.reverse_z else z < stored
+        passes = z > stored if reverse_z else z < stored
         draw_id, parent, pixel, b, front = (a[passes] for a in (draw_id, parent, pixel, b, front))
         src = np.empty((len(pixel), 4))
         for d in transparent:
@@ -500,7 +539,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     if timings is not None:
         timings.update(rasterize=rasterized - start, shade=shaded - rasterized, edges=finished - shaded)
 
-    depth_image = depth_buffer.reshape(height, width)[::-1].astype(np.float32) if depth else None
+    depth_image = read_back_depth(depth_buffer.reshape(height, width)[::-1], reverse_z) if depth else None
     return Frame(color=color.reshape(height, width, 4)[::-1].copy(), depth=depth_image,
                  gl_renderer=GL_RENDERER, projection=prepared.projection, reverse_z=prepared.reverse_z,
                  edge_mask=edges[::-1].copy())

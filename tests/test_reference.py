@@ -1,6 +1,7 @@
 """The NumPy reference renderer against closed forms: fill rule, shared edges, near-plane
-clipping, perspective-correct interpolation, depth order, culling and winding, the flat
-provoking vertex and 8-bit alpha blending. No GPU is involved here."""
+clipping, perspective-correct interpolation, depth order and the depth formats (D24 rounding,
+float32 for reverse-Z), culling and winding, the flat provoking vertex and 8-bit alpha
+blending. No GPU is involved here."""
 from __future__ import annotations
 
 from fractions import Fraction
@@ -341,6 +342,148 @@ def test_equal_depth_first_drawn_wins_and_reverse_z_keeps_the_nearer():
     assert f.depth[6, 6] == np.float32(0.6) and f.depth[0, 0] == 0.0
     f = reference.render_prepared(frame([at(0.3, (1, 0, 0)), at(0.3, (0, 1, 0))], size, reverse_z=True))
     assert tuple(f.color[6, 6]) == (255, 0, 0, 255)        # ties: the first drawn stays
+
+
+# --- depth formats: D24 for standard frames, float32 for reverse-Z -------------------------------
+F32 = np.float32
+RED, GREEN = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
+
+
+def quarter_d24(m: int) -> int:
+    """Closed form of llvmpipe's D24 value of the float32 depth z = m 2^-25, 2^23 <= m < 2^24.
+
+    In [0.25, 0.5) the exact product z (2^24 - 1) = m/2 - m 2^-25 lies 0.25..0.5 below m/2;
+    float32's spacing there is 0.5, so the float32 product is m/2 - 1/2. Rounded to the nearest
+    integer, ties to even: (m - 1)/2 for odd m; m/2 - 1 or m/2 (whichever is even) for even m.
+    With m = 4j + r that is 2j for r = 0, 1, 2 and 2j + 1 for r = 3: buckets of 3 and 1 float32
+    values, where rounding the exact product would give 2j, 2j, 2j+1, 2j+1 and truncating
+    the float32 product 2j-1, 2j, 2j, 2j+1.
+    """
+    j, r = divmod(m, 4)
+    return 2 * j + (1 if r == 3 else 0)
+
+
+def quarter_depth(m: int) -> float:
+    return m * 2.0 ** -25
+
+
+def depth_pairs_frame(pairs, *, reverse_z=False, lights=()):
+    """Pair i: a red quad and then a green one over the 2 x 4 pixels at columns 2i, 2i + 1.
+
+    pairs: (first, second) window depths, each a float (exact in float32) or (depth, t): the
+    quad's vertices carry `depth` and its mvp adds t to the clip z, so the GPU's float32
+    clip z is round(depth + t) while the float64 pipeline keeps depth + t exactly.
+    """
+    size = (2 * len(pairs), 4)
+    draws = []
+    for i, pair in enumerate(pairs):
+        for spec, colour in zip(pair, (RED, GREEN)):
+            depth, t = spec if isinstance(spec, tuple) else (spec, 0.0)
+            z_ndc = depth if reverse_z else 2.0 * depth - 1.0     # window = (z_ndc + 1) / 2
+            assert float(F32(z_ndc)) == z_ndc, "hand-made depths must be float32 values"
+            mvp = window_mvp(*size)
+            mvp[2, 3] = t
+            corners = [(2 * i, 0, z_ndc), (2 * i + 2, 0, z_ndc), (2 * i + 2, 4, z_ndc), (2 * i, 4, z_ndc)]
+            draws.append(item(corners, [[0, 1, 2], [0, 2, 3]], mvp=mvp, size=size,
+                              mat=material(emissive=colour)))
+    return frame(draws, size, lights=lights, reverse_z=reverse_z)
+
+
+def pair_winners(f) -> list[str]:
+    """'first', 'second' or 'none' per pair, read at each pair's pixels (all must agree)."""
+    names = {(255, 0, 0): "first", (0, 255, 0): "second", (0, 0, 0): "none"}
+    out = []
+    for i in range(f.color.shape[1] // 2):
+        seen = {tuple(int(c) for c in p[:3]) for p in f.color[:, 2 * i:2 * i + 2].reshape(-1, 4)}
+        assert len(seen) == 1, f"pair {i}: mixed pixels {seen}"
+        out.append(names[seen.pop()])
+    return out
+
+
+# (first, second) as m of z = m 2^-25 in [0.25, 0.5): the second is nearer by 1..2 float32 steps.
+J = 2_400_001                                 # any j with 2^21 < j < 2^22 - 1: m in [2^23, 2^24)
+D24_PAIRS = [(4 * J + 2, 4 * J + 1),          # one D24 value: tie, the first stays
+             (4 * J + 1, 4 * J),              # tie (truncation would separate them)
+             (4 * J + 2, 4 * J),              # tie, two float32 steps apart (every other rule separates)
+             (4 * J + 3, 4 * J + 2),          # 2j+1 against 2j: the second wins (exact rounding: tie)
+             (4 * J + 4, 4 * J + 3),          # 2j+2 against 2j+1: the second wins
+             (4 * J, 4 * J - 1)]              # 2j against 2j-1: the second wins
+
+
+def d24_pair_expectation():
+    """Pairs of window depths and the winner of each under LESS on D24 values (closed form)."""
+    pairs = [(quarter_depth(a), quarter_depth(b)) for a, b in D24_PAIRS]
+    winners = ["second" if quarter_d24(b) < quarter_d24(a) else "first" for a, b in D24_PAIRS]
+    # In [0.5, 1) float32 and D24 have the same spacing: one float32 step is one D24 step.
+    pairs.append((0.75, float(np.nextafter(F32(0.75), F32(0)))))
+    winners.append("second")
+    # z_ndc = 1 - 2^-24 (the float32 below 1): window depth 1 - 2^-25 rounds to 1.0 in float32,
+    # D24 16777215 = the cleared value, fails LESS. 1 - 2^-23 gives 1 - 2^-24, D24 16777214.
+    pairs.append((1.0 - 2.0 ** -25, 1.0 - 2.0 ** -25))
+    winners.append("none")
+    pairs.append((1.0 - 2.0 ** -24, 1.0 - 2.0 ** -24))
+    winners.append("first")
+    return pairs, winners
+
+
+# Reverse-Z pairs around 0.5 (float32 spacing 2^-24 above it): the second quad's clip z is
+# 0.5 + t, which float32 rounds to 0.5 (a tie: the first stays) or to 0.5 + 2^-24 (GREATER wins).
+REVERSE_Z_PAIRS = [(0.5, (0.5, 2.0 ** -30), "first"),        # far below half a step
+                   (0.5, (0.5, 2.0 ** -25), "first"),        # exactly half a step: ties to even, 0.5
+                   (0.5, (0.5, 3.0 * 2.0 ** -26), "second"),  # 3/4 step: rounds up
+                   (0.5, (0.5, 2.0 ** -24), "second"),
+                   # Where D24 ties (4j and 4j+1 share a D24 value) float32 still separates.
+                   (quarter_depth(4 * J), quarter_depth(4 * J + 1), "second")]
+
+
+def test_d24_value_is_the_float32_product_rounded_to_even():
+    """stored_depth against the closed form over whole ranges of float32 depths."""
+    m = np.arange(2 ** 23, 2 ** 24, 97, dtype=np.int64)
+    z = m * 2.0 ** -25                                     # every float32 in [0.25, 0.5) is one of these
+    np.testing.assert_array_equal(reference.stored_depth(z, False), [quarter_d24(int(k)) for k in m])
+    # The float32 product matters: rounding the exact product disagrees for m = 2 mod 4.
+    exact = np.rint(z * reference.D24_MAX).astype(np.int64)
+    assert np.all((exact != reference.stored_depth(z, False)) == (m % 4 == 2))
+    # [0.5, 1]: z = m 2^-24, product m - m 2^-24 with the fraction in (1/2, 1]: D24 = m - 1,
+    # and the read-back (d / (2^24 - 1) in float32) gives z back exactly.
+    m = np.arange(2 ** 23 + 1, 2 ** 24 + 1, 89, dtype=np.int64)
+    z = m * 2.0 ** -24
+    np.testing.assert_array_equal(reference.stored_depth(z, False), m - 1)
+    np.testing.assert_array_equal(reference.read_back_depth(m - 1, False), z.astype(np.float32))
+    assert reference.stored_depth(np.array([0.0, 0.5, 1.0]), False).tolist() == [0, 2 ** 23, 2 ** 24 - 1]
+    # Below 0.5 D24 is coarser than float32: the read-back is d / (2^24 - 1) rounded to float32.
+    d = np.array([1, 12345, 2 ** 22 + 3, 2 ** 23 - 1])
+    exact = np.array([float(Fraction(int(k), 2 ** 24 - 1)) for k in d], dtype=np.float32)  # rounded once
+    np.testing.assert_array_equal(reference.read_back_depth(d, False), exact)
+    # Depth within float32 rounding of 1 (the far-object limit) is the clear value itself.
+    assert reference.stored_depth(np.array([1.0 - 1e-9]), False)[0] == reference.D24_MAX
+    # Reverse-Z keeps float32: no quantization beyond it.
+    z = np.array([1e-30, 0.3, 1.0 - 1e-9])
+    np.testing.assert_array_equal(reference.stored_depth(z, True), z.astype(np.float32))
+    assert reference.stored_depth(z, True).dtype == np.float32
+
+
+def test_depth_test_compares_d24_values():
+    """Near-coplanar quads: the nearer one wins only when its D24 value is smaller; the stored
+    and read-back depth is the winner's D24 value over 2^24 - 1. Float64 depth would let every
+    second quad win (it is nearer in each pair)."""
+    pairs, winners = d24_pair_expectation()
+    f = reference.render_prepared(depth_pairs_frame(pairs), depth=True)
+    assert pair_winners(f) == winners
+    for i, ((first, second), winner) in enumerate(zip(pairs, winners)):
+        d = {"first": first, "second": second, "none": 1.0}[winner]
+        d24 = int(reference.stored_depth(np.array([d]), False)[0])
+        assert np.all(f.depth[:, 2 * i:2 * i + 2] == F32(d24 / (2 ** 24 - 1))), (i, winner)
+    assert winners.count("first") >= 4 and winners.count("second") >= 4 and "none" in winners
+
+
+def test_reverse_z_compares_float32_depth():
+    pairs = [(a, b) for a, b, _ in REVERSE_Z_PAIRS]
+    f = reference.render_prepared(depth_pairs_frame(pairs, reverse_z=True), depth=True)
+    assert pair_winners(f) == [w for _, _, w in REVERSE_Z_PAIRS]
+    # The read-back is the float32 depth itself: 0.5 + 2^-24 where the second quad won.
+    assert f.depth[0, 6] == F32(0.5 + 2.0 ** -24) and f.depth[0, 0] == F32(0.5)
+    assert f.depth[0, 8] == F32(quarter_depth(4 * J + 1))
 
 
 def test_huge_triangle_outside_the_view_covers_every_pixel_once():

@@ -1,7 +1,8 @@
 """The GPU path (EGL and OSMesa) against the NumPy reference, pixel by pixel.
 
 Hand-made frames on llvmpipe's 1/256 sub-pixel grid must match exactly in coverage
-(fill rule, shared edges, culling, clipping); lit scenes must agree within 2/255 per
+(fill rule, shared edges, culling, clipping) and in the depth formats (D24 ties and
+rounding, float32 reverse-Z, read-back); lit scenes must agree within 2/255 per
 channel off the reference's silhouette mask, with coverage differences only there.
 """
 from __future__ import annotations
@@ -15,7 +16,8 @@ from renderer.prepare import prepare_frame
 from renderer.scene_input import as_scene, scenes_dir
 
 from renderer.shading import LIGHT_DIRECTIONAL, EyeLight, to_unorm8
-from test_reference import frame, item, light_towards_viewer, material, perspective_setup
+from test_reference import (REVERSE_Z_PAIRS, d24_pair_expectation, depth_pairs_frame, frame, item,
+                            light_towards_viewer, material, pair_winners, perspective_setup)
 
 S = reference.SUBPIXEL
 MAX_ABS = 2   # 8-bit levels off silhouettes: float32 GPU arithmetic against float64 (issue 4)
@@ -157,6 +159,62 @@ def test_near_plane_clipping_and_depth_match(renderer_for):
     assert report.passed, str(report)
     covered = ref.depth < 1.0
     np.testing.assert_allclose(gpu.depth[covered], ref.depth[covered], rtol=0, atol=1e-6)  # 24-bit depth
+
+
+def test_d24_depth_test_and_read_back_match(renderer_for):
+    """Near-coplanar quads whose D24 values tie, or differ by one, where float64 (and float32)
+    depth would always let the nearer one win; a quad whose depth rounds to the cleared 1.0."""
+    pairs, winners = d24_pair_expectation()
+    prepared = depth_pairs_frame(pairs, lights=[BLACK_LIGHT])
+    gpu, ref = gpu_and_reference(renderer_for, prepared, depth=True)
+    assert pair_winners(gpu) == winners                  # the closed form, on the GPU itself
+    assert_same_image(gpu, ref, prepared)
+    if "llvmpipe" in gpu.gl_renderer:                    # glReadPixels(GL_FLOAT) of D24, bit for bit
+        np.testing.assert_array_equal(gpu.depth.view(np.uint32), ref.depth.view(np.uint32))
+
+
+def test_reverse_z_float32_depth_matches(renderer_for):
+    """Clip z that float32 rounds onto the first quad's depth (a tie, the first stays) or one
+    step past it (GREATER passes); and a pair that D24 would tie but float32 separates."""
+    prepared = depth_pairs_frame([(a, b) for a, b, _ in REVERSE_Z_PAIRS], reverse_z=True, lights=[BLACK_LIGHT])
+    gpu, ref = gpu_and_reference(renderer_for, prepared, depth=True)
+    assert pair_winners(gpu) == [w for _, _, w in REVERSE_Z_PAIRS]
+    assert_same_image(gpu, ref, prepared)
+    np.testing.assert_array_equal(gpu.depth.view(np.uint32), ref.depth.view(np.uint32))
+
+
+def far_object_scene(reverse_z: bool) -> dict:
+    """A large square at eye distance 1e3 and a small one at 1 (near 1e-6, far 1e9): standard
+    window depth 1 - n/z is 1 - 1e-9 for the far one, which float32 rounds to 1.0."""
+    def square(distance, half, x, material):
+        return {"mesh": "plane", "material": material, "rotate": [90.0, 1.0, 0.0, 0.0],
+                "scale": [half, half, half], "translate": [x * distance, 0.0, -distance]}
+    return {"camera": {"eye": [0.0, 0.0, 0.0], "target": [0.0, 0.0, -1.0], "up": [0.0, 1.0, 0.0], "fovy": 45.0,
+                       "near": 1e-6, "far": 1e9, "reverse_z": reverse_z},
+            "materials": {"far": {"emissive": [0.2, 0.4, 0.8], "ambient": [0, 0, 0], "diffuse": [0, 0, 0]},
+                          "near": {"emissive": [0.8, 0.6, 0.0], "ambient": [0, 0, 0], "diffuse": [0, 0, 0]}},
+            "lights": [{"type": "directional", "direction": [0.0, 0.0, -1.0], "diffuse": [0, 0, 0]}],
+            "objects": [square(1e3, 250.0, 0.0, "far"), square(1.0, 0.1, -0.25, "near")]}
+
+
+def test_far_object_lost_in_d24_on_gpu_and_reference(renderer_for):
+    """The documented limit of standard depth, now shared: D24 loses the object at 1e3 on
+    both paths (the float64 reference used to draw it); reverse-Z draws it on both."""
+    far_rgb = to_unorm8(np.array([0.2, 0.4, 0.8]))[:3]
+    shown = {}
+    for reverse_z in (False, True):
+        prepared = prepare_frame(as_scene(far_object_scene(reverse_z)), 64, 48)
+        gpu, ref = gpu_and_reference(renderer_for, prepared, depth=True)
+        assert_matches_reference(gpu, ref, prepared, f"far object, reverse_z={reverse_z} on {gpu.gl_renderer}")
+        shown[reverse_z] = [np.all(f.color[..., :3] == far_rgb, axis=-1) for f in (gpu, ref)]
+        assert (shown[reverse_z][0] == shown[reverse_z][1]).all()   # exact, edges included
+        near_covered = [(f.color[..., :3] != 0).any(axis=-1) & ~s for f, s in zip((gpu, ref), shown[reverse_z])]
+        assert all(c.sum() > 20 for c in near_covered)  # the near square is drawn in both modes
+        if not reverse_z:
+            for f, covered in zip((gpu, ref), near_covered):
+                assert np.all(f.depth[~covered] == 1.0)   # the far square left the cleared depth
+    assert not shown[False][0].any() and not shown[False][1].any()
+    assert shown[True][0].sum() > 500 and shown[True][1].sum() > 500
 
 
 def test_scene_without_lights(renderer_for):

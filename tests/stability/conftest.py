@@ -269,7 +269,9 @@ every n_u and takes the cancellation-free largest h_v, keeping the grid with the
 Known and left as they are (the cases marked "documented limit"):
 
 - Standard depth loses objects beyond ~n 2^24 (1 - n/z rounds to 1 in D24): use reverse-Z.
-  The NumPy reference keeps float64 depth, so there it still shows them.
+  The NumPy reference stores depth in the GPU's formats (llvmpipe's D24 rounding of the
+  float32 depth, float32 for reverse-Z), so it loses them too, and it resolves
+  near-coplanar surfaces (D24 ties, first drawn wins) as the GPU does.
 - Vertices stored at large coordinates in a mesh file keep their float32 rounding (1/16 at
   1e6); camera-relative rendering only helps positions that come through the model matrix.
 - A light lying in the plane of a surface with ks > 0: the specular gate l.n > 0 is decided

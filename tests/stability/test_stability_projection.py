@@ -165,14 +165,20 @@ def test_standard_depth_loses_far_object(stress, stability_case):
     case = stability_case(
         "projection: standard depth, near 1e-6, object at 1e3 (far 1e9)",
         "documented limit: 1 - n/z = 1e-9 rounds to 1 in D24, the object fails LESS against the "
-        "cleared 1.0 and is not drawn; depth stays finite (1.0); reverse-Z draws it")
+        "cleared 1.0 and is not drawn, on the GPU and in the reference (same D24 depth); depth "
+        "stays finite (1.0); reverse-Z draws it on both, = reference")
     scene = rectangle_scene(dict(fovy=45.0, near=1e-6, far=1e9), 1e3)
-    gpu = stress.gpu(scene)
-    assert np.all(gpu.color[..., :3] == 0) and np.all(gpu.depth == 1.0)
+    for frame in (stress.gpu(scene), stress.reference(scene)):
+        assert np.all(frame.color[..., :3] == 0) and np.all(frame.depth == 1.0), frame.gl_renderer
     scene["camera"]["reverse_z"] = True
-    shown = stress.gpu(scene)
-    assert np.any(shown.color[..., :3] != 0)
-    case.observed = "standard: nothing drawn, depth 1.0; reverse-Z: drawn"
+    shown, ref, report = stress.against_reference(scene)
+    assert report.passed, str(report)
+    inside, certain = expected_coverage((0.5, 0.4), (0.1, -0.05), stress.width, stress.height)
+    for frame in (shown, ref):
+        covered = np.any(frame.color[..., :3] != 0, axis=2)
+        assert not ((covered != inside) & certain).any(), frame.gl_renderer
+    case.observed = ("standard: nothing drawn, depth 1.0, GPU and reference alike; reverse-Z: "
+                     f"drawn, vs reference max {max(report.max_abs_error)}")
 
 
 def test_ortho_reverse_z(stress, stability_case):
