@@ -83,7 +83,8 @@ def light_vector(light: EyeLight, position: np.ndarray):
     to_light = light.position - position
     distance = safe_length(to_light)
     resolution = POSITION_REL_EPS * np.maximum(safe_length(light.position), safe_length(position))
-    l = np.where((distance > resolution)[..., None], safe_normalize(to_light), 0.0)
+    apart = distance > resolution
+    l = np.where(apart[..., None], to_light / np.where(apart, distance, 1.0)[..., None], 0.0)
     return l, distance
 
 

@@ -78,7 +78,7 @@ vec4 shade(vec3 position, vec3 normal, vec3 view) {
             vec3 to_light = u_light_position[i] - position;
             float d = safe_length(to_light);
             float resolution = POSITION_REL_EPS * max(safe_length(u_light_position[i]), safe_length(position));
-            l = d > resolution ? safe_normalize(to_light) : vec3(0.0);
+            l = d > resolution ? to_light / d : vec3(0.0);   // d is the length: no second normalize
 #ifdef HAS_ATTENUATION
             vec3 abc = u_light_attenuation[i];
             f = 1.0 / (abc.x + d * (abc.y + abc.z * d));
