@@ -382,8 +382,8 @@ Where our time over the floor goes, and what removed it (each measured with the 
 - glClipControl re-issued every frame: now only when the depth mode changes.
 What remains is Python call overhead of a few tens of microseconds (state setting, the Frame),
 below the noise of this shared machine. A frame with a new camera pays `prepare_frame` (see the
-"new camera" column); for the teapot most of that is `bezier_objects.visible_patches` and
-`tessellate.grid_for_tolerance` (see the notes in the report)."""
+"new camera" column; 0.6 ms for the teapot: patch culling, pixel tolerances and the grid
+check, `tessellate.grid_for_tolerance` the largest part) and re-sends the matrices."""
 
     # --- cold start -----------------------------------------------------------------------------
     def cold_start(self) -> str:
@@ -673,7 +673,7 @@ world offset of 1e4 and beyond the projected positions are off by whole pixels."
         rows.append(["caches (teapot): first frame of a new Renderer vs second",
                      "first (compile, tessellate, upload)", _f(median_ms(firsts)), "second (same scene)",
                      _f(median_ms(seconds)), _f(median_ms(firsts) / median_ms(seconds)),
-                     f"camera-only change: {median_ms(cameras):.2f} ms (new grids where the pixel tolerance asks)"])
+                     f"camera-only change: {median_ms(cameras):.2f} ms (the pixel-tolerance grid is kept while fine enough: uniforms only)"])
 
         # 3. Frustum culling of objects: 100 spheres in a row, the camera sees a few.
         spheres = Path(self.tmp / "row.toml")
