@@ -136,7 +136,7 @@ def border_background(image: np.ndarray) -> tuple[int, int, int, int]:
     return ((best >> 24) & 255, (best >> 16) & 255, (best >> 8) & 255, best & 255)
 
 
-def _dilate3x3(mask: np.ndarray) -> np.ndarray:
+def dilate3x3(mask: np.ndarray) -> np.ndarray:
     """True where the 3 x 3 neighbourhood holds a True; the border replicates outwards,
     so the image edge itself never looks like a coverage boundary."""
     h, w = mask.shape
@@ -151,7 +151,7 @@ def _dilate3x3(mask: np.ndarray) -> np.ndarray:
 def edge_band(covered: np.ndarray) -> np.ndarray:
     """(H, W) bool: pixels within one pixel (8-neighbourhood) of a coverage boundary,
     i.e. whose 3 x 3 neighbourhood holds both covered and uncovered pixels."""
-    return _dilate3x3(covered) & _dilate3x3(~covered)
+    return dilate3x3(covered) & dilate3x3(~covered)
 
 
 def _check_tolerances(max_abs, max_coverage_fraction, flip) -> tuple[tuple[float, ...], float, float | None]:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .compare import dilate3x3
 from .frame import Frame
 from .prepare import DrawItem, PreparedFrame, prepare_frame
 from .scene_input import as_scene
@@ -341,14 +342,11 @@ def blend_unorm8(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
 
 # --- edge mask ------------------------------------------------------------------------------------
-def _dilate(mask: np.ndarray) -> np.ndarray:
-    h, w = mask.shape
-    padded = np.pad(mask, 1)
-    out = np.zeros_like(mask)
-    for dy in range(3):
-        for dx in range(3):
-            out |= padded[dy:dy + h, dx:dx + w]
-    return out
+def _gather(fragments, draws: list[int]):
+    """The fragments of the given draws as flat arrays: draw id, parent triangle, pixel,
+    barycentrics, stored depth, front-facing."""
+    draw_id = np.concatenate([np.full(len(fragments[d][0]), d) for d in draws])
+    return (draw_id,) + tuple(np.concatenate([fragments[d][k] for d in draws]) for k in range(5))
 
 
 def _label_changes(labels: np.ndarray) -> np.ndarray:
@@ -478,12 +476,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     # once and shade each pixel once (deferred), which gives the same image as drawing in order.
     # Stored depth, not float64 depth: fragments that round to one D24 (or float32) value tie.
     if opaque:
-        draw_id = np.concatenate([np.full(len(fragments[d][0]), d) for d in opaque])
-        parent = np.concatenate([fragments[d][0] for d in opaque])
-        pixel = np.concatenate([fragments[d][1] for d in opaque])
-        b = np.concatenate([fragments[d][2] for d in opaque])
-        z = np.concatenate([fragments[d][3] for d in opaque])
-        front = np.concatenate([fragments[d][4] for d in opaque])
+        draw_id, parent, pixel, b, z, front = _gather(fragments, opaque)
         passes = z > clear_depth if reverse_z else z < clear_depth
         draw_id, parent, pixel, b, z, front = (a[passes] for a in (draw_id, parent, pixel, b, z, front))
         order_key = -z if reverse_z else z
@@ -502,12 +495,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     # (SRC_ALPHA, ONE_MINUS_SRC_ALPHA) onto the 8-bit target in draw and triangle order
     # (`blend_unorm8`), one layer of fragments per pixel at a time.
     if transparent:
-        draw_id = np.concatenate([np.full(len(fragments[d][0]), d) for d in transparent])
-        parent = np.concatenate([fragments[d][0] for d in transparent])
-        pixel = np.concatenate([fragments[d][1] for d in transparent])
-        b = np.concatenate([fragments[d][2] for d in transparent])
-        z = np.concatenate([fragments[d][3] for d in transparent])
-        front = np.concatenate([fragments[d][4] for d in transparent])
+        draw_id, parent, pixel, b, z, front = _gather(fragments, transparent)
         stored = depth_buffer[pixel]
         passes = z > stored if reverse_z else z < stored
         draw_id, parent, pixel, b, front = (a[passes] for a in (draw_id, parent, pixel, b, front))
@@ -532,7 +520,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     edges = np.zeros((height, width), dtype=bool)
     for draw, geometry in zip(prepared.draws, geometries):
         _mark_segments(silhouette_edges(draw, geometry.clip), prepared, edges)
-    edges = _dilate(edges)
+    edges = dilate3x3(edges)
     edges |= _label_changes(opaque_label.reshape(height, width))
     edges |= _label_changes(transparent_label.reshape(height, width))
     finished = time.perf_counter()
