@@ -126,9 +126,6 @@ def sphere(segments: int = 32) -> Mesh:
     return Mesh(positions, positions.copy(), indices, closed=True)
 
 
-MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
-
-
 def _file_normals(loaded) -> np.ndarray | None:
     """The vertex normals the file itself stored, or None. trimesh computes normals lazily, so
     only those already in its cache at load time came from the file (it keeps them only when

@@ -11,8 +11,7 @@ import numpy as np
 
 # Vectors shorter than this are treated as zero (normalize would divide by ~0).
 # The same constant is written in shaders/lighting.glsl.
-MIN_LENGTH_SQUARED = 1e-24
-MIN_LENGTH = 1e-12             # sqrt(MIN_LENGTH_SQUARED); safe_normalize compares lengths
+MIN_LENGTH = 1e-12             # safe_normalize compares lengths (safe_length cannot overflow)
 # A light nearer to the surface point than this fraction of their distance from the eye is AT
 # the point (l = 0): on the GPU the float32 rounding of the two eye-space positions (~1e-7 of
 # it) would otherwise give l a random direction where it is undefined. Same in lighting.glsl.

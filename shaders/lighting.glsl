@@ -5,8 +5,7 @@
 #define LIGHT_POINT 0
 #define LIGHT_DIRECTIONAL 1
 #define LIGHT_SPOT 2
-#define MIN_LENGTH_SQUARED 1e-24
-#define MIN_LENGTH 1e-12                      // sqrt(MIN_LENGTH_SQUARED)
+#define MIN_LENGTH 1e-12                      // shorter vectors count as zero
 // A light nearer to the surface point than this fraction of their distance from the eye is
 // AT the point: the float32 rounding of the two eye-space positions (~1e-7 of it) would
 // otherwise give l a random direction where it is undefined.
@@ -44,7 +43,7 @@ float safe_length(vec3 v) {
 }
 
 // normalize() of a zero vector is undefined in GLSL: return zero instead
-// (|v| <= MIN_LENGTH, i.e. |v|^2 <= MIN_LENGTH_SQUARED).
+// (|v| <= MIN_LENGTH).
 vec3 safe_normalize(vec3 v) {
     float len = safe_length(v);
     return len > MIN_LENGTH ? v / len : vec3(0.0);
