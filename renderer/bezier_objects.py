@@ -2,8 +2,8 @@
 
 The grid comes from `subdivisions`, an object-space `tolerance`, or `tolerance_px` (pixels
 for this camera and image size; the default, 0.5 px). Meshes are cached by (patch data,
-grid); a pixel-tolerance object keeps its last grid while that is fine enough and at most
-twice as fine as needed, so a camera move does not tessellate again.
+grid). A pixel tolerance is rounded down onto a fixed ladder first, so the grid is a function
+of the current camera alone and nearby cameras share it (no history, no new mesh).
 """
 from __future__ import annotations
 
@@ -17,7 +17,9 @@ from .errors import SceneError
 from .mesh import Mesh
 
 DEFAULT_TOLERANCE_PX = 0.5
-HEADROOM = 0.8      # new pixel-tolerance grids are built for 0.8 of the tolerance (_pixel_tolerance_grid)
+# Rungs of the tolerance ladder per octave: tolerances are rounded down to 2^(k / RUNGS_PER_OCTAVE).
+# Two rungs an octave cost at most sqrt(2) (about 1.2 on average) more triangles than needed.
+RUNGS_PER_OCTAVE = 2
 
 
 def _patches(obj, field: str, cache) -> tuple[np.ndarray, str]:
@@ -62,21 +64,18 @@ def _subset(mesh: Mesh, tessellated, visible: np.ndarray) -> Mesh:
     return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3).astype(np.uint32))
 
 
-def _pixel_tolerance_grid(cache, digest: str, patches: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
-    """A pixel tolerance asks for a new grid whenever the camera moves. The grid last used for
-    these patches is kept while its error bound still meets every patch's tolerance and it has at
-    most four times the cells needed (twice as fine a side), so a camera move re-uploads only
-    uniforms and a large zoom-out still coarsens the mesh. A new grid is built for HEADROOM of the
-    tolerance, so that small moves towards the object keep it too."""
-    last = cache.get(("bezier-last-grid", digest), dict)   # one mutable slot per patch set
-    previous = last.get("grid")
-    if previous is not None:
-        needed = tessellate.grid_for_tolerance(patches, tolerance)
-        fine_enough = np.all(tessellate.error_bound(patches, previous[:, 0], previous[:, 1]) <= tolerance)
-        if fine_enough and previous.prod(axis=1).sum() <= 4 * needed.prod(axis=1).sum():
-            return previous
-    last["grid"] = tessellate.grid_for_tolerance(patches, HEADROOM * tolerance)
-    return last["grid"]
+def ladder_tolerance(tolerance: np.ndarray) -> np.ndarray:
+    """Each tolerance (N,) > 0 rounded down to the ladder 2^(k / RUNGS_PER_OCTAVE), k integer.
+
+    A pixel tolerance changes with every camera move; its rung changes only when a patch's
+    tolerance crosses a power of 2^(1/RUNGS_PER_OCTAVE), so a small move keeps the grid (and the
+    mesh, and the GPU buffers) while the grid stays a pure function of this frame's camera.
+    Rounding down keeps the error bound within the tolerance asked for.
+    """
+    exponent = np.floor(np.log2(tolerance) * RUNGS_PER_OCTAVE)
+    rung = np.exp2(exponent / RUNGS_PER_OCTAVE)
+    # exp2 of a non-integer power may round above tolerance; one rung lower is then the answer.
+    return np.where(rung <= tolerance, rung, np.exp2((exponent - 1) / RUNGS_PER_OCTAVE))
 
 
 def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, height: int,
@@ -95,7 +94,7 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
         else:
             tolerance = tessellate.patch_tolerances_from_pixels(
                 patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)
-            grid = _pixel_tolerance_grid(cache, digest, patches, tolerance)
+            grid = tessellate.grid_for_tolerance(patches, ladder_tolerance(tolerance.min()))
     except ValueError as error:
         option = "subdivisions" if obj.subdivisions is not None else (
             "tolerance" if obj.tolerance is not None else "tolerance_px")

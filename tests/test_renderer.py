@@ -201,11 +201,12 @@ def test_second_render_of_a_bezier_scene_does_not_tessellate(renderer_for, monke
 
 
 def test_pixel_tolerance_keeps_a_fine_enough_grid_across_camera_moves(renderer_for):
-    """A small camera move keeps the last (still fine enough) grid: no new mesh. A large zoom-out
-    coarsens it; zooming back in refines it again. The grid used always meets the tolerance."""
+    """Small camera moves land on the same rung of the tolerance ladder: the same mesh, only
+    uniforms change. A large zoom-out coarsens it; zooming back in refines it again. The grid
+    used always meets every patch's tolerance."""
     from renderer.bezier import teapot_patches
     from renderer.prepare import MeshCache, prepare_frame
-    from renderer.tessellate import error_bound, patch_tolerances_from_pixels
+    from renderer.tessellate import BezierMesh, error_bound, patch_tolerances_from_pixels
 
     d = scene_dict()
     d["objects"] = [{"bezier": "teapot", "material": "red", "tolerance_px": 0.5, "rotate": [-90, 1, 0, 0],
@@ -219,8 +220,9 @@ def test_pixel_tolerance_keeps_a_fine_enough_grid_across_camera_moves(renderer_f
         prepared = prepare_frame(Scene.from_dict(d), 160, 120, cache=cache)
         draw = prepared.draws[0]
         tolerance = patch_tolerances_from_pixels(patches, draw.model_view, prepared.projection, 160, 120, 0.5)
-        digest = cache.get(("patches", "teapot"), None)[1]
-        grid = cache.get(("bezier-last-grid", digest), None)["grid"]
+        tessellated = [v[0] for v in cache._meshes.values()
+                       if isinstance(v, tuple) and isinstance(v[0], BezierMesh) and v[1] is draw.mesh]
+        grid = tessellated[0].grid
         assert np.all(error_bound(patches, grid[:, 0], grid[:, 1]) <= tolerance)
         return draw.mesh
 
@@ -230,4 +232,4 @@ def test_pixel_tolerance_keeps_a_fine_enough_grid_across_camera_moves(renderer_f
     far = mesh_at([0, 0, 60])
     assert far.triangle_count < first.triangle_count / 4
     back = mesh_at([0, 0, 6])
-    assert back.triangle_count >= first.triangle_count * 0.9
+    assert back is first
