@@ -108,6 +108,16 @@ def model_matrix(obj) -> np.ndarray:
     return transforms.translate(obj.translate) @ rotation @ transforms.scale(obj.scale)
 
 
+def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
+    """The normal matrix (3, 3) scaled by a power of two so that its largest entry is within a
+    factor sqrt(2) of 1. Normals are only directions, but a huge scale (say 1e12) would shrink
+    them below the shaders' MIN_LENGTH and turn them into zero vectors (black); a power of two
+    changes no bit of any normalized normal, on the GPU or in the reference."""
+    matrix = transforms.normal_matrix(model_view)
+    exponent = np.round(np.log2(np.max(np.abs(matrix))))
+    return matrix * np.exp2(-exponent)
+
+
 def eye_light(light, view: np.ndarray) -> EyeLight:
     """A scene light moved into eye space (world lights through V; camera lights as given)."""
     to_eye = view if light.space == "world" else np.eye(4)
@@ -199,6 +209,18 @@ def _check_float32(field: str, what: str, values, hint: str) -> None:
                          f"{_FLOAT32_MAX:.3g}); {hint}")
 
 
+_FLOAT32_TINY = float(np.finfo(np.float32).tiny)
+
+
+def _check_float32_scale(field: str, what: str, block, hint: str) -> None:
+    """A linear part whose every entry is below float32's smallest normal number (a scale of
+    1e-40, say) would reach the GPU as subnormals or zeros: the geometry would be noise."""
+    largest = float(np.max(np.abs(block)))
+    if largest < _FLOAT32_TINY:
+        raise SceneError(f"{field}: {what} has entries below float32's normal range (largest "
+                         f"{largest:.3g} < {_FLOAT32_TINY:.3g}); {hint}")
+
+
 def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                   cache: MeshCache | None = None) -> PreparedFrame:
     """Everything a frame needs, in float64, from a validated Scene.
@@ -228,7 +250,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     for index, obj in enumerate(scene.objects):
         model_view = view @ model_matrix(obj)
         try:
-            normal_matrix = transforms.normal_matrix(model_view)
+            normal_matrix = unit_normal_matrix(model_view)
         except ValueError as error:
             raise SceneError(f"objects[{index}].scale: {error}") from error
         object_shading = shading or obj.shading
@@ -236,6 +258,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         for what, matrix in (("the model-view matrix", model_view), ("the normal matrix", normal_matrix),
                              ("the model-view-projection matrix", mvp)):
             _check_float32(f"objects[{index}]", what, matrix, "check scale and translate")
+        _check_float32_scale(f"objects[{index}]", "the model-view matrix", model_view[:3, :3], "check scale")
         mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z)
         if mesh is None or bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen

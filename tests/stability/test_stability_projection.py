@@ -108,6 +108,9 @@ EXTREMES = [
     ("fovy 179.9, reverse-Z, far inf", dict(fovy=179.9, near=1e-3, far=math.inf, reverse_z=True), 1.0),
     ("aspect 1e-3", dict(aspect=1e-3, near=0.1, far=100.0), 5.0),
     ("aspect 1e3", dict(aspect=1e3, near=0.1, far=100.0), 5.0),
+    # The rectangle is scaled by ~1e12: its normals must not fall below MIN_LENGTH (found by hypothesis).
+    ("fovy 179.9, aspect 10, reverse-Z, far inf, object at 1e9",
+     dict(fovy=179.9, aspect=10.0, near=1.0, far=math.inf, reverse_z=True), 1e9),
     ("aspect 1e3, fovy 1e-3, reverse-Z", dict(aspect=1e3, fovy=1e-3, near=0.1, far=math.inf, reverse_z=True), 5.0),
 ]
 
@@ -283,7 +286,7 @@ def test_invalid_camera_is_named(stability_case, name, camera, field):
 BEYOND_FLOAT32 = [
     ("fovy = 1e-40 (P beyond float32)", dict(camera=dict(fovy=1e-40)), "camera"),
     ("aspect = 1e-40 (P beyond float32)", dict(camera=dict(aspect=1e-40)), "camera"),
-    ("scale = 1e-40 (normal matrix beyond float32)",
+    ("scale = 1e-40 (model-view below float32 normal range)",
      dict(objects=[dict(mesh="sphere", scale=[1e-40] * 3)]), "objects[0]"),
     ("light at 1e39 (beyond float32)",
      dict(lights=[dict(type="point", position=[1e39, 0, 0])]), "lights[0]"),
