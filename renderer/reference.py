@@ -29,6 +29,13 @@ SUBPIXEL = 1 << SUBPIXEL_BITS
 D24_BITS = 24
 D24_MAX = (1 << D24_BITS) - 1          # the UNORM value of depth 1.0, the standard clear value
 
+# Two opaque fragments of different triangles whose stored depths are this close (D24 steps, or
+# float32 ulps for reverse-Z) are a depth tie: the GPU interpolates depth in float32 and may
+# order them either way (coplanar, opposite-facing quads of a coarse teapot), so such pixels
+# join the comparison's exclusion mask. Measured: such ties are exact (0 steps) in the
+# reference, and the GPU's depth is within one step of the reference's.
+DEPTH_TIE_STEPS = 2
+
 # Pixels tested per vectorized rasterization chunk (bounds the temporary arrays).
 _CHUNK_PIXELS = 1 << 20
 
@@ -349,6 +356,23 @@ def _gather(fragments, draws: list[int]):
     return (draw_id,) + tuple(np.concatenate([fragments[d][k] for d in draws]) for k in range(5))
 
 
+def _depth_ties(order: np.ndarray, first: np.ndarray, pixel: np.ndarray, z: np.ndarray,
+                reverse_z: bool) -> np.ndarray:
+    """Pixels (flat, GL rows) whose nearest two opaque fragments are within DEPTH_TIE_STEPS of
+    each other in stored depth. `order` sorts the fragments by pixel, then depth (nearest
+    first); `first` marks each pixel's nearest fragment in that order."""
+    nearest = np.flatnonzero(first)
+    nearest = nearest[nearest + 1 < len(order)]
+    nearest = nearest[pixel[order[nearest + 1]] == pixel[order[nearest]]]
+    a, b = z[order[nearest]], z[order[nearest + 1]]
+    if reverse_z:
+        step = np.spacing(np.maximum(np.abs(a), np.abs(b)).astype(np.float32)).astype(np.float64)
+        gap = np.abs(a.astype(np.float64) - b.astype(np.float64)) / step
+    else:
+        gap = np.abs(a - b)
+    return pixel[order[nearest[gap <= DEPTH_TIE_STEPS]]]
+
+
 def _label_changes(labels: np.ndarray) -> np.ndarray:
     """True where the 3x3 neighbourhood holds a label different from the pixel's own."""
     h, w = labels.shape
@@ -437,7 +461,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     when (a) its 3x3 neighbourhood holds a different visible opaque object (or background) or
     a different topmost transparent object, or (b) it is within one pixel (3x3) of a pixel
     crossed by a silhouette edge of any draw (`silhouette_edges`, clipped to the view
-    volume). timings, when given, receives seconds for "rasterize", "shade", "edges".
+    volume), or (c) its nearest two opaque fragments are a depth tie (`DEPTH_TIE_STEPS`). timings, when given, receives seconds for "rasterize", "shade", "edges".
     """
     if not isinstance(prepared, PreparedFrame):
         raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
@@ -484,6 +508,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
         first = np.ones(len(order), dtype=bool)
         first[1:] = pixel[order][1:] != pixel[order][:-1]
         win = order[first]
+        tied = _depth_ties(order, first, pixel, z, reverse_z)
         depth_buffer[pixel[win]] = z[win]
         opaque_label[pixel[win]] = draw_id[win]
         for d in opaque:
@@ -521,6 +546,8 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     for draw, geometry in zip(prepared.draws, geometries):
         _mark_segments(silhouette_edges(draw, geometry.clip), prepared, edges)
     edges = dilate3x3(edges)
+    if opaque:
+        edges.reshape(-1)[tied] = True
     edges |= _label_changes(opaque_label.reshape(height, width))
     edges |= _label_changes(transparent_label.reshape(height, width))
     finished = time.perf_counter()
