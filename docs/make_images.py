@@ -3,7 +3,7 @@ from pathlib import Path
 
 import renderer
 from renderer.scene import Scene
-from renderer.scene_input import scenes_dir
+from renderer.resources import scenes_dir
 
 OUT = Path(__file__).parent / "images"
 

@@ -127,7 +127,8 @@ def _g(value: float) -> str:
 
 def teapot_scene(**object_options):
     """The default scene (scenes/teapot.toml) with its teapot's tessellation options replaced."""
-    from .scene_input import as_scene, default_scene_path
+    from .resources import default_scene_path
+    from .scene import as_scene
 
     scene = as_scene(default_scene_path())
     if not object_options:
@@ -681,7 +682,7 @@ world offset of 1e4 and beyond the projected positions are off by whole pixels."
                             for i in range(100))
         spheres.write_text(f"""[camera]\neye = [0, 1, 8]\ntarget = [0, 0, 0]\nfovy = 40.0\nnear = 0.5\nfar = 400.0\n
 [[lights]]\ntype = "directional"\ndirection = [-1, -1, -1]\n[materials.m]\ndiffuse = [0.7, 0.5, 0.3]\n{objects}""")
-        from .scene_input import as_scene
+        from .scene import as_scene
         row_scene = as_scene(spheres)
         with self.renderer(width, height) as r, ExitStack() as stack:
             culled = r.render(row_scene)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from renderer.errors import SceneError
+from renderer.resources import teapot_path
 
 #: The cubic Bezier basis matrix: b(u) = M_B^T [1, u, u^2, u^3].
 M_B = np.array(
@@ -365,6 +366,4 @@ def teapot_patches() -> np.ndarray:
     Read from scenes/teapot.bpt (the classic data: 306 indexed control points, 290
     distinct among the 302 the patches use); p_u x p_v points out of the teapot.
     """
-    from .scene_input import scenes_dir
-
-    return load_bpt(scenes_dir() / "teapot.bpt")
+    return load_bpt(teapot_path())

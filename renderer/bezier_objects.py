@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import bezier, tessellate
+from .culling import visible_patches
 from .errors import SceneError
 from .mesh import Mesh
 
@@ -46,14 +47,6 @@ def _patches(obj, field: str, cache) -> tuple[np.ndarray, str]:
         return patches, hashlib.blake2b(patches.tobytes(), digest_size=16).hexdigest()
 
     return cache.get(key, with_digest)
-
-
-def visible_patches(patches: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.ndarray:
-    """(N,) bool: patches whose control net is not wholly outside one clip plane (a patch lies in
-    the convex hull of its control points, so the others cannot be seen)."""
-    from .prepare import outside_frustum
-
-    return ~outside_frustum(patches.reshape(len(patches), 16, 3), mvp, reverse_z)
 
 
 def _subset(mesh: Mesh, tessellated, visible: np.ndarray) -> Mesh:

@@ -70,7 +70,7 @@ def _size_options(parser, width: int = 640, height: int = 480) -> None:
 
 
 def _scene_path(arg: str | None) -> Path:
-    from .scene_input import default_scene_path
+    from .resources import default_scene_path
 
     return Path(arg) if arg else default_scene_path()
 
@@ -91,7 +91,7 @@ def _check_output_dir(path: str, field: str) -> None:
 
 def _cmd_render(args) -> int:
     from .gl import Renderer
-    from .scene_input import as_scene
+    from .scene import as_scene
 
     _check_output_dir(args.output, "--output")
     if args.depth:
@@ -131,7 +131,7 @@ def _cmd_check(args) -> int:
     from .compare import compare, diff_image
     from .gl import Renderer
     from .prepare import prepare_frame
-    from .scene_input import as_scene
+    from .scene import as_scene
 
     scene = as_scene(_scene_path(args.scene))
     with Renderer(args.width, args.height, backend=args.backend) as renderer:

@@ -13,6 +13,8 @@ from numbers import Real
 
 import numpy as np
 
+from .masks import edge_band
+
 CHANNELS = ("R", "G", "B", "A")
 
 # diff_image colours (RGB); chosen to stand apart from the black-red-yellow heat ramp.
@@ -134,24 +136,6 @@ def border_background(image: np.ndarray) -> tuple[int, int, int, int]:
     values, counts = np.unique(packed, return_counts=True)
     best = int(values[np.argmax(counts)])
     return ((best >> 24) & 255, (best >> 16) & 255, (best >> 8) & 255, best & 255)
-
-
-def dilate3x3(mask: np.ndarray) -> np.ndarray:
-    """True where the 3 x 3 neighbourhood holds a True; the border replicates outwards,
-    so the image edge itself never looks like a coverage boundary."""
-    h, w = mask.shape
-    padded = np.pad(mask, 1, mode="edge")
-    out = np.zeros_like(mask)
-    for dy in range(3):
-        for dx in range(3):
-            out |= padded[dy:dy + h, dx:dx + w]
-    return out
-
-
-def edge_band(covered: np.ndarray) -> np.ndarray:
-    """(H, W) bool: pixels within one pixel (8-neighbourhood) of a coverage boundary,
-    i.e. whose 3 x 3 neighbourhood holds both covered and uncovered pixels."""
-    return dilate3x3(covered) & dilate3x3(~covered)
 
 
 def _check_tolerances(max_abs, max_coverage_fraction, flip) -> tuple[tuple[float, ...], float, float | None]:

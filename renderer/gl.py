@@ -18,7 +18,7 @@ from .context import create_context
 from .frame import Frame
 from .prepare import MeshCache, PreparedFrame, prepare_frame
 from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES
-from .scene_input import as_scene
+from .scene import as_scene
 from .shaders import build_program
 from .errors import ContextError
 

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from . import mesh as meshes
+from .bezier_objects import bezier_mesh
 from . import transforms
+from .culling import box_corners, outside_frustum
 from .errors import SceneError
 from .shading import LIGHT_DIRECTIONAL, LIGHT_POINT, LIGHT_SPOT, EyeLight, EyeMaterial
 
@@ -71,24 +73,6 @@ class PreparedFrame:
         if self.viewer_at_infinity:
             defines["VIEWER_AT_INFINITY"] = True
         return defines
-
-
-def outside_frustum(points: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.ndarray:
-    """True where (..., K, 3) object-space point sets lie wholly outside one clip plane, so nothing
-    of their convex hull (a mesh's bounding box, a Bezier patch's control net) can be visible.
-    Returns a bool array of shape (...)."""
-    points = np.asarray(points, dtype=np.float64)
-    clip = points @ mvp[:, :3].T + mvp[:, 3]          # (..., K, 4)
-    x, y, z, w = np.moveaxis(clip, -1, 0)
-    z_low = 0.0 if reverse_z else -1.0                # the [0, 1] clip range of reverse-Z
-    return ((x > w).all(-1) | (x < -w).all(-1) | (y > w).all(-1) | (y < -w).all(-1)
-            | (z > w).all(-1) | (z < z_low * w).all(-1))
-
-
-def box_corners(bounds: np.ndarray) -> np.ndarray:
-    """The 8 corners (8, 3) of an axis-aligned box given as (2, 3) min, max."""
-    index = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])
-    return np.where(index == 0, bounds[0], bounds[1])
 
 
 def projection_matrix(camera, width: int, height: int) -> np.ndarray:
@@ -193,7 +177,6 @@ def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width
             raise SceneError(f"{field}.mesh: file not found: {path}") from error
         return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
                          lambda: meshes.load_mesh_file(path, f"{field}.mesh"))
-    from .bezier_objects import bezier_mesh   # tessellation code only for scenes that have patches
     return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z)
 
 

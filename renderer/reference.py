@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .compare import dilate3x3
 from .frame import Frame
+from .masks import dilate3x3, label_changes
 from .prepare import DrawItem, PreparedFrame, prepare_frame
-from .scene_input import as_scene
+from .scene import as_scene
 from .shading import shade, to_unorm8, view_vectors
 
 GL_RENDERER = "reference (NumPy float64)"
@@ -373,17 +373,6 @@ def _depth_ties(order: np.ndarray, first: np.ndarray, pixel: np.ndarray, z: np.n
     return pixel[order[nearest[gap <= DEPTH_TIE_STEPS]]]
 
 
-def _label_changes(labels: np.ndarray) -> np.ndarray:
-    """True where the 3x3 neighbourhood holds a label different from the pixel's own."""
-    h, w = labels.shape
-    padded = np.pad(labels, 1, mode="edge")
-    out = np.zeros(labels.shape, dtype=bool)
-    for dy in range(3):
-        for dx in range(3):
-            out |= padded[dy:dy + h, dx:dx + w] != labels
-    return out
-
-
 def silhouette_edges(draw: DrawItem, clip: np.ndarray) -> np.ndarray:
     """(E, 2, 4) clip coordinates of a draw's silhouette edges.
 
@@ -548,8 +537,8 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     edges = dilate3x3(edges)
     if opaque:
         edges.reshape(-1)[tied] = True
-    edges |= _label_changes(opaque_label.reshape(height, width))
-    edges |= _label_changes(transparent_label.reshape(height, width))
+    edges |= label_changes(opaque_label.reshape(height, width))
+    edges |= label_changes(transparent_label.reshape(height, width))
     finished = time.perf_counter()
     if timings is not None:
         timings.update(rasterize=rasterized - start, shade=shaded - rasterized, edges=finished - shaded)

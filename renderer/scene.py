@@ -31,6 +31,7 @@ __all__ = [
     "SceneObject",
     "Scene",
     "load_scene",
+    "as_scene",
     "MAX_LIGHTS",
     "BUILTIN_MESHES",
     "BUILTIN_BEZIERS",
@@ -740,3 +741,14 @@ def load_scene(path: str | os.PathLike) -> Scene:
         return _scene_from_dict(d, source.parent, source=source)
     except SceneError as err:
         raise SceneError(f"{path}: {err}") from None
+
+
+def as_scene(scene: Scene | Mapping[str, Any] | str | os.PathLike) -> Scene:
+    """A validated Scene from a Scene, a dict (Scene.from_dict) or a path to a .toml file (load_scene)."""
+    if isinstance(scene, Scene):
+        return scene
+    if isinstance(scene, Mapping):
+        return Scene.from_dict(scene)
+    if isinstance(scene, (str, os.PathLike)):
+        return load_scene(Path(scene))
+    raise TypeError(f"scene: expected a Scene, dict or path, got {type(scene).__name__}")

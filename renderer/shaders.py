@@ -1,4 +1,4 @@
-"""GLSL sources: the only code that knows where shaders/ is.
+"""GLSL sources: program text from shaders/ (found through renderer.resources).
 
 Reads .vert/.frag files, expands `#include "file"`, puts `#define` lines right after
 `#version` followed by `#line`, so compiler messages point at the right file and line,
@@ -11,22 +11,14 @@ from functools import lru_cache
 from pathlib import Path
 
 from .errors import ShaderError
+from .resources import shaders_dir
 
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')
 
 
-def shader_dir() -> Path:
-    """shaders/ inside the package (installed wheel), else at the repository top (source tree)."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "shaders", here.parent / "shaders"):
-        if (candidate / "mesh.vert").is_file():
-            return candidate
-    raise ShaderError(f"shaders: no shader directory found next to {here}")
-
-
 @lru_cache(maxsize=None)
 def _read(name: str) -> str:
-    path = shader_dir() / name
+    path = shaders_dir() / name
     if not path.is_file():
         raise ShaderError(f"shaders: file not found: {path}")
     return path.read_text()

@@ -397,6 +397,6 @@ def test_teapot_shared_boundaries_coincide():
 
 
 def test_teapot_loaded_from_scenes_dir():
-    from renderer.scene_input import scenes_dir
+    from renderer.resources import scenes_dir
     assert (scenes_dir() / "teapot.bpt").is_file()
     np.testing.assert_array_equal(teapot_patches(), load_bpt(scenes_dir() / "teapot.bpt"))

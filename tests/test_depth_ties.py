@@ -8,7 +8,7 @@ from renderer import reference
 from renderer.compare import compare
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene, load_scene
-from renderer.scene_input import scenes_dir
+from renderer.resources import scenes_dir
 
 
 def coarse_teapot() -> Scene:

@@ -13,7 +13,8 @@ import pytest
 from renderer import reference
 from renderer.compare import compare
 from renderer.prepare import prepare_frame
-from renderer.scene_input import as_scene, scenes_dir
+from renderer.resources import scenes_dir
+from renderer.scene import as_scene
 
 from renderer.shading import LIGHT_DIRECTIONAL, EyeLight, to_unorm8
 from test_reference import (REVERSE_Z_PAIRS, d24_pair_expectation, depth_pairs_frame, frame, item,

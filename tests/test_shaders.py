@@ -11,7 +11,7 @@ from renderer.errors import ShaderError
 @pytest.fixture
 def shader_files(tmp_path, monkeypatch):
     """A private shaders/ folder (the lru_cache of file reads is cleared around the test)."""
-    monkeypatch.setattr(shaders, "shader_dir", lambda: tmp_path)
+    monkeypatch.setattr(shaders, "shaders_dir", lambda: tmp_path)
     shaders._read.cache_clear()
     yield tmp_path
     shaders._read.cache_clear()
