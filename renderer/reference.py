@@ -7,7 +7,6 @@ Geometry is float64 up to the window depth. Lighting only through renderer.shadi
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -441,110 +440,137 @@ def _mark_segments(segments: np.ndarray, prepared: PreparedFrame, mask: np.ndarr
 
 
 # --- the frame ------------------------------------------------------------------------------------
-def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: dict | None = None) -> Frame:
-    """Render a PreparedFrame exactly as gl.py's GPU path does, in float64. Returns a Frame.
+@dataclass
+class _Target:
+    """The reference's framebuffer, flat in GL rows (row 0 at the bottom), in the GPU's formats:
+    RGBA8 colour, D24 (int64 steps) or D32F (reverse-Z) depth, plus what the exclusion mask needs:
+    the draw visible at each pixel (opaque, and topmost transparent; -1 for none) and the pixels
+    whose nearest fragments tie in depth."""
+    color: np.ndarray
+    depth: np.ndarray
+    opaque_label: np.ndarray
+    transparent_label: np.ndarray
+    tied: np.ndarray
 
-    Frame.color (H, W, 4) uint8 row 0 at the top; Frame.depth (H, W) float32 when depth=True,
-    the depth buffer as the GPU reads it back (`read_back_depth`: D24 / 16777215, or D32F);
-    Frame.edge_mask (H, W) bool, the pixels to leave out of a comparison: a pixel is marked
-    when (a) its 3x3 neighbourhood holds a different visible opaque object (or background) or
-    a different topmost transparent object, or (b) it is within one pixel (3x3) of a pixel
-    crossed by a silhouette edge of any draw (`silhouette_edges`, clipped to the view
-    volume), or (c) its nearest two opaque fragments are a depth tie (`DEPTH_TIE_STEPS`). timings, when given, receives seconds for "rasterize", "shade", "edges".
-    """
-    if not isinstance(prepared, PreparedFrame):
-        raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
-    start = time.perf_counter()
+    @classmethod
+    def cleared(cls, prepared: PreparedFrame) -> "_Target":
+        # D32F is cleared to 0 for reverse-Z, D24 to 1.0 (D24_MAX) otherwise.
+        n_pixels = prepared.width * prepared.height
+        color = np.empty((n_pixels, 4), dtype=np.uint8)
+        color[:] = to_unorm8(np.asarray(prepared.background, dtype=np.float64))
+        depth = (np.zeros(n_pixels, dtype=np.float32) if prepared.reverse_z
+                 else np.full(n_pixels, D24_MAX, dtype=np.int64))
+        none = np.full(n_pixels, -1, dtype=np.int64)
+        return cls(color, depth, none, none.copy(), np.zeros(0, dtype=np.int64))
+
+
+def _rasterize_draws(prepared: PreparedFrame):
+    """Every draw's geometry and fragments (parent triangle, pixel, barycentrics, stored depth,
+    front-facing)."""
     width, height = prepared.width, prepared.height
-    n_pixels = width * height
-    # The depth buffer in the GPU's format: D32F cleared to 0, or D24 cleared to 1.0 (D24_MAX).
-    reverse_z = prepared.reverse_z
-    clear_depth = np.float32(0.0) if reverse_z else D24_MAX
-    color = np.empty((n_pixels, 4), dtype=np.uint8)
-    color[:] = to_unorm8(np.asarray(prepared.background, dtype=np.float64))
-    depth_buffer = np.full(n_pixels, clear_depth, dtype=np.float32 if reverse_z else np.int64)
-
-    # Rasterize every draw: fragments with (draw, triangle, pixel, barycentrics, depth, facing).
-    fragments = []
-    geometries = []
-    for d, draw in enumerate(prepared.draws):
+    fragments, geometries = [], []
+    for draw in prepared.draws:
         geometry = _draw_geometry(draw, prepared)
         geometries.append(geometry)
         tri, x, y = rasterize(geometry.X, geometry.Y, width, height)
         parent = geometry.parent[tri]
         indices = draw.mesh.indices.astype(np.int64)
         b = _barycentrics(geometry.clip, indices, parent, x, y, width, height)
-        z = stored_depth(_window_depth(geometry.clip, indices, parent, b, reverse_z), reverse_z)
+        z = stored_depth(_window_depth(geometry.clip, indices, parent, b, prepared.reverse_z),
+                         prepared.reverse_z)
         fragments.append((parent, y * width + x, b, z, geometry.front[tri]))
-    rasterized = time.perf_counter()
+    return fragments, geometries
 
-    shaders = [_DrawShader(draw, prepared) for draw in prepared.draws]
-    opaque_label = np.full(n_pixels, -1, dtype=np.int64)
-    transparent_label = np.full(n_pixels, -1, dtype=np.int64)
-    opaque = [d for d, draw in enumerate(prepared.draws) if not draw.transparent]
-    transparent = [d for d, draw in enumerate(prepared.draws) if draw.transparent]
 
-    # Opaque: depth test + write, no blending. The surviving fragment of a pixel is the first
-    # drawn among those of least stored depth (LESS; GREATER for reverse-Z), so resolve all at
-    # once and shade each pixel once (deferred), which gives the same image as drawing in order.
-    # Stored depth, not float64 depth: fragments that round to one D24 (or float32) value tie.
-    if opaque:
-        draw_id, parent, pixel, b, z, front = _gather(fragments, opaque)
-        passes = z > clear_depth if reverse_z else z < clear_depth
-        draw_id, parent, pixel, b, z, front = (a[passes] for a in (draw_id, parent, pixel, b, z, front))
-        order_key = -z if reverse_z else z
-        order = np.lexsort((parent, draw_id, order_key, pixel))
-        first = np.ones(len(order), dtype=bool)
-        first[1:] = pixel[order][1:] != pixel[order][:-1]
-        win = order[first]
-        tied = _depth_ties(order, first, pixel, z, reverse_z)
-        depth_buffer[pixel[win]] = z[win]
-        opaque_label[pixel[win]] = draw_id[win]
-        for d in opaque:
-            sel = win[draw_id[win] == d]
-            if sel.size:
-                color[pixel[sel]] = to_unorm8(shaders[d].colors(parent[sel], b[sel], front[sel]))
+def _resolve_opaque(target: _Target, fragments, shaders, opaque: list[int], reverse_z: bool) -> None:
+    """Depth test and write, no blending. The surviving fragment of a pixel is the first drawn
+    among those of least stored depth (LESS; GREATER for reverse-Z), so resolve all at once and
+    shade each pixel once (deferred), which gives the same image as drawing in order. Stored
+    depth, not float64 depth: fragments that round to one D24 (or float32) value tie."""
+    draw_id, parent, pixel, b, z, front = _gather(fragments, opaque)
+    passes = z > target.depth[pixel] if reverse_z else z < target.depth[pixel]
+    draw_id, parent, pixel, b, z, front = (a[passes] for a in (draw_id, parent, pixel, b, z, front))
+    order = np.lexsort((parent, draw_id, -z if reverse_z else z, pixel))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = pixel[order][1:] != pixel[order][:-1]
+    win = order[first]
+    target.tied = _depth_ties(order, first, pixel, z, reverse_z)
+    target.depth[pixel[win]] = z[win]
+    target.opaque_label[pixel[win]] = draw_id[win]
+    for d in opaque:
+        sel = win[draw_id[win] == d]
+        if sel.size:
+            target.color[pixel[sel]] = to_unorm8(shaders[d].colors(parent[sel], b[sel], front[sel]))
 
-    # Transparent: depth test against the opaque depth, no depth write, blending
-    # (SRC_ALPHA, ONE_MINUS_SRC_ALPHA) onto the 8-bit target in draw and triangle order
-    # (`blend_unorm8`), one layer of fragments per pixel at a time.
-    if transparent:
-        draw_id, parent, pixel, b, z, front = _gather(fragments, transparent)
-        stored = depth_buffer[pixel]
-        passes = z > stored if reverse_z else z < stored
-        draw_id, parent, pixel, b, front = (a[passes] for a in (draw_id, parent, pixel, b, front))
-        src = np.empty((len(pixel), 4))
-        for d in transparent:
-            sel = draw_id == d
-            if sel.any():
-                src[sel] = shaders[d].colors(parent[sel], b[sel], front[sel])
-        order = np.lexsort((parent, draw_id, pixel))
-        sorted_pixel = pixel[order]
-        starts = np.ones(len(order), dtype=bool)
-        starts[1:] = sorted_pixel[1:] != sorted_pixel[:-1]
-        group_start = np.maximum.accumulate(np.where(starts, np.arange(len(order)), 0))
-        layer = np.arange(len(order)) - group_start
-        np.maximum.at(transparent_label, pixel, draw_id)
-        for k in range(int(layer.max()) + 1 if len(layer) else 0):
-            sel = order[layer == k]                        # at most one fragment per pixel
-            color[pixel[sel]] = blend_unorm8(src[sel], color[pixel[sel]])
-    shaded = time.perf_counter()
 
-    # Edge mask, built in GL rows and flipped with the image.
+def _blend_transparent(target: _Target, fragments, shaders, transparent: list[int], reverse_z: bool) -> None:
+    """Depth test against the opaque depth, no depth write, blending (SRC_ALPHA,
+    ONE_MINUS_SRC_ALPHA) onto the 8-bit target in draw and triangle order (`blend_unorm8`),
+    one layer of fragments per pixel at a time."""
+    draw_id, parent, pixel, b, z, front = _gather(fragments, transparent)
+    stored = target.depth[pixel]
+    passes = z > stored if reverse_z else z < stored
+    draw_id, parent, pixel, b, front = (a[passes] for a in (draw_id, parent, pixel, b, front))
+    src = np.empty((len(pixel), 4))
+    for d in transparent:
+        sel = draw_id == d
+        if sel.any():
+            src[sel] = shaders[d].colors(parent[sel], b[sel], front[sel])
+    order = np.lexsort((parent, draw_id, pixel))
+    sorted_pixel = pixel[order]
+    starts = np.ones(len(order), dtype=bool)
+    starts[1:] = sorted_pixel[1:] != sorted_pixel[:-1]
+    group_start = np.maximum.accumulate(np.where(starts, np.arange(len(order)), 0))
+    layer = np.arange(len(order)) - group_start
+    np.maximum.at(target.transparent_label, pixel, draw_id)
+    for k in range(int(layer.max()) + 1 if len(layer) else 0):
+        sel = order[layer == k]                        # at most one fragment per pixel
+        target.color[pixel[sel]] = blend_unorm8(src[sel], target.color[pixel[sel]])
+
+
+def _exclusion_mask(prepared: PreparedFrame, geometries, target: _Target) -> np.ndarray:
+    """(H, W) bool in GL rows: silhouettes (dilated by one pixel), depth ties, and pixels next to
+    a change of visible object (see render_prepared)."""
+    height, width = prepared.height, prepared.width
     edges = np.zeros((height, width), dtype=bool)
     for draw, geometry in zip(prepared.draws, geometries):
         _mark_segments(silhouette_edges(draw, geometry.clip), prepared, edges)
     edges = dilate3x3(edges)
-    if opaque:
-        edges.reshape(-1)[tied] = True
-    edges |= label_changes(opaque_label.reshape(height, width))
-    edges |= label_changes(transparent_label.reshape(height, width))
-    finished = time.perf_counter()
-    if timings is not None:
-        timings.update(rasterize=rasterized - start, shade=shaded - rasterized, edges=finished - shaded)
+    edges.reshape(-1)[target.tied] = True
+    edges |= label_changes(target.opaque_label.reshape(height, width))
+    edges |= label_changes(target.transparent_label.reshape(height, width))
+    return edges
 
-    depth_image = read_back_depth(depth_buffer.reshape(height, width)[::-1], reverse_z) if depth else None
-    return Frame(color=color.reshape(height, width, 4)[::-1].copy(), depth=depth_image,
+
+def render_prepared(prepared: PreparedFrame, *, depth: bool = False) -> Frame:
+    """Render a PreparedFrame exactly as gl.py's GPU path does, in float64. Returns a Frame.
+
+    Frame.color (H, W, 4) uint8 row 0 at the top; Frame.depth (H, W) float32 when depth=True,
+    the depth buffer as the GPU reads it back (`read_back_depth`: D24 / 16777215, or D32F);
+    Frame.edge_mask (H, W) bool, the pixels to leave out of a comparison: a pixel is marked
+    when (a) its 3x3 neighbourhood holds a different visible opaque object (or background) or
+    a different topmost transparent object, (b) it is within one pixel (3x3) of a pixel
+    crossed by a silhouette edge of any draw (`silhouette_edges`, clipped to the view
+    volume), or (c) its nearest two opaque fragments are a depth tie (`DEPTH_TIE_STEPS`).
+    """
+    if not isinstance(prepared, PreparedFrame):
+        raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
+    width, height = prepared.width, prepared.height
+    target = _Target.cleared(prepared)
+    fragments, geometries = _rasterize_draws(prepared)
+
+    shaders = [_DrawShader(draw, prepared) for draw in prepared.draws]
+    opaque = [d for d, draw in enumerate(prepared.draws) if not draw.transparent]
+    transparent = [d for d, draw in enumerate(prepared.draws) if draw.transparent]
+    if opaque:
+        _resolve_opaque(target, fragments, shaders, opaque, prepared.reverse_z)
+    if transparent:
+        _blend_transparent(target, fragments, shaders, transparent, prepared.reverse_z)
+    edges = _exclusion_mask(prepared, geometries, target)
+
+    depth_image = (read_back_depth(target.depth.reshape(height, width)[::-1], prepared.reverse_z)
+                   if depth else None)
+    return Frame(color=target.color.reshape(height, width, 4)[::-1].copy(), depth=depth_image,
                  gl_renderer=GL_RENDERER, projection=prepared.projection, reverse_z=prepared.reverse_z,
                  edge_mask=edges[::-1].copy())
 

@@ -342,7 +342,38 @@ def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1
     grid = _match_segments(grid, ec)
     nu = grid[:, 0].astype(np.int64)
     nv = grid[:, 1].astype(np.int64)
+    points = _grid_points(P, nu, nv)
+    labels = _weld_labels(ec, nu, nv, points.grid_offset, len(points.positions))
+    uniq, final, positions, normals = _weld(points, labels)
+    tri, tri_g, tri_patch = _grid_triangles(nu, nv, points.grid_offset, final)
+    return BezierMesh(
+        positions=positions,
+        normals=normals,
+        indices=tri.astype(np.uint32),
+        uv=np.stack([points.u[uniq], points.v[uniq]], axis=1),
+        patch=points.patch[uniq].astype(np.int32),
+        triangle_patch=tri_patch.astype(np.int32),
+        triangle_grid=tri_g,
+        grid=grid,
+        grid_offset=points.grid_offset,
+        grid_vertex=final.astype(np.uint32),
+    )
 
+
+@dataclass(frozen=True)
+class _GridPoints:
+    """Every patch's (n_u + 1) x (n_v + 1) grid points before welding, (G,) rows each."""
+    positions: np.ndarray    # (G, 3)
+    normals: np.ndarray      # (G, 3) unit
+    patch: np.ndarray        # (G,) owning patch
+    u: np.ndarray            # (G,) parameters
+    v: np.ndarray
+    grid_offset: np.ndarray  # (N + 1,) int64: first grid id of each patch
+
+
+def _grid_points(P: np.ndarray, nu: np.ndarray, nv: np.ndarray) -> _GridPoints:
+    """Positions and analytic normals at every grid point, in two dense stages."""
+    n = P.shape[0]
     # Stage 1, rows: for every patch and grid u, the v-curve sum_i b_i(u) P[i, :].
     rows_per = nu + 1
     row_patch = np.repeat(np.arange(n), rows_per)
@@ -378,18 +409,22 @@ def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1
     vert_row = np.repeat(np.arange(row_start[-1]), verts_per_row)
     vert_patch = row_patch[vert_row]
     vert_u = row_u[vert_row]
-    nrm = scattered_normals(P, vert_patch, vert_u, vert_v, pu, pv)
+    normals = scattered_normals(P, vert_patch, vert_u, vert_v, pu, pv)
     grid_offset = np.concatenate([[0], np.cumsum((nu + 1) * (nv + 1))]).astype(np.int64)
+    return _GridPoints(pos, normals, vert_patch, vert_u, vert_v, grid_offset)
 
-    # Welding: grid points on a shared side are paired with the points of the other sides
-    # of the same class at the same canonical parameter; collapsed sides merge to one point.
-    labels = _weld_labels(ec, nu, nv, grid_offset, g_total)
+
+def _weld(points: _GridPoints, labels: np.ndarray):
+    """Merge grid points with one label into one vertex with the normalised mean normal.
+    Returns (uniq grid ids of the roots, final vertex of every grid point, positions, normals)."""
+    g_total = len(points.positions)
     # Labels are the smallest grid id of each group, so roots are their own label and a
     # vertex's final index is the rank of its root (no sort needed).
     is_root = labels == np.arange(g_total)
     uniq = np.flatnonzero(is_root)
     final = (np.cumsum(is_root) - 1)[labels]
-    positions = pos[uniq]
+    positions = points.positions[uniq]
+    nrm = points.normals
     summed = np.stack([np.bincount(final, weights=nrm[:, k], minlength=uniq.size)
                        for k in range(3)], axis=1)
     length = np.linalg.norm(summed, axis=1)
@@ -397,8 +432,13 @@ def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1
     keep_own = length <= 1e-6 * np.bincount(final, minlength=uniq.size)
     normals = np.where(keep_own[:, None], nrm[uniq],
                        summed / np.where(length > 0.0, length, 1.0)[:, None])
+    return uniq, final, positions, normals
 
-    # Triangles: cell (a, b) -> (00, 10, 11) and (00, 11, 01), counter-clockwise in (u, v).
+
+def _grid_triangles(nu: np.ndarray, nv: np.ndarray, grid_offset: np.ndarray, final: np.ndarray):
+    """Two triangles per grid cell, (00, 10, 11) and (00, 11, 01): counter-clockwise in (u, v).
+    Triangles that welding collapsed are dropped. Returns (vertex indices, grid ids, patch)."""
+    n = len(nu)
     quads = nu * nv
     q_patch = np.repeat(np.arange(n), quads)
     q_start = np.concatenate([[0], np.cumsum(quads)])
@@ -410,31 +450,14 @@ def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1
     g10 = g00 + stride
     g11 = g10 + 1
     g01 = g00 + 1
-    tri_g = np.empty((q_start[-1], 2, 3), dtype=np.int64)
-    tri_g[:, 0, 0] = g00
-    tri_g[:, 0, 1] = g10
-    tri_g[:, 0, 2] = g11
-    tri_g[:, 1, 0] = g00
-    tri_g[:, 1, 1] = g11
-    tri_g[:, 1, 2] = g01
+    tri_g = np.stack([np.stack([g00, g10, g11], axis=1), np.stack([g00, g11, g01], axis=1)], axis=1)
     tri_g = tri_g.reshape(-1, 3)
     tri_patch = np.repeat(q_patch, 2)
     tri = final[tri_g]
     ok = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
     if not ok.all():
         tri, tri_g, tri_patch = tri[ok], tri_g[ok], tri_patch[ok]
-    return BezierMesh(
-        positions=positions,
-        normals=normals,
-        indices=tri.astype(np.uint32),
-        uv=np.stack([vert_u[uniq], vert_v[uniq]], axis=1),
-        patch=vert_patch[uniq].astype(np.int32),
-        triangle_patch=tri_patch.astype(np.int32),
-        triangle_grid=tri_g,
-        grid=grid,
-        grid_offset=grid_offset,
-        grid_vertex=final.astype(np.uint32),
-    )
+    return tri, tri_g, tri_patch
 
 
 def _weld_labels(ec: EdgeClasses, nu, nv, grid_offset, g_total: int) -> np.ndarray:
