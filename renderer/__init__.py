@@ -3,20 +3,34 @@
 Public API: Renderer, render, Scene, load_scene, Frame. Heavy modules (moderngl, trimesh)
 are imported only when a render needs them.
 """
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 __version__ = "0.1.0"
 
 __all__ = ["Frame", "Renderer", "Scene", "load_scene", "render", "__version__"]
 
+# Where each public name lives; imported on first use so that `import renderer` stays cheap
+# (the pytest plugin and the command line import it).
+_LAZY = {"Renderer": "gl", "render": "gl", "Scene": "scene", "load_scene": "scene", "Frame": "frame"}
 
-def __getattr__(name):
-    # Lazy: `import renderer` stays cheap (the pytest plugin and the CLI import it).
-    if name in ("Renderer", "render"):
-        from . import gl
-        return getattr(gl, name)
-    if name in ("Scene", "load_scene"):
-        from . import scene
-        return getattr(scene, name)
-    if name == "Frame":
-        from .frame import Frame
-        return Frame
-    raise AttributeError(f"module 'renderer' has no attribute {name!r}")
+if TYPE_CHECKING:                      # editors and type checkers see the real objects
+    from .frame import Frame
+    from .gl import Renderer, render
+    from .scene import Scene, load_scene
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'renderer' has no attribute {name!r}")
+    from importlib import import_module
+
+    value = getattr(import_module(f".{module}", __name__), name)
+    globals()[name] = value            # later look-ups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
