@@ -1,8 +1,8 @@
 """Headless OpenGL 3.3 core contexts: EGL (through glcontext) and OSMesa (through ctypes).
 
 Owns backend selection (argument, RENDERER_GL_BACKEND, "auto"), the OSMesa loader that
-hands ModernGL its GL functions, switching between several live contexts, the
-diagnostics in ContextInfo, and the one ContextError that lists every backend tried.
+hands ModernGL its GL functions, switching between several live contexts (and threads), the
+fork guard, the diagnostics in ContextInfo, and the one ContextError that lists every backend tried.
 """
 
 from __future__ import annotations
@@ -22,7 +22,9 @@ __all__ = [
     "ContextInfo",
     "GLContext",
     "available_backends",
+    "check_not_forked",
     "create_context",
+    "forked_after_gl",
     "is_software_renderer",
 ]
 
@@ -79,6 +81,39 @@ def is_software_renderer(gl_renderer: str) -> bool:
     """True when a GL_RENDERER string names a software rasterizer (llvmpipe, softpipe, ...)."""
     lowered = gl_renderer.lower()
     return any(marker in lowered for marker in _SOFTWARE_MARKERS)
+
+
+# -------------------------------------------------------------------------- fork
+# Mesa's EGL and OSMesa keep driver threads (llvmpipe's rasterizer pool) and display state
+# that a fork() copies without its threads: any GL call in the child, even creating a new
+# context after the parent closed all of its own, then waits for ever (in glReadPixels).
+# So once this process has initialised GL, a forked child refuses GL with a clear error.
+
+_gl_initialised = False      # this process (or a parent before fork) has started creating a context
+_forked_after_gl = False     # this process is a fork() child of a process that had
+
+
+def _after_fork_in_child() -> None:
+    global _forked_after_gl
+    if _gl_initialised:
+        _forked_after_gl = True
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def forked_after_gl() -> bool:
+    """True in a fork() child of a process that had created a GL context (GL cannot work here)."""
+    return _forked_after_gl
+
+
+def check_not_forked(what: str) -> None:
+    """Raise ContextError if this process was forked after GL was initialised in its parent."""
+    if _forked_after_gl:
+        raise ContextError(
+            f"{what}: this process was forked after its parent created an OpenGL context, and GL "
+            f"cannot work in such a child (it would hang); start worker processes with the "
+            f'"spawn" or "forkserver" start method (multiprocessing.get_context("spawn"))')
 
 
 # --------------------------------------------------------------------------- EGL
@@ -254,7 +289,10 @@ class GLContext:
 
     Several may live in one process (an EGL and an OSMesa one included), but only
     one is current on a thread at a time: call make_current() before using `ctx`
-    whenever another GLContext may have been used or created since.
+    whenever another GLContext may have been used or created since. An EGL context is
+    current on at most one thread: release_current() on one thread before make_current()
+    on another (make_current raises ContextError otherwise). In a fork() child of a process
+    that used GL, every method that touches GL raises ContextError.
     """
 
     def __init__(self, ctx: moderngl.Context, info: ContextInfo, osmesa: _OSMesaLoader | None = None):
@@ -274,8 +312,23 @@ class GLContext:
         """Make this context current on the calling thread (unbinding any other first)."""
         if self._released:
             raise ContextError(f"make_current: the {self.info.backend} context was released")
+        check_not_forked("make_current")
         _release_current_egl()
         self.ctx.__enter__()
+        # An EGL context can be current on one thread only: eglMakeCurrent of a context still
+        # current elsewhere fails (EGL_BAD_ACCESS) and glcontext ignores that, so every GL call
+        # that follows would go nowhere and the frame would be garbage.
+        if self._egl_handle is not None and _current_egl_context() != self._egl_handle:
+            raise ContextError("make_current: the EGL context is current on another thread; "
+                               "call release_current() on that thread first")
+
+    def release_current(self) -> None:
+        """Unbind this context from the calling thread if it is current here, so that another
+        thread can make it current (EGL allows a context to be current on one thread only)."""
+        if self._released or _forked_after_gl:
+            return
+        if self._egl_handle is not None and _current_egl_context() == self._egl_handle:
+            _release_current_egl()
 
     def proc_address(self, name: str) -> int:
         """Address of GL entry point `name` in this context (0 if absent), for the few calls
@@ -298,6 +351,8 @@ class GLContext:
         if self._released:
             return
         self._released = True
+        if _forked_after_gl:
+            return     # the native context belongs to the parent; touching it here would hang
         egl_was_current = self._egl_handle is not None and _current_egl_context() == self._egl_handle
         try:
             self.ctx.release()  # calls the glcontext/OSMesa loader's release()
@@ -366,6 +421,9 @@ def _info_of(ctx: moderngl.Context, backend: str, device: int | None) -> Context
 
 
 def _create_one(backend: str, device: int | None, require_gpu: bool) -> GLContext:
+    global _gl_initialised
+    check_not_forked("create_context")
+    _gl_initialised = True     # set before trying: a failed attempt may already have started driver threads
     if backend == "egl":
         ctx, loader = _create_egl(device), None
     else:
@@ -408,6 +466,7 @@ def create_context(
     Raises ValueError/TypeError for bad arguments, ContextError naming every backend
     tried, its message and the Debian packages that provide it when none works.
     """
+    check_not_forked("create_context")
     name = _resolve_backend(backend)
     device = _check_device(device)
     if name == "osmesa" and device is not None:

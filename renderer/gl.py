@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import ctypes
 import os
+import threading
 from collections import OrderedDict
+from contextlib import contextmanager, nullcontext
 
 import numpy as np
 
-from . import transforms
-from .context import create_context
+from . import limits, transforms
+from .context import check_not_forked, create_context, forked_after_gl
 from .frame import Frame
 from .prepare import MeshCache, PreparedFrame, prepare_frame
 from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES
@@ -56,7 +58,15 @@ class _RawGL:
 
 
 class Renderer:
-    """Headless renderer: `with Renderer(640, 480) as r: frame = r.render(scene)`."""
+    """Headless renderer: `with Renderer(640, 480) as r: frame = r.render(scene)`.
+
+    Threads: a Renderer serves one thread at a time, any thread. Its context is released from
+    the calling thread after every frame, so threads may take turns; a call made while another
+    thread is rendering with it raises RuntimeError instead of drawing garbage. For concurrent
+    rendering give each thread its own Renderer, or call `renderer.render()` (thread-safe).
+    Processes: in a fork() child of a process that used GL every call raises ContextError;
+    start workers with the "spawn" or "forkserver" method.
+    """
 
     def __init__(self, width: int = 640, height: int = 480, backend: str | None = None, samples: int = 1,
                  device: int | None = None, require_gpu: bool = False):
@@ -66,12 +76,24 @@ class Renderer:
         if samples not in SAMPLE_COUNTS:
             raise ValueError(f"samples: must be one of {SAMPLE_COUNTS}, got {samples!r}")
         self.width, self.height, self.samples = int(width), int(height), int(samples)
+        limits.check_image_size(self.width, self.height, self.samples)   # before any allocation
+        self._in_use = threading.Lock()          # held while a thread renders (see the class docstring)
+        self._closed = True                      # until the context is fully set up
         self._gl = create_context(backend, device=device, require_gpu=require_gpu)
+        try:
+            self._setup()
+        except BaseException:
+            self._gl.release()
+            raise
+        self._closed = False
+        self._gl.release_current()               # any thread may make it current next
+
+    def _setup(self) -> None:
         self.info = self._gl.info
         ctx = self.ctx = self._gl.ctx
-        if samples > ctx.max_samples:
-            self._gl.release()
-            raise ContextError(f"samples: {samples} requested, {self.info.renderer} supports {ctx.max_samples}")
+        limits.check_gpu_image_size(self.width, self.height, ctx.info, self.info.renderer)
+        if self.samples > ctx.max_samples:
+            raise ContextError(f"samples: {self.samples} requested, {self.info.renderer} supports {ctx.max_samples}")
         self._raw = _RawGL(self._gl)
         self.mesh_cache = MeshCache()
         self._buffers: OrderedDict[str, tuple] = OrderedDict()   # mesh key -> (vbo, ibo), LRU
@@ -86,13 +108,39 @@ class Renderer:
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
         self._color = None if self._pack_invert else np.empty((self.height, self.width, 4), dtype=np.uint8)
-        self._closed = False
+
+    @contextmanager
+    def _exclusive(self, what: str):
+        """Run `what` as the only thread using this renderer; raise rather than share the context."""
+        check_not_forked(f"Renderer.{what}")     # before the lock: a fork may have copied it held
+        if not self._in_use.acquire(blocking=False):
+            raise RuntimeError(
+                f"Renderer.{what}: this Renderer is in use by another thread; a Renderer serves one "
+                f"thread at a time (give each thread its own, or use renderer.render(), which is "
+                f"thread-safe)")
+        try:
+            yield
+        finally:
+            self._in_use.release()
 
     # --- lifetime -------------------------------------------------------------------------------
     def close(self) -> None:
+        """Release every GPU object and the context. Idempotent; any thread not rendering with it."""
         if self._closed:
             return
-        self._closed = True
+        with self._exclusive("close") if not forked_after_gl() else nullcontext():
+            self._closed = True
+            try:
+                if not forked_after_gl():        # in a fork child the GL objects are the parent's
+                    self._gl.make_current()
+                    self._release_objects()
+            finally:
+                self._arrays.clear(), self._buffers.clear(), self._programs.clear(), self._targets.clear()
+                self._uniform_slots.clear()
+                self._payloads, self._last_prepared = (None, {}), None
+                self._gl.release()
+
+    def _release_objects(self) -> None:
         for vao in self._arrays.values():
             vao.release()
         for vbo, ibo in self._buffers.values():
@@ -104,10 +152,6 @@ class Renderer:
             for obj in target:
                 if obj is not None:
                     obj.release()
-        self._arrays.clear(), self._buffers.clear(), self._programs.clear(), self._targets.clear()
-        self._uniform_slots.clear()
-        self._payloads, self._last_prepared = (None, {}), None
-        self._gl.release()
 
     def __enter__(self) -> "Renderer":
         return self
@@ -123,7 +167,9 @@ class Renderer:
         materials, same mesh and patch files on disk) and shading is the same: a repeated frame
         costs no Python geometry work. Any change (camera, light, object) prepares afresh.
         """
-        return self.render_prepared(self._prepare(as_scene(scene), shading), depth=depth)
+        with self._exclusive("render"):
+            self._check_open()
+            return self._draw_frame(self._prepare(as_scene(scene), shading), depth)
 
     def _prepare(self, scene, shading: str | None) -> PreparedFrame:
         stamps = _file_stamps(scene)
@@ -137,12 +183,26 @@ class Renderer:
         return prepared
 
     def render_prepared(self, prepared: PreparedFrame, *, depth: bool = False) -> Frame:
+        """Draw a PreparedFrame of this renderer's size (see prepare.prepare_frame)."""
+        with self._exclusive("render_prepared"):
+            self._check_open()
+            if (prepared.width, prepared.height) != (self.width, self.height):
+                raise ValueError(f"prepared frame is {prepared.width}x{prepared.height}, "
+                                 f"renderer is {self.width}x{self.height}")
+            return self._draw_frame(prepared, depth)
+
+    def _check_open(self) -> None:
         if self._closed:
             raise RuntimeError("Renderer: render after close()")
-        if (prepared.width, prepared.height) != (self.width, self.height):
-            raise ValueError(f"prepared frame is {prepared.width}x{prepared.height}, "
-                             f"renderer is {self.width}x{self.height}")
+
+    def _draw_frame(self, prepared: PreparedFrame, depth: bool) -> Frame:
         self._gl.make_current()
+        try:
+            return self._draw_current(prepared, depth)
+        finally:
+            self._gl.release_current()           # so the next frame may come from another thread
+
+    def _draw_current(self, prepared: PreparedFrame, depth: bool) -> Frame:
         ctx = self.ctx
         if prepared.reverse_z and self._raw.clip_control is None:
             raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
@@ -361,14 +421,10 @@ def _file_stamps(scene) -> tuple | None:
 _BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)
 
 
-_default_renderers: dict[tuple, Renderer] = {}
-
-
 def render(scene, width: int = 640, height: int = 480, *, backend: str | None = None, samples: int = 1,
            shading: str | None = None, depth: bool = False) -> Frame:
-    """One-call rendering: a Scene, dict or .toml path to a Frame. Reuses one Renderer per setup."""
-    key = (width, height, backend or os.environ.get("RENDERER_GL_BACKEND", "auto"), samples)
-    renderer = _default_renderers.get(key)
-    if renderer is None or renderer._closed:
-        renderer = _default_renderers[key] = Renderer(width, height, backend=backend, samples=samples)
-    return renderer.render(scene, shading=shading, depth=depth)
+    """One-call rendering: a Scene, dict or .toml path to a Frame. Safe from any thread; the
+    Renderers come from a small least-recently-used pool (renderer.pool)."""
+    from .pool import render as pooled_render
+
+    return pooled_render(scene, width, height, backend=backend, samples=samples, shading=shading, depth=depth)

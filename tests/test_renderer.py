@@ -163,6 +163,7 @@ def test_gpu_mesh_cache_is_bounded(backend):
             renderer.render(Scene.from_dict(d))
         assert len(renderer._buffers) == GPU_MESH_CAPACITY
         assert all(key[0] in renderer._buffers for key in renderer._arrays)
+        renderer._gl.make_current()      # a Renderer releases its context after every frame
         assert renderer.ctx.error == "GL_NO_ERROR"
 
 
