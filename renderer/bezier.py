@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from renderer import limits
 from renderer.errors import SceneError
 
 #: The cubic Bezier basis matrix: b(u) = M_B^T [1, u, u^2, u^3].
@@ -294,6 +295,7 @@ def load_bpt(path) -> np.ndarray:
     """
     path = Path(path)
     try:
+        limits.check_file_size(str(path), path, limits.MAX_BPT_FILE_BYTES, "Bezier patch", "MAX_BPT_FILE_BYTES")
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SceneError(f"{path}: cannot read Bezier patch file: {exc}") from exc

@@ -13,66 +13,73 @@ from .errors import RendererError, SceneError
 __all__ = [
     "MAX_BPT_FILE_BYTES", "MAX_IMAGE_SAMPLES", "MAX_MESH_FILE_BYTES", "MAX_OBJECTS",
     "MAX_PATCH_SEGMENTS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
-    "check_count", "check_file_size", "check_gpu_image_size", "check_image_size", "check_triangles",
+    "check_at_most", "check_file_size", "check_gpu_image_size", "check_image_size", "check_triangles",
 ]
 
 # Triangles drawn in one frame. 2**22 = 4,194,304 is the teapot's 32 patches at
-# MAX_PATCH_SEGMENTS (32 x 256 x 256 x 2) and a 2048-segment sphere; tessellating that many
-# peaks at about 1 GB of memory (the teapot at 600 segments, 23 million triangles, used 6.1 GB).
+# MAX_PATCH_SEGMENTS (32 x 256 x 256 x 2): rendering that peaked at 1.2 GB of memory and 7.5 s
+# on llvmpipe (the teapot at 600 segments, 23 million triangles, used 6.1 GB).
 MAX_TRIANGLES = 2 ** 22
 
 # Segments along each side of one Bezier patch (`subdivisions`, and the finest grid a tolerance
-# may ask for): at 256 a patch is 131,072 triangles, far below a pixel on any image the
-# renderer can make, and the teapot stays within MAX_TRIANGLES.
+# may ask for): 256 x 256 cells make 131,072 triangles a patch, and the teapot at 256 is
+# exactly MAX_TRIANGLES; 600 used 6.1 GB, 1000 ended in MemoryError, 2**31 in OverflowError.
 MAX_PATCH_SEGMENTS = 256
 
 # Segments around the built-in sphere (`segments`): 2048 gives 4,190,208 triangles, the most
-# that fits in MAX_TRIANGLES (a sphere has about segments**2 triangles).
+# that fits in MAX_TRIANGLES (a sphere has about segments**2 triangles); peak 0.6 GB.
 MAX_SPHERE_SEGMENTS = 2048
 
-# Objects in one scene: each is a draw call and about 0.1 ms of Python preparation, so
-# 10,000 objects prepare in about a second; a million ran for minutes.
+# Objects in one scene: each is a draw call and its own Python preparation; 10,000 cubes took
+# 1.6 s to load and 4.2 s for the first frame on 2 cores, and a million ran for minutes.
 MAX_OBJECTS = 10_000
 
-# Scene (TOML) files: 10,000 objects of a few hundred bytes each fit in well under 16 MiB, and
-# Python's TOML parser reads that much in a few seconds.
-MAX_SCENE_FILE_BYTES = 16 * 2 ** 20
+# Scene (TOML) files: 10,000 objects of about 90 bytes made a 0.9 MB file, so 4 MiB leaves room
+# for long tables; Python's TOML parser took 11.7 s for 16 MiB, about 3 s for this much.
+MAX_SCENE_FILE_BYTES = 4 * 2 ** 20
 
-# Mesh files, checked before trimesh reads them: MAX_TRIANGLES triangles take about 200 MB as
-# binary STL (50 bytes a triangle) or OBJ text, so 256 MiB admits any mesh the frame can draw.
+# Mesh files, checked before trimesh reads them: MAX_TRIANGLES triangles take 200 MiB as binary
+# STL (50 bytes a triangle; loading one took 26 s and 2.7 GB) and about 160 MiB as OBJ text, so
+# 256 MiB admits any mesh a frame can draw; larger files are refused unread.
 MAX_MESH_FILE_BYTES = 256 * 2 ** 20
 
-# .bpt patch files: one patch is 17 lines, about 500 bytes, so 16 MiB holds some 30,000 patches
-# (the teapot has 32); the pure-Python reader takes a few seconds for that much.
-MAX_BPT_FILE_BYTES = 16 * 2 ** 20
+# .bpt patch files: 32,000 patches (1,000 teapots, as write_bpt writes them) took 7.2 MiB and
+# 4.7 s to read with the pure-Python reader, so 8 MiB admits about 35,000 patches.
+MAX_BPT_FILE_BYTES = 8 * 2 ** 20
 
 # width x height x samples of one image: 2**26 (8192 x 8192, or 4096 x 4096 with 4 samples).
-# Each sample costs 8 bytes of framebuffer (RGBA8 + 32-bit depth) and each pixel another 8 to
-# 16 bytes of read-back and resolve, so the largest image takes about 1.5 GB.
+# Each sample costs 8 bytes of framebuffer (RGBA8 + 32-bit depth) plus the read-back and the
+# resolve: a frame of 8192 x 8192 peaked at 0.9 GB on llvmpipe, 4096 x 4096 x 4 at 0.8 GB.
 MAX_IMAGE_SAMPLES = 2 ** 26
 
 
-def check_count(field: str, count: int, limit: int, what: str, name: str) -> None:
-    """SceneError if `count` (of `what`) exceeds `limit` (the constant called `name`)."""
-    if count > limit:
-        raise SceneError(f"{field}: {count} {what} exceed the limit of {limit} ({name})")
+def _shown(value: int) -> str:
+    # str() of a huge int is slow (and refused beyond 4300 digits): say how big instead.
+    return str(value) if value.bit_length() <= 64 else f"more than 2**{value.bit_length() - 1}"
 
 
-def check_triangles(field: str, count: int) -> None:
-    """SceneError if `count` triangles (of one object, or a frame so far) exceed MAX_TRIANGLES.
-    Call it with the count computed from the grid or file header, before building the mesh."""
+def check_at_most(field: str, value: int, limit: int, name: str, unit: str = "") -> None:
+    """SceneError if the integer `value` exceeds `limit` (the constant called `name` here)."""
+    if value > limit:
+        unit = f" {unit}" if unit else ""
+        raise SceneError(f"{field}: {_shown(value)} exceeds the limit of {limit}{unit} ({name})")
+
+
+def check_triangles(field: str, count: int, what: str = "triangles") -> None:
+    """SceneError if `count` triangles (of one object, or of a frame so far) exceed MAX_TRIANGLES.
+    Call it with the count computed from a grid or a file, before building or uploading the mesh."""
     if count > MAX_TRIANGLES:
-        raise SceneError(f"{field}: {count} triangles exceed the limit of {MAX_TRIANGLES} "
+        raise SceneError(f"{field}: {_shown(count)} {what} exceed the limit of {MAX_TRIANGLES} "
                          f"triangles per frame (MAX_TRIANGLES)")
 
 
-def check_file_size(field: str, path: str | os.PathLike, limit: int, kind: str) -> None:
+def check_file_size(field: str, path: str | os.PathLike, limit: int, kind: str, name: str) -> None:
     """SceneError if the file at `path` is larger than `limit` bytes (checked before reading it).
     OSError from stat (a missing file) passes through for the caller to report."""
     size = os.stat(path).st_size
     if size > limit:
         raise SceneError(f"{field}: the {kind} file is {size} bytes, more than the limit of "
-                         f"{limit} bytes ({limit / 2 ** 20:g} MiB)")
+                         f"{limit} bytes ({limit / 2 ** 20:g} MiB, {name})")
 
 
 def check_image_size(width: int, height: int, samples: int = 1) -> None:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import limits
 from .errors import SceneError
 
 
@@ -145,6 +146,7 @@ def load_mesh_file(path: str | Path, field_path: str = "mesh") -> Mesh:
     import trimesh
 
     path = Path(path)
+    limits.check_file_size(field_path, path, limits.MAX_MESH_FILE_BYTES, "mesh", "MAX_MESH_FILE_BYTES")
     try:
         loaded = trimesh.load(path, process=False)
         if isinstance(loaded, trimesh.Scene):       # glTF/GLB and multi-object files
@@ -154,6 +156,7 @@ def load_mesh_file(path: str | Path, field_path: str = "mesh") -> Mesh:
         raise SceneError(f"{field_path}: cannot load mesh {str(path)!r}: {error}") from error
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise SceneError(f"{field_path}: no triangles in mesh file {str(path)!r}")
+    limits.check_triangles(field_path, len(loaded.faces))    # before the normals, the costly part
     positions = np.asarray(loaded.vertices, dtype=np.float64)
     indices = np.asarray(loaded.faces, dtype=np.int64)
     if not np.isfinite(positions).all():

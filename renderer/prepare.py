@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import limits
 from . import mesh as meshes
 from . import transforms
 from .errors import SceneError
@@ -225,6 +226,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     if len(lights) > MAX_LIGHTS:
         raise SceneError(f"lights: at most {MAX_LIGHTS} lights, got {len(lights)}")
     opaque, transparent = [], []
+    triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, obj in enumerate(scene.objects):
         model_view = view @ model_matrix(obj)
         try:
@@ -239,6 +241,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z)
         if mesh is None or bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen
+        triangles += mesh.triangle_count
+        limits.check_triangles(f"objects[{index}]", triangles, "triangles in the frame up to this object")
         if object_shading == "flat":
             base = mesh
             mesh = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))

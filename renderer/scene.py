@@ -22,6 +22,7 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
     import tomli as tomllib  # type: ignore[no-redef]
 
+from renderer import limits
 from renderer.errors import SceneError
 
 __all__ = [
@@ -485,6 +486,8 @@ class SceneObject:
                 raise _err("segments", f"only for mesh = 'sphere', got {_show(self.segments)} "
                                        f"for {self._source_text()}")
             _set(self, "segments", _integer(self.segments, "segments", 3))
+            limits.check_at_most("segments", self.segments, limits.MAX_SPHERE_SEGMENTS, "MAX_SPHERE_SEGMENTS",
+                                 "segments around the sphere")
         given = [n for n in ("subdivisions", "tolerance", "tolerance_px")
                  if getattr(self, n) is not None]
         for name in given:
@@ -497,6 +500,8 @@ class SceneObject:
                                  f"tolerance_px, got {shown}")
         if self.subdivisions is not None:
             _set(self, "subdivisions", _integer(self.subdivisions, "subdivisions", 1))
+            limits.check_at_most("subdivisions", self.subdivisions, limits.MAX_PATCH_SEGMENTS,
+                                 "MAX_PATCH_SEGMENTS", "segments per patch side")
         for name in ("tolerance", "tolerance_px"):
             value = getattr(self, name)
             if value is not None:
@@ -567,6 +572,7 @@ class Scene:
         _set(self, "materials", materials)
 
         objects = self._sequence(self.objects, "objects", SceneObject)
+        limits.check_at_most("objects", len(objects), limits.MAX_OBJECTS, "MAX_OBJECTS", "objects")
         for i, obj in enumerate(objects):
             if obj.material not in materials:
                 raise _err(f"objects[{i}].material",
@@ -702,7 +708,9 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
         kwargs["materials"] = materials
     if "objects" in top:
         objects = []
-        for i, table in enumerate(_array_of_tables(top["objects"], "objects")):
+        tables = _array_of_tables(top["objects"], "objects")
+        limits.check_at_most("objects", len(tables), limits.MAX_OBJECTS, "MAX_OBJECTS", "objects")
+        for i, table in enumerate(tables):
             path = f"objects[{i}]"
             _check_keys(table, _OBJECT_KEYS, path)
             table = dict(table)
@@ -724,6 +732,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
     """
     path = Path(path).expanduser()
     try:
+        limits.check_file_size(str(path), path, limits.MAX_SCENE_FILE_BYTES, "scene", "MAX_SCENE_FILE_BYTES")
         data = path.read_bytes()
     except FileNotFoundError:
         raise SceneError(f"{path}: scene file not found") from None
