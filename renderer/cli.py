@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -89,16 +90,32 @@ def _check_output_dir(path: str, field: str) -> None:
         raise RendererError(f"{field}: directory does not exist: {parent}")
 
 
-def _cmd_render(args) -> int:
+def _open_renderer(args, **options):
+    """A Renderer of --width x --height; its size errors ("width: ...") name the options."""
     from .gl import Renderer
+
+    try:
+        return Renderer(args.width, args.height, backend=args.backend, **options)
+    except RendererError as error:
+        raise _as_options(error) from None
+
+
+def _as_options(error: RendererError) -> RendererError:
+    """The error with its leading field (width, height, samples) named as the command's option."""
+    field, sep, rest = str(error).partition(": ")
+    if sep and set(field.split()) <= {"width", "height", "samples", "x"}:
+        return RendererError(re.sub(r"\b(width|height|samples)\b", r"--\1", field) + sep + rest)
+    return error
+
+
+def _cmd_render(args) -> int:
     from .scene_input import as_scene
 
     _check_output_dir(args.output, "--output")
     if args.depth:
         _check_output_dir(args.depth, "--depth")
     scene = as_scene(_scene_path(args.scene))        # validate before creating a context
-    with Renderer(args.width, args.height, backend=args.backend, samples=args.samples,
-                  require_gpu=args.require_gpu) as renderer:
+    with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
         frame = renderer.render(scene, shading=args.shading, depth=bool(args.depth))
     if args.depth:
         _write_npy(frame.depth, args.depth)
@@ -127,14 +144,17 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from . import reference
+    from . import limits, reference
     from .compare import compare, diff_image
-    from .gl import Renderer
     from .prepare import prepare_frame
     from .scene_input import as_scene
 
+    try:
+        limits.check_reference_size(args.width, args.height)    # before rendering on the GPU
+    except RendererError as error:
+        raise _as_options(error) from None
     scene = as_scene(_scene_path(args.scene))
-    with Renderer(args.width, args.height, backend=args.backend) as renderer:
+    with _open_renderer(args) as renderer:
         prepared = prepare_frame(scene, args.width, args.height, shading=args.shading,
                                  cache=renderer.mesh_cache)
         gpu = renderer.render_prepared(prepared)

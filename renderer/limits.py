@@ -12,8 +12,8 @@ from .errors import RendererError, SceneError
 
 __all__ = [
     "MAX_BPT_FILE_BYTES", "MAX_IMAGE_SAMPLES", "MAX_MESH_FILE_BYTES", "MAX_OBJECTS",
-    "MAX_PATCH_SEGMENTS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
-    "check_at_most", "check_file_size", "check_gpu_image_size", "check_image_size", "check_triangles",
+    "MAX_PATCH_SEGMENTS", "MAX_REFERENCE_PIXELS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
+    "check_at_most", "check_file_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
 ]
 
 # Triangles drawn in one frame. 2**22 = 4,194,304 is the teapot's 32 patches at
@@ -51,6 +51,11 @@ MAX_BPT_FILE_BYTES = 8 * 2 ** 20
 # Each sample costs 8 bytes of framebuffer (RGBA8 + 32-bit depth) plus the read-back and the
 # resolve: a frame of 8192 x 8192 peaked at 0.9 GB on llvmpipe, 4096 x 4096 x 4 at 0.8 GB.
 MAX_IMAGE_SAMPLES = 2 ** 26
+
+# width x height of a NumPy reference frame (`renderer check`): the float64 reference took about
+# 180 bytes a pixel for the teapot (345 MB peak at 1280 x 960), so 2**23 pixels (4096 x 2048)
+# is about 1.5 GB; at MAX_IMAGE_SAMPLES it would be 12 GB.
+MAX_REFERENCE_PIXELS = 2 ** 23
 
 
 def _shown(value: int) -> str:
@@ -91,6 +96,13 @@ def check_image_size(width: int, height: int, samples: int = 1) -> None:
             field, shown = field + " x samples", f"{shown} x {samples}"
         raise RendererError(f"{field}: {shown} = {total} exceeds the limit of {MAX_IMAGE_SAMPLES} "
                             f"pixel samples per image (MAX_IMAGE_SAMPLES)")
+
+
+def check_reference_size(width: int, height: int) -> None:
+    """RendererError if a reference frame of width x height exceeds MAX_REFERENCE_PIXELS."""
+    if width * height > MAX_REFERENCE_PIXELS:
+        raise RendererError(f"width x height: {width} x {height} = {width * height} exceeds the limit of "
+                            f"{MAX_REFERENCE_PIXELS} pixels for the NumPy reference (MAX_REFERENCE_PIXELS)")
 
 
 def check_gpu_image_size(width: int, height: int, gl_info: dict, gl_renderer: str) -> None:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import limits
 from .compare import dilate3x3
 from .frame import Frame
 from .prepare import DrawItem, PreparedFrame, prepare_frame
@@ -441,6 +442,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False, timings: di
     """
     if not isinstance(prepared, PreparedFrame):
         raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
+    limits.check_reference_size(prepared.width, prepared.height)   # before any per-pixel array
     start = time.perf_counter()
     width, height = prepared.width, prepared.height
     n_pixels = width * height
