@@ -21,9 +21,10 @@ __all__ = [
 # on llvmpipe (the teapot at 600 segments, 23 million triangles, used 6.1 GB).
 MAX_TRIANGLES = 2 ** 22
 
-# Segments along each side of one Bezier patch (`subdivisions`, and the finest grid a tolerance
-# may ask for): 256 x 256 cells make 131,072 triangles a patch, and the teapot at 256 is
-# exactly MAX_TRIANGLES; 600 used 6.1 GB, 1000 ended in MemoryError, 2**31 in OverflowError.
+# Segments along each side of one Bezier patch (`subdivisions`, and the bound for the grids a
+# tolerance picks: tessellate's max_segments): 256 x 256 cells are 131,072 triangles a patch and
+# the teapot at 256 is exactly MAX_TRIANGLES; 600 used 6.1 GB, 1000 ended in MemoryError, 2**31
+# in OverflowError.
 MAX_PATCH_SEGMENTS = 256
 
 # Segments around the built-in sphere (`segments`): 2048 gives 4,190,208 triangles, the most
