@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import get_renderer
 from renderer import limits, reference
 from renderer.bezier import load_bpt
 from renderer.cli import main
@@ -157,8 +156,8 @@ def gpu_maxima(renderer) -> tuple[int, int]:
     return min(size, dims[0]), min(size, dims[1])
 
 
-def test_image_larger_than_the_gpu_allows_is_refused(backend):
-    max_w, max_h = gpu_maxima(get_renderer(backend, 8, 8))
+def test_image_larger_than_the_gpu_allows_is_refused(renderer_for, backend):
+    max_w, max_h = gpu_maxima(renderer_for(8, 8))
     for size, field, value, maximum in (((max_w + 1, 8), "width", max_w + 1, max_w),
                                         ((8, max_h + 1), "height", max_h + 1, max_h)):
         if size[0] * size[1] > limits.MAX_IMAGE_SAMPLES:
@@ -182,8 +181,8 @@ def test_image_memory_is_checked_before_a_context_is_made(monkeypatch):
 
 
 @pytest.mark.parametrize("command", ["render", "check"])
-def test_cli_names_the_option_for_an_impossible_size(tmp_path, capsys, command, backend):
-    max_w, _ = gpu_maxima(get_renderer(backend, 8, 8))
+def test_cli_names_the_option_for_an_impossible_size(tmp_path, capsys, command, renderer_for, backend):
+    max_w, _ = gpu_maxima(renderer_for(8, 8))
     out = tmp_path / "out.png"
     cases = [(["--width", str(max_w + 1), "--height", "8"], f"--width: {max_w + 1} exceeds this GPU's maximum of {max_w}"),
              (["--width", "100000", "--height", "10"], f"--width: 100000 exceeds this GPU's maximum of {max_w}"),

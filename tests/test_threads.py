@@ -13,12 +13,12 @@ import sys
 import textwrap
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import renderer
-from conftest import get_renderer
 from renderer import pool
 from renderer.errors import ContextError, RendererError
 from renderer.gl import Renderer
@@ -38,10 +38,10 @@ def fresh_frame(scene, width, height, backend):
         return fresh.render(scene).color
 
 
-def test_render_from_four_threads_is_exact(backend):
+def test_render_from_four_threads_is_exact(renderer_for, backend):
     """4 threads x 100 frames through renderer.render(), two scenes and two sizes (one size shared
     by all threads): every frame equals a fresh single-threaded render, and nothing raises."""
-    get_renderer(backend, 48, 36)                          # skips (or fails in CI) without the backend
+    renderer_for(48, 36)                          # skips (or fails in CI) without the backend
     jobs = [(SPHERE, 48, 36), (TEAPOT, 48, 36), (SPHERE, 40, 30), (TEAPOT, 40, 30)]
     expected = [fresh_frame(scene, w, h, backend) for scene, w, h in jobs]
     wrong, errors = [], []
@@ -203,18 +203,18 @@ def test_pool_drops_a_renderer_that_failed_but_keeps_it_for_bad_input():
     assert len(p) == 0 and made[0].closed
 
 
-def test_render_rejects_an_impossible_size_and_caches_nothing(backend):
-    get_renderer(backend, 8, 8)
+def test_render_rejects_an_impossible_size_and_caches_nothing(renderer_for, backend):
+    renderer_for(8, 8)
     before = len(pool.default_pool)
     with pytest.raises(RendererError, match="exceeds"):
         renderer.render(SPHERE, 100000, 10, backend=backend)
     assert len(pool.default_pool) == before
 
 
-def test_many_sizes_keep_at_most_pool_size_contexts(backend):
+def test_many_sizes_keep_at_most_pool_size_contexts(renderer_for, backend):
     """30 distinct sizes through renderer.render(): at most POOL_SIZE Renderers stay open, and
     every Renderer the pool dropped was closed and its context released."""
-    get_renderer(backend, 8, 8)
+    renderer_for(8, 8)
     made = []
     real = pool.RendererPool._create
 
@@ -235,10 +235,10 @@ def test_many_sizes_keep_at_most_pool_size_contexts(backend):
         assert (r._closed and r._gl.released) == all(r is not h for h in held)
 
 
-def test_pool_closes_its_renderers_at_exit(tmp_path, backend):
+def test_pool_closes_its_renderers_at_exit(tmp_path, renderer_for, backend):
     """In a fresh interpreter the pooled Renderers are closed by the atexit hook (a checker
     registered before renderer.pool is imported runs after that hook)."""
-    get_renderer(backend, 8, 8)
+    renderer_for(8, 8)
     script = textwrap.dedent(f"""
         import atexit, sys
         made = []
@@ -303,33 +303,28 @@ def test_gl_in_a_fork_child_raises_at_once(kind, renderer_for, backend):
     assert seconds < 1.0, seconds
 
 
-def test_fork_child_after_the_parent_closed_its_contexts_raises(backend):
+def test_fork_child_after_the_parent_closed_its_contexts_raises(renderer_for, backend):
     """Even when every context of the parent is closed, GL in a fork child would hang."""
+    renderer_for(8, 8)                               # skips (or fails in CI) without the backend
     script = textwrap.dedent(f"""
-        import multiprocessing, sys
-        sys.path.insert(0, {str(__import__("pathlib").Path(__file__).parent)!r})
+        import sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
         import test_threads
-        from renderer.errors import ContextError
         from renderer.gl import Renderer
-        try:
-            Renderer(8, 8, backend={backend!r}).close()
-        except ContextError as error:
-            print("skip:", error); sys.exit(0)
+        Renderer(8, 8, backend={backend!r}).close()
         print(test_threads._run_forked("new", {backend!r})[0])
     """)
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
-    if done.stdout.startswith("skip:"):
-        get_renderer(backend, 8, 8)        # skips (or fails in CI) with the reason
     assert "forked" in done.stdout and "spawn" in done.stdout, done.stdout
 
 
-def test_fork_child_of_a_process_without_gl_renders(backend):
+def test_fork_child_of_a_process_without_gl_renders(renderer_for, backend):
     """The guard does not refuse a child whose parent never created a context."""
-    get_renderer(backend, 8, 8)
+    renderer_for(8, 8)
     script = textwrap.dedent(f"""
         import sys
-        sys.path.insert(0, {str(__import__("pathlib").Path(__file__).parent)!r})
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
         import test_threads
         print(test_threads._run_forked("new", {backend!r})[0])
     """)
@@ -342,9 +337,9 @@ def _spawned_render(backend, queue):
     queue.put(renderer.render(SPHERE, 24, 18, backend=backend).color)
 
 
-def test_spawn_workers_render_after_the_parent_used_gl(backend):
+def test_spawn_workers_render_after_the_parent_used_gl(renderer_for, backend):
     """The start method the error recommends works: a spawn child renders the parent's frame."""
-    expected = get_renderer(backend, 24, 18).render(SPHERE).color
+    expected = renderer_for(24, 18).render(SPHERE).color
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
     child = context.Process(target=_spawned_render, args=(backend, queue), daemon=True)
