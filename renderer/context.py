@@ -492,6 +492,7 @@ def create_context(
 
 def available_backends() -> list[str]:
     """The backends that can create a 3.3 core context here, in "auto" order (creates and releases each)."""
+    check_not_forked("available_backends")
     found = []
     for backend in BACKENDS:
         try:
