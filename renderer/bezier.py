@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from renderer import limits
 from renderer.errors import SceneError
 from renderer.resources import teapot_path
 
@@ -295,6 +296,7 @@ def load_bpt(path) -> np.ndarray:
     """
     path = Path(path)
     try:
+        limits.check_file_size(str(path), path, limits.MAX_BPT_FILE_BYTES, "Bezier patch", "MAX_BPT_FILE_BYTES")
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SceneError(f"{path}: cannot read Bezier patch file: {exc}") from exc

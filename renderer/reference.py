@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import limits
 from .frame import Frame
 from .masks import dilate3x3, label_changes
 from .prepare import DrawItem, PreparedFrame, prepare_frame
@@ -555,6 +556,7 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False) -> Frame:
     """
     if not isinstance(prepared, PreparedFrame):
         raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
+    limits.check_reference_size(prepared.width, prepared.height)   # before any per-pixel array
     width, height = prepared.width, prepared.height
     target = _Target.cleared(prepared)
     fragments, geometries = _rasterize_draws(prepared)
