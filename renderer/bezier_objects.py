@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bezier, tessellate
+from . import bezier, limits, tessellate
 from .culling import visible_patches
 from .errors import SceneError
 from .mesh import Mesh
@@ -79,22 +79,27 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
     visible = visible_patches(patches, projection @ model_view, reverse_z)
     if not visible.any():
         return None
+    option = ("subdivisions" if obj.subdivisions is not None else
+              "tolerance" if obj.tolerance is not None else "tolerance_px")
     try:
         if obj.subdivisions is not None:
             grid = np.full((len(patches), 2), int(obj.subdivisions), dtype=np.int32)
         elif obj.tolerance is not None:
-            grid = tessellate.grid_for_tolerance(patches, obj.tolerance)
+            grid = tessellate.grid_for_tolerance(patches, obj.tolerance, max_segments=limits.MAX_PATCH_SEGMENTS)
         else:
             tolerance = tessellate.patch_tolerances_from_pixels(
                 patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)
-            grid = tessellate.grid_for_tolerance(patches, ladder_tolerance(tolerance.min()))
+            grid = tessellate.grid_for_tolerance(patches, ladder_tolerance(tolerance.min()),
+                                                 max_segments=limits.MAX_PATCH_SEGMENTS)
     except ValueError as error:
-        option = "subdivisions" if obj.subdivisions is not None else (
-            "tolerance" if obj.tolerance is not None else "tolerance_px")
-        raise SceneError(f"{field}.{option}: {error}") from error
+        raise SceneError(f"{field}.{option}: {error} (MAX_PATCH_SEGMENTS)") from error
 
     def build():
-        tessellated = tessellate.tessellate(patches, subdivisions=grid)
+        # Shared sides take the larger count of their two patches: count after matching, before
+        # any vertex is allocated.
+        matched = tessellate.matched_grid(patches, grid)
+        limits.check_triangles(f"{field}.{option}", 2 * int(matched.prod(axis=1, dtype=np.int64).sum()))
+        tessellated = tessellate.tessellate(patches, subdivisions=matched)
         return tessellated, Mesh(tessellated.positions, tessellated.normals, tessellated.indices)
 
     key = ("bezier", digest, grid.tobytes())

@@ -146,8 +146,8 @@ def grid_for_tolerance(patches, tolerance, max_segments: int = 1024) -> np.ndarr
     rows = np.arange(n)
     if not np.all(np.isfinite(cells[rows, best])):
         p = int(np.flatnonzero(~np.isfinite(cells[rows, best]))[0])
-        raise ValueError(f"tolerance: {float(tol[p])!r} needs more than max_segments="
-                         f"{max_segments} segments on patch {p} (bounds {m[p].tolist()})")
+        raise ValueError(f"needs more than {max_segments} segments per side on patch {p} "
+                         f"(object-space tolerance {float(tol[p]):.3g})")
     return np.stack([best + 1, nv[rows, best]], axis=1).astype(np.int32)
 
 
@@ -295,6 +295,13 @@ def _match_segments(grid: np.ndarray, ec: EdgeClasses) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- tessellation
+
+def matched_grid(patches, grid) -> np.ndarray:
+    """The (N, 2) grid tessellate uses for `grid`: every shared side raised to the larger segment
+    count of its two patches (so tessellate(P, subdivisions=matched_grid(P, g)) is the same mesh)."""
+    P = _check_patches(patches)
+    return _match_segments(_grid_from_subdivisions(grid, P.shape[0]), edge_classes(P))
+
 
 def _grid_from_subdivisions(subdivisions, n_patches: int) -> np.ndarray:
     s = np.asarray(subdivisions)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from renderer import limits, reference
@@ -136,6 +137,42 @@ def test_mesh_file_triangles_are_limited_before_normals(tmp_path, monkeypatch):
     monkeypatch.setattr(limits, "MAX_TRIANGLES", 1)
     with pytest.raises(SceneError, match=r"^objects\[3\]\.mesh: 2 triangles exceed the limit of 1 "):
         load_mesh_file(path, "objects[3].mesh")
+
+
+def teapot_with(**tessellation) -> Scene:
+    d = load_scene(Path(__file__).parent.parent / "scenes" / "teapot.toml").to_dict()
+    for key in ("subdivisions", "tolerance", "tolerance_px"):
+        d["objects"][0].pop(key, None)
+    d["objects"][0].update(tessellation)
+    return Scene.from_dict(d)
+
+
+@pytest.mark.parametrize("tessellation, field", [({"tolerance": 1e-5}, "objects[0].tolerance"),
+                                                 ({"tolerance_px": 1e-4}, "objects[0].tolerance_px")])
+def test_tolerance_grids_are_limited_before_tessellating(tessellation, field):
+    """tolerance = 1e-5 used 3.7 GB: the grid a tolerance asks for is bounded by MAX_PATCH_SEGMENTS."""
+    with pytest.raises(SceneError) as caught:
+        prepare_frame(teapot_with(**tessellation), 640, 480)
+    message = one_line(str(caught.value))
+    assert message.startswith(f"{field}: needs more than {limits.MAX_PATCH_SEGMENTS} segments per side")
+    assert message.endswith("(MAX_PATCH_SEGMENTS)")
+
+
+def test_many_patches_are_limited_by_their_triangle_count(tmp_path, monkeypatch):
+    """A .bpt of many patches at a valid subdivisions: the count after seam matching is checked
+    before any vertex is allocated (tessellate is never called)."""
+    from renderer import bezier, tessellate
+
+    path = tmp_path / "teapots.bpt"
+    bezier.write_bpt(path, np.concatenate([bezier.teapot_patches() + [10.0 * k, 0, 0] for k in range(4)]))
+    monkeypatch.setattr(tessellate, "tessellate", lambda *a, **k: pytest.fail("tessellated anyway"))
+    with pytest.raises(SceneError) as caught:
+        prepare_frame(Scene.from_dict({"objects": [{"bezier": str(path), "subdivisions": 200}],
+                                       "camera": {"eye": [15, 0, 80], "target": [15, 0, 0], "far": 200}}),
+                      64, 48)
+    assert one_line(str(caught.value)) == (
+        f"objects[0].subdivisions: {128 * 200 * 200 * 2} triangles exceed the limit of "
+        f"{limits.MAX_TRIANGLES} triangles per frame (MAX_TRIANGLES)")
 
 
 def test_check_triangles_is_the_helper_for_grids():
