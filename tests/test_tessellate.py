@@ -308,7 +308,7 @@ def test_tessellate_input_errors():
         tessellate(TEAPOT, subdivisions=2.5)
     with pytest.raises(ValueError, match="tolerance"):
         tessellate(TEAPOT, tolerance=-1.0)
-    with pytest.raises(ValueError, match="max_segments"):
+    with pytest.raises(ValueError, match="needs more than 64 segments per side"):
         tessellate(TEAPOT, tolerance=1e-9, max_segments=64)
     with pytest.raises(ValueError, match="P: patches"):
         tessellate(np.zeros((4, 4, 3)), subdivisions=2)
