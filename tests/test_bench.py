@@ -137,14 +137,12 @@ def _two_colour_scene(eye=(0.0, 0.0, 7.0)) -> Scene:
     })
 
 
-def _fresh(scene, backend, **kwargs):
-    from renderer.gl import Renderer
-
-    with Renderer(80, 60, backend=backend) as r:
+def _fresh(gl_factory, scene, backend, **kwargs):
+    with gl_factory.new_renderer(backend, 80, 60) as r:
         return r.render(scene, **kwargs)
 
 
-def test_two_draws_sharing_a_program_keep_their_own_uniforms(renderer_for, backend):
+def test_two_draws_sharing_a_program_keep_their_own_uniforms(renderer_for, backend, gl_factory):
     r = renderer_for(80, 60)
     scene = _two_colour_scene()
     first = r.render(scene).color
@@ -154,21 +152,21 @@ def test_two_draws_sharing_a_program_keep_their_own_uniforms(renderer_for, backe
     # Left sphere red only, right sphere green only: no uniform leaked between the two draws.
     left, right = first[30, 20, :3].astype(int), first[30, 60, :3].astype(int)
     assert left[0] > 150 and left[1] == 0 and right[1] > 150 and right[0] == 0
-    np.testing.assert_array_equal(first, _fresh(scene, backend).color)
+    np.testing.assert_array_equal(first, _fresh(gl_factory, scene, backend).color)
 
 
-def test_a_changed_material_or_camera_is_rendered_afresh(renderer_for, backend):
+def test_a_changed_material_or_camera_is_rendered_afresh(renderer_for, backend, gl_factory):
     r = renderer_for(80, 60)
     scene = _two_colour_scene()
     before = r.render(scene).color
     scene.materials["red"] = Material(diffuse=(0.0, 0.0, 0.9))   # the mutable part of a frozen Scene
     after = r.render(scene).color
     assert after[30, 20, 2] > 150 and after[30, 20, 0] == 0 and before[30, 20, 0] > 150
-    np.testing.assert_array_equal(after, _fresh(scene, backend).color)
+    np.testing.assert_array_equal(after, _fresh(gl_factory, scene, backend).color)
     moved = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, eye=(0.0, 2.0, 7.0)))
-    np.testing.assert_array_equal(r.render(moved).color, _fresh(moved, backend).color)
+    np.testing.assert_array_equal(r.render(moved).color, _fresh(gl_factory, moved, backend).color)
     flat = r.render(scene, shading="flat").color                # the shading override is part of the key
-    np.testing.assert_array_equal(flat, _fresh(scene, backend, shading="flat").color)
+    np.testing.assert_array_equal(flat, _fresh(gl_factory, scene, backend, shading="flat").color)
 
 
 def test_a_rewritten_mesh_file_is_loaded_again(renderer_for, tmp_path):

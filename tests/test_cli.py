@@ -88,7 +88,7 @@ def test_info_require_gpu_fails_on_software(backend, capsys):
     assert "llvmpipe" in err or "software" in err
 
 
-def test_python_dash_m_renders(tmp_path):
+def test_python_dash_m_renders(tmp_path, default_backend):
     out = tmp_path / "m.png"
     result = subprocess.run([sys.executable, "-m", "renderer", "render", str(DATA / "minimal.toml"),
                              "-o", str(out), "--width", "32", "--height", "24"],

@@ -14,17 +14,12 @@ import renderer.context as context
 from renderer.context import BACKENDS, ContextInfo, GLContext, available_backends, create_context
 from renderer.errors import ContextError
 
-try:
-    from gl_helpers import gl_context_or_skip, gl_skip_or_fail
-except ImportError:  # tests/ imported as a package
-    from tests.gl_helpers import gl_context_or_skip, gl_skip_or_fail
+from gl_helpers import skip_or_fail
 
 
-@pytest.fixture(params=BACKENDS)
-def gl(request):
-    ctx = gl_context_or_skip(request.param)
-    yield ctx
-    ctx.release()
+@pytest.fixture
+def gl(backend, gl_factory):
+    return gl_factory.context(backend)
 
 
 def _expected_u8(rgba):
@@ -88,8 +83,8 @@ def test_context_is_gl33_core_with_filled_info(gl):
     assert json.loads(json.dumps(d)) == d
 
 
-def test_backend_requested_is_backend_made(gl):
-    other = gl_context_or_skip(gl.info.backend)
+def test_backend_requested_is_backend_made(gl, gl_factory):
+    other = gl_factory.context(gl.info.backend)
     with other:
         assert other.info.backend == gl.info.backend
 
@@ -148,18 +143,12 @@ def test_require_gpu_refuses_a_software_renderer(gl):
 # ------------------------------------------------------- several contexts at once
 
 
-def _both_backends():
-    egl = gl_context_or_skip("egl")
-    try:
-        osmesa = gl_context_or_skip("osmesa")
-    except BaseException:
-        egl.release()
-        raise
-    return egl, osmesa
+def _both_backends(gl_factory):
+    return gl_factory.context("egl"), gl_factory.context("osmesa")
 
 
-def test_egl_and_osmesa_alive_at_once_switch_correctly():
-    egl, osmesa = _both_backends()
+def test_egl_and_osmesa_alive_at_once_switch_correctly(gl_factory):
+    egl, osmesa = _both_backends(gl_factory)
     with egl, osmesa:
         egl.make_current()
         fbo_e = egl.ctx.simple_framebuffer((4, 3), components=4)
@@ -191,8 +180,8 @@ def test_egl_and_osmesa_alive_at_once_switch_correctly():
 
 
 @pytest.mark.parametrize("first", BACKENDS)
-def test_releasing_one_context_leaves_the_other_usable(first):
-    egl, osmesa = _both_backends()
+def test_releasing_one_context_leaves_the_other_usable(first, gl_factory):
+    egl, osmesa = _both_backends(gl_factory)
     doomed, kept = (egl, osmesa) if first == "egl" else (osmesa, egl)
     try:
         kept.make_current()
@@ -205,9 +194,9 @@ def test_releasing_one_context_leaves_the_other_usable(first):
         osmesa.release()
 
 
-def test_two_egl_contexts_switch_correctly():
-    a = gl_context_or_skip("egl")
-    with a, gl_context_or_skip("egl") as b:
+def test_two_egl_contexts_switch_correctly(gl_factory):
+    a = gl_factory.context("egl")
+    with a, gl_factory.context("egl") as b:
         a.make_current()
         fa = a.ctx.simple_framebuffer((2, 2))
         b.make_current()
@@ -246,22 +235,22 @@ def test_unknown_backend_in_environment_names_the_variable(monkeypatch):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_environment_variable_selects_the_backend(monkeypatch, backend):
+def test_environment_variable_selects_the_backend(monkeypatch, backend, gl_factory):
     monkeypatch.setenv("RENDERER_GL_BACKEND", backend)
-    with gl_context_or_skip() as gl:
+    with gl_factory.context() as gl:
         assert gl.info.backend == backend
 
 
-def test_argument_overrides_environment_variable(monkeypatch):
+def test_argument_overrides_environment_variable(monkeypatch, gl_factory):
     monkeypatch.setenv("RENDERER_GL_BACKEND", "osmesa")
-    with gl_context_or_skip("egl") as gl:
+    with gl_factory.context("egl") as gl:
         assert gl.info.backend == "egl"
 
 
 def test_auto_prefers_egl(monkeypatch):
     monkeypatch.delenv("RENDERER_GL_BACKEND", raising=False)
     if "egl" not in available_backends():
-        gl_skip_or_fail("EGL cannot create a context here")
+        skip_or_fail("EGL cannot create a context here")
     with create_context() as gl:
         assert gl.info.backend == "egl"
 
@@ -277,7 +266,7 @@ def test_available_backends_are_those_that_create():
     assert available_backends() == creatable
     missing = set(BACKENDS) - set(creatable)
     if missing:
-        gl_skip_or_fail(f"backends not available here: {sorted(missing)}")
+        skip_or_fail(f"backends not available here: {sorted(missing)}")
 
 
 @pytest.mark.parametrize(
@@ -299,8 +288,8 @@ def test_device_contradicting_glcontext_variable(monkeypatch):
         create_context("egl", device=0)
 
 
-def test_egl_device_zero_is_recorded():
-    with gl_context_or_skip("egl", device=0) as gl:
+def test_egl_device_zero_is_recorded(gl_factory):
+    with gl_factory.context("egl", device=0) as gl:
         assert gl.info.device == 0
         assert gl.info.as_dict()["device"] == 0
 
@@ -308,7 +297,7 @@ def test_egl_device_zero_is_recorded():
 def test_impossible_egl_device_index_fails_with_glcontext_message():
     # 4096 EGL devices is beyond any machine; glcontext says how many it found.
     if "egl" not in available_backends():
-        gl_skip_or_fail("EGL cannot create a context here")
+        skip_or_fail("EGL cannot create a context here")
     with pytest.raises(ContextError) as err:
         create_context("egl", device=4096)
     message = str(err.value)
@@ -379,8 +368,8 @@ def test_context_manager_releases_even_on_error(gl):
     assert isinstance(inner.ctx.mglo, context.moderngl.InvalidObject)
 
 
-def test_osmesa_release_destroys_the_native_context():
-    gl = gl_context_or_skip("osmesa")
+def test_osmesa_release_destroys_the_native_context(gl_factory):
+    gl = gl_factory.context("osmesa")
     loader = gl._osmesa
     assert loader._handle
     gl.release()

@@ -27,7 +27,7 @@ def test_wheel_contains_shaders_and_scenes(wheel):
         assert required in names, f"{required} missing from {wheel.name}"
 
 
-def test_installed_wheel_renders_the_default_scene(wheel, tmp_path):
+def test_installed_wheel_renders_the_default_scene(wheel, tmp_path, default_backend):
     target = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
                    check=True, capture_output=True)

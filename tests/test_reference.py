@@ -11,56 +11,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from renderer import reference, transforms
-from renderer.mesh import Mesh
-from renderer.prepare import DrawItem, PreparedFrame
-from renderer.shading import LIGHT_DIRECTIONAL, EyeLight, EyeMaterial
+from helpers import (F32, J, REVERSE_Z_PAIRS, d24_pair_expectation, depth_pairs_frame, frame, item,
+                     light_towards_viewer, material, pair_winners, perspective_setup, quarter_d24,
+                     quarter_depth)
+from renderer import reference
 
 S = reference.SUBPIXEL
 
 
 # --- hand-made frames -----------------------------------------------------------------------------
-def window_mvp(width: int, height: int) -> np.ndarray:
-    """Object x, y are GL window pixels (origin bottom-left), object z is NDC z."""
-    m = np.eye(4)
-    m[0, 0], m[0, 3] = 2.0 / width, -1.0
-    m[1, 1], m[1, 3] = 2.0 / height, -1.0
-    return m
-
-
-def material(emissive=(0.0, 0.0, 0.0), ambient=(0.0, 0.0, 0.0), diffuse=(0.0, 0.0, 0.0), alpha=1.0):
-    return EyeMaterial(ambient=np.array(ambient, float), diffuse=np.array(diffuse, float),
-                       specular=np.zeros(3), emissive=np.array(emissive, float), shininess=1.0, alpha=alpha)
-
-
-def light_towards_viewer(ambient=(0.0, 0.0, 0.0)) -> EyeLight:
-    """A white directional light shining along -z (l = +z, towards the eye), eye space."""
-    return EyeLight(kind=LIGHT_DIRECTIONAL, position=np.array([0.0, 0.0, 1.0]), axis=np.zeros(3),
-                    ambient=np.array(ambient, float), diffuse=np.ones(3), specular=np.zeros(3),
-                    attenuation=np.array([1.0, 0.0, 0.0]), cos_cutoff=-1.0, exponent=0.0)
-
-
-def item(positions, indices, *, mat=None, normals=None, shading="gouraud", mvp=None, model_view=None,
-         two_sided=False, cull_back=False, mirrored=False, size=(16, 16)) -> DrawItem:
-    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    if normals is None:
-        normals = np.tile([0.0, 0.0, 1.0], (len(positions), 1))
-    model_view = np.eye(4) if model_view is None else model_view
-    return DrawItem(mesh=Mesh(positions, normals, np.asarray(indices).reshape(-1, 3)), shading=shading,
-                    two_sided=two_sided, cull_back=cull_back, mirrored=mirrored,
-                    material=mat or material(emissive=(1.0, 1.0, 1.0)), model_view=model_view,
-                    mvp=window_mvp(*size) if mvp is None else mvp,
-                    normal_matrix=np.linalg.inv(model_view[:3, :3]).T)
-
-
-def frame(draws, size=(16, 16), *, lights=(), background=(0.0, 0.0, 0.0, 1.0), reverse_z=False,
-          projection=None, viewer_at_infinity=False) -> PreparedFrame:
-    return PreparedFrame(width=size[0], height=size[1], background=np.array(background, float),
-                         projection=np.eye(4) if projection is None else projection, view=np.eye(4),
-                         lights=tuple(lights), global_ambient=np.zeros(3), blinn=False,
-                         viewer_at_infinity=viewer_at_infinity, reverse_z=reverse_z, draws=tuple(draws))
-
-
 def covered(f, background=(0, 0, 0, 255)) -> np.ndarray:
     """(H, W) bool in GL row order (row 0 = bottom), so tests can speak GL window coordinates."""
     return (f.color != np.array(background, np.uint8)).any(axis=-1)[::-1]
@@ -198,10 +157,6 @@ def test_snap_rounds_to_the_subpixel_grid_half_to_even():
 
 
 # --- pipeline: clipping, interpolation, depth -----------------------------------------------------
-def perspective_setup(width, height, fovy=60.0, near=1.0, far=20.0):
-    return transforms.perspective(fovy, width / height, near, far)
-
-
 def pixel_rays(width, height, fovy, offset=(0.0, 0.0)):
     """(H, W, 3) eye-space directions through pixel centres (GL rows), z = -1."""
     t = np.tan(np.radians(fovy) / 2.0)
@@ -345,97 +300,6 @@ def test_equal_depth_first_drawn_wins_and_reverse_z_keeps_the_nearer():
 
 
 # --- depth formats: D24 for standard frames, float32 for reverse-Z -------------------------------
-F32 = np.float32
-RED, GREEN = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)
-
-
-def quarter_d24(m: int) -> int:
-    """Closed form of llvmpipe's D24 value of the float32 depth z = m 2^-25, 2^23 <= m < 2^24.
-
-    In [0.25, 0.5) the exact product z (2^24 - 1) = m/2 - m 2^-25 lies 0.25..0.5 below m/2;
-    float32's spacing there is 0.5, so the float32 product is m/2 - 1/2. Rounded to the nearest
-    integer, ties to even: (m - 1)/2 for odd m; m/2 - 1 or m/2 (whichever is even) for even m.
-    With m = 4j + r that is 2j for r = 0, 1, 2 and 2j + 1 for r = 3: buckets of 3 and 1 float32
-    values, where rounding the exact product would give 2j, 2j, 2j+1, 2j+1 and truncating
-    the float32 product 2j-1, 2j, 2j, 2j+1.
-    """
-    j, r = divmod(m, 4)
-    return 2 * j + (1 if r == 3 else 0)
-
-
-def quarter_depth(m: int) -> float:
-    return m * 2.0 ** -25
-
-
-def depth_pairs_frame(pairs, *, reverse_z=False, lights=()):
-    """Pair i: a red quad and then a green one over the 2 x 4 pixels at columns 2i, 2i + 1.
-
-    pairs: (first, second) window depths, each a float (exact in float32) or (depth, t): the
-    quad's vertices carry `depth` and its mvp adds t to the clip z, so the GPU's float32
-    clip z is round(depth + t) while the float64 pipeline keeps depth + t exactly.
-    """
-    size = (2 * len(pairs), 4)
-    draws = []
-    for i, pair in enumerate(pairs):
-        for spec, colour in zip(pair, (RED, GREEN)):
-            depth, t = spec if isinstance(spec, tuple) else (spec, 0.0)
-            z_ndc = depth if reverse_z else 2.0 * depth - 1.0     # window = (z_ndc + 1) / 2
-            assert float(F32(z_ndc)) == z_ndc, "hand-made depths must be float32 values"
-            mvp = window_mvp(*size)
-            mvp[2, 3] = t
-            corners = [(2 * i, 0, z_ndc), (2 * i + 2, 0, z_ndc), (2 * i + 2, 4, z_ndc), (2 * i, 4, z_ndc)]
-            draws.append(item(corners, [[0, 1, 2], [0, 2, 3]], mvp=mvp, size=size,
-                              mat=material(emissive=colour)))
-    return frame(draws, size, lights=lights, reverse_z=reverse_z)
-
-
-def pair_winners(f) -> list[str]:
-    """'first', 'second' or 'none' per pair, read at each pair's pixels (all must agree)."""
-    names = {(255, 0, 0): "first", (0, 255, 0): "second", (0, 0, 0): "none"}
-    out = []
-    for i in range(f.color.shape[1] // 2):
-        seen = {tuple(int(c) for c in p[:3]) for p in f.color[:, 2 * i:2 * i + 2].reshape(-1, 4)}
-        assert len(seen) == 1, f"pair {i}: mixed pixels {seen}"
-        out.append(names[seen.pop()])
-    return out
-
-
-# (first, second) as m of z = m 2^-25 in [0.25, 0.5): the second is nearer by 1..2 float32 steps.
-J = 2_400_001                                 # any j with 2^21 < j < 2^22 - 1: m in [2^23, 2^24)
-D24_PAIRS = [(4 * J + 2, 4 * J + 1),          # one D24 value: tie, the first stays
-             (4 * J + 1, 4 * J),              # tie (truncation would separate them)
-             (4 * J + 2, 4 * J),              # tie, two float32 steps apart (every other rule separates)
-             (4 * J + 3, 4 * J + 2),          # 2j+1 against 2j: the second wins (exact rounding: tie)
-             (4 * J + 4, 4 * J + 3),          # 2j+2 against 2j+1: the second wins
-             (4 * J, 4 * J - 1)]              # 2j against 2j-1: the second wins
-
-
-def d24_pair_expectation():
-    """Pairs of window depths and the winner of each under LESS on D24 values (closed form)."""
-    pairs = [(quarter_depth(a), quarter_depth(b)) for a, b in D24_PAIRS]
-    winners = ["second" if quarter_d24(b) < quarter_d24(a) else "first" for a, b in D24_PAIRS]
-    # In [0.5, 1) float32 and D24 have the same spacing: one float32 step is one D24 step.
-    pairs.append((0.75, float(np.nextafter(F32(0.75), F32(0)))))
-    winners.append("second")
-    # z_ndc = 1 - 2^-24 (the float32 below 1): window depth 1 - 2^-25 rounds to 1.0 in float32,
-    # D24 16777215 = the cleared value, fails LESS. 1 - 2^-23 gives 1 - 2^-24, D24 16777214.
-    pairs.append((1.0 - 2.0 ** -25, 1.0 - 2.0 ** -25))
-    winners.append("none")
-    pairs.append((1.0 - 2.0 ** -24, 1.0 - 2.0 ** -24))
-    winners.append("first")
-    return pairs, winners
-
-
-# Reverse-Z pairs around 0.5 (float32 spacing 2^-24 above it): the second quad's clip z is
-# 0.5 + t, which float32 rounds to 0.5 (a tie: the first stays) or to 0.5 + 2^-24 (GREATER wins).
-REVERSE_Z_PAIRS = [(0.5, (0.5, 2.0 ** -30), "first"),        # far below half a step
-                   (0.5, (0.5, 2.0 ** -25), "first"),        # exactly half a step: ties to even, 0.5
-                   (0.5, (0.5, 3.0 * 2.0 ** -26), "second"),  # 3/4 step: rounds up
-                   (0.5, (0.5, 2.0 ** -24), "second"),
-                   # Where D24 ties (4j and 4j+1 share a D24 value) float32 still separates.
-                   (quarter_depth(4 * J), quarter_depth(4 * J + 1), "second")]
-
-
 def test_d24_value_is_the_float32_product_rounded_to_even():
     """stored_depth against the closed form over whole ranges of float32 depths."""
     m = np.arange(2 ** 23, 2 ** 24, 97, dtype=np.int64)

@@ -10,14 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from helpers import (REVERSE_Z_PAIRS, d24_pair_expectation, depth_pairs_frame, frame, item,
+                     light_towards_viewer, material, pair_winners, perspective_setup)
 from renderer import reference
 from renderer.compare import compare
 from renderer.prepare import prepare_frame
 from renderer.scene_input import as_scene, scenes_dir
-
 from renderer.shading import LIGHT_DIRECTIONAL, EyeLight, to_unorm8
-from test_reference import (REVERSE_Z_PAIRS, d24_pair_expectation, depth_pairs_frame, frame, item,
-                            light_towards_viewer, material, pair_winners, perspective_setup)
 
 S = reference.SUBPIXEL
 MAX_ABS = 2   # 8-bit levels off silhouettes: float32 GPU arithmetic against float64 (issue 4)

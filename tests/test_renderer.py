@@ -88,11 +88,9 @@ def _rss_kib() -> int:
         return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
 
 
-def test_500_frames_do_not_grow_objects_or_memory(backend):
-    from renderer.gl import Renderer
-
+def test_500_frames_do_not_grow_objects_or_memory(backend, gl_factory):
     scene = Scene.from_dict(scene_dict())
-    with Renderer(64, 48, backend=backend) as renderer:
+    with gl_factory.new_renderer(backend, 64, 48) as renderer:
         for _ in range(20):                       # warm up caches and allocator
             renderer.render(scene)
         gc.collect()
@@ -109,10 +107,8 @@ def test_500_frames_do_not_grow_objects_or_memory(backend):
     assert renderer.live_object_count() == 0      # close() released every cached GPU object
 
 
-def test_close_is_idempotent_and_render_after_close_fails(backend):
-    from renderer.gl import Renderer
-
-    renderer = Renderer(16, 16, backend=backend)
+def test_close_is_idempotent_and_render_after_close_fails(backend, gl_factory):
+    renderer = gl_factory.new_renderer(backend, 16, 16)
     renderer.render(Scene.from_dict(scene_dict()))
     renderer.close()
     renderer.close()
@@ -120,7 +116,7 @@ def test_close_is_idempotent_and_render_after_close_fails(backend):
         renderer.render(Scene.from_dict(scene_dict()))
 
 
-def test_module_level_render_accepts_dict_and_path(tmp_path):
+def test_module_level_render_accepts_dict_and_path(tmp_path, default_backend):
     import renderer
 
     frame = renderer.render(scene_dict(), width=32, height=24)
@@ -152,11 +148,11 @@ def test_frustum_culling_skips_objects_and_patches_out_of_view():
     assert 0 < partial.triangle_count < whole.triangle_count
 
 
-def test_gpu_mesh_cache_is_bounded(backend):
+def test_gpu_mesh_cache_is_bounded(backend, gl_factory):
     """A flight through many distinct meshes keeps at most GPU_MESH_CAPACITY meshes on the GPU."""
-    from renderer.gl import GPU_MESH_CAPACITY, Renderer
+    from renderer.gl import GPU_MESH_CAPACITY
 
-    with Renderer(32, 24, backend=backend) as renderer:
+    with gl_factory.new_renderer(backend, 32, 24) as renderer:
         for segments in range(3, 3 + GPU_MESH_CAPACITY + 10):
             d = scene_dict()
             d["objects"] = [{"mesh": "sphere", "material": "red", "segments": segments}]

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gl_helpers import require_backend
+
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "stability.md"
 WRITE_ENV = "RENDERER_WRITE_STABILITY_DOC"
 SUITE_COMMAND = "RENDERER_WRITE_STABILITY_DOC=1 python -m pytest tests/stability -q"
@@ -69,6 +71,7 @@ def stability_figure():
 @pytest.fixture(params=[os.environ.get("RENDERER_GL_BACKEND") or "egl"])
 def backend(request):
     """One backend for the stress suite (the core tests run both): keeps it within a minute."""
+    require_backend(request.param)
     return request.param
 
 
