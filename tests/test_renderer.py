@@ -196,7 +196,7 @@ def test_second_render_of_a_bezier_scene_does_not_tessellate(renderer_for, monke
     assert len(calls) == 1
 
 
-def test_pixel_tolerance_keeps_a_fine_enough_grid_across_camera_moves(renderer_for):
+def test_pixel_tolerance_keeps_a_fine_enough_grid_across_camera_moves():
     """A small camera move keeps the last (still fine enough) grid: no new mesh. A large zoom-out
     coarsens it; zooming back in refines it again. The grid used always meets the tolerance."""
     from renderer.bezier import teapot_patches
