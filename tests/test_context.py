@@ -14,7 +14,7 @@ import renderer.context as context
 from renderer.context import BACKENDS, ContextInfo, GLContext, available_backends, create_context
 from renderer.errors import ContextError
 
-from gl_helpers import skip_or_fail
+from gl_helpers import PACKAGES, require_backend, skip_or_fail
 
 
 @pytest.fixture
@@ -249,8 +249,7 @@ def test_argument_overrides_environment_variable(monkeypatch, gl_factory):
 
 def test_auto_prefers_egl(monkeypatch):
     monkeypatch.delenv("RENDERER_GL_BACKEND", raising=False)
-    if "egl" not in available_backends():
-        skip_or_fail("EGL cannot create a context here")
+    require_backend("egl")
     with create_context() as gl:
         assert gl.info.backend == "egl"
 
@@ -266,7 +265,8 @@ def test_available_backends_are_those_that_create():
     assert available_backends() == creatable
     missing = set(BACKENDS) - set(creatable)
     if missing:
-        skip_or_fail(f"backends not available here: {sorted(missing)}")
+        skip_or_fail("backends not available here: "
+                     + ", ".join(f"{name} (Debian package {PACKAGES[name]})" for name in sorted(missing)))
 
 
 @pytest.mark.parametrize(
@@ -296,8 +296,7 @@ def test_egl_device_zero_is_recorded(gl_factory):
 
 def test_impossible_egl_device_index_fails_with_glcontext_message():
     # 4096 EGL devices is beyond any machine; glcontext says how many it found.
-    if "egl" not in available_backends():
-        skip_or_fail("EGL cannot create a context here")
+    require_backend("egl")
     with pytest.raises(ContextError) as err:
         create_context("egl", device=4096)
     message = str(err.value)
