@@ -18,7 +18,7 @@ from renderer.gl import Renderer
 PACKAGES = {"egl": "libegl1 libegl-mesa0", "osmesa": "libosmesa6",
             "default": "libegl1 libegl-mesa0 or libosmesa6"}
 
-_start_failures: dict[str, str | None] = {}   # backend -> why it cannot start (None: it starts)
+_start_failures: dict[str, ContextError | None] = {}  # backend -> why it cannot start (None: it can)
 _shared_renderers: dict[tuple, Renderer] = {}  # (backend, width, height, samples) -> Renderer
 
 
