@@ -213,6 +213,8 @@ def _osmesa_library() -> ctypes.CDLL:
         ]
         lib.OSMesaGetProcAddress.restype = ctypes.c_void_p
         lib.OSMesaGetProcAddress.argtypes = [ctypes.c_char_p]
+        lib.OSMesaGetCurrentContext.restype = ctypes.c_void_p
+        lib.OSMesaGetCurrentContext.argtypes = []
         lib.OSMesaDestroyContext.restype = None
         lib.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
         _osmesa_lib = lib
@@ -263,6 +265,13 @@ class _OSMesaLoader:
         # Switching is explicit (GLContext.make_current); there is no previous
         # context to restore that OSMesa could know about.
         return None
+
+    def release_current(self) -> None:
+        """Unbind this context from the calling thread if it is current here. OSMesa lets one
+        context be current on several threads at once, and a thread that later binds another
+        context flushes this one under the feet of the thread drawing with it (a segfault)."""
+        if self._handle and self._lib.OSMesaGetCurrentContext() == self._handle:
+            self._lib.OSMesaMakeCurrent(None, None, _GL_UNSIGNED_BYTE, 0, 0)
 
     def release(self) -> None:
         if self._handle:
@@ -324,11 +333,14 @@ class GLContext:
 
     def release_current(self) -> None:
         """Unbind this context from the calling thread if it is current here, so that another
-        thread can make it current (EGL allows a context to be current on one thread only)."""
+        thread can make it current (EGL allows a context to be current on one thread only, and
+        OSMesa crashes when one is current on two)."""
         if self._released or _forked_after_gl:
             return
         if self._egl_handle is not None and _current_egl_context() == self._egl_handle:
             _release_current_egl()
+        if self._osmesa is not None:
+            self._osmesa.release_current()
 
     def proc_address(self, name: str) -> int:
         """Address of GL entry point `name` in this context (0 if absent), for the few calls

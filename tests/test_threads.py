@@ -108,12 +108,10 @@ def test_concurrent_use_of_one_renderer_raises(renderer_for, monkeypatch):
     assert np.array_equal(r.render(SPHERE).color, expected)     # still usable
 
 
-def test_make_current_on_a_second_thread_raises_instead_of_drawing_nothing():
+def test_make_current_on_a_second_thread_raises_instead_of_drawing_nothing(gl_factory):
     """An EGL context still current on one thread cannot be made current on another: glcontext
     ignores the failure, so GLContext.make_current checks and raises ContextError."""
-    from gl_helpers import gl_context_or_skip
-
-    gl = gl_context_or_skip("egl")
+    gl = gl_factory.context("egl")
     try:
         gl.make_current()
         outcome = []
@@ -135,7 +133,7 @@ def test_make_current_on_a_second_thread_raises_instead_of_drawing_nothing():
         t.join()
         assert outcome[-1] == "ok"
     finally:
-        gl.release()
+        gl.make_current()                          # for the factory's GL error check
 
 
 # --------------------------------------------------------------------------- the pool
@@ -347,3 +345,18 @@ def test_spawn_workers_render_after_the_parent_used_gl(renderer_for, backend):
     color = queue.get(timeout=120)
     child.join(30)
     assert np.array_equal(color, expected)
+
+
+def test_a_released_context_is_current_nowhere(gl_factory, backend):
+    """release_current unbinds on both backends: OSMesa lets one context be current on several
+    threads, and a thread binding another context then flushed it under a drawing thread (segfault)."""
+    from renderer import context
+
+    gl = gl_factory.context(backend)
+    gl.make_current()
+    gl.release_current()
+    if backend == "osmesa":
+        assert context._osmesa_library().OSMesaGetCurrentContext() is None
+    else:
+        assert context._current_egl_context() in (None, 0)
+    gl.make_current()                              # for the factory's GL error check
