@@ -13,11 +13,12 @@ __all__ = ["Frame", "Renderer", "Scene", "load_scene", "render", "__version__"]
 
 # Where each public name lives; imported on first use so that `import renderer` stays cheap
 # (the pytest plugin and the command line import it).
-_LAZY = {"Renderer": "gl", "render": "gl", "Scene": "scene", "load_scene": "scene", "Frame": "frame"}
+_LAZY = {"Renderer": "pipeline", "render": "pool", "Scene": "scene", "load_scene": "scene", "Frame": "frame"}
 
 if TYPE_CHECKING:                      # editors and type checkers see the real objects
     from .frame import Frame
-    from .gl import Renderer, render
+    from .pipeline import Renderer
+    from .pool import render
     from .scene import Scene, load_scene
 
 

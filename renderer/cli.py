@@ -92,7 +92,7 @@ def _check_output_dir(path: str, field: str) -> None:
 
 def _open_renderer(args, **options):
     """A Renderer of --width x --height; its size errors ("width: ...") name the options."""
-    from .gl import Renderer
+    from .pipeline import Renderer
 
     try:
         return Renderer(args.width, args.height, backend=args.backend, **options)
@@ -116,7 +116,7 @@ def _cmd_render(args) -> int:
         _check_output_dir(args.depth, "--depth")
     scene = as_scene(_scene_path(args.scene))        # validate before creating a context
     with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
-        frame = renderer.render(scene, shading=args.shading, depth=bool(args.depth))
+        frame = renderer.render(scene, shading=args.shading, outputs=("color", "depth") if args.depth else None)
     if args.depth:
         _write_npy(frame.depth, args.depth)
     frame.save(args.output)
@@ -144,9 +144,9 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from . import limits, reference
+    from . import limits
+    from .backends import open_backend
     from .compare import compare, diff_image
-    from .prepare import prepare_frame
     from .scene import as_scene
 
     try:
@@ -155,10 +155,10 @@ def _cmd_check(args) -> int:
         raise _as_options(error) from None
     scene = as_scene(_scene_path(args.scene))
     with _open_renderer(args) as renderer:
-        prepared = prepare_frame(scene, args.width, args.height, shading=args.shading,
-                                 cache=renderer.mesh_cache)
+        prepared = renderer.prepare(scene, shading=args.shading)
         gpu = renderer.render_prepared(prepared)
-    expected = reference.render_prepared(prepared)
+    with open_backend("reference", args.width, args.height) as numpy_reference:
+        expected = numpy_reference.render_prepared(prepared)
     report = compare(gpu, expected, exclude=expected.edge_mask, background=None)
     print(f"GPU: {gpu.gl_renderer}   reference: {expected.gl_renderer}")
     print(report)

@@ -11,6 +11,8 @@ import ctypes
 import ctypes.util
 import dataclasses
 import os
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import moderngl
@@ -21,6 +23,7 @@ __all__ = [
     "BACKENDS",
     "ContextInfo",
     "GLContext",
+    "ThreadGuard",
     "available_backends",
     "check_not_forked",
     "create_context",
@@ -114,6 +117,28 @@ def check_not_forked(what: str) -> None:
             f"{what}: this process was forked after its parent created an OpenGL context, and GL "
             f"cannot work in such a child (it would hang); start worker processes with the "
             f'"spawn" or "forkserver" start method (multiprocessing.get_context("spawn"))')
+
+
+class ThreadGuard:
+    """Lets one thread at a time use an object: a second thread gets a RuntimeError at once
+    instead of sharing a GL context (which draws garbage) or waiting."""
+
+    def __init__(self, owner: str):
+        self._owner = owner
+        self._lock = threading.Lock()
+
+    @contextmanager
+    def use(self, what: str):
+        check_not_forked(f"{self._owner}.{what}")   # before the lock: a fork may have copied it held
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError(
+                f"{self._owner}.{what}: this {self._owner} is in use by another thread; it serves one "
+                f"thread at a time (give each thread its own, or use renderer.render(), which is "
+                f"thread-safe)")
+        try:
+            yield
+        finally:
+            self._lock.release()
 
 
 # --------------------------------------------------------------------------- EGL

@@ -1,28 +1,26 @@
-"""The only module that draws with ModernGL: context, framebuffers, buffers, programs.
+"""The GPU backend, the only module that draws with ModernGL: context, framebuffers, buffers, programs.
 
-A Renderer owns one context for its lifetime and caches GPU buffers by mesh content,
-programs by shader variant, the prepared frame of an unchanged scene and the uniform values
-each program holds, so a second frame re-uploads only what changed (docs/benchmarks.md).
-Scene objects never hold GPU handles; close() releases everything and is idempotent.
+A GLBackend owns one context for its lifetime, receives PreparedFrames only (it knows no scene
+format), and caches GPU buffers by mesh content, programs by shader variant and the uniform
+values each program holds, so a second frame re-uploads only what changed. close() releases
+everything and is idempotent.
 """
 from __future__ import annotations
 
 import ctypes
 import os
-import threading
 from collections import OrderedDict
-from contextlib import contextmanager, nullcontext
+from contextlib import nullcontext
 
 import numpy as np
 
-from . import limits, transforms
-from .context import check_not_forked, create_context, forked_after_gl
-from .frame import Frame
-from .prepare import MeshCache, PreparedFrame, prepare_frame
-from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES
-from .scene import as_scene
-from .shaders import build_program
+from . import limits, outputs, transforms
+from .context import ThreadGuard, create_context, forked_after_gl
 from .errors import ContextError
+from .frame import Frame
+from .prepare import PreparedFrame
+from .outputs import resolve as outputs_of
+from .shaders import build_program
 
 SAMPLE_COUNTS = (1, 2, 4)
 GPU_MESH_CAPACITY = 32      # meshes kept on the GPU; the least recently drawn beyond it are released
@@ -57,10 +55,11 @@ class _RawGL:
         self.bind_renderbuffer(_GL_RENDERBUFFER, 0)
 
 
-class Renderer:
-    """Headless renderer: `with Renderer(640, 480) as r: frame = r.render(scene)`.
+class GLBackend:
+    """The "gl" backend: `with GLBackend(640, 480) as gpu: frame = gpu.render_prepared(prepared)`.
+    `backend` picks the context: "auto" (EGL, then OSMesa), "egl" or "osmesa".
 
-    Threads: a Renderer serves one thread at a time, any thread. Its context is released from
+    Threads: a GLBackend serves one thread at a time, any thread. Its context is released from
     the calling thread after every frame, so threads may take turns; a call made while another
     thread is rendering with it raises RuntimeError instead of drawing garbage. For concurrent
     rendering give each thread its own Renderer, or call `renderer.render()` (thread-safe).
@@ -68,16 +67,16 @@ class Renderer:
     start workers with the "spawn" or "forkserver" method.
     """
 
+    name = "gl"                                  # the backend protocol (renderer.backends)
+
     def __init__(self, width: int = 640, height: int = 480, backend: str | None = None, samples: int = 1,
                  device: int | None = None, require_gpu: bool = False):
-        for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+        width, height = limits.check_size(width, height)
         if samples not in SAMPLE_COUNTS:
             raise ValueError(f"samples: must be one of {SAMPLE_COUNTS}, got {samples!r}")
         self.width, self.height, self.samples = int(width), int(height), int(samples)
         limits.check_image_size(self.width, self.height, self.samples)   # before any allocation
-        self._in_use = threading.Lock()          # held while a thread renders (see the class docstring)
+        self._guard = ThreadGuard("GLBackend")   # one thread at a time (see the class docstring)
         self._closed = True                      # until the context is fully set up
         self._gl = create_context(backend, device=device, require_gpu=require_gpu)
         try:
@@ -90,12 +89,12 @@ class Renderer:
 
     def _setup(self) -> None:
         self.info = self._gl.info
+        self.renderer_name = self.info.renderer
         ctx = self.ctx = self._gl.ctx
         limits.check_gpu_image_size(self.width, self.height, ctx.info, self.info.renderer)
         if self.samples > ctx.max_samples:
             raise ContextError(f"samples: {self.samples} requested, {self.info.renderer} supports {ctx.max_samples}")
         self._raw = _RawGL(self._gl)
-        self.mesh_cache = MeshCache()
         self._buffers: OrderedDict[str, tuple] = OrderedDict()   # mesh key -> (vbo, ibo), LRU
         self._programs: dict[tuple, object] = {}  # sorted defines -> Program
         self._arrays: dict[tuple, object] = {}    # (mesh key, program key) -> VertexArray
@@ -103,32 +102,16 @@ class Renderer:
         # program key -> {uniform name: [Uniform, bytes last written]}: unchanged values are not re-sent
         self._uniform_slots: dict[tuple, dict[str, list]] = {}
         self._payloads: tuple = (None, {})       # (PreparedFrame, {draw index: uniform bytes}) of the last frame
-        self._last_prepared: tuple | None = None # (scene, key, PreparedFrame): an unchanged scene is not re-prepared
         self._clip_mode: int | None = None       # glClipControl depth mode last set
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
-        self._color = None if self._pack_invert else np.empty((self.height, self.width, 4), dtype=np.uint8)
-
-    @contextmanager
-    def _exclusive(self, what: str):
-        """Run `what` as the only thread using this renderer; raise rather than share the context."""
-        check_not_forked(f"Renderer.{what}")     # before the lock: a fork may have copied it held
-        if not self._in_use.acquire(blocking=False):
-            raise RuntimeError(
-                f"Renderer.{what}: this Renderer is in use by another thread; a Renderer serves one "
-                f"thread at a time (give each thread its own, or use renderer.render(), which is "
-                f"thread-safe)")
-        try:
-            yield
-        finally:
-            self._in_use.release()
 
     # --- lifetime -------------------------------------------------------------------------------
     def close(self) -> None:
         """Release every GPU object and the context. Idempotent; any thread not rendering with it."""
         if self._closed:
             return
-        with self._exclusive("close") if not forked_after_gl() else nullcontext():
+        with self._guard.use("close") if not forked_after_gl() else nullcontext():
             self._closed = True
             try:
                 if not forked_after_gl():        # in a fork child the GL objects are the parent's
@@ -137,7 +120,7 @@ class Renderer:
             finally:
                 self._arrays.clear(), self._buffers.clear(), self._programs.clear(), self._targets.clear()
                 self._uniform_slots.clear()
-                self._payloads, self._last_prepared = (None, {}), None
+                self._payloads = (None, {})
                 self._gl.release()
 
     def _release_objects(self) -> None:
@@ -153,56 +136,36 @@ class Renderer:
                 if obj is not None:
                     obj.release()
 
-    def __enter__(self) -> "Renderer":
+    def __enter__(self) -> "GLBackend":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
     # --- rendering ------------------------------------------------------------------------------
-    def render(self, scene, *, shading: str | None = None, depth: bool = False) -> Frame:
-        """Render a Scene (or dict, or path to a .toml) to a Frame of this renderer's size.
-
-        The prepared frame of the previous call is reused when the scene is equal to it (same
-        materials, same mesh and patch files on disk) and shading is the same: a repeated frame
-        costs no Python geometry work. Any change (camera, light, object) prepares afresh.
-        """
-        with self._exclusive("render"):
-            self._check_open()
-            return self._draw_frame(self._prepare(as_scene(scene), shading), depth)
-
-    def _prepare(self, scene, shading: str | None) -> PreparedFrame:
-        stamps = _file_stamps(scene)
-        key = (shading, tuple(scene.materials.items()), stamps)
-        last = self._last_prepared
-        # The key holds a copy of the materials: the one mutable part of a frozen Scene.
-        if stamps is not None and last is not None and last[1] == key and (last[0] is scene or last[0] == scene):
-            return last[2]
-        prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache)
-        self._last_prepared = (scene, key, prepared) if stamps is not None else None
-        return prepared
-
-    def render_prepared(self, prepared: PreparedFrame, *, depth: bool = False) -> Frame:
-        """Draw a PreparedFrame of this renderer's size (see prepare.prepare_frame)."""
-        with self._exclusive("render_prepared"):
+    def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:
+        """Draw a PreparedFrame of this backend's size; the Frame holds the named `outputs`
+        (renderer.outputs; default: colour only)."""
+        names = outputs_of(outputs)
+        with self._guard.use("render_prepared"):
             self._check_open()
             if (prepared.width, prepared.height) != (self.width, self.height):
                 raise ValueError(f"prepared frame is {prepared.width}x{prepared.height}, "
                                  f"renderer is {self.width}x{self.height}")
-            return self._draw_frame(prepared, depth)
+            return self._draw_frame(prepared, names)
 
     def _check_open(self) -> None:
         if self._closed:
-            raise RuntimeError("Renderer: render after close()")
+            raise RuntimeError("GLBackend: render after close()")
 
-    def _draw_frame(self, prepared: PreparedFrame, depth: bool) -> Frame:
+    def _draw_frame(self, prepared: PreparedFrame, names: tuple[str, ...]) -> Frame:
         self._gl.make_current()
         try:
-            return self._draw_current(prepared, depth)
+            return self._draw_current(prepared, names)
         finally:
             self._gl.release_current()           # so the next frame may come from another thread
 
-    def _draw_current(self, prepared: PreparedFrame, depth: bool) -> Frame:
+    def _draw_current(self, prepared: PreparedFrame, names: tuple[str, ...]) -> Frame:
         ctx = self.ctx
         if prepared.reverse_z and self._raw.clip_control is None:
             raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
@@ -230,34 +193,30 @@ class Renderer:
         if resolve_fbo is not None:              # MSAA only: resolve into single-sample storage
             ctx.copy_framebuffer(resolve_fbo, draw_fbo)
             source = resolve_fbo
-        color, depth_image = self._read(source, depth)
-        return Frame(color=color, depth=depth_image, gl_renderer=self.info.renderer,
-                     projection=prepared.projection, reverse_z=prepared.reverse_z)
+        arrays = self._read(source, names)
+        return Frame(**arrays, gl_renderer=self.info.renderer, projection=prepared.projection,
+                     reverse_z=prepared.reverse_z)
 
     # --- internals ------------------------------------------------------------------------------
-    def _read(self, source, depth: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        """Colour (H, W, 4) uint8 and, if asked, depth (H, W) float32, row 0 at the top, each a
-        new array. GL's row 0 is the bottom: with GL_MESA_pack_invert the driver writes the rows
-        top first straight into the result; elsewhere a flipped copy of a preallocated read."""
-        shape = (self.height, self.width)
-        if self._pack_invert:
-            color = np.empty(shape + (4,), dtype=np.uint8)
-            depth_image = np.empty(shape, dtype=np.float32) if depth else None
-            self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
-            try:
-                source.read_into(color, components=4, alignment=1)
-                if depth:
-                    source.read_into(depth_image, components=1, attachment=-1, dtype="f4", alignment=1)
-            finally:                             # leave the pack state as GL's default for others
-                self._raw.pixel_store(_GL_PACK_INVERT_MESA, 0)
-            return color, depth_image
-        source.read_into(self._color, components=4, alignment=1)
-        color = self._color[::-1].copy()
-        depth_image = None
-        if depth:
-            raw = source.read(components=1, attachment=-1, dtype="f4", alignment=1)
-            depth_image = np.frombuffer(raw, dtype=np.float32).reshape(shape)[::-1].copy()
-        return color, depth_image
+    def _read(self, source, names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Each named output as a new array, row 0 at the top. GL's row 0 is the bottom: with
+        GL_MESA_pack_invert the driver writes the rows top first straight into the result;
+        elsewhere a flipped copy of the read."""
+        if not self._pack_invert:
+            return {name: self._read_output(source, outputs.OUTPUTS[name])[::-1].copy() for name in names}
+        self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
+        try:
+            return {name: self._read_output(source, outputs.OUTPUTS[name]) for name in names}
+        finally:                                 # leave the pack state as GL's default for others
+            self._raw.pixel_store(_GL_PACK_INVERT_MESA, 0)
+
+    def _read_output(self, source, output: outputs.Output) -> np.ndarray:
+        """glReadPixels of the output's attachment into an (H, W[, C]) array of its dtype."""
+        shape = (self.height, self.width) + ((output.components,) if output.components > 1 else ())
+        image = np.empty(shape, dtype=output.dtype)
+        source.read_into(image, components=output.components, attachment=output.attachment,
+                         dtype=output.read_dtype, alignment=1)
+        return image
 
     def _draw_payloads(self, prepared: PreparedFrame) -> dict:
         """Uniform bytes by draw index, built once per PreparedFrame (a repeated frame reuses them)."""
@@ -400,31 +359,3 @@ def upload_uniforms(program, prepared: PreparedFrame, draw) -> None:
     """Write every uniform of one draw into `program` (no caching: for programs outside a Renderer)."""
     for name, data in uniform_values(prepared, draw):
         _set(program, name, data)
-
-
-def _file_stamps(scene) -> tuple | None:
-    """(path, mtime_ns, size) of every mesh and patch file the scene reads; None if one is
-    missing (prepare_frame then reports it). A changed file makes the scene a new one."""
-    stamps = []
-    for obj in scene.objects:
-        for source in (obj.mesh, obj.bezier):
-            if source is None or source in _BUILTIN_SOURCES:
-                continue
-            try:
-                stat = os.stat(source)
-            except OSError:
-                return None
-            stamps.append((source, stat.st_mtime_ns, stat.st_size))
-    return tuple(stamps)
-
-
-_BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)
-
-
-def render(scene, width: int = 640, height: int = 480, *, backend: str | None = None, samples: int = 1,
-           shading: str | None = None, depth: bool = False) -> Frame:
-    """One-call rendering: a Scene, dict or .toml path to a Frame. Safe from any thread; the
-    Renderers come from a small least-recently-used pool (renderer.pool)."""
-    from .pool import render as pooled_render
-
-    return pooled_render(scene, width, height, backend=backend, samples=samples, shading=shading, depth=depth)

@@ -13,7 +13,7 @@ from .errors import RendererError, SceneError
 __all__ = [
     "MAX_BPT_FILE_BYTES", "MAX_IMAGE_SAMPLES", "MAX_MESH_FILE_BYTES", "MAX_OBJECTS",
     "MAX_PATCH_SEGMENTS", "MAX_REFERENCE_PIXELS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
-    "check_at_most", "check_file_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
+    "check_at_most", "check_file_size", "check_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
 ]
 
 # Triangles drawn in one frame. 2**22 = 4,194,304 is the teapot's 32 patches at
@@ -86,6 +86,17 @@ def check_file_size(field: str, path: str | os.PathLike, limit: int, kind: str, 
     if size > limit:
         raise SceneError(f"{field}: the {kind} file is {size} bytes, more than the limit of "
                          f"{limit} bytes ({limit / 2 ** 20:g} MiB, {name})")
+
+
+def check_size(width, height) -> tuple[int, int]:
+    """(width, height) as ints if both are positive integers, else ValueError naming the one
+    that is not (the one size check of the backends and of prepare_frame)."""
+    import numbers
+
+    for name, value in (("width", width), ("height", height)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+            raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+    return int(width), int(height)
 
 
 def check_image_size(width: int, height: int, samples: int = 1) -> None:

@@ -51,7 +51,7 @@ class RendererPool:
         if capacity < 1:
             raise ValueError(f"capacity: must be >= 1, got {capacity!r}")
         self.capacity = capacity
-        self._factory = factory        # (width, height, backend, samples) -> Renderer; None: gl.Renderer
+        self._factory = factory        # (width, height, backend, samples) -> Renderer; None: pipeline.Renderer
         self._lock = threading.Lock()  # guards _entries only, never held while rendering
         self._entries: OrderedDict[tuple, _Entry] = OrderedDict()
 
@@ -59,7 +59,7 @@ class RendererPool:
         return len(self._entries)
 
     def render(self, scene, width: int = 640, height: int = 480, *, backend: str | None = None,
-               samples: int = 1, shading: str | None = None, depth: bool = False):
+               samples: int = 1, shading: str | None = None, outputs=None):
         """A Frame of `scene` from the pooled Renderer for this setup (created on first use)."""
         check_not_forked("renderer.render")
         key = (width, height, backend or os.environ.get(ENV_VAR, "auto"), samples)
@@ -70,7 +70,7 @@ class RendererPool:
                 if renderer is None:           # dropped by another thread since checkout: retry
                     continue
                 try:
-                    return renderer.render(scene, shading=shading, depth=depth)
+                    return renderer.render(scene, shading=shading, outputs=outputs)
                 except (RendererError, ValueError, TypeError):   # bad input: the Renderer is fine
                     raise
                 except BaseException:          # anything else may have left it broken: drop it
@@ -100,7 +100,7 @@ class RendererPool:
     def _create(self, width, height, backend, samples):
         if self._factory is not None:
             return self._factory(width, height, backend, samples)
-        from .gl import Renderer
+        from .pipeline import Renderer
 
         return Renderer(width, height, backend=backend, samples=samples)
 
@@ -131,8 +131,8 @@ os.register_at_fork(after_in_child=default_pool._reset_after_fork)
 
 
 def render(scene, width: int = 640, height: int = 480, *, backend: str | None = None, samples: int = 1,
-           shading: str | None = None, depth: bool = False):
+           shading: str | None = None, outputs=None):
     """One-call rendering: a Scene, dict or .toml path to a Frame, safe from any thread.
     Renderers come from `default_pool` (at most POOL_SIZE of them)."""
     return default_pool.render(scene, width, height, backend=backend, samples=samples,
-                               shading=shading, depth=depth)
+                               shading=shading, outputs=outputs)

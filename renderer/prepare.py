@@ -213,9 +213,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     """
     if shading is not None and shading not in SHADINGS:
         raise SceneError(f"shading: expected one of {', '.join(SHADINGS)}, got {shading!r}")
-    for name, value in (("width", width), ("height", height)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+    width, height = limits.check_size(width, height)
     cache = cache if cache is not None else MeshCache()
     camera = scene.camera
     try:

@@ -14,6 +14,7 @@ import numpy as np
 from . import limits
 from .frame import Frame
 from .masks import dilate3x3, label_changes
+from .outputs import resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame, prepare_frame
 from .scene import as_scene
 from .shading import shade, to_unorm8, view_vectors
@@ -543,11 +544,24 @@ def _exclusion_mask(prepared: PreparedFrame, geometries, target: _Target) -> np.
     return edges
 
 
-def render_prepared(prepared: PreparedFrame, *, depth: bool = False) -> Frame:
-    """Render a PreparedFrame exactly as gl.py's GPU path does, in float64. Returns a Frame.
+# How the reference makes each output of renderer.outputs (the GPU reads them in gl.py).
+def _color_image(prepared: PreparedFrame, target: _Target) -> np.ndarray:
+    return target.color.reshape(prepared.height, prepared.width, 4)[::-1].copy()
 
-    Frame.color (H, W, 4) uint8 row 0 at the top; Frame.depth (H, W) float32 when depth=True,
-    the depth buffer as the GPU reads it back (`read_back_depth`: D24 / 16777215, or D32F);
+
+def _depth_image(prepared: PreparedFrame, target: _Target) -> np.ndarray:
+    return read_back_depth(target.depth.reshape(prepared.height, prepared.width)[::-1], prepared.reverse_z)
+
+
+_PRODUCERS = {"color": _color_image, "depth": _depth_image}
+
+
+def render_prepared(prepared: PreparedFrame, outputs=None) -> Frame:
+    """Render a PreparedFrame exactly as gl.py's GPU path does, in float64. Returns a Frame with
+    the named outputs (renderer.outputs; default: colour).
+
+    Frame.color (H, W, 4) uint8 row 0 at the top; Frame.depth (H, W) float32, the depth buffer
+    as the GPU reads it back (`read_back_depth`: D24 / 16777215, or D32F);
     Frame.edge_mask (H, W) bool, the pixels to leave out of a comparison: a pixel is marked
     when (a) its 3x3 neighbourhood holds a different visible opaque object (or background) or
     a different topmost transparent object, (b) it is within one pixel (3x3) of a pixel
@@ -556,11 +570,10 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False) -> Frame:
     """
     if not isinstance(prepared, PreparedFrame):
         raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
+    names = outputs_of(outputs)
     limits.check_reference_size(prepared.width, prepared.height)   # before any per-pixel array
-    width, height = prepared.width, prepared.height
     target = _Target.cleared(prepared)
     fragments, geometries = _rasterize_draws(prepared)
-
     shaders = [_DrawShader(draw, prepared) for draw in prepared.draws]
     opaque = [d for d, draw in enumerate(prepared.draws) if not draw.transparent]
     transparent = [d for d, draw in enumerate(prepared.draws) if draw.transparent]
@@ -569,17 +582,38 @@ def render_prepared(prepared: PreparedFrame, *, depth: bool = False) -> Frame:
     if transparent:
         _blend_transparent(target, fragments, shaders, transparent, prepared.reverse_z)
     edges = _exclusion_mask(prepared, geometries, target)
-
-    depth_image = (read_back_depth(target.depth.reshape(height, width)[::-1], prepared.reverse_z)
-                   if depth else None)
-    return Frame(color=target.color.reshape(height, width, 4)[::-1].copy(), depth=depth_image,
-                 gl_renderer=GL_RENDERER, projection=prepared.projection, reverse_z=prepared.reverse_z,
-                 edge_mask=edges[::-1].copy())
+    arrays = {name: _PRODUCERS[name](prepared, target) for name in names}
+    return Frame(**arrays, gl_renderer=GL_RENDERER, projection=prepared.projection,
+                 reverse_z=prepared.reverse_z, edge_mask=edges[::-1].copy())
 
 
-def render(scene, width: int = 640, height: int = 480, *, shading: str | None = None,
-           depth: bool = False) -> Frame:
+class ReferenceBackend:
+    """The "reference" backend (renderer.backends): render_prepared at a fixed size."""
+    name = "reference"
+    renderer_name = GL_RENDERER
+    samples = 1
+
+    def __init__(self, width: int, height: int):
+        self.width, self.height = limits.check_size(width, height)
+        limits.check_reference_size(self.width, self.height)
+
+    def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:
+        if (prepared.width, prepared.height) != (self.width, self.height):
+            raise ValueError(f"prepared frame is {prepared.width}x{prepared.height}, "
+                             f"renderer is {self.width}x{self.height}")
+        return render_prepared(prepared, outputs)
+
+    def close(self) -> None:
+        """Nothing to release: the reference holds no resources between frames."""
+
+    def __enter__(self) -> "ReferenceBackend":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def render(scene, width: int = 640, height: int = 480, *, shading: str | None = None, outputs=None) -> Frame:
     """Render a Scene, dict or .toml path with the reference; the same inputs as renderer.render."""
     prepared = prepare_frame(as_scene(scene), width, height, shading=shading)
-    return render_prepared(prepared, depth=depth)
-
+    return render_prepared(prepared, outputs)

@@ -1,0 +1,103 @@
+"""The pipeline a user calls: scene (Scene, dict or .toml path) -> PreparedFrame -> backend -> Frame.
+
+A Renderer owns one backend, chosen by name (renderer.backends), and the scene-level caches:
+meshes and tessellations by content (prepare.MeshCache) and the prepared frame of an unchanged
+scene. Caches save work and never change a pixel: a frame is a function of (scene, size,
+options) alone. Backends see PreparedFrames only.
+"""
+from __future__ import annotations
+
+import os
+from contextlib import nullcontext
+
+from .backends import open_backend
+from .context import ThreadGuard, forked_after_gl
+from .frame import Frame
+from .outputs import resolve as outputs_of
+from .prepare import MeshCache, PreparedFrame, prepare_frame
+from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene, as_scene
+
+
+class Renderer:
+    """`with Renderer(640, 480) as r: frame = r.render(scene, outputs=("color", "depth"))`.
+
+    backend: "auto" (EGL, then OSMesa; also $RENDERER_GL_BACKEND), "egl", "osmesa" or
+    "reference" (the NumPy renderer). A Renderer serves one thread at a time, any thread: a call
+    while another thread renders with it raises RuntimeError (renderer.render() is thread-safe).
+    In a fork() child of a process that used GL every call raises ContextError: start workers
+    with the "spawn" or "forkserver" method.
+    """
+
+    def __init__(self, width: int = 640, height: int = 480, backend: str | None = None, samples: int = 1,
+                 device: int | None = None, require_gpu: bool = False):
+        self.backend = open_backend(backend, width, height, samples=samples, device=device,
+                                    require_gpu=require_gpu)
+        self.width, self.height, self.samples = self.backend.width, self.backend.height, self.backend.samples
+        self.mesh_cache = MeshCache()
+        self._last: tuple | None = None   # (scene, key, PreparedFrame) of the last prepared frame
+        self._guard = ThreadGuard("Renderer")
+
+    @property
+    def info(self):
+        """The GL context's ContextInfo (gl backend), or None for the reference."""
+        return getattr(self.backend, "info", None)
+
+    def prepare(self, scene, *, shading: str | None = None) -> PreparedFrame:
+        """The PreparedFrame of `scene` at this size. The last one is reused when the scene is
+        equal to it (same materials, same mesh and patch files on disk) and shading is the same,
+        so a repeated frame costs no Python geometry work."""
+        with self._guard.use("prepare"):
+            return self._prepare(as_scene(scene), shading)
+
+    def render(self, scene, *, shading: str | None = None, outputs=None) -> Frame:
+        """Render a Scene, dict or .toml path to a Frame holding `outputs` (default: colour)."""
+        names = outputs_of(outputs)
+        with self._guard.use("render"):
+            return self.backend.render_prepared(self._prepare(as_scene(scene), shading), names)
+
+    def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:
+        with self._guard.use("render_prepared"):
+            return self.backend.render_prepared(prepared, outputs)
+
+    def _prepare(self, scene: Scene, shading: str | None) -> PreparedFrame:
+        stamps = file_stamps(scene)
+        key = (shading, tuple(scene.materials.items()), stamps)
+        last = self._last
+        # The key holds a copy of the materials: the one mutable part of a frozen Scene.
+        if stamps is not None and last is not None and last[1] == key and (last[0] is scene or last[0] == scene):
+            return last[2]
+        prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache)
+        self._last = (scene, key, prepared) if stamps is not None else None
+        return prepared
+
+    def close(self) -> None:
+        """Release the backend (its context and GPU objects) and the caches. Idempotent. In a
+        fork child it only lets go of the parent's objects (nothing there may touch GL)."""
+        with self._guard.use("close") if not forked_after_gl() else nullcontext():
+            self._last = None
+            self.backend.close()
+
+    def __enter__(self) -> "Renderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+_BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)
+
+
+def file_stamps(scene: Scene) -> tuple | None:
+    """(path, mtime_ns, size) of every mesh and patch file the scene reads; None if one is
+    missing (prepare_frame then reports it). A changed file makes the scene a new one."""
+    stamps = []
+    for obj in scene.objects:
+        for source in (obj.mesh, obj.bezier):
+            if source is None or source in _BUILTIN_SOURCES:
+                continue
+            try:
+                stat = os.stat(source)
+            except OSError:
+                return None
+            stamps.append((source, stat.st_mtime_ns, stat.st_size))
+    return tuple(stamps)
