@@ -80,11 +80,12 @@ def _pixel_tolerance_grid(cache, digest: str, patches: np.ndarray, tolerance: np
 
 
 def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, height: int,
-                reverse_z: bool = False) -> Mesh | None:
+                reverse_z: bool = False, cull: bool = True) -> Mesh | None:
     """The tessellated Mesh of a Bezier object's visible patches (float32 positions, analytic
-    normals), or None when no patch is in view."""
+    normals), or None when no patch is in view; cull=False keeps every patch."""
     patches, digest = _patches(obj, field, cache)
-    visible = visible_patches(patches, projection @ model_view, reverse_z)
+    visible = (visible_patches(patches, projection @ model_view, reverse_z) if cull
+               else np.ones(len(patches), dtype=bool))
     if not visible.any():
         return None
     try:

@@ -1,4 +1,4 @@
-"""The `renderer` command: render, info, compare, check, bench.
+"""The `renderer` command: render, info, compare, check.
 
 main(argv) returns the exit code: 0 success, 1 failed comparison (compare/check) or an
 internal error (a traceback), 2 bad input with a one-line message. Only the project's own
@@ -58,9 +58,6 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--shading", choices=("flat", "gouraud", "phong"))
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
-    from .bench import add_arguments as bench_arguments   # light: argparse and NumPy only
-
-    bench_arguments(commands.add_parser("bench", help="measure run time against error (docs/benchmarks.md)"))
     return parser
 
 
@@ -149,16 +146,9 @@ def _cmd_check(args) -> int:
     return 0 if report.passed else 1
 
 
-def _cmd_bench(args) -> int:
-    from .bench import run
-
-    return run(args)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check,
-               "bench": _cmd_bench}[args.command]
+    handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check}[args.command]
     try:
         return handler(args)
     except (RendererError, OSError) as error:

@@ -302,13 +302,6 @@ class Renderer:
                 + sum(sum(o is not None for o in t) for t in self._targets.values()))
 
 
-def _set(program, name: str, value: bytes) -> None:
-    # A uniform the variant compiled out (or the GLSL compiler removed) is simply absent.
-    uniform = program.get(name, None)
-    if uniform is not None:
-        uniform.write(value)
-
-
 def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
     """(uniform name, bytes) for one draw: matrices through transforms.to_gl (the one
     float64 -> float32 place), colours and light arrays as float32, light kinds as int32."""
@@ -334,12 +327,6 @@ def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
         values.append(("u_light_cos_cutoff", f32([l.cos_cutoff for l in lights])))
         values.append(("u_light_exponent", f32([l.exponent for l in lights])))
     return values
-
-
-def upload_uniforms(program, prepared: PreparedFrame, draw) -> None:
-    """Write every uniform of one draw into `program` (no caching: for programs outside a Renderer)."""
-    for name, data in uniform_values(prepared, draw):
-        _set(program, name, data)
 
 
 def _file_stamps(scene) -> tuple | None:

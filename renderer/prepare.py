@@ -164,9 +164,9 @@ class MeshCache:
 
 
 def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width, height,
-                reverse_z: bool = False) -> meshes.Mesh | None:
+                reverse_z: bool = False, cull: bool = True) -> meshes.Mesh | None:
     """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache;
-    None for a Bezier object whose every patch lies outside the view."""
+    None for a Bezier object whose every patch lies outside the view (only when cull)."""
     field = f"objects[{index}]"
     if obj.mesh is not None:
         if obj.mesh == "plane":
@@ -184,7 +184,7 @@ def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width
         return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
                          lambda: meshes.load_mesh_file(path, f"{field}.mesh"))
     from .bezier_objects import bezier_mesh   # tessellation code only for scenes that have patches
-    return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z)
+    return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z, cull=cull)
 
 
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -200,10 +200,12 @@ def _check_float32(field: str, what: str, values, hint: str) -> None:
 
 
 def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
-                  cache: MeshCache | None = None) -> PreparedFrame:
+                  cache: MeshCache | None = None, cull: bool = True) -> PreparedFrame:
     """Everything a frame needs, in float64, from a validated Scene.
 
     shading overrides every object's shading ("flat" | "gouraud" | "phong") when given.
+    cull=False draws every object and every Bezier patch, even those wholly outside the view
+    (the image is the same; the benchmark measures what culling saves).
     """
     if shading is not None and shading not in SHADINGS:
         raise SceneError(f"shading: expected one of {', '.join(SHADINGS)}, got {shading!r}")
@@ -236,8 +238,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         for what, matrix in (("the model-view matrix", model_view), ("the normal matrix", normal_matrix),
                              ("the model-view-projection matrix", mvp)):
             _check_float32(f"objects[{index}]", what, matrix, "check scale and translate")
-        mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z)
-        if mesh is None or bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z)):
+        mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z, cull)
+        if mesh is None or (cull and bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z))):
             continue                      # frustum culling: nothing of this object can be seen
         if object_shading == "flat":
             base = mesh

@@ -1,8 +1,8 @@
 """Bicubic patches -> indexed triangle meshes: uniform and error-bounded grids, crack-free welds.
 
 Owns the BezierMesh arrays, the second-derivative error bound that picks each patch's grid,
-the pixel-to-object tolerance conversion, the measured mesh-to-surface error, and a plain
-recursive de Casteljau tessellation kept for comparison. Evaluation lives in renderer/bezier.py.
+the pixel-to-object tolerance conversion and the measured mesh-to-surface error. Evaluation
+lives in renderer/bezier.py.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from renderer.bezier import (
     bernstein,
     patch_eval,
     scattered_normals,
-    split_patch,
 )
 
 #: Shared patch edges are detected by matching control points to this fraction of the
@@ -533,41 +532,3 @@ def measure_error(mesh: BezierMesh, patches, samples: int = 4, chunk: int = 1 <<
 def max_error(mesh: BezierMesh, patches, samples: int = 4) -> float:
     """The largest measured mesh-to-surface distance over all patches (see measure_error)."""
     return float(measure_error(mesh, patches, samples).max())
-
-
-# ------------------------------------------------------------- recursive de Casteljau
-
-def tessellate_recursive(patches, depth: int) -> tuple[np.ndarray, np.ndarray]:
-    """The seed's divide_patch: split every patch recursively `depth` times, then draw each
-    leaf's corner quad as two triangles. For comparison with tessellate (same grid points).
-
-    Recursion over quadrants, each call vectorized over all patches. Returns
-    (triangles (N * 2 * 4**depth, 3, 3) float64, counter-clockwise in (u, v),
-     corners (N, 2**depth + 1, 2**depth + 1, 3) float64: the leaf corners on the grid).
-    """
-    P = _check_patches(patches)
-    if int(depth) != depth or depth < 0:
-        raise ValueError(f"depth: must be an integer >= 0, got {depth!r}")
-    side = 2 ** int(depth)
-    corners = np.empty((P.shape[0], side + 1, side + 1, 3))
-    leaves = []
-
-    def divide(Q, level, a0, b0):
-        if level == 0:
-            # draw_patch: the leaf's corners are points of the surface.
-            corners[:, a0, b0] = Q[:, 0, 0]
-            corners[:, a0 + 1, b0] = Q[:, 3, 0]
-            corners[:, a0 + 1, b0 + 1] = Q[:, 3, 3]
-            corners[:, a0, b0 + 1] = Q[:, 0, 3]
-            leaves.append(np.stack([Q[:, 0, 0], Q[:, 3, 0], Q[:, 3, 3],
-                                    Q[:, 0, 0], Q[:, 3, 3], Q[:, 0, 3]], axis=1))
-            return
-        sub = split_patch(Q)
-        half = 2 ** (level - 1)
-        for a in (0, 1):
-            for b in (0, 1):
-                divide(sub[:, a, b], level - 1, a0 + a * half, b0 + b * half)
-
-    divide(P, int(depth), 0, 0)
-    tris = np.concatenate(leaves, axis=1).reshape(-1, 3, 3)
-    return tris, corners

@@ -1,6 +1,6 @@
 """Tests of renderer.tessellate: mesh structure, orientation, welded seams, the error bound
 (checked against measured errors and dense derivative samples), h^2 convergence, the
-pixel-tolerance conversion (checked by projecting), and the recursive de Casteljau path."""
+pixel-tolerance conversion (checked by projecting)."""
 
 from pyglm import glm
 import numpy as np
@@ -19,7 +19,6 @@ from renderer.tessellate import (
     patch_tolerances_from_pixels,
     second_derivative_bounds,
     tessellate,
-    tessellate_recursive,
 )
 
 TEAPOT = teapot_patches()
@@ -275,27 +274,7 @@ def test_pixel_tolerance_input_errors():
         patch_tolerances_from_pixels(TEAPOT, eye, np.eye(3), 10, 10, 1.0)
 
 
-# ------------------------------------------------------------------------ other paths
-
-def test_recursive_de_casteljau_gives_the_same_grid():
-    depth = 3
-    tris, corners = tessellate_recursive(TEAPOT, depth)
-    side = 2**depth
-    assert tris.shape == (32 * 2 * side * side, 3, 3)
-    s = np.linspace(0, 1, side + 1)
-    np.testing.assert_allclose(corners, patch_points(TEAPOT, s, s).p, atol=1e-12)
-    # The uniform mesh's triangles, written with the recursion's corner points, are among
-    # the recursive triangles (identical floats: neighbouring leaves share their corners).
-    per_patch = 2 * side * side
-    rec = {(t // per_patch, tri.tobytes()) for t, tri in enumerate(tris)}
-    m = tessellate(TEAPOT, subdivisions=side)
-    g = m.triangle_grid
-    p = m.triangle_patch.astype(np.int64)
-    local = g - m.grid_offset[p][:, None]
-    mine = corners[p[:, None], local // (side + 1), local % (side + 1)]
-    assert all((int(pp), tri.tobytes()) in rec for pp, tri in zip(p, mine))
-    assert len(rec) - m.triangle_count == 8 * side  # the pole triangles the mesh drops
-
+# ------------------------------------------------------------------------ input errors
 
 def test_tessellate_input_errors():
     with pytest.raises(ValueError, match="exactly one"):

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import mesh as meshes
-from . import transforms
-from .prepare import prepare_frame
-from .scene import Scene
+from renderer import mesh as meshes
+from renderer import transforms
+from renderer.prepare import prepare_frame
+from renderer.scene import Scene
 
 __all__ = [
     "DepthMapping",

@@ -1,0 +1,90 @@
+"""Cold start: `renderer render -o out.png` of the default scene against scripts/bare_cold_start.py
+(numpy, moderngl and PIL only: one lit sphere to a PNG), alternating, and an import profile.
+"""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+from benchmarks.timing import alternate, f, median_ms, table
+
+REPO = Path(__file__).resolve().parent.parent
+BARE_SCRIPT = REPO / "scripts" / "bare_cold_start.py"
+# Imported by a render only if something is wrong: mesh-file, comparison and test code.
+UNWANTED = ("trimesh", "scipy", "flip_evaluator", "renderer.compare", "renderer.reference",
+            "matplotlib", "pyrr", "hypothesis", "glm", "benchmarks")
+
+
+def _environment(bench) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    # Byte-compiled modules, as an installed package has them (pip compiles at install time);
+    # the untimed first run of each command compiles them into this temporary prefix.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = str(bench.tmp / "pycache")
+    env["RENDERER_GL_BACKEND"] = "egl"          # the bare script's backend
+    return env
+
+
+def cold_start(bench) -> str:
+    if bench.machine["backend"] != "egl":
+        return f"Not measured: the bare script uses EGL and this run's backend is {bench.machine['backend']}."
+    env = _environment(bench)
+    ours_png, bare_png = bench.tmp / "ours.png", bench.tmp / "bare.png"
+    commands = {
+        "renderer render": [sys.executable, "-m", "renderer", "render", "-o", str(ours_png)],
+        "bare script": [sys.executable, str(BARE_SCRIPT), str(bare_png)],
+    }
+
+    def launcher(argv):
+        return lambda: subprocess.run(argv, env=env, cwd=bench.tmp, check=True, stdout=subprocess.DEVNULL)
+
+    repeats = bench.config.cold_repeats
+    times = alternate({name: launcher(argv) for name, argv in commands.items()}, repeats)
+    ours_ms, bare_ms = median_ms(times["renderer render"]), median_ms(times["bare script"])
+    bench.results["cold_start"] = {"ours_ms": ours_ms, "bare_ms": bare_ms, "ratio": ours_ms / bare_ms}
+    rows = [["`python -m renderer render -o out.png` (default scene, 640x480)", f(ours_ms, 1)],
+            ["`python scripts/bare_cold_start.py out.png` (640x480)", f(bare_ms, 1)],
+            ["ratio", f"**{ours_ms / bare_ms:.2f}**"]]
+    return f"""Process start to PNG written: medians of {repeats} alternating runs of each (ms), after one
+untimed run of each that byte-compiles the modules (into a temporary PYTHONPYCACHEPREFIX, as an
+installed package has them). The bare script imports numpy, moderngl and PIL, creates an EGL
+context, draws one Phong-lit sphere (64 x 32 segments) into a 640x480 framebuffer and writes it.
+
+{table(["command", "ms"], rows)}
+
+{import_profile(bench, commands["renderer render"], env)}"""
+
+
+def parse_importtime(stderr: str) -> list[tuple[int, int, str]]:
+    """(cumulative microseconds, nesting depth, module) of each line of `python -X importtime`."""
+    entries = []
+    for line in stderr.splitlines():
+        match = re.match(r"import time:\s+(\d+) \|\s+(\d+) \|( *)(\S+)", line)
+        if match:
+            depth = (len(match.group(3)) - 1) // 2       # one space after '|' at the top, two more a level
+            entries.append((int(match.group(2)), depth, match.group(4)))
+    return entries
+
+
+def import_profile(bench, argv: list[str], env: dict) -> str:
+    """One render under `python -X importtime`: the largest imports and any that should not be there."""
+    result = subprocess.run([argv[0], "-X", "importtime"] + argv[1:], env=env, cwd=bench.tmp,
+                            capture_output=True, text=True, check=True)
+    entries = parse_importtime(result.stderr)
+    loaded = {name for _, _, name in entries}
+    total_ms = sum(us for us, depth, _ in entries if depth == 0) / 1e3
+    present = [name for name in UNWANTED if name in loaded]
+    bench.results["imports"] = {"present_unwanted": present, "total_ms": total_ms}
+    shown = sorted((e for e in entries if e[1] <= 2 and e[0] >= 2000), reverse=True)[:20]
+    rows = [[f"`{name}`", depth, f(us / 1e3, 1)] for us, depth, name in shown]
+    verdict = ("none of " + ", ".join(f"`{n}`" for n in UNWANTED) + " is imported" if not present
+               else "imported although a render does not need them: " + ", ".join(f"`{n}`" for n in present))
+    return f"""Import profile of one such render (`python -X importtime -m renderer render ...`; one run,
+{total_ms:.0f} ms of imports in all; cumulative ms of every import of 2 ms or more, nesting depth
+0 = imported by the command itself): {verdict}.
+
+{table(["module", "nesting depth", "cumulative ms"], rows)}"""

@@ -1,0 +1,126 @@
+"""Frames against the floor: small viewports (where the renderer's own CPU work shows) and
+warm frames at 640x480 and 1080p, each the renderer's median, the floor's median, the ratio
+and the overhead per frame in microseconds, alternating in one process.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.floor import Floor
+from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, orbit_eyes, teapot_scene, with_eye
+from benchmarks.timing import alternate, f, median_ms, rounds_for, table
+
+ORBIT_STEP = 0.05          # degrees the camera turns about the target between frames of a moving run
+
+
+def image_difference(ours: np.ndarray, floor_bottom_first: np.ndarray) -> tuple[int, int]:
+    """(largest channel difference, pixels that differ) between the renderer's frame (rows top
+    first) and the floor's (rows bottom first)."""
+    difference = np.abs(ours.astype(np.int16) - floor_bottom_first[::-1].astype(np.int16))
+    return int(difference.max()), int((difference.max(axis=-1) > 0).sum())
+
+
+def _pair(bench, scene, width: int, height: int, samples: int = 1):
+    """A Renderer, its prepared frame of `scene` and a Floor drawing the same triangles."""
+    from renderer.prepare import prepare_frame
+
+    renderer = bench.renderer(width, height, samples)
+    prepared = prepare_frame(scene, width, height, cache=renderer.mesh_cache)
+    return renderer, prepared, Floor(floor_spec(scene, prepared), width, height, samples)
+
+
+def _result(name, size, triangles, ours_ms, floor_ms, difference, runs, **extra) -> dict:
+    return {"case": name, "size": size, "triangles": triangles, "ours_ms": ours_ms, "floor_ms": floor_ms,
+            "ratio": ours_ms / floor_ms, "overhead_us": 1e3 * (ours_ms - floor_ms),
+            "max_diff": difference[0], "diff_pixels": difference[1], "runs": runs, **extra}
+
+
+def small_viewport(bench) -> str:
+    """64x64: a 5,120-triangle icosphere and the default teapot, the same Scene every frame and
+    a new Scene (a new camera) every frame."""
+    config = bench.config
+    size = config.small_size
+    path, faces = icosphere_file(bench.tmp, config.small_sphere)
+    results = []
+    for name, scene in ((f"icosphere, {faces:,} triangles", mesh_scene(path)), ("default teapot", teapot_scene())):
+        still_r, prepared, still_floor = _pair(bench, scene, size, size)
+        moving_r, _, moving_floor = _pair(bench, scene, size, size)
+        try:
+            rounds = rounds_for(still_floor.frame, config.repeats, config.small_rounds, config.frame_seconds)
+            eyes = orbit_eyes(scene, rounds + 2, ORBIT_STEP)          # + the warm-up frame
+            scenes = [with_eye(scene, eye) for eye in eyes]           # built before the timing
+            counters = {"ours": iter(range(len(eyes))), "floor": iter(range(len(eyes)))}
+            still = image_difference(still_r.render(scene).color, still_floor.frame())
+            times = alternate({
+                "ours, same": lambda: still_r.render(scene),
+                "floor, same": still_floor.frame,
+                "ours, moving": lambda: moving_r.render(scenes[next(counters["ours"])]),
+                "floor, moving": lambda: moving_floor.frame(eyes[next(counters["floor"])]),
+            }, rounds)
+            moved = image_difference(moving_r.render(scenes[-1]).color, moving_floor.frame(eyes[-1]))
+        finally:
+            for closing in (still_r, moving_r, still_floor, moving_floor):
+                closing.close()
+        triangles = sum(d.mesh.triangle_count for d in prepared.draws)
+        for kind, difference in (("same", still), ("moving", moved)):
+            label = "same Scene every frame" if kind == "same" else "new camera every frame"
+            results.append(_result(f"{name}: {label}", f"{size}x{size}", triangles,
+                                   median_ms(times[f"ours, {kind}"]), median_ms(times[f"floor, {kind}"]),
+                                   difference, rounds))
+    bench.results["small_viewport"] = results
+    rows = [[r["case"], r["size"], f"{r['triangles']:,}", f(r["ours_ms"], 3), f(r["floor_ms"], 3),
+             f"**{r['ratio']:.2f}**", f"{r['overhead_us']:.0f}", f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
+            for r in results]
+    return f"""The regime where rasterizing is cheap, so a frame costs mostly the renderer's own CPU work.
+"Same Scene": `Renderer.render(scene)` of one Scene object every frame, against the floor drawing the
+same triangles with its uniforms unchanged. "New camera": a new Scene every frame, its camera turned
+{ORBIT_STEP:g} degrees further about the target each time (the Scenes are built before the timing),
+against the floor building and uploading its new matrices every frame. The four runs of a scene
+alternate round by round; medians of {results[0]['runs']} rounds. Overhead = renderer minus floor, per frame.
+The floor draws the triangles of the renderer's first frame; a moving teapot may be tessellated anew
+by the renderer as the camera turns, the floor keeps the first mesh.
+
+{table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
+        "max diff / pixels differing", "rounds"], rows)}"""
+
+
+def warm_frames(bench) -> str:
+    """The same Scene every frame at the larger sizes, MSAA off and on."""
+    config = bench.config
+    cases = [("default teapot", teapot_scene())]
+    for subdivisions in config.warm_spheres:
+        path, faces = icosphere_file(bench.tmp, subdivisions)
+        cases.append((f"icosphere, {faces:,} triangles", mesh_scene(path)))
+    results = []
+    for samples in config.warm_samples:
+        for width, height in config.warm_sizes:
+            for name, scene in cases:
+                renderer, prepared, floor = _pair(bench, scene, width, height, samples)
+                try:
+                    difference = image_difference(renderer.render(scene).color, floor.frame())
+                    rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
+                    times = alternate({"ours": lambda: renderer.render(scene), "floor": floor.frame}, rounds)
+                finally:
+                    renderer.close(), floor.close()
+                triangles = sum(d.mesh.triangle_count for d in prepared.draws)
+                results.append(_result(name, f"{width}x{height}", triangles, median_ms(times["ours"]),
+                                       median_ms(times["floor"]), difference, rounds, samples=samples))
+    bench.results["warm_frames"] = results
+    rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["floor_ms"]),
+             f"**{r['ratio']:.3f}**", f"{r['overhead_us']:.0f}", f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
+            for r in results]
+    return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
+row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
+(rows bottom first), MSAA resolve included where samples = 4; medians, the two alternating.
+
+{table(["scene", "size", "MSAA", "triangles", "renderer ms", "floor ms", "renderer / floor",
+        "overhead us / frame", "max diff / pixels differing", "rounds"], rows)}"""
+
+
+FLOOR_NOTE = """The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its
+own context (EGL), its own GLSL (per-fragment Phong with one point light), its own view, projection
+and normal matrices built with NumPy, and per frame only make-current, clear, draw (depth test, and
+back-face culling where the renderer culls) and glReadPixels into a preallocated array. It draws the
+renderer's own triangle arrays, taken once before the timing. "max diff / pixels differing" compares
+the two images of the same frame byte by byte (8-bit levels; the floor normalizes vectors with GLSL's
+normalize, the renderer with an overflow-safe one, so a few pixels may round one level apart)."""

@@ -1,0 +1,97 @@
+"""The benchmark's scenes, the cameras of its moving runs, and the floor's arrays taken from them.
+
+`floor_spec` is the one place the floor's inputs come from the renderer: the triangles of a
+prepared frame and the scene's numbers, taken once, before anything is timed.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.floor import FloorSpec
+
+
+def teapot_scene(**object_options):
+    """The default scene (scenes/teapot.toml) with its teapot's tessellation options replaced."""
+    from renderer.scene_input import as_scene, default_scene_path
+
+    scene = as_scene(default_scene_path())
+    if not object_options:
+        return scene
+    options = {"subdivisions": None, "tolerance": None, "tolerance_px": None, **object_options}
+    return dataclasses.replace(scene, objects=(dataclasses.replace(scene.objects[0], **options),))
+
+
+def mesh_scene(path: str, eye=(0.0, 0.6, 3.2)):
+    """One Phong-lit closed mesh (a unit icosphere file) filling most of the view."""
+    from renderer.scene import Scene
+
+    return Scene.from_dict({
+        "background": [0.08, 0.09, 0.11, 1.0], "ambient": [0.06, 0.06, 0.07],
+        "camera": {"eye": list(eye), "target": [0, 0, 0], "up": [0, 1, 0], "fovy": 45.0, "near": 0.5,
+                   "far": 20.0},
+        "lights": [{"type": "point", "position": [3.0, 4.0, 5.0], "specular": [1, 1, 1]}],
+        "materials": {"m": {"ambient": [0.3, 0.1, 0.1], "diffuse": [0.8, 0.25, 0.2],
+                            "specular": [0.6, 0.6, 0.6], "shininess": 40.0}},
+        "objects": [{"mesh": path, "material": "m", "shading": "phong"}],
+    })
+
+
+def icosphere_file(directory: Path, subdivisions: int) -> tuple[str, int]:
+    """A trimesh icosphere written as binary PLY; returns (path, triangle count)."""
+    import trimesh
+
+    path = directory / f"icosphere{subdivisions}.ply"
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    if not path.exists():
+        sphere.export(path)
+    return str(path), len(sphere.faces)
+
+
+def orbit_eyes(scene, count: int, step_degrees: float = 0.25) -> list[tuple]:
+    """`count` camera positions turned about the target's vertical axis in small steps (a slow
+    orbit): every one differs from the one before, none repeats within a run of `count`."""
+    camera = scene.camera
+    target = np.asarray(camera.target, dtype=np.float64)
+    offset = np.asarray(camera.eye, dtype=np.float64) - target
+    eyes = []
+    for k in range(count):
+        a = math.radians(step_degrees * k)
+        c, s = math.cos(a), math.sin(a)
+        x, y, z = offset
+        eyes.append(tuple(target + np.array([c * x + s * z, y, -s * x + c * z])))
+    return eyes
+
+
+def with_eye(scene, eye):
+    """A new Scene: `scene` with the camera at `eye`."""
+    return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, eye=tuple(eye)))
+
+
+def floor_spec(scene, prepared) -> FloorSpec:
+    """The floor's inputs: the prepared frame's one draw (its triangles, cull state) and the
+    scene's camera, light and material numbers. Scenes the floor cannot draw are refused."""
+    from renderer.prepare import model_matrix
+
+    if len(scene.objects) != 1 or len(prepared.draws) != 1 or len(scene.lights) != 1:
+        raise ValueError("the floor draws one object lit by one light")
+    obj, draw, light = scene.objects[0], prepared.draws[0], scene.lights[0]
+    camera, material = scene.camera, scene.materials[obj.material]
+    if (light.type != "point" or light.space != "world" or tuple(light.attenuation) != (1.0, 0.0, 0.0)
+            or draw.shading != "phong" or draw.two_sided or draw.mirrored or material.alpha != 1.0
+            or camera.projection != "perspective" or camera.reverse_z or camera.aspect is not None):
+        raise ValueError("the floor draws a Phong-shaded opaque object, one world point light "
+                         "without attenuation, a plain perspective camera")
+    return FloorSpec(
+        positions=draw.mesh.positions, normals=draw.mesh.normals, indices=draw.mesh.indices,
+        cull_back=draw.cull_back, model=model_matrix(obj),
+        eye=tuple(camera.eye), target=tuple(camera.target), up=tuple(camera.up), fovy=camera.fovy,
+        near=camera.near, far=camera.far, background=tuple(float(c) for c in scene.background),
+        global_ambient=tuple(scene.ambient), light_position=tuple(light.position),
+        light_ambient=tuple(light.ambient), light_diffuse=tuple(light.diffuse),
+        light_specular=tuple(light.specular), ka=tuple(material.ambient), kd=tuple(material.diffuse),
+        ks=tuple(material.specular), ke=tuple(material.emissive), shininess=float(material.shininess),
+        blinn=scene.lighting == "blinn")

@@ -1,0 +1,60 @@
+"""Timing and table helpers: alternating runs, medians, Markdown tables.
+
+Runs that are compared alternate round by round in one process (the order rotates each
+round), so a burst of load elsewhere on the machine hits them alike; every figure is a median.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def median_ms(samples) -> float:
+    return 1e3 * float(np.median(samples))
+
+
+def alternate(functions: dict, repeats: int, warmup: int = 1) -> dict[str, list[float]]:
+    """Seconds per call of each function, run in turn `repeats` times (the order rotates each
+    round, so no function always follows the same one); warm-up calls are not timed."""
+    names = list(functions)
+    for _ in range(warmup):
+        for name in names:
+            functions[name]()
+    times = {name: [] for name in names}
+    for round_ in range(repeats):
+        shift = round_ % len(names)
+        for name in names[shift:] + names[:shift]:
+            start = time.perf_counter()
+            functions[name]()
+            times[name].append(time.perf_counter() - start)
+    return times
+
+
+def rounds_for(function, least: int, most: int, seconds: float) -> int:
+    """How many rounds give about `seconds` of calls to `function` (one call timed), clamped
+    to [least, most]: short frames are the noisiest, so they get more rounds."""
+    start = time.perf_counter()
+    function()
+    once = max(time.perf_counter() - start, 1e-6)
+    return int(min(most, max(least, seconds / once)))
+
+
+def timed(function, repeats: int, warmup: int = 1) -> float:
+    """Median milliseconds of `repeats` calls after `warmup` untimed ones."""
+    return median_ms(alternate({"f": function}, repeats, warmup)["f"])
+
+
+def table(headers: list[str], rows: list[list]) -> str:
+    """A Markdown table; cells are formatted by the caller (strings pass through)."""
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+    lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def f(value: float, digits: int = 2) -> str:
+    return f"{value:.{digits}f}"
+
+
+def g(value: float) -> str:
+    return f"{value:.3g}"
