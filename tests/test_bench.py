@@ -1,21 +1,37 @@
-"""`renderer bench --quick` writes its tables of measured numbers; the Renderer's hot-path caches
-(prepared frame, uniform values, top-first read-back) never change what a frame shows.
+"""The documentation benchmark (benchmarks/): a smoke run writes every section with measured
+numbers and only where it is told; the floor shares no code with the renderer and draws the
+same image; prepare_frame(cull=False); the Renderer's hot-path caches never change a frame.
 
-No test here asserts a time: the machine is shared, so only the presence and consistency of
-the measured numbers is checked, and the caches are checked against uncached renders.
+No test here asserts a time: only the presence and consistency of the measured numbers. The
+full quick run is marked slow (deselected by default, run by .ci/run).
 """
 from __future__ import annotations
 
-import argparse
+import ast
 import dataclasses
 import os
 import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from renderer import bench
+from benchmarks import run
+from benchmarks.floor import Floor
+from benchmarks.frames import image_difference
+from benchmarks.recursive import tessellate_recursive
+from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, orbit_eyes, teapot_scene, with_eye
+from benchmarks.tessellation import screen_error
+from gl_helpers import gl_context_or_skip
+from renderer.bezier import patch_points, teapot_patches
 from renderer.scene import Material, Scene
+from renderer.tessellate import tessellate
+
+REPO = Path(__file__).resolve().parent.parent
+TEAPOT = teapot_patches()
 
 
 def _tables(markdown: str) -> dict[str, list[list[str]]]:
@@ -29,99 +45,268 @@ def _tables(markdown: str) -> dict[str, list[list[str]]]:
     return tables
 
 
+def _body_rows(markdown: str) -> dict[str, list[list[str]]]:
+    """Like _tables, without the header rows (a row followed by |---|) of every table."""
+    lines, rows, section = markdown.splitlines(), {}, None
+    for line, following in zip(lines, lines[1:] + [""]):
+        if line.startswith("## "):
+            section = line[3:].strip()
+        elif line.startswith("|") and not line.startswith("|---") and not following.startswith("|---"):
+            rows.setdefault(section, []).append([c.strip() for c in line.strip("|").split("|")])
+    return rows
+
+
 def _number(cell: str) -> float:
-    return float(cell.replace("*", "").replace(",", ""))
+    return float(cell.replace("*", "").replace(",", "").split()[0])
+
+
+def _git_status() -> str | None:
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        return None
+    return subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=REPO,
+                          capture_output=True, text=True, check=True).stdout
 
 
 @pytest.fixture(scope="module")
-def quick_run(tmp_path_factory):
+def egl():
+    gl_context_or_skip("egl").release()          # the floor and the bare script use EGL
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory, egl):
     directory = tmp_path_factory.mktemp("bench")
-    parser = argparse.ArgumentParser()
-    bench.add_arguments(parser)
-    args = parser.parse_args(["--quick", "--output", str(directory / "benchmarks.md"),
-                              "--plot", str(directory)])
-    assert bench.run(args) == 0
-    return directory, (directory / "benchmarks.md").read_text()
+    before = _git_status()
+    assert run.main(["--smoke", "--output", str(directory / "benchmarks.md"), "--plot", str(directory)]) == 0
+    return directory, (directory / "benchmarks.md").read_text(), before, _git_status()
 
 
-def test_quick_bench_writes_every_section(quick_run):
-    directory, text = quick_run
-    for heading in ("Machine", "End to end", "Cold start", "Tessellation", "Shading", "Matrices",
-                    "Skip what a scene doesn't need"):
-        assert f"## {heading}" in text
-    assert "renderer bench --quick" in text                      # the command that produced it
-    assert re.search(r"GL_RENDERER \| \S", text)
-    plots = sorted(p.name for p in directory.glob("*.png"))
+def test_a_run_writes_only_where_it_is_told(smoke_run):
+    directory, text, before, after = smoke_run
+    assert before == after                                       # nothing in the checkout changed
+    written = sorted(p.name for p in directory.iterdir())
     try:
         import matplotlib  # noqa: F401
-        assert plots == ["end_to_end.png", "shading.png", "tessellation.png"]
+        assert written == ["benchmarks.md", "frames.png", "shading.png", "tessellation.png"]
+        assert "![frames](frames.png)" in text
     except ImportError:
-        assert plots == []
+        assert written == ["benchmarks.md"]
 
 
-def test_end_to_end_table_holds_measured_ratios(quick_run):
-    _, text = quick_run
-    rows = _tables(text)["End to end: warm frames against the plain ModernGL floor"]
-    header, body = rows[0], rows[1:]
-    assert len(body) >= 4                                        # teapot and an icosphere, MSAA off and on
-    col = {name: header.index(name) for name in ("floor ms", "ours ms", "ours / floor", "max abs diff (ours, floor)")}
-    for row in body:
-        floor, ours, ratio = (_number(row[col[k]]) for k in ("floor ms", "ours ms", "ours / floor"))
-        assert floor > 0 and ours > 0
-        assert ratio == pytest.approx(ours / floor, abs=2e-3)    # the ratio is of the printed medians
-        assert _number(row[col["max abs diff (ours, floor)"]]) == 0      # the floor drew the same image
+def test_every_section_appears_with_numbers(smoke_run):
+    _, text, _, _ = smoke_run
+    assert f"`python benchmarks/run.py --smoke --output " in text   # the command that produced it
+    tables = _body_rows(text)
+    for title, _ in run.SECTIONS:
+        assert f"\n## {title}\n" in text, title
+        if title in ("Machine", "The floor"):
+            continue
+        rows = tables[title]
+        assert rows, title
+        for row in rows:                                          # every table row holds a measured number
+            assert any(re.match(r"\**-?\d[\d,]*(\.\d+)?", cell) for cell in row), (title, row)
 
 
-def test_tessellation_table_errors_fall_with_n(quick_run):
-    _, text = quick_run
+def test_the_machine_is_described_from_what_was_detected(smoke_run):
+    from benchmarks.machine import cpu_model
+    from renderer.context import create_context
+
+    _, text, _, _ = smoke_run
+    with create_context() as gl:
+        info = gl.info
+    assert f"| GL_RENDERER | {info.renderer} |" in text and f"| GL_VERSION | {info.version} |" in text
+    assert f"{cpu_model()}, {os.cpu_count()} logical CPUs" in text
+    assert ("a software rasterizer" in text) == info.software
+    for stale in ("2-core", "no GPU", "not available to this task", "1.14 -> 1.03", "0.85 ms"):
+        assert stale not in text
+
+
+def test_frame_tables_hold_consistent_figures(smoke_run):
+    _, text, _, _ = smoke_run
+    tables = _tables(text)
+    small = tables["Small viewports against the floor"]
+    assert len(small) == 1 + 4                                   # icosphere and teapot, same and new camera
+    assert all(row[1] == "64x64" for row in small[1:])
+    assert _number(small[1][2]) == 5120
+    for title in ("Small viewports against the floor", "Warm frames against the floor"):
+        header, body = tables[title][0], tables[title][1:]
+        col = {name: header.index(name) for name in ("renderer ms", "floor ms", "renderer / floor",
+                                                     "overhead us / frame", "max diff / pixels differing")}
+        for row in body:
+            ours, floor = _number(row[col["renderer ms"]]), _number(row[col["floor ms"]])
+            assert ours > 0 and floor > 0
+            assert _number(row[col["renderer / floor"]]) == pytest.approx(ours / floor, rel=0.02, abs=0.01)
+            assert _number(row[col["overhead us / frame"]]) == pytest.approx(1e3 * (ours - floor), abs=10)
+            assert _number(row[col["max diff / pixels differing"]]) <= 1    # the floor drew the same image
+
+
+def test_tessellation_table_errors_fall_with_n(smoke_run):
+    _, text, _, _ = smoke_run
     rows = _tables(text)["Tessellation"]
     header = rows[0]
     uniform = [r for r in rows[1:] if r[0] == "uniform"]
     errors = [_number(r[header.index("measured error")]) for r in uniform]
     triangles = [_number(r[header.index("triangles")]) for r in uniform]
-    assert errors == sorted(errors, reverse=True) and triangles == sorted(triangles)
+    assert len(uniform) >= 2 and errors == sorted(errors, reverse=True) and triangles == sorted(triangles)
     for row in rows[1:]:
         if row[0] == "tolerance":     # the measured error honours the requested tolerance
             assert _number(row[header.index("measured error")]) <= _number(row[header.index("requested tolerance")])
 
 
-def test_cold_start_and_matrices_tables(quick_run):
-    _, text = quick_run
+def test_cold_start_and_matrices_tables(smoke_run):
+    _, text, _, _ = smoke_run
     cold = {r[0]: r[1] for r in _tables(text)["Cold start"] if len(r) == 2}
-    ours = _number(cold["`python -m renderer render -o out.png` (default teapot scene, 640x480)"])
-    bare = _number(cold["`python scripts/bare_cold_start.py out.png`"])
-    assert _number(cold["ratio"].split()[0]) == pytest.approx(ours / bare, abs=0.01)
+    ours = _number(cold["`python -m renderer render -o out.png` (default scene, 640x480)"])
+    bare = _number(cold["`python scripts/bare_cold_start.py out.png` (640x480)"])
+    assert _number(cold["ratio"]) == pytest.approx(ours / bare, abs=0.01)
     assert "none of `trimesh`" in text                            # a render imports no mesh-file or compare code
     matrices = _tables(text)["Matrices: float64 vs float32"][1:]
-    worst64 = [_number(r[2]) for r in matrices]
-    assert max(worst64) < 0.01                                   # float64-built matrices: sub-pixel everywhere
+    assert max(_number(r[2]) for r in matrices) < 0.01            # float64-built matrices: sub-pixel everywhere
 
+
+def test_a_missing_output_directory_is_one_line_and_exit_2(tmp_path, capsys):
+    assert run.main(["--smoke", "--output", str(tmp_path / "missing" / "b.md")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--output: directory does not exist" in err
+    assert not (tmp_path / "missing").exists()
+
+
+@pytest.mark.slow
+def test_quick_run_as_a_script_leaves_the_checkout_clean(tmp_path, egl):
+    before = _git_status()
+    output = tmp_path / "benchmarks.md"
+    subprocess.run([sys.executable, str(REPO / "benchmarks" / "run.py"), "--quick", "--output", str(output)],
+                   cwd=REPO, check=True, stdout=subprocess.DEVNULL)
+    assert _git_status() == before
+    text = output.read_text()
+    assert "**Quick run" in text
+    for title, _ in run.SECTIONS:
+        assert f"## {title}" in text
+
+
+# --- the floor --------------------------------------------------------------------------------------
+
+def _imported_modules(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            names.add("." if node.level else node.module.split(".")[0])
+    return names
+
+
+@pytest.mark.parametrize("path", ["benchmarks/floor.py", "scripts/bare_cold_start.py"])
+def test_the_floors_contain_no_project_code(path):
+    assert _imported_modules(REPO / path) <= {"__future__", "math", "dataclasses", "sys", "moderngl", "numpy",
+                                              "PIL"}
+
+
+@pytest.mark.parametrize("samples", [1, 4])
+def test_the_floor_draws_the_renderers_image(egl, tmp_path, samples):
+    from renderer.gl import Renderer
+    from renderer.prepare import prepare_frame
+
+    path, _ = icosphere_file(tmp_path, 3)
+    width, height = 64, 48
+    for scene in (teapot_scene(), mesh_scene(path)):
+        with Renderer(width, height, backend="egl", samples=samples) as r:
+            prepared = prepare_frame(scene, width, height, cache=r.mesh_cache)
+            floor = Floor(floor_spec(scene, prepared), width, height, samples)
+            try:
+                eyes = orbit_eyes(scene, 40, 1.0)
+                for eye in (None, eyes[-1]):
+                    ours = r.render(scene if eye is None else with_eye(scene, eye)).color
+                    theirs = floor.frame(eye)
+                    background = np.all(ours == ours[0, 0], axis=-1)
+                    assert background.any() and not background.all()
+                    # The same coverage, the same colours up to one level on a few pixels (the floor
+                    # normalizes with GLSL's normalize, the renderer with an overflow-safe one).
+                    np.testing.assert_array_equal(background, np.all(theirs[::-1] == ours[0, 0], axis=-1))
+                    largest, differing = image_difference(ours, theirs)
+                    assert largest <= 1 and differing <= 0.01 * width * height
+            finally:
+                floor.close()
+
+
+def test_the_floor_refuses_scenes_it_cannot_draw():
+    from renderer.prepare import prepare_frame
+
+    scene = teapot_scene()
+    two_lights = dataclasses.replace(scene, lights=scene.lights * 2)
+    with pytest.raises(ValueError, match="one light"):
+        floor_spec(two_lights, prepare_frame(two_lights, 8, 8))
+    blinn = dataclasses.replace(scene, lighting="blinn")
+    assert floor_spec(blinn, prepare_frame(blinn, 8, 8)).blinn
+
+
+# --- culling as an option ---------------------------------------------------------------------------
+
+def test_cull_false_draws_everything_and_the_same_image(renderer_for):
+    from renderer.prepare import prepare_frame
+
+    r = renderer_for(80, 60)
+    scene = Scene.from_dict({
+        "camera": {"eye": [0, 0, 6], "target": [0, 0, 0], "up": [0, 1, 0]},
+        "lights": [{"type": "directional", "direction": [0, 0, -1]}],
+        "objects": [{"mesh": "sphere"}, {"mesh": "sphere", "translate": [40, 0, 0]},
+                    {"bezier": "teapot", "subdivisions": 4, "scale": [0.3, 0.3, 0.3], "translate": [3.0, -0.5, 0]}],
+    })
+    culled = prepare_frame(scene, 80, 60)
+    unculled = prepare_frame(scene, 80, 60, cull=False)
+    assert len(culled.draws) == 2 and len(unculled.draws) == 3
+    teapot = lambda p: p.draws[-1].mesh.triangle_count            # noqa: E731
+    whole = tessellate(TEAPOT, subdivisions=4)
+    assert teapot(unculled) == whole.triangle_count > teapot(culled)
+    np.testing.assert_array_equal(r.render_prepared(culled).color, r.render_prepared(unculled).color)
+
+
+# --- tessellation helpers ---------------------------------------------------------------------------
 
 def test_screen_error_is_zero_for_a_flat_patch_and_matches_a_hand_projection():
-    from renderer import tessellate
-
     # A bilinear (flat) patch is reproduced exactly by any grid: no screen error at all.
     corners = np.array([[[0, 0, 0], [1, 0, 0]], [[0, 1, 0], [1, 1, 0]]], float)
     t = np.linspace(0, 1, 4)
     flat = np.array([[corners[0, 0] * (1 - a) * (1 - b) + corners[1, 0] * a * (1 - b)
                       + corners[0, 1] * (1 - a) * b + corners[1, 1] * a * b for b in t] for a in t])[None]
-    mesh = tessellate.tessellate(flat, subdivisions=2)
+    mesh = tessellate(flat, subdivisions=2)
     mvp = np.eye(4)
     mvp[3] = [0, 0, -1, 3]                                      # w = 3 - z: a plain perspective divide
-    assert bench.screen_error(mesh, flat, mvp, 100, 100) < 1e-9
+    assert screen_error(mesh, flat, mvp, 100, 100) < 1e-9
     # Lift the middle control points: the 1 x 1 grid misses the bulge by a known amount.
     bulged = flat.copy()
     bulged[0, 1:3, 1:3, 2] = 0.3
-    coarse = tessellate.tessellate(bulged, subdivisions=1)
+    coarse = tessellate(bulged, subdivisions=1)
     # Surface height at the centre: sum of b_i(1/2) b_j(1/2) z_ij = (6/8)^2 * 0.3 (inner weights 3/8 each).
     z = 0.3 * (6 / 8) ** 2
     centre = np.array([0.5, 0.5, z])
     # At the patch centre the flat mesh point is (0.5, 0.5, 0); project both by hand.
     project = lambda p: (p[:2] / (3.0 - p[2]) + 1.0) * 50.0     # noqa: E731
     expected = np.linalg.norm(project(centre) - project(np.array([0.5, 0.5, 0.0])))
-    measured = bench.screen_error(coarse, bulged, mvp, 100, 100, samples=2)
+    measured = screen_error(coarse, bulged, mvp, 100, 100, samples=2)
     assert measured >= expected - 1e-9                          # the centre is one of the samples
     assert measured < 2.0 * expected                            # and nothing is far worse than it
+
+
+def test_recursive_de_casteljau_gives_the_same_grid():
+    depth = 3
+    tris, corners = tessellate_recursive(TEAPOT, depth)
+    side = 2**depth
+    assert tris.shape == (32 * 2 * side * side, 3, 3)
+    s = np.linspace(0, 1, side + 1)
+    np.testing.assert_allclose(corners, patch_points(TEAPOT, s, s).p, atol=1e-12)
+    # The uniform mesh's triangles, written with the recursion's corner points, are among
+    # the recursive triangles (identical floats: neighbouring leaves share their corners).
+    per_patch = 2 * side * side
+    rec = {(t // per_patch, tri.tobytes()) for t, tri in enumerate(tris)}
+    m = tessellate(TEAPOT, subdivisions=side)
+    g = m.triangle_grid
+    p = m.triangle_patch.astype(np.int64)
+    local = g - m.grid_offset[p][:, None]
+    mine = corners[p[:, None], local // (side + 1), local % (side + 1)]
+    assert all((int(pp), tri.tobytes()) in rec for pp, tri in zip(p, mine))
+    assert len(rec) - m.triangle_count == 8 * side  # the pole triangles the mesh drops
+
 
 
 # --- the Renderer's hot-path caches -----------------------------------------------------------------
