@@ -37,7 +37,12 @@ def detect(info) -> dict:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):
         load = None
+    try:
+        niceness = os.nice(0)
+    except (AttributeError, OSError):
+        niceness = None
     return {"cpu": cpu_model(), "cpus": os.cpu_count() or 1, "usable_cpus": usable_cpus(), "load": load,
+            "niceness": niceness,
             "os": platform.platform(), "backend": info.backend, "gl_renderer": info.renderer,
             "gl_version": info.version, "gl_vendor": info.vendor, "software": bool(info.software),
             "versions": f"{platform.python_version()} / {np.__version__} / {moderngl.__version__}"}
@@ -59,6 +64,7 @@ def describe(machine: dict) -> str:
 def markdown(machine: dict) -> str:
     rows = [["CPU", machine["cpu"]], ["logical CPUs (usable)", f"{machine['cpus']} ({machine['usable_cpus']})"],
             ["1-minute load average at the start", "unknown" if machine["load"] is None else f"{machine['load']:.2f}"],
+            ["niceness of the benchmark process", "unknown" if machine["niceness"] is None else machine["niceness"]],
             ["OS", machine["os"]], ["GL backend", machine["backend"]], ["GL_RENDERER", machine["gl_renderer"]],
             ["GL_VERSION", machine["gl_version"]], ["GL_VENDOR", machine["gl_vendor"]],
             ["Python / NumPy / ModernGL", machine["versions"]]]
