@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from benchmarks.floor import Floor
+from benchmarks.harness import ShaderHarness
 from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, orbit_eyes, teapot_scene, with_eye
 from benchmarks.timing import alternate, f, median_ms, rounds_for, table
 
@@ -96,25 +97,40 @@ def warm_frames(bench) -> str:
         for width, height in config.warm_sizes:
             for name, scene in cases:
                 renderer, prepared, floor = _pair(bench, scene, width, height, samples)
+                harness = ShaderHarness(prepared, bench.backend, samples=samples)
                 try:
-                    difference = image_difference(renderer.render(scene).color, floor.frame())
+                    ours = renderer.render(scene).color
+                    difference = image_difference(ours, floor.frame())
+                    harness_difference = image_difference(ours, harness.frame())
                     rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
-                    times = alternate({"ours": lambda: renderer.render(scene), "floor": floor.frame}, rounds)
+                    times = alternate({"ours": lambda: renderer.render(scene), "harness": harness.frame,
+                                       "floor": floor.frame}, rounds)
                 finally:
-                    renderer.close(), floor.close()
+                    renderer.close(), floor.close(), harness.close()
                 triangles = sum(d.mesh.triangle_count for d in prepared.draws)
                 results.append(_result(name, f"{width}x{height}", triangles, median_ms(times["ours"]),
-                                       median_ms(times["floor"]), difference, rounds, samples=samples))
+                                       median_ms(times["floor"]), difference, rounds, samples=samples,
+                                       harness_ms=median_ms(times["harness"]), harness_diff=harness_difference[0]))
     bench.results["warm_frames"] = results
-    rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["floor_ms"]),
-             f"**{r['ratio']:.3f}**", f"{r['overhead_us']:.0f}", f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
-            for r in results]
+    rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["harness_ms"]),
+             f(r["floor_ms"]), f"**{r['ratio']:.3f}**", f"{r['overhead_us']:.0f}",
+             f"{1e3 * (r['ours_ms'] - r['harness_ms']):.0f}", f"{r['max_diff']} / {r['diff_pixels']}",
+             r["harness_diff"], r["runs"]] for r in results]
+    loop = [1e3 * (r["ours_ms"] - r["harness_ms"]) for r in results]
+    shaders = [r["harness_ms"] / r["floor_ms"] for r in results]
     return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
-(rows bottom first), MSAA resolve included where samples = 4; medians, the two alternating.
+(rows bottom first), MSAA resolve included where samples = 4; medians, the three alternating. To
+tell the renderer's frame loop from its shaders, a third column runs the renderer's own shader
+variant and uniform values in a bare harness (benchmarks/harness.py: clear, draw, read, nothing
+else): renderer minus harness is the frame loop's cost, harness against floor the shaders'.
 
-{table(["scene", "size", "MSAA", "triangles", "renderer ms", "floor ms", "renderer / floor",
-        "overhead us / frame", "max diff / pixels differing", "rounds"], rows)}"""
+{table(["scene", "size", "MSAA", "triangles", "renderer ms", "harness ms", "floor ms", "renderer / floor",
+        "overhead us / frame", "renderer - harness us", "max diff / pixels differing (floor)",
+        "max diff (harness)", "rounds"], rows)}
+
+In these rows the frame loop (renderer minus harness) costs {min(loop):.0f} to {max(loop):.0f} us per frame,
+and the renderer's shaders take {min(shaders):.2f} to {max(shaders):.2f} times the floor's time (harness / floor)."""
 
 
 FLOOR_NOTE = """The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its

@@ -20,9 +20,10 @@ def upload_uniforms(program, prepared, draw) -> None:
 
 class ShaderHarness:
     """The renderer's shader variant of each draw (or `defines(prepared, draw)`), uniforms set
-    once; a frame is clear, draw, (resolve), read into a preallocated array."""
+    once; a frame is clear, draw, (resolve), read into a preallocated array (rows bottom first)."""
 
-    def __init__(self, prepared, backend=None, defines=None, uniform_frame=None, force_resolve: bool = False):
+    def __init__(self, prepared, backend=None, defines=None, uniform_frame=None, force_resolve: bool = False,
+                 samples: int = 1):
         from renderer.context import create_context
         from renderer.shaders import expand
 
@@ -40,9 +41,10 @@ class ShaderHarness:
                       else (vbo, "3f 3x4", "in_position"))
             vao = ctx.vertex_array(program, [layout], index_buffer=ibo, index_element_size=4)
             self.draws.append((vao, ctx.DEPTH_TEST | (ctx.CULL_FACE if draw.cull_back else 0)))
-        size = (prepared.width, prepared.height)
-        self.fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)], ctx.depth_renderbuffer(size))
-        self.resolve = ctx.framebuffer([ctx.renderbuffer(size, 4)], ctx.depth_renderbuffer(size)) if force_resolve else None
+        size, s = (prepared.width, prepared.height), (samples if samples > 1 else 0)
+        self.fbo = ctx.framebuffer([ctx.renderbuffer(size, 4, samples=s)], ctx.depth_renderbuffer(size, samples=s))
+        self.resolve = (ctx.framebuffer([ctx.renderbuffer(size, 4)], ctx.depth_renderbuffer(size))
+                        if force_resolve or s else None)
         self.background = tuple(float(c) for c in prepared.background)
         self.out = np.empty((prepared.height, prepared.width, 4), np.uint8)
 

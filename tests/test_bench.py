@@ -129,14 +129,20 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
     assert _number(small[1][2]) == 5120
     for title in ("Small viewports against the floor", "Warm frames against the floor"):
         header, body = tables[title][0], tables[title][1:]
-        col = {name: header.index(name) for name in ("renderer ms", "floor ms", "renderer / floor",
-                                                     "overhead us / frame", "max diff / pixels differing")}
+        col = {name: next(i for i, h in enumerate(header) if h.startswith(name))
+               for name in ("renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
+                            "max diff / pixels differing")}
         for row in body:
             ours, floor = _number(row[col["renderer ms"]]), _number(row[col["floor ms"]])
             assert ours > 0 and floor > 0
             assert _number(row[col["renderer / floor"]]) == pytest.approx(ours / floor, rel=0.02, abs=0.01)
             assert _number(row[col["overhead us / frame"]]) == pytest.approx(1e3 * (ours - floor), abs=10)
             assert _number(row[col["max diff / pixels differing"]]) <= 1    # the floor drew the same image
+            if "harness ms" in header:                                   # the renderer's shaders, bare: same bytes
+                assert _number(row[header.index("max diff (harness)")]) == 0
+                harness = _number(row[header.index("harness ms")])
+                assert _number(row[header.index("renderer - harness us")]) == pytest.approx(1e3 * (ours - harness),
+                                                                                            abs=10)
 
 
 def test_tessellation_table_errors_fall_with_n(smoke_run):
