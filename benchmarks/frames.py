@@ -118,6 +118,9 @@ def warm_frames(bench) -> str:
              r["harness_diff"], r["runs"]] for r in results]
     loop = [1e3 * (r["ours_ms"] - r["harness_ms"]) for r in results]
     shaders = [r["harness_ms"] / r["floor_ms"] for r in results]
+    faster = sum(x < 0 for x in loop)
+    noise = (f" In {faster} of {len(loop)} rows the renderer was faster than the bare harness of its own shaders: "
+             f"there the difference is below the noise of this machine." if faster else "")
     return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
 (rows bottom first), MSAA resolve included where samples = 4; medians, the three alternating. To
@@ -129,8 +132,8 @@ else): renderer minus harness is the frame loop's cost, harness against floor th
         "overhead us / frame", "renderer - harness us", "max diff / pixels differing (floor)",
         "max diff (harness)", "rounds"], rows)}
 
-In these rows the frame loop (renderer minus harness) costs {min(loop):.0f} to {max(loop):.0f} us per frame,
-and the renderer's shaders take {min(shaders):.2f} to {max(shaders):.2f} times the floor's time (harness / floor)."""
+Medians over these rows: the frame loop (renderer minus harness) costs {np.median(loop):.0f} us per frame, and
+the renderer's shaders take {np.median(shaders):.2f} times the floor's time (harness / floor).{noise}"""
 
 
 FLOOR_NOTE = """The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its
