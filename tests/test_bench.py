@@ -60,6 +60,13 @@ def _number(cell: str) -> float:
     return float(cell.replace("*", "").replace(",", "").split()[0])
 
 
+def _rounded(cell: str) -> tuple[float, float]:
+    """A printed number and half a unit of its last printed digit (how far rounding moved it)."""
+    text = cell.replace("*", "").replace(",", "").split()[0]
+    decimals = len(text.split(".")[1]) if "." in text else 0
+    return float(text), 0.5 * 10.0 ** -decimals
+
+
 def _git_status() -> str | None:
     if shutil.which("git") is None or not (REPO / ".git").exists():
         return None
@@ -133,16 +140,19 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
                for name in ("renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
                             "max diff / pixels differing")}
         for row in body:
-            ours, floor = _number(row[col["renderer ms"]]), _number(row[col["floor ms"]])
-            assert ours > 0 and floor > 0
-            assert _number(row[col["renderer / floor"]]) == pytest.approx(ours / floor, rel=0.02, abs=0.01)
-            assert _number(row[col["overhead us / frame"]]) == pytest.approx(1e3 * (ours - floor), abs=10)
+            # The printed figures are rounded: each check allows exactly the rounding of its cells.
+            (ours, d_ours), (floor, d_floor) = _rounded(row[col["renderer ms"]]), _rounded(row[col["floor ms"]])
+            assert ours > 0 and floor > d_floor
+            ratio, d_ratio = _rounded(row[col["renderer / floor"]])
+            assert (ours - d_ours) / (floor + d_floor) - d_ratio <= ratio <= (ours + d_ours) / (floor - d_floor) + d_ratio
+            overhead = _number(row[col["overhead us / frame"]])
+            assert abs(overhead - 1e3 * (ours - floor)) <= 1e3 * (d_ours + d_floor) + 0.5
             assert _number(row[col["max diff / pixels differing"]]) <= 1    # the floor drew the same image
             if "harness ms" in header:                                   # the renderer's shaders, bare: same bytes
                 assert _number(row[header.index("max diff (harness)")]) == 0
-                harness = _number(row[header.index("harness ms")])
-                assert _number(row[header.index("renderer - harness us")]) == pytest.approx(1e3 * (ours - harness),
-                                                                                            abs=10)
+                harness, d_harness = _rounded(row[header.index("harness ms")])
+                loop = _number(row[header.index("renderer - harness us")])
+                assert abs(loop - 1e3 * (ours - harness)) <= 1e3 * (d_ours + d_harness) + 0.5
 
 
 def test_tessellation_table_errors_fall_with_n(smoke_run):
