@@ -1,4 +1,4 @@
-"""The cold-start floor for `renderer bench`: the least a script can do to put one lit mesh in a PNG.
+"""The cold-start floor of benchmarks/run.py: the least a script can do to put one lit mesh in a PNG.
 
 Imports numpy, moderngl and PIL (to write the PNG, as `renderer render` does), creates a
 headless EGL context, draws a UV sphere (64 x 32 segments) with per-fragment Phong lighting
