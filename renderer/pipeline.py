@@ -36,6 +36,7 @@ class Renderer:
         self.mesh_cache = MeshCache()
         self._last: tuple | None = None   # (scene, key, PreparedFrame) of the last prepared frame
         self._guard = ThreadGuard("Renderer")
+        self.closed = False
 
     @property
     def info(self):
@@ -75,6 +76,7 @@ class Renderer:
         fork child it only lets go of the parent's objects (nothing there may touch GL)."""
         with self._guard.use("close") if not forked_after_gl() else nullcontext():
             self._last = None
+            self.closed = True
             self.backend.close()
 
     def __enter__(self) -> "Renderer":

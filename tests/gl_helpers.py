@@ -12,7 +12,7 @@ import pytest
 
 from renderer.context import ENV_VAR, GLContext, create_context
 from renderer.errors import ContextError
-from renderer.gl import Renderer
+from renderer.pipeline import Renderer
 
 # What provides each backend on Debian/Ubuntu; "default" is what "auto" may use.
 PACKAGES = {"egl": "libegl1 libegl-mesa0", "osmesa": "libosmesa6",
@@ -70,7 +70,7 @@ class GLFactory:
 
     def renderer(self, backend: str | None, width: int, height: int, samples: int = 1) -> Renderer:
         key = (backend, width, height, samples)
-        if key not in _shared_renderers or _shared_renderers[key]._closed:
+        if key not in _shared_renderers or _shared_renderers[key].closed:
             _shared_renderers[key] = self._open(backend, width, height, samples)
         renderer = _shared_renderers[key]
         self._used.append(renderer)
@@ -102,7 +102,7 @@ class GLFactory:
         errors = []
         try:
             for thing in dict.fromkeys(self._used + self._owned):
-                gl = thing._gl if isinstance(thing, Renderer) else thing
+                gl = thing.backend._gl if isinstance(thing, Renderer) else thing
                 if gl.released:
                     continue
                 gl.make_current()

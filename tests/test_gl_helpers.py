@@ -70,10 +70,10 @@ def test_shared_renderers_are_checked_but_not_closed(backend):
     shared = factory.renderer(backend, 8, 8)
     owned = factory.new_renderer(backend, 8, 8)
     assert gl_helpers.GLFactory().renderer(backend, 8, 8) is shared
-    shared._gl.make_current()                      # a Renderer lets go of its context after use
-    shared.ctx.enable_direct(0xFFFF)
+    shared.backend._gl.make_current()                      # a Renderer lets go of its context after use
+    shared.backend.ctx.enable_direct(0xFFFF)
     with pytest.raises(AssertionError, match="GL_INVALID_ENUM"):
         factory.finish()
-    assert not shared._gl.released and owned._gl.released
-    shared._gl.make_current()
-    assert shared.ctx.error == "GL_NO_ERROR"       # reading the error cleared it for later tests
+    assert not shared.backend._gl.released and owned.backend._gl.released
+    shared.backend._gl.make_current()
+    assert shared.backend.ctx.error == "GL_NO_ERROR"       # reading the error cleared it for later tests

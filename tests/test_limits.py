@@ -12,7 +12,7 @@ from renderer import limits, reference
 from renderer.bezier import load_bpt
 from renderer.cli import main
 from renderer.errors import RendererError, SceneError
-from renderer.gl import Renderer
+from renderer.pipeline import Renderer
 from renderer.mesh import load_mesh_file
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene, SceneObject, load_scene
@@ -186,7 +186,7 @@ def test_check_triangles_is_the_helper_for_grids():
 # --------------------------------------------------------------------------- image size
 
 def gpu_maxima(renderer) -> tuple[int, int]:
-    info = renderer.ctx.info
+    info = renderer.backend.ctx.info
     dims = info["GL_MAX_VIEWPORT_DIMS"]
     size = info["GL_MAX_RENDERBUFFER_SIZE"]
     return min(size, dims[0]), min(size, dims[1])

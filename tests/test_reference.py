@@ -16,6 +16,8 @@ from helpers import (F32, J, REVERSE_Z_PAIRS, d24_pair_expectation, depth_pairs_
                      quarter_depth)
 from renderer import reference
 
+DEPTH = ("color", "depth")   # the outputs of a frame with depth
+
 S = reference.SUBPIXEL
 
 
@@ -189,7 +191,7 @@ def test_triangle_crossing_the_near_plane_is_clipped_exactly():
     tri_xz = [(-3.0, 2.0), (3.0, 2.0), (0.0, -15.0)]
     positions = [(x, -1.0, z) for x, z in tri_xz]
     draw = item(positions, [[0, 2, 1]], mvp=P, size=(width, height))   # counter-clockwise seen from above
-    f = reference.render_prepared(frame([draw], (width, height), projection=P), depth=True)
+    f = reference.render_prepared(frame([draw], (width, height), projection=P), outputs=DEPTH)
     got = covered(f)
     # Closed form at the centre and at +-0.02 px: compare only where all five agree.
     samples = [floor_hits(pixel_rays(width, height, fovy, o), -1.0, tri_xz, near, far)[0]
@@ -268,7 +270,7 @@ def test_intersecting_triangles_show_the_nearer_surface():
     red_visible = t_red < t_blue
     clear = np.abs(t_red - t_blue) > 1e-6
     for order in ([red, blue], [blue, red]):
-        f = reference.render_prepared(frame(order, (width, height), projection=P), depth=True)
+        f = reference.render_prepared(frame(order, (width, height), projection=P), outputs=DEPTH)
         img = gl_rows(f.color)
         np.testing.assert_array_equal(img[..., 0][clear] == 255, red_visible[clear])
         np.testing.assert_array_equal(img[..., 2][clear] == 255, ~red_visible[clear])
@@ -288,11 +290,10 @@ def test_equal_depth_first_drawn_wins_and_reverse_z_keeps_the_nearer():
 
     f = reference.render_prepared(frame([at(0.25, (1, 0, 0)), at(0.25, (0, 1, 0))], size))
     assert tuple(f.color[6, 6]) == (255, 0, 0, 255)        # LESS: the second, equal fragment fails
-    f = reference.render_prepared(frame([at(0.6, (1, 0, 0)), at(0.3, (0, 1, 0))], size), depth=True)
+    f = reference.render_prepared(frame([at(0.6, (1, 0, 0)), at(0.3, (0, 1, 0))], size), outputs=DEPTH)
     assert tuple(f.color[6, 6]) == (0, 255, 0, 255)        # smaller window depth is nearer
     assert f.depth[6, 6] == np.float32(0.65) and f.depth[0, 0] == 1.0
-    f = reference.render_prepared(frame([at(0.6, (1, 0, 0)), at(0.3, (0, 1, 0))], size, reverse_z=True),
-                                  depth=True)
+    f = reference.render_prepared(frame([at(0.6, (1, 0, 0)), at(0.3, (0, 1, 0))], size, reverse_z=True), outputs=DEPTH)
     assert tuple(f.color[6, 6]) == (255, 0, 0, 255)        # reverse-Z: GREATER, depth = z_ndc
     assert f.depth[6, 6] == np.float32(0.6) and f.depth[0, 0] == 0.0
     f = reference.render_prepared(frame([at(0.3, (1, 0, 0)), at(0.3, (0, 1, 0))], size, reverse_z=True))
@@ -332,7 +333,7 @@ def test_depth_test_compares_d24_values():
     and read-back depth is the winner's D24 value over 2^24 - 1. Float64 depth would let every
     second quad win (it is nearer in each pair)."""
     pairs, winners = d24_pair_expectation()
-    f = reference.render_prepared(depth_pairs_frame(pairs), depth=True)
+    f = reference.render_prepared(depth_pairs_frame(pairs), outputs=DEPTH)
     assert pair_winners(f) == winners
     for i, ((first, second), winner) in enumerate(zip(pairs, winners)):
         d = {"first": first, "second": second, "none": 1.0}[winner]
@@ -343,7 +344,7 @@ def test_depth_test_compares_d24_values():
 
 def test_reverse_z_compares_float32_depth():
     pairs = [(a, b) for a, b, _ in REVERSE_Z_PAIRS]
-    f = reference.render_prepared(depth_pairs_frame(pairs, reverse_z=True), depth=True)
+    f = reference.render_prepared(depth_pairs_frame(pairs, reverse_z=True), outputs=DEPTH)
     assert pair_winners(f) == [w for _, _, w in REVERSE_Z_PAIRS]
     # The read-back is the float32 depth itself: 0.5 + 2^-24 where the second quad won.
     assert f.depth[0, 6] == F32(0.5 + 2.0 ** -24) and f.depth[0, 0] == F32(0.5)
@@ -504,7 +505,7 @@ def test_render_accepts_a_scene_dict():
     scene = {"camera": {"eye": [0, 2, 4], "target": [0, 0, 0], "up": [0, 1, 0]},
              "lights": [{"type": "point", "position": [1, 3, 2]}],
              "objects": [{"mesh": "sphere", "shading": "phong"}]}
-    f = reference.render(scene, 64, 48, depth=True)
+    f = reference.render(scene, 64, 48, outputs=DEPTH)
     assert f.color.shape == (48, 64, 4) and f.depth.shape == (48, 64)
     assert len(np.unique(f.color.reshape(-1, 4), axis=0)) > 20
     assert f.edge_mask.any() and not f.edge_mask.all()

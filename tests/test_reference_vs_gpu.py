@@ -19,6 +19,8 @@ from renderer.resources import scenes_dir
 from renderer.scene import as_scene
 from renderer.shading import LIGHT_DIRECTIONAL, EyeLight, to_unorm8
 
+DEPTH = ("color", "depth")   # the outputs of a frame with depth
+
 S = reference.SUBPIXEL
 MAX_ABS = 2   # 8-bit levels off silhouettes: float32 GPU arithmetic against float64 (issue 4)
 
@@ -31,9 +33,9 @@ BLACK_LIGHT = EyeLight(kind=LIGHT_DIRECTIONAL, position=np.array([0.0, 0.0, 1.0]
                        attenuation=np.array([1.0, 0.0, 0.0]), cos_cutoff=-1.0, exponent=0.0)
 
 
-def gpu_and_reference(renderer_for, prepared, depth=False):
-    gpu = renderer_for(prepared.width, prepared.height).render_prepared(prepared, depth=depth)
-    return gpu, reference.render_prepared(prepared, depth=depth)
+def gpu_and_reference(renderer_for, prepared, outputs=None):
+    gpu = renderer_for(prepared.width, prepared.height).render_prepared(prepared, outputs)
+    return gpu, reference.render_prepared(prepared, outputs)
 
 
 def assert_same_image(gpu, ref, prepared):
@@ -152,7 +154,7 @@ def test_near_plane_clipping_and_depth_match(renderer_for):
     # Colours clear of 8-bit ties (k + 0.5) / 255, where float32 interpolation may round either way.
     draw = item(positions, [[0, 2, 1]], mvp=P, size=(width, height), mat=material(emissive=(0.31, 0.62, 0.93)))
     prepared = frame([draw], (width, height), projection=P, lights=[BLACK_LIGHT])
-    gpu, ref = gpu_and_reference(renderer_for, prepared, depth=True)
+    gpu, ref = gpu_and_reference(renderer_for, prepared, outputs=DEPTH)
     exact = "llvmpipe" in gpu.gl_renderer          # see assert_same_image
     report = compare(gpu.color, ref.color, max_abs=0 if exact else MAX_ABS,
                      max_coverage_fraction=0.0 if exact else 0.001, exclude=ref.edge_mask)
@@ -166,7 +168,7 @@ def test_d24_depth_test_and_read_back_match(renderer_for):
     depth would always let the nearer one win; a quad whose depth rounds to the cleared 1.0."""
     pairs, winners = d24_pair_expectation()
     prepared = depth_pairs_frame(pairs, lights=[BLACK_LIGHT])
-    gpu, ref = gpu_and_reference(renderer_for, prepared, depth=True)
+    gpu, ref = gpu_and_reference(renderer_for, prepared, outputs=DEPTH)
     assert pair_winners(gpu) == winners                  # the closed form, on the GPU itself
     assert_same_image(gpu, ref, prepared)
     if "llvmpipe" in gpu.gl_renderer:                    # glReadPixels(GL_FLOAT) of D24, bit for bit
@@ -177,7 +179,7 @@ def test_reverse_z_float32_depth_matches(renderer_for):
     """Clip z that float32 rounds onto the first quad's depth (a tie, the first stays) or one
     step past it (GREATER passes); and a pair that D24 would tie but float32 separates."""
     prepared = depth_pairs_frame([(a, b) for a, b, _ in REVERSE_Z_PAIRS], reverse_z=True, lights=[BLACK_LIGHT])
-    gpu, ref = gpu_and_reference(renderer_for, prepared, depth=True)
+    gpu, ref = gpu_and_reference(renderer_for, prepared, outputs=DEPTH)
     assert pair_winners(gpu) == [w for _, _, w in REVERSE_Z_PAIRS]
     assert_same_image(gpu, ref, prepared)
     np.testing.assert_array_equal(gpu.depth.view(np.uint32), ref.depth.view(np.uint32))
@@ -204,7 +206,7 @@ def test_far_object_lost_in_d24_on_gpu_and_reference(renderer_for):
     shown = {}
     for reverse_z in (False, True):
         prepared = prepare_frame(as_scene(far_object_scene(reverse_z)), 64, 48)
-        gpu, ref = gpu_and_reference(renderer_for, prepared, depth=True)
+        gpu, ref = gpu_and_reference(renderer_for, prepared, outputs=DEPTH)
         assert_matches_reference(gpu, ref, prepared, f"far object, reverse_z={reverse_z} on {gpu.gl_renderer}")
         shown[reverse_z] = [np.all(f.color[..., :3] == far_rgb, axis=-1) for f in (gpu, ref)]
         assert (shown[reverse_z][0] == shown[reverse_z][1]).all()   # exact, edges included

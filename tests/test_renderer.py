@@ -11,6 +11,8 @@ from renderer import transforms
 from renderer.scene import Scene
 from renderer.shading import to_unorm8
 
+DEPTH = ("color", "depth")   # the outputs of a frame with depth
+
 
 def scene_dict(**camera):
     return {
@@ -39,7 +41,7 @@ def test_frame_layout_row_zero_is_top(renderer_for):
 
 
 def test_depth_and_linear_depth(renderer_for):
-    frame = renderer_for(64, 48).render(Scene.from_dict(scene_dict()), depth=True)
+    frame = renderer_for(64, 48).render(Scene.from_dict(scene_dict()), outputs=DEPTH)
     assert frame.depth.shape == (48, 64) and frame.depth.dtype == np.float32
     # the sphere's front point (0, 1, 0.8) in the top half: nearest covered pixel ~ 6 - 0.8 from the eye
     distance = frame.linear_depth()
@@ -49,7 +51,7 @@ def test_depth_and_linear_depth(renderer_for):
     ortho = scene_dict(projection="ortho", left=-2, right=2, bottom=-1.5, top=1.5, near=1.0, far=20.0)
     del ortho["camera"]["fovy"]
     ortho["objects"] = [{"mesh": "plane", "material": "red", "rotate": [90, 1, 0, 0]}]
-    frame = renderer_for(64, 48).render(Scene.from_dict(ortho), depth=True)
+    frame = renderer_for(64, 48).render(Scene.from_dict(ortho), outputs=DEPTH)
     assert np.allclose(frame.linear_depth()[24, 32], 6.0, atol=1e-4)
 
 
@@ -68,10 +70,10 @@ def test_msaa_smooths_edges_only(renderer_for, samples):
 def test_second_frame_reuses_geometry_and_programs(renderer_for):
     renderer = renderer_for(64, 48)
     renderer.render(Scene.from_dict(scene_dict()))
-    meshes, objects = len(renderer.mesh_cache), renderer.live_object_count()
+    meshes, objects = len(renderer.mesh_cache), renderer.backend.live_object_count()
     moved = scene_dict(eye=[1, 2, 6])
     renderer.render(Scene.from_dict(moved))
-    assert len(renderer.mesh_cache) == meshes and renderer.live_object_count() == objects
+    assert len(renderer.mesh_cache) == meshes and renderer.backend.live_object_count() == objects
 
 
 def _live_moderngl_objects() -> int:
@@ -104,7 +106,7 @@ def test_500_frames_do_not_grow_objects_or_memory(backend, gl_factory):
         grown_kib = _rss_kib() - rss_before
         assert grown_kib < 16 * 1024, f"RSS grew by {grown_kib} KiB over 500 frames"
         print(f"500 frames on {backend}: RSS {grown_kib:+d} KiB, live moderngl objects {objects_before}")
-    assert renderer.live_object_count() == 0      # close() released every cached GPU object
+    assert renderer.backend.live_object_count() == 0      # close() released every cached GPU object
 
 
 def test_close_is_idempotent_and_render_after_close_fails(backend, gl_factory):
@@ -157,10 +159,10 @@ def test_gpu_mesh_cache_is_bounded(backend, gl_factory):
             d = scene_dict()
             d["objects"] = [{"mesh": "sphere", "material": "red", "segments": segments}]
             renderer.render(Scene.from_dict(d))
-        assert len(renderer._buffers) == GPU_MESH_CAPACITY
-        assert all(key[0] in renderer._buffers for key in renderer._arrays)
-        renderer._gl.make_current()      # a Renderer releases its context after every frame
-        assert renderer.ctx.error == "GL_NO_ERROR"
+        assert len(renderer.backend._buffers) == GPU_MESH_CAPACITY
+        assert all(key[0] in renderer.backend._buffers for key in renderer.backend._arrays)
+        renderer.backend._gl.make_current()      # a Renderer releases its context after every frame
+        assert renderer.backend.ctx.error == "GL_NO_ERROR"
 
 
 def test_patch_culling_does_not_change_a_pixel(renderer_for, monkeypatch):

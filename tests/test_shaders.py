@@ -36,8 +36,8 @@ def test_compile_error_names_the_included_file_and_line(shader_files, renderer_f
                                          "void main() { gl_Position = vec4(bad()); }\n")
     (shader_files / "b.frag").write_text("#version 330 core\nout vec4 f_color;\nvoid main() { f_color = vec4(1.0); }\n")
     renderer = renderer_for(8, 8)
-    renderer._gl.make_current()          # another backend's context may be current
-    ctx = renderer.ctx
+    renderer.backend._gl.make_current()          # another backend's context may be current
+    ctx = renderer.backend.ctx
     with pytest.raises(ShaderError) as error:
         shaders.build_program(ctx, "b.vert", "b.frag", {"X": 1})
     message = str(error.value)
@@ -61,8 +61,8 @@ def test_shipped_shaders_compile_in_every_variant_the_renderer_uses(renderer_for
     import itertools
 
     renderer = renderer_for(8, 8)
-    renderer._gl.make_current()
-    ctx = renderer.ctx
+    renderer.backend._gl.make_current()
+    ctx = renderer.backend.ctx
     for shading, lights, flags in itertools.product(
             ("FLAT", "GOURAUD", "PHONG"), (0, 1, 8),
             itertools.product((False, True), repeat=3)):

@@ -21,7 +21,8 @@ import pytest
 import renderer
 from renderer import pool
 from renderer.errors import ContextError, RendererError
-from renderer.gl import Renderer
+from renderer.pipeline import Renderer
+from renderer.prepare import prepare_frame
 from renderer.scene import as_scene
 
 SPHERE = {"objects": [{"mesh": "sphere", "material": "red"}, {"mesh": "cube", "translate": [1.5, 0, -1]}],
@@ -85,19 +86,19 @@ def test_concurrent_use_of_one_renderer_raises(renderer_for, monkeypatch):
     r = renderer_for(40, 30)
     expected = r.render(SPHERE).color
     inside, go_on = threading.Event(), threading.Event()
-    draw = r._draw_current
+    draw = r.backend._draw_current
 
-    def slow_draw(prepared, depth):
+    def slow_draw(prepared, names):
         inside.set()
         go_on.wait(30)
-        return draw(prepared, depth)
+        return draw(prepared, names)
 
-    monkeypatch.setattr(r, "_draw_current", slow_draw)
+    monkeypatch.setattr(r.backend, "_draw_current", slow_draw)
     result = {}
     first = threading.Thread(target=lambda: result.setdefault("color", r.render(SPHERE).color))
     first.start()
     assert inside.wait(30)
-    prepared = r._prepare(as_scene(SPHERE), None)
+    prepared = prepare_frame(as_scene(SPHERE), 40, 30)
     for call in (lambda: r.render(SPHERE), lambda: r.render_prepared(prepared), r.close):
         with pytest.raises(RuntimeError, match="in use by another thread.*one thread at a time"):
             call()
@@ -144,7 +145,7 @@ class _Fake:
     def __init__(self, width, height, backend, samples):
         self.key, self.closed, self.frames = (width, height), False, 0
 
-    def render(self, scene, shading=None, depth=False):
+    def render(self, scene, shading=None, outputs=None):
         assert not self.closed
         self.frames += 1
         return self.key
@@ -187,7 +188,7 @@ def test_pool_drops_a_renderer_that_failed_but_keeps_it_for_bad_input():
     made = []
 
     class Broken(_Fake):
-        def render(self, scene, shading=None, depth=False):
+        def render(self, scene, shading=None, outputs=None):
             if scene == "bad input":
                 raise RendererError("objects: bad")
             raise MemoryError("the GPU ran out")
@@ -230,7 +231,7 @@ def test_many_sizes_keep_at_most_pool_size_contexts(renderer_for, backend):
     assert len(made) == 30 and len(held) <= pool.POOL_SIZE
     assert all(held[-k] is made[-k] for k in range(1, len(held) + 1))   # the most recent ones
     for r in made:
-        assert (r._closed and r._gl.released) == all(r is not h for h in held)
+        assert (r.backend._closed and r.backend._gl.released) == all(r is not h for h in held)
 
 
 def test_pool_closes_its_renderers_at_exit(tmp_path, renderer_for, backend):
@@ -241,7 +242,7 @@ def test_pool_closes_its_renderers_at_exit(tmp_path, renderer_for, backend):
         import atexit, sys
         made = []
         def check():
-            print("closed:", [r._closed and r._gl.released for r in made], flush=True)
+            print("closed:", [r.backend._closed and r.backend._gl.released for r in made], flush=True)
         atexit.register(check)
         import renderer
         from renderer import pool
@@ -308,7 +309,7 @@ def test_fork_child_after_the_parent_closed_its_contexts_raises(renderer_for, ba
         import sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         import test_threads
-        from renderer.gl import Renderer
+        from renderer.pipeline import Renderer
         Renderer(8, 8, backend={backend!r}).close()
         print(test_threads._run_forked("new", {backend!r})[0])
     """)

@@ -17,6 +17,8 @@ import pytest
 
 from gl_helpers import require_backend
 
+DEPTH = ("color", "depth")   # the outputs of a frame with depth
+
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "stability.md"
 WRITE_ENV = "RENDERER_WRITE_STABILITY_DOC"
 SUITE_COMMAND = "RENDERER_WRITE_STABILITY_DOC=1 python -m pytest tests/stability -q"
@@ -84,14 +86,14 @@ class Stress:
 
     def gpu(self, scene):
         """The GPU frame with depth; fails unless depth is finite and within [0, 1]."""
-        frame = self.renderer.render(scene, depth=True)
+        frame = self.renderer.render(scene, outputs=DEPTH)
         STORE.renderer_name = frame.gl_renderer
         assert_depth_valid(frame.depth)
         return frame
 
     def reference(self, scene):
         from renderer import reference
-        frame = reference.render(scene, self.width, self.height, depth=True)
+        frame = reference.render(scene, self.width, self.height, outputs=DEPTH)
         assert_depth_valid(frame.depth)
         return frame
 
@@ -224,7 +226,7 @@ Two camera-facing squares at eye distances d and d + gap (near = 0.01), each cov
 whole 32 x 32 view, the farther drawn first so the nearer one must win a strict depth test.
 Each cell is the smallest relative gap (gap / d, ladder 10^0, 10^-0.5, ..., 10^-8) from which on
 the nearer plane wins on every pixel at all five distances d * (1, 8/7, 9/7, 10/7, 11/7);
-"not separated" means it loses even at gap = d. Rendered by `renderer.precision.depth_separation_table`
+"not separated" means it loses even at gap = d. Rendered by `depth_separation_table` (benchmarks/precision.py)
 on the GPU path (not a model):
 
 {depth_table}
@@ -240,7 +242,7 @@ translation (~1e-7) over the whole range.
 
 A unit sphere (32 segments) and the camera both moved by an offset (the camera 5 units in
 front, fovy 45, 1024 x 1024 image); the largest vertex displacement on screen against the
-exact float64 position of the same float32 object vertices (`renderer.precision.vertex_displacement`):
+exact float64 position of the same float32 object vertices (`vertex_displacement` in benchmarks/precision.py):
 
 {displacement}
 

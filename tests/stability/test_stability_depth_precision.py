@@ -1,6 +1,6 @@
 """Depth precision: where each depth mapping stops separating two parallel planes.
 
-Renders the study of renderer.precision (two camera-facing planes a relative gap apart at
+Renders the study of benchmarks/precision.py (two camera-facing planes a relative gap apart at
 distances 1e-1 .. 1e6, near = 0.01) on the GPU path, records the table for docs/stability.md
 and checks it against what the formats predict: reverse-Z with float32 depth separates a
 fixed relative gap at every distance, the standard mappings only over the first few decades.
@@ -11,7 +11,9 @@ import math
 
 import numpy as np
 
-from renderer import precision
+from benchmarks import precision
+
+DEPTH = ("color", "depth")   # the outputs of a frame with depth
 
 DISTANCES = [10.0 ** k for k in range(-1, 7)]           # 1e-1 .. 1e6
 REL_GAPS = [10.0 ** (-k / 2.0) for k in range(0, 17)]    # 1 .. 1e-8 in half decades
@@ -64,7 +66,7 @@ def test_near_plane_wins_is_strict(renderer_for, stability_case):
         # 1e-9 relative is below float32's spacing: both planes land at the same depth.
         assert not precision.near_plane_wins(renderer, 10.0, 1e-8, mapping, NEAR), mapping
         assert precision.near_plane_wins(renderer, 10.0, 10.0, mapping, NEAR), mapping
-    frame = renderer.render(precision.two_plane_scene(10.0, 10.0, precision.DEPTH_MAPPINGS[2]), depth=True)
+    frame = renderer.render(precision.two_plane_scene(10.0, 10.0, precision.DEPTH_MAPPINGS[2]), outputs=DEPTH)
     # Reverse-Z stores n / z: the nearer plane's depth, 0.01 / 10, to float32 precision.
     assert math.isclose(float(np.median(frame.depth)), NEAR / 10.0, rel_tol=1e-6)
     case.observed = "ties lose, gap = d wins; reverse-Z depth = n/z"

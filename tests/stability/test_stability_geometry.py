@@ -20,6 +20,8 @@ from renderer.prepare import model_matrix, prepare_frame
 from renderer.scene import Scene
 from renderer.shading import to_unorm8
 
+DEPTH = ("color", "depth")   # the outputs of a frame with depth
+
 HEAD_ON = dict(type="directional", direction=[0.0, 0.0, -1.0])   # towards -z: lights a +z face
 
 
@@ -131,12 +133,12 @@ def test_zero_and_cancelling_normals_reach_the_shader(stress, stability_case, sh
     # uneven so that line does not run through pixel centres (on it the sign is rounding noise).
     normals = np.array([[0.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.37, 0.0]])
     zeroed = _with_normals(prepared, normals)
-    gpu = stress.renderer.render_prepared(zeroed, depth=True)
-    ref = reference.render_prepared(zeroed, depth=True)
+    gpu = stress.renderer.render_prepared(zeroed, outputs=DEPTH)
+    ref = reference.render_prepared(zeroed, outputs=DEPTH)
     report = compare(gpu.color, ref.color, exclude=ref.edge_mask)
     assert report.passed, str(report)
     all_zero = _with_normals(prepared, np.zeros((4, 3)))
-    flat = stress.renderer.render_prepared(all_zero, depth=True)
+    flat = stress.renderer.render_prepared(all_zero, outputs=DEPTH)
     expected = to_unorm8(np.array([0.4 * 0.6, 0.6 * 0.7, 0.8 * 0.8]))   # ka * (Ga + La)
     inside = covered(flat)
     assert inside.sum() > 100
