@@ -150,8 +150,7 @@ def vertex_displacement(offset: float, size_px: int = 1024, distance: float = 5.
     model = transforms.translate(t)
 
     def window(clip):
-        clip = np.asarray(clip, dtype=np.float64)
-        return (clip[:, :2] / clip[:, 3:4] + 1.0) * (0.5 * size_px)
+        return transforms.clip_to_window(np.asarray(clip, dtype=np.float64), size_px, size_px)
 
     exact = window(np.hstack([p32.astype(np.float64), ones]) @ draw.mvp.T)
     # Naive: the translated vertices are stored in float32 (rounded to 1/16 at 1e6), the

@@ -46,9 +46,9 @@ whole image, FLIP mean (`renderer.compare.compare`; n/a without flip-evaluator).
 def _window(mvp, points, dtype, width: int, height: int):
     """Window x, y of object points through mvp, every step in `dtype` (the GPU's is float32)."""
     p = np.hstack([points, np.ones((len(points), 1))]).astype(dtype)
-    clip = p @ np.asarray(mvp, dtype).T
-    ndc = clip[:, :2] / clip[:, 3:4]
-    return (ndc + dtype(1.0)) * dtype(0.5) * np.array([width, height], dtype)
+    from renderer.transforms import clip_to_window
+
+    return clip_to_window(p @ np.asarray(mvp, dtype).T, width, height)
 
 
 def matrices(bench) -> str:

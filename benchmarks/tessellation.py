@@ -62,6 +62,7 @@ def screen_error(mesh, patches, mvp: np.ndarray, width: int, height: int, sample
 
     mvp: (4, 4) float64 object -> clip; points behind the eye are skipped."""
     from renderer.bezier import patch_eval
+    from renderer.transforms import clip_to_window
 
     i, j = np.meshgrid(np.arange(samples + 1), np.arange(samples + 1), indexing="ij")
     keep = i + j <= samples
@@ -69,7 +70,6 @@ def screen_error(mesh, patches, mvp: np.ndarray, width: int, height: int, sample
     tri = mesh.indices.astype(np.int64)
     worst = 0.0
     chunk = max(1, 200_000 // len(lam))
-    scale = np.array([width / 2.0, height / 2.0])
     for start in range(0, len(tri), chunk):
         t = slice(start, start + chunk)
         x = np.einsum("lk,tkc->tlc", lam, mesh.positions[tri[t]]).reshape(-1, 3)
@@ -81,7 +81,8 @@ def screen_error(mesh, patches, mvp: np.ndarray, width: int, height: int, sample
         wa = x @ mvp[3, :3] + mvp[3, 3]
         wb = s @ mvp[3, :3] + mvp[3, 3]
         front = (wa > 0) & (wb > 0)
-        d = (a[front, :2] / wa[front, None] - b[front, :2] / wb[front, None]) * scale
+        d = (clip_to_window(np.column_stack([a, wa])[front], width, height)
+             - clip_to_window(np.column_stack([b, wb])[front], width, height))
         if len(d):
             worst = max(worst, float(np.linalg.norm(d, axis=1).max()))
     return worst

@@ -18,6 +18,7 @@ from .outputs import resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame, prepare_frame
 from .scene import as_scene
 from .shading import shade, to_unorm8, view_vectors
+from .transforms import clip_to_window
 
 GL_RENDERER = "reference (NumPy float64)"
 
@@ -82,14 +83,6 @@ def clip_polygon(polygon: np.ndarray, planes: np.ndarray) -> np.ndarray:
                 out.append(polygon[i] + t * (polygon[j] - polygon[i]))
         polygon = np.array(out).reshape(-1, 4)
     return polygon
-
-
-def window_xy(clip: np.ndarray, width: int, height: int) -> np.ndarray:
-    """(..., 2) window x, y (GL: origin bottom-left, pixel i spans [i, i+1]) from (..., 4), w > 0."""
-    w = clip[..., 3]
-    x = (clip[..., 0] / w + 1.0) * (0.5 * width)
-    y = (clip[..., 1] / w + 1.0) * (0.5 * height)
-    return np.stack([x, y], axis=-1)
 
 
 def snap(window: np.ndarray) -> np.ndarray:
@@ -184,13 +177,13 @@ def _draw_geometry(draw: DrawItem, prepared: PreparedFrame) -> _DrawGeometry:
     culled_whole = tri_out.all(axis=1).any(axis=1)         # all three beyond one plane
     needs_clip = tri_out.any(axis=(1, 2)) & ~culled_whole
     simple = np.flatnonzero(~tri_out.any(axis=(1, 2)))
-    windows = [window_xy(clip[indices[simple]], width, height)]   # (n, 3, 2)
+    windows = [clip_to_window(clip[indices[simple]], width, height)]   # (n, 3, 2)
     parents = [simple]
     for t in np.flatnonzero(needs_clip):
         polygon = clip_polygon(clip[indices[t]], planes)
         if len(polygon) < 3:
             continue
-        wxy = window_xy(polygon, width, height)
+        wxy = clip_to_window(polygon, width, height)
         # Fan (v0, v_i, v_i+1), as Mesa's clipper emits a clipped polygon.
         fan = np.stack([np.zeros(len(wxy) - 2, dtype=np.int64),
                         np.arange(1, len(wxy) - 1), np.arange(2, len(wxy))], axis=1)
@@ -428,8 +421,8 @@ def _mark_segments(segments: np.ndarray, prepared: PreparedFrame, mask: np.ndarr
         t1 = np.where((da < 0) & (db < 0), -1.0, t1)
     keep = t1 >= t0
     a, b, t0, t1 = a[keep], b[keep], t0[keep], t1[keep]
-    pa = window_xy(a + t0[:, None] * (b - a), prepared.width, prepared.height)
-    pb = window_xy(a + t1[:, None] * (b - a), prepared.width, prepared.height)
+    pa = clip_to_window(a + t0[:, None] * (b - a), prepared.width, prepared.height)
+    pb = clip_to_window(a + t1[:, None] * (b - a), prepared.width, prepared.height)
     steps = np.ceil(np.linalg.norm(pb - pa, axis=1) / _EDGE_STEP).astype(np.int64) + 1
     seg = np.repeat(np.arange(len(pa)), steps)
     offsets = np.arange(steps.sum()) - np.repeat(np.cumsum(steps) - steps, steps)

@@ -368,6 +368,15 @@ def normal_matrix(model_view) -> np.ndarray:
     return np.linalg.inv(a).T
 
 
+def clip_to_window(clip, width: int, height: int) -> np.ndarray:
+    """(..., 2) window x, y from (..., 4) clip coordinates with w > 0: GL's viewport transform of
+    a width x height viewport at the origin (origin bottom-left, pixel i spans [i, i + 1]).
+    Computed in the dtype of `clip` (float32 input gives the GPU's float32 arithmetic)."""
+    clip = np.asarray(clip)
+    half = np.array([0.5 * width, 0.5 * height], dtype=clip.dtype)
+    return (clip[..., :2] / clip[..., 3:4] + clip.dtype.type(1.0)) * half
+
+
 def to_gl(matrix) -> bytes:
     """Bytes for ModernGL's uniform.write: float32, column-major (GLSL order).
 
