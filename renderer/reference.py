@@ -15,8 +15,7 @@ from . import limits
 from .frame import Frame
 from .masks import dilate3x3, label_changes
 from .outputs import resolve as outputs_of
-from .prepare import DrawItem, PreparedFrame, prepare_frame
-from .scene import as_scene
+from .prepare import DrawItem, PreparedFrame
 from .shading import shade, to_unorm8, view_vectors
 from .transforms import clip_to_window
 
@@ -604,9 +603,3 @@ class ReferenceBackend:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def render(scene, width: int = 640, height: int = 480, *, shading: str | None = None, outputs=None) -> Frame:
-    """Render a Scene, dict or .toml path with the reference; the same inputs as renderer.render."""
-    prepared = prepare_frame(as_scene(scene), width, height, shading=shading)
-    return render_prepared(prepared, outputs)

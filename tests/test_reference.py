@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from helpers import (F32, J, REVERSE_Z_PAIRS, d24_pair_expectation, depth_pairs_frame, frame, item,
                      light_towards_viewer, material, pair_winners, perspective_setup, quarter_d24,
                      quarter_depth)
+import renderer
 from renderer import reference
 
 DEPTH = ("color", "depth")   # the outputs of a frame with depth
@@ -505,11 +506,11 @@ def test_render_accepts_a_scene_dict():
     scene = {"camera": {"eye": [0, 2, 4], "target": [0, 0, 0], "up": [0, 1, 0]},
              "lights": [{"type": "point", "position": [1, 3, 2]}],
              "objects": [{"mesh": "sphere", "shading": "phong"}]}
-    f = reference.render(scene, 64, 48, outputs=DEPTH)
+    f = renderer.render(scene, 64, 48, backend="reference", outputs=DEPTH)
     assert f.color.shape == (48, 64, 4) and f.depth.shape == (48, 64)
     assert len(np.unique(f.color.reshape(-1, 4), axis=0)) > 20
     assert f.edge_mask.any() and not f.edge_mask.all()
-    flat = reference.render(scene, 64, 48, shading="flat")
+    flat = renderer.render(scene, 64, 48, backend="reference", shading="flat")
     assert not np.array_equal(flat.color, f.color)
 
 

@@ -92,8 +92,8 @@ class Stress:
         return frame
 
     def reference(self, scene):
-        from renderer import reference
-        frame = reference.render(scene, self.width, self.height, outputs=DEPTH)
+        import renderer
+        frame = renderer.render(scene, self.width, self.height, backend="reference", outputs=DEPTH)
         assert_depth_valid(frame.depth)
         return frame
 
