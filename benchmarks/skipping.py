@@ -134,7 +134,7 @@ def depth_readback(bench, width, height) -> list:
     with bench.renderer(width, height) as r:
         t = alternate({"on": lambda: r.render(scene, outputs=DEPTH), "off": lambda: r.render(scene)},
                       bench.config.repeats)
-    return [_row(f"depth read-back (teapot, {width}x{height})", "depth=True", t["on"], "depth=False", t["off"])]
+    return [_row(f"depth read-back (teapot, {width}x{height})", "outputs color, depth", t["on"], "outputs color", t["off"])]
 
 
 def resolve_blit(bench, width, height) -> list:
