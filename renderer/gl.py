@@ -18,6 +18,7 @@ from . import limits, outputs, transforms
 from .context import ThreadGuard, create_context, forked_after_gl
 from .errors import ContextError
 from .frame import Frame
+from .lights import light_uniforms
 from .prepare import PreparedFrame
 from .outputs import resolve as outputs_of
 from .shaders import build_program
@@ -338,13 +339,7 @@ def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
         ("u_shininess", f32([material.shininess])),
         ("u_alpha", f32([material.alpha])),
     ]
-    lights = prepared.lights
-    if lights:
-        values.append(("u_light_kind", np.asarray([l.kind for l in lights], dtype="i4").tobytes()))
-        for name in ("position", "ambient", "diffuse", "specular", "attenuation", "axis"):
-            values.append((f"u_light_{name}", f32([getattr(l, name) for l in lights])))
-        values.append(("u_light_cos_cutoff", f32([l.cos_cutoff for l in lights])))
-        values.append(("u_light_exponent", f32([l.exponent for l in lights])))
+    values += light_uniforms(prepared.lights)
     return values
 
 

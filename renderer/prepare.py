@@ -18,11 +18,10 @@ from .bezier_objects import bezier_mesh
 from . import transforms
 from .culling import box_corners, outside_frustum
 from .errors import SceneError
-from .shading import LIGHT_DIRECTIONAL, LIGHT_POINT, LIGHT_SPOT, EyeLight, EyeMaterial
+from .lights import MAX_LIGHTS, EyeLight, eye_light, light_defines
+from .scene import SHADINGS
+from .shading import EyeMaterial
 
-SHADINGS = ("flat", "gouraud", "phong")
-MAX_LIGHTS = 8
-_KINDS = {"point": LIGHT_POINT, "directional": LIGHT_DIRECTIONAL, "spot": LIGHT_SPOT}
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,14 +58,9 @@ class PreparedFrame:
 
     def defines(self, draw: DrawItem) -> dict[str, object]:
         """The shader variant this draw needs: only the features the scene uses are compiled in."""
-        defines: dict[str, object] = {f"SHADING_{draw.shading.upper()}": True, "NUM_LIGHTS": len(self.lights)}
+        defines: dict[str, object] = {f"SHADING_{draw.shading.upper()}": True, **light_defines(self.lights)}
         if self.blinn:
             defines["BLINN"] = True
-        if any(light.kind == LIGHT_SPOT for light in self.lights):
-            defines["HAS_SPOT"] = True
-        if any(light.kind != LIGHT_DIRECTIONAL and tuple(light.attenuation) != (1.0, 0.0, 0.0)
-               for light in self.lights):
-            defines["HAS_ATTENUATION"] = True
         if np.any(draw.material.specular > 0) and any(np.any(light.specular > 0) for light in self.lights):
             defines["HAS_SPECULAR"] = True
         if draw.two_sided:
@@ -101,32 +95,6 @@ def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
     matrix = transforms.normal_matrix(model_view)
     exponent = np.round(np.log2(np.max(np.abs(matrix))))
     return matrix * np.exp2(-exponent)
-
-
-def eye_light(light, view: np.ndarray) -> EyeLight:
-    """A scene light moved into eye space (world lights through V; camera lights as given)."""
-    to_eye = view if light.space == "world" else np.eye(4)
-    kind = _KINDS[light.type]
-    position = np.zeros(3)
-    axis = np.zeros(3)
-    if kind != LIGHT_DIRECTIONAL:
-        position = (to_eye @ np.append(light.position, 1.0))[:3]
-    if kind != LIGHT_POINT:
-        travel = to_eye[:3, :3] @ np.asarray(light.direction, dtype=np.float64)
-        travel = travel / np.linalg.norm(travel)
-        if kind == LIGHT_DIRECTIONAL:
-            position = -travel          # towards the light
-        else:
-            axis = travel
-    spot = kind == LIGHT_SPOT
-    return EyeLight(
-        kind=kind, position=position, axis=axis,
-        ambient=np.asarray(light.ambient, float), diffuse=np.asarray(light.diffuse, float),
-        specular=np.asarray(light.specular, float),
-        attenuation=np.asarray(light.attenuation if kind != LIGHT_DIRECTIONAL else (1.0, 0.0, 0.0), float),
-        cos_cutoff=float(np.cos(np.radians(light.cutoff))) if spot else -1.0,
-        exponent=float(light.exponent) if spot else 0.0,
-    )
 
 
 def eye_material(material) -> EyeMaterial:

@@ -1,7 +1,7 @@
 """GLSL sources: program text from shaders/ (found through renderer.resources).
 
-Reads .vert/.frag files, expands `#include "file"`, puts `#define` lines right after
-`#version` followed by `#line`, so compiler messages point at the right file and line,
+Reads .vert/.frag files, expands `#include "file"`, puts `#define` lines (the variant's and
+shading.GLSL_CONSTANTS) right after `#version` followed by `#line`, so compiler messages point at the right file and line,
 and wraps compile errors in ShaderError with file, stage and log.
 """
 from __future__ import annotations
@@ -12,6 +12,7 @@ from pathlib import Path
 
 from .errors import ShaderError
 from .resources import shaders_dir
+from .shading import GLSL_CONSTANTS
 
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')
 
@@ -30,6 +31,7 @@ def expand(name: str, defines: dict[str, object] | tuple = ()) -> tuple[str, lis
     `#line L S` directives keep (line L, source string S) pointing at the original files;
     S indexes the returned list.
     """
+    defines = {**GLSL_CONSTANTS, **dict(defines)}     # the constants every shader shares with NumPy
     files: list[str] = [name]
     lines = _read(name).splitlines()
     if not lines or not lines[0].startswith("#version"):

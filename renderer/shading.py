@@ -9,29 +9,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .lights import LIGHT_DIRECTIONAL, LIGHT_KINDS, LIGHT_POINT, LIGHT_SPOT, EyeLight  # noqa: F401 (re-exported)
+
 # Vectors shorter than this are treated as zero (normalize would divide by ~0).
-# The same constant is written in shaders/lighting.glsl.
 MIN_LENGTH = 1e-12             # safe_normalize compares lengths (safe_length cannot overflow)
 # A light nearer to the surface point than this fraction of their distance from the eye is AT
 # the point (l = 0): on the GPU the float32 rounding of the two eye-space positions (~1e-7 of
-# it) would otherwise give l a random direction where it is undefined. Same in lighting.glsl.
+# it) would otherwise give l a random direction where it is undefined.
 POSITION_REL_EPS = 1e-6
 
-LIGHT_POINT, LIGHT_DIRECTIONAL, LIGHT_SPOT = 0, 1, 2
-
-
-@dataclass(frozen=True)
-class EyeLight:
-    """One light as uploaded: eye-space position/axis, colours, attenuation, spot terms."""
-    kind: int                  # LIGHT_POINT | LIGHT_DIRECTIONAL | LIGHT_SPOT
-    position: np.ndarray       # (3,) eye space; for directional: unit vector *towards* the light
-    axis: np.ndarray           # (3,) eye space unit spot axis (the way the light points); zeros otherwise
-    ambient: np.ndarray        # (3,) La
-    diffuse: np.ndarray        # (3,) Ld
-    specular: np.ndarray       # (3,) Ls
-    attenuation: np.ndarray    # (3,) a, b, c of 1 / (a + b d + c d^2); (1, 0, 0) for directional
-    cos_cutoff: float          # cos of the spot half-angle; -1 for non-spot lights
-    exponent: float            # spot falloff exponent; 0 for non-spot lights
+# The constants lighting.glsl uses, injected into every shader as #defines (gl.py), so the GLSL
+# and these NumPy twins cannot drift apart: the light kind numbers and the two guards above.
+GLSL_CONSTANTS = {**{f"LIGHT_{kind.name.upper()}": kind.number for kind in LIGHT_KINDS.values()},
+                  "MIN_LENGTH": MIN_LENGTH, "POSITION_REL_EPS": POSITION_REL_EPS}
 
 
 @dataclass(frozen=True)

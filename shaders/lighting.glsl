@@ -1,15 +1,10 @@
 // Lighting shared by every shading variant; NumPy twins in renderer/shading.py
 // (same names, same guards). The formula is written out in docs/lighting.md.
 // Defines: NUM_LIGHTS (0..8), BLINN, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY.
-
-#define LIGHT_POINT 0
-#define LIGHT_DIRECTIONAL 1
-#define LIGHT_SPOT 2
-#define MIN_LENGTH 1e-12                      // shorter vectors count as zero
-// A light nearer to the surface point than this fraction of their distance from the eye is
-// AT the point: the float32 rounding of the two eye-space positions (~1e-7 of it) would
-// otherwise give l a random direction where it is undefined.
-#define POSITION_REL_EPS 1e-6
+// Constants, injected from Python (renderer/shading.py GLSL_CONSTANTS, the light kind table in
+// renderer/lights.py) so that GLSL and NumPy cannot drift: LIGHT_POINT, LIGHT_DIRECTIONAL,
+// LIGHT_SPOT, MIN_LENGTH (shorter vectors count as zero) and POSITION_REL_EPS (a light nearer
+// to the point than this fraction of their distance from the eye is AT the point).
 
 #if NUM_LIGHTS > 0
 uniform int u_light_kind[NUM_LIGHTS];

@@ -6,6 +6,7 @@ import pytest
 
 from renderer import shaders
 from renderer.errors import ShaderError
+from renderer.shading import GLSL_CONSTANTS
 
 
 @pytest.fixture
@@ -22,12 +23,34 @@ def test_defines_follow_version_and_lines_point_at_files(shader_files):
     (shader_files / "a.vert").write_text('#version 330 core\n#include "common.glsl"\nvoid main() {}\n')
     source, files = shaders.expand("a.vert", {"NUM_LIGHTS": 2, "BLINN": True})
     lines = source.splitlines()
-    assert lines[:3] == ["#version 330 core", "#define BLINN", "#define NUM_LIGHTS 2"]
+    n = len(GLSL_CONSTANTS) + 2                    # the shared constants join the variant's defines
+    assert lines[0] == "#version 330 core"
+    assert "#define BLINN" in lines[1:n + 1] and "#define NUM_LIGHTS 2" in lines[1:n + 1]
+    assert lines[1:n + 1] == sorted(lines[1:n + 1], key=lambda line: line.split()[1])
     assert files == ["a.vert", "common.glsl"]
     # main file line 2 is the include: the included text is source string 1 from its line 1,
     # and main resumes at its line 3
-    assert lines[3] == "#line 2 0"
-    assert lines[4:7] == ["#line 1 1", "float twice(float x) { return 2.0 * x; }", "#line 3 0"]
+    assert lines[n + 1] == "#line 2 0"
+    assert lines[n + 2:n + 5] == ["#line 1 1", "float twice(float x) { return 2.0 * x; }", "#line 3 0"]
+
+
+def test_glsl_constants_come_from_python_only():
+    """The light kind numbers, MIN_LENGTH and POSITION_REL_EPS reach every shader as defines made
+    from the Python values, and no shader file defines them itself: GLSL and NumPy cannot drift."""
+    from renderer import lights, shading
+
+    assert GLSL_CONSTANTS == {"LIGHT_POINT": lights.LIGHT_POINT, "LIGHT_DIRECTIONAL": lights.LIGHT_DIRECTIONAL,
+                              "LIGHT_SPOT": lights.LIGHT_SPOT, "MIN_LENGTH": shading.MIN_LENGTH,
+                              "POSITION_REL_EPS": shading.POSITION_REL_EPS}
+    for name in ("mesh.vert", "mesh.frag"):
+        source, _ = shaders.expand(name, {"NUM_LIGHTS": 1})
+        for key, value in GLSL_CONSTANTS.items():
+            defined = [line for line in source.splitlines() if line.startswith(f"#define {key} ")]
+            assert defined == [f"#define {key} {value}"]
+            assert float(defined[0].split()[2]) == value      # the literal reads back exactly
+    for path in shaders.shaders_dir().glob("*.*"):
+        text = path.read_text()
+        assert not any(f"#define {key}" in text for key in GLSL_CONSTANTS), path.name
 
 
 def test_compile_error_names_the_included_file_and_line(shader_files, renderer_for):

@@ -1,0 +1,113 @@
+"""Each light kind once: its number in the shaders, the fields it takes, how it moves into eye
+space, the shader feature it needs and the uniforms it fills. Scene validation (scene.py), the
+prepared frame (prepare.py), the shader defines and the uniform upload (gl.py) all read this table.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MAX_LIGHTS = 8          # the shaders' uniform arrays hold this many lights
+
+
+@dataclass(frozen=True)
+class LightKind:
+    name: str                     # the scene's `type`
+    number: int                   # LIGHT_<NAME> in the shaders (injected as a define)
+    fields: tuple[str, ...]       # the kind's own fields (besides type, colours and space)
+    required: tuple[str, ...]     # those of them without a default
+    define: str | None = None     # shader feature compiled in when a frame has a light of this kind
+
+
+# Fields some kinds take; a kind that does not take one rejects it (a typo-like mistake).
+KIND_FIELDS = ("position", "direction", "attenuation", "cutoff", "exponent")
+
+LIGHT_KINDS: dict[str, LightKind] = {kind.name: kind for kind in (
+    LightKind("point", 0, ("position", "attenuation"), ("position",)),
+    LightKind("directional", 1, ("direction",), ("direction",)),
+    LightKind("spot", 2, ("position", "direction", "attenuation", "cutoff", "exponent"),
+              ("position", "direction"), define="HAS_SPOT"),
+)}
+LIGHT_POINT, LIGHT_DIRECTIONAL, LIGHT_SPOT = (LIGHT_KINDS[k].number for k in ("point", "directional", "spot"))
+NO_ATTENUATION = (1.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class EyeLight:
+    """One light as uploaded: eye-space position/axis, colours, attenuation, spot terms."""
+    kind: int                  # LightKind.number
+    position: np.ndarray       # (3,) eye space; for directional: unit vector *towards* the light
+    axis: np.ndarray           # (3,) eye space unit spot axis (the way the light points); zeros otherwise
+    ambient: np.ndarray        # (3,) La
+    diffuse: np.ndarray        # (3,) Ld
+    specular: np.ndarray       # (3,) Ls
+    attenuation: np.ndarray    # (3,) a, b, c of 1 / (a + b d + c d^2); (1, 0, 0) for directional
+    cos_cutoff: float          # cos of the spot half-angle; -1 for non-spot lights
+    exponent: float            # spot falloff exponent; 0 for non-spot lights
+
+
+def unit_direction(direction, to_eye: np.ndarray) -> np.ndarray:
+    """to_eye[:3, :3] @ direction, normalized; the direction is divided by its largest component
+    first, so that components of 1e-170 cannot underflow to a zero norm when squared."""
+    d = np.asarray(direction, dtype=np.float64)
+    moved = to_eye[:3, :3] @ (d / np.max(np.abs(d)))
+    return moved / np.linalg.norm(moved)
+
+
+def eye_light(light, view: np.ndarray) -> EyeLight:
+    """A scene light moved into eye space (world lights through V; camera lights as given):
+    a position moves as a point, a direction as a vector."""
+    kind = LIGHT_KINDS[light.type]
+    to_eye = view if light.space == "world" else np.eye(4)
+    position, axis = np.zeros(3), np.zeros(3)
+    if "position" in kind.fields:
+        position = (to_eye @ np.append(light.position, 1.0))[:3]
+    if "direction" in kind.fields:
+        travel = unit_direction(light.direction, to_eye)
+        if kind.number == LIGHT_DIRECTIONAL:
+            position = -travel          # the shaders want the way towards the light
+        else:
+            axis = travel
+    return EyeLight(
+        kind=kind.number, position=position, axis=axis,
+        ambient=np.asarray(light.ambient, float), diffuse=np.asarray(light.diffuse, float),
+        specular=np.asarray(light.specular, float),
+        attenuation=np.asarray(light.attenuation if "attenuation" in kind.fields else NO_ATTENUATION, float),
+        cos_cutoff=float(np.cos(np.radians(light.cutoff))) if "cutoff" in kind.fields else -1.0,
+        exponent=float(light.exponent) if "exponent" in kind.fields else 0.0,
+    )
+
+
+def light_defines(lights: tuple[EyeLight, ...]) -> dict[str, object]:
+    """The shader features these lights need: NUM_LIGHTS, each kind's define, HAS_ATTENUATION."""
+    defines: dict[str, object] = {"NUM_LIGHTS": len(lights)}
+    numbers = {light.kind for light in lights}
+    for kind in LIGHT_KINDS.values():
+        if kind.define and kind.number in numbers:
+            defines[kind.define] = True
+    if any(tuple(light.attenuation) != NO_ATTENUATION for light in lights):
+        defines["HAS_ATTENUATION"] = True
+    return defines
+
+
+# The per-light uniform arrays: (GLSL name, dtype, EyeLight field).
+LIGHT_UNIFORMS = (
+    ("u_light_kind", "i4", "kind"),
+    ("u_light_position", "f4", "position"),
+    ("u_light_ambient", "f4", "ambient"),
+    ("u_light_diffuse", "f4", "diffuse"),
+    ("u_light_specular", "f4", "specular"),
+    ("u_light_attenuation", "f4", "attenuation"),
+    ("u_light_axis", "f4", "axis"),
+    ("u_light_cos_cutoff", "f4", "cos_cutoff"),
+    ("u_light_exponent", "f4", "exponent"),
+)
+
+
+def light_uniforms(lights: tuple[EyeLight, ...]) -> list[tuple[str, bytes]]:
+    """(uniform name, bytes) of every per-light array, float32 or int32, in light order."""
+    if not lights:
+        return []
+    return [(name, np.asarray([getattr(light, field) for light in lights], dtype=dtype).tobytes())
+            for name, dtype, field in LIGHT_UNIFORMS]
