@@ -44,14 +44,14 @@ def generated_scenes() -> list[Scene]:
     ]
 
 
-def fresh_color(scene: Scene, backend: str) -> np.ndarray:
-    with renderer.Renderer(WIDTH, HEIGHT, backend=backend) as fresh:
+def fresh_color(gl_factory, scene: Scene, backend: str) -> np.ndarray:
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
         return fresh.render(scene).color
 
 
-def test_shuffled_orders_match_fresh_renders(renderer_for, backend):
+def test_shuffled_orders_match_fresh_renders(renderer_for, backend, gl_factory):
     scenes = shipped_scenes() + generated_scenes()
-    truth = [fresh_color(scene, backend) for scene in scenes]
+    truth = [fresh_color(gl_factory, scene, backend) for scene in scenes]
     shared = renderer_for(WIDTH, HEIGHT)          # the session's Renderer: other tests drew with it
     order = list(range(len(scenes))) * 3          # every scene three times: repeats, moves and back
     random.Random(9).shuffle(order)
@@ -59,10 +59,10 @@ def test_shuffled_orders_match_fresh_renders(renderer_for, backend):
     assert differing == [], f"frames that differ from a fresh render: scenes {sorted(set(differing))}"
 
 
-def test_module_render_is_independent_of_what_ran_before(backend):
+def test_module_render_is_independent_of_what_ran_before(backend, gl_factory):
     """renderer.render shares one Renderer per size: the image-baseline tests use it in any order."""
     teapot, teapots = shipped_scenes()
-    expected = fresh_color(teapots, backend)
+    expected = fresh_color(gl_factory, teapots, backend)
     renderer.render(teapot, WIDTH, HEIGHT, backend=backend)
     assert np.array_equal(renderer.render(teapots, WIDTH, HEIGHT, backend=backend).color, expected)
 
