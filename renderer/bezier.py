@@ -282,7 +282,31 @@ def split_patch(P) -> np.ndarray:
 # ----------------------------------------------------------------------------- .bpt files
 
 def _bpt_error(path, line_no: int, message: str) -> SceneError:
-    return SceneError(f"{path}:{line_no}: {message}")
+    from .inputs import show_path
+
+    return SceneError(f"{show_path(path)}:{line_no}: {message}")
+
+
+# Second / first singular value of a patch's centred control points below which the 16
+# points lie on one line (or one point): the patch has no area in float32 and tessellates
+# to no triangles. float32 keeps 24 bits, so 2^-20 leaves a margin of 16 ulps.
+_FLAT_REL = 2.0 ** -20
+
+
+def _words(fields: list[str]) -> str:
+    """A line for a message: quoted when it is a few short numbers, else only its word count.
+
+    A .bpt path can name any file, and that file's text has no place in a message."""
+    def numeric(word: str) -> bool:
+        try:
+            float(word)
+        except ValueError:
+            return False
+        return len(word) <= 24
+
+    if 0 < len(fields) <= 3 and all(numeric(w) for w in fields):
+        return repr(" ".join(fields))
+    return f"a line of {len(fields)} word{'s' if len(fields) != 1 else ''}"
 
 
 def load_bpt(path) -> np.ndarray:
@@ -290,25 +314,29 @@ def load_bpt(path) -> np.ndarray:
 
     Blank lines are ignored. Point k of a patch becomes P[k % 4, k // 4] (u runs fastest).
     Returns (N, 4, 4, 3) float64. Raises SceneError (a ValueError) naming the file and
-    line for a wrong count, non-numeric or non-finite values, or degrees other than "3 3".
+    line for a file that is not a regular file, a wrong count, non-numeric values, values
+    beyond +-ranges.COORD_MAX, degrees other than "3 3", or a patch whose control points all
+    lie on one line (no area). Messages never quote the file's text.
     """
+    from .inputs import read_regular, show_path
+    from .ranges import COORD_MAX, SIZE_MIN
+
     path = Path(path)
+    data = read_regular(path, show_path(path), named=True)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SceneError(f"{path}: cannot read Bezier patch file: {exc}") from exc
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise SceneError(f"{path}: not a text file: {exc}") from exc
+        raise SceneError(f"{show_path(path)}: not a text file (byte {exc.start} is not UTF-8)") from None
     lines = [(no, ln.split()) for no, ln in enumerate(text.splitlines(), start=1) if ln.strip()]
     if not lines:
-        raise SceneError(f"{path}: empty Bezier patch file (expected a patch count)")
+        raise SceneError(f"{show_path(path)}: empty Bezier patch file (expected a patch count)")
     no, fields = lines[0]
     if len(fields) != 1:
-        raise _bpt_error(path, no, f"expected one patch count, got {' '.join(fields)!r}")
+        raise _bpt_error(path, no, f"not a .bpt file: expected one patch count, got {_words(fields)}")
     try:
         count = int(fields[0])
     except ValueError:
-        raise _bpt_error(path, no, f"patch count must be an integer, got {fields[0]!r}") from None
+        raise _bpt_error(path, no, "not a .bpt file: the patch count is not an integer") from None
     if count < 1:
         raise _bpt_error(path, no, f"patch count must be >= 1, got {count}")
     needed = 1 + 17 * count
@@ -325,21 +353,34 @@ def load_bpt(path) -> np.ndarray:
         no, fields = lines[1 + 17 * p]
         if fields != ["3", "3"]:
             raise _bpt_error(path, no, f"patch {p}: degrees must be '3 3' (bicubic), "
-                                       f"got {' '.join(fields)!r}")
+                                       f"got {_words(fields)}")
         for k in range(16):
             no, fields = lines[2 + 17 * p + k]
             if len(fields) != 3:
                 raise _bpt_error(path, no, f"patch {p} point {k}: expected 3 numbers "
-                                           f"'x y z', got {len(fields)}: {' '.join(fields)!r}")
+                                           f"'x y z', got {_words(fields)}")
             try:
                 xyz = [float(f) for f in fields]
             except ValueError:
-                raise _bpt_error(path, no, f"patch {p} point {k}: non-numeric value in "
-                                           f"{' '.join(fields)!r}") from None
+                raise _bpt_error(path, no, f"patch {p} point {k}: non-numeric value") from None
             if not all(np.isfinite(xyz)):
-                raise _bpt_error(path, no, f"patch {p} point {k}: non-finite value in "
-                                           f"{' '.join(fields)!r}")
+                raise _bpt_error(path, no, f"patch {p} point {k}: non-finite value")
+            if max(abs(x) for x in xyz) > COORD_MAX:
+                raise _bpt_error(path, no, f"patch {p} point {k}: coordinates must be within "
+                                           f"+-{COORD_MAX:g} (the float32 range the GPU carries), "
+                                           f"got {max(abs(x) for x in xyz):.3g}")
             out[p, k] = xyz
+    # The patch's width (second singular value of its centred points) must survive float32:
+    # against its own length and position (24-bit mantissa) and against underflow (SIZE_MIN).
+    centred = out - out.mean(axis=1, keepdims=True)
+    sv = np.linalg.svd(centred, compute_uv=False)           # (count, 3), descending
+    reach = np.maximum(sv[:, 0], np.abs(out).max(axis=(1, 2)))
+    flat = ~((sv[:, 1] > _FLAT_REL * reach) & (sv[:, 1] >= SIZE_MIN))
+    if flat.any():
+        p = int(np.flatnonzero(flat)[0])
+        raise _bpt_error(path, lines[1 + 17 * p][0],
+                         f"patch {p}: its 16 control points lie on one line or one point (width "
+                         f"{sv[p, 1]:.3g} for extent {reach[p]:.3g} in float32), so it has no area")
     # Point k = 4 j + i holds P[i, j]: u (index i) runs fastest.
     return np.ascontiguousarray(out.reshape(count, 4, 4, 3).swapaxes(1, 2))
 

@@ -140,24 +140,56 @@ def _file_normals(loaded) -> np.ndarray | None:
     return stored / length
 
 
+# Text formats whose bytes we decode ourselves: trimesh would guess other encodings with
+# charset_normalizer, an optional package, and report its absence instead of the file's fault.
+_TEXT_FORMATS = (".obj", ".off")
+
+
 def load_mesh_file(path: str | Path, field_path: str = "mesh") -> Mesh:
-    """A mesh file through trimesh (imported only here); file normals when present, else vertex_normals."""
+    """A mesh file through trimesh (imported only here); file normals when present, else vertex_normals.
+
+    The file must be a regular file; the files it names (an OBJ's mtllib and textures, a
+    glTF's buffers) are read only from inside its own directory tree (inputs.restricted_resolver).
+    Vertices must lie within +-ranges.COORD_MAX.
+    """
+    import io
+
     import trimesh
 
+    from .inputs import read_regular, restricted_resolver, show_path
+    from .ranges import COORD_MAX, largest_magnitude
+
     path = Path(path)
+    shown = show_path(path)
+    data = read_regular(path, field_path)
+    suffix = path.suffix.lower()
+    if suffix in _TEXT_FORMATS:
+        # Undecodable bytes become U+FFFD: harmless in a comment, a parse error in a number.
+        data = data.decode("utf-8", errors="replace").encode("utf-8")
     try:
-        loaded = trimesh.load(path, process=False)
+        loaded = trimesh.load(io.BytesIO(data), file_type=suffix.lstrip("."), process=False,
+                              resolver=restricted_resolver(path.parent, field_path))
         if isinstance(loaded, trimesh.Scene):       # glTF/GLB and multi-object files
             parts = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
             loaded = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts) if parts else None
+    except ModuleNotFoundError as error:
+        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: trimesh needs the optional "
+                         f"package {error.name!r} for this file") from None
+    except RecursionError:
+        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: nested too deeply") from None
     except Exception as error:   # trimesh raises many types for unreadable files; report them all the same way
-        raise SceneError(f"{field_path}: cannot load mesh {str(path)!r}: {error}") from error
+        message = " ".join(str(error).split())[:120] or type(error).__name__
+        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: {message}") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise SceneError(f"{field_path}: no triangles in mesh file {str(path)!r}")
+        raise SceneError(f"{field_path}: no triangles in mesh file {shown!r}")
     positions = np.asarray(loaded.vertices, dtype=np.float64)
     indices = np.asarray(loaded.faces, dtype=np.int64)
     if not np.isfinite(positions).all():
-        raise SceneError(f"{field_path}: non-finite vertex positions in {str(path)!r}")
+        raise SceneError(f"{field_path}: non-finite vertex positions in {shown!r}")
+    largest = largest_magnitude(positions)
+    if largest > COORD_MAX:
+        raise SceneError(f"{field_path}: vertex coordinates must be within +-{COORD_MAX:g} (the "
+                         f"float32 range the GPU carries), got {largest:.3g} in {shown!r}")
     normals = _file_normals(loaded)
     if normals is None:
         normals = vertex_normals(positions, indices)

@@ -23,6 +23,9 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
     import tomli as tomllib  # type: ignore[no-redef]
 
 from renderer.errors import SceneError
+from renderer.inputs import check_regular, read_regular, show_path
+from renderer.ranges import (ATTENUATION_MAX, ATTENUATION_MIN_A, COLOUR_MAX, COORD_MAX, EXPONENT_MAX,
+                             SCALE_RATIO_MAX, SIZE_MIN)
 
 __all__ = [
     "Camera",
@@ -52,27 +55,51 @@ LIGHTING_MODELS = ("phong", "blinn")
 # |up x dir| <= _PARALLEL_TOL * |up| |dir| counts as parallel: look_at would divide by ~0.
 _PARALLEL_TOL = 1e-12
 _SHOW_LIMIT = 80                                 # longest value shown in a message
+_KEY_LIMIT = 40                                  # longest key shown in a field path
+_SHOW_DEPTH = 3                                  # nesting shown in a message; deeper is "[...]"
 
 
 # --------------------------------------------------------------------------- messages
 
-def _show(value: Any) -> str:
-    """The value as the user wrote it: lists in TOML style, floats by repr, bools as TOML."""
+def _show(value: Any, depth: int = 0) -> str:
+    """The value as the user wrote it: lists in TOML style, floats by repr, bools as TOML.
+
+    At most _SHOW_LIMIT characters and _SHOW_DEPTH levels: a 10 MB string or a list
+    nested 400 deep is shown by its start, and is never formatted whole.
+    """
     if isinstance(value, np.ndarray):
-        value = value.tolist()
+        value = value.ravel()[:_SHOW_LIMIT].tolist() if value.ndim != 1 else value[:_SHOW_LIMIT].tolist()
     elif isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, bool):
         text = "true" if value else "false"
-    elif isinstance(value, (list, tuple)):
-        text = "[" + ", ".join(_show(v) for v in value) + "]"
-    elif isinstance(value, Mapping):
-        text = "a table {" + ", ".join(f"{k}: {_show(v)}" for k, v in value.items()) + "}"
+    elif isinstance(value, (list, tuple, Mapping)):
+        if depth >= _SHOW_DEPTH:
+            return "{...}" if isinstance(value, Mapping) else "[...]"
+        items = value.items() if isinstance(value, Mapping) else value
+        parts, length = [], 0
+        for item in items:
+            part = (f"{_key(item[0])}: {_show(item[1], depth + 1)}" if isinstance(value, Mapping)
+                    else _show(item, depth + 1))
+            parts.append(part)
+            length += len(part) + 2
+            if length > _SHOW_LIMIT:
+                break
+        text = ", ".join(parts)
+        text = f"a table {{{text}}}" if isinstance(value, Mapping) else f"[{text}]"
+    elif isinstance(value, str):
+        text = repr(value[: _SHOW_LIMIT])
     else:
         text = repr(value)
     if len(text) > _SHOW_LIMIT:
         text = text[: _SHOW_LIMIT - 3] + "..."
     return text
+
+
+def _key(name: Any) -> str:
+    """A table key for a field path, cut to _KEY_LIMIT characters."""
+    text = name if isinstance(name, str) else _show(name)
+    return text if len(text) <= _KEY_LIMIT else text[: _KEY_LIMIT - 3] + "..."
 
 
 def _err(field_path: str, message: str) -> SceneError:
@@ -112,8 +139,17 @@ def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
     return x
 
 
-def _vector(value: Any, n: int, name: str) -> tuple[float, ...]:
-    """A tuple of n finite Python floats from a list, tuple or 1-D array."""
+def _bounded(value: Any, name: str, limit: float = COORD_MAX) -> float:
+    """A finite number with |x| <= limit (what the float32 pipeline carries, ranges.py)."""
+    x = _number(value, name)
+    if abs(x) > limit:
+        raise _err(name, f"must be within +-{limit:g} (the float32 range the GPU carries), "
+                         f"got {_show(value)}")
+    return x
+
+
+def _vector(value: Any, n: int, name: str, limit: float = COORD_MAX) -> tuple[float, ...]:
+    """A tuple of n finite Python floats with |x| <= limit from a list, tuple or 1-D array."""
     if isinstance(value, np.ndarray):
         items = value.tolist() if value.ndim == 1 else None
     elif isinstance(value, (list, tuple)):
@@ -125,14 +161,18 @@ def _vector(value: Any, n: int, name: str) -> tuple[float, ...]:
     xs = tuple(_to_float(v, name, value) for v in items)
     if not all(math.isfinite(x) for x in xs):
         raise _err(name, f"must be finite, got {_show(value)}")
+    if any(abs(x) > limit for x in xs):
+        raise _err(name, f"components must be within +-{limit:g} (the float32 range the GPU "
+                         f"carries), got {_show(value)}")
     return xs
 
 
 def _colour(value: Any, n: int, name: str, *, upper: float | None = None) -> tuple[float, ...]:
-    xs = _vector(value, n, name)
+    xs = _vector(value, n, name, limit=math.inf)
     if any(x < 0.0 for x in xs):
         raise _err(name, f"colour components must be >= 0, got {_show(value)}")
-    if upper is not None and any(x > upper for x in xs):
+    upper = COLOUR_MAX if upper is None else upper
+    if any(x > upper for x in xs):
         raise _err(name, f"colour components must be in [0, {upper:g}], got {_show(value)}")
     return xs
 
@@ -141,7 +181,7 @@ def _choice(value: Any, allowed: tuple[str, ...], name: str) -> str:
     if not isinstance(value, str):
         raise _err(name, f"expected a string, got {_show(value)}")
     if value not in allowed:
-        raise _err(name, f"unknown value {value!r} (allowed: {', '.join(allowed)})")
+        raise _err(name, f"unknown value {_show(value)} (allowed: {', '.join(allowed)})")
     return value
 
 
@@ -178,17 +218,20 @@ def _file_source(value: Any, name: str, builtins: tuple[str, ...],
                          f"or a file path, got {_show(value)}")
     if value in builtins:
         return value
+    if "\x00" in value:
+        raise _err(name, f"the path contains a NUL byte, got {_show(value)}")
     path = Path(value).expanduser()
     if not path.is_absolute():        # direct construction: relative to the working directory
         path = Path.cwd() / path
-    path = path.resolve()
     if path.suffix.lower() not in extensions:
-        raise _err(name, f"unsupported {kind} file extension {path.suffix!r} "
+        raise _err(name, f"unsupported {kind} file extension {_show(path.suffix)} "
                          f"(allowed: {', '.join(extensions)}; or a built-in: "
-                         f"{', '.join(builtins)}), got {str(path)!r}")
-    if not path.is_file():
-        raise _err(name, f"file not found: {path}")
-    return str(path)
+                         f"{', '.join(builtins)}), got {show_path(path)!r}")
+    check_regular(path, name)         # missing, a symlink loop, a directory, a FIFO: one line each
+    try:
+        return str(path.resolve(strict=True))
+    except (OSError, RuntimeError) as exc:   # replaced between the check and here
+        raise _err(name, f"cannot resolve {show_path(path)} ({exc})") from None
 
 
 def _set(obj: Any, name: str, value: Any) -> None:
@@ -241,19 +284,26 @@ class Camera:
                                          f"take left/right/bottom/top), "
                                          f"got {_show(self.aspect)}")
             aspect = _number(self.aspect, p + "aspect")
-            if aspect <= 0.0:
-                raise _err(p + "aspect", f"must be > 0, got {_show(self.aspect)}")
+            if not SIZE_MIN <= aspect <= 1.0 / SIZE_MIN:
+                raise _err(p + "aspect", f"must be in [{SIZE_MIN:g}, {1.0 / SIZE_MIN:g}], "
+                                         f"got {_show(self.aspect)}")
             _set(self, "aspect", aspect)
 
-        near = _number(self.near, p + "near")
+        near = _bounded(self.near, p + "near")
         far = _number(self.far, p + "far", allow_inf=True)
         if far == -math.inf:
             raise _err(p + "far", f"must be finite or inf, got {_show(self.far)}")
+        if math.isfinite(far) and abs(far) > COORD_MAX:
+            raise _err(p + "far", f"must be within +-{COORD_MAX:g} (the float32 range the GPU "
+                                  f"carries) or inf, got {_show(self.far)}")
         if far == math.inf and projection == "ortho":
             raise _err(p + "far", f"must be finite for the ortho projection (inf is only for "
                                   f"perspective and frustum), got {_show(self.far)}")
         if projection != "ortho" and near <= 0.0:
             raise _err(p + "near", f"must be > 0, got {_show(self.near)}")
+        if projection != "ortho" and near < SIZE_MIN:
+            raise _err(p + "near", f"must be >= {SIZE_MIN:g} (smaller is lost in float32 depth), "
+                                   f"got {_show(self.near)}")
         if far <= near:
             raise _err(p + "far", f"must be > near = {near!r}, got {_show(self.far)}")
         _set(self, "near", near)
@@ -269,7 +319,7 @@ class Camera:
             elif value is None:
                 raise _err(p + b, f"required for the {projection} projection")
             else:
-                _set(self, b, _number(value, p + b))
+                _set(self, b, _bounded(value, p + b))
         if projection != "perspective":
             if self.left == self.right:
                 raise _err(p + "right", f"must differ from left = {_show(raw['left'])}, "
@@ -357,7 +407,7 @@ class Light:
         for name in ("ambient", "diffuse", "specular"):
             _set(self, name, _colour(getattr(self, name), 3, name))
 
-        att = _vector(self.attenuation, 3, "attenuation")
+        att = _vector(self.attenuation, 3, "attenuation", limit=ATTENUATION_MAX)
         a, b, c = att
         if kind == "directional" and att != (1.0, 0.0, 0.0):
             raise _err("attenuation", f"not used by directional lights (only point and spot), "
@@ -367,6 +417,9 @@ class Light:
         if a <= 0.0:
             raise _err("attenuation", f"a + b*d + c*d^2 must be > 0 for all d >= 0; the constant "
                                       f"term a must be > 0, got {_show(self.attenuation)}")
+        if a < ATTENUATION_MIN_A:
+            raise _err("attenuation", f"the constant term a must be >= {ATTENUATION_MIN_A:g} "
+                                      f"(1 / a must fit float32 lighting), got {_show(self.attenuation)}")
         if b < 0.0 or c < 0.0:
             raise _err("attenuation", f"a + b*d + c*d^2 must be > 0 for all d >= 0; the "
                                       f"coefficients b and c must be >= 0, "
@@ -377,7 +430,7 @@ class Light:
         if not 0.0 < cutoff <= 90.0:
             raise _err("cutoff", f"must be in (0, 90] degrees, got {_show(self.cutoff)}")
         _set(self, "cutoff", cutoff)
-        exponent = _number(self.exponent, "exponent")
+        exponent = _bounded(self.exponent, "exponent", EXPONENT_MAX)
         if exponent < 0.0:
             raise _err("exponent", f"must be >= 0, got {_show(self.exponent)}")
         _set(self, "exponent", exponent)
@@ -416,7 +469,7 @@ class Material:
     def __post_init__(self) -> None:
         for name in ("ambient", "diffuse", "specular", "emissive"):
             _set(self, name, _colour(getattr(self, name), 3, name))
-        shininess = _number(self.shininess, "shininess")
+        shininess = _bounded(self.shininess, "shininess", EXPONENT_MAX)
         if shininess < 0.0:
             raise _err("shininess", f"must be >= 0, got {_show(self.shininess)}")
         _set(self, "shininess", shininess)
@@ -478,6 +531,13 @@ class SceneObject:
         scale = _vector(self.scale, 3, "scale")
         if any(s == 0.0 for s in scale):
             raise _err("scale", f"each factor must be non-zero, got {_show(self.scale)}")
+        sizes = [abs(s) for s in scale]
+        if min(sizes) < SIZE_MIN:
+            raise _err("scale", f"each factor must be at least {SIZE_MIN:g} in size (float32 "
+                                f"normals carry 1 / scale), got {_show(self.scale)}")
+        if max(sizes) > SCALE_RATIO_MAX * min(sizes):
+            raise _err("scale", f"the factors may differ by at most a ratio of {SCALE_RATIO_MAX:g} "
+                                f"(the normal matrix would be singular), got {_show(self.scale)}")
         _set(self, "scale", scale)
 
         if self.segments is not None:
@@ -506,7 +566,8 @@ class SceneObject:
                 _set(self, name, x)
 
     def _source_text(self) -> str:
-        return f"mesh {self.mesh!r}" if self.mesh is not None else f"bezier {self.bezier!r}"
+        source = self.mesh if self.mesh is not None else self.bezier
+        return f"{'mesh' if self.mesh is not None else 'bezier'} {show_path(source)!r}"
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = ({"mesh": self.mesh} if self.mesh is not None
@@ -562,7 +623,7 @@ class Scene:
             if not isinstance(name, str) or not name:
                 raise _err("materials", f"names must be non-empty strings, got {_show(name)}")
             if not isinstance(material, Material):
-                raise _err(f"materials.{name}", f"expected a Material, got {_show(material)}")
+                raise _err(f"materials.{_key(name)}", f"expected a Material, got {_show(material)}")
             materials[name] = material
         _set(self, "materials", materials)
 
@@ -570,8 +631,8 @@ class Scene:
         for i, obj in enumerate(objects):
             if obj.material not in materials:
                 raise _err(f"objects[{i}].material",
-                           f"unknown material {obj.material!r} "
-                           f"(defined: {', '.join(sorted(materials))})")
+                           f"unknown material {_show(obj.material)} "
+                           f"(defined: {_show(sorted(materials))[1:-1]})")
         _set(self, "objects", objects)
         if self.source is not None:
             _set(self, "source", Path(self.source))
@@ -631,8 +692,8 @@ def _check_keys(table: Mapping[str, Any], allowed: tuple[str, ...], path: str) -
         if not isinstance(key, str):
             raise _err(path, f"keys must be strings, got {_show(key)}")
         if key not in allowed:
-            hint = difflib.get_close_matches(key, allowed, n=1)
-            message = f"unknown key {key!r} (allowed: {', '.join(allowed)})"
+            hint = difflib.get_close_matches(key[:_KEY_LIMIT], allowed, n=1)
+            message = f"unknown key {_show(key)} (allowed: {', '.join(allowed)})"
             if hint:
                 message += f"; did you mean {hint[0]!r}?"
             raise _err(path, message)
@@ -650,10 +711,11 @@ def _resolve(value: Any, builtins: tuple[str, ...], base_dir: Path) -> Any:
     """Make a relative file path absolute against base_dir; anything else passes through."""
     if isinstance(value, os.PathLike):
         value = os.fspath(value)
-    if not isinstance(value, str) or not value or value in builtins:
+    if not isinstance(value, str) or not value or value in builtins or "\x00" in value:
         return value
     path = Path(value).expanduser()
-    return str((path if path.is_absolute() else base_dir / path).resolve())
+    # Only joined here: SceneObject checks the file and resolves symlinks (loops included).
+    return os.path.abspath(path if path.is_absolute() else base_dir / path)
 
 
 def _camera_from_dict(value: Any) -> Camera:
@@ -694,7 +756,7 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
     if "materials" in top:
         materials = {}
         for name, table in _table(top["materials"], "materials").items():
-            path = f"materials.{name}"
+            path = f"materials.{_key(name)}"
             table = _table(table, path)
             _check_keys(table, _MATERIAL_KEYS, path)
             with _within(path):
@@ -723,20 +785,19 @@ def load_scene(path: str | os.PathLike) -> Scene:
     field path and value (or tomllib's message for a syntax error).
     """
     path = Path(path).expanduser()
+    shown = show_path(path)
+    data = read_regular(path, f"{shown}: scene file", named=True)
     try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise SceneError(f"{path}: scene file not found") from None
-    except OSError as err:
-        raise SceneError(f"{path}: cannot read the scene file: {err.strerror or err}") from None
-    try:
-        d = tomllib.loads(data.decode("utf-8"))
+        # utf-8-sig: a byte-order mark that some editors write is not part of the TOML text
+        d = tomllib.loads(data.decode("utf-8-sig"))
     except UnicodeDecodeError as err:
-        raise SceneError(f"{path}: not UTF-8 text ({err})") from None
+        raise SceneError(f"{shown}: not UTF-8 text (byte {err.start}: {err.reason})") from None
     except tomllib.TOMLDecodeError as err:
-        raise SceneError(f"{path}: TOML syntax error: {err}") from None
+        raise SceneError(f"{shown}: TOML syntax error: {err}") from None
+    except RecursionError:
+        raise SceneError(f"{shown}: TOML nested too deeply for the parser") from None
     source = path.resolve()
     try:
         return _scene_from_dict(d, source.parent, source=source)
     except SceneError as err:
-        raise SceneError(f"{path}: {err}") from None
+        raise SceneError(f"{shown}: {err}") from None

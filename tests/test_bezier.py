@@ -282,11 +282,11 @@ def test_bpt_round_trip_is_exact(tmp_path):
 
 def test_bpt_point_order_u_fastest(tmp_path):
     path = tmp_path / "o.bpt"
-    pts = "\n".join(f"{k} {10 + k} {20 + k}" for k in range(16))
+    pts = "\n".join(f"{k} {10 + k * k} {20 + k}" for k in range(16))   # not on one line: a patch with area
     path.write_text(f"1\n3 3\n{pts}\n")
     P = load_bpt(path)
     for k in range(16):
-        np.testing.assert_array_equal(P[0, k % 4, k // 4], [k, 10 + k, 20 + k])
+        np.testing.assert_array_equal(P[0, k % 4, k // 4], [k, 10 + k * k, 20 + k])
 
 
 POINT = "0 0 0\n"
@@ -317,7 +317,7 @@ def test_bpt_malformed_files_name_file_and_line(tmp_path, text, line, words):
 
 
 def test_bpt_missing_file_is_scene_error(tmp_path):
-    with pytest.raises(SceneError, match="cannot read"):
+    with pytest.raises(SceneError, match="nope.bpt: file not found"):
         load_bpt(tmp_path / "nope.bpt")
 
 

@@ -364,7 +364,7 @@ def test_every_mesh_extension_is_accepted(tmp_path: Path, ext: str) -> None:
 def test_directory_is_not_a_mesh_file(tmp_path: Path) -> None:
     d = tmp_path / "dir.obj"
     d.mkdir()
-    with pytest.raises(SceneError, match="file not found"):
+    with pytest.raises(SceneError, match="dir.obj is a directory, not a regular file"):
         SceneObject(mesh=str(d))
 
 
@@ -380,7 +380,7 @@ def test_syntax_error_names_the_file(tmp_path: Path) -> None:
 
 
 def test_missing_scene_file(tmp_path: Path) -> None:
-    with pytest.raises(SceneError, match="scene file not found"):
+    with pytest.raises(SceneError, match="none.toml: scene file: file not found"):
         load_scene(tmp_path / "none.toml")
 
 
@@ -515,7 +515,7 @@ BAD = [
     (("camera", "fovy"), 0, "camera.fovy", "got 0"),
     (("camera", "fovy"), 180, "camera.fovy", "180"),
     (("camera", "fovy"), -30.0, "camera.fovy", "-30.0"),
-    (("camera", "aspect"), 0, "camera.aspect: must be > 0", "got 0"),
+    (("camera", "aspect"), 0, "camera.aspect: must be in [1e-15, 1e+15]", "got 0"),
     (("camera", "aspect"), -1.5, "camera.aspect", "-1.5"),
     (("camera", "target"), [0, 3, 4], "camera.target: must differ from camera.eye", "[0, 3, 4]"),
     (("camera", "up"), [0, -3, -4], "camera.up: must not be parallel", "[0, -3, -4]"),
@@ -612,7 +612,7 @@ def test_direct_construction_validates_too() -> None:
         Scene(camera={"eye": [0, 0, 5]})
 
 
-@pytest.mark.parametrize("scale", [1.0, 1e-150, 1e150])
+@pytest.mark.parametrize("scale", [1.0, 1e-150, 1e14])     # |eye| <= 1e15 (ranges.COORD_MAX)
 def test_up_parallel_rule_matches_the_cross_product_formula(scale: float) -> None:
     # eye on +z looking at the origin: dir = (0, 0, -5) * scale. An up vector with a
     # perpendicular part eps is parallel iff |up x dir| <= 1e-12 |up| |dir|.
@@ -702,6 +702,8 @@ def test_random_valid_vectors_round_trip(eye, target, up, light_pos, light_dir, 
     assume(np.linalg.norm(np.cross(u, n)) > 1e-9)
     assume(np.linalg.norm(light_dir) > 0)
     assume(rotate[0] == 0.0 or np.linalg.norm(rotate[1:]) > 0)
+    sizes = np.abs(scale)          # ranges.SIZE_MIN and SCALE_RATIO_MAX: what float32 normals carry
+    assume(sizes.min() >= 1e-15 and sizes.max() <= 1e11 * sizes.min())
     far = near * far_factor
     d = {
         "camera": {"eye": list(eye), "target": list(target), "up": list(up), "fovy": fovy,
