@@ -364,7 +364,7 @@ def test_every_mesh_extension_is_accepted(tmp_path: Path, ext: str) -> None:
 def test_directory_is_not_a_mesh_file(tmp_path: Path) -> None:
     d = tmp_path / "dir.obj"
     d.mkdir()
-    with pytest.raises(SceneError, match="dir.obj is a directory, not a regular file"):
+    with pytest.raises(SceneError, match="mesh: a directory, not a regular file: .*dir.obj"):
         SceneObject(mesh=str(d))
 
 
