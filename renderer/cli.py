@@ -1,17 +1,24 @@
 """The `renderer` command: render, info, compare, check, bench.
 
 main(argv) returns the exit code: 0 success, 1 failed comparison (compare/check) or an
-internal error (a traceback), 2 bad input with a one-line message. Only the project's own
-errors are caught; outputs are written atomically, never half.
+internal error (a traceback), 2 bad input with one line of at most 300 characters, 130/143
+after SIGINT/SIGTERM. Only the project's own errors (and OSError) are caught; outputs are
+claimed before rendering and written atomically, never half.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from .errors import RendererError
+
+MESSAGE_LIMIT = 300              # longest error line the command prints
 
 
 def _positive_int(text: str) -> int:
@@ -25,14 +32,20 @@ def _positive_int(text: str) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog="renderer", description="Headless GLSL renderer on ModernGL.")
+    parser.add_argument("--version", action="version", version=f"renderer {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    render = commands.add_parser("render", help="render a scene file to a PNG")
+    render = commands.add_parser("render", help="render a scene file to an image")
     render.add_argument("scene", nargs="?", help="scene .toml (default: the Utah teapot shipped in scenes/)")
-    render.add_argument("-o", "--output", required=True, help="PNG to write")
+    render.add_argument("-o", "--output", required=True,
+                        help="image to write; the extension picks the format (.png, .jpg/.jpeg, "
+                             ".webp, .tif/.tiff); - writes PNG to standard output")
     _size_options(render)
-    render.add_argument("--samples", type=int, choices=(1, 2, 4), default=1, help="MSAA samples")
+    render.add_argument("--samples", type=int, choices=(1, 2, 4), default=1,
+                        help="MSAA samples (default: %(default)s)")
     render.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None,
                         help="GL backend (default: $RENDERER_GL_BACKEND or auto: EGL, then OSMesa)")
     render.add_argument("--shading", choices=("flat", "gouraud", "phong"), help="override every object's shading")
@@ -47,8 +60,10 @@ def _parser() -> argparse.ArgumentParser:
     compare = commands.add_parser("compare", help="compare two PNGs (exit 0 pass, 1 fail)")
     compare.add_argument("actual")
     compare.add_argument("expected")
-    compare.add_argument("--max-abs", type=int, default=2, help="max per-channel error on covered pixels (0-255)")
-    compare.add_argument("--flip", type=float, default=None, help="max FLIP mean error")
+    compare.add_argument("--max-abs", type=int, default=2,
+                         help="max per-channel error on covered pixels, 0-255 (default: %(default)s)")
+    compare.add_argument("--flip", type=float, default=None,
+                         help="max FLIP mean error (needs flip-evaluator: pip install 'renderer[flip]')")
     compare.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
     check = commands.add_parser("check", help="render on the GPU and with the NumPy reference, compare")
@@ -65,8 +80,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _size_options(parser, width: int = 640, height: int = 480) -> None:
-    parser.add_argument("--width", type=_positive_int, default=width)
-    parser.add_argument("--height", type=_positive_int, default=height)
+    parser.add_argument("--width", type=_positive_int, default=width, help="pixels (default: %(default)s)")
+    parser.add_argument("--height", type=_positive_int, default=height, help="pixels (default: %(default)s)")
 
 
 def _scene_path(arg: str | None) -> Path:
@@ -75,35 +90,45 @@ def _scene_path(arg: str | None) -> Path:
     return Path(arg) if arg else default_scene_path()
 
 
-def _write_npy(array, path: str) -> None:
-    import numpy as np
+def _outputs(stack: contextlib.ExitStack, *named: tuple[str, str | None]) -> list:
+    """Claim every output (OutputFile) before any work: each checked, none the same file."""
+    from .errors import OutputError
+    from .frame import STDOUT, OutputFile
 
-    from .frame import atomic_write
-
-    atomic_write(path, lambda handle: np.save(handle, array))
-
-
-def _check_output_dir(path: str, field: str) -> None:
-    parent = Path(path).parent
-    if not parent.is_dir():
-        raise RendererError(f"{field}: directory does not exist: {parent}")
+    claimed, seen = [], {}
+    for field, path in named:
+        if path is None:
+            claimed.append(None)
+            continue
+        output = stack.enter_context(OutputFile(path, field))
+        key = STDOUT if output.stdout else os.path.normcase(str(output.path))
+        if key in seen:
+            raise OutputError(f"{field}: the same file as {seen[key]}: {path[:100]}")
+        seen[key] = field
+        claimed.append(output)
+    return claimed
 
 
 def _cmd_render(args) -> int:
+    import numpy as np
+
+    from .frame import encode_image, image_format
     from .gl import Renderer
     from .scene_input import as_scene
 
-    _check_output_dir(args.output, "--output")
-    if args.depth:
-        _check_output_dir(args.depth, "--depth")
-    scene = as_scene(_scene_path(args.scene))        # validate before creating a context
-    with Renderer(args.width, args.height, backend=args.backend, samples=args.samples,
-                  require_gpu=args.require_gpu) as renderer:
-        frame = renderer.render(scene, shading=args.shading, depth=bool(args.depth))
-    if args.depth:
-        _write_npy(frame.depth, args.depth)
-    frame.save(args.output)
-    print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})")
+    image_type = image_format(args.output, "--output")
+    with contextlib.ExitStack() as stack:
+        output, depth_output = _outputs(stack, ("--output", args.output), ("--depth", args.depth))
+        scene = as_scene(_scene_path(args.scene))        # validate before creating a context
+        with Renderer(args.width, args.height, backend=args.backend, samples=args.samples,
+                      require_gpu=args.require_gpu) as renderer:
+            frame = renderer.render(scene, shading=args.shading, depth=bool(args.depth))
+        if depth_output is not None:
+            depth_output.commit(lambda handle: np.save(handle, frame.depth))
+        output.commit(lambda handle: encode_image(frame.color, handle, image_type))
+    # With the image on standard output, the note goes to standard error.
+    print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})",
+          file=sys.stderr if output.stdout else sys.stdout)
     return 0
 
 
@@ -133,19 +158,24 @@ def _cmd_check(args) -> int:
     from .prepare import prepare_frame
     from .scene_input import as_scene
 
-    scene = as_scene(_scene_path(args.scene))
-    with Renderer(args.width, args.height, backend=args.backend) as renderer:
-        prepared = prepare_frame(scene, args.width, args.height, shading=args.shading,
-                                 cache=renderer.mesh_cache)
-        gpu = renderer.render_prepared(prepared)
-    expected = reference.render_prepared(prepared)
-    report = compare(gpu, expected, exclude=expected.edge_mask, background=None)
-    print(f"GPU: {gpu.gl_renderer}   reference: {expected.gl_renderer}")
-    print(report)
-    if args.diff:
-        from .frame import save_png
+    from .frame import encode_image, image_format
 
-        save_png(diff_image(gpu.color, expected.color, report), args.diff)
+    diff_type = image_format(args.diff, "--diff") if args.diff else None
+    with contextlib.ExitStack() as stack:
+        (diff_output,) = _outputs(stack, ("--diff", args.diff))
+        scene = as_scene(_scene_path(args.scene))
+        with Renderer(args.width, args.height, backend=args.backend) as renderer:
+            prepared = prepare_frame(scene, args.width, args.height, shading=args.shading,
+                                     cache=renderer.mesh_cache)
+            gpu = renderer.render_prepared(prepared)
+        expected = reference.render_prepared(prepared)
+        report = compare(gpu, expected, exclude=expected.edge_mask, background=None)
+        if diff_output is not None:
+            image = diff_image(gpu.color, expected.color, report)
+            diff_output.commit(lambda handle: encode_image(image, handle, diff_type))
+    out = sys.stderr if diff_output is not None and diff_output.stdout else sys.stdout
+    print(f"GPU: {gpu.gl_renderer}   reference: {expected.gl_renderer}", file=out)
+    print(report, file=out)
     return 0 if report.passed else 1
 
 
@@ -155,15 +185,52 @@ def _cmd_bench(args) -> int:
     return run(args)
 
 
+def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    """Whitespace (newlines included) collapsed to single spaces, cut to `limit` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _describe(error: BaseException) -> str:
+    if isinstance(error, OSError) and not isinstance(error, RendererError) and error.strerror:
+        # "[Errno 13] ..." says nothing to a user; the wrapped messages already name the option
+        return f"{error.strerror}: {error.filename}" if error.filename else error.strerror
+    return str(error) or type(error).__name__
+
+
+@contextlib.contextmanager
+def _terminate_cleanly():
+    """SIGTERM becomes SystemExit(143) while a command runs, so claimed outputs are removed
+    on the way out (SIGINT already raises KeyboardInterrupt). Main thread only: signal
+    handlers cannot be set from another thread."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminate(signum, frame):
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check,
                "bench": _cmd_bench}[args.command]
+    prefix = f"renderer {args.command}: error: "
     try:
-        return handler(args)
+        with _terminate_cleanly():
+            return handler(args)
     except (RendererError, OSError) as error:
-        print(f"renderer {args.command}: error: {error}", file=sys.stderr)
+        print(prefix + one_line(_describe(error), MESSAGE_LIMIT - len(prefix)), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"renderer {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

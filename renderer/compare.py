@@ -6,8 +6,11 @@ Only NumPy is imported at module level; Pillow and flip-evaluator load on first 
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import os
+import sys
 from dataclasses import dataclass, field
 from numbers import Real
 
@@ -258,8 +261,9 @@ def compare(actual, expected, *, max_abs=2, max_coverage_fraction=0.001, flip=No
 
     mse = float(np.mean(np.square(error, dtype=np.float64)))
     psnr = math.inf if mse == 0.0 else 10.0 * math.log10(255.0 ** 2 / mse)
-    if mse == 0.0:
+    if mse == 0.0 and flip_available():
         # FLIP of identical images is 0 by definition; skipping it saves ~0.4 s at 640 x 480.
+        # Only with flip-evaluator installed: without it no FLIP figure is reported at all.
         flip_mean, flip_note = 0.0, ""
     else:
         flip_mean, flip_note = flip_mean_error(actual, expected)
@@ -331,46 +335,65 @@ def diff_image(actual, expected, report_or_none: Report | None = None,
 
 
 def _load(path, role: str) -> np.ndarray:
-    from PIL import UnidentifiedImageError
+    from PIL import Image, UnidentifiedImageError
 
     from renderer.errors import RendererError
-    from renderer.frame import load_png
+    from renderer.inputs import read_regular, show_path
 
-    if not os.path.exists(path):
-        raise RendererError(f"{role} image {os.fspath(path)}: no such file")
+    field = f"{role} image {show_path(path)}"
+    data = read_regular(path, field, error=RendererError, named=True)   # no FIFO can block the read
     try:
-        return load_png(path)
-    except (OSError, UnidentifiedImageError, ValueError) as exc:
-        raise RendererError(f"{role} image {os.fspath(path)}: cannot read as PNG ({exc})") from exc
+        with Image.open(io.BytesIO(data)) as img:
+            return np.asarray(img.convert("RGBA")).copy()
+    except (OSError, UnidentifiedImageError, ValueError, Image.DecompressionBombError) as exc:
+        reason = " ".join(str(exc).split())[:80]
+        raise RendererError(f"{field}: cannot read as PNG ({reason})") from None
+
+
+def flip_available() -> bool:
+    """Whether flip-evaluator can be imported (the `renderer[flip]` extra)."""
+    try:
+        import flip_evaluator  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def run_compare_command(a_path, b_path, max_abs=2, flip=None, diff_path=None) -> int:
     """`renderer compare A.png B.png`: A is the image under test, B the expected one.
 
     Prints the Report, writes the diff image to `diff_path` (atomically) when given,
-    and returns 0 on pass, 1 on fail. Raises RendererError (one line) for a missing or
-    unreadable file, a size mismatch, a bad tolerance or an unwritable diff path.
+    and returns 0 on pass, 1 on fail (images of different sizes fail). Raises
+    RendererError (one line) for a missing or unreadable file, a bad tolerance, a FLIP
+    limit without flip-evaluator installed, or an unwritable diff path; all of these are
+    found before the report is printed.
     """
     from renderer.errors import RendererError
+    from renderer.frame import OutputFile, encode_image, image_format
 
     if isinstance(max_abs, bool) or not isinstance(max_abs, Real) or not max_abs >= 0:
         raise RendererError(f"--max-abs: must be a number >= 0, got {max_abs!r}")
     if flip is not None and (isinstance(flip, bool) or not isinstance(flip, Real) or not flip >= 0):
         raise RendererError(f"--flip: must be a number >= 0, got {flip!r}")
-    actual = _load(a_path, "A")
-    expected = _load(b_path, "B")
-    if actual.shape != expected.shape:
-        raise RendererError(
-            f"size mismatch: {os.fspath(a_path)} is {actual.shape[1]}x{actual.shape[0]}, "
-            f"{os.fspath(b_path)} is {expected.shape[1]}x{expected.shape[0]}")
-    report = compare(actual, expected, max_abs=max_abs, flip=flip)
-    print(report)
-    if diff_path is not None:
-        from renderer.frame import save_png
-
-        try:
-            save_png(diff_image(actual, expected, report), diff_path)
-        except OSError as exc:
-            raise RendererError(f"--diff: cannot write {os.fspath(diff_path)} ({exc})") from exc
-        print(f"diff image written to {os.fspath(diff_path)}")
+    if flip is not None and not flip_available():
+        raise RendererError("--flip: FLIP needs the flip-evaluator package: "
+                            "pip install 'renderer[flip]'")
+    diff_type = image_format(diff_path, "--diff") if diff_path is not None else None
+    with contextlib.ExitStack() as stack:
+        diff = stack.enter_context(OutputFile(diff_path, "--diff")) if diff_path is not None else None
+        actual = _load(a_path, "A")
+        expected = _load(b_path, "B")
+        out = sys.stderr if diff is not None and diff.stdout else sys.stdout
+        if actual.shape != expected.shape:
+            print(f"image compare: size mismatch: A {os.fspath(a_path)} is "
+                  f"{actual.shape[1]}x{actual.shape[0]}, B {os.fspath(b_path)} is "
+                  f"{expected.shape[1]}x{expected.shape[0]}\nresult: FAIL\n  - sizes differ"
+                  + ("; no diff image written" if diff is not None else ""), file=out)
+            return 1
+        report = compare(actual, expected, max_abs=max_abs, flip=flip)
+        print(report, file=out)
+        if diff is not None:
+            image = diff_image(actual, expected, report)
+            diff.commit(lambda handle: encode_image(image, handle, diff_type))
+            print(f"diff image written to {os.fspath(diff_path)}", file=out)
     return 0 if report.passed else 1

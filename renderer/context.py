@@ -331,7 +331,9 @@ def _resolve_backend(backend: str | None) -> str:
     choices = ("auto",) + BACKENDS
     if name not in choices:
         listed = ", ".join(map(repr, choices))
-        raise ValueError(f"{source}: unknown GL backend {backend!r}; choose one of {listed}")
+        message = f"{source}: unknown GL backend {backend[:40]!r}; choose one of {listed}"
+        # The environment is the user's input to the command (exit 2); an argument is the caller's.
+        raise ContextError(message) if source == ENV_VAR else ValueError(message)
     return name
 
 

@@ -15,3 +15,7 @@ class ShaderError(RendererError):
 
 class ContextError(RendererError):
     """No OpenGL context could be created (or none that satisfies the request)."""
+
+
+class OutputError(RendererError, ValueError):
+    """An output path that cannot be written as asked (not a regular file, unknown format ...)."""

@@ -5,12 +5,16 @@ Images are (H, W, 4) uint8 with row 0 at the top; depth is window depth in
 """
 from __future__ import annotations
 
+import io
 import os
+import stat
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .errors import OutputError
 
 
 @dataclass
@@ -53,8 +57,28 @@ class Frame:
         return dist
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the colour image as PNG; never leaves a half-written file at `path`."""
-        return save_png(self.color, path)
+        """Write the colour image in the format its extension names (IMAGE_FORMATS); atomically."""
+        return save_image(self.color, path)
+
+
+# Extension -> Pillow format. JPEG has no alpha channel: it is dropped there.
+IMAGE_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".webp": "WEBP",
+                 ".tif": "TIFF", ".tiff": "TIFF"}
+STDOUT = "-"                              # the output name that means standard output (PNG)
+
+
+def image_format(path: str | os.PathLike, field: str = "path") -> str:
+    """The Pillow format for an output name: by extension, PNG for "-"; OutputError otherwise."""
+    name = os.fspath(path)
+    if name == STDOUT:
+        return "PNG"
+    suffix = os.path.splitext(name)[1].lower()
+    if suffix not in IMAGE_FORMATS:
+        from .inputs import show_path
+
+        raise OutputError(f"{field}: unsupported image extension {suffix[:20]!r} in {show_path(name)!r} "
+                         f"(allowed: {', '.join(IMAGE_FORMATS)}, or - for PNG on standard output)")
+    return IMAGE_FORMATS[suffix]
 
 
 def _umask() -> int:
@@ -63,41 +87,141 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write(path: str | os.PathLike, write) -> Path:
-    """Call write(binary_file) on a temporary file beside `path`, then rename it over `path`.
+class OutputFile:
+    """One output, claimed before the work that fills it and written atomically after.
 
-    A reader never sees a half-written file, and a failed write leaves `path` untouched.
-    The file gets the usual permissions (0666 less the umask), not mkstemp's 0600.
+    `OutputFile(path)` checks the destination at once: an existing path that is not a
+    regular file (a FIFO, a device, a directory) is refused, a symlink is followed to its
+    target (the temporary file goes in the target's directory, so the rename replaces the
+    target and the link stays), and a temporary file is created beside it, so an unwritable
+    directory is found before rendering. `commit(write)` calls write(binary_file) and renames;
+    leaving the `with` block without a commit (an error, SIGINT, SIGTERM turned into
+    SystemExit) removes the temporary file. "-" (STDOUT) writes to standard output instead.
+    Raises OutputError (a ValueError: bad destination) or OSError, each starting with `field`.
     """
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+
+    def __init__(self, path: str | os.PathLike, field: str = "path"):
+        from .inputs import check_regular, kind_of, show_path
+
+        self.field = field
+        self.tmp: str | None = None
+        self.stdout = os.fspath(path) == STDOUT
+        if self.stdout:
+            self.path = Path(STDOUT)
+            return
+        name = os.fspath(path)
+        if "\x00" in name:
+            raise OutputError(f"{field}: the path contains a NUL byte: {show_path(name)!r}")
+        target = Path(os.path.realpath(name))           # through every symlink, to the real file
+        self.mode = 0o666 & ~_umask()
+        try:
+            info = os.stat(target)
+        except FileNotFoundError:
+            info = None
+        except OSError:
+            check_regular(name, field, error=OutputError)  # one line for loops, permissions ...
+            raise
+        if info is not None:
+            if not stat.S_ISREG(info.st_mode):
+                raise OutputError(f"{field}: {show_path(name)} is {kind_of(info.st_mode)}; "
+                                 f"refusing to replace it (give a regular file)")
+            self.mode = stat.S_IMODE(info.st_mode)       # replacing a file keeps its permissions
+        directory = target.parent
+        if not directory.is_dir():
+            raise OutputError(f"{field}: directory does not exist: {show_path(directory)}")
+        self.path = target
+        try:
+            fd, self.tmp = tempfile.mkstemp(prefix=f".{target.name[:64]}.", suffix=".tmp", dir=directory)
+        except OSError as exc:
+            raise OSError(exc.errno, f"{field}: cannot write in {show_path(directory)}: "
+                                     f"{exc.strerror or exc}") from None
+        os.close(fd)
+
+    def commit(self, write) -> Path:
+        if self.stdout:
+            import sys
+
+            buffer = io.BytesIO()                       # whole image first: no half PNG on a pipe
+            write(buffer)
+            sys.stdout.flush()
+            sys.stdout.buffer.write(buffer.getvalue())
+            sys.stdout.buffer.flush()
+            return self.path
+        if self.tmp is None:
+            raise OutputError(f"{self.field}: this output was already written or discarded")
+        try:
+            with open(self.tmp, "wb") as handle:
+                write(handle)
+            os.chmod(self.tmp, self.mode)
+            os.replace(self.tmp, self.path)
+        except OSError as exc:
+            from .inputs import show_path
+
+            raise OSError(exc.errno, f"{self.field}: cannot write {show_path(self.path)}: "
+                                     f"{exc.strerror or exc}") from None
+        finally:
+            self.discard()
+        self.tmp = None
+        return self.path
+
+    def discard(self) -> None:
+        """Remove the temporary file if it is still there (nothing was committed)."""
+        tmp, self.tmp = self.tmp, None
+        if tmp is not None and os.path.lexists(tmp):
             os.unlink(tmp)
-        raise
-    return path
+
+    def __enter__(self) -> "OutputFile":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.discard()
 
 
-def save_png(image: np.ndarray, path: str | os.PathLike) -> Path:
-    """Write an (H, W, 3|4) uint8 image to `path` atomically (temporary file, then rename)."""
+def atomic_write(path: str | os.PathLike, write, field: str = "path") -> Path:
+    """Call write(binary_file) on a temporary file beside `path`'s target, then rename it there.
+
+    A reader never sees a half-written file, a failed write leaves `path` untouched, an
+    existing non-regular `path` is refused and a symlink is written through (OutputFile).
+    A new file gets the usual permissions (0666 less the umask), not mkstemp's 0600.
+    """
+    with OutputFile(path, field) as output:
+        return output.commit(write)
+
+
+def encode_image(image: np.ndarray, handle, format: str = "PNG") -> None:
+    """Write an (H, W, 3|4) uint8 image to a binary file in a Pillow format (JPEG drops alpha)."""
     from PIL import Image
 
     image = np.ascontiguousarray(image)
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
         raise ValueError(f"image: expected (H, W, 3|4) uint8, got {image.shape} {image.dtype}")
-    mode = "RGBA" if image.shape[2] == 4 else "RGB"
-    return atomic_write(path, lambda handle: Image.fromarray(image, mode).save(handle, format="PNG"))
+    if format == "JPEG":
+        image = np.ascontiguousarray(image[..., :3])
+    img = Image.fromarray(image, "RGBA" if image.shape[2] == 4 else "RGB")
+    options = {"JPEG": {"quality": 95}, "WEBP": {"lossless": True}, "TIFF": {"compression": "tiff_deflate"}}
+    img.save(handle, format=format, **options.get(format, {}))
 
 
-def load_png(path: str | os.PathLike) -> np.ndarray:
-    """Read a PNG as (H, W, 4) uint8 (RGB images get alpha 255)."""
+def save_image(image: np.ndarray, path: str | os.PathLike, field: str = "path") -> Path:
+    """Write an image in the format its extension names (PNG, JPEG, WebP, TIFF), atomically."""
+    format = image_format(path, field)
+    return atomic_write(path, lambda handle: encode_image(image, handle, format), field)
+
+
+def save_png(image: np.ndarray, path: str | os.PathLike) -> Path:
+    """Write an (H, W, 3|4) uint8 image to `path` as PNG, atomically (temporary file, then rename)."""
+    return atomic_write(path, lambda handle: encode_image(image, handle, "PNG"))
+
+
+def load_png(path: str | os.PathLike, field: str = "image") -> np.ndarray:
+    """Read a PNG (or any image Pillow reads) as (H, W, 4) uint8; RGB images get alpha 255.
+
+    The file must be a regular file (inputs.read_regular), so a FIFO cannot block the read.
+    """
     from PIL import Image
 
-    with Image.open(path) as img:
+    from .inputs import read_regular
+
+    data = read_regular(path, field, error=ValueError)
+    with Image.open(io.BytesIO(data)) as img:
         return np.asarray(img.convert("RGBA")).copy()

@@ -117,7 +117,9 @@ def eye_light(light, view: np.ndarray) -> EyeLight:
     if kind != LIGHT_DIRECTIONAL:
         position = (to_eye @ np.append(light.position, 1.0))[:3]
     if kind != LIGHT_POINT:
-        travel = to_eye[:3, :3] @ np.asarray(light.direction, dtype=np.float64)
+        # Divide by the largest component first: squaring 1e-170 would underflow to a zero norm.
+        direction = np.asarray(light.direction, dtype=np.float64)
+        travel = to_eye[:3, :3] @ (direction / np.max(np.abs(direction)))
         travel = travel / np.linalg.norm(travel)
         if kind == LIGHT_DIRECTIONAL:
             position = -travel          # towards the light

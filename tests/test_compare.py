@@ -3,6 +3,7 @@ diff image colours and the `renderer compare` command body."""
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -241,7 +242,10 @@ def test_flip_unavailable_is_reported(monkeypatch):
     assert report.flip_mean is None and "not installed" in report.flip_note
     assert report.passed                                   # no FLIP limit asked for
     assert "unavailable" in str(report)
-    assert compare(image, image, flip=0.1).flip_mean == 0.0   # identical: 0 by definition
+    # Identical images: no FLIP figure either, since none was computed (issue 9: it said 0.00000 ok).
+    same = compare(image, image)
+    assert same.flip_mean is None and "FLIP mean" in str(same) and "0.00000" not in str(same)
+    assert not compare(image, image, flip=0.1).passed
     limited = compare(other, image, flip=0.1)
     assert not limited.passed
     assert any("unavailable" in reason for reason in limited.failures)
@@ -348,7 +352,7 @@ def test_command_flip_limit(png_pair, capsys):
 
 def test_command_missing_file(png_pair):
     a, b, _ = png_pair
-    with pytest.raises(RendererError, match="no such file") as info:
+    with pytest.raises(RendererError, match="file not found") as info:
         run_compare_command(a, b, max_abs=2, flip=None, diff_path=None)
     assert "\n" not in str(info.value) and str(a) in str(info.value)
 
@@ -361,11 +365,14 @@ def test_command_unreadable_file(png_pair):
     assert "\n" not in str(info.value)
 
 
-def test_command_size_mismatch(png_pair):
+def test_command_size_mismatch_is_a_failed_comparison(png_pair, tmp_path, capsys):
     a, b, expected = png_pair
     save_png(expected[:, :-3], a)
-    with pytest.raises(RendererError, match=r"size mismatch: .* is 61x48, .* is 64x48"):
-        run_compare_command(a, b, max_abs=2, flip=None, diff_path=None)
+    diff = tmp_path / "d.png"
+    assert run_compare_command(a, b, max_abs=2, flip=None, diff_path=diff) == 1
+    out = capsys.readouterr().out
+    assert re.search(r"size mismatch: .* is 61x48, .* is 64x48", out) and "result: FAIL" in out
+    assert not diff.exists() and not list(tmp_path.glob(".d.png.*"))     # nothing half-made
 
 
 def test_command_bad_tolerance_and_diff_path(png_pair, tmp_path):
@@ -392,9 +399,9 @@ def test_cli_compare_exit_codes(png_pair, tmp_path, capsys):
     assert main(["compare", str(a), str(b), "--max-abs", "255"]) == 0
     assert main(["compare", str(tmp_path / "missing.png"), str(b)]) == 2
     save_png(expected[:-1], a)
-    assert main(["compare", str(a), str(b)]) == 2
-    err = capsys.readouterr().err
-    assert "size mismatch" in err
+    capsys.readouterr()
+    assert main(["compare", str(a), str(b)]) == 1          # different sizes: a failed comparison
+    assert "size mismatch" in capsys.readouterr().out
 
 
 def test_compare_imports_only_numpy():
