@@ -114,15 +114,18 @@ def _cmd_render(args) -> int:
 
     from .frame import encode_image, image_format
     from .gl import Renderer
+    from .prepare import MeshCache, prepare_frame
     from .scene_input import as_scene
 
     image_type = image_format(args.output, "--output")
     with contextlib.ExitStack() as stack:
         output, depth_output = _outputs(stack, ("--output", args.output), ("--depth", args.depth))
-        scene = as_scene(_scene_path(args.scene))        # validate before creating a context
+        scene = as_scene(_scene_path(args.scene))
+        # Every input (mesh and patch files too) is read and checked before a context exists.
+        prepared = prepare_frame(scene, args.width, args.height, shading=args.shading, cache=MeshCache())
         with Renderer(args.width, args.height, backend=args.backend, samples=args.samples,
                       require_gpu=args.require_gpu) as renderer:
-            frame = renderer.render(scene, shading=args.shading, depth=bool(args.depth))
+            frame = renderer.render_prepared(prepared, depth=bool(args.depth))
         if depth_output is not None:
             depth_output.commit(lambda handle: np.save(handle, frame.depth))
         output.commit(lambda handle: encode_image(frame.color, handle, image_type))
