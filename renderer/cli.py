@@ -93,14 +93,14 @@ def _scene_path(arg: str | None) -> Path:
 def _outputs(stack: contextlib.ExitStack, *named: tuple[str, str | None]) -> list:
     """Claim every output (OutputFile) before any work: each checked, none the same file."""
     from .errors import OutputError
-    from .frame import STDOUT, OutputFile
+    from .frame import STDOUT, claim
 
     claimed, seen = [], {}
     for field, path in named:
         if path is None:
             claimed.append(None)
             continue
-        output = stack.enter_context(OutputFile(path, field))
+        output = claim(stack, path, field)
         key = STDOUT if output.stdout else os.path.normcase(str(output.path))
         if key in seen:
             raise OutputError(f"{field}: the same file as {seen[key]}: {path[:100]}")

@@ -369,7 +369,7 @@ def run_compare_command(a_path, b_path, max_abs=2, flip=None, diff_path=None) ->
     found before the report is printed.
     """
     from renderer.errors import RendererError
-    from renderer.frame import OutputFile, encode_image, image_format
+    from renderer.frame import claim, encode_image, image_format
 
     if isinstance(max_abs, bool) or not isinstance(max_abs, Real) or not max_abs >= 0:
         raise RendererError(f"--max-abs: must be a number >= 0, got {max_abs!r}")
@@ -380,7 +380,7 @@ def run_compare_command(a_path, b_path, max_abs=2, flip=None, diff_path=None) ->
                             "pip install 'renderer[flip]'")
     diff_type = image_format(diff_path, "--diff") if diff_path is not None else None
     with contextlib.ExitStack() as stack:
-        diff = stack.enter_context(OutputFile(diff_path, "--diff")) if diff_path is not None else None
+        diff = claim(stack, diff_path, "--diff") if diff_path is not None else None
         actual = _load(a_path, "A")
         expected = _load(b_path, "B")
         out = sys.stderr if diff is not None and diff.stdout else sys.stdout

@@ -5,10 +5,13 @@ Images are (H, W, 4) uint8 with row 0 at the top; depth is window depth in
 """
 from __future__ import annotations
 
+import contextlib
 import io
 import os
+import signal
 import stat
 import tempfile
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -177,6 +180,28 @@ class OutputFile:
         self.discard()
 
 
+@contextlib.contextmanager
+def signals_deferred():
+    """Hold SIGINT and SIGTERM until the block ends (main thread, POSIX), so that a temporary
+    file created inside it is registered for removal before a signal can unwind the stack."""
+    mask = getattr(signal, "pthread_sigmask", None)
+    if mask is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = mask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        mask(signal.SIG_SETMASK, held)
+
+
+def claim(stack: contextlib.ExitStack, path: str | os.PathLike, field: str = "path") -> "OutputFile":
+    """OutputFile(path, field) entered on `stack`, with no moment at which a signal could leave
+    its temporary file behind."""
+    with signals_deferred():
+        return stack.enter_context(OutputFile(path, field))
+
+
 def atomic_write(path: str | os.PathLike, write, field: str = "path") -> Path:
     """Call write(binary_file) on a temporary file beside `path`'s target, then rename it there.
 
@@ -184,8 +209,8 @@ def atomic_write(path: str | os.PathLike, write, field: str = "path") -> Path:
     existing non-regular `path` is refused and a symlink is written through (OutputFile).
     A new file gets the usual permissions (0666 less the umask), not mkstemp's 0600.
     """
-    with OutputFile(path, field) as output:
-        return output.commit(write)
+    with contextlib.ExitStack() as stack:
+        return claim(stack, path, field).commit(write)
 
 
 def encode_image(image: np.ndarray, handle, format: str = "PNG") -> None:

@@ -1,0 +1,277 @@
+"""Files in and out (issue 9, section 5): outputs claimed before rendering and written
+atomically through symlinks, never over a FIFO or device; formats from the extension;
+inputs read only as regular files, a mesh's references only inside its own directory."""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from renderer.cli import main
+from renderer.frame import load_png
+
+DATA = Path(__file__).parent / "data" / "scenes"
+MINIMAL = DATA / "minimal.toml"
+SIZE = ["--width", "16", "--height", "12"]
+TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+
+
+@contextlib.contextmanager
+def fails_after(seconds: int):
+    """Turn a hang into a failure (SIGALRM), so a regression cannot block the whole run."""
+    def expire(signum, frame):
+        raise TimeoutError(f"still running after {seconds} s: a read blocked")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def error_line(capsys, command: str = "render") -> str:
+    err = capsys.readouterr().err
+    lines = err.splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0].removeprefix(f"renderer {command}: error: ")
+
+
+@pytest.fixture
+def no_rendering(monkeypatch):
+    """A Renderer must not even be created: the destination is checked first."""
+    from renderer import gl
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a Renderer was created before the destination was checked")
+
+    monkeypatch.setattr(gl.Renderer, "__init__", refuse)
+
+
+# ------------------------------------------------------------------ outputs
+
+def _fifo(path: Path) -> None:
+    os.mkfifo(path)
+
+
+def _directory(path: Path) -> None:
+    path.mkdir()
+
+
+def _device(path: Path) -> None:
+    if os.geteuid() != 0:
+        pytest.skip("making a device node needs root")
+    os.mknod(path, 0o644 | 0o020000, os.makedev(1, 3))       # a character device like /dev/null
+
+
+@pytest.mark.parametrize("make, kind", [(_fifo, "a FIFO"), (_directory, "a directory"),
+                                        (_device, "a character device")])
+@pytest.mark.parametrize("option", ["-o", "--depth"])
+def test_existing_output_that_is_not_a_regular_file_is_refused(tmp_path, capsys, no_rendering,
+                                                               make, kind, option):
+    target = tmp_path / ("out.png" if option == "-o" else "out.npy")
+    make(target)
+    before = os.lstat(target)
+    argv = ["render", str(MINIMAL), *SIZE, "-o", str(target) if option == "-o" else str(tmp_path / "x.png")]
+    if option == "--depth":
+        argv += ["--depth", str(target)]
+    assert main(argv) == 2
+    field = "--output" if option == "-o" else "--depth"
+    assert error_line(capsys).startswith(f"{field}: {target} is {kind}; refusing to replace it")
+    after = os.lstat(target)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino)   # still the same node
+    assert sorted(p.name for p in tmp_path.iterdir()) == [target.name]       # no temporary left
+
+
+def test_output_symlink_is_written_through_to_its_target(tmp_path, backend, capsys):
+    real_dir, link_dir = tmp_path / "real", tmp_path / "links"
+    real_dir.mkdir(), link_dir.mkdir()
+    target = real_dir / "image.png"
+    target.write_bytes(b"old")
+    os.chmod(target, 0o640)
+    link = link_dir / "image.png"
+    link.symlink_to(target)
+    assert main(["render", str(MINIMAL), "-o", str(link), *SIZE, "--backend", backend]) == 0, capsys.readouterr()
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert load_png(target).shape == (12, 16, 4)
+    assert oct(os.stat(target).st_mode & 0o777) == oct(0o640)       # replacing keeps the permissions
+    assert [p.name for p in real_dir.iterdir()] == ["image.png"]
+    assert [p.name for p in link_dir.iterdir()] == ["image.png"]
+
+
+def test_dangling_output_symlink_creates_its_target(tmp_path, backend):
+    link, target = tmp_path / "link.png", tmp_path / "sub" / "new.png"
+    target.parent.mkdir()
+    link.symlink_to(target)
+    assert main(["render", str(MINIMAL), "-o", str(link), *SIZE, "--backend", backend]) == 0
+    assert link.is_symlink() and load_png(target).shape == (12, 16, 4)
+
+
+def test_output_symlink_loop_and_missing_directory(tmp_path, capsys, no_rendering):
+    (tmp_path / "a.png").symlink_to("b.png")
+    (tmp_path / "b.png").symlink_to("a.png")
+    assert main(["render", str(MINIMAL), "-o", str(tmp_path / "a.png"), *SIZE]) == 2
+    assert error_line(capsys).startswith("--output: symbolic link loop:")
+    assert main(["render", str(MINIMAL), "-o", str(tmp_path / "no" / "x.png"), *SIZE]) == 2
+    assert error_line(capsys).startswith("--output: directory does not exist:")
+
+
+def test_unwritable_directory_names_the_option(tmp_path, capsys, no_rendering, monkeypatch):
+    import tempfile
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", denied)
+    assert main(["render", str(MINIMAL), "-o", str(tmp_path / "x.png"), *SIZE]) == 2
+    assert error_line(capsys) == f"--output: cannot write in {tmp_path}: Permission denied"
+
+
+def test_output_and_depth_may_not_be_one_file(tmp_path, capsys, no_rendering):
+    out = tmp_path / "same.png"
+    assert main(["render", str(MINIMAL), "-o", str(out), "--depth", str(out), *SIZE]) == 2
+    assert error_line(capsys).startswith("--depth: the same file as --output")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_scene_leaves_no_temporary_file(tmp_path, capsys):
+    (tmp_path / "bad.toml").write_text("lighting = 3\n")
+    assert main(["render", str(tmp_path / "bad.toml"), "-o", str(tmp_path / "x.png"), *SIZE]) == 2
+    assert [p.name for p in tmp_path.iterdir()] == ["bad.toml"]
+
+
+@pytest.mark.parametrize("suffix, fmt", [(".png", "PNG"), (".jpg", "JPEG"), (".jpeg", "JPEG"),
+                                         (".webp", "WEBP"), (".tif", "TIFF"), (".TIFF", "TIFF")])
+def test_format_follows_the_extension(tmp_path, backend, suffix, fmt):
+    out = tmp_path / f"out{suffix}"
+    assert main(["render", str(MINIMAL), "-o", str(out), *SIZE, "--backend", backend]) == 0
+    with Image.open(out) as image:
+        assert image.format == fmt and image.size == (16, 12)
+    if fmt in ("PNG", "WEBP", "TIFF"):                           # the lossless ones keep every pixel
+        png = tmp_path / "ref.png"
+        main(["render", str(MINIMAL), "-o", str(png), *SIZE, "--backend", backend])
+        assert np.array_equal(load_png(out), load_png(png))
+
+
+@pytest.mark.parametrize("name", ["out.bmp", "out", "out.png.gz"])
+def test_unknown_extension_is_refused(tmp_path, capsys, no_rendering, name):
+    assert main(["render", str(MINIMAL), "-o", str(tmp_path / name), *SIZE]) == 2
+    assert error_line(capsys).startswith("--output: unsupported image extension")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_dash_writes_png_to_standard_output(tmp_path, backend, capsysbinary, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["render", str(MINIMAL), "-o", "-", *SIZE, "--backend", backend]) == 0
+    captured = capsysbinary.readouterr()
+    assert captured.out.startswith(b"\x89PNG\r\n\x1a\n")
+    import io
+
+    with Image.open(io.BytesIO(captured.out)) as image:
+        assert image.size == (16, 12)
+    assert b"wrote -" in captured.err
+    assert list(tmp_path.iterdir()) == []                       # no file named "-"
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signal_removes_the_temporary_file(tmp_path, signum, code):
+    out = tmp_path / "big.png"
+    scene = Path(__file__).resolve().parents[1] / "scenes" / "teapots.toml"
+    proc = subprocess.Popen([sys.executable, "-m", "renderer", "render", str(scene), "-o", str(out),
+                             "--width", "1600", "--height", "1200"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".big.png.*.tmp")):              # the output is claimed ...
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.002)
+    proc.send_signal(signum)                                       # ... and the run is stopped
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert b"Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ inputs
+
+def test_mesh_references_stay_inside_the_mesh_directory(tmp_path, monkeypatch):
+    from renderer import inputs
+    from renderer.mesh import load_mesh_file
+
+    mesh_dir = tmp_path / "a" / "b"
+    mesh_dir.mkdir(parents=True)
+    (tmp_path / "outside.mtl").write_text("newmtl m\nKd 1 0 0\n")
+    (mesh_dir / "escape.mtl").symlink_to(tmp_path / "outside.mtl")
+    (mesh_dir / "inside.mtl").write_text("newmtl m\nKd 0 1 0\n")
+    opened = []
+    real_read = inputs.read_regular
+
+    def spy(path, *args, **kwargs):
+        opened.append(Path(path))
+        return real_read(path, *args, **kwargs)
+
+    monkeypatch.setattr(inputs, "read_regular", spy)
+    for reference in ("../../outside.mtl", "../../../../../../../../etc/passwd", "/etc/passwd",
+                      "escape.mtl", "inside.mtl"):
+        opened.clear()
+        (mesh_dir / "m.obj").write_text(f"mtllib {reference}\n{TRIANGLE}")
+        assert load_mesh_file(mesh_dir / "m.obj").triangle_count == 1
+        assert opened[0] == mesh_dir / "m.obj"
+        assert all(p.resolve().is_relative_to(mesh_dir.resolve()) for p in opened), (reference, opened)
+        assert (len(opened) == 2) == (reference == "inside.mtl"), (reference, opened)
+
+
+def test_restricted_resolver_refuses_what_is_outside_or_not_a_file(tmp_path):
+    from renderer.inputs import restricted_resolver
+
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "ok.mtl").write_bytes(b"newmtl a\n")
+    os.mkfifo(tmp_path / "sub" / "pipe.mtl")
+    resolver = restricted_resolver(tmp_path / "sub", "mesh")
+    assert resolver.get("ok.mtl") == b"newmtl a\n"
+    assert resolver.get("./x/../ok.mtl") == b"newmtl a\n"
+    with fails_after(20):
+        for name in ("../sub/../../etc/passwd", "/etc/passwd", "pipe.mtl", ".", "a\x00b", "missing.mtl"):
+            with pytest.raises(FileNotFoundError):
+                resolver.get(name)
+
+
+def test_mtllib_fifo_does_not_hang(tmp_path):
+    os.mkfifo(tmp_path / "pipe.mtl")
+    (tmp_path / "m.obj").write_text(f"mtllib pipe.mtl\n{TRIANGLE}")
+    (tmp_path / "s.toml").write_text('[[objects]]\nmesh = "m.obj"\n')
+    result = subprocess.run([sys.executable, "-m", "renderer", "render", str(tmp_path / "s.toml"),
+                             "-o", str(tmp_path / "x.png"), *SIZE], capture_output=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+
+
+def test_fifo_swapped_in_after_the_check_is_caught_on_the_descriptor(tmp_path, monkeypatch):
+    from renderer import inputs
+    from renderer.errors import SceneError
+
+    os.mkfifo(tmp_path / "late.obj")
+    monkeypatch.setattr(inputs, "check_regular", lambda *args, **kwargs: None)   # the race won
+    with fails_after(20), pytest.raises(SceneError, match="mesh: a FIFO, not a regular file"):
+        inputs.read_regular(tmp_path / "late.obj", "mesh")
+
+
+@pytest.mark.parametrize("which", ["A", "B"])
+def test_compare_input_that_is_a_fifo(tmp_path, capsys, which):
+    from renderer.frame import save_png
+
+    good = tmp_path / "good.png"
+    save_png(np.zeros((4, 4, 4), np.uint8), good)
+    os.mkfifo(tmp_path / "pipe.png")
+    args = [str(tmp_path / "pipe.png"), str(good)] if which == "A" else [str(good), str(tmp_path / "pipe.png")]
+    with fails_after(20):
+        assert main(["compare", *args]) == 2
+    assert error_line(capsys, "compare").startswith(f"{which} image {tmp_path / 'pipe.png'}: a FIFO")
