@@ -172,3 +172,32 @@ def test_multi_line_messages_become_one_line(capsys, monkeypatch, tmp_path):
     render_bad([str(CORPUS.parent / "data" / "scenes" / "minimal.toml")], tmp_path, capsys,
                "could not create a context; tried: egl: no osmesa: no")
 
+
+
+def test_spot_direction_of_1e_170_is_normalized_without_underflow():
+    """1e-170 squared underflows to 0: the normalization scales by the largest component first."""
+    import warnings
+
+    import numpy as np
+
+    from renderer import reference
+    from renderer.prepare import prepare_frame
+    from renderer.scene import Scene
+
+    def frame(direction):
+        scene = Scene.from_dict({
+            "camera": {"eye": [0, 3, 6], "target": [0, 0, 0]},
+            "lights": [{"type": "spot", "position": [0, 3, 0], "direction": direction,
+                        "cutoff": 25.0, "exponent": 2.0}],
+            "objects": [{"mesh": "plane", "scale": [3, 1, 3]}],
+        })
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")                 # no RuntimeWarning either
+            prepared = prepare_frame(scene, 40, 30)
+        return prepared.lights[0].axis, reference.render_prepared(prepared).color
+
+    axis, image = frame([1e-170, -1e-170, -1e-170])
+    unit_axis, unit_image = frame([1.0, -1.0, -1.0])
+    np.testing.assert_array_equal(axis, unit_axis)
+    assert np.array_equal(image, unit_image)
+    assert len(np.unique(image.reshape(-1, 4), axis=0)) > 10          # the cone lights the plane

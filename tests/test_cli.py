@@ -109,3 +109,68 @@ def test_check_compares_gpu_with_reference(tmp_path, backend, capsys):
 def test_check_bad_scene_exits_2(capsys):
     assert main(["check", str(DATA / "bad_near.toml")]) == 2
     assert "camera.near" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- compare, --version, --help
+
+def _pngs(tmp_path, a_shape=(12, 16), b_shape=(12, 16)):
+    from renderer.frame import save_png
+
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    save_png(np.full(a_shape + (4,), 200, np.uint8), a)
+    save_png(np.full(b_shape + (4,), 200, np.uint8), b)
+    return str(a), str(b)
+
+
+def test_compare_of_different_sizes_is_a_failed_comparison(tmp_path, capsys):
+    a, b = _pngs(tmp_path, (12, 16), (12, 17))
+    assert main(["compare", a, b]) == 1
+    captured = capsys.readouterr()
+    assert "size mismatch" in captured.out and "result: FAIL" in captured.out and captured.err == ""
+
+
+def test_compare_flip_without_flip_evaluator_says_what_to_install(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "flip_evaluator", None)        # makes the import fail
+    a, b = _pngs(tmp_path)
+    assert main(["compare", a, b, "--flip", "0.1"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""                                      # no report, no FAIL
+    assert captured.err.strip() == ("renderer compare: error: --flip: FLIP needs the flip-evaluator "
+                                    "package: pip install 'renderer[flip]'")
+
+
+def test_compare_identical_images_without_flip_claims_no_flip_figure(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "flip_evaluator", None)
+    a, b = _pngs(tmp_path)
+    assert main(["compare", a, b]) == 0
+    out = capsys.readouterr().out
+    flip_row = next(line for line in out.splitlines() if line.startswith("FLIP mean"))
+    assert "unavailable" in flip_row and "0.00000" not in flip_row and "ok" not in flip_row
+
+
+def test_compare_diff_into_a_missing_directory_is_found_before_the_report(tmp_path, capsys):
+    a, b = _pngs(tmp_path)
+    assert main(["compare", a, b, "--diff", str(tmp_path / "no" / "d.png")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("renderer compare: error: --diff: directory does not exist")
+
+
+def test_version(capsys):
+    import renderer
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"renderer {renderer.__version__}"
+
+
+def test_render_help_shows_the_defaults(capsys):
+    import re
+
+    with pytest.raises(SystemExit):
+        main(["render", "--help"])
+    options = capsys.readouterr().out.split("options:", 1)[1]
+    for option, default in (("--width WIDTH", "640"), ("--height HEIGHT", "480"),
+                            ("--samples {1,2,4}", "1")):
+        assert re.search(re.escape(option) + r"\s+[^-]*\(default: " + default + r"\)", options), options
