@@ -2,7 +2,7 @@
 
 Hypothesis mutates one value, key or type of scenes/teapot.toml or scenes/teapots.toml,
 writes the TOML, and runs `renderer render` in-process. A mutation that happens to be
-valid must render (exit 0); any other must exit 2 with exactly one line of at most 300
+valid must render (exit 0) and agree with the reference (`renderer check`); any other must exit 2 with exactly one line of at most 300
 characters on stderr that names the field, no traceback, and nothing written.
 """
 from __future__ import annotations
@@ -11,6 +11,8 @@ import contextlib
 import io
 import json
 import math
+import re
+import sys
 import tempfile
 import tomllib
 from pathlib import Path
@@ -27,6 +29,10 @@ SHIPPED = {name: tomllib.loads((scenes_dir() / name).read_text(encoding="utf-8")
 # Tessellation sizes: their limits belong to the resource checks (issue 9, section 3); a random
 # 1e-300 here asks for a mesh of unbounded size, so they are varied only in type, not in size.
 SIZE_KEYS = ("subdivisions", "tolerance", "tolerance_px", "segments")
+
+
+FIELD_PATH = re.compile(r"(background|ambient|lighting|camera|lights|materials|objects)\b|unknown key ")
+MATERIAL_REFERENCE = re.compile(r"objects\[\d+\]\.material: unknown material ")
 
 
 # ------------------------------------------------------------------ a TOML writer (inline form)
@@ -52,7 +58,12 @@ def toml_value(value) -> str:
 
 
 def toml_document(scene: dict) -> str:
-    return "".join(f"{json.dumps(key)} = {toml_value(value)}\n" for key, value in scene.items())
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(limit, 20_000))          # NESTED_400 is written recursively
+    try:
+        return "".join(f"{json.dumps(key)} = {toml_value(value)}\n" for key, value in scene.items())
+    finally:
+        sys.setrecursionlimit(limit)
 
 
 # ------------------------------------------------------------------ where and how to mutate
@@ -79,13 +90,19 @@ def field_names(path) -> set[str]:
     return {n for n in names if n}
 
 
+NESTED_400 = 1.0
+for _ in range(400):
+    NESTED_400 = [NESTED_400]
 finite = st.floats(allow_nan=False, allow_infinity=False)
 extreme = st.sampled_from([0.0, -0.0, -1.0, 1e39, -1e39, 1e300, 1e-300, 1e-170, 5e-324, 1e16,
                            math.inf, -math.inf, math.nan, 2.0 ** 63, 181.0, 1e6 + 1])
 numbers = st.one_of(finite, extreme, st.integers(-2 ** 70, 2 ** 70))
+# Values that broke the command before (issue 9): drawn often, not left to chance.
+SPECIALS = ["x" * 100_000, "é" * 500, "\x00", "a\x00b.obj", NESTED_400, [[[[[[[[[[1.0]]]]]]]]]],
+            {"a": {"b": {"c": {"d": [1.0]}}}}, 1e39, -1e39, 1e300, 1e-300, 2 ** 63, "nope.bpt", "x.obj"]
 leaves = st.one_of(numbers, st.booleans(), st.text(max_size=30),
-                   st.sampled_from(["teapot", "cube", "sphere", "x.obj", "nope.bpt", "spot",
-                                    "directional", "camera", "default", "ortho", "\x00", "é" * 500]))
+                   st.sampled_from(["teapot", "cube", "sphere", "spot", "directional", "camera",
+                                    "default", "ortho", "phong", "blinn", "world"]))
 values = st.recursive(leaves, lambda inner: st.one_of(st.lists(inner, max_size=5),
                                                       st.dictionaries(st.text(max_size=8), inner,
                                                                       max_size=3)), max_leaves=12)
@@ -101,11 +118,18 @@ def mutations(draw):
     for step in path[:-1]:
         parent = parent[step]
     last = path[-1]
-    kinds = ["replace", "vector"] + (["delete", "rename", "add"] if isinstance(parent, dict) else [])
+    kinds = ["replace", "special", "vector"] + (["delete", "rename", "add"] if isinstance(parent, dict) else [])
     kind = draw(st.sampled_from(kinds))
     names = field_names(path)
-    if kind in ("replace", "vector"):
-        value = draw(values if kind == "replace" else vectors)
+    if kind in ("replace", "special", "vector"):
+        old = parent[last]
+        if kind == "special":
+            value = draw(st.sampled_from(SPECIALS))
+        elif kind == "vector" and isinstance(old, list) and old and all(isinstance(x, float) for x in old):
+            value = list(old)                                # one component made extreme
+            value[draw(st.integers(0, len(old) - 1))] = draw(extreme)
+        else:
+            value = draw(values if kind == "replace" else vectors)
         if last in SIZE_KEYS and isinstance(value, (int, float)) and not isinstance(value, bool):
             value = str(value)                               # see SIZE_KEYS
         parent[last] = value
@@ -145,6 +169,11 @@ def test_mutated_shipped_scene_is_rendered_or_rejected_in_one_line(mutation):
         where = f"{kind} at {path}"
         if code == 0:
             assert [p.name for p in out_dir.iterdir()] == ["image.png"], where
+            # Accepted means right: the GPU frame agrees with the float64 reference (a colour
+            # beyond float32, say, would be inf on the GPU only).
+            with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+                checked = main(["check", str(scene_file), "--width", "16", "--height", "12"])
+            assert checked == 0, (where, stdout.getvalue()[-2000:], stderr.getvalue())
             return
         assert code == 2, (where, err)
         assert "Traceback" not in err, (where, err)
@@ -153,7 +182,10 @@ def test_mutated_shipped_scene_is_rendered_or_rejected_in_one_line(mutation):
         assert len(lines[0]) <= MESSAGE_LIMIT, (where, lines[0])
         assert stdout.getvalue() == "", where
         assert list(out_dir.iterdir()) == [], where               # nothing written, no temporary
-        if "TOML syntax error" in lines[0]:
+        body = lines[0].removeprefix("renderer render: error: ").removeprefix(f"{scene_file}: ")
+        if body.startswith("TOML syntax error"):
             return                                                 # a key or string TOML refuses
+        assert FIELD_PATH.match(body), (where, body)               # starts with a field path
         shown = _printable(names) | names
-        assert any(n in lines[0] for n in shown), (where, sorted(shown), lines[0])
+        # It names the mutated field, or the reference a removed material broke.
+        assert any(n in body for n in shown) or MATERIAL_REFERENCE.match(body), (where, sorted(shown), body)
