@@ -96,6 +96,10 @@ def _show(value: Any, depth: int = 0) -> str:
     return text
 
 
+def _cut(text: str) -> str:
+    return text if len(text) <= _SHOW_LIMIT else text[: _SHOW_LIMIT - 3] + "..."
+
+
 def _key(name: Any) -> str:
     """A table key for a field path, cut to _KEY_LIMIT characters."""
     text = name if isinstance(name, str) else _show(name)
@@ -632,7 +636,7 @@ class Scene:
             if obj.material not in materials:
                 raise _err(f"objects[{i}].material",
                            f"unknown material {_show(obj.material)} "
-                           f"(defined: {_show(sorted(materials))[1:-1]})")
+                           f"(defined: {_cut(', '.join(_key(m) for m in sorted(materials)))})")
         _set(self, "objects", objects)
         if self.source is not None:
             _set(self, "source", Path(self.source))
