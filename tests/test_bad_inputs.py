@@ -201,3 +201,23 @@ def test_spot_direction_of_1e_170_is_normalized_without_underflow():
     np.testing.assert_array_equal(axis, unit_axis)
     assert np.array_equal(image, unit_image)
     assert len(np.unique(image.reshape(-1, 4), axis=0)) > 10          # the cone lights the plane
+
+
+def test_tiny_up_and_rotation_axis_give_the_unit_frame():
+    import numpy as np
+
+    from renderer.prepare import prepare_frame
+    from renderer.scene import Scene
+
+    def prepared(up, axis, direction):
+        return prepare_frame(Scene.from_dict({
+            "camera": {"eye": [1, 2, 6], "up": up},
+            "lights": [{"type": "directional", "direction": direction}],
+            "objects": [{"mesh": "cube", "rotate": [30, *axis]}],
+        }), 32, 24)
+
+    tiny = prepared([0, 1e-170, 0], [0, 1e-170, 1e-170], [-1e-170, -1e-170, 0])
+    unit = prepared([0, 1, 0], [0, 1, 1], [-1, -1, 0])
+    np.testing.assert_allclose(tiny.view, unit.view, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tiny.draws[0].model_view, unit.draws[0].model_view, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(tiny.lights[0].position, unit.lights[0].position)
