@@ -239,6 +239,14 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                              ("the model-view-projection matrix", mvp)):
             _check_float32(f"objects[{index}]", what, matrix, "check scale and translate")
         mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z)
+        if mesh is not None:
+            # Vertices transform linearly, so the bounding box's corners bound every vertex on
+            # the GPU: a float32 mesh at 1e30 under a scale of 1e10 overflows there, not here.
+            corners = box_corners(mesh.bounds)
+            for space, matrix in (("eye", model_view), ("clip", mvp)):
+                _check_float32(f"objects[{index}]", f"the mesh's {space}-space extent",
+                               corners @ matrix[:, :3].T + matrix[:, 3],
+                               "check scale, translate and the size of the mesh")
         if mesh is None or bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen
         if object_shading == "flat":

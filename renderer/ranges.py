@@ -1,20 +1,21 @@
 """The number ranges the float32 GPU pipeline carries, checked wherever a number comes in.
 
-The GPU computes in float32 (max 3.4e38): lengths are squared in the shader and colours
-are multiplied by colours and by 1 / attenuation, so each kind of number gets a range
-whose products stay finite. docs/scene-format.md lists them.
+The GPU computes in float32 (max 3.4e38). Positions and matrices are checked against that
+range when a frame is prepared (prepare.py); the ranges here keep the shader's products
+finite: colours are multiplied by colours and by 1 / attenuation, so an inf times a zero
+(a NaN pixel the reference never makes) cannot occur. docs/scene-format.md lists them.
 """
 from __future__ import annotations
 
 import numpy as np
 
-COORD_MAX = 1e15          # |coordinate|: positions, vertices, control points, translate, near, far
-                          # (a distance squared, times attenuation c <= 1e6, stays below 1e38)
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+COORD_MAX = FLOAT32_MAX   # |coordinate| of a mesh vertex or .bpt control point (stored as float32)
 SIZE_MIN = 1e-15          # smallest |scale factor| and perspective near plane (1 / size <= 1e15)
 SCALE_RATIO_MAX = 1e11    # largest / smallest |scale factor|; inside normal_matrix's 1e12 singular limit
-COLOUR_MAX = 1e6          # colour components (light colour x material colour <= 1e12)
-ATTENUATION_MAX = 1e6     # each attenuation coefficient a, b, c
-ATTENUATION_MIN_A = 1e-6  # the constant term a: 1 / attenuation <= 1e6
+COLOUR_MAX = 1e6          # colour components: light colour x material colour <= 1e12
+ATTENUATION_MIN_A = 1e-20  # the constant term a: 1 / attenuation <= 1e20, so a lit colour <= 1e32
+                           # (b and c only shrink the factor: a far light's d (b + c d) = inf gives 0)
 EXPONENT_MAX = 1e6        # shininess and spot exponent
 
 

@@ -24,8 +24,8 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
 
 from renderer.errors import SceneError
 from renderer.inputs import check_regular, read_regular, show_path
-from renderer.ranges import (ATTENUATION_MAX, ATTENUATION_MIN_A, COLOUR_MAX, COORD_MAX, EXPONENT_MAX,
-                             SCALE_RATIO_MAX, SIZE_MIN)
+from renderer.ranges import (ATTENUATION_MIN_A, COLOUR_MAX, EXPONENT_MAX, SCALE_RATIO_MAX,
+                             SIZE_MIN)
 
 __all__ = [
     "Camera",
@@ -143,7 +143,7 @@ def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
     return x
 
 
-def _bounded(value: Any, name: str, limit: float = COORD_MAX) -> float:
+def _bounded(value: Any, name: str, limit: float) -> float:
     """A finite number with |x| <= limit (what the float32 pipeline carries, ranges.py)."""
     x = _number(value, name)
     if abs(x) > limit:
@@ -152,8 +152,11 @@ def _bounded(value: Any, name: str, limit: float = COORD_MAX) -> float:
     return x
 
 
-def _vector(value: Any, n: int, name: str, limit: float = COORD_MAX) -> tuple[float, ...]:
-    """A tuple of n finite Python floats with |x| <= limit from a list, tuple or 1-D array."""
+def _vector(value: Any, n: int, name: str, limit: float = math.inf) -> tuple[float, ...]:
+    """A tuple of n finite Python floats with |x| <= limit from a list, tuple or 1-D array.
+
+    Positions need no limit here: prepare_frame checks every matrix and eye-space light
+    position against float32's range, where the whole transform is known."""
     if isinstance(value, np.ndarray):
         items = value.tolist() if value.ndim == 1 else None
     elif isinstance(value, (list, tuple)):
@@ -293,13 +296,10 @@ class Camera:
                                          f"got {_show(self.aspect)}")
             _set(self, "aspect", aspect)
 
-        near = _bounded(self.near, p + "near")
+        near = _number(self.near, p + "near")
         far = _number(self.far, p + "far", allow_inf=True)
         if far == -math.inf:
             raise _err(p + "far", f"must be finite or inf, got {_show(self.far)}")
-        if math.isfinite(far) and abs(far) > COORD_MAX:
-            raise _err(p + "far", f"must be within +-{COORD_MAX:g} (the float32 range the GPU "
-                                  f"carries) or inf, got {_show(self.far)}")
         if far == math.inf and projection == "ortho":
             raise _err(p + "far", f"must be finite for the ortho projection (inf is only for "
                                   f"perspective and frustum), got {_show(self.far)}")
@@ -323,7 +323,7 @@ class Camera:
             elif value is None:
                 raise _err(p + b, f"required for the {projection} projection")
             else:
-                _set(self, b, _bounded(value, p + b))
+                _set(self, b, _number(value, p + b))
         if projection != "perspective":
             if self.left == self.right:
                 raise _err(p + "right", f"must differ from left = {_show(raw['left'])}, "
@@ -411,7 +411,7 @@ class Light:
         for name in ("ambient", "diffuse", "specular"):
             _set(self, name, _colour(getattr(self, name), 3, name))
 
-        att = _vector(self.attenuation, 3, "attenuation", limit=ATTENUATION_MAX)
+        att = _vector(self.attenuation, 3, "attenuation")
         a, b, c = att
         if kind == "directional" and att != (1.0, 0.0, 0.0):
             raise _err("attenuation", f"not used by directional lights (only point and spot), "
