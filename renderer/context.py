@@ -318,6 +318,11 @@ class GLContext:
         return f"<GLContext {self.info.backend} {self.info.renderer!r} {state}>"
 
 
+class BackendNameError(ContextError, ValueError):
+    """An unknown name in RENDERER_GL_BACKEND: the user's input (the command exits 2 with one
+    line), and still a ValueError like an unknown `backend` argument."""
+
+
 def _resolve_backend(backend: str | None) -> str:
     source = "backend"
     if backend is None:
@@ -333,7 +338,7 @@ def _resolve_backend(backend: str | None) -> str:
         listed = ", ".join(map(repr, choices))
         message = f"{source}: unknown GL backend {backend[:40]!r}; choose one of {listed}"
         # The environment is the user's input to the command (exit 2); an argument is the caller's.
-        raise ContextError(message) if source == ENV_VAR else ValueError(message)
+        raise BackendNameError(message) if source == ENV_VAR else ValueError(message)
     return name
 
 

@@ -68,7 +68,7 @@ def _show(value: Any, depth: int = 0) -> str:
     nested 400 deep is shown by its start, and is never formatted whole.
     """
     if isinstance(value, np.ndarray):
-        value = value.ravel()[:_SHOW_LIMIT].tolist() if value.ndim != 1 else value[:_SHOW_LIMIT].tolist()
+        value = value.ravel()[:_SHOW_LIMIT].tolist()      # never the whole of a huge array
     elif isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, bool):
