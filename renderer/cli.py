@@ -167,9 +167,8 @@ def _cmd_check(args) -> int:
     with contextlib.ExitStack() as stack:
         (diff_output,) = _outputs(stack, ("--diff", args.diff))
         scene = as_scene(_scene_path(args.scene))
+        prepared = prepare_frame(scene, args.width, args.height, shading=args.shading)   # before a context
         with Renderer(args.width, args.height, backend=args.backend) as renderer:
-            prepared = prepare_frame(scene, args.width, args.height, shading=args.shading,
-                                     cache=renderer.mesh_cache)
             gpu = renderer.render_prepared(prepared)
         expected = reference.render_prepared(prepared)
         report = compare(gpu, expected, exclude=expected.edge_mask, background=None)
