@@ -118,6 +118,11 @@ def _cmd_render(args) -> int:
     from .scene_input import as_scene
 
     image_type = image_format(args.output, "--output")
+    if args.depth is not None and not args.depth.lower().endswith(".npy") and args.depth != "-":
+        from .errors import OutputError
+
+        raise OutputError(f"--depth: writes a NumPy .npy file; give a name ending in .npy "
+                          f"(or - for standard output), got {args.depth[:100]!r}")
     with contextlib.ExitStack() as stack:
         output, depth_output = _outputs(stack, ("--output", args.output), ("--depth", args.depth))
         scene = as_scene(_scene_path(args.scene))

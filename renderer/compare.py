@@ -345,7 +345,9 @@ def _load(path, role: str) -> np.ndarray:
     try:
         with Image.open(io.BytesIO(data)) as img:
             return np.asarray(img.convert("RGBA")).copy()
-    except (OSError, UnidentifiedImageError, ValueError, Image.DecompressionBombError) as exc:
+    except UnidentifiedImageError:
+        raise RendererError(f"{field}: cannot read as PNG (not an image format Pillow knows)") from None
+    except (OSError, ValueError, Image.DecompressionBombError) as exc:
         reason = " ".join(str(exc).split())[:80]
         raise RendererError(f"{field}: cannot read as PNG ({reason})") from None
 

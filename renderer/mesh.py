@@ -178,8 +178,9 @@ def load_mesh_file(path: str | Path, field_path: str = "mesh") -> Mesh:
     except RecursionError:
         raise SceneError(f"{field_path}: cannot load mesh {shown!r}: nested too deeply") from None
     except Exception as error:   # trimesh raises many types for unreadable files; report them all the same way
-        message = " ".join(str(error).split())[:120] or type(error).__name__
-        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: {message}") from None
+        # Only the exception's type: trimesh's messages can quote the file, which may be any file.
+        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: not a readable {suffix} file "
+                         f"(trimesh raised {type(error).__name__})") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise SceneError(f"{field_path}: no triangles in mesh file {shown!r}")
     positions = np.asarray(loaded.vertices, dtype=np.float64)

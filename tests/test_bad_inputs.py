@@ -221,3 +221,11 @@ def test_tiny_up_and_rotation_axis_give_the_unit_frame():
     np.testing.assert_allclose(tiny.view, unit.view, rtol=0, atol=1e-15)
     np.testing.assert_allclose(tiny.draws[0].model_view, unit.draws[0].model_view, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(tiny.lights[0].position, unit.lights[0].position)
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".stl", ".off", ".gltf"])
+def test_unreadable_mesh_file_is_not_quoted(tmp_path, capsys, suffix):
+    (tmp_path / f"x{suffix}").write_text("ply\nformat hunter2 secret text of some other file\n")
+    scene = write_scene(tmp_path, f'[[objects]]\nmesh = "x{suffix}"\n')
+    message = render_bad([str(scene)], tmp_path, capsys, "objects[0].mesh: ")
+    assert "hunter2" not in message and ("cannot load mesh" in message or "no triangles" in message)

@@ -137,10 +137,13 @@ def test_unwritable_directory_names_the_option(tmp_path, capsys, no_rendering, m
 
 
 def test_output_and_depth_may_not_be_one_file(tmp_path, capsys, no_rendering):
-    out = tmp_path / "same.png"
-    assert main(["render", str(MINIMAL), "-o", str(out), "--depth", str(out), *SIZE]) == 2
+    out = tmp_path / "same.npy"
+    (tmp_path / "same.png").symlink_to(out)           # the image and the depth meet in one file
+    assert main(["render", str(MINIMAL), "-o", str(tmp_path / "same.png"), "--depth", str(out), *SIZE]) == 2
     assert error_line(capsys).startswith("--depth: the same file as --output")
-    assert list(tmp_path.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir()] == ["same.png"]
+    assert main(["render", str(MINIMAL), "-o", "-", "--depth", "-", *SIZE]) == 2
+    assert error_line(capsys).startswith("--depth: the same file as --output: -")
 
 
 def test_bad_scene_leaves_no_temporary_file(tmp_path, capsys):
@@ -275,3 +278,21 @@ def test_compare_input_that_is_a_fifo(tmp_path, capsys, which):
     with fails_after(20):
         assert main(["compare", *args]) == 2
     assert error_line(capsys, "compare").startswith(f"{which} image {tmp_path / 'pipe.png'}: a FIFO")
+
+
+@pytest.mark.parametrize("name", ["depth.png", "depth", "depth.npz"])
+def test_depth_must_be_npy(tmp_path, capsys, no_rendering, name):
+    assert main(["render", str(MINIMAL), "-o", str(tmp_path / "x.png"), "--depth", str(tmp_path / name),
+                 *SIZE]) == 2
+    assert error_line(capsys).startswith("--depth: writes a NumPy .npy file")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_compare_input_that_is_not_an_image(tmp_path, capsys):
+    from renderer.frame import save_png
+
+    save_png(np.zeros((4, 4, 4), np.uint8), tmp_path / "good.png")
+    (tmp_path / "text.png").write_text("hunter2 is not an image\n")
+    assert main(["compare", str(tmp_path / "text.png"), str(tmp_path / "good.png")]) == 2
+    line = error_line(capsys, "compare")
+    assert line.endswith("cannot read as PNG (not an image format Pillow knows)") and "hunter2" not in line
