@@ -207,21 +207,20 @@ def _describe(error: BaseException) -> str:
 
 @contextlib.contextmanager
 def _terminate_cleanly():
-    """SIGTERM becomes SystemExit(143) while a command runs, so claimed outputs are removed
-    on the way out (SIGINT already raises KeyboardInterrupt). Main thread only: signal
-    handlers cannot be set from another thread."""
+    """SIGTERM and SIGINT raise SystemExit(143) / KeyboardInterrupt while a command runs, but
+    never while an output is being claimed (frame.on_signal), so claimed outputs are removed
+    on the way out. Main thread only: signal handlers cannot be set from another thread."""
+    from .frame import on_signal
+
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-
-    def terminate(signum, frame):
-        raise SystemExit(128 + signum)
-
-    previous = signal.signal(signal.SIGTERM, terminate)
+    previous = {signum: signal.signal(signum, on_signal) for signum in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def main(argv: list[str] | None = None) -> int:

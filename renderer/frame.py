@@ -180,19 +180,43 @@ class OutputFile:
         self.discard()
 
 
+_holding = 0                      # claims in progress in the main thread
+_held: list[int] = []             # signals that arrived during one
+
+
+def _raise_for(signum: int) -> None:
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise SystemExit(128 + signum)
+
+
+def on_signal(signum: int, frame) -> None:
+    """SIGINT/SIGTERM handler for a command (cli.py installs it): raise KeyboardInterrupt or
+    SystemExit(128 + signum), so unwinding removes claimed temporary files; during a claim,
+    wait until the file is registered. Python runs handlers in the main thread only, so a
+    flag works where a signal mask would not (another thread may take the signal)."""
+    if _holding:
+        _held.append(signum)
+        return
+    _raise_for(signum)
+
+
 @contextlib.contextmanager
 def signals_deferred():
-    """Hold SIGINT and SIGTERM until the block ends (main thread, POSIX), so that a temporary
-    file created inside it is registered for removal before a signal can unwind the stack."""
-    mask = getattr(signal, "pthread_sigmask", None)
-    if mask is None or threading.current_thread() is not threading.main_thread():
+    """Hold on_signal's exception until the block ends (main thread only: handlers run there)."""
+    global _holding
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = mask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    _holding += 1
     try:
         yield
     finally:
-        mask(signal.SIG_SETMASK, held)
+        _holding -= 1
+        if not _holding and _held:
+            signum = _held[0]
+            _held.clear()
+            _raise_for(signum)
 
 
 def claim(stack: contextlib.ExitStack, path: str | os.PathLike, field: str = "path") -> "OutputFile":

@@ -296,3 +296,19 @@ def test_compare_input_that_is_not_an_image(tmp_path, capsys):
     assert main(["compare", str(tmp_path / "text.png"), str(tmp_path / "good.png")]) == 2
     line = error_line(capsys, "compare")
     assert line.endswith("cannot read as PNG (not an image format Pillow knows)") and "hunter2" not in line
+
+
+def test_a_signal_during_a_claim_waits_until_the_claim_is_registered(tmp_path):
+    from renderer import frame
+
+    stack = contextlib.ExitStack()
+    with pytest.raises(SystemExit) as exit_info:
+        with stack:
+            with frame.signals_deferred():
+                output = frame.OutputFile(tmp_path / "x.png", "--output")
+                frame.on_signal(signal.SIGTERM, None)             # arrives mid-claim: held
+                stack.enter_context(output)                        # still reached
+    assert exit_info.value.code == 143
+    assert list(tmp_path.iterdir()) == []                          # the stack removed the temporary
+    with pytest.raises(KeyboardInterrupt):
+        frame.on_signal(signal.SIGINT, None)                       # outside a claim: at once
