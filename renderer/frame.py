@@ -1,7 +1,8 @@
-"""The Frame: what one render returns (colour, optional depth, provenance).
+"""The Frame (colour, optional depth, provenance) and how images reach files.
 
-Images are (H, W, 4) uint8 with row 0 at the top; depth is window depth in
-[0, 1] as float32, read back only when asked for.
+Images are (H, W, 4) uint8 with row 0 at the top; depth is window depth in [0, 1] as
+float32. Outputs are claimed before rendering (OutputFile: regular files only, symlinks
+written through, formats by extension) and written atomically.
 """
 from __future__ import annotations
 

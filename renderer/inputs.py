@@ -1,9 +1,8 @@
 """Reading the files a scene names: regular files only, checked on the open descriptor.
 
 A FIFO, device, socket or directory is refused before any byte is read, so no input can
-make the renderer hang on a read; every failure is one short line naming the field.
-Also owns the trimesh resolver that keeps a mesh's material libraries and textures
-inside the mesh file's own directory tree.
+make the renderer hang on a read. Also owns the trimesh resolver that keeps a mesh's
+material libraries and textures inside the mesh file's own directory tree.
 """
 from __future__ import annotations
 
