@@ -227,7 +227,7 @@ def _file_source(value: Any, name: str, builtins: tuple[str, ...],
         return value
     if "\x00" in value:
         raise _err(name, f"the path contains a NUL byte, got {_show(value)}")
-    path = Path(value).expanduser()
+    path = _expand(value, name)
     if not path.is_absolute():        # direct construction: relative to the working directory
         path = Path.cwd() / path
     if path.suffix.lower() not in extensions:
@@ -239,6 +239,15 @@ def _file_source(value: Any, name: str, builtins: tuple[str, ...],
         return str(path.resolve(strict=True))
     except (OSError, RuntimeError) as exc:   # replaced between the check and here
         raise _err(name, f"cannot resolve {show_path(path)} ({exc})") from None
+
+
+def _expand(value: str | os.PathLike, name: str) -> Path:
+    """Path(value) with ~ expanded; an unknown ~user (or no home directory) is named, not a RuntimeError."""
+    try:
+        return Path(value).expanduser()
+    except RuntimeError:
+        raise _err(name, f"cannot expand '~' (no such user or home directory) in "
+                         f"{show_path(value)!r}") from None
 
 
 def _set(obj: Any, name: str, value: Any) -> None:
@@ -717,7 +726,10 @@ def _resolve(value: Any, builtins: tuple[str, ...], base_dir: Path) -> Any:
         value = os.fspath(value)
     if not isinstance(value, str) or not value or value in builtins or "\x00" in value:
         return value
-    path = Path(value).expanduser()
+    try:
+        path = Path(value).expanduser()
+    except RuntimeError:              # an unknown ~user: SceneObject reports it, naming the field
+        return value
     # Only joined here: SceneObject checks the file and resolves symlinks (loops included).
     return os.path.abspath(path if path.is_absolute() else base_dir / path)
 
@@ -747,7 +759,7 @@ def _light_from_dict(table: Mapping[str, Any], path: str) -> Light:
 
 
 def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | None) -> Scene:
-    base = Path(base_dir).expanduser().resolve() if base_dir is not None else Path.cwd()
+    base = _expand(base_dir, "base_dir").resolve() if base_dir is not None else Path.cwd()
     top = _table(d, "scene")
     _check_keys(top, _SCENE_KEYS, "")
 
@@ -788,7 +800,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
     Every error is a SceneError whose message starts with the file name, then the
     field path and value (or tomllib's message for a syntax error).
     """
-    path = Path(path).expanduser()
+    path = _expand(path, "scene file")
     shown = show_path(path)
     data = read_regular(path, f"{shown}: scene file", named=True)
     try:
