@@ -31,10 +31,19 @@ def _positive_int(text: str) -> int:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line like every other bad input (not the usage)."""
+
+    def error(self, message: str):
+        prefix = f"{self.prog}: error: "
+        hint = f" (see {self.prog} --help)"
+        self.exit(2, prefix + one_line(message, MESSAGE_LIMIT - len(prefix) - len(hint)) + hint + "\n")
+
+
 def _parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    parser = argparse.ArgumentParser(prog="renderer", description="Headless GLSL renderer on ModernGL.")
+    parser = _Parser(prog="renderer", description="Headless GLSL renderer on ModernGL.")
     parser.add_argument("--version", action="version", version=f"renderer {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 

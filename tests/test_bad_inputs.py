@@ -229,3 +229,22 @@ def test_unreadable_mesh_file_is_not_quoted(tmp_path, capsys, suffix):
     scene = write_scene(tmp_path, f'[[objects]]\nmesh = "x{suffix}"\n')
     message = render_bad([str(scene)], tmp_path, capsys, "objects[0].mesh: ")
     assert "hunter2" not in message and ("cannot load mesh" in message or "no triangles" in message)
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["render", "-o", "x.png", "--width", "-3"], "renderer render: error: argument --width: expected a positive"),
+    (["render", "-o", "x.png", "--height", "x" * 5000], "renderer render: error: argument --height: expected a"),
+    (["render", "-o", "x.png", "--samples", "3"], "renderer render: error: argument --samples: invalid choice"),
+    (["render", "--width", "5"], "renderer render: error: the following arguments are required: -o/--output"),
+    (["rendr"], "renderer: error: argument command: invalid choice: 'rendr'"),
+    ([], "renderer: error: the following arguments are required: command"),
+    (["compare", "a.png"], "renderer compare: error: the following arguments are required: expected"),
+    (["render", "-o", "x.png", "--bogus"], "renderer: error: unrecognized arguments: --bogus"),
+], ids=["negative-width", "huge-height", "samples", "no-output", "typo", "nothing", "one-image", "unknown"])
+def test_bad_arguments_are_one_line_too(capsys, argv, expect):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and len(err.strip()) <= MESSAGE_LIMIT, err
+    assert err.startswith(expect) and err.rstrip().endswith("--help)"), err

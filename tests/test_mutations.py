@@ -98,7 +98,7 @@ extreme = st.sampled_from([0.0, -0.0, -1.0, 1e39, -1e39, 1e300, 1e-300, 1e-170, 
                            math.inf, -math.inf, math.nan, 2.0 ** 63, 181.0, 1e6 + 1])
 numbers = st.one_of(finite, extreme, st.integers(-2 ** 70, 2 ** 70))
 # Values that broke the command before (issue 9): drawn often, not left to chance.
-SPECIALS = ["x" * 100_000, "é" * 500, "\x00", "a\x00b.obj", NESTED_400, [[[[[[[[[[1.0]]]]]]]]]],
+SPECIALS = ["x" * 100_000, "é" * 500, "\x00", "a\x00b.obj", "~no_such_user_of_renderer/a.obj", NESTED_400, [[[[[[[[[[1.0]]]]]]]]]],
             {"a": {"b": {"c": {"d": [1.0]}}}}, 1e39, -1e39, 1e300, 1e-300, 2 ** 63, "nope.bpt", "x.obj"]
 leaves = st.one_of(numbers, st.booleans(), st.text(max_size=30),
                    st.sampled_from(["teapot", "cube", "sphere", "spot", "directional", "camera",
