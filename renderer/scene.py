@@ -24,7 +24,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
 
 from renderer.errors import SceneError
 from renderer.inputs import check_regular, read_regular, show_path
-from renderer.ranges import (ATTENUATION_MIN_A, COLOUR_MAX, EXPONENT_MAX, SCALE_RATIO_MAX,
+from renderer.ranges import (ATTENUATION_MIN_A, COLOUR_MAX, EXPONENT_MAX, FLOAT32_MAX, SCALE_RATIO_MAX,
                              SIZE_MIN)
 
 __all__ = [
@@ -359,6 +359,12 @@ class Camera:
         if _norm(_cross(u, d)) <= _PARALLEL_TOL:
             raise _err(p + "up", f"must not be parallel to the view direction target - eye = "
                                  f"{_show(list(direction))}, got {_show(raw['up'])}")
+        # The view matrix carries eye (and every light and object is moved by it): name the
+        # camera here rather than the first light or object whose eye-space values overflow.
+        for name, point in (("eye", eye), ("target", target)):
+            if max(abs(x) for x in point) > FLOAT32_MAX:
+                raise _err(p + name, f"components must be within +-{FLOAT32_MAX:.4g} (float32, "
+                                     f"which the GPU computes in), got {_show(raw[name])}")
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped table; only the fields that this projection uses."""

@@ -612,7 +612,7 @@ def test_direct_construction_validates_too() -> None:
         Scene(camera={"eye": [0, 0, 5]})
 
 
-@pytest.mark.parametrize("scale", [1.0, 1e-150, 1e150])
+@pytest.mark.parametrize("scale", [1.0, 1e-150, 1e37])     # eye within float32 (3.4e38)
 def test_up_parallel_rule_matches_the_cross_product_formula(scale: float) -> None:
     # eye on +z looking at the origin: dir = (0, 0, -5) * scale. An up vector with a
     # perpendicular part eps is parallel iff |up x dir| <= 1e-12 |up| |dir|.
