@@ -17,7 +17,7 @@ import tempfile
 import tomllib
 from pathlib import Path
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from renderer.cli import MESSAGE_LIMIT, main
@@ -151,9 +151,36 @@ def _printable(names: set[str]) -> set[str]:
     return {json.dumps(n)[1:-1] if any(not c.isprintable() for c in n) else n for n in names}
 
 
+def pinned(name: str, path: tuple, value):
+    """The mutation that sets `path` in shipped scene `name` to `value` (an @example)."""
+    scene = json.loads(json.dumps(SHIPPED[name]))
+    parent = scene
+    for step in path[:-1]:
+        parent = parent[step]
+    parent[path[-1]] = value
+    return name, "replace", path, field_names(path), scene
+
+
+# The defects issue 9 found, always among the examples (the random ones may miss them).
+PINNED = [
+    pinned("teapot.toml", ("background",), NESTED_400),
+    pinned("teapot.toml", ("lighting",), "x" * 100_000),
+    pinned("teapot.toml", ("materials", "porcelain", "diffuse"), [1e39, 0.2, 0.2]),
+    pinned("teapots.toml", ("objects", 2, "bezier"), "a\x00b.bpt"),
+    pinned("teapots.toml", ("objects", 4, "scale"), [1.0, 1e-200, 1.0]),
+    pinned("teapots.toml", ("lights", 0, "position"), [0.0, 0.0, 1e39]),
+]
+
+
 @settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(mutation=mutations())
+@example(mutation=PINNED[0])
+@example(mutation=PINNED[1])
+@example(mutation=PINNED[2])
+@example(mutation=PINNED[3])
+@example(mutation=PINNED[4])
+@example(mutation=PINNED[5])
 def test_mutated_shipped_scene_is_rendered_or_rejected_in_one_line(mutation):
     name, kind, path, names, scene = mutation
     with tempfile.TemporaryDirectory() as tmp:
