@@ -57,6 +57,11 @@ def _subset(mesh: Mesh, tessellated, visible: np.ndarray) -> Mesh:
     return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3).astype(np.uint32))
 
 
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False            # shared through the cache: no frame may change it
+    return array
+
+
 def ladder_tolerance(tolerance: np.ndarray) -> np.ndarray:
     """Each tolerance (N,) > 0 rounded down to the ladder 2^(k / RUNGS_PER_OCTAVE), k integer.
 
@@ -85,13 +90,17 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
     try:
         if obj.subdivisions is not None:
             grid = np.full((len(patches), 2), int(obj.subdivisions), dtype=np.int32)
-        elif obj.tolerance is not None:
-            grid = tessellate.grid_for_tolerance(patches, obj.tolerance, max_segments=limits.MAX_PATCH_SEGMENTS)
         else:
-            tolerance = tessellate.patch_tolerances_from_pixels(
-                patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)
-            grid = tessellate.grid_for_tolerance(patches, ladder_tolerance(tolerance.min()),
-                                                 max_segments=limits.MAX_PATCH_SEGMENTS)
+            if obj.tolerance is not None:
+                tolerance = obj.tolerance
+            else:
+                pixel_tolerances = tessellate.patch_tolerances_from_pixels(
+                    patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)
+                tolerance = float(ladder_tolerance(pixel_tolerances.min()))
+            # The grid is a function of the patches and one tolerance: nearby cameras share the rung.
+            grid = cache.get(("grid", digest, tolerance, limits.MAX_PATCH_SEGMENTS),
+                             lambda: _read_only(tessellate.grid_for_tolerance(
+                                 patches, tolerance, max_segments=limits.MAX_PATCH_SEGMENTS)))
     except ValueError as error:
         raise SceneError(f"{field}.{option}: {error} (MAX_PATCH_SEGMENTS)") from error
 

@@ -10,17 +10,24 @@ def outside_frustum(points: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.
     of their convex hull (a mesh's bounding box, a Bezier patch's control net) can be visible.
     Returns a bool array of shape (...)."""
     points = np.asarray(points, dtype=np.float64)
-    clip = points @ mvp[:, :3].T + mvp[:, 3]          # (..., K, 4)
-    x, y, z, w = np.moveaxis(clip, -1, 0)
+    return outside_clip(points @ mvp[:, :3].T + mvp[:, 3], reverse_z)
+
+
+def outside_clip(clip: np.ndarray, reverse_z: bool) -> np.ndarray:
+    """outside_frustum of point sets already in clip space, (..., K, 4) -> (...) bool. The planes
+    are tested together (x, y, z > w; x, y < -w; z below the near end), a few array calls in all."""
+    w = clip[..., 3:]
     z_low = 0.0 if reverse_z else -1.0                # the [0, 1] clip range of reverse-Z
-    return ((x > w).all(-1) | (x < -w).all(-1) | (y > w).all(-1) | (y < -w).all(-1)
-            | (z > w).all(-1) | (z < z_low * w).all(-1))
+    return ((clip[..., :3] > w).all(-2).any(-1) | (clip[..., :2] < -w).all(-2).any(-1)
+            | (clip[..., 2] < z_low * clip[..., 3]).all(-1))
+
+
+_CORNER_IS_MIN = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)]) == 0
 
 
 def box_corners(bounds: np.ndarray) -> np.ndarray:
     """The 8 corners (8, 3) of an axis-aligned box given as (2, 3) min, max."""
-    index = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])
-    return np.where(index == 0, bounds[0], bounds[1])
+    return np.where(_CORNER_IS_MIN, bounds[0], bounds[1])
 
 
 def visible_patches(patches: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.ndarray:

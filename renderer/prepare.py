@@ -6,8 +6,11 @@ reference (reference.py) can never disagree because they were fed different inpu
 """
 from __future__ import annotations
 
+import math
+import struct
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +19,7 @@ from . import limits
 from . import mesh as meshes
 from .bezier_objects import bezier_mesh
 from . import transforms
-from .culling import box_corners, outside_frustum
+from .culling import box_corners, outside_clip
 from .errors import SceneError
 from .lights import MAX_LIGHTS, EyeLight, eye_light, light_defines
 from .scene import SHADINGS
@@ -180,6 +183,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     shading overrides every object's shading ("flat" | "gouraud" | "phong") when given.
     cull=False draws every object and every Bezier patch, even those wholly outside the view
     (the image is the same; the benchmark measures what culling saves).
+    What depends on the camera is computed per frame; what does not (model matrices, materials,
+    projections, box corners) comes from caches keyed by content, so a new camera costs little.
     """
     if shading is not None and shading not in SHADINGS:
         raise SceneError(f"shading: expected one of {', '.join(SHADINGS)}, got {shading!r}")
@@ -188,7 +193,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     camera = scene.camera
     try:
         view = transforms.look_at(camera.eye, camera.target, camera.up)
-        projection = projection_matrix(camera, width, height)
+        projection = _projection(camera, width, height)
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
     _check_float32("camera", "the projection matrix", projection,
@@ -201,37 +206,42 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, obj in enumerate(scene.objects):
-        model_view = view @ model_matrix(obj)
+        field = f"objects[{index}]"
+        model_view = view @ _model_matrix(obj.translate, obj.rotate, obj.scale)
         try:
             normal_matrix = unit_normal_matrix(model_view)
         except ValueError as error:
-            raise SceneError(f"objects[{index}].scale: {error}") from error
+            raise SceneError(f"{field}.scale: {error}") from error
         object_shading = shading or obj.shading
         mvp = projection @ model_view
-        for what, matrix in (("the model-view matrix", model_view), ("the normal matrix", normal_matrix),
-                             ("the model-view-projection matrix", mvp)):
-            _check_float32(f"objects[{index}]", what, matrix, "check scale and translate")
-        _check_float32_scale(f"objects[{index}]", "the model-view matrix", model_view[:3, :3], "check scale")
+        if not _largest(model_view, normal_matrix, mvp) <= _FLOAT32_MAX:   # NaN too: the checks tell
+            for what, matrix in (("the model-view matrix", model_view), ("the normal matrix", normal_matrix),
+                                 ("the model-view-projection matrix", mvp)):
+                _check_float32(field, what, matrix, "check scale and translate")
+        _check_float32_scale(field, "the model-view matrix", model_view[:3, :3], "check scale")
         mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z, cull)
-        if mesh is not None:
-            # Vertices transform linearly, so the bounding box's corners bound every vertex on
-            # the GPU: a float32 mesh at 1e30 under a scale of 1e10 overflows there, not here.
-            corners = box_corners(mesh.bounds)
-            for space, matrix in (("eye", model_view), ("clip", mvp)):
-                _check_float32(f"objects[{index}]", f"the mesh's {space}-space extent",
-                               corners @ matrix[:, :3].T + matrix[:, 3],
+        if mesh is None:
+            continue                      # a Bezier object with no patch in view
+        # Vertices transform linearly, so the bounding box's corners bound every vertex on
+        # the GPU: a float32 mesh at 1e30 under a scale of 1e10 overflows there, not here.
+        corners = cache.get(("corners", mesh.key), lambda: _read_only(box_corners(mesh.bounds)))
+        eye_corners = corners @ model_view[:, :3].T + model_view[:, 3]
+        clip_corners = corners @ mvp[:, :3].T + mvp[:, 3]
+        if not _largest(eye_corners, clip_corners) <= _FLOAT32_MAX:
+            for space, extent in (("eye", eye_corners), ("clip", clip_corners)):
+                _check_float32(field, f"the mesh's {space}-space extent", extent,
                                "check scale, translate and the size of the mesh")
-        if mesh is None or (cull and bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z))):
+        if cull and bool(outside_clip(clip_corners, camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
-        limits.check_triangles(f"objects[{index}]", triangles, "triangles in the frame up to this object")
+        limits.check_triangles(field, triangles, "triangles in the frame up to this object")
         if object_shading == "flat":
             base = mesh
             mesh = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
         draw = DrawItem(mesh=mesh, shading=object_shading, two_sided=obj.two_sided,
                         cull_back=mesh.closed and not obj.two_sided,
                         mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
-                        material=eye_material(scene.materials[obj.material]),
+                        material=_eye_material(scene.materials[obj.material]),
                         model_view=model_view, mvp=mvp, normal_matrix=normal_matrix)
         (transparent if draw.transparent else opaque).append(draw)
     return PreparedFrame(
@@ -240,3 +250,82 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         blinn=scene.lighting == "blinn", viewer_at_infinity=camera.projection == "ortho",
         reverse_z=bool(camera.reverse_z), draws=tuple(opaque + transparent),
     )
+
+
+# --- caches of what a new camera does not change -----------------------------------------------
+# Keyed by the exact values (the bits of the floats as well, so that -0.0 and 0.0 stay apart);
+# the arrays they hold are read-only, so no frame can change another's.
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+def _bits(values) -> bytes:
+    """The exact bits of a tuple of floats (None as a NaN, which no scene value is)."""
+    return struct.pack(f"{len(values)}d", *(math.nan if v is None else v for v in values))
+
+
+def _largest(*arrays: np.ndarray) -> float:
+    """The largest |entry| of the arrays (NaN if one holds a NaN)."""
+    return max(float(np.abs(array).max()) for array in arrays)
+
+
+@dataclass(frozen=True)
+class _Pose:
+    translate: tuple
+    rotate: tuple
+    scale: tuple
+
+
+@lru_cache(maxsize=256)
+def _model_matrix_of(bits: bytes, pose: _Pose) -> np.ndarray:
+    return _read_only(model_matrix(pose))
+
+
+def _model_matrix(translate, rotate, scale) -> np.ndarray:
+    """model_matrix of a pose, cached by its exact numbers."""
+    return _model_matrix_of(_bits(translate + rotate + scale), _Pose(translate, rotate, scale))
+
+
+@dataclass(frozen=True)
+class _Lens:
+    """The fields of a Camera that projection_matrix reads."""
+    projection: str
+    fovy: float
+    aspect: float | None
+    near: float
+    far: float
+    left: float | None
+    right: float | None
+    bottom: float | None
+    top: float | None
+    reverse_z: bool
+
+
+@lru_cache(maxsize=64)
+def _projection_of(bits: bytes, lens: _Lens, width: int, height: int) -> np.ndarray:
+    return _read_only(projection_matrix(lens, width, height))
+
+
+def _projection(camera, width: int, height: int) -> np.ndarray:
+    """projection_matrix of the camera at this size, cached by its exact values (a new eye keeps
+    the projection; an error is raised anew each time, lru_cache keeps results only)."""
+    lens = _Lens(camera.projection, camera.fovy, camera.aspect, camera.near, camera.far, camera.left,
+                 camera.right, camera.bottom, camera.top, camera.reverse_z)
+    return _projection_of(_bits((lens.fovy, lens.aspect, lens.near, lens.far, lens.left, lens.right,
+                                 lens.bottom, lens.top)), lens, width, height)
+
+
+@lru_cache(maxsize=256)
+def _eye_material_of(bits: bytes, material) -> EyeMaterial:
+    eye = eye_material(material)
+    for array in (eye.ambient, eye.diffuse, eye.specular, eye.emissive):
+        _read_only(array)
+    return eye
+
+
+def _eye_material(material) -> EyeMaterial:
+    """eye_material, cached by the material's exact numbers."""
+    return _eye_material_of(_bits(material.ambient + material.diffuse + material.specular + material.emissive
+                                  + (material.shininess, material.alpha)), material)

@@ -97,6 +97,14 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
     return w / n, n * m
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross of two 3-vectors, term for term the same float64 products and differences
+    (so the same bits), without np.cross's general machinery (the per-frame camera calls it)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def _check_result(func: str, m: np.ndarray) -> np.ndarray:
     # Finite inputs can still overflow (e.g. near * far beyond 1e308).
     if not np.all(np.isfinite(m)):
@@ -191,14 +199,14 @@ def look_at(eye, target, up) -> np.ndarray:
     up_hat, up_len = _unit(up_v)
     if up_len == 0.0:
         raise ValueError(f"look_at: up must be nonzero, got up={_fmt_vec(up_v)}")
-    u_raw = np.cross(up_hat, n)
+    u_raw = _cross(up_hat, n)
     if float(np.sqrt(u_raw @ u_raw)) < _PARALLEL_TOL:
         raise ValueError(
             "look_at: up is parallel to the view direction "
             f"(up={_fmt_vec(up_v)}, view={_fmt_vec(t - e)})"
         )
     u, _ = _unit(u_raw)
-    v = np.cross(n, u)
+    v = _cross(n, u)
     m = np.eye(4)
     m[0, :3], m[1, :3], m[2, :3] = u, v, n
     m[:3, 3] = -(m[:3, :3] @ e)
