@@ -184,9 +184,11 @@ class GLBackend:
         ctx.enable(ctx.DEPTH_TEST)
         ctx.depth_func = ">" if prepared.reverse_z else "<"
         draw_fbo.depth_mask = True
-        r, g, b, a = (float(c) for c in np.clip(prepared.background, 0.0, 1.0))
-        draw_fbo.clear(r, g, b, a, depth=0.0 if prepared.reverse_z else 1.0)
         payloads = self._draw_payloads(prepared)
+        background = payloads.get("background")
+        if background is None:                   # clamped to [0, 1] as floats (scene validation keeps them so)
+            background = payloads["background"] = tuple(min(max(c, 0.0), 1.0) for c in prepared.background.tolist())
+        draw_fbo.clear(*background, depth=0.0 if prepared.reverse_z else 1.0)
         for index, draw in enumerate(prepared.draws):
             self._draw(prepared, draw, index, payloads, draw_fbo)
         draw_fbo.depth_mask = True
@@ -220,7 +222,8 @@ class GLBackend:
         return image
 
     def _draw_payloads(self, prepared: PreparedFrame) -> dict:
-        """Uniform bytes by draw index, built once per PreparedFrame (a repeated frame reuses them)."""
+        """What a frame's draws need, built once per PreparedFrame (a repeated frame reuses it): by
+        draw index the (uniform slot, bytes) pairs and the vertex array; the clear colour."""
         if self._payloads[0] is not prepared:
             self._payloads = (prepared, {})
         return self._payloads[1]
@@ -277,6 +280,7 @@ class GLBackend:
 
     def _evict(self, mesh_key: str) -> None:
         """Release one mesh's buffers and every vertex array that reads them."""
+        self._payloads = (None, {})              # it may hold one of those vertex arrays
         vbo, ibo = self._buffers.pop(mesh_key)
         for key in [k for k in self._arrays if k[0] == mesh_key]:
             self._arrays.pop(key).release()
@@ -287,18 +291,25 @@ class GLBackend:
         ctx = self.ctx
         cached = payloads.get(index)
         if cached is None:
-            cached = payloads[index] = (prepared.defines(draw), uniform_values(prepared, draw))
-        defines, values = cached
-        program_key, program = self._program(defines)
-        slots = self._uniform_slots.get(program_key)
-        if slots is None:
-            slots = self._uniform_slots[program_key] = {}
-        for name, data in values:
-            slot = slots.get(name)
-            if slot is None:
-                # A uniform the variant compiled out (or the GLSL compiler removed) is simply absent.
-                slot = slots[name] = [program.get(name, None), None]
-            if slot[0] is not None and slot[1] != data:   # bytes compare: identity first, then memcmp
+            program_key, program = self._program(prepared.defines(draw))
+            slots = self._uniform_slots.get(program_key)
+            if slots is None:
+                slots = self._uniform_slots[program_key] = {}
+            pairs = []
+            for name, data in uniform_values(prepared, draw):
+                slot = slots.get(name)
+                if slot is None:
+                    # A uniform the variant compiled out (or the GLSL compiler removed) is simply absent.
+                    slot = slots[name] = [program.get(name, None), None]
+                if slot[0] is not None:
+                    pairs.append((slot, data))
+            cached = payloads[index] = (pairs, self._vertex_array(draw.mesh, program_key, program))
+        else:
+            self._buffers.move_to_end(draw.mesh.key)   # drawn again: the most recently used
+        pairs, vao = cached
+        for slot, data in pairs:
+            # Unchanged values are not re-sent (the program keeps them): identity first, then memcmp.
+            if slot[1] is not data and slot[1] != data:
                 slot[0].write(data)
                 slot[1] = data
         if draw.transparent:
@@ -314,7 +325,7 @@ class GLBackend:
             ctx.cull_face = "back"
         else:
             ctx.disable(ctx.CULL_FACE)
-        self._vertex_array(draw.mesh, program_key, program).render(ctx.TRIANGLES)
+        vao.render(ctx.TRIANGLES)
 
     def live_object_count(self) -> int:
         """GPU objects this renderer holds (buffers, arrays, programs, framebuffers)."""
@@ -326,20 +337,19 @@ def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
     """(uniform name, bytes) for one draw: matrices through transforms.to_gl (the one
     float64 -> float32 place), colours and light arrays as float32, light kinds as int32."""
     material = draw.material
-    f32 = lambda values: np.asarray(values, dtype="f4").tobytes()   # noqa: E731
+    # The colours in one float32 conversion, then each uniform's slice (the same bytes as one each).
+    colours = np.concatenate([prepared.global_ambient, material.ambient, material.diffuse, material.specular,
+                              material.emissive, (material.shininess, material.alpha)]).astype("f4").tobytes()
     values = [
         ("u_mvp", transforms.to_gl(draw.mvp)),
         ("u_model_view", transforms.to_gl(draw.model_view)),
         ("u_normal_matrix", transforms.to_gl(draw.normal_matrix)),
-        ("u_global_ambient", f32(prepared.global_ambient)),
-        ("u_ka", f32(material.ambient)),
-        ("u_kd", f32(material.diffuse)),
-        ("u_ks", f32(material.specular)),
-        ("u_ke", f32(material.emissive)),
-        ("u_shininess", f32([material.shininess])),
-        ("u_alpha", f32([material.alpha])),
     ]
+    values += [(name, colours[4 * start:4 * stop]) for name, start, stop in _COLOUR_SLICES]
     values += light_uniforms(prepared.lights)
     return values
 
 
+# Where each colour uniform lies in uniform_values' float32 array.
+_COLOUR_SLICES = (("u_global_ambient", 0, 3), ("u_ka", 3, 6), ("u_kd", 6, 9), ("u_ks", 9, 12), ("u_ke", 12, 15),
+                  ("u_shininess", 15, 16), ("u_alpha", 16, 17))

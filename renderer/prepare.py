@@ -7,6 +7,7 @@ reference (reference.py) can never disagree because they were fed different inpu
 from __future__ import annotations
 
 import math
+import os
 import struct
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -142,13 +143,12 @@ def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width
         if obj.mesh == "sphere":
             segments = obj.segments or 32
             return cache.get(("sphere", segments), lambda: meshes.sphere(segments))
-        path = Path(obj.mesh)
         try:
-            stat = path.stat()
+            stat = os.stat(obj.mesh)             # every frame: a changed file is a new mesh
         except OSError as error:
-            raise SceneError(f"{field}.mesh: file not found: {path}") from error
-        return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
-                         lambda: meshes.load_mesh_file(path, f"{field}.mesh"))
+            raise SceneError(f"{field}.mesh: file not found: {Path(obj.mesh)}") from error
+        return cache.get(("file", obj.mesh, stat.st_mtime_ns, stat.st_size),
+                         lambda: meshes.load_mesh_file(Path(obj.mesh), f"{field}.mesh"))
     return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z, cull=cull)
 
 

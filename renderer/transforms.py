@@ -36,6 +36,7 @@ _PARALLEL_TOL = 1e-12
 # Smallest/largest singular value ratio below which a 3x3 block counts as
 # singular: its inverse would carry no correct digits in float64.
 _SINGULAR_RTOL = 1e-12
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 # --------------------------------------------------------------------------
@@ -392,6 +393,10 @@ def to_gl(matrix) -> bytes:
     This is the only place a matrix is transposed and cast to float32.
     """
     func = "to_gl"
+    if type(matrix) is np.ndarray and matrix.dtype == np.float64 and matrix.shape in ((4, 4), (3, 3)):
+        # The per-frame path: one range test stands for the checks below (NaN fails it too).
+        if float(np.abs(matrix).max()) <= _FLOAT32_MAX:
+            return np.ascontiguousarray(matrix.T, dtype=np.float32).tobytes()
     shape = np.shape(matrix)
     if shape not in ((4, 4), (3, 3)):
         raise ValueError(f"{func}: matrix must have shape (4, 4) or (3, 3), got shape {shape}")
