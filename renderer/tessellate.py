@@ -400,7 +400,8 @@ def _grid_points(P: np.ndarray, nu: np.ndarray, nv: np.ndarray) -> _GridPoints:
     pv = np.empty((g_total, 3))
     vert_v = np.empty(g_total)
     row_nv = nv[row_patch]
-    for m in np.unique(row_nv):
+    # sorted(set()) rather than np.unique, whose masked-array check imports numpy.ma (~10 ms cold)
+    for m in sorted(set(row_nv.tolist())):
         rows = np.flatnonzero(row_nv == m)
         vs = np.arange(m + 1) / m
         bv0, bv1 = bernstein(vs), bernstein(vs, 1)

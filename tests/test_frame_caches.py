@@ -1,0 +1,186 @@
+"""The per-frame fast paths change no bit: cached model matrices, projections, materials, grids and
+box corners, the one-test `to_gl`, the planes tested together in culling, the colours converted
+at once, and a GLBackend reusing a prepared frame's uniform slots and vertex arrays. Each is
+compared with the plain computation, and frames of a shuffled camera sequence with fresh ones."""
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from renderer import prepare, transforms
+from renderer.culling import outside_frustum
+from renderer.gl import uniform_values
+from renderer.prepare import MeshCache, prepare_frame
+from renderer.resources import scenes_dir
+from renderer.scene import Camera, Material, Scene, SceneObject, load_scene
+
+WIDTH, HEIGHT = 96, 72
+
+
+def clear_caches() -> None:
+    for cached in (prepare._model_matrix_of, prepare._projection_of, prepare._eye_material_of):
+        cached.cache_clear()
+
+
+def orbit(scene: Scene, count: int, step_degrees: float) -> list[Scene]:
+    camera = scene.camera
+    target, offset = np.asarray(camera.target), np.asarray(camera.eye) - np.asarray(camera.target)
+    scenes = []
+    for k in range(count):
+        c, s = math.cos(math.radians(step_degrees * k)), math.sin(math.radians(step_degrees * k))
+        eye = target + np.array([c * offset[0] + s * offset[2], offset[1], -s * offset[0] + c * offset[2]])
+        scenes.append(Scene(**{**scene.__dict__, "camera": Camera(**{**camera.__dict__, "eye": tuple(eye)})}))
+    return scenes
+
+
+def varied_scenes() -> list[Scene]:
+    """Shipped scenes, an orbit of the teapot (one rung, then others), poses that differ only in
+    the sign of a zero, an ortho camera, a mirrored object and a transparent one."""
+    teapot = load_scene(scenes_dir() / "teapot.toml")
+    scenes = [load_scene(path) for path in sorted(scenes_dir().glob("*.toml"))]
+    scenes += orbit(teapot, 6, 7.0)
+    lights = teapot.lights
+    materials = {"glass": Material(diffuse=(0.2, 0.5, 0.9), specular=(0.5, 0.5, 0.5), alpha=0.5),
+                 "zero": Material(ambient=(-0.0, 0.2, 0.0))}
+    objects = (SceneObject(mesh="sphere", translate=(0.0, -0.0, 0.0), rotate=(0.0, 0.0, 1.0, 0.0)),
+               SceneObject(mesh="sphere", translate=(-0.0, 0.0, 0.0), rotate=(30.0, 0.0, 1.0, 0.0),
+                           scale=(-1.0, 1.0, 1.0), material="zero"),
+               SceneObject(mesh="cube", translate=(0.5, 0.2, 1.0), material="glass", shading="flat"))
+    for camera in (Camera(eye=(0.3, 1.0, 4.0)),
+                   Camera(eye=(0.0, 0.0, 4.0), projection="ortho", left=-2.0, right=2.0, bottom=-1.5,
+                          top=1.5, near=-0.0, far=10.0),
+                   Camera(eye=(0.0, 0.0, 4.0), projection="ortho", left=-2.0, right=2.0, bottom=-1.5,
+                          top=1.5, near=0.0, far=10.0)):
+        scenes.append(Scene(camera=camera, lights=lights, materials=materials, objects=objects))
+    return scenes
+
+
+def frame_arrays(prepared) -> list[bytes]:
+    """Every number of a PreparedFrame, as bytes (so -0.0 and 0.0 differ)."""
+    out = [prepared.projection.tobytes(), prepared.view.tobytes(), prepared.background.tobytes()]
+    for light in prepared.lights:
+        out += [np.asarray(getattr(light, name)).tobytes() for name in light.__dataclass_fields__]
+    for draw in prepared.draws:
+        out += [draw.mesh.key, draw.shading, str((draw.cull_back, draw.mirrored, draw.two_sided)),
+                draw.model_view.tobytes(), draw.mvp.tobytes(), draw.normal_matrix.tobytes()]
+        out += [np.asarray(getattr(draw.material, name)).tobytes() for name in draw.material.__dataclass_fields__]
+    return out
+
+
+def test_prepared_frames_from_warm_caches_equal_cold_ones():
+    scenes = varied_scenes()
+    cold = []
+    for scene in scenes:
+        clear_caches()
+        cold.append(frame_arrays(prepare_frame(scene, WIDTH, HEIGHT)))
+    warm_cache = MeshCache()
+    order = list(range(len(scenes))) * 2
+    random.Random(13).shuffle(order)
+    for i in order:
+        assert frame_arrays(prepare_frame(scenes[i], WIDTH, HEIGHT, cache=warm_cache)) == cold[i], f"scene {i}"
+
+
+def test_signed_zeros_are_different_cache_entries():
+    """-0.0 and 0.0 compare equal; the caches key on the bits, so each pose gets its own entry
+    (and each equals the plain model_matrix of its pose)."""
+    clear_caches()
+    plus = prepare._model_matrix((0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    minus = prepare._model_matrix((-0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    assert plus.tobytes() == prepare.model_matrix(SceneObject(mesh="cube")).tobytes()
+    assert minus.tobytes() == prepare.model_matrix(SceneObject(mesh="cube", translate=(-0.0, 0.0, 0.0))).tobytes()
+    assert prepare._model_matrix_of.cache_info().currsize == 2
+
+
+def test_cached_arrays_are_read_only():
+    prepared = prepare_frame(varied_scenes()[-3], WIDTH, HEIGHT)
+    with pytest.raises(ValueError):
+        prepared.projection[0, 0] = 2.0
+    with pytest.raises(ValueError):
+        prepared.draws[0].material.diffuse[0] = 0.0
+
+
+def test_errors_are_raised_again_from_a_warm_cache():
+    """lru_cache keeps results only: a bad camera fails on every frame, not just the first."""
+    from renderer.errors import SceneError
+
+    camera = Camera(projection="ortho", left=0.0, right=1e-39, bottom=-1.0, top=1.0, near=0.0, far=10.0)
+    scene = Scene(camera=camera, objects=(SceneObject(mesh="cube"),))
+    for _ in range(2):
+        with pytest.raises(SceneError, match="camera: the projection matrix"):
+            prepare_frame(scene, WIDTH, HEIGHT)
+
+
+def plain_uniforms(prepared, draw) -> list[tuple[str, bytes]]:
+    """uniform_values as it was: each value converted on its own."""
+    from renderer.lights import light_uniforms
+
+    f32 = lambda values: np.asarray(values, dtype="f4").tobytes()   # noqa: E731
+    m = draw.material
+    plain = lambda a: np.ascontiguousarray(np.asarray(a, float).T, dtype=np.float32).tobytes()   # noqa: E731
+    return ([("u_mvp", plain(draw.mvp)), ("u_model_view", plain(draw.model_view)),
+             ("u_normal_matrix", plain(draw.normal_matrix)), ("u_global_ambient", f32(prepared.global_ambient)),
+             ("u_ka", f32(m.ambient)), ("u_kd", f32(m.diffuse)), ("u_ks", f32(m.specular)), ("u_ke", f32(m.emissive)),
+             ("u_shininess", f32([m.shininess])), ("u_alpha", f32([m.alpha]))] + light_uniforms(prepared.lights))
+
+
+def test_uniform_bytes_equal_one_conversion_each():
+    for scene in varied_scenes():
+        prepared = prepare_frame(scene, WIDTH, HEIGHT)
+        for draw in prepared.draws:
+            assert uniform_values(prepared, draw) == plain_uniforms(prepared, draw)
+
+
+def test_to_gl_fast_path_keeps_every_check():
+    rng = np.random.default_rng(5)
+    for shape in ((4, 4), (3, 3)):
+        for _ in range(200):
+            m = rng.standard_normal(shape) * np.exp(rng.uniform(-80, 80, shape))
+            assert transforms.to_gl(m) == np.ascontiguousarray(m.T, dtype=np.float32).tobytes()
+        for bad in (np.inf, np.nan, 1e39):
+            m = np.eye(shape[0])
+            m[0, 1] = bad
+            with pytest.raises(ValueError, match="to_gl"):
+                transforms.to_gl(m)
+
+
+def test_culling_matches_plane_by_plane():
+    """outside_frustum tests the planes together; here each of the six on its own."""
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        points = rng.standard_normal((int(rng.integers(1, 20)), 8, 3)) * 3 + rng.standard_normal(3) * 3
+        mvp = rng.standard_normal((4, 4))
+        clip = points @ mvp[:, :3].T + mvp[:, 3]
+        x, y, z, w = np.moveaxis(clip, -1, 0)
+        for reverse_z in (False, True):
+            low = 0.0 if reverse_z else -1.0
+            expected = ((x > w).all(-1) | (x < -w).all(-1) | (y > w).all(-1) | (y < -w).all(-1)
+                        | (z > w).all(-1) | (z < low * w).all(-1))
+            assert np.array_equal(outside_frustum(points, mvp, reverse_z), expected)
+
+
+def test_look_at_cross_products_are_numpy_bits():
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        a, b = (rng.standard_normal(3) * np.exp(rng.uniform(-30, 30, 3)) for _ in range(2))
+        assert transforms._cross(a, b).tobytes() == np.cross(a, b).tobytes()
+
+
+def test_shuffled_cameras_match_fresh_renders(renderer_for, gl_factory, backend):
+    """One Renderer through a shuffled sequence of scenes and cameras (each twice: the second
+    time the prepared frame and the GPU's uniform slots are warm) equals fresh Renderers byte
+    for byte."""
+    scenes = varied_scenes()
+    truth = []
+    for scene in scenes:
+        with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
+            truth.append(fresh.render(scene).color)
+    shared = renderer_for(WIDTH, HEIGHT)
+    order = list(range(len(scenes))) * 2
+    random.Random(21).shuffle(order)
+    order += order[-1:]                          # one unchanged scene in a row
+    differing = [i for i in order if not np.array_equal(shared.render(scenes[i]).color, truth[i])]
+    assert differing == [], f"frames that differ from a fresh render: scenes {sorted(set(differing))}"
+    assert all(image[..., :3].max() > 0 for image in truth)   # something was drawn in each
