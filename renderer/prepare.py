@@ -18,7 +18,7 @@ from .bezier_objects import bezier_mesh
 from . import transforms
 from .culling import box_corners, outside_frustum
 from .errors import SceneError
-from .lights import MAX_LIGHTS, EyeLight, eye_light, light_defines
+from .lights import EyeLight, eye_light, light_defines
 from .scene import SHADINGS
 from .shading import EyeMaterial
 
@@ -196,8 +196,6 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     lights = tuple(eye_light(light, view) for light in scene.lights)
     for index, light in enumerate(lights):
         _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
-    if len(lights) > MAX_LIGHTS:
-        raise SceneError(f"lights: at most {MAX_LIGHTS} lights, got {len(lights)}")
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, obj in enumerate(scene.objects):

@@ -25,6 +25,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
 from renderer import limits
 from renderer.errors import SceneError
 from renderer.inputs import check_regular, read_regular, show_path
+from renderer.lights import KIND_FIELDS, LIGHT_KINDS, MAX_LIGHTS, NO_ATTENUATION
 from renderer.ranges import (ATTENUATION_MIN_A, COLOUR_MAX, EXPONENT_MAX, FLOAT32_MAX, SCALE_RATIO_MAX,
                              SIZE_MIN)
 
@@ -43,13 +44,12 @@ __all__ = [
     "BEZIER_EXTENSIONS",
 ]
 
-MAX_LIGHTS = 8                                   # the shader's uniform arrays hold 8 lights
 BUILTIN_MESHES = ("sphere", "cube", "plane")
 BUILTIN_BEZIERS = ("teapot",)
 MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what trimesh loads for us
 BEZIER_EXTENSIONS = (".bpt",)
 PROJECTIONS = ("perspective", "frustum", "ortho")
-LIGHT_TYPES = ("point", "directional", "spot")
+LIGHT_TYPES = tuple(LIGHT_KINDS)
 LIGHT_SPACES = ("world", "camera")
 SHADINGS = ("flat", "gouraud", "phong")
 LIGHTING_MODELS = ("phong", "blinn")
@@ -406,32 +406,27 @@ class Light:
     def __post_init__(self) -> None:
         kind = _choice(self.type, LIGHT_TYPES, "type")
         _set(self, "type", kind)
-        if kind == "directional":
-            if self.position is not None:
-                raise _err("position", f"not used by directional lights (give direction), "
-                                       f"got {_show(self.position)}")
-        elif self.position is None:
-            raise _err("position", f"required for {kind} lights")
-        else:
-            _set(self, "position", _vector(self.position, 3, "position"))
-        if kind == "point":
-            if self.direction is not None:
-                raise _err("direction", f"not used by point lights, got {_show(self.direction)}")
-        elif self.direction is None:
-            raise _err("direction", f"required for {kind} lights")
-        else:
-            direction = _vector(self.direction, 3, "direction")
-            if _norm(direction) == 0.0:
-                raise _err("direction", f"must be non-zero, got {_show(self.direction)}")
-            _set(self, "direction", direction)
+        takes = LIGHT_KINDS[kind].fields
+        given_direction = self.direction                   # as written, for the message
+        for name in ("position", "direction"):            # no defaults: given exactly when taken
+            value = getattr(self, name)
+            if name not in takes:
+                if value is not None:
+                    raise _err(name, f"not used by {kind} lights (only {_light_users(name)}), got {_show(value)}")
+            elif value is None:
+                raise _err(name, f"required for {kind} lights")
+            else:
+                _set(self, name, _vector(value, 3, name))
+        if self.direction is not None and _norm(self.direction) == 0.0:
+            raise _err("direction", f"must be non-zero, got {_show(given_direction)}")
 
         for name in ("ambient", "diffuse", "specular"):
             _set(self, name, _colour(getattr(self, name), 3, name))
 
         att = _vector(self.attenuation, 3, "attenuation")
         a, b, c = att
-        if kind == "directional" and att != (1.0, 0.0, 0.0):
-            raise _err("attenuation", f"not used by directional lights (only point and spot), "
+        if "attenuation" not in takes and att != NO_ATTENUATION:
+            raise _err("attenuation", f"not used by {kind} lights (only {_light_users('attenuation')}), "
                                       f"got {_show(self.attenuation)}")
         # The denominator must stay positive for every d >= 0, d = 0 included
         # (a light exactly on the surface), so a > 0 and b, c >= 0.
@@ -702,9 +697,12 @@ _LIGHT_KEYS = tuple(f.name for f in fields(Light))
 _MATERIAL_KEYS = tuple(f.name for f in fields(Material))
 _OBJECT_KEYS = tuple(f.name for f in fields(SceneObject))
 # Keys that are valid for some variants but have no effect on others: an error, like a typo.
-_LIGHT_UNUSED = {"point": ("direction", "cutoff", "exponent"),
-                 "directional": ("position", "attenuation", "cutoff", "exponent"),
-                 "spot": ()}
+_LIGHT_UNUSED = {name: tuple(f for f in KIND_FIELDS if f not in kind.fields) for name, kind in LIGHT_KINDS.items()}
+
+
+def _light_users(field_name: str) -> str:
+    """The light types that take `field_name`, for messages: "point and spot"."""
+    return " and ".join(name for name, kind in LIGHT_KINDS.items() if field_name in kind.fields)
 
 
 def _table(value: Any, path: str) -> Mapping[str, Any]:
@@ -764,9 +762,8 @@ def _light_from_dict(table: Mapping[str, Any], path: str) -> Light:
     kind = _choice(table["type"], LIGHT_TYPES, path + ".type")
     for key in _LIGHT_UNUSED[kind]:
         if key in table:
-            users = [t for t, unused in _LIGHT_UNUSED.items() if key not in unused]
             raise _err(f"{path}.{key}", f"not used by {kind} lights (only "
-                                        f"{' and '.join(users)}), got {_show(table[key])}")
+                                        f"{_light_users(key)}), got {_show(table[key])}")
     with _within(path):
         return Light(**table)
 
