@@ -18,6 +18,7 @@ import threading
 from pathlib import Path
 
 from .backends import BACKENDS, GL_CONTEXTS
+from .compare import DEFAULT_MAX_ABS
 from .errors import RendererError
 from .gl import SAMPLE_COUNTS
 from .scene import SHADINGS
@@ -73,7 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     compare = commands.add_parser("compare", help="compare two PNGs (exit 0 pass, 1 fail)")
     compare.add_argument("actual")
     compare.add_argument("expected")
-    compare.add_argument("--max-abs", type=int, default=2,
+    compare.add_argument("--max-abs", type=int, default=DEFAULT_MAX_ABS,
                          help="max per-channel error on covered pixels, 0-255 (default: %(default)s)")
     compare.add_argument("--flip", type=float, default=None,
                          help="max FLIP mean error (needs flip-evaluator: pip install 'renderer[flip]')")

@@ -20,6 +20,12 @@ from .masks import edge_band
 
 CHANNELS = ("R", "G", "B", "A")
 
+# The default tolerances of every comparison (compare, `renderer compare`, the pytest plugin):
+# 2 levels of 255 per channel on pixels covered in both (float32 GPU arithmetic against float64
+# covers 1; one more for rounding ties), and coverage differences on 0.1 % of the pixels.
+DEFAULT_MAX_ABS = 2
+DEFAULT_MAX_COVERAGE_FRACTION = 0.001
+
 # diff_image colours (RGB); chosen to stand apart from the black-red-yellow heat ramp.
 EDGE_COVERAGE_COLOR = (255, 0, 255)      # magenta: coverage differs on a silhouette
 OFF_EDGE_COVERAGE_COLOR = (0, 255, 255)  # cyan: coverage differs away from any edge
@@ -181,7 +187,7 @@ def flip_mean_error(actual: np.ndarray, expected: np.ndarray) -> tuple[float | N
     return float(mean), ""
 
 
-def compare(actual, expected, *, max_abs=2, max_coverage_fraction=0.001, flip=None,
+def compare(actual, expected, *, max_abs=DEFAULT_MAX_ABS, max_coverage_fraction=DEFAULT_MAX_COVERAGE_FRACTION, flip=None,
             exclude=None, background=None) -> Report:
     """Compare two (H, W, 4) uint8 images (or Frames) and judge them against tolerances.
 
@@ -209,19 +215,8 @@ def compare(actual, expected, *, max_abs=2, max_coverage_fraction=0.001, flip=No
         raise ValueError(f"actual: shape {actual.shape} differs from expected {expected.shape}")
     limits, max_coverage_fraction, flip = _check_tolerances(max_abs, max_coverage_fraction, flip)
     h, w = expected.shape[:2]
-    if exclude is None:
-        exclude = np.zeros((h, w), bool)
-    else:
-        exclude = np.asarray(exclude)
-        if exclude.shape != (h, w) or exclude.dtype != np.bool_:
-            raise ValueError(f"exclude: expected an ({h}, {w}) bool mask, "
-                             f"got {exclude.shape} {exclude.dtype}")
-    if background is None:
-        bg = border_background(expected)
-    else:
-        bg = tuple(int(v) for v in np.asarray(background).ravel())
-        if len(bg) != 4 or any(not 0 <= v <= 255 for v in bg):
-            raise ValueError(f"background: expected 4 values in [0, 255] (RGBA), got {background!r}")
+    exclude = _exclude_mask(exclude, h, w)
+    bg = border_background(expected) if background is None else _background(background)
 
     bg_array = np.asarray(bg, np.uint8)
     covered_a = np.any(actual != bg_array, axis=2)
@@ -235,38 +230,10 @@ def compare(actual, expected, *, max_abs=2, max_coverage_fraction=0.001, flip=No
 
     compared = covered_a & covered_e & ~exclude
     error = np.abs(actual.astype(np.int16) - expected.astype(np.int16))
-    values = error[compared]                       # (N, 4)
-    if values.shape[0]:
-        max_err = tuple(int(v) for v in values.max(axis=0))
-        mean_err = tuple(float(v) for v in values.mean(axis=0, dtype=np.float64))
-        p999 = tuple(float(v) for v in np.percentile(values, 99.9, axis=0))
-    else:
-        max_err, mean_err, p999 = (0, 0, 0, 0), (0.0,) * 4, (0.0,) * 4
-
-    mse = float(np.mean(np.square(error, dtype=np.float64)))
-    psnr = math.inf if mse == 0.0 else 10.0 * math.log10(255.0 ** 2 / mse)
-    if mse == 0.0 and flip_available():
-        # FLIP of identical images is 0 by definition; skipping it saves ~0.4 s at 640 x 480.
-        # Only with flip-evaluator installed: without it no FLIP figure is reported at all.
-        flip_mean, flip_note = 0.0, ""
-    else:
-        flip_mean, flip_note = flip_mean_error(actual, expected)
-
-    failures = []
-    over = [f"{c} {e} > {lim:g}" for c, e, lim in zip(CHANNELS, max_err, limits) if e > lim]
-    if over:
-        failures.append("max abs error over tolerance: " + ", ".join(over))
-    if n_diff - n_on_edge:
-        failures.append(f"{n_diff - n_on_edge} coverage differences off edges")
-    if n_diff > max_coverage_fraction * h * w:
-        failures.append(f"coverage differences {n_diff} / {h * w} pixels "
-                        f"({100.0 * n_diff / (h * w):.3f} %) > {100.0 * max_coverage_fraction:.3f} %")
-    if flip is not None:
-        if flip_mean is None:
-            failures.append(f"FLIP limit {flip:g} given but FLIP is {flip_note}")
-        elif flip_mean > flip:
-            failures.append(f"FLIP mean {flip_mean:.5f} > {flip:g}")
-
+    max_err, mean_err, p999 = _error_statistics(error[compared])
+    psnr, flip_mean, flip_note = _image_metrics(actual, expected, error)
+    failures = _failures(max_err, limits, n_diff, n_on_edge, max_coverage_fraction, h * w,
+                         flip, flip_mean, flip_note)
     return Report(
         shape=(h, w), background=bg, n_pixels=h * w, n_compared=int(compared.sum()),
         n_coverage_diff=n_diff, n_coverage_diff_on_edge=n_on_edge,
@@ -277,6 +244,62 @@ def compare(actual, expected, *, max_abs=2, max_coverage_fraction=0.001, flip=No
         passed=not failures, failures=failures,
         coverage_diff=coverage_diff, on_edge=on_edge,
     )
+
+
+def _exclude_mask(exclude, h: int, w: int) -> np.ndarray:
+    if exclude is None:
+        return np.zeros((h, w), bool)
+    exclude = np.asarray(exclude)
+    if exclude.shape != (h, w) or exclude.dtype != np.bool_:
+        raise ValueError(f"exclude: expected an ({h}, {w}) bool mask, got {exclude.shape} {exclude.dtype}")
+    return exclude
+
+
+def _background(background) -> tuple[int, int, int, int]:
+    bg = tuple(int(v) for v in np.asarray(background).ravel())
+    if len(bg) != 4 or any(not 0 <= v <= 255 for v in bg):
+        raise ValueError(f"background: expected 4 values in [0, 255] (RGBA), got {background!r}")
+    return bg
+
+
+def _error_statistics(values: np.ndarray):
+    """Per-channel max, mean and 99.9th percentile of (N, 4) absolute errors (zeros for N = 0)."""
+    if not values.shape[0]:
+        return (0, 0, 0, 0), (0.0,) * 4, (0.0,) * 4
+    return (tuple(int(v) for v in values.max(axis=0)),
+            tuple(float(v) for v in values.mean(axis=0, dtype=np.float64)),
+            tuple(float(v) for v in np.percentile(values, 99.9, axis=0)))
+
+
+def _image_metrics(actual: np.ndarray, expected: np.ndarray, error: np.ndarray):
+    """(PSNR over every pixel and channel, FLIP mean or None, FLIP note)."""
+    mse = float(np.mean(np.square(error, dtype=np.float64)))
+    psnr = math.inf if mse == 0.0 else 10.0 * math.log10(255.0 ** 2 / mse)
+    if mse == 0.0 and flip_available():
+        # FLIP of identical images is 0 by definition; skipping it saves ~0.4 s at 640 x 480.
+        # Only with flip-evaluator installed: without it no FLIP figure is reported at all.
+        return psnr, 0.0, ""
+    return (psnr, *flip_mean_error(actual, expected))
+
+
+def _failures(max_err, limits, n_diff: int, n_on_edge: int, max_coverage_fraction: float, n_pixels: int,
+              flip, flip_mean, flip_note) -> list[str]:
+    """One line per tolerance the comparison exceeds."""
+    failures = []
+    over = [f"{c} {e} > {lim:g}" for c, e, lim in zip(CHANNELS, max_err, limits) if e > lim]
+    if over:
+        failures.append("max abs error over tolerance: " + ", ".join(over))
+    if n_diff - n_on_edge:
+        failures.append(f"{n_diff - n_on_edge} coverage differences off edges")
+    if n_diff > max_coverage_fraction * n_pixels:
+        failures.append(f"coverage differences {n_diff} / {n_pixels} pixels "
+                        f"({100.0 * n_diff / n_pixels:.3f} %) > {100.0 * max_coverage_fraction:.3f} %")
+    if flip is not None:
+        if flip_mean is None:
+            failures.append(f"FLIP limit {flip:g} given but FLIP is {flip_note}")
+        elif flip_mean > flip:
+            failures.append(f"FLIP mean {flip_mean:.5f} > {flip:g}")
+    return failures
 
 
 def diff_image(actual, expected, report_or_none: Report | None = None,
@@ -345,7 +368,7 @@ def flip_available() -> bool:
     return True
 
 
-def run_compare_command(a_path, b_path, max_abs=2, flip=None, diff_path=None) -> int:
+def run_compare_command(a_path, b_path, max_abs=DEFAULT_MAX_ABS, flip=None, diff_path=None) -> int:
     """`renderer compare A.png B.png`: A is the image under test, B the expected one.
 
     Prints the Report, writes the diff image to `diff_path` (atomically) when given,

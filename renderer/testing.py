@@ -97,7 +97,7 @@ class ImageBaseline:
         directory = _results_root(self._config) / _safe_name(self._node.nodeid)
         return directory if name is None else directory / self._stem(name)
 
-    def __call__(self, image, name: str | None = None, *, max_abs=2, max_coverage_fraction=0.001,
+    def __call__(self, image, name: str | None = None, *, max_abs=None, max_coverage_fraction=None,
                  flip=None, exclude=None):
         """Compare `image` ((H, W, 4) uint8 array or Frame) with its baseline PNG.
 
@@ -144,8 +144,10 @@ class ImageBaseline:
                 f"rewrite it with: pytest {UPDATE_OPTION} {self._node.nodeid}",
                 pytrace=False)
 
-        report = compare(actual, expected, max_abs=max_abs,
-                         max_coverage_fraction=max_coverage_fraction, flip=flip, exclude=exclude)
+        # None: compare's defaults (DEFAULT_MAX_ABS, DEFAULT_MAX_COVERAGE_FRACTION), the one source
+        tolerances = {k: v for k, v in (("max_abs", max_abs), ("max_coverage_fraction", max_coverage_fraction))
+                      if v is not None}
+        report = compare(actual, expected, **tolerances, flip=flip, exclude=exclude)
         if report.passed:
             self._remove_stale(results)
             return report
@@ -181,8 +183,9 @@ class ImageBaseline:
 def image_baseline(request) -> ImageBaseline:
     """Compare a Frame or (H, W, 4) uint8 image with `<test dir>/baselines/<name>.png`.
 
-    Call it as `image_baseline(frame_or_array, name=None, *, max_abs=2,
-    max_coverage_fraction=0.001, flip=None, exclude=None)`; `name` defaults to the
+    Call it as `image_baseline(frame_or_array, name=None, *, max_abs=None, max_coverage_fraction=None,
+    flip=None, exclude=None)`, None meaning compare.DEFAULT_MAX_ABS (2) and
+    DEFAULT_MAX_COVERAGE_FRACTION (0.001); `name` defaults to the
     test's name. `pytest --renderer-update-baselines` writes the baselines instead.
     """
     return ImageBaseline(request)

@@ -13,7 +13,7 @@ import pytest
 from helpers import (REVERSE_Z_PAIRS, d24_pair_expectation, depth_pairs_frame, frame, item,
                      light_towards_viewer, material, pair_winners, perspective_setup)
 from renderer import reference
-from renderer.compare import compare
+from renderer.compare import DEFAULT_MAX_ABS, DEFAULT_MAX_COVERAGE_FRACTION, compare
 from renderer.prepare import prepare_frame
 from renderer.resources import scenes_dir
 from renderer.scene import as_scene
@@ -22,7 +22,7 @@ from renderer.shading import LIGHT_DIRECTIONAL, EyeLight, to_unorm8
 DEPTH = ("color", "depth")   # the outputs of a frame with depth
 
 S = reference.SUBPIXEL
-MAX_ABS = 2   # 8-bit levels off silhouettes: float32 GPU arithmetic against float64 (issue 4)
+MAX_ABS = DEFAULT_MAX_ABS   # 8-bit levels off silhouettes: float32 GPU arithmetic against float64
 
 
 # A light that adds nothing: the emissive-only frames below carry it so that the shader keeps
@@ -55,7 +55,7 @@ def assert_same_image(gpu, ref, prepared):
 
 def assert_matches_reference(gpu, ref, prepared, label):
     background = tuple(int(v) for v in to_unorm8(prepared.background))
-    report = compare(gpu.color, ref.color, max_abs=MAX_ABS, max_coverage_fraction=0.001, exclude=ref.edge_mask,
+    report = compare(gpu.color, ref.color, max_abs=MAX_ABS, max_coverage_fraction=DEFAULT_MAX_COVERAGE_FRACTION, exclude=ref.edge_mask,
                      background=background)
     assert report.passed, f"{label}\n{report}"
 
