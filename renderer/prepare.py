@@ -219,7 +219,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                 _check_float32(f"objects[{index}]", f"the mesh's {space}-space extent",
                                corners @ matrix[:, :3].T + matrix[:, 3],
                                "check scale, translate and the size of the mesh")
-        if mesh is None or (cull and bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z))):
+        if mesh is None or mesh.triangle_count == 0 or (
+                cull and bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z))):
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
         limits.check_triangles(f"objects[{index}]", triangles, "triangles in the frame up to this object")

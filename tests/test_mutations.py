@@ -26,9 +26,10 @@ from renderer.resources import scenes_dir
 EXAMPLES = 150
 SHIPPED = {name: tomllib.loads((scenes_dir() / name).read_text(encoding="utf-8"))
            for name in ("teapot.toml", "teapots.toml")}
-# Tessellation sizes: their limits belong to the resource checks (issue 9, section 3); a random
-# 1e-300 here asks for a mesh of unbounded size, so they are varied only in type, not in size.
-SIZE_KEYS = ("subdivisions", "tolerance", "tolerance_px", "segments")
+# Segment counts are varied in type only: a valid count up to the limits (tests/test_limits.py)
+# can ask for millions of triangles, seconds of work for each example's GPU and reference
+# render. Tolerances are varied in size too: an extreme one is refused from the numbers.
+SIZE_KEYS = ("subdivisions", "segments")
 
 
 FIELD_PATH = re.compile(r"(background|ambient|lighting|camera|lights|materials|objects)\b|unknown key ")

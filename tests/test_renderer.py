@@ -232,3 +232,18 @@ def test_pixel_tolerance_keeps_a_fine_enough_grid_across_camera_moves():
     assert far.triangle_count < first.triangle_count / 4
     back = mesh_at([0, 0, 6])
     assert back is first
+
+
+def test_an_object_with_no_triangles_draws_nothing(renderer_for, monkeypatch):
+    """A mesh that ends up with no triangles (every visible patch collapsed, say) is skipped: an
+    empty GPU buffer cannot be made ("the buffer cannot be empty"), and there is nothing to draw."""
+    from renderer import prepare
+    from renderer.mesh import Mesh
+
+    empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3), dtype=np.uint32))
+    monkeypatch.setattr(prepare, "object_mesh", lambda *args, **kwargs: empty)
+    scene = Scene.from_dict(scene_dict())
+    prepared = prepare.prepare_frame(scene, 32, 24)
+    assert prepared.draws == ()
+    frame = renderer_for(32, 24).render_prepared(prepared)
+    assert (frame.color == frame.color[0, 0]).all()
