@@ -22,7 +22,7 @@ from .bezier_objects import bezier_mesh
 from . import transforms
 from .culling import box_corners, outside_clip
 from .errors import SceneError
-from .lights import MAX_LIGHTS, EyeLight, eye_light, light_defines
+from .lights import EyeLight, eye_light, light_defines
 from .scene import SHADINGS
 from .shading import EyeMaterial
 
@@ -201,8 +201,6 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     lights = tuple(eye_light(light, view) for light in scene.lights)
     for index, light in enumerate(lights):
         _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
-    if len(lights) > MAX_LIGHTS:
-        raise SceneError(f"lights: at most {MAX_LIGHTS} lights, got {len(lights)}")
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, obj in enumerate(scene.objects):
@@ -231,7 +229,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             for space, extent in (("eye", eye_corners), ("clip", clip_corners)):
                 _check_float32(field, f"the mesh's {space}-space extent", extent,
                                "check scale, translate and the size of the mesh")
-        if cull and bool(outside_clip(clip_corners, camera.reverse_z)):
+        if mesh.triangle_count == 0 or (cull and bool(outside_clip(clip_corners, camera.reverse_z))):
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
         limits.check_triangles(field, triangles, "triangles in the frame up to this object")
