@@ -59,6 +59,11 @@ def small_viewport(bench) -> str:
                 "floor, moving": lambda: moving_floor.frame(eyes[next(counters["floor"])]),
             }, rounds)
             moved = image_difference(moving_r.render(scenes[-1]).color, moving_floor.frame(eyes[-1]))
+            # prepare_frame alone for cameras not seen before (the orbit the other way round).
+            others = [with_eye(scene, eye) for eye in orbit_eyes(scene, rounds + 2, -ORBIT_STEP)[1:]]
+            counter = iter(range(len(others)))
+            prepare_ms = median_ms(alternate({"prepare": lambda: moving_r.prepare(others[next(counter)])},
+                                             rounds)["prepare"])
         finally:
             for closing in (still_r, moving_r, still_floor, moving_floor):
                 closing.close()
@@ -67,8 +72,13 @@ def small_viewport(bench) -> str:
             label = "same Scene every frame" if kind == "same" else "new camera every frame"
             results.append(_result(f"{name}: {label}", f"{size}x{size}", triangles,
                                    median_ms(times[f"ours, {kind}"]), median_ms(times[f"floor, {kind}"]),
-                                   difference, rounds))
+                                   difference, rounds, prepare_ms=prepare_ms))
     bench.results["small_viewport"] = results
+    costs = []
+    for same, moving in zip(results[::2], results[1::2]):
+        costs.append(f"{same['case'].split(':')[0]}: {1e3 * (moving['ours_ms'] - same['ours_ms']):.0f} us "
+                     f"(the floor's: {1e3 * (moving['floor_ms'] - same['floor_ms']):.0f} us), of which "
+                     f"`Renderer.prepare` of a new camera, timed alone: {1e3 * moving['prepare_ms']:.0f} us")
     rows = [[r["case"], r["size"], f"{r['triangles']:,}", f(r["ours_ms"], 3), f(r["floor_ms"], 3),
              f"**{r['ratio']:.2f}**", f"{r['overhead_us']:.0f}", f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
             for r in results]
@@ -82,7 +92,11 @@ The floor draws the triangles of the renderer's first frame; a moving teapot may
 by the renderer as the camera turns, the floor keeps the first mesh.
 
 {table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
-        "max diff / pixels differing", "rounds"], rows)}"""
+        "max diff / pixels differing", "rounds"], rows)}
+
+What a new camera costs over the same Scene (new camera minus same Scene, medians; prepare_frame,
+the uniform uploads and the slower frame that follows more CPU work on this machine):
+{"; ".join(costs)}."""
 
 
 def warm_frames(bench) -> str:
