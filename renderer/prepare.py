@@ -97,7 +97,7 @@ def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
     them below the shaders' MIN_LENGTH and turn them into zero vectors (black); a power of two
     changes no bit of any normalized normal, on the GPU or in the reference."""
     matrix = transforms.normal_matrix(model_view)
-    exponent = np.round(np.log2(np.max(np.abs(matrix))))
+    exponent = np.round(np.log2(np.abs(matrix).max()))
     return matrix * np.exp2(-exponent)
 
 
@@ -158,7 +158,7 @@ _FLOAT32_MAX = float(np.finfo(np.float32).max)
 def _check_float32(field: str, what: str, values, hint: str) -> None:
     """The GPU gets every matrix and light as float32: a finite float64 value beyond float32's
     range would be rejected by the upload (to_gl) or silently become inf (light uniforms)."""
-    largest = float(np.max(np.abs(values)))
+    largest = float(np.abs(values).max())
     if largest > _FLOAT32_MAX:
         raise SceneError(f"{field}: {what} has entries beyond float32 range (largest {largest:.3g} > "
                          f"{_FLOAT32_MAX:.3g}); {hint}")
@@ -170,7 +170,7 @@ _FLOAT32_TINY = float(np.finfo(np.float32).tiny)
 def _check_float32_scale(field: str, what: str, block, hint: str) -> None:
     """A linear part whose every entry is below float32's smallest normal number (a scale of
     1e-40, say) would reach the GPU as subnormals or zeros: the geometry would be noise."""
-    largest = float(np.max(np.abs(block)))
+    largest = float(np.abs(block).max())
     if largest < _FLOAT32_TINY:
         raise SceneError(f"{field}: {what} has entries below float32's normal range (largest "
                          f"{largest:.3g} < {_FLOAT32_TINY:.3g}); {hint}")

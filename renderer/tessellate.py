@@ -183,7 +183,7 @@ def patch_tolerances_from_pixels(patches, model_view, projection, width: int, he
     flat = P.reshape(-1, 3)
     eye = flat @ mv[:3, :3].T + mv[:3, 3]
     w = (eye @ row3 + pr[3, 3]).reshape(P.shape[0], 16).min(axis=1)
-    if np.any(row3 != 0.0):
+    if (row3 != 0.0).any():
         w = np.maximum(w, _near_w(pr))
     elif pr[3, 3] <= 0.0:
         raise ValueError(f"projection: orthographic w must be > 0, got {pr[3, 3]}")

@@ -83,14 +83,14 @@ def _array(func: str, name: str, value, shape: tuple[int, ...]) -> np.ndarray:
             f"{func}: {name} must have shape {shape}, got shape {a.shape} "
             f"({value!r})"
         )
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{func}: {name} must be finite, got {_fmt_vec(a)}")
     return a
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
     """(v / |v|, |v|); scaled by max|v_i| first so tiny vectors do not underflow."""
-    m = float(np.max(np.abs(v)))
+    m = float(np.abs(v).max())
     if m == 0.0:
         return v.copy(), 0.0
     w = v / m
@@ -108,7 +108,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _check_result(func: str, m: np.ndarray) -> np.ndarray:
     # Finite inputs can still overflow (e.g. near * far beyond 1e308).
-    if not np.all(np.isfinite(m)):
+    if not np.isfinite(m).all():
         raise ValueError(f"{func}: parameters give a non-finite matrix:\n{m!r}")
     return m
 
