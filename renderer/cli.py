@@ -18,7 +18,6 @@ import threading
 from pathlib import Path
 
 from .backends import BACKENDS, GL_CONTEXTS
-from .compare import DEFAULT_MAX_ABS
 from .errors import RendererError
 from .gl import SAMPLE_COUNTS
 from .scene import SHADINGS
@@ -74,8 +73,10 @@ def _parser() -> argparse.ArgumentParser:
     compare = commands.add_parser("compare", help="compare two PNGs (exit 0 pass, 1 fail)")
     compare.add_argument("actual")
     compare.add_argument("expected")
-    compare.add_argument("--max-abs", type=int, default=DEFAULT_MAX_ABS,
-                         help="max per-channel error on covered pixels, 0-255 (default: %(default)s)")
+    # The default lives in renderer.compare, imported only by the compare command (a render's cold
+    # start does without it).
+    compare.add_argument("--max-abs", type=int, default=None,
+                         help="max per-channel error on covered pixels, 0-255 (default: compare.DEFAULT_MAX_ABS)")
     compare.add_argument("--flip", type=float, default=None,
                          help="max FLIP mean error (needs flip-evaluator: pip install 'renderer[flip]')")
     compare.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
@@ -179,9 +180,10 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import run_compare_command
+    from .compare import DEFAULT_MAX_ABS, run_compare_command
 
-    return run_compare_command(args.actual, args.expected, args.max_abs, args.flip, args.diff)
+    max_abs = DEFAULT_MAX_ABS if args.max_abs is None else args.max_abs
+    return run_compare_command(args.actual, args.expected, max_abs, args.flip, args.diff)
 
 
 def _cmd_check(args) -> int:
