@@ -14,12 +14,19 @@ def outside_frustum(points: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.
 
 
 def outside_clip(clip: np.ndarray, reverse_z: bool) -> np.ndarray:
-    """outside_frustum of point sets already in clip space, (..., K, 4) -> (...) bool. The planes
-    are tested together (x, y, z > w; x, y < -w; z below the near end), a few array calls in all."""
-    w = clip[..., 3:]
+    """outside_frustum of point sets already in clip space, (..., K, 4) -> (...) bool. The six
+    comparisons go into one boolean array and are reduced together (reductions over a middle
+    axis, or of floats, cost NumPy several times more on arrays this small)."""
+    x, y, z, w = np.moveaxis(clip, -1, 0)
     z_low = 0.0 if reverse_z else -1.0                # the [0, 1] clip range of reverse-Z
-    return ((clip[..., :3] > w).all(-2).any(-1) | (clip[..., :2] < -w).all(-2).any(-1)
-            | (clip[..., 2] < z_low * clip[..., 3]).all(-1))
+    beyond = np.empty((6,) + w.shape, dtype=bool)
+    np.greater(x, w, out=beyond[0])
+    np.less(x, -w, out=beyond[1])
+    np.greater(y, w, out=beyond[2])
+    np.less(y, -w, out=beyond[3])
+    np.greater(z, w, out=beyond[4])
+    np.less(z, z_low * w, out=beyond[5])
+    return beyond.all(-1).any(0)
 
 
 _CORNER_IS_MIN = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)]) == 0

@@ -65,7 +65,7 @@ class PreparedFrame:
         defines: dict[str, object] = {f"SHADING_{draw.shading.upper()}": True, **light_defines(self.lights)}
         if self.blinn:
             defines["BLINN"] = True
-        if np.any(draw.material.specular > 0) and any(np.any(light.specular > 0) for light in self.lights):
+        if (draw.material.specular > 0).any() and any((light.specular > 0).any() for light in self.lights):
             defines["HAS_SPECULAR"] = True
         if draw.two_sided:
             defines["TWO_SIDED"] = True
@@ -261,7 +261,9 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 def _bits(values) -> bytes:
     """The exact bits of a tuple of floats (None as a NaN, which no scene value is)."""
-    return struct.pack(f"{len(values)}d", *(math.nan if v is None else v for v in values))
+    if None in values:
+        values = tuple(math.nan if v is None else v for v in values)
+    return struct.pack(f"{len(values)}d", *values)
 
 
 def _largest(*arrays: np.ndarray) -> float:

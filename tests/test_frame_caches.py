@@ -152,13 +152,16 @@ def test_culling_matches_plane_by_plane():
     for _ in range(500):
         points = rng.standard_normal((int(rng.integers(1, 20)), 8, 3)) * 3 + rng.standard_normal(3) * 3
         mvp = rng.standard_normal((4, 4))
-        clip = points @ mvp[:, :3].T + mvp[:, 3]
-        x, y, z, w = np.moveaxis(clip, -1, 0)
-        for reverse_z in (False, True):
-            low = 0.0 if reverse_z else -1.0
-            expected = ((x > w).all(-1) | (x < -w).all(-1) | (y > w).all(-1) | (y < -w).all(-1)
-                        | (z > w).all(-1) | (z < low * w).all(-1))
-            assert np.array_equal(outside_frustum(points, mvp, reverse_z), expected)
+        if rng.random() < 0.3:                   # overflowed and undefined coordinates too
+            points.flat[rng.integers(points.size, size=3)] = rng.choice([np.inf, -np.inf, np.nan], 3)
+        with np.errstate(invalid="ignore"):
+            clip = points @ mvp[:, :3].T + mvp[:, 3]
+            x, y, z, w = np.moveaxis(clip, -1, 0)
+            for reverse_z in (False, True):
+                low = 0.0 if reverse_z else -1.0
+                expected = ((x > w).all(-1) | (x < -w).all(-1) | (y > w).all(-1) | (y < -w).all(-1)
+                            | (z > w).all(-1) | (z < low * w).all(-1))
+                assert np.array_equal(outside_frustum(points, mvp, reverse_z), expected)
 
 
 def test_look_at_cross_products_are_numpy_bits():
