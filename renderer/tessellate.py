@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -176,15 +177,12 @@ def patch_tolerances_from_pixels(patches, model_view, projection, width: int, he
     if not (math.isfinite(tolerance_px) and tolerance_px > 0.0):
         raise ValueError(f"tolerance_px: must be finite and > 0, got {tolerance_px!r}")
     row3 = pr[3, :3]
-    gx = np.linalg.norm(pr[0, :3]) + np.linalg.norm(row3)
-    gy = np.linalg.norm(pr[1, :3]) + np.linalg.norm(row3)
-    if gx == 0.0 or gy == 0.0:
-        raise ValueError("projection: rows 0 and 1 must not vanish")
+    gx, gy, near_w = _projection_terms(pr.tobytes())
     flat = P.reshape(-1, 3)
     eye = flat @ mv[:3, :3].T + mv[:3, 3]
     w = (eye @ row3 + pr[3, 3]).reshape(P.shape[0], 16).min(axis=1)
-    if (row3 != 0.0).any():
-        w = np.maximum(w, _near_w(pr))
+    if near_w is not None:
+        w = np.maximum(w, near_w)
     elif pr[3, 3] <= 0.0:
         raise ValueError(f"projection: orthographic w must be > 0, got {pr[3, 3]}")
     # Eye-space length of one pixel at clip w, in the worse of the two image directions.
@@ -193,6 +191,20 @@ def patch_tolerances_from_pixels(patches, model_view, projection, width: int, he
     if sigma == 0.0:
         raise ValueError("model_view: the 3x3 part must not be singular")
     return tolerance_px * pixel / sigma
+
+
+@lru_cache(maxsize=64)
+def _projection_terms(projection: bytes) -> tuple[float, float, float | None]:
+    """(gx, gy, near w or None for an orthographic projection) of a projection matrix given by
+    its bytes: the per-projection part of patch_tolerances_from_pixels, computed once per lens.
+    An error is raised again each time (lru_cache keeps results only)."""
+    pr = np.frombuffer(projection, dtype=np.float64).reshape(4, 4)
+    row3 = pr[3, :3]
+    gx = np.linalg.norm(pr[0, :3]) + np.linalg.norm(row3)
+    gy = np.linalg.norm(pr[1, :3]) + np.linalg.norm(row3)
+    if gx == 0.0 or gy == 0.0:
+        raise ValueError("projection: rows 0 and 1 must not vanish")
+    return gx, gy, (_near_w(pr) if (row3 != 0.0).any() else None)
 
 
 def _near_w(pr: np.ndarray) -> float:
