@@ -12,7 +12,6 @@ import ctypes.util
 import dataclasses
 import os
 import threading
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import moderngl
@@ -127,18 +126,29 @@ class ThreadGuard:
         self._owner = owner
         self._lock = threading.Lock()
 
-    @contextmanager
-    def use(self, what: str):
-        check_not_forked(f"{self._owner}.{what}")   # before the lock: a fork may have copied it held
-        if not self._lock.acquire(blocking=False):
+    def use(self, what: str) -> "_GuardUse":
+        """`with guard.use("render"): ...` (a plain context manager: it runs twice a frame)."""
+        return _GuardUse(self, what)
+
+
+class _GuardUse:
+    __slots__ = ("_guard", "_what")
+
+    def __init__(self, guard: ThreadGuard, what: str):
+        self._guard, self._what = guard, what
+
+    def __enter__(self) -> None:
+        guard = self._guard
+        if _forked_after_gl:                          # before the lock: a fork may have copied it held
+            check_not_forked(f"{guard._owner}.{self._what}")
+        if not guard._lock.acquire(blocking=False):
             raise RuntimeError(
-                f"{self._owner}.{what}: this {self._owner} is in use by another thread; it serves one "
-                f"thread at a time (give each thread its own, or use renderer.render(), which is "
+                f"{guard._owner}.{self._what}: this {guard._owner} is in use by another thread; it serves "
+                f"one thread at a time (give each thread its own, or use renderer.render(), which is "
                 f"thread-safe)")
-        try:
-            yield
-        finally:
-            self._lock.release()
+
+    def __exit__(self, *exc) -> None:
+        self._guard._lock.release()
 
 
 # --------------------------------------------------------------------------- EGL
