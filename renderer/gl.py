@@ -17,7 +17,7 @@ import numpy as np
 from . import limits, outputs, transforms
 from .context import ThreadGuard, create_context, forked_after_gl
 from .errors import ContextError
-from .frame import Frame
+from .frame import Frame, linear_depth_from
 from .lights import light_uniforms
 from .prepare import PreparedFrame
 from .outputs import resolve as outputs_of
@@ -33,6 +33,8 @@ _GL_LOWER_LEFT = 0x8CA1
 _GL_NEGATIVE_ONE_TO_ONE = 0x935E
 _GL_ZERO_TO_ONE = 0x935F
 _GL_PACK_INVERT_MESA = 0x8758   # GL_MESA_pack_invert: glReadPixels returns the top row first
+_GL_COLOR = 0x1800
+_GL_BLEND = 0x0BE2
 
 
 class _RawGL:
@@ -48,6 +50,20 @@ class _RawGL:
             "glRenderbufferStorageMultisample", ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_int,
             ctypes.c_int)
         self.pixel_store = function("glPixelStorei", ctypes.c_uint, ctypes.c_int)
+        # The outputs' own attachments: cleared one by one (glClear would give them the
+        # background colour, and is undefined for integer formats), never blended.
+        self.clear_buffer_fv = function("glClearBufferfv", ctypes.c_uint, ctypes.c_int,
+                                        ctypes.POINTER(ctypes.c_float))
+        self.clear_buffer_iv = function("glClearBufferiv", ctypes.c_uint, ctypes.c_int,
+                                        ctypes.POINTER(ctypes.c_int))
+        self.disable_i = function("glDisablei", ctypes.c_uint, ctypes.c_uint)
+
+    def clear_attachment(self, index: int, output: outputs.Output) -> None:
+        """Clear colour attachment `index` (of the bound draw framebuffer) to the output's clear value."""
+        if output.integer:
+            self.clear_buffer_iv(_GL_COLOR, index, (ctypes.c_int * 4)(*[int(output.clear)] * 4))
+        else:
+            self.clear_buffer_fv(_GL_COLOR, index, (ctypes.c_float * 4)(*[float(output.clear)] * 4))
 
     def float_depth(self, renderbuffer, samples: int, width: int, height: int) -> None:
         """Re-specify a ModernGL depth renderbuffer as 32-bit float (reverse-Z needs the precision)."""
@@ -99,10 +115,13 @@ class GLBackend:
         self._buffers: OrderedDict[str, tuple] = OrderedDict()   # mesh key -> (vbo, ibo), LRU
         self._programs: dict[tuple, object] = {}  # sorted defines -> Program
         self._arrays: dict[tuple, object] = {}    # (mesh key, program key) -> VertexArray
-        self._targets: dict[bool, tuple] = {}     # reverse_z -> framebuffers
+        self._targets: dict[tuple, _Target] = {}  # (reverse_z, output attachments) -> framebuffers
+        self._resolvers: dict[bool, tuple] = {}   # integer? -> (program, vertex array): MSAA sample-0 resolve
         # program key -> {uniform name: [Uniform, bytes last written]}: unchanged values are not re-sent
         self._uniform_slots: dict[tuple, dict[str, list]] = {}
-        self._payloads: tuple = (None, {})       # (PreparedFrame, {draw index: uniform bytes}) of the last frame
+        # (PreparedFrame, output defines, {draw index: (defines, uniform bytes)}) of the last frame
+        self._payloads: tuple = (None, None, {})
+        self._unblended: tuple[int, ...] = ()    # this frame's float attachments that must not blend
         self._clip_mode: int | None = None       # glClipControl depth mode last set
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
@@ -120,8 +139,9 @@ class GLBackend:
                     self._release_objects()
             finally:
                 self._arrays.clear(), self._buffers.clear(), self._programs.clear(), self._targets.clear()
+                self._resolvers.clear()
                 self._uniform_slots.clear()
-                self._payloads = (None, {})
+                self._payloads = (None, None, {})
                 self._gl.release()
 
     def _release_objects(self) -> None:
@@ -133,9 +153,11 @@ class GLBackend:
         for program in self._programs.values():
             program.release()
         for target in self._targets.values():
-            for obj in target:
-                if obj is not None:
-                    obj.release()
+            for obj in target.objects:
+                obj.release()
+        for program, vao in self._resolvers.values():
+            vao.release()
+            program.release()
 
     def __enter__(self) -> "GLBackend":
         return self
@@ -177,7 +199,9 @@ class GLBackend:
             # The context is this renderer's own, so the mode it set last is still in force.
             self._raw.clip_control(_GL_LOWER_LEFT, clip_mode)
             self._clip_mode = clip_mode
-        draw_fbo, resolve_fbo = self._framebuffers(prepared.reverse_z)
+        extras = outputs.attachments(names)
+        target = self._framebuffers(prepared.reverse_z, extras)
+        draw_fbo = target.draw
         draw_fbo.use()                           # also sets the viewport to the whole framebuffer
         ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
         ctx.disable(ctx.BLEND)
@@ -186,65 +210,85 @@ class GLBackend:
         draw_fbo.depth_mask = True
         r, g, b, a = (float(c) for c in np.clip(prepared.background, 0.0, 1.0))
         draw_fbo.clear(r, g, b, a, depth=0.0 if prepared.reverse_z else 1.0)
-        payloads = self._draw_payloads(prepared)
+        for index, output in enumerate(extras, start=1):
+            self._raw.clear_attachment(index, output)
+        self._unblended = tuple(index for index, output in enumerate(extras, start=1) if not output.integer)
+        payloads = self._draw_payloads(prepared, outputs.shader_defines(names))
         for index, draw in enumerate(prepared.draws):
             self._draw(prepared, draw, index, payloads, draw_fbo)
         draw_fbo.depth_mask = True
-        source = draw_fbo
-        if resolve_fbo is not None:              # MSAA only: resolve into single-sample storage
-            ctx.copy_framebuffer(resolve_fbo, draw_fbo)
-            source = resolve_fbo
-        arrays = self._read(source, names)
+        if target.resolve is not None:           # MSAA only: resolve into single-sample storage
+            ctx.copy_framebuffer(target.resolve, target.blit_source)
+            self._resolve_unblended(target, extras)
+        arrays = self._read(target, names)
+        if "linear_depth" in names:
+            arrays["linear_depth"] = linear_depth_from(arrays["depth"], prepared.projection, prepared.reverse_z)
+        if "depth" not in names:
+            arrays.pop("depth", None)            # read only for linear_depth
         return Frame(**arrays, gl_renderer=self.info.renderer, projection=prepared.projection,
                      reverse_z=prepared.reverse_z)
 
     # --- internals ------------------------------------------------------------------------------
-    def _read(self, source, names: tuple[str, ...]) -> dict[str, np.ndarray]:
-        """Each named output as a new array, row 0 at the top. GL's row 0 is the bottom: with
-        GL_MESA_pack_invert the driver writes the rows top first straight into the result;
-        elsewhere a flipped copy of the read."""
+    def _read(self, target: "_Target", names: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """Each named output the GPU holds (and depth, if a derived output needs it) as a new
+        array, row 0 at the top. GL's row 0 is the bottom: with GL_MESA_pack_invert the driver
+        writes the rows top first straight into the result; elsewhere a flipped copy of the read."""
+        read = [outputs.OUTPUTS[name] for name in names if outputs.OUTPUTS[name].source != "derived"]
+        if outputs.needs_depth(names) and "depth" not in names:
+            read.append(outputs.OUTPUTS["depth"])
         if not self._pack_invert:
-            return {name: self._read_output(source, outputs.OUTPUTS[name])[::-1].copy() for name in names}
+            return {output.name: self._read_output(target, output)[::-1].copy() for output in read}
         self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
         try:
-            return {name: self._read_output(source, outputs.OUTPUTS[name]) for name in names}
+            return {output.name: self._read_output(target, output) for output in read}
         finally:                                 # leave the pack state as GL's default for others
             self._raw.pixel_store(_GL_PACK_INVERT_MESA, 0)
 
-    def _read_output(self, source, output: outputs.Output) -> np.ndarray:
+    def _read_output(self, target: "_Target", output: outputs.Output) -> np.ndarray:
         """glReadPixels of the output's attachment into an (H, W[, C]) array of its dtype."""
         shape = (self.height, self.width) + ((output.components,) if output.components > 1 else ())
         image = np.empty(shape, dtype=output.dtype)
-        source.read_into(image, components=output.components, attachment=output.attachment,
+        source, attachment = target.source_of(output)
+        source.read_into(image, components=output.components, attachment=attachment,
                          dtype=output.read_dtype, alignment=1)
         return image
 
-    def _draw_payloads(self, prepared: PreparedFrame) -> dict:
-        """Uniform bytes by draw index, built once per PreparedFrame (a repeated frame reuses them)."""
-        if self._payloads[0] is not prepared:
-            self._payloads = (prepared, {})
-        return self._payloads[1]
+    def _draw_payloads(self, prepared: PreparedFrame, output_defines: dict) -> dict:
+        """Defines and uniform bytes by draw index, built once per PreparedFrame and set of outputs
+        (a repeated frame reuses them)."""
+        if self._payloads[0] is not prepared or self._payloads[1] != output_defines:
+            self._payloads = (prepared, output_defines, {})
+        return self._payloads[2]
 
-    def _framebuffers(self, reverse_z: bool):
-        target = self._targets.get(reverse_z)
+    def _framebuffers(self, reverse_z: bool, extras: tuple[outputs.Output, ...]) -> "_Target":
+        key = (reverse_z, tuple(output.name for output in extras))
+        target = self._targets.get(key)
         if target is None:
-            ctx, size = self.ctx, (self.width, self.height)
-            samples = self.samples if self.samples > 1 else 0
-            color = ctx.renderbuffer(size, components=4, samples=samples)
-            depth = ctx.depth_renderbuffer(size, samples=samples)
-            if reverse_z:
-                self._raw.float_depth(depth, samples, *size)
-            draw_fbo = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
-            resolve_color = resolve_depth = resolve_fbo = None
-            if samples:
-                resolve_color = ctx.renderbuffer(size, components=4)
-                resolve_depth = ctx.depth_renderbuffer(size)
-                if reverse_z:
-                    self._raw.float_depth(resolve_depth, 0, *size)
-                resolve_fbo = ctx.framebuffer(color_attachments=[resolve_color], depth_attachment=resolve_depth)
-            target = self._targets[reverse_z] = (draw_fbo, resolve_fbo, color, depth,
-                                                 resolve_color, resolve_depth)
-        return target[0], target[1]
+            target = self._targets[key] = _Target(self.ctx, self._raw, self.width, self.height,
+                                                  self.samples, reverse_z, extras)
+        return target
+
+    def _resolve_unblended(self, target: "_Target", extras: tuple[outputs.Output, ...]) -> None:
+        """MSAA: copy sample 0 of each output attachment into its single-sample storage. A blit
+        would average float samples (a normal half of one surface, half of another) and leaves
+        the sample of integer ones to the driver; texelFetch of sample 0 does neither."""
+        ctx = self.ctx
+        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
+        for index, output in enumerate(extras, start=1):
+            program, vao = self._resolver(output.integer)
+            target.resolved[output.name].use()
+            target.samples_of[output.name].use(location=0)
+            program["u_source"].value = 0
+            vao.render(ctx.TRIANGLES, vertices=3)
+        ctx.enable(ctx.DEPTH_TEST)
+
+    def _resolver(self, integer: bool):
+        found = self._resolvers.get(integer)
+        if found is None:
+            program = build_program(self.ctx, "resolve.vert", "resolve.frag",
+                                    {"RESOLVE_INTEGER": True} if integer else {})
+            found = self._resolvers[integer] = (program, self.ctx.vertex_array(program, []))
+        return found
 
     def _program(self, defines: dict):
         key = tuple(sorted(defines.items()))
@@ -287,7 +331,8 @@ class GLBackend:
         ctx = self.ctx
         cached = payloads.get(index)
         if cached is None:
-            cached = payloads[index] = (prepared.defines(draw), uniform_values(prepared, draw))
+            cached = payloads[index] = ({**prepared.defines(draw), **self._payloads[1]},
+                                        uniform_values(prepared, draw))
         defines, values = cached
         program_key, program = self._program(defines)
         slots = self._uniform_slots.get(program_key)
@@ -304,6 +349,8 @@ class GLBackend:
         if draw.transparent:
             ctx.enable(ctx.BLEND)
             ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
+            for attachment in self._unblended:   # normals are replaced, never mixed
+                self._raw.disable_i(_GL_BLEND, attachment)
             fbo.depth_mask = False
         else:
             ctx.disable(ctx.BLEND)
@@ -318,8 +365,58 @@ class GLBackend:
 
     def live_object_count(self) -> int:
         """GPU objects this renderer holds (buffers, arrays, programs, framebuffers)."""
-        return (2 * len(self._buffers) + len(self._arrays) + len(self._programs)
-                + sum(sum(o is not None for o in t) for t in self._targets.values()))
+        return (2 * len(self._buffers) + len(self._arrays) + len(self._programs) + 2 * len(self._resolvers)
+                + sum(len(target.objects) for target in self._targets.values()))
+
+
+class _Target:
+    """The framebuffers of one (depth mode, set of outputs): a draw framebuffer with the RGBA8
+    colour (attachment 0), each output's own colour attachment (1, 2, ...: outputs.attachments)
+    and the depth buffer; with MSAA also the single-sample storage everything is resolved into.
+    Multisampled output attachments are textures, so that the resolve can fetch sample 0."""
+
+    def __init__(self, ctx, raw: _RawGL, width: int, height: int, samples: int, reverse_z: bool,
+                 extras: tuple[outputs.Output, ...]):
+        size, ms = (width, height), (samples if samples > 1 else 0)
+        self.objects: list = []                  # every GL object here, for release and counting
+        own = self._own
+        color = own(ctx.renderbuffer(size, components=4, samples=ms))
+        depth = own(ctx.depth_renderbuffer(size, samples=ms))
+        if reverse_z:
+            raw.float_depth(depth, ms, *size)
+        if ms:
+            storage = [own(ctx.texture(size, o.storage[1], dtype=o.storage[0], samples=ms)) for o in extras]
+        else:
+            storage = [own(ctx.renderbuffer(size, o.storage[1], dtype=o.storage[0])) for o in extras]
+        self.draw = own(ctx.framebuffer(color_attachments=[color, *storage], depth_attachment=depth))
+        self.attachment = {o.name: index for index, o in enumerate(extras, start=1)}
+        self.samples_of = {o.name: texture for o, texture in zip(extras, storage)} if ms else {}
+        self.resolve = self.blit_source = None
+        self.resolved: dict[str, object] = {}    # MSAA: output name -> its single-sample framebuffer
+        if ms:
+            # The blit resolves colour and depth only (ModernGL blits attachment i to i).
+            self.blit_source = (own(ctx.framebuffer(color_attachments=[color], depth_attachment=depth))
+                                if extras else self.draw)
+            resolve_depth = own(ctx.depth_renderbuffer(size))
+            if reverse_z:
+                raw.float_depth(resolve_depth, 0, *size)
+            self.resolve = own(ctx.framebuffer(color_attachments=[own(ctx.renderbuffer(size, components=4))],
+                                               depth_attachment=resolve_depth))
+            for o in extras:
+                single = own(ctx.renderbuffer(size, o.storage[1], dtype=o.storage[0]))
+                self.resolved[o.name] = own(ctx.framebuffer(color_attachments=[single]))
+
+    def _own(self, obj):
+        self.objects.append(obj)
+        return obj
+
+    def source_of(self, output: outputs.Output) -> tuple[object, int]:
+        """(framebuffer, attachment index for ModernGL's read: -1 the depth attachment) of `output`."""
+        if output.source == "attachment":
+            if self.resolve is not None:
+                return self.resolved[output.name], 0
+            return self.draw, self.attachment[output.name]
+        return (self.resolve if self.resolve is not None else self.draw), (-1 if output.source == "depth" else 0)
 
 
 def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
@@ -331,6 +428,8 @@ def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
         ("u_mvp", transforms.to_gl(draw.mvp)),
         ("u_model_view", transforms.to_gl(draw.model_view)),
         ("u_normal_matrix", transforms.to_gl(draw.normal_matrix)),
+        ("u_world_normal_matrix", transforms.to_gl(draw.world_normal_matrix)),   # the normal output
+        ("u_object_id", np.int32(draw.object_index + 1).tobytes()),              # the object_id output
         ("u_global_ambient", f32(prepared.global_ambient)),
         ("u_ka", f32(material.ambient)),
         ("u_kd", f32(material.diffuse)),

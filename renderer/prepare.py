@@ -36,6 +36,14 @@ class DrawItem:
     model_view: np.ndarray     # (4, 4) V @ M; camera-relative, so large world coordinates cancel here
     mvp: np.ndarray            # (4, 4) P @ V @ M
     normal_matrix: np.ndarray  # (3, 3) inverse transpose of model_view[:3, :3]
+    object_index: int = 0      # its index k in scene.objects (the object_id output is k + 1)
+    # (3, 3) model to world normals: view[:3, :3].T @ normal_matrix. None (hand-made items, whose
+    # view is the identity) means normal_matrix itself.
+    world_normal_matrix: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.world_normal_matrix is None:
+            object.__setattr__(self, "world_normal_matrix", self.normal_matrix)
 
     @property
     def transparent(self) -> bool:
@@ -224,7 +232,10 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                         cull_back=mesh.closed and not obj.two_sided,
                         mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
                         material=eye_material(scene.materials[obj.material]),
-                        model_view=model_view, mvp=mvp, normal_matrix=normal_matrix)
+                        model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
+                        # the inverse view rotation after the eye-space normal matrix: the world
+                        # normal is the shaded normal rotated back (look_at's rotation is orthonormal)
+                        world_normal_matrix=view[:3, :3].T @ normal_matrix)
         (transparent if draw.transparent else opaque).append(draw)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import limits
-from .frame import Frame
+from .frame import Frame, linear_depth_from
 from .masks import dilate3x3, label_changes
 from .outputs import resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
-from .shading import shade, to_unorm8, view_vectors
+from .shading import safe_normalize, shade, to_unorm8, view_vectors
 from .transforms import clip_to_window
 
 GL_RENDERER = "reference (NumPy float64)"
@@ -439,12 +439,14 @@ class _Target:
     """The reference's framebuffer, flat in GL rows (row 0 at the bottom), in the GPU's formats:
     RGBA8 colour, D24 (int64 steps) or D32F (reverse-Z) depth, plus what the exclusion mask needs:
     the draw visible at each pixel (opaque, and topmost transparent; -1 for none) and the pixels
-    whose nearest fragments tie in depth."""
+    whose nearest fragments tie in depth. `surface` is the fragment written last at each pixel
+    (the normal and object_id outputs are its draw's)."""
     color: np.ndarray
     depth: np.ndarray
     opaque_label: np.ndarray
     transparent_label: np.ndarray
     tied: np.ndarray
+    surface: "_Surface"
 
     @classmethod
     def cleared(cls, prepared: PreparedFrame) -> "_Target":
@@ -455,7 +457,26 @@ class _Target:
         depth = (np.zeros(n_pixels, dtype=np.float32) if prepared.reverse_z
                  else np.full(n_pixels, D24_MAX, dtype=np.int64))
         none = np.full(n_pixels, -1, dtype=np.int64)
-        return cls(color, depth, none, none.copy(), np.zeros(0, dtype=np.int64))
+        return cls(color, depth, none, none.copy(), np.zeros(0, dtype=np.int64), _Surface.cleared(n_pixels))
+
+
+@dataclass
+class _Surface:
+    """Per pixel (flat, GL rows), the fragment the colour buffer got last: draw index (-1: none),
+    parent triangle, barycentrics and facing. The GPU writes normal and object ID with the
+    colour, unblended, so they are this fragment's."""
+    draw: np.ndarray
+    parent: np.ndarray
+    b: np.ndarray
+    front: np.ndarray
+
+    @classmethod
+    def cleared(cls, n_pixels: int) -> "_Surface":
+        return cls(np.full(n_pixels, -1, dtype=np.int64), np.zeros(n_pixels, dtype=np.int64),
+                   np.zeros((n_pixels, 3)), np.ones(n_pixels, dtype=bool))
+
+    def write(self, pixel, draw, parent, b, front) -> None:
+        self.draw[pixel], self.parent[pixel], self.b[pixel], self.front[pixel] = draw, parent, b, front
 
 
 def _rasterize_draws(prepared: PreparedFrame):
@@ -491,6 +512,7 @@ def _resolve_opaque(target: _Target, fragments, shaders, opaque: list[int], reve
     target.tied = _depth_ties(order, first, pixel, z, reverse_z)
     target.depth[pixel[win]] = z[win]
     target.opaque_label[pixel[win]] = draw_id[win]
+    target.surface.write(pixel[win], draw_id[win], parent[win], b[win], front[win])
     for d in opaque:
         sel = win[draw_id[win] == d]
         if sel.size:
@@ -520,6 +542,7 @@ def _blend_transparent(target: _Target, fragments, shaders, transparent: list[in
     for k in range(int(layer.max()) + 1 if len(layer) else 0):
         sel = order[layer == k]                        # at most one fragment per pixel
         target.color[pixel[sel]] = blend_unorm8(src[sel], target.color[pixel[sel]])
+        target.surface.write(pixel[sel], draw_id[sel], parent[sel], b[sel], front[sel])   # later layers win
 
 
 def _exclusion_mask(prepared: PreparedFrame, geometries, target: _Target) -> np.ndarray:
@@ -545,7 +568,45 @@ def _depth_image(prepared: PreparedFrame, target: _Target) -> np.ndarray:
     return read_back_depth(target.depth.reshape(prepared.height, prepared.width)[::-1], prepared.reverse_z)
 
 
-_PRODUCERS = {"color": _color_image, "depth": _depth_image}
+def _linear_depth_image(prepared: PreparedFrame, target: _Target) -> np.ndarray:
+    """From the read-back depth, as the GPU path derives it (frame.linear_depth_from)."""
+    return linear_depth_from(_depth_image(prepared, target), prepared.projection, prepared.reverse_z)
+
+
+def _object_id_image(prepared: PreparedFrame, target: _Target) -> np.ndarray:
+    """k + 1 for the scene object k whose fragment was written last, 0 on background."""
+    ids = np.array([draw.object_index + 1 for draw in prepared.draws] + [0], dtype=np.int32)
+    return ids[target.surface.draw].reshape(prepared.height, prepared.width)[::-1].copy()
+
+
+def world_normals(draw: DrawItem, parent: np.ndarray, b: np.ndarray, front: np.ndarray) -> np.ndarray:
+    """(F, 3) world-space unit normals of fragments as shaded: the model normals through the world
+    normal matrix, interpolated (Phong, Gouraud) or the provoking vertex's face normal (flat),
+    normalized (safe_normalize), negated on back faces of two-sided draws."""
+    indices = draw.mesh.indices.astype(np.int64)[parent]
+    world = draw.mesh.normals.astype(np.float64) @ draw.world_normal_matrix.T
+    if draw.shading == "flat":
+        normal = world[indices[:, 2]]
+    else:
+        normal = np.einsum("fk,fki->fi", b, world[indices])
+    normal = safe_normalize(normal)
+    if draw.two_sided:
+        normal[~front] *= -1.0
+    return normal
+
+
+def _normal_image(prepared: PreparedFrame, target: _Target) -> np.ndarray:
+    surface = target.surface
+    normal = np.zeros((len(surface.draw), 3))
+    for d, draw in enumerate(prepared.draws):
+        sel = np.flatnonzero(surface.draw == d)
+        if sel.size:
+            normal[sel] = world_normals(draw, surface.parent[sel], surface.b[sel], surface.front[sel])
+    return normal.reshape(prepared.height, prepared.width, 3)[::-1].astype(np.float32)
+
+
+_PRODUCERS = {"color": _color_image, "depth": _depth_image, "linear_depth": _linear_depth_image,
+              "normal": _normal_image, "object_id": _object_id_image}
 
 
 def render_prepared(prepared: PreparedFrame, outputs=None) -> Frame:

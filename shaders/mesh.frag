@@ -18,7 +18,25 @@ flat in vec4 v_color_back;
 #endif
 #endif
 
+#if defined(OUT_NORMAL) || defined(OUT_OBJECT_ID)
+// More outputs from the same draw (renderer/outputs.py): each define's value is its location,
+// the index of its colour attachment.
+layout(location = 0) out vec4 f_color;
+#else
 out vec4 f_color;
+#endif
+#ifdef OUT_NORMAL
+#ifdef SHADING_FLAT
+flat in vec3 v_world_normal;
+#else
+in vec3 v_world_normal;
+#endif
+layout(location = OUT_NORMAL) out vec4 f_normal;
+#endif
+#ifdef OUT_OBJECT_ID
+uniform int u_object_id;       // k + 1 for scene.objects[k]
+layout(location = OUT_OBJECT_ID) out int f_object_id;
+#endif
 
 void main() {
 #if defined(SHADING_PHONG)
@@ -33,5 +51,15 @@ void main() {
 #else
     f_color = v_color_front;
 #endif
+#endif
+#ifdef OUT_NORMAL
+    vec3 world_normal = safe_normalize(v_world_normal);
+#ifdef TWO_SIDED
+    if (!gl_FrontFacing) world_normal = -world_normal;
+#endif
+    f_normal = vec4(world_normal, 1.0);
+#endif
+#ifdef OUT_OBJECT_ID
+    f_object_id = u_object_id;
 #endif
 }

@@ -10,6 +10,16 @@ uniform mat4 u_mvp;            // P @ V @ M, built in float64, uploaded once as 
 uniform mat4 u_model_view;     // V @ M (camera-relative: the eye is subtracted in float64)
 uniform mat3 u_normal_matrix;  // inverse transpose of the model-view's upper 3x3
 
+#ifdef OUT_NORMAL
+// The normal output: world space, the shaded normal rotated back by the inverse view rotation.
+uniform mat3 u_world_normal_matrix;
+#ifdef SHADING_FLAT
+flat out vec3 v_world_normal;  // the provoking vertex's face normal, as flat shading lights with
+#else
+out vec3 v_world_normal;
+#endif
+#endif
+
 #if defined(SHADING_PHONG)
 out vec3 v_position;
 out vec3 v_normal;
@@ -30,6 +40,9 @@ void main() {
     vec3 position = (u_model_view * vec4(in_position, 1.0)).xyz;
     vec3 normal = u_normal_matrix * in_normal;
     gl_Position = u_mvp * vec4(in_position, 1.0);
+#ifdef OUT_NORMAL
+    v_world_normal = u_world_normal_matrix * in_normal;
+#endif
 #if defined(SHADING_PHONG)
     v_position = position;
     v_normal = normal;
