@@ -37,7 +37,13 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None,
                         help="GL backend (default: $RENDERER_GL_BACKEND or auto: EGL, then OSMesa)")
     render.add_argument("--shading", choices=("flat", "gouraud", "phong"), help="override every object's shading")
-    render.add_argument("--depth", metavar="OUT.npy", help="also write window depth (H, W) float32")
+    render.add_argument("--depth", metavar="D.npy", help="also write window depth (H, W) float32")
+    render.add_argument("--linear-depth", metavar="L.npy",
+                        help="also write the eye-space distance along the view axis (H, W) float32, inf on background")
+    render.add_argument("--normal", metavar="N.png|N.npy",
+                        help="also write world-space normals: .png as n * 0.5 + 0.5 (8 bits), .npy (H, W, 3) float32")
+    render.add_argument("--object-id", metavar="ID.png|ID.npy",
+                        help="also write object IDs (k + 1 for objects[k], 0 background): .png 16-bit, .npy int32")
     render.add_argument("--require-gpu", action="store_true", help="fail instead of rendering in software")
 
     info = commands.add_parser("info", help="print the GL backend and renderer")
@@ -73,14 +79,6 @@ def _scene_path(arg: str | None) -> Path:
     return Path(arg) if arg else default_scene_path()
 
 
-def _write_npy(array, path: str) -> None:
-    import numpy as np
-
-    from .frame import atomic_write
-
-    atomic_write(path, lambda handle: np.save(handle, array))
-
-
 def _check_output_dir(path: str, field: str) -> None:
     parent = Path(path).parent
     if not parent.is_dir():
@@ -105,17 +103,45 @@ def _as_options(error: RendererError) -> RendererError:
     return error
 
 
+# The render command's output options: (option, args attribute, output name).
+_OUTPUT_OPTIONS = (("--output", "output", "color"), ("--depth", "depth", "depth"),
+                   ("--linear-depth", "linear_depth", "linear_depth"), ("--normal", "normal", "normal"),
+                   ("--object-id", "object_id", "object_id"))
+
+
+def _claimed_outputs(args) -> dict[str, str]:
+    """{output name: path} of the output options given, each checked (its directory exists, its
+    suffix is one the output is written as, no two options name one file) before any rendering."""
+    from .frame import output_suffix_error
+
+    claimed, seen = {}, {}
+    for option, attribute, name in _OUTPUT_OPTIONS:
+        path = getattr(args, attribute)
+        if not path:
+            continue
+        _check_output_dir(path, option)
+        error = output_suffix_error(name, path) if name != "color" else None
+        if error:
+            raise RendererError(f"{option}: {error}")
+        same = seen.get(Path(path).resolve())
+        if same:
+            raise RendererError(f"{option}: the same file as {same}: {path}")
+        seen[Path(path).resolve()] = option
+        claimed[name] = path
+    return claimed
+
+
 def _cmd_render(args) -> int:
+    from .frame import save_output
     from .scene import as_scene
 
-    _check_output_dir(args.output, "--output")
-    if args.depth:
-        _check_output_dir(args.depth, "--depth")
+    claimed = _claimed_outputs(args)
     scene = as_scene(_scene_path(args.scene))        # validate before creating a context
     with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
-        frame = renderer.render(scene, shading=args.shading, outputs=("color", "depth") if args.depth else None)
-    if args.depth:
-        _write_npy(frame.depth, args.depth)
+        frame = renderer.render(scene, shading=args.shading, outputs=tuple(claimed))
+    for name, path in claimed.items():
+        if name != "color":
+            save_output(frame, name, path)
     frame.save(args.output)
     print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})")
     return 0

@@ -133,7 +133,7 @@ def save_id_png(object_id: np.ndarray, path: str | os.PathLike) -> Path:
     if ids.ndim != 2 or (ids.size and (ids.min() < 0 or ids.max() > 0xFFFF)):
         raise ValueError(f"object_id: expected (H, W) values in [0, 65535] for a 16-bit PNG, "
                          f"got shape {ids.shape} range [{ids.min() if ids.size else 0}, {ids.max() if ids.size else 0}]")
-    image = Image.fromarray(np.ascontiguousarray(ids.astype("<u2")), "I;16")
+    image = Image.fromarray(np.ascontiguousarray(ids.astype("<u2")))   # uint16: mode "I;16"
     return atomic_write(path, lambda handle: image.save(handle, format="PNG"))
 
 

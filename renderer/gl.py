@@ -34,7 +34,6 @@ _GL_NEGATIVE_ONE_TO_ONE = 0x935E
 _GL_ZERO_TO_ONE = 0x935F
 _GL_PACK_INVERT_MESA = 0x8758   # GL_MESA_pack_invert: glReadPixels returns the top row first
 _GL_COLOR = 0x1800
-_GL_BLEND = 0x0BE2
 
 
 class _RawGL:
@@ -50,13 +49,12 @@ class _RawGL:
             "glRenderbufferStorageMultisample", ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_int,
             ctypes.c_int)
         self.pixel_store = function("glPixelStorei", ctypes.c_uint, ctypes.c_int)
-        # The outputs' own attachments: cleared one by one (glClear would give them the
-        # background colour, and is undefined for integer formats), never blended.
+        # The outputs' own attachments are cleared one by one: glClear would give them the
+        # background colour, and is undefined for integer formats.
         self.clear_buffer_fv = function("glClearBufferfv", ctypes.c_uint, ctypes.c_int,
                                         ctypes.POINTER(ctypes.c_float))
         self.clear_buffer_iv = function("glClearBufferiv", ctypes.c_uint, ctypes.c_int,
                                         ctypes.POINTER(ctypes.c_int))
-        self.disable_i = function("glDisablei", ctypes.c_uint, ctypes.c_uint)
 
     def clear_attachment(self, index: int, output: outputs.Output) -> None:
         """Clear colour attachment `index` (of the bound draw framebuffer) to the output's clear value."""
@@ -121,7 +119,6 @@ class GLBackend:
         self._uniform_slots: dict[tuple, dict[str, list]] = {}
         # (PreparedFrame, output defines, {draw index: (defines, uniform bytes)}) of the last frame
         self._payloads: tuple = (None, None, {})
-        self._unblended: tuple[int, ...] = ()    # this frame's float attachments that must not blend
         self._clip_mode: int | None = None       # glClipControl depth mode last set
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
@@ -212,7 +209,6 @@ class GLBackend:
         draw_fbo.clear(r, g, b, a, depth=0.0 if prepared.reverse_z else 1.0)
         for index, output in enumerate(extras, start=1):
             self._raw.clear_attachment(index, output)
-        self._unblended = tuple(index for index, output in enumerate(extras, start=1) if not output.integer)
         payloads = self._draw_payloads(prepared, outputs.shader_defines(names))
         for index, draw in enumerate(prepared.draws):
             self._draw(prepared, draw, index, payloads, draw_fbo)
@@ -349,8 +345,6 @@ class GLBackend:
         if draw.transparent:
             ctx.enable(ctx.BLEND)
             ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
-            for attachment in self._unblended:   # normals are replaced, never mixed
-                self._raw.disable_i(_GL_BLEND, attachment)
             fbo.depth_mask = False
         else:
             ctx.disable(ctx.BLEND)

@@ -57,6 +57,8 @@ void main() {
 #ifdef TWO_SIDED
     if (!gl_FrontFacing) world_normal = -world_normal;
 #endif
+    // Alpha 1: a transparent draw's blend (SRC_ALPHA, ONE_MINUS_SRC_ALPHA) replaces the normal
+    // of the surface behind it instead of mixing the two (integer IDs never blend).
     f_normal = vec4(world_normal, 1.0);
 #endif
 #ifdef OUT_OBJECT_ID

@@ -41,18 +41,20 @@ def test_frame_layout_row_zero_is_top(renderer_for):
 
 
 def test_depth_and_linear_depth(renderer_for):
-    frame = renderer_for(64, 48).render(Scene.from_dict(scene_dict()), outputs=DEPTH)
+    frame = renderer_for(64, 48).render(Scene.from_dict(scene_dict()), outputs=DEPTH + ("linear_depth",))
     assert frame.depth.shape == (48, 64) and frame.depth.dtype == np.float32
     # the sphere's front point (0, 1, 0.8) in the top half: nearest covered pixel ~ 6 - 0.8 from the eye
-    distance = frame.linear_depth()
+    distance = frame.linear_depth
+    assert distance.shape == (48, 64) and distance.dtype == np.float32
     assert np.isinf(distance[0, 0])                  # background
     assert abs(np.min(distance) - (6 - 0.8)) < 0.05
     # ortho: linear depth is exact too (a plane facing the camera at z = 0, eye at z = 6)
     ortho = scene_dict(projection="ortho", left=-2, right=2, bottom=-1.5, top=1.5, near=1.0, far=20.0)
     del ortho["camera"]["fovy"]
     ortho["objects"] = [{"mesh": "plane", "material": "red", "rotate": [90, 1, 0, 0]}]
-    frame = renderer_for(64, 48).render(Scene.from_dict(ortho), outputs=DEPTH)
-    assert np.allclose(frame.linear_depth()[24, 32], 6.0, atol=1e-4)
+    frame = renderer_for(64, 48).render(Scene.from_dict(ortho), outputs=("linear_depth",))
+    assert frame.depth is None                       # read for linear_depth, not kept
+    assert np.allclose(frame.linear_depth[24, 32], 6.0, atol=1e-4)
 
 
 @pytest.mark.parametrize("samples", [2, 4])
