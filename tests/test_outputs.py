@@ -11,6 +11,7 @@ from PIL import Image
 
 from renderer import outputs, reference, transforms
 from renderer.cli import main
+from renderer.errors import OutputError
 from renderer.frame import Frame, linear_depth_from, load_png, normal_image, save_output
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene
@@ -243,10 +244,11 @@ def test_output_files(tmp_path):
     assert np.load(tmp_path / "n.npy").dtype == np.float32
     np.testing.assert_array_equal(np.load(tmp_path / "n.npy"), normal)
     np.testing.assert_array_equal(np.load(tmp_path / "id.npy"), ids)
-    with pytest.raises(ValueError, match="expected a .png or .npy file for normal"):
-        save_output(frame, "normal", tmp_path / "n.jpg")
-    with pytest.raises(ValueError, match="depth: this frame was rendered without it"):
+    with pytest.raises(OutputError, match="normal: writes a PNG .* give a name ending in .png or .npy"):
+        save_output(frame, "normal", tmp_path / "n.jpg", "normal")
+    with pytest.raises(ValueError, match="depth: this frame was rendered without the 'depth' output"):
         save_output(frame, "depth", tmp_path / "d.npy")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["id.npy", "id.png", "n.npy", "n.png"]
 
 
 def test_command_writes_every_output(tmp_path, backend, capsys):
@@ -275,10 +277,11 @@ def test_command_writes_every_output(tmp_path, backend, capsys):
 
 
 @pytest.mark.parametrize("option, path, message", [
-    ("--normal", "n.jpg", "--normal: expected a .png or .npy file for normal, got"),
-    ("--object-id", "id.tif", "--object-id: expected a .png or .npy file for object_id, got"),
-    ("--depth", "d.png", "--depth: expected a .npy file for depth, got"),
+    ("--normal", "n.jpg", "--normal: writes a PNG (n * 0.5 + 0.5, 8 bits) or a NumPy .npy file; give a name ending in .png or .npy"),
+    ("--object-id", "id.tif", "--object-id: writes a 16-bit PNG or a NumPy .npy file; give a name ending in .png or .npy"),
+    ("--depth", "d.png", "--depth: writes a NumPy .npy file; give a name ending in .npy"),
     ("--normal", "out.png", "--normal: the same file as --output"),
+    ("--linear-depth", "l.npz", "--linear-depth: writes a NumPy .npy file; give a name ending in .npy"),
     ("--object-id", "missing/id.png", "--object-id: directory does not exist"),
 ])
 def test_command_checks_output_paths_before_rendering(tmp_path, capsys, monkeypatch, option, path, message):
