@@ -290,3 +290,32 @@ def test_command_checks_output_paths_before_rendering(tmp_path, capsys, monkeypa
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
     assert list(tmp_path.iterdir()) == []                     # nothing written, not even -o
+
+
+def test_output_framebuffers_are_made_once_and_released(backend, gl_factory):
+    """Each set of outputs gets its framebuffers (and, with MSAA, the resolve programs) once;
+    frames after that create no GL object, and close() releases every one of them."""
+    import gc
+
+    import moderngl
+
+    def live() -> int:
+        gc.collect()
+        kinds = (moderngl.Buffer, moderngl.VertexArray, moderngl.Program, moderngl.Framebuffer,
+                 moderngl.Renderbuffer, moderngl.Texture)
+        return sum(isinstance(obj, kinds) and not isinstance(obj.mglo, moderngl.InvalidObject)
+                   for obj in gc.get_objects())
+
+    sets = [("color",), ALL, ("object_id",), ("normal", "depth")]
+    before = live()
+    with gl_factory.new_renderer(backend, 48, 36, samples=4) as renderer:
+        prepared = renderer.prepare(mixed_scene())
+        for names in sets:
+            renderer.render_prepared(prepared, names)
+        counted, objects = renderer.backend.live_object_count(), live()
+        for _ in range(3):
+            for names in sets:
+                renderer.render_prepared(prepared, names)
+        assert renderer.backend.live_object_count() == counted and live() == objects
+        assert objects > before
+    assert renderer.backend.live_object_count() == 0 and live() == before
