@@ -327,6 +327,7 @@ class GLBackend:
         ctx = self.ctx
         cached = payloads.get(index)
         if cached is None:
+            # the scene's variant plus this frame's output defines (held with the payloads)
             cached = payloads[index] = ({**prepared.defines(draw), **self._payloads[1]},
                                         uniform_values(prepared, draw))
         defines, values = cached

@@ -14,7 +14,7 @@ import numpy as np
 from . import limits
 from .frame import Frame, linear_depth_from
 from .masks import dilate3x3, label_changes
-from .outputs import resolve as outputs_of
+from .outputs import attachments, resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
 from .shading import safe_normalize, shade, to_unorm8, view_vectors
 from .transforms import clip_to_window
@@ -440,16 +440,16 @@ class _Target:
     RGBA8 colour, D24 (int64 steps) or D32F (reverse-Z) depth, plus what the exclusion mask needs:
     the draw visible at each pixel (opaque, and topmost transparent; -1 for none) and the pixels
     whose nearest fragments tie in depth. `surface` is the fragment written last at each pixel
-    (the normal and object_id outputs are its draw's)."""
+    (the normal and object_id outputs are its draw's), kept only for those outputs."""
     color: np.ndarray
     depth: np.ndarray
     opaque_label: np.ndarray
     transparent_label: np.ndarray
     tied: np.ndarray
-    surface: "_Surface"
+    surface: "_Surface | None"
 
     @classmethod
-    def cleared(cls, prepared: PreparedFrame) -> "_Target":
+    def cleared(cls, prepared: PreparedFrame, surface: bool = False) -> "_Target":
         # D32F is cleared to 0 for reverse-Z, D24 to 1.0 (D24_MAX) otherwise.
         n_pixels = prepared.width * prepared.height
         color = np.empty((n_pixels, 4), dtype=np.uint8)
@@ -457,7 +457,8 @@ class _Target:
         depth = (np.zeros(n_pixels, dtype=np.float32) if prepared.reverse_z
                  else np.full(n_pixels, D24_MAX, dtype=np.int64))
         none = np.full(n_pixels, -1, dtype=np.int64)
-        return cls(color, depth, none, none.copy(), np.zeros(0, dtype=np.int64), _Surface.cleared(n_pixels))
+        return cls(color, depth, none, none.copy(), np.zeros(0, dtype=np.int64),
+                   _Surface.cleared(n_pixels) if surface else None)
 
 
 @dataclass
@@ -512,7 +513,8 @@ def _resolve_opaque(target: _Target, fragments, shaders, opaque: list[int], reve
     target.tied = _depth_ties(order, first, pixel, z, reverse_z)
     target.depth[pixel[win]] = z[win]
     target.opaque_label[pixel[win]] = draw_id[win]
-    target.surface.write(pixel[win], draw_id[win], parent[win], b[win], front[win])
+    if target.surface is not None:
+        target.surface.write(pixel[win], draw_id[win], parent[win], b[win], front[win])
     for d in opaque:
         sel = win[draw_id[win] == d]
         if sel.size:
@@ -542,7 +544,8 @@ def _blend_transparent(target: _Target, fragments, shaders, transparent: list[in
     for k in range(int(layer.max()) + 1 if len(layer) else 0):
         sel = order[layer == k]                        # at most one fragment per pixel
         target.color[pixel[sel]] = blend_unorm8(src[sel], target.color[pixel[sel]])
-        target.surface.write(pixel[sel], draw_id[sel], parent[sel], b[sel], front[sel])   # later layers win
+        if target.surface is not None:                 # later layers win
+            target.surface.write(pixel[sel], draw_id[sel], parent[sel], b[sel], front[sel])
 
 
 def _exclusion_mask(prepared: PreparedFrame, geometries, target: _Target) -> np.ndarray:
@@ -625,7 +628,7 @@ def render_prepared(prepared: PreparedFrame, outputs=None) -> Frame:
         raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
     names = outputs_of(outputs)
     limits.check_reference_size(prepared.width, prepared.height)   # before any per-pixel array
-    target = _Target.cleared(prepared)
+    target = _Target.cleared(prepared, surface=bool(attachments(names)))   # normal, object_id
     fragments, geometries = _rasterize_draws(prepared)
     shaders = [_DrawShader(draw, prepared) for draw in prepared.draws]
     opaque = [d for d, draw in enumerate(prepared.draws) if not draw.transparent]

@@ -23,8 +23,8 @@ NORMAL_ATOL = 1e-3            # the issue's target per component, off the refere
 
 def mixed_scene(reverse_z: bool = False) -> Scene:
     """Every case the outputs distinguish: a culled object (index 0), Phong with a non-uniform
-    scale, flat, Gouraud, a two-sided plane seen from behind, a one-sided one seen from behind,
-    and a transparent sphere in front of the others."""
+    scale, a mirrored flat cube, Gouraud, a two-sided plane seen from behind, a one-sided one
+    seen from behind, and a transparent sphere in front of the others."""
     return Scene.from_dict({
         "background": [0.1, 0.1, 0.12, 1.0],
         "camera": {"eye": [0.6, 1.8, 7.0], "target": [0.0, 0.0, 0.0], "up": [0, 1, 0], "fovy": 45.0,
@@ -37,7 +37,7 @@ def mixed_scene(reverse_z: bool = False) -> Scene:
             {"mesh": "sphere", "material": "red", "shading": "phong", "translate": [-1.3, 0.5, 0],
              "scale": [1.0, 0.6, 0.8]},
             {"mesh": "cube", "material": "red", "shading": "flat", "translate": [1.4, 0.3, 0],
-             "rotate": [35, 1, 1, 0], "scale": [0.6, 0.6, 0.6]},
+             "rotate": [35, 1, 1, 0], "scale": [-0.6, 0.6, 0.6]},                                 # mirrored
             {"mesh": "plane", "material": "red", "shading": "gouraud", "two_sided": True,
              "translate": [0, -1.4, 0], "rotate": [-110, 1, 0, 0], "scale": [2.5, 1, 1]},
             {"mesh": "sphere", "material": "glass", "shading": "phong", "translate": [0.3, 0.0, 2.0],
