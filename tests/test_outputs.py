@@ -319,3 +319,38 @@ def test_output_framebuffers_are_made_once_and_released(backend, gl_factory):
         assert renderer.backend.live_object_count() == counted and live() == objects
         assert objects > before
     assert renderer.backend.live_object_count() == 0 and live() == before
+
+
+def test_every_output_variant_compiles(renderer_for):
+    """Each shading, one- and two-sided, with and without lights, with every set of output
+    defines the outputs can produce, compiles and links."""
+    import itertools
+
+    from renderer import shaders
+
+    renderer = renderer_for(8, 8)
+    renderer.backend._gl.make_current()
+    try:
+        sets = {tuple(sorted(outputs.shader_defines(names).items()))
+                for r in range(len(ALL) + 1) for names in itertools.combinations(ALL, r)}
+        assert len(sets) == 4                       # none, normal, object_id, both
+        for shading, lights, two_sided, out in itertools.product(("FLAT", "GOURAUD", "PHONG"), (0, 2),
+                                                                 (False, True), sets):
+            defines = {f"SHADING_{shading}": True, "NUM_LIGHTS": lights, **dict(out)}
+            if two_sided:
+                defines["TWO_SIDED"] = True
+            shaders.build_program(renderer.backend.ctx, "mesh.vert", "mesh.frag", defines).release()
+    finally:
+        renderer.backend._gl.release_current()
+
+
+@pytest.mark.parametrize("shading", ["flat", "gouraud", "phong"])
+def test_normals_of_a_scene_without_lights(renderer_for, shading):
+    """With no light the lighting compiles the vertex normal out; the normal output keeps it."""
+    scene = mixed_scene().to_dict()
+    scene["lights"] = []
+    prepared = prepare_frame(Scene.from_dict(scene), 96, 72, shading=shading)
+    gpu = renderer_for(96, 72).render_prepared(prepared, ALL)
+    ref = reference.render_prepared(prepared, ALL)
+    assert_outputs_match(gpu, ref)
+    assert np.ptp(ref.normal[ref.object_id > 0], axis=0).min() > 1.0
