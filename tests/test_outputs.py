@@ -354,3 +354,23 @@ def test_normals_of_a_scene_without_lights(renderer_for, shading):
     ref = reference.render_prepared(prepared, ALL)
     assert_outputs_match(gpu, ref)
     assert np.ptp(ref.normal[ref.object_id > 0], axis=0).min() > 1.0
+
+
+def test_readme_shows_the_command_that_makes_its_output_images():
+    """docs/make_images.py runs the README's command for the normal and ID images, word for word."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).parent.parent
+    spec = importlib.util.spec_from_file_location("make_images", root / "docs" / "make_images.py")
+    make_images = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(make_images)
+    assert f"renderer {make_images.OUTPUTS_COMMAND}\n" in (root / "README.md").read_text()
+    readme = (root / "README.md").read_text()
+    written = [word for word in make_images.OUTPUTS_COMMAND.split() if word.startswith("docs/images/")]
+    shown = [path.replace("_id.png", "_id_colors.png") for path in written]   # the 16-bit IDs in colour
+    assert len(written) == 3
+    for path in written + shown:
+        assert (root / path).is_file(), path
+    for path in shown:
+        assert f"]({path})" in readme, path
