@@ -65,7 +65,8 @@ def frame_arrays(prepared) -> list[bytes]:
         out += [np.asarray(getattr(light, name)).tobytes() for name in light.__dataclass_fields__]
     for draw in prepared.draws:
         out += [draw.mesh.key, draw.shading, str((draw.cull_back, draw.mirrored, draw.two_sided)),
-                draw.model_view.tobytes(), draw.mvp.tobytes(), draw.normal_matrix.tobytes()]
+                draw.model_view.tobytes(), draw.mvp.tobytes(), draw.normal_matrix.tobytes(),
+                draw.world_normal_matrix.tobytes(), str(draw.object_index)]
         out += [np.asarray(getattr(draw.material, name)).tobytes() for name in draw.material.__dataclass_fields__]
     return out
 
@@ -121,7 +122,8 @@ def plain_uniforms(prepared, draw) -> list[tuple[str, bytes]]:
     m = draw.material
     plain = lambda a: np.ascontiguousarray(np.asarray(a, float).T, dtype=np.float32).tobytes()   # noqa: E731
     return ([("u_mvp", plain(draw.mvp)), ("u_model_view", plain(draw.model_view)),
-             ("u_normal_matrix", plain(draw.normal_matrix)), ("u_global_ambient", f32(prepared.global_ambient)),
+             ("u_normal_matrix", plain(draw.normal_matrix)), ("u_world_normal_matrix", plain(draw.world_normal_matrix)),
+             ("u_object_id", np.int32(draw.object_index + 1).tobytes()), ("u_global_ambient", f32(prepared.global_ambient)),
              ("u_ka", f32(m.ambient)), ("u_kd", f32(m.diffuse)), ("u_ks", f32(m.specular)), ("u_ke", f32(m.emissive)),
              ("u_shininess", f32([m.shininess])), ("u_alpha", f32([m.alpha]))] + light_uniforms(prepared.lights))
 
@@ -187,3 +189,24 @@ def test_shuffled_cameras_match_fresh_renders(renderer_for, gl_factory, backend)
     differing = [i for i in order if not np.array_equal(shared.render(scenes[i]).color, truth[i])]
     assert differing == [], f"frames that differ from a fresh render: scenes {sorted(set(differing))}"
     assert all(image[..., :3].max() > 0 for image in truth)   # something was drawn in each
+
+
+def test_a_frame_with_more_meshes_than_the_gpu_keeps_draws_again_the_same(gl_factory, backend):
+    """A frame whose meshes overflow GPU_MESH_CAPACITY evicts some of its own buffers while it
+    draws; drawing the same prepared frame again must rebuild what it cached, not reuse released
+    vertex arrays."""
+    from renderer.gl import GPU_MESH_CAPACITY
+
+    count = GPU_MESH_CAPACITY + 4
+    objects = tuple(SceneObject(mesh="sphere", segments=3 + k, scale=(0.15, 0.15, 0.15),
+                                translate=(-1.5 + 3.0 * (k % 6) / 5, -1.0 + 2.0 * (k // 6) / 6, 0.0))
+                    for k in range(count))
+    scene = Scene(camera=Camera(eye=(0.0, 0.0, 4.0)), lights=load_scene(scenes_dir() / "teapot.toml").lights,
+                  objects=objects)
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
+        expected = fresh.render(scene).color
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as again:
+        prepared = again.prepare(scene)
+        frames = [again.render_prepared(prepared).color for _ in range(3)]
+    assert expected[..., :3].max() > 0
+    assert all(np.array_equal(frame, expected) for frame in frames)
