@@ -163,13 +163,22 @@ def _egl_library() -> ctypes.CDLL | None:
     """
     global _egl_lib
     if _egl_lib is None:
-        name = os.environ.get("GLCONTEXT_LINUX_LIBEGL") or ctypes.util.find_library("EGL")
+        name = os.environ.get("GLCONTEXT_LINUX_LIBEGL")
+        lib = None
         if not name:
-            return None
-        try:
-            lib = ctypes.CDLL(name)
-        except OSError:
-            return None
+            # The soname find_library("EGL") gives on Linux, tried first: find_library runs
+            # ldconfig in a subprocess (milliseconds of a cold start), glcontext has already.
+            try:
+                lib = ctypes.CDLL("libEGL.so.1")
+            except OSError:
+                name = ctypes.util.find_library("EGL")
+                if not name:
+                    return None
+        if lib is None:
+            try:
+                lib = ctypes.CDLL(name)
+            except OSError:
+                return None
         lib.eglGetCurrentDisplay.restype = ctypes.c_void_p
         lib.eglGetCurrentDisplay.argtypes = []
         lib.eglGetCurrentContext.restype = ctypes.c_void_p
@@ -207,6 +216,15 @@ def _create_egl(device: int | None) -> moderngl.Context:
     kwargs = {"backend": "egl", "require": REQUIRED_GL}
     if device is not None:
         kwargs["device_index"] = device
+    # The sonames glcontext's find_library("GL"/"EGL") would return on Linux, where they load:
+    # find_library runs ldconfig in a subprocess each (a cold start's milliseconds). The
+    # GLCONTEXT_LINUX_LIBGL / _LIBEGL variables still override them (glcontext applies them after).
+    for key, soname in (("libgl", "libGL.so.1"), ("libegl", "libEGL.so.1")):
+        try:
+            ctypes.CDLL(soname)
+        except OSError:
+            continue                                # glcontext looks for it itself
+        kwargs[key] = soname
     # glcontext picks the display with eglQueryDevicesEXT/EGL_PLATFORM_DEVICE_EXT, so
     # no X server or DISPLAY is involved.
     return moderngl.create_standalone_context(**kwargs)
