@@ -75,6 +75,9 @@ def projection_matrix(camera, width: int, height: int) -> np.ndarray:
     if camera.projection == "perspective":
         aspect = camera.aspect if camera.aspect is not None else width / height
         return transforms.perspective(camera.fovy, aspect, camera.near, camera.far, reverse_z=camera.reverse_z)
+    if camera.projection == "intrinsics":        # K in pixels of this width x height image
+        return transforms.intrinsics(camera.fx, camera.fy, camera.cx, camera.cy, width, height,
+                                     camera.near, camera.far, reverse_z=camera.reverse_z)
     build = transforms.frustum if camera.projection == "frustum" else transforms.ortho
     return build(camera.left, camera.right, camera.bottom, camera.top, camera.near, camera.far,
                  reverse_z=camera.reverse_z)
@@ -192,7 +195,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
     _check_float32("camera", "the projection matrix", projection,
-                   "check fovy, aspect, near, far (or left, right, bottom, top)")
+                   "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)")
     lights = tuple(eye_light(light, view) for light in scene.lights)
     for index, light in enumerate(lights):
         _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")

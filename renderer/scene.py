@@ -45,7 +45,7 @@ BUILTIN_MESHES = ("sphere", "cube", "plane")
 BUILTIN_BEZIERS = ("teapot",)
 MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what trimesh loads for us
 BEZIER_EXTENSIONS = (".bpt",)
-PROJECTIONS = ("perspective", "frustum", "ortho")
+PROJECTIONS = ("perspective", "frustum", "ortho", "intrinsics")
 LIGHT_TYPES = ("point", "directional", "spot")
 LIGHT_SPACES = ("world", "camera")
 SHADINGS = ("flat", "gouraud", "phong")
@@ -204,8 +204,10 @@ class Camera:
     """Viewer and projection. Vectors are world-space (x, y, z); angles in degrees.
 
     perspective uses fovy (vertical, degrees) and aspect (None: width / height of
-    the render); frustum and ortho use left/right/bottom/top on the near plane.
-    far may be math.inf for perspective and frustum (the infinite far plane).
+    the render); frustum and ortho use left/right/bottom/top on the near plane;
+    intrinsics uses fx, fy, cx, cy in pixels of the render (OpenCV's K: pixel
+    centres at integer coordinates, x right, y down; transforms.intrinsics).
+    far may be math.inf for every projection but ortho (the infinite far plane).
     """
     eye: tuple[float, float, float] = (0.0, 0.0, 5.0)
     target: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -219,6 +221,10 @@ class Camera:
     right: float | None = None
     bottom: float | None = None
     top: float | None = None
+    fx: float | None = None
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
     reverse_z: bool = False
 
     def __post_init__(self) -> None:
@@ -239,8 +245,9 @@ class Camera:
         _set(self, "fovy", fovy)
         if self.aspect is not None:
             if projection != "perspective":
-                raise _err(p + "aspect", f"only for the perspective projection (frustum and ortho "
-                                         f"take left/right/bottom/top), "
+                takes = ("intrinsics takes fx, fy, cx, cy" if projection == "intrinsics"
+                         else "frustum and ortho take left/right/bottom/top")
+                raise _err(p + "aspect", f"only for the perspective projection ({takes}), "
                                          f"got {_show(self.aspect)}")
             aspect = _number(self.aspect, p + "aspect")
             if aspect <= 0.0:
@@ -253,7 +260,7 @@ class Camera:
             raise _err(p + "far", f"must be finite or inf, got {_show(self.far)}")
         if far == math.inf and projection == "ortho":
             raise _err(p + "far", f"must be finite for the ortho projection (inf is only for "
-                                  f"perspective and frustum), got {_show(self.far)}")
+                                  f"perspective, frustum and intrinsics), got {_show(self.far)}")
         if projection != "ortho" and near <= 0.0:
             raise _err(p + "near", f"must be > 0, got {_show(self.near)}")
         if far <= near:
@@ -262,17 +269,19 @@ class Camera:
         _set(self, "far", far)
 
         bounds = ("left", "right", "bottom", "top")
+        takes = {"perspective": "fovy and aspect", "intrinsics": "fx, fy, cx and cy"}
         for b in bounds:
             value = getattr(self, b)
-            if projection == "perspective":
+            if projection in takes:
                 if value is not None:
                     raise _err(p + b, f"only for the frustum and ortho projections "
-                                      f"(perspective takes fovy and aspect), got {_show(value)}")
+                                      f"({projection} takes {takes[projection]}), got {_show(value)}")
             elif value is None:
                 raise _err(p + b, f"required for the {projection} projection")
             else:
                 _set(self, b, _number(value, p + b))
-        if projection != "perspective":
+        self._check_intrinsics(takes)
+        if projection not in takes:
             if self.left == self.right:
                 raise _err(p + "right", f"must differ from left = {_show(raw['left'])}, "
                                         f"got {_show(raw['right'])}")
@@ -299,6 +308,24 @@ class Camera:
             raise _err(p + "up", f"must not be parallel to the view direction target - eye = "
                                  f"{_show(list(direction))}, got {_show(raw['up'])}")
 
+    def _check_intrinsics(self, takes: dict[str, str]) -> None:
+        """fx, fy (focal lengths, > 0) and cx, cy (principal point, anywhere): all four for the
+        intrinsics projection, none for the others."""
+        p = "camera."
+        for name in ("fx", "fy", "cx", "cy"):
+            value = getattr(self, name)
+            if self.projection != "intrinsics":
+                if value is not None:
+                    others = f"{self.projection} takes {takes.get(self.projection, 'left/right/bottom/top')}"
+                    raise _err(p + name, f"only for the intrinsics projection ({others}), got {_show(value)}")
+                continue
+            if value is None:
+                raise _err(p + name, "required for the intrinsics projection (pixels, as in OpenCV's K)")
+            number = _number(value, p + name)
+            if name in ("fx", "fy") and number <= 0.0:
+                raise _err(p + name, f"must be > 0 (a focal length in pixels), got {_show(value)}")
+            _set(self, name, number)
+
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped table; only the fields that this projection uses."""
         d: dict[str, Any] = {"eye": list(self.eye), "target": list(self.target),
@@ -307,6 +334,8 @@ class Camera:
             d["fovy"] = self.fovy
             if self.aspect is not None:
                 d["aspect"] = self.aspect
+        elif self.projection == "intrinsics":
+            d.update(fx=self.fx, fy=self.fy, cx=self.cx, cy=self.cy)
         else:
             d.update(left=self.left, right=self.right, bottom=self.bottom, top=self.top)
         d.update(near=self.near, far=self.far, reverse_z=self.reverse_z)
@@ -667,9 +696,10 @@ def _camera_from_dict(value: Any) -> Camera:
     table = _table(value, "camera")
     _check_keys(table, _CAMERA_KEYS, "camera")
     projection = table.get("projection", "perspective")
-    if projection in ("frustum", "ortho") and "fovy" in table:
+    if projection in ("frustum", "ortho", "intrinsics") and "fovy" in table:
+        takes = "fx, fy, cx, cy" if projection == "intrinsics" else "left/right/bottom/top"
         raise _err("camera.fovy", f"only for the perspective projection ({projection} takes "
-                                  f"left/right/bottom/top), got {_show(table['fovy'])}")
+                                  f"{takes}), got {_show(table['fovy'])}")
     return Camera(**table)         # Camera's messages already start with "camera."
 
 

@@ -26,6 +26,8 @@ __all__ = [
     "frustum",
     "perspective",
     "ortho",
+    "intrinsics",
+    "intrinsics_of",
     "normal_matrix",
     "to_gl",
 ]
@@ -340,6 +342,53 @@ def ortho(left, right, bottom, top, near, far, *, reverse_z: bool = False) -> np
         m[2, 2] = 1.0 / (f - n)
         m[2, 3] = f / (f - n)
     return _check_result(func, m)
+
+
+def intrinsics(fx, fy, cx, cy, width, height, near, far, *, reverse_z: bool = False) -> np.ndarray:
+    """Perspective projection of a pinhole camera given by OpenCV's intrinsics K, for a
+    width x height image.
+
+    fx, fy are focal lengths and (cx, cy) the principal point, all in pixels, in OpenCV's
+    convention: pixel centres at integer coordinates (pixel (0, 0) covers [-0.5, 0.5]^2), x to
+    the right, y DOWN, camera looking down +z, so a camera-space point (X, Y, Z) lands at
+    u = fx X / Z + cx, v = fy Y / Z + cy. The OpenGL eye frame of this module has y up and looks
+    down -z (X = x_e, Y = -y_e, Z = -z_e), and GL's pixel i spans [i, i + 1] with rows counted
+    from the bottom, so window x = u + 0.5 and window y = height - (v + 0.5). That is
+    frustum(l, r, b, t, near, far) with l = -near (cx + 0.5) / fx, r = near (width - cx - 0.5)
+    / fx, t = near (cy + 0.5) / fy, b = -near (height - cy - 0.5) / fy; the x and y rows are
+    written here without the round trip through the near plane. near, far and reverse_z as in
+    `frustum` (far may be math.inf). Returns a (4, 4) float64 matrix.
+    """
+    func = "intrinsics"
+    fx_, fy_ = _scalar(func, "fx", fx), _scalar(func, "fy", fy)
+    cx_, cy_ = _scalar(func, "cx", cx), _scalar(func, "cy", cy)
+    w, h = _scalar(func, "width", width), _scalar(func, "height", height)
+    n = _scalar(func, "near", near)
+    f = _scalar(func, "far", far, allow_inf=True)
+    for name, value in (("fx", fx_), ("fy", fy_), ("width", w), ("height", h)):
+        if value <= 0.0:
+            raise ValueError(f"{func}: {name} must be > 0, got {value!r}")
+    _check_depth_range(func, n, f)
+    m = _frustum_matrix(-1.0, 1.0, -1.0, 1.0, n, f, bool(reverse_z))   # the depth rows
+    # x_ndc = 2 (u + 0.5) / w - 1 and y_ndc = 1 - 2 (v + 0.5) / h, times w_clip = -z_e.
+    m[0, 0] = 2.0 * fx_ / w
+    m[0, 2] = (w - 2.0 * cx_ - 1.0) / w
+    m[1, 1] = 2.0 * fy_ / h
+    m[1, 2] = (2.0 * cy_ + 1.0 - h) / h
+    return _check_result(func, m)
+
+
+def intrinsics_of(projection, width: int, height: int) -> np.ndarray | None:
+    """OpenCV's 3x3 K (pixels; pixel centres at integers, y down) of a perspective projection
+    matrix (from `perspective`, `frustum` or `intrinsics`) for a width x height image: the
+    inverse of `intrinsics`. None for an orthographic projection (it has no focal length)."""
+    P = _array("intrinsics_of", "projection", projection, (4, 4))
+    if P[3, 2] != -1.0 or P[3, 3] != 0.0:
+        return None
+    fx, fy = P[0, 0] * width / 2.0, P[1, 1] * height / 2.0
+    cx = (width * (1.0 - P[0, 2]) - 1.0) / 2.0
+    cy = (height * (1.0 + P[1, 2]) - 1.0) / 2.0
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
 
 # --------------------------------------------------------------------------
