@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from contextlib import nullcontext
+from typing import Iterator
 
 from .backends import open_backend
 from .context import ThreadGuard, forked_after_gl
@@ -16,6 +17,7 @@ from .frame import Frame
 from .outputs import resolve as outputs_of
 from .prepare import MeshCache, PreparedFrame, prepare_frame
 from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene, as_scene
+from .views import cameras_of, with_camera
 
 
 class Renderer:
@@ -55,6 +57,21 @@ class Renderer:
         names = outputs_of(outputs)
         with self._guard.use("render"):
             return self.backend.render_prepared(self._prepare(as_scene(scene), shading), names)
+
+    def render_views(self, scene, cameras, *, shading: str | None = None, outputs=None) -> Iterator[Frame]:
+        """One Frame per camera (renderer.orbit makes them), lazily, in order; each equals
+        render() of the scene with that camera, byte for byte. The scene is read and checked
+        once; each view prepares only what depends on the camera (matrices, eye-space lights,
+        culling) and takes meshes, tessellations and GPU buffers from this Renderer's caches."""
+        names = outputs_of(outputs)
+        scene = as_scene(scene)
+        for index, camera in enumerate(cameras_of(cameras)):
+            view_scene = with_camera(scene, camera, f"cameras[{index}]")
+            # The guard is held per view, not across the yield: between views the caller may
+            # use this Renderer for something else on the same thread.
+            with self._guard.use("render_views"):
+                frame = self.backend.render_prepared(self._prepare(view_scene, shading), names)
+            yield frame
 
     def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:
         with self._guard.use("render_prepared"):

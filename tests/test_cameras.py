@@ -3,6 +3,7 @@ here, not taken from the renderer), its validation, and orbits around the scene'
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -149,3 +150,64 @@ def test_intrinsics_round_trip_and_infinite_far():
     scene = Scene.from_dict({"camera": {"projection": "intrinsics", "far": math.inf, **K}})
     assert Scene.from_dict(scene.to_dict()) == scene
     assert scene.camera.to_dict()["fx"] == 210.0 and "fovy" not in scene.camera.to_dict()
+
+
+# --- orbits ---------------------------------------------------------------------------------------
+from renderer.views import orbit  # noqa: E402
+
+
+def _scene_with(camera: Camera) -> Scene:
+    return Scene(camera=camera)
+
+
+def test_orbit_starts_at_the_scene_camera_and_steps_evenly_about_up():
+    camera = Camera(eye=(3.0, 2.0, 4.0), target=(0.5, 0.25, -1.0), up=(0.0, 1.0, 0.0), fovy=30.0)
+    views = orbit(_scene_with(camera), 7)
+    assert len(views) == 7 and views[0] is camera
+    target = np.array(camera.target)
+    offsets = np.array([np.array(v.eye) - target for v in views])
+    np.testing.assert_allclose(np.linalg.norm(offsets, axis=1), np.linalg.norm(offsets[0]), rtol=1e-12)
+    np.testing.assert_allclose(offsets[:, 1], offsets[0, 1], atol=1e-12)         # same height above target
+    flat = offsets[:, [2, 0]]                                                    # (z, x): azimuth about +y
+    azimuth = np.degrees(np.arctan2(flat[:, 1], flat[:, 0]))
+    steps = np.diff(np.append(azimuth, azimuth[0])) % 360.0
+    np.testing.assert_allclose(steps, 360.0 / 7, atol=1e-9)                      # counter-clockwise from above
+    for view in views:                       # everything but the eye is the scene's camera
+        assert (view.target, view.up, view.fovy, view.near, view.far, view.projection) == \
+            (camera.target, camera.up, camera.fovy, camera.near, camera.far, camera.projection)
+
+
+def test_orbit_about_a_tilted_up_axis_keeps_the_angle_to_it():
+    camera = Camera(eye=(1.0, 5.0, 2.0), target=(0.0, 0.0, 0.0), up=(1.0, 1.0, 0.0))
+    axis = np.array([1.0, 1.0, 0.0]) / math.sqrt(2.0)
+    views = orbit(camera, 5)
+    heights = [np.array(v.eye) @ axis for v in views]
+    np.testing.assert_allclose(heights, heights[0], rtol=1e-12)
+    # one more step after the last view comes back to view 0
+    last = np.array(views[-1].eye)
+    np.testing.assert_allclose(transforms.rotate(72.0, axis)[:3, :3] @ last, camera.eye, atol=1e-12)
+
+
+def test_orbit_elevation_and_radius():
+    camera = Camera(eye=(0.0, 1.0, 6.0), target=(0.0, 1.0, 0.0))
+    views = orbit(camera, 4, elevation=30.0, radius=2.0)
+    for view in views:
+        offset = np.array(view.eye) - np.array(camera.target)
+        assert math.isclose(np.linalg.norm(offset), 2.0, rel_tol=1e-12)
+        assert math.isclose(math.degrees(math.asin(offset[1] / 2.0)), 30.0, rel_tol=1e-12)
+    np.testing.assert_allclose(views[0].eye, (0.0, 2.0, math.sqrt(3.0)), atol=1e-12)   # its own azimuth
+    np.testing.assert_allclose(orbit(camera, 2, radius=3.0)[1].eye, (0.0, 1.0, -3.0), atol=1e-12)
+
+
+def test_orbit_rejects_bad_arguments():
+    camera = Camera(eye=(0.0, 0.0, 5.0))
+    cases = [((0,), {}, "n: must be in [1, 100000]"), ((True,), {}, "n: expected a positive integer"),
+             ((2.0,), {}, "n: expected a positive integer"), ((100_001,), {}, "MAX_VIEWS"),
+             ((4,), {"elevation": 90.0}, "elevation: must be in (-90, 90)"),
+             ((4,), {"elevation": math.nan}, "elevation: expected a finite number"),
+             ((4,), {"radius": 0.0}, "radius: must be in (0, inf)")]
+    for args, kwargs, message in cases:
+        with pytest.raises(SceneError, match=re.escape(message)):
+            orbit(camera, *args, **kwargs)
+    with pytest.raises(SceneError, match=r"camera.eye: .* is along camera.up"):
+        orbit(Camera(eye=(0.0, 5.0, 0.0), up=(1e-10, 1.0, 0.0)), 4)
