@@ -1,4 +1,4 @@
-"""The `renderer` command: render, info, compare, check.
+"""The `renderer` command: render (a still or a turntable), batch, info, compare, check.
 
 main(argv) returns the exit code: 0 success, 1 failed comparison (compare/check) or an
 internal error (a traceback), 2 bad input with a one-line message. Only the project's own
@@ -39,6 +39,10 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--shading", choices=("flat", "gouraud", "phong"), help="override every object's shading")
     render.add_argument("--depth", metavar="OUT.npy", help="also write window depth (H, W) float32")
     render.add_argument("--require-gpu", action="store_true", help="fail instead of rendering in software")
+    render.add_argument("--turntable", type=_positive_int, metavar="N",
+                        help="render N frames orbiting the target about the up axis into an animation "
+                             "(-o .gif, .webp, .png as APNG, or .mp4 with renderer[video]); frame 0 is the still")
+    render.add_argument("--fps", type=float, default=None, help="turntable frames per second (default 25: GIF counts in hundredths of a second)")
 
     info = commands.add_parser("info", help="print the GL backend and renderer")
     info.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None)
@@ -108,6 +112,10 @@ def _as_options(error: RendererError) -> RendererError:
 def _cmd_render(args) -> int:
     from .scene import as_scene
 
+    if args.turntable is not None:
+        return _render_turntable(args)
+    if args.fps is not None:
+        raise RendererError(f"--fps: only with --turntable, got {args.fps!r}")
     _check_output_dir(args.output, "--output")
     if args.depth:
         _check_output_dir(args.depth, "--depth")
@@ -118,6 +126,30 @@ def _cmd_render(args) -> int:
         _write_npy(frame.depth, args.depth)
     frame.save(args.output)
     print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})")
+    return 0
+
+
+def _render_turntable(args) -> int:
+    """--turntable N: renderer.orbit's N views (view 0 the scene's own camera) as one animation."""
+    from . import limits
+    from .animation import check_animation_path, check_fps, write_animation
+    from .scene import as_scene
+    from .views import check_views, orbit
+
+    if args.depth:
+        raise RendererError("--depth: not with --turntable (renderer batch --outputs depth writes it for many views)")
+    check_animation_path(args.output)
+    fps = check_fps(args.fps if args.fps is not None else 25.0)
+    _check_output_dir(args.output, "--output")
+    check_views(args.turntable, "--turntable")
+    limits.check_animation(args.turntable, args.width, args.height)
+    scene = as_scene(_scene_path(args.scene))        # validate before creating a context
+    cameras = orbit(scene, args.turntable)
+    with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
+        frames = [frame.color for frame in renderer.render_views(scene, cameras, shading=args.shading)]
+        name = renderer.backend.renderer_name
+    write_animation(frames, args.output, fps)
+    print(f"wrote {args.output} ({args.turntable} frames, {args.width}x{args.height}, {fps:g} fps, {name})")
     return 0
 
 

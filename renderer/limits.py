@@ -13,7 +13,8 @@ from .errors import RendererError, SceneError
 __all__ = [
     "MAX_BPT_FILE_BYTES", "MAX_IMAGE_SAMPLES", "MAX_MESH_FILE_BYTES", "MAX_OBJECTS",
     "MAX_PATCH_SEGMENTS", "MAX_REFERENCE_PIXELS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
-    "check_at_most", "check_file_size", "check_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
+    "MAX_VIEWS", "MAX_ANIMATION_BYTES",
+    "check_animation", "check_at_most", "check_file_size", "check_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
 ]
 
 # Triangles drawn in one frame. 2**22 = 4,194,304 is the teapot's 32 patches at
@@ -57,6 +58,16 @@ MAX_IMAGE_SAMPLES = 2 ** 26
 # 180 bytes a pixel for the teapot (345 MB peak at 1280 x 960), so 2**23 pixels (4096 x 2048)
 # is about 1.5 GB; at MAX_IMAGE_SAMPLES it would be 12 GB.
 MAX_REFERENCE_PIXELS = 2 ** 23
+
+# Views of one scene in one call (renderer.orbit, render --turntable, batch --views): each is a
+# Camera of a few hundred bytes and, in a batch, an entry of about 1.5 KB in cameras.json, so
+# 100,000 views make a 150 MB index; a larger dataset is better split into several batches.
+MAX_VIEWS = 100_000
+
+# frames x width x height x 4 bytes of an animation (render --turntable): GIF, APNG and WebP are
+# encoded by Pillow from every frame held in memory at once, and the encoders take about as much
+# again; 1 GiB is 360 frames of 640 x 480, or 64 frames of 2048 x 2048.
+MAX_ANIMATION_BYTES = 2 ** 30
 
 
 def _shown(value: int) -> str:
@@ -128,3 +139,11 @@ def check_gpu_image_size(width: int, height: int, gl_info: dict, gl_renderer: st
             which = "GL_MAX_RENDERBUFFER_SIZE" if renderbuffer <= viewport[axis] else "GL_MAX_VIEWPORT_DIMS"
             raise RendererError(f"{name}: {value} exceeds this GPU's maximum of {maximum} "
                                 f"({which} of {gl_renderer})")
+
+
+def check_animation(frames: int, width: int, height: int) -> None:
+    """RendererError if frames x width x height RGBA frames exceed MAX_ANIMATION_BYTES."""
+    total = frames * width * height * 4
+    if total > MAX_ANIMATION_BYTES:
+        raise RendererError(f"--turntable: {frames} frames of {width} x {height} take {total} bytes, more than "
+                            f"the limit of {MAX_ANIMATION_BYTES} bytes (1 GiB, MAX_ANIMATION_BYTES)")

@@ -13,17 +13,12 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from . import transforms
+from . import limits, transforms
 from .errors import SceneError
 from .prepare import projection_matrix
 from .scene import Camera, Scene, as_scene
 
-__all__ = ["orbit", "with_camera", "cameras_of", "camera_record", "MAX_VIEWS", "check_views"]
-
-# Views of one scene in one call (orbit, render --turntable, batch --views): each is a Camera of
-# a few hundred bytes and, in a batch, an entry of about 1 KB in cameras.json, so 100,000 views
-# are a 100 MB index; beyond that a dataset is better split into several batches.
-MAX_VIEWS = 100_000
+__all__ = ["orbit", "with_camera", "cameras_of", "camera_record", "check_views"]
 
 # |horizontal part of eye - target| below this fraction of |eye - target|: the camera looks
 # (almost) along its up axis and has no azimuth to turn from.
@@ -34,8 +29,8 @@ def check_views(n: Any, field: str = "n") -> int:
     """n as an int in [1, MAX_VIEWS], else SceneError naming `field`."""
     if isinstance(n, bool) or not isinstance(n, numbers.Integral):
         raise SceneError(f"{field}: expected a positive integer, got {n!r}")
-    if not 1 <= n <= MAX_VIEWS:
-        raise SceneError(f"{field}: must be in [1, {MAX_VIEWS}] (MAX_VIEWS), got {n!r}")
+    if not 1 <= n <= limits.MAX_VIEWS:
+        raise SceneError(f"{field}: must be in [1, {limits.MAX_VIEWS}] (MAX_VIEWS), got {n!r}")
     return int(n)
 
 
