@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Iterable
@@ -17,7 +18,7 @@ import numpy as np
 from .errors import RendererError
 from .frame import atomic_write
 
-__all__ = ["FORMATS", "check_animation_path", "check_fps", "write_animation"]
+__all__ = ["FORMATS", "check_animation_path", "check_fps", "save_animation", "write_animation"]
 
 FORMATS = (".gif", ".png", ".webp", ".mp4")
 VIDEO_EXTRA = "pip install 'renderer[video]' (imageio-ffmpeg)"
@@ -45,13 +46,18 @@ def check_fps(fps, field: str = "--fps") -> float:
     return float(fps)
 
 
-def write_animation(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float = 25.0) -> Path:
+def save_animation(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: float = 25.0) -> Path:
     """Write (H, W, 4) uint8 frames (row 0 at the top) as an endlessly looping animation whose
     format follows the extension; `path` is replaced only once the whole file is written."""
     suffix = check_animation_path(path)
+    return atomic_write(path, lambda handle: write_animation(frames, handle, suffix, fps))
+
+
+def write_animation(frames: Iterable[np.ndarray], handle, suffix: str, fps: float = 25.0) -> None:
+    """The animation of `frames` in the format of `suffix` (one of FORMATS) into a binary file."""
     fps = check_fps(fps, "fps")
     if suffix == ".mp4":
-        return _write_mp4(frames, Path(path), fps)
+        return _write_mp4(frames, handle, fps)
     from PIL import Image
 
     images = [Image.fromarray(np.ascontiguousarray(frame), "RGBA") for frame in frames]
@@ -67,48 +73,35 @@ def write_animation(frames: Iterable[np.ndarray], path: str | os.PathLike, fps: 
         options = dict(format="GIF", duration=10 * max(1, round(duration / 10)), disposal=1)
     elif suffix == ".webp":
         options = dict(format="WEBP", duration=round(duration), lossless=True, exact=True, method=4)
-    else:
+    elif suffix == ".png":
         options = dict(format="PNG", duration=duration)
-    first, rest = images[0], images[1:]
-    return atomic_write(path, lambda handle: first.save(handle, save_all=True, append_images=rest, loop=0,
-                                                        **options))
+    else:
+        raise RendererError(f"format: an animation is {', '.join(FORMATS)}, got {suffix!r}")
+    images[0].save(handle, save_all=True, append_images=images[1:], loop=0, **options)
 
 
-def _write_mp4(frames: Iterable[np.ndarray], path: Path, fps: float) -> Path:
-    """H.264 in 4:2:0 through ffmpeg (imageio-ffmpeg), streamed frame by frame; an odd width or
-    height is padded by one pixel (4:2:0 needs even sides)."""
+def _write_mp4(frames: Iterable[np.ndarray], handle, fps: float) -> None:
+    """H.264 in 4:2:0 through ffmpeg (imageio-ffmpeg), streamed frame by frame into a private
+    temporary file, then copied to `handle`; an odd width or height is padded by one pixel
+    (4:2:0 needs even sides)."""
     import imageio_ffmpeg
 
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".mp4", dir=directory)
-    os.close(fd)
-    writer = None
-    try:
-        for frame in frames:
-            if writer is None:
-                height, width = frame.shape[:2]
-                writer = imageio_ffmpeg.write_frames(
-                    tmp, (width, height), pix_fmt_in="rgb24", fps=fps, codec="libx264", macro_block_size=1,
-                    output_params=["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"],
-                    ffmpeg_log_level="error")
-                writer.send(None)                  # start ffmpeg
-            writer.send(np.ascontiguousarray(frame[..., :3]))
+    with tempfile.TemporaryDirectory(prefix="renderer-mp4-") as directory:
+        path = os.path.join(directory, "animation.mp4")
+        writer = None
+        try:
+            for frame in frames:
+                if writer is None:
+                    height, width = frame.shape[:2]
+                    writer = imageio_ffmpeg.write_frames(
+                        path, (width, height), pix_fmt_in="rgb24", fps=fps, codec="libx264", macro_block_size=1,
+                        output_params=["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"], ffmpeg_log_level="error")
+                    writer.send(None)                  # start ffmpeg
+                writer.send(np.ascontiguousarray(frame[..., :3]))
+        finally:
+            if writer is not None:
+                writer.close()
         if writer is None:
             raise RendererError("frames: an animation needs at least one frame")
-        writer.close()
-        writer = None
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if writer is not None:
-            writer.close()
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+        with open(path, "rb") as encoded:
+            shutil.copyfileobj(encoded, handle)
