@@ -1,6 +1,6 @@
 """renderer: a headless GLSL renderer on ModernGL, checked pixel by pixel by a float64 NumPy reference.
 
-Public API: Renderer, render, Scene, load_scene, Frame, orbit. Heavy modules (moderngl, trimesh)
+Public API: Renderer, render, Scene, load_scene, Frame, orbit, batch. Heavy modules (moderngl, trimesh)
 are imported only when a render needs them.
 """
 from __future__ import annotations
@@ -9,12 +9,12 @@ from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-__all__ = ["Frame", "Renderer", "Scene", "load_scene", "orbit", "render", "__version__"]
+__all__ = ["Frame", "Renderer", "Scene", "batch", "load_scene", "orbit", "render", "__version__"]
 
 # Where each public name lives; imported on first use so that `import renderer` stays cheap
 # (the pytest plugin and the command line import it).
 _LAZY = {"Renderer": "pipeline", "render": "pool", "Scene": "scene", "load_scene": "scene", "Frame": "frame",
-         "orbit": "views"}
+         "orbit": "views", "batch": "batch"}
 
 if TYPE_CHECKING:                      # editors and type checkers see the real objects
     from .frame import Frame
@@ -22,6 +22,7 @@ if TYPE_CHECKING:                      # editors and type checkers see the real 
     from .pool import render
     from .scene import Scene, load_scene
     from .views import orbit
+    from .batch import batch
 
 
 def __getattr__(name: str):

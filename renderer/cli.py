@@ -91,6 +91,24 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--shading", choices=SHADINGS)
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
+    batch = commands.add_parser("batch", help="render many views of scenes into a dataset folder")
+    batch.add_argument("scenes", nargs="+", metavar="SCENE", help="scene .toml files")
+    batch.add_argument("--views", type=_positive_int, required=True, metavar="N",
+                       help="views per scene on an orbit about the up axis (view 0: the scene's camera)")
+    batch.add_argument("--out", required=True, metavar="DIR",
+                       help="writes DIR/<scene>/<view>.png, .npz for the other outputs, DIR/cameras.json")
+    _size_options(batch, width=256, height=256)
+    batch.add_argument("--outputs", default="color", metavar="NAMES",
+                       help="comma-separated outputs (renderer.outputs), e.g. color,depth (default: color)")
+    parallel = batch.add_mutually_exclusive_group()
+    parallel.add_argument("--workers", type=_positive_int, metavar="K",
+                          help="render in K local processes (spawned), each with its own Renderer")
+    parallel.add_argument("--ray", nargs="?", const=True, default=None, metavar="ADDRESS",
+                          help="render on Ray actors (renderer[ray]): a local cluster, or the one at ADDRESS")
+    batch.add_argument("--resume", action="store_true", help="skip views whose files are already complete")
+    batch.add_argument("--backend", choices=BACKENDS, default=None, help="as for render")
+    batch.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
+
     return parser
 
 
@@ -198,6 +216,28 @@ def _render_turntable(args) -> int:
     return 0
 
 
+def _cmd_batch(args) -> int:
+    from .batch import batch
+
+    outputs = tuple(name.strip() for name in args.outputs.split(",") if name.strip())
+    try:
+        result = batch(args.scenes, args.views, args.out, width=args.width, height=args.height, outputs=outputs,
+                       workers=args.workers, ray=args.ray, resume=args.resume, backend=args.backend,
+                       shading=args.shading)
+    except RendererError as error:
+        field, sep, rest = str(error).partition(": ")
+        if sep and set(field.split()) <= {"views", "outputs", "workers", "out", "ray", "width", "height", "x"}:
+            raise type(error)(re.sub(r"\b(views|outputs|workers|out|ray|width|height)\b", r"--\1", field)
+                              + sep + rest) from None
+        raise
+    if not result.ok:
+        print(f"renderer batch: {len(result.failed)} of {len(args.scenes)} scenes failed; {result.summary()}",
+              file=sys.stderr)
+        return 1
+    print(f"wrote {args.out}: {len(args.scenes)} scenes, {result.summary()}")
+    return 0
+
+
 def _cmd_info(args) -> int:
     from .context import create_context
 
@@ -280,7 +320,8 @@ def _terminate_cleanly():
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check}[args.command]
+    handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check,
+               "batch": _cmd_batch}[args.command]
     prefix = f"renderer {args.command}: error: "
     try:
         with _terminate_cleanly():

@@ -98,10 +98,10 @@ def camera_record(camera: Camera, width: int, height: int) -> dict[str, Any]:
     view = transforms.look_at(camera.eye, camera.target, camera.up)
     projection = projection_matrix(camera, width, height)
     K = transforms.intrinsics_of(projection, width, height)
-    # A rigid transform's inverse, exactly: R^T and -R^T t.
+    # A rigid transform's inverse: R^T, and the eye itself (= -R^T t, without its rounding).
     inverse = np.eye(4)
     inverse[:3, :3] = view[:3, :3].T
-    inverse[:3, 3] = -view[:3, :3].T @ view[:3, 3]
+    inverse[:3, 3] = camera.eye
     return {"K": None if K is None else K.tolist(), "world_to_camera": view.tolist(),
             "camera_to_world": inverse.tolist(), "projection": projection.tolist()}
 

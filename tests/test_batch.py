@@ -1,0 +1,195 @@
+"""renderer.batch and `renderer batch`: the files of every view (PNG, .npz of the other outputs,
+cameras.json), the same bytes in one process, in spawned workers and on Ray, failures reported
+while the rest goes on, --resume, progress, and one-line errors for bad requests."""
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import renderer
+from renderer.cli import main
+from renderer.frame import load_png
+from renderer.resources import default_scene_path
+from renderer.scene import Scene, as_scene
+from renderer.views import orbit, with_camera
+
+W, H, VIEWS = 64, 48, 3
+SCENES = default_scene_path().parent
+
+
+def scene_files(tmp_path) -> list[Path]:
+    """Two shipped scenes, copied so that their stems name the folders."""
+    return [Path(shutil.copy(SCENES / name, tmp_path / name)) for name in ("teapot.toml", "teapots.toml")]
+
+
+def tree(directory: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def run(argv, capsys) -> tuple[int, str, str]:
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exit:                   # argparse's own errors
+        code = exit.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_batch_writes_each_view_its_arrays_and_cameras(tmp_path, default_backend, gl_factory):
+    out = tmp_path / "out"
+    result = renderer.batch(scene_files(tmp_path), VIEWS, out, width=W, height=H, outputs=("color", "depth"),
+                            progress=None)
+    assert result.ok and (result.rendered, result.skipped) == (2 * VIEWS, 0)
+    assert sorted(tree(out)) == ["cameras.json"] + [f"{s}/{v:04d}.{e}" for s in ("teapot", "teapots")
+                                                    for v in range(VIEWS) for e in ("npz", "png")]
+    fresh = gl_factory.new_renderer(None, W, H)
+    scene = as_scene(SCENES / "teapot.toml")
+    for view, camera in enumerate(orbit(scene, VIEWS)):
+        frame = fresh.render(with_camera(scene, camera), outputs=("color", "depth"))
+        assert np.array_equal(load_png(out / f"teapot/{view:04d}.png"), frame.color)
+        with np.load(out / f"teapot/{view:04d}.npz") as arrays:
+            assert sorted(arrays) == ["depth"] and np.array_equal(arrays["depth"], frame.depth)
+        assert np.mean(frame.depth < 1.0) > 0.05                       # the teapot is in the view
+
+    document = json.loads((out / "cameras.json").read_text())
+    assert "looking down -z" in document["convention"] and document["outputs"] == ["color", "depth"]
+    images = document["images"]
+    assert [(i["file"], i["arrays"], i["view"]) for i in images[:2]] == \
+        [("teapot/0000.png", "teapot/0000.npz", 0), ("teapot/0001.png", "teapot/0001.npz", 1)]
+    assert len(images) == 2 * VIEWS and all((i["width"], i["height"]) == (W, H) for i in images)
+    # The file alone places a world point on the image: OpenCV's K and frame against GL's projection.
+    point = np.array([0.4, 1.1, -0.3, 1.0])
+    for entry in images:
+        world_to_camera, K = np.array(entry["world_to_camera"]), np.array(entry["K"])
+        np.testing.assert_allclose(np.array(entry["camera_to_world"]) @ world_to_camera, np.eye(4), atol=1e-12)
+        opencv = (np.diag([1.0, -1.0, -1.0, 1.0]) @ world_to_camera @ point)[:3]
+        u, v = (K @ (opencv / opencv[2]))[:2]
+        clip = np.array(entry["projection"]) @ world_to_camera @ point
+        x_w, y_w = (clip[:2] / clip[3] + 1.0) * [W / 2, H / 2]
+        np.testing.assert_allclose([u + 0.5, H - v - 0.5], [x_w, y_w], atol=1e-9)
+
+
+def test_every_mode_writes_the_same_bytes(tmp_path, default_backend):
+    scenes = scene_files(tmp_path)
+    here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs="depth", progress=None)
+    spawned = renderer.batch(scenes, VIEWS, tmp_path / "spawned", width=W, height=H, outputs="depth",
+                             workers=2, progress=None)
+    assert here.ok and spawned.ok and spawned.rendered == 2 * VIEWS
+    assert tree(tmp_path / "here") == tree(tmp_path / "spawned")
+
+
+@pytest.mark.slow
+def test_ray_on_a_local_two_cpu_cluster_writes_the_same_bytes(tmp_path, default_backend):
+    ray = pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
+    scenes = scene_files(tmp_path)
+    here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs="depth", progress=None)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        on_ray = renderer.batch(scenes, VIEWS, tmp_path / "ray", width=W, height=H, outputs="depth", ray=True,
+                                progress=None)
+        assert ray.is_initialized()                # a session the caller started is left running
+    finally:
+        ray.shutdown()
+    assert on_ray.ok and on_ray.rendered == 2 * VIEWS
+    assert tree(tmp_path / "here") == tree(tmp_path / "ray")
+
+
+def test_a_failing_scene_is_reported_and_the_rest_go_on(tmp_path, default_backend, capsys):
+    good, _ = scene_files(tmp_path)
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[camera]\nfovy = 400\n")
+    code, out, err = run(["batch", str(broken), str(good), "--views", "2", "--out", str(tmp_path / "out"),
+                          "--width", str(W), "--height", str(H)], capsys)
+    assert code == 1 and out == ""
+    report = next(line for line in err.splitlines() if line.startswith("batch: scene 'broken' failed: "))
+    assert "broken.toml: camera.fovy: must be in (0, 180)" in report, report
+    assert err.strip().splitlines()[-1].startswith("renderer batch: 1 of 2 scenes failed; 2 views rendered")
+    assert sorted(tree(tmp_path / "out")) == ["cameras.json", "teapot/0000.png", "teapot/0001.png"]
+    listed = json.loads((tmp_path / "out" / "cameras.json").read_text())["images"]
+    assert [entry["scene"] for entry in listed] == ["teapot", "teapot"]
+
+
+def test_a_scene_that_fails_while_rendering_stops_alone(tmp_path, default_backend):
+    mesh = tmp_path / "gone.obj"
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    vanishing = Scene.from_dict({"objects": [{"mesh": str(mesh)}]})
+    mesh.unlink()                                  # valid when loaded, missing when rendered
+    good = as_scene(SCENES / "teapot.toml")
+    log = io.StringIO()
+    result = renderer.batch({"vanishing": vanishing, "good": good}, 10, tmp_path / "out", width=W, height=H,
+                            progress=log)
+    assert list(result.failed) == ["vanishing"] and "file not found" in result.failed["vanishing"]
+    assert result.rendered == 10 and "scene 'vanishing' failed" in log.getvalue()
+    assert sorted(p.name for p in (tmp_path / "out" / "vanishing").iterdir()) == []
+
+
+def test_resume_renders_only_what_is_missing(tmp_path, default_backend):
+    scenes = scene_files(tmp_path)[:1]
+    out = tmp_path / "out"
+    renderer.batch(scenes, 4, out, width=W, height=H, outputs=("color", "depth"), progress=None)
+    before = tree(out)
+    (out / "teapot/0002.png").unlink()
+    (out / "teapot/0003.npz").unlink()
+    (out / "teapot/0000.npz").write_bytes(b"not a zip")           # not what --resume calls complete
+    stamps = {name: (out / name).stat().st_mtime_ns for name in ("teapot/0001.png", "teapot/0001.npz")}
+    result = renderer.batch(scenes, 4, out, width=W, height=H, outputs=("color", "depth"), resume=True,
+                            progress=None)
+    assert (result.rendered, result.skipped) == (3, 1)
+    assert tree(out) == before
+    assert {name: (out / name).stat().st_mtime_ns for name in stamps} == stamps
+    # Another size is another dataset: nothing of the old one counts as complete.
+    again = renderer.batch(scenes, 4, out, width=W + 2, height=H, resume=True, progress=None)
+    assert (again.rendered, again.skipped) == (4, 0)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_plain_lines_and_a_bar_on_a_terminal(tmp_path, default_backend):
+    scenes = scene_files(tmp_path)[:1]
+    log = io.StringIO()
+    renderer.batch(scenes, 2, tmp_path / "a", width=W, height=H, progress=log)
+    assert log.getvalue().startswith("batch: 2/2 views, ") and "s left" in log.getvalue()
+    pytest.importorskip("tqdm", reason="the progress extra: pip install -e '.[progress]'")
+    terminal = _Terminal()
+    renderer.batch(scenes, 2, tmp_path / "b", width=W, height=H, progress=terminal)
+    assert "batch: 100%" in terminal.getvalue() and "2/2" in terminal.getvalue()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--views", "2", "--outputs", "color,bogus"], "--outputs: unknown output 'bogus'"),
+    (["--views", "100001"], "--views: must be in [1, 100000] (MAX_VIEWS)"),
+    (["--views", "0"], "argument --views: expected a positive integer"),
+    (["--views", "2", "--workers", "2", "--ray"], "argument --ray: not allowed with argument --workers"),
+    (["--views", "2", "--width", "9000", "--height", "9000"], "--width x --height: 9000 x 9000"),
+])
+def test_bad_batches_are_one_line_errors(tmp_path, capsys, argv, message):
+    code, out, err = run(["batch", str(SCENES / "teapot.toml"), "--out", str(tmp_path / "out")] + argv, capsys)
+    line = err.strip()
+    assert code == 2 and out == "" and "\n" not in line and len(line) <= 300 and message in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_two_scenes_with_one_name_are_refused(tmp_path, capsys):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    paths = [shutil.copy(SCENES / "teapot.toml", tmp_path / d / "teapot.toml") for d in ("a", "b")]
+    code, _, err = run(["batch", *paths, "--views", "2", "--out", str(tmp_path / "out")], capsys)
+    assert code == 2 and "scenes: two scenes named 'teapot'" in err and not (tmp_path / "out").exists()
+
+
+def test_ray_without_the_extra_names_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)
+    code, _, err = run(["batch", str(SCENES / "teapot.toml"), "--views", "2", "--ray", "--out",
+                        str(tmp_path / "out")], capsys)
+    assert code == 2 and err.strip() == ("renderer batch: error: --ray: needs the optional Ray extra: "
+                                         "pip install 'renderer[ray]'")
+    assert not (tmp_path / "out").exists()
