@@ -396,7 +396,7 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
-        raise OSError(error.errno, f"out: cannot make the folder {str(out)[:100]}: {error.strerror}") from None
+        raise RendererError(f"out: cannot make the folder {str(out)[:100]}: {error.strerror or error}") from None
 
     records: dict[str, list[dict]] = {}
     tasks: list[_Task] = []

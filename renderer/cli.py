@@ -234,7 +234,8 @@ def _cmd_batch(args) -> int:
         print(f"renderer batch: {len(result.failed)} of {len(args.scenes)} scenes failed; {result.summary()}",
               file=sys.stderr)
         return 1
-    print(f"wrote {args.out}: {len(args.scenes)} scenes, {result.summary()}")
+    count = len(args.scenes)
+    print(f"wrote {args.out}: {count} scene{'s' if count > 1 else ''}, {result.summary()}")
     return 0
 
 

@@ -178,6 +178,12 @@ def test_bad_batches_are_one_line_errors(tmp_path, capsys, argv, message):
     assert not (tmp_path / "out").exists()
 
 
+def test_an_out_that_is_a_file_is_refused(tmp_path, capsys):
+    (tmp_path / "out").write_text("a file")
+    code, _, err = run(["batch", SCENES / "teapot.toml", "--views", "2", "--out", tmp_path / "out"], capsys)
+    assert code == 2 and err.startswith("renderer batch: error: --out: cannot make the folder "), err
+
+
 def test_two_scenes_with_one_name_are_refused(tmp_path, capsys):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
