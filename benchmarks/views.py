@@ -1,9 +1,11 @@
 """Views per second of a dataset batch (renderer.batch): VIEWS views of the teapot at 256 x 256 in
 one process, with 2 spawned workers and on a local Ray cluster of 2 CPUs, and Ray's overhead per
-view. Each figure is the wall time of the whole call (Renderers, processes and actors started,
-files written); a warm-up batch runs first so that every mode finds the same files cache.
+view. Each time is the wall time of the whole call (Renderers, processes and actors started, files
+written); each mode runs ROUNDS times, alternating with the others, and the best round counts (the
+machine may be shared). Ray's overhead is its one-actor batch against the one-process batch, both
+measured while the Ray cluster is up.
 
-    python benchmarks/views.py [--views 240] [--size 256]
+    python benchmarks/views.py [--views 240] [--size 256] [--rounds 3]
 """
 from __future__ import annotations
 
@@ -22,20 +24,32 @@ from benchmarks.machine import cpu_model, usable_cpus  # noqa: E402
 from renderer.resources import default_scene_path  # noqa: E402
 
 
-def timed(label: str, views: int, out: Path, **options) -> float:
+def timed(views: int, out: Path, **options) -> float:
     shutil.rmtree(out, ignore_errors=True)
     start = time.perf_counter()
     result = renderer.batch([default_scene_path()], views, out, progress=None, **options)
     seconds = time.perf_counter() - start
     assert result.ok and result.rendered == views, result.summary()
-    print(f"{label:<34} {views} views in {seconds:6.2f} s = {views / seconds:6.1f} views/s", flush=True)
     return seconds
+
+
+def best_of(modes: dict[str, dict], views: int, out: Path, rounds: int) -> dict[str, float]:
+    """The fastest of `rounds` runs of each mode, the modes alternating within each round."""
+    times: dict[str, list[float]] = {label: [] for label in modes}
+    for _ in range(rounds):
+        for label, options in modes.items():
+            times[label].append(timed(views, out, **options))
+    for label, runs in times.items():
+        shown = ", ".join(f"{t:.2f}" for t in runs)
+        print(f"{label:<28} {views / min(runs):6.1f} views/s  (best of {shown} s)", flush=True)
+    return {label: min(runs) for label, runs in times.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--views", type=int, default=240)
     parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     size = dict(width=args.size, height=args.size)
     with renderer.Renderer(8, 8) as probe:
@@ -44,9 +58,9 @@ def main() -> None:
     print(f"batch of the teapot at {args.size} x {args.size}, {args.views} views, color only")
     with tempfile.TemporaryDirectory(prefix="renderer-views-") as tmp:
         out = Path(tmp) / "out"
-        timed("warm-up (one process)", 16, out, **size)
-        one = timed("one process", args.views, out, **size)
-        timed("--workers 2 (spawn)", args.views, out, workers=2, **size)
+        timed(16, out, **size)                                   # warm-up: imports, files cache
+        best_of({"one process": size, "--workers 2 (spawn)": dict(workers=2, **size)}, args.views, out,
+                args.rounds)
         try:
             import ray
         except ImportError:
@@ -54,15 +68,17 @@ def main() -> None:
             return
         start = time.perf_counter()
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-        print(f"{'ray.init(num_cpus=2)':<34} {time.perf_counter() - start:6.2f} s (not in the figures below)")
+        print(f"ray.init(num_cpus=2): {time.perf_counter() - start:.2f} s (in no figure)")
         try:
-            timed("--ray, 2 actors", args.views, out, ray=True, **size)
-            ray_one = timed("--ray, 1 actor", args.views, out, ray=True, workers=1, **size)
+            best = best_of({"--ray, 2 actors": dict(ray=True, **size),
+                            "--ray, 1 actor": dict(ray=True, workers=1, **size),
+                            "one process (Ray up)": size}, args.views, out, args.rounds)
         finally:
             ray.shutdown()
-        overhead = (ray_one - one) / args.views
+        overhead = (best["--ray, 1 actor"] - best["one process (Ray up)"]) / args.views
         print(f"Ray overhead per view (1 actor against one process): {overhead * 1000:.2f} ms "
-              f"(actor start and {args.views} views' files sent back to the driver)")
+              f"(the actor's start and every view's files sent back to the driver, over {args.views} views)")
+        print(f"load at the end: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

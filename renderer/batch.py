@@ -142,10 +142,10 @@ def _one_line(error: BaseException) -> str:
     return text if len(text) <= 240 else text[:237] + "..."
 
 
-def _open_renderer(job: _Job):
+def _open_renderer(job: _Job, device: int | None = None):
     from .pipeline import Renderer
 
-    return Renderer(job.width, job.height, backend=job.backend)
+    return Renderer(job.width, job.height, backend=job.backend, device=device)
 
 
 # One Renderer per worker process, made by its first task (a process that cannot start GL
@@ -164,13 +164,24 @@ def _process_task(job: _Job, task: _Task):
 
 
 class _RayWorker:
-    """A Ray actor's state: one Renderer for every task it is given."""
+    """A Ray actor's state: one Renderer for every task it is given, made by the first (a node
+    that cannot start GL reports the ContextError for each task, like a bad scene). An actor
+    given a GPU renders on it: Ray's GPU id is taken as the EGL device index (on NVIDIA machines
+    EGL lists the GPUs in CUDA's order)."""
 
     def __init__(self, job: _Job):
         self.job = job
-        self.renderer = _open_renderer(job)
+        self.renderer = None
 
     def run(self, task: _Task):
+        if self.renderer is None:
+            import ray
+
+            gpus = ray.get_gpu_ids()
+            try:
+                self.renderer = _open_renderer(self.job, device=int(gpus[0]) if gpus else None)
+            except RendererError as error:
+                return task.scene_name, None, _one_line(error)
         return _run_task(self.job, task, self.renderer)
 
 
