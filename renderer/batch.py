@@ -205,7 +205,8 @@ def _run_processes(job: _Job, tasks: list[_Task], failed: dict, workers: int):
     # spawn: a fork child of a process that used GL could not render (context.forked_after_gl).
     context = multiprocessing.get_context("spawn")
     queue = list(reversed(tasks))
-    with ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context)
+    try:
         pending = set()
         while queue or pending:
             # Two tasks a worker in flight: each has the next one queued while it renders.
@@ -218,6 +219,8 @@ def _run_processes(job: _Job, tasks: list[_Task], failed: dict, workers: int):
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
                 yield future.result()
+    finally:                                # on an error or Ctrl-C: no new task starts
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _import_ray():
@@ -228,13 +231,33 @@ def _import_ray():
     return ray
 
 
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """RendererError unless something listens at a "host:port" (or "ray://host:port") address:
+    ray.init would otherwise retry an unreachable cluster for minutes. Other forms ("auto") are
+    left to Ray."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as error:
+        raise RendererError(f"ray: cannot reach the cluster at {address[:100]!r}: "
+                            f"{error.strerror or error}") from None
+
+
 def _run_ray(job: _Job, tasks: list[_Task], failed: dict, address: str | None, actors: int | None):
     ray = _import_ray()
     if not tasks:
         return
     started = not ray.is_initialized()
     if started:
-        ray.init(address=address) if address else ray.init()
+        try:
+            ray.init(address=address) if address else ray.init()
+        except Exception as error:     # Ray raises many types for a cluster it cannot start or reach
+            where = f" at {address[:100]!r}" if address else ""
+            raise RendererError(f"ray: cannot start or join the cluster{where}: {_one_line(error)}") from None
     try:
         resources = ray.cluster_resources()
         gpus = int(resources.get("GPU", 0))
@@ -400,6 +423,8 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
         raise RendererError(f"ray: expected True or a cluster address, got {ray!r}")
     if ray:
         _import_ray()                       # before anything is written: is the extra installed?
+        if isinstance(ray, str):
+            _check_reachable(ray)
     job = _Job(width, height, backend, names, shading)
     out = Path(out)
     result = BatchResult(out=out)

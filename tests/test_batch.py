@@ -199,3 +199,19 @@ def test_ray_without_the_extra_names_it(tmp_path, capsys, monkeypatch):
     assert code == 2 and err.strip() == ("renderer batch: error: --ray: needs the optional Ray extra: "
                                          "pip install 'renderer[ray]'")
     assert not (tmp_path / "out").exists()
+
+
+def test_ray_at_an_address_where_nothing_listens_is_one_line(tmp_path, capsys, monkeypatch):
+    import socket
+    import types
+
+    monkeypatch.setitem(sys.modules, "ray", types.ModuleType("ray"))   # the extra, as far as import goes
+
+    with socket.socket() as probe:             # a port that was free a moment ago
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    code, _, err = run(["batch", SCENES / "teapot.toml", "--views", "2", "--ray", f"127.0.0.1:{port}",
+                        "--out", tmp_path / "out"], capsys)
+    assert code == 2 and err.startswith(f"renderer batch: error: --ray: cannot reach the cluster at "
+                                        f"'127.0.0.1:{port}': "), err
+    assert not (tmp_path / "out").exists()
