@@ -23,7 +23,8 @@ from . import limits
 from .errors import RendererError
 from .frame import atomic_write, encode_image
 from .outputs import resolve as outputs_of
-from .scene import Camera, Scene, as_scene
+from .backends import BACKENDS
+from .scene import SHADINGS, Camera, Scene, as_scene
 from .views import camera_record, check_views, orbit
 
 __all__ = ["batch", "BatchResult", "CAMERAS_FILE", "CONVENTION"]
@@ -417,6 +418,10 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
     except ValueError as error:             # "outputs: unknown output ..."
         raise RendererError(str(error)) from None
     extra = [name for name in names if name != "color"]
+    if backend is not None and backend not in BACKENDS:
+        raise RendererError(f"backend: unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
+    if shading is not None and shading not in SHADINGS:
+        raise RendererError(f"shading: expected one of {', '.join(SHADINGS)}, got {shading!r}")
     if workers is not None:
         workers = _positive(workers, "workers")
     if ray is not None and not isinstance(ray, (bool, str)):

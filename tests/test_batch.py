@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -13,6 +14,7 @@ import numpy as np
 import pytest
 
 import renderer
+import renderer.errors
 from renderer.cli import main
 from renderer.frame import load_png
 from renderer.resources import default_scene_path
@@ -175,6 +177,20 @@ def test_bad_batches_are_one_line_errors(tmp_path, capsys, argv, message):
     code, out, err = run(["batch", str(SCENES / "teapot.toml"), "--out", str(tmp_path / "out")] + argv, capsys)
     line = err.strip()
     assert code == 2 and out == "" and "\n" not in line and len(line) <= 300 and message in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_python_arguments_are_refused_before_any_work(tmp_path):
+    cases = [(dict(backend="vulkan"), "backend: unknown backend 'vulkan'"),
+             (dict(shading="toon"), "shading: expected one of flat, gouraud, phong, got 'toon'"),
+             (dict(workers=0), "workers: expected a positive integer, got 0"),
+             (dict(ray=3), "ray: expected True or a cluster address, got 3"),
+             (dict(outputs=("color", "bogus")), "outputs: unknown output 'bogus'")]
+    for options, message in cases:
+        with pytest.raises(renderer.errors.RendererError, match=re.escape(message)):
+            renderer.batch([SCENES / "teapot.toml"], 2, tmp_path / "out", **options)
+    with pytest.raises(renderer.errors.RendererError, match=r"scenes\[0\]: a scene without a file"):
+        renderer.batch([Scene()], 2, tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
 
