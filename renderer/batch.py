@@ -21,7 +21,7 @@ import numpy as np
 
 from . import limits
 from .errors import RendererError
-from .frame import atomic_write, encode_image
+from .frame import atomic_write
 from .outputs import resolve as outputs_of
 from .backends import BACKENDS
 from .scene import SHADINGS, Camera, Scene, as_scene
@@ -96,23 +96,35 @@ class BatchResult:
 
 # --------------------------------------------------------------------------- what a worker does
 
+# zlib level of the batch's PNGs: at 256 x 256 the teapot took 2.7 ms and 20.6 KB at level 3
+# against 5.9 ms and 17.3 KB at Pillow's default 6, which cost as much as rendering the view.
+PNG_LEVEL = 3
+
+
 def png_bytes(color: np.ndarray) -> bytes:
-    """The PNG `renderer render -o x.png` writes for this image."""
+    """The view's colour as an RGBA PNG (the same pixels as `renderer render -o x.png`)."""
+    from PIL import Image
+
     buffer = io.BytesIO()
-    encode_image(color, buffer, "PNG")
+    Image.fromarray(np.ascontiguousarray(color), "RGBA").save(buffer, format="PNG", compress_level=PNG_LEVEL)
     return buffer.getvalue()
+
+
+# zlib level of the .npz members: a 256 x 256 depth took 2.1 ms and 51.0 KB at level 1 against
+# 8.2 ms and 49.7 KB at zlib's default 6.
+NPZ_LEVEL = 1
 
 
 def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
     """np.savez_compressed's format (np.load reads it) without the time of writing in it."""
     buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+    with zipfile.ZipFile(buffer, "w", allowZip64=True) as archive:
         for name, array in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
-            with archive.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
+            archive.writestr(info, member.getvalue(), compress_type=zipfile.ZIP_DEFLATED, compresslevel=NPZ_LEVEL)
     return buffer.getvalue()
 
 
