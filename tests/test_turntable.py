@@ -99,6 +99,8 @@ def test_mp4_without_the_video_extra_names_it(tmp_path, capsys, monkeypatch):
     (["--turntable", "4", "--fps", "nan", "-o", "{tmp}/spin.gif"], "--fps: must be a number in (0, 1000]"),
     (["--fps", "12", "-o", "{tmp}/spin.png"], "--fps: only with --turntable"),
     (["--turntable", "4", "--depth", "{tmp}/d.npy", "-o", "{tmp}/spin.gif"], "--depth: not with --turntable"),
+    (["--turntable", "4", "--normal", "{tmp}/n.png", "-o", "{tmp}/spin.gif"],
+     "--normal: not with --turntable (renderer batch --outputs normal"),
     (["--turntable", "100001", "-o", "{tmp}/spin.gif"], "--turntable: must be in [1, 100000] (MAX_VIEWS)"),
     (["--turntable", "4000", "--width", "512", "--height", "512", "-o", "{tmp}/spin.gif"],
      "--turntable: 4000 frames of 512 x 512 take 4194304000 bytes"),
