@@ -15,6 +15,7 @@ import pytest
 
 import renderer
 import renderer.errors
+import renderer.outputs
 from renderer.cli import main
 from renderer.frame import load_png
 from renderer.resources import default_scene_path
@@ -77,24 +78,39 @@ def test_batch_writes_each_view_its_arrays_and_cameras(tmp_path, default_backend
         np.testing.assert_allclose([u + 0.5, H - v - 0.5], [x_w, y_w], atol=1e-9)
 
 
+ALL_OUTPUTS = tuple(renderer.outputs.OUTPUTS)
+
+
 def test_every_mode_writes_the_same_bytes(tmp_path, default_backend):
     scenes = scene_files(tmp_path)
-    here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs="depth", progress=None)
-    spawned = renderer.batch(scenes, VIEWS, tmp_path / "spawned", width=W, height=H, outputs="depth",
+    here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs=ALL_OUTPUTS, progress=None)
+    spawned = renderer.batch(scenes, VIEWS, tmp_path / "spawned", width=W, height=H, outputs=ALL_OUTPUTS,
                              workers=2, progress=None)
     assert here.ok and spawned.ok and spawned.rendered == 2 * VIEWS
     assert tree(tmp_path / "here") == tree(tmp_path / "spawned")
+    with np.load(tmp_path / "here" / "teapots" / "0001.npz") as arrays:
+        assert sorted(arrays) == sorted(set(ALL_OUTPUTS) - {"color"})
+        assert set(np.unique(arrays["object_id"])) == set(range(7))     # the background and six teapots
+
+
+def test_the_command_passes_outputs_by_name(tmp_path, default_backend, capsys):
+    code, out, _ = run(["batch", SCENES / "teapots.toml", "--views", "2", "--out", tmp_path / "out", "--width", W,
+                        "--height", H, "--outputs", "color,depth,normal,object_id"], capsys)
+    assert code == 0 and "2 views rendered" in out
+    with np.load(tmp_path / "out" / "teapots" / "0000.npz") as arrays:
+        assert sorted(arrays) == ["depth", "normal", "object_id"]
+        assert arrays["normal"].shape == (H, W, 3) and arrays["object_id"].dtype == np.int32
 
 
 @pytest.mark.slow
 def test_ray_on_a_local_two_cpu_cluster_writes_the_same_bytes(tmp_path, default_backend):
     ray = pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
     scenes = scene_files(tmp_path)
-    here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs="depth", progress=None)
+    here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs=ALL_OUTPUTS, progress=None)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        on_ray = renderer.batch(scenes, VIEWS, tmp_path / "ray", width=W, height=H, outputs="depth", ray=True,
-                                progress=None)
+        on_ray = renderer.batch(scenes, VIEWS, tmp_path / "ray", width=W, height=H, outputs=ALL_OUTPUTS,
+                                ray=True, progress=None)
         assert ray.is_initialized()                # a session the caller started is left running
     finally:
         ray.shutdown()
