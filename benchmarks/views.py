@@ -73,11 +73,18 @@ def main() -> None:
             best = best_of({"--ray, 2 actors": dict(ray=True, **size),
                             "--ray, 1 actor": dict(ray=True, workers=1, **size),
                             "one process (Ray up)": size}, args.views, out, args.rounds)
+            # A batch of one view: what a Ray batch costs before its first view (the actor's
+            # process and Renderer) against a Renderer made in this process.
+            single = {label: min(timed(1, out, **options) for _ in range(args.rounds))
+                      for label, options in (("ray", dict(ray=True, workers=1, **size)), ("here", size))}
         finally:
             ray.shutdown()
         overhead = (best["--ray, 1 actor"] - best["one process (Ray up)"]) / args.views
-        print(f"Ray overhead per view (1 actor against one process): {overhead * 1000:.2f} ms "
-              f"(the actor's start and every view's files sent back to the driver, over {args.views} views)")
+        fixed = single["ray"] - single["here"]
+        print(f"Ray overhead per view (1 actor against one process): {overhead * 1000:.2f} ms over "
+              f"{args.views} views; of it, starting the actor: {fixed:.2f} s once "
+              f"({fixed / args.views * 1000:.2f} ms a view), the rest "
+              f"{overhead * 1000 - fixed / args.views * 1000:.2f} ms a view (tasks, files sent to the driver)")
         print(f"load at the end: {os.getloadavg()[0]:.2f}")
 
 
