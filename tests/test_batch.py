@@ -114,7 +114,19 @@ def test_ray_on_a_local_two_cpu_cluster_writes_the_same_bytes(tmp_path, default_
         assert ray.is_initialized()                # a session the caller started is left running
     finally:
         ray.shutdown()
-    assert on_ray.ok and on_ray.rendered == 2 * VIEWS
+    assert here.ok and on_ray.ok and on_ray.rendered == 2 * VIEWS
+    assert tree(tmp_path / "here") == tree(tmp_path / "ray")
+
+
+@pytest.mark.slow
+def test_the_command_starts_and_stops_a_local_ray_cluster(tmp_path, default_backend, capsys):
+    ray = pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
+    scenes = scene_files(tmp_path)
+    options = ["--views", VIEWS, "--width", W, "--height", H, "--outputs", "color,depth"]
+    assert run(["batch", *scenes, "--out", tmp_path / "here", *options], capsys)[0] == 0
+    code, out, _ = run(["batch", *scenes, "--out", tmp_path / "ray", "--ray", *options], capsys)
+    assert code == 0 and f"{2 * VIEWS} views rendered" in out
+    assert not ray.is_initialized()                # the cluster it started is gone again
     assert tree(tmp_path / "here") == tree(tmp_path / "ray")
 
 
