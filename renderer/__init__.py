@@ -1,6 +1,6 @@
 """renderer: a headless GLSL renderer on ModernGL, checked pixel by pixel by a float64 NumPy reference.
 
-Public API: Renderer, render, Scene, load_scene, Frame. Heavy modules (moderngl, trimesh)
+Public API: Renderer, render, Scene, load_scene, Frame, Mesh (geometry from Python). Heavy modules (moderngl, trimesh)
 are imported only when a render needs them.
 """
 from __future__ import annotations
@@ -9,14 +9,16 @@ from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-__all__ = ["Frame", "Renderer", "Scene", "load_scene", "render", "__version__"]
+__all__ = ["Frame", "Mesh", "Renderer", "Scene", "load_scene", "render", "__version__"]
 
 # Where each public name lives; imported on first use so that `import renderer` stays cheap
 # (the pytest plugin and the command line import it).
-_LAZY = {"Renderer": "pipeline", "render": "pool", "Scene": "scene", "load_scene": "scene", "Frame": "frame"}
+_LAZY = {"Renderer": "pipeline", "render": "pool", "Scene": "scene", "load_scene": "scene", "Frame": "frame",
+         "Mesh": "geometry"}
 
 if TYPE_CHECKING:                      # editors and type checkers see the real objects
     from .frame import Frame
+    from .geometry import Mesh
     from .pipeline import Renderer
     from .pool import render
     from .scene import Scene, load_scene

@@ -1,7 +1,8 @@
-"""Mesh arrays: built-in primitives, mesh files through trimesh, vertex and face normals.
+"""Mesh arrays: built-in primitives, mesh files through trimesh, welding, crease-aware normals.
 
-A Mesh holds exactly what the GPU uploads (float32 positions and normals, uint32
-triangle indices, counter-clockwise front faces); the reference renderer reads the same.
+A Mesh holds exactly what the GPU uploads (float32 positions, normals and optional RGBA vertex
+colours, uint32 triangle indices, counter-clockwise front faces); the reference reads the same.
+Geometry from users (files, renderer.Mesh, trimesh objects) becomes one through `build_mesh`.
 """
 from __future__ import annotations
 
@@ -11,8 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import limits
+from . import geometry, limits
 from .errors import SceneError
+
+DEFAULT_CREASE_ANGLE = 30.0   # degrees: docs/scene-format.md, `crease_angle`
 
 
 @dataclass(frozen=True, eq=False)
@@ -21,6 +24,7 @@ class Mesh:
     normals: np.ndarray     # (V, 3) float32, unit
     indices: np.ndarray     # (T, 3) uint32, counter-clockwise seen from the front
     closed: bool = False    # watertight and consistently wound: back faces are never visible
+    colors: np.ndarray | None = None   # (V, 4) float32 RGBA vertex colours c, or None (c = 1)
     key: str = field(default="")   # content hash: the GPU buffer cache key
     bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)), repr=False)  # (2, 3) min, max
 
@@ -28,13 +32,22 @@ class Mesh:
         object.__setattr__(self, "positions", np.ascontiguousarray(self.positions, dtype=np.float32))
         object.__setattr__(self, "normals", np.ascontiguousarray(self.normals, dtype=np.float32))
         object.__setattr__(self, "indices", np.ascontiguousarray(self.indices, dtype=np.uint32).reshape(-1, 3))
+        if self.colors is not None:
+            object.__setattr__(self, "colors", np.ascontiguousarray(self.colors, dtype=np.float32).reshape(-1, 4))
         if len(self.positions):
             object.__setattr__(self, "bounds", np.stack([self.positions.min(0), self.positions.max(0)]))
         if not self.key:
             digest = hashlib.blake2b(digest_size=16)
             for array in (self.positions, self.normals, self.indices):
                 digest.update(array.tobytes())
+            if self.colors is not None:
+                digest.update(b"colors" + self.colors.tobytes())
             object.__setattr__(self, "key", digest.hexdigest())
+
+    @property
+    def translucent(self) -> bool:
+        """Some vertex colour has alpha < 1: the draw blends like a material with alpha < 1."""
+        return self.colors is not None and bool((self.colors[:, 3] < 1.0).any())
 
     @property
     def triangle_count(self) -> int:
@@ -49,6 +62,17 @@ def face_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
+def corner_angles(corners: np.ndarray) -> np.ndarray:
+    """(T, 3) interior angle at each corner of (T, 3, 3) float64 triangle corners, radians."""
+    weights = np.empty(corners.shape[:2])
+    for k in range(3):
+        a = corners[:, (k + 1) % 3] - corners[:, k]
+        b = corners[:, (k + 2) % 3] - corners[:, k]
+        cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
+        weights[:, k] = np.arccos(np.clip(cos, -1.0, 1.0))
+    return weights
+
+
 def vertex_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """Gouraud's rule: the average of the adjacent face normals, weighted by the corner angle.
 
@@ -58,12 +82,7 @@ def vertex_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
     p = np.asarray(positions, dtype=np.float64)
     faces = face_normals(p, indices)
     corners = p[indices]
-    weights = np.empty(indices.shape)
-    for k in range(3):
-        a = corners[:, (k + 1) % 3] - corners[:, k]
-        b = corners[:, (k + 2) % 3] - corners[:, k]
-        cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
-        weights[:, k] = np.arccos(np.clip(cos, -1.0, 1.0))
+    weights = corner_angles(corners)
     accumulated = np.zeros_like(p)
     for k in range(3):
         np.add.at(accumulated, indices[:, k], faces * weights[:, k:k + 1])
@@ -77,7 +96,8 @@ def flat_mesh(mesh: Mesh) -> Mesh:
     positions = mesh.positions[mesh.indices].reshape(-1, 3)
     normals = np.repeat(face_normals(mesh.positions, mesh.indices), 3, axis=0)
     indices = np.arange(len(positions), dtype=np.uint32).reshape(-1, 3)
-    return Mesh(positions, normals, indices, closed=mesh.closed)
+    colors = None if mesh.colors is None else mesh.colors[mesh.indices].reshape(-1, 4)
+    return Mesh(positions, normals, indices, closed=mesh.closed, colors=colors)
 
 
 def plane() -> Mesh:
@@ -127,42 +147,198 @@ def sphere(segments: int = 32) -> Mesh:
     return Mesh(positions, positions.copy(), indices, closed=True)
 
 
-def _file_normals(loaded) -> np.ndarray | None:
-    """The vertex normals the file itself stored, or None. trimesh computes normals lazily, so
-    only those already in its cache at load time came from the file (it keeps them only when
-    loading without force="mesh")."""
-    stored = loaded._cache.cache.get("vertex_normals")
-    if stored is None or len(stored) != len(loaded.vertices):
-        return None
-    stored = np.asarray(stored, dtype=np.float64)
-    length = np.linalg.norm(stored, axis=1, keepdims=True)
-    if not np.isfinite(stored).all() or (length == 0).any():
-        return None                       # a file with unusable normals: fall back to our own
-    return stored / length
+# --------------------------------------------------------------------------- user geometry
+
+def weld(positions: np.ndarray) -> np.ndarray:
+    """(V,) id of each vertex's position: vertices at exactly the same position share one.
+    STL and polygon soups repeat a position once per triangle, bit for bit."""
+    _, inverse = np.unique(np.asarray(positions, dtype=np.float64), axis=0, return_inverse=True)
+    return inverse.reshape(-1)
 
 
-def load_mesh_file(path: str | Path, field_path: str = "mesh") -> Mesh:
-    """A mesh file through trimesh (imported only here); file normals when present, else vertex_normals."""
+def _edge_pairs(welded: np.ndarray):
+    """Half-edges of (T, 3) welded triangles that meet exactly one other: (h1, h2) corner ids
+    (corner c = 3 t + k starts the edge from vertex k to vertex k + 1 of triangle t) and
+    whether the two run the same way (inconsistent winding). Boundary and non-manifold edges
+    (one, or three or more, triangles) join nothing."""
+    start = welded.reshape(-1)
+    corner = np.arange(len(start))
+    following = corner - corner % 3 + (corner + 1) % 3
+    end = start[following]
+    real = start != end
+    key = np.sort(np.stack([start, end], axis=1), axis=1)[real]
+    ids = corner[real]
+    if len(ids) == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, np.zeros(0, dtype=bool), following
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    order = np.argsort(inverse, kind="stable")
+    paired = counts[inverse[order]] == 2
+    first = order[paired][0::2]
+    second = order[paired][1::2]
+    h1, h2 = ids[first], ids[second]
+    keep = h1 // 3 != h2 // 3                  # a triangle folded onto itself joins nothing
+    h1, h2 = h1[keep], h2[keep]
+    return h1, h2, start[h1] == start[h2], following
+
+
+def _components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected-component label (the smallest member) of each of `count` nodes joined by the
+    pairs (a, b): minimum-label propagation with pointer jumping (no SciPy here)."""
+    labels = np.arange(count)
+    while True:
+        low = np.minimum(labels[a], labels[b])
+        before = labels.copy()
+        np.minimum.at(labels, a, low)
+        np.minimum.at(labels, b, low)
+        labels = labels[labels]
+        if np.array_equal(labels, before):
+            return labels
+
+
+def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: float):
+    """Normals that are smooth across edges whose dihedral angle is at most crease_angle and
+    split at sharper ones: ((T * 3,) smoothing group of each corner, (G, 3) unit group normals).
+
+    Corners of the same welded vertex on triangles joined by smooth edges form one group, whose
+    normal is the corner-angle-weighted average of its faces' normals (as vertex_normals).
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    indices = np.asarray(indices, dtype=np.int64)
+    faces = face_normals(p, indices)
+    h1, h2, same_way, following = _edge_pairs(weld(p)[indices])
+    t1, t2 = h1 // 3, h2 // 3
+    cosine = np.einsum("ij,ij->i", faces[t1], faces[t2])
+    # A small slack so that a flat region split into triangles (angle 0 up to rounding) is smooth at 0.
+    smooth = cosine >= np.cos(np.radians(crease_angle)) - 1e-12
+    h1, h2, same_way = h1[smooth], h2[smooth], same_way[smooth]
+    # Join the corners at each end of a smooth edge: same-way edges pair start with start.
+    a = np.concatenate([h1, following[h1]])
+    b = np.concatenate([np.where(same_way, h2, following[h2]), np.where(same_way, following[h2], h2)])
+    labels = _components(3 * len(indices), a, b)
+    _, group = np.unique(labels, return_inverse=True)
+    group = group.reshape(-1)
+    weights = corner_angles(p[indices]).reshape(-1)
+    accumulated = np.zeros((int(group.max()) + 1 if len(group) else 0, 3))
+    np.add.at(accumulated, group, np.repeat(faces, 3, axis=0) * weights[:, None])
+    length = np.linalg.norm(accumulated, axis=1, keepdims=True)
+    normals = np.where(length > 0, accumulated / np.where(length > 0, length, 1.0), [0.0, 0.0, 1.0])
+    return group, normals
+
+
+def consistent_winding(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """(T, 3) indices with each edge-connected piece wound one way (the way of its first
+    triangle), and closed pieces turned outwards (positive signed volume)."""
+    p = np.asarray(positions, dtype=np.float64)
+    indices = np.array(indices, dtype=np.int64)
+    h1, h2, same_way, _ = _edge_pairs(weld(p)[indices])
+    t1, t2 = h1 // 3, h2 // 3
+    count = len(indices)
+    # Breadth-first over triangles: a neighbour across a same-way edge is flipped relative to us.
+    neighbours = np.concatenate([t1, t2])
+    order = np.argsort(np.concatenate([t2, t1]), kind="stable")
+    others, relation = neighbours[order], np.concatenate([same_way, same_way])[order]
+    starts = np.searchsorted(np.concatenate([t2, t1])[order], np.arange(count + 1))
+    flip = np.zeros(count, dtype=bool)
+    seen = np.zeros(count, dtype=bool)
+    for root in range(count):
+        if seen[root]:
+            continue
+        seen[root] = True
+        queue = [root]
+        while queue:
+            t = queue.pop()
+            for k in range(starts[t], starts[t + 1]):
+                u = others[k]
+                if not seen[u]:
+                    seen[u] = True
+                    flip[u] = flip[t] ^ relation[k]
+                    queue.append(u)
+    indices[flip] = indices[flip][:, [0, 2, 1]]
+    piece = _components(count, t1, t2)
+    welded = weld(p)[indices]
+    h1, h2, same_way, _ = _edge_pairs(welded)
+    paired_edges = np.bincount(np.concatenate([h1 // 3, h2 // 3]), minlength=count)
+    open_piece = np.zeros(count, dtype=bool)
+    np.logical_or.at(open_piece, piece, paired_edges != 3)
+    corners = p[indices]
+    volume = np.zeros(count)
+    np.add.at(volume, piece, np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])))
+    inside_out = (volume[piece] < 0.0) & ~open_piece[piece]
+    indices[inside_out] = indices[inside_out][:, [0, 2, 1]]
+    return indices
+
+
+def is_closed(positions: np.ndarray, indices: np.ndarray) -> bool:
+    """Every edge (vertices welded by position) joins exactly two triangles that run it in
+    opposite directions: watertight and consistently wound, so back faces are never seen."""
+    welded = weld(positions)[np.asarray(indices, dtype=np.int64)]
+    if len(welded) == 0:
+        return False
+    h1, h2, same_way, _ = _edge_pairs(welded)
+    return 2 * len(h1) == 3 * len(welded) and not same_way.any()
+
+
+def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_winding: bool = False) -> Mesh:
+    """The GPU-ready Mesh of user geometry (a file's or a renderer.Mesh, alike).
+
+    Normals the source carries are kept unless crease_angle is given; otherwise (or then)
+    they are crease normals (default DEFAULT_CREASE_ANGLE degrees), with vertices welded by
+    position and split where a crease or a colour seam needs it.
+    """
+    positions, indices, colors = source.positions, source.faces, source.colors
+    if fix_winding:
+        indices = consistent_winding(positions, indices)
+    closed = is_closed(positions, indices)
+    if source.normals is not None and crease_angle is None:
+        length = np.linalg.norm(source.normals, axis=1, keepdims=True)
+        if np.isfinite(source.normals).all() and (length > 0).all():
+            return Mesh(positions, source.normals / length, indices, closed=closed, colors=colors)
+    angle = DEFAULT_CREASE_ANGLE if crease_angle is None else crease_angle
+    group, normals = crease_normals(positions, indices, angle)
+    corner_vertex = np.asarray(indices, dtype=np.int64).reshape(-1)
+    # One output vertex per smoothing group, or per (group, source vertex) where vertices at
+    # one position carry different colours (uvs alike).
+    key = group if colors is None else group * len(positions) + corner_vertex
+    _, first, new_index = np.unique(key, return_index=True, return_inverse=True)
+    source_vertex = corner_vertex[first]
+    return Mesh(positions[source_vertex], normals[group[first]], new_index.reshape(-1, 3), closed=closed,
+                colors=None if colors is None else colors[source_vertex])
+
+
+def load_geometry(path: str | Path, field_path: str = "mesh") -> geometry.Mesh:
+    """A mesh file through trimesh (imported only here) as a renderer.Mesh: positions, faces,
+    the file's normals and vertex colours when it has them, every node of a scene file
+    with its transform."""
     import trimesh
 
     path = Path(path)
     limits.check_file_size(field_path, path, limits.MAX_MESH_FILE_BYTES, "mesh", "MAX_MESH_FILE_BYTES")
     try:
         loaded = trimesh.load(path, process=False)
-        if isinstance(loaded, trimesh.Scene):       # glTF/GLB and multi-object files
-            parts = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
-            loaded = parts[0] if len(parts) == 1 else trimesh.util.concatenate(parts) if parts else None
     except Exception as error:   # trimesh raises many types for unreadable files; report them all the same way
         raise SceneError(f"{field_path}: cannot load mesh {str(path)!r}: {error}") from error
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+    if isinstance(loaded, trimesh.Scene):
+        parts = [g for g in loaded.geometry.values() if isinstance(g, trimesh.Trimesh)]
+        if parts:
+            limits.check_triangles(field_path, sum(len(g.faces) for g in parts))
+    if not isinstance(loaded, (trimesh.Trimesh, trimesh.Scene)):
         raise SceneError(f"{field_path}: no triangles in mesh file {str(path)!r}")
-    limits.check_triangles(field_path, len(loaded.faces))    # before the normals, the costly part
-    positions = np.asarray(loaded.vertices, dtype=np.float64)
-    indices = np.asarray(loaded.faces, dtype=np.int64)
-    if not np.isfinite(positions).all():
-        raise SceneError(f"{field_path}: non-finite vertex positions in {str(path)!r}")
-    normals = _file_normals(loaded)
-    if normals is None:
-        normals = vertex_normals(positions, indices)
-    closed = bool(loaded.is_watertight and loaded.is_winding_consistent)
-    return Mesh(positions, normals, indices, closed=closed)
+    if isinstance(loaded, trimesh.Trimesh):
+        if len(loaded.faces) == 0:
+            raise SceneError(f"{field_path}: no triangles in mesh file {str(path)!r}")
+        limits.check_triangles(field_path, len(loaded.faces))    # before the normals, the costly part
+    try:
+        source = geometry.from_trimesh(loaded)
+    except SceneError as error:
+        raise SceneError(f"{field_path}: in mesh file {str(path)!r}: {error}") from None
+    if len(source.faces) == 0:
+        raise SceneError(f"{field_path}: no triangles in mesh file {str(path)!r}")
+    return source
+
+
+def load_mesh_file(path: str | Path, field_path: str = "mesh", crease_angle: float | None = None,
+                   fix_winding: bool = False) -> Mesh:
+    """A mesh file's GPU-ready Mesh: load_geometry, then build_mesh (the same path as arrays)."""
+    return build_mesh(load_geometry(path, field_path), crease_angle, fix_winding)

@@ -95,8 +95,8 @@ def file_stamps(scene: Scene) -> tuple | None:
     stamps = []
     for obj in scene.objects:
         for source in (obj.mesh, obj.bezier):
-            if source is None or source in _BUILTIN_SOURCES:
-                continue
+            if not isinstance(source, str) or source in _BUILTIN_SOURCES:
+                continue                  # in-memory meshes take part in == by their content hash
             try:
                 stat = os.stat(source)
             except OSError:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import limits
+from . import geometry, limits
 from . import mesh as meshes
 from .bezier_objects import bezier_mesh
 from . import transforms
@@ -39,7 +39,7 @@ class DrawItem:
 
     @property
     def transparent(self) -> bool:
-        return self.material.alpha < 1.0
+        return self.material.alpha < 1.0 or self.mesh.translucent
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,6 +65,8 @@ class PreparedFrame:
             defines["HAS_SPECULAR"] = True
         if draw.two_sided:
             defines["TWO_SIDED"] = True
+        if draw.mesh.colors is not None:
+            defines["HAS_VERTEX_COLOR"] = True
         if self.viewer_at_infinity:
             defines["VIEWER_AT_INFINITY"] = True
         return defines
@@ -131,6 +133,10 @@ def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width
     """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache;
     None for a Bezier object whose every patch lies outside the view (only when cull)."""
     field = f"objects[{index}]"
+    options = (obj.crease_angle, obj.fix_winding)
+    if isinstance(obj.mesh, geometry.Mesh):      # from Python: keyed by its content hash
+        return cache.get(("data", obj.mesh.key) + options,
+                         lambda: meshes.build_mesh(obj.mesh, *options))
     if obj.mesh is not None:
         if obj.mesh == "plane":
             return cache.get(("plane",), meshes.plane)
@@ -144,8 +150,8 @@ def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width
             stat = path.stat()
         except OSError as error:
             raise SceneError(f"{field}.mesh: file not found: {path}") from error
-        return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
-                         lambda: meshes.load_mesh_file(path, f"{field}.mesh"))
+        return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size) + options,
+                         lambda: meshes.load_mesh_file(path, f"{field}.mesh", *options))
     return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z, cull=cull)
 
 

@@ -22,7 +22,7 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
     import tomli as tomllib  # type: ignore[no-redef]
 
-from renderer import limits
+from renderer import geometry, limits
 from renderer.errors import SceneError
 
 __all__ = [
@@ -435,14 +435,19 @@ class Material:
 
 @dataclass(frozen=True)
 class SceneObject:
-    """One drawable: a mesh (built-in or file) or a Bezier surface, its material and pose.
+    """One drawable: a mesh (built-in, file or geometry from Python) or a Bezier surface, its
+    material and pose.
 
+    mesh may also be a renderer.Mesh, a trimesh.Trimesh or a trimesh.Scene: those are copied
+    into a renderer.Mesh on entry (a later change to the caller's arrays is not seen).
     model = T @ R @ S with translate (x, y, z), rotate (angle_deg, ax, ay, az)
     and scale (sx, sy, sz). File paths are stored absolute. segments is for the
     built-in sphere; subdivisions / tolerance (world units) / tolerance_px
     (pixels) choose how a Bezier surface is tessellated, at most one of them.
+    crease_angle (degrees, 0..180; None: 30 where the mesh has no normals of its own) and
+    fix_winding are for mesh files and meshes from Python.
     """
-    mesh: str | None = None
+    mesh: Any = None
     bezier: str | None = None
     material: str = "default"
     shading: str = "phong"
@@ -454,13 +459,17 @@ class SceneObject:
     subdivisions: int | None = None
     tolerance: float | None = None
     tolerance_px: float | None = None
+    crease_angle: float | None = None
+    fix_winding: bool = False
 
     def __post_init__(self) -> None:
         if (self.mesh is None) == (self.bezier is None):
             got = ("neither" if self.mesh is None else
                    f"both (mesh = {_show(self.mesh)}, bezier = {_show(self.bezier)})")
             raise _err("mesh", f"give exactly one of mesh and bezier, got {got}")
-        if self.mesh is not None:
+        if self.mesh is not None and geometry.is_mesh_input(self.mesh):
+            _set(self, "mesh", geometry.as_mesh(self.mesh, "mesh"))
+        elif self.mesh is not None:
             _set(self, "mesh", _file_source(self.mesh, "mesh", BUILTIN_MESHES,
                                             MESH_EXTENSIONS, "mesh"))
         else:
@@ -510,6 +519,19 @@ class SceneObject:
                 if x <= 0.0:
                     raise _err(name, f"must be > 0, got {_show(value)}")
                 _set(self, name, x)
+        user_mesh = self.mesh is not None and not (isinstance(self.mesh, str) and self.mesh in BUILTIN_MESHES)
+        if self.crease_angle is not None:
+            if not user_mesh:
+                raise _err("crease_angle", f"only for mesh files and meshes from Python, got "
+                                           f"{_show(self.crease_angle)} for {self._source_text()}")
+            angle = _number(self.crease_angle, "crease_angle")
+            if not 0.0 <= angle <= 180.0:
+                raise _err("crease_angle", f"must be in [0, 180] degrees, got {_show(self.crease_angle)}")
+            _set(self, "crease_angle", angle)
+        _set(self, "fix_winding", _flag(self.fix_winding, "fix_winding"))
+        if self.fix_winding and not user_mesh:
+            raise _err("fix_winding", f"only for mesh files and meshes from Python, got true for "
+                                      f"{self._source_text()}")
 
     def _source_text(self) -> str:
         return f"mesh {self.mesh!r}" if self.mesh is not None else f"bezier {self.bezier!r}"
@@ -520,10 +542,12 @@ class SceneObject:
         d.update(material=self.material, shading=self.shading, two_sided=self.two_sided,
                  translate=list(self.translate), rotate=list(self.rotate),
                  scale=list(self.scale))
-        for name in ("segments", "subdivisions", "tolerance", "tolerance_px"):
+        for name in ("segments", "subdivisions", "tolerance", "tolerance_px", "crease_angle"):
             value = getattr(self, name)
             if value is not None:
                 d[name] = value
+        if self.fix_winding:
+            d["fix_winding"] = True
         return d
 
 

@@ -36,17 +36,19 @@ def test_file_normals_are_used_when_present(tmp_path):
 
 
 def test_missing_normals_are_the_angle_weighted_face_average(tmp_path):
-    # a unit cube corner: three faces meet at the origin with equal (90 degree) angles
+    # a unit cube corner: three faces meet at the origin with equal (90 degree) angles; with
+    # crease_angle 180 nothing is a crease (the default, 30, keeps these 90 degree edges sharp)
     path = tmp_path / "corner.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\n")
-    m = meshes.load_mesh_file(path)
+    assert len(meshes.load_mesh_file(path).positions) == 9       # split at the creases: 3 x 3
+    m = meshes.load_mesh_file(path, crease_angle=180.0)
     origin = np.flatnonzero((m.positions == 0).all(1))[0]
     assert np.allclose(m.normals[origin], -np.ones(3) / np.sqrt(3), atol=1e-6)
     # weighted (not a plain average): splitting one face into two triangles does not tilt the normal
     split = tmp_path / "split.obj"
     split.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 0 0.5 0.5\n"
                      "f 1 3 2\nf 1 2 4\nf 1 4 5\nf 1 5 3\n")
-    s = meshes.load_mesh_file(split)
+    s = meshes.load_mesh_file(split, crease_angle=180.0)
     origin = np.flatnonzero((s.positions == 0).all(1))[0]
     assert np.allclose(s.normals[origin], -np.ones(3) / np.sqrt(3), atol=1e-6)
 

@@ -1,0 +1,217 @@
+"""`renderer.Mesh`: geometry given from Python (NumPy arrays, a trimesh.Trimesh or trimesh.Scene).
+
+The arrays are validated (shapes, dtypes, finite, indices in range, MAX_TRIANGLES) and copied on
+entry into read-only arrays, and the mesh is keyed by a hash of that copy: equal arrays share
+caches and GPU buffers, and changing the caller's array later cannot make a frame stale.
+"""
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from . import limits
+from .errors import SceneError
+
+__all__ = ["Mesh", "as_mesh", "from_trimesh", "is_mesh_input"]
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """A read-only copy that cannot be made writeable again (its memory is a bytes object)."""
+    array = np.ascontiguousarray(array)
+    return np.frombuffer(array.tobytes(), dtype=array.dtype).reshape(array.shape)
+
+
+def _array(value, name: str, columns: tuple[int, ...], rows: int | None = None) -> np.ndarray:
+    try:
+        array = np.asarray(value)
+    except Exception as error:   # ragged lists and the like: numpy raises several types
+        raise SceneError(f"{name}: expected an array, got {type(value).__name__} ({error})") from None
+    if array.ndim != 2 or array.shape[1] not in columns:
+        shape = " or ".join(f"(N, {c})" for c in columns)
+        raise SceneError(f"{name}: expected shape {shape}, got {array.shape}")
+    if rows is not None and array.shape[0] != rows:
+        raise SceneError(f"{name}: expected {rows} rows (one per position), got {array.shape[0]}")
+    return array
+
+
+def _floats(value, name: str, columns: tuple[int, ...], rows: int | None = None) -> np.ndarray:
+    array = _array(value, name, columns, rows)
+    if array.dtype.kind not in "fiu":
+        raise SceneError(f"{name}: expected numbers, got dtype {array.dtype}")
+    array = array.astype(np.float64)
+    if not np.isfinite(array).all():
+        bad = int(np.flatnonzero(~np.isfinite(array).all(axis=1))[0])
+        raise SceneError(f"{name}: row {bad} is not finite: {array[bad].tolist()}")
+    return array
+
+
+class Mesh:
+    """Triangles from arrays: `renderer.Mesh(positions, faces, normals=None, colors=None, uvs=None)`.
+
+    positions (N, 3) numbers; faces (M, 3) integers indexing positions, counter-clockwise seen
+    from the front; normals (N, 3) (None: computed, see docs/scene-format.md `crease_angle`);
+    colors (N, 3) or (N, 4), floats in [0, 1] or uint8 (0..255), stored as float RGBA;
+    uvs (N, 2) texture coordinates. Arrays are copied on entry and read-only afterwards.
+    Two meshes with equal arrays are equal (== and hash compare the content key).
+    """
+
+    __slots__ = ("positions", "faces", "normals", "colors", "uvs", "key")
+
+    def __init__(self, positions, faces, normals=None, colors=None, uvs=None):
+        positions = _floats(positions, "positions", (3,))
+        n = len(positions)
+        faces = _array(faces, "faces", (3,))
+        if faces.dtype.kind not in "iu":
+            raise SceneError(f"faces: expected integers, got dtype {faces.dtype}")
+        limits.check_triangles("faces", len(faces))
+        if len(faces) and (faces.min() < 0 or faces.max() >= n):
+            bad = faces.min() if faces.min() < 0 else faces.max()
+            raise SceneError(f"faces: index {int(bad)} out of range for {n} positions")
+        faces = faces.astype(np.int64)
+        if normals is not None:
+            normals = _floats(normals, "normals", (3,), n)
+        if colors is not None:
+            colors = _colors(colors, n)
+        if uvs is not None:
+            uvs = _floats(uvs, "uvs", (2,), n)
+        digest = hashlib.blake2b(digest_size=16)
+        for name, array in (("p", positions), ("f", faces), ("n", normals), ("c", colors), ("t", uvs)):
+            if array is not None:
+                digest.update(name.encode() + str(array.shape).encode() + array.tobytes())
+        set_ = object.__setattr__
+        set_(self, "positions", _frozen(positions))
+        set_(self, "faces", _frozen(faces))
+        set_(self, "normals", None if normals is None else _frozen(normals))
+        set_(self, "colors", None if colors is None else _frozen(colors))
+        set_(self, "uvs", None if uvs is None else _frozen(uvs))
+        set_(self, "key", digest.hexdigest())
+
+    def __setattr__(self, name, value):
+        raise AttributeError("renderer.Mesh is immutable: build a new one")
+
+    def __eq__(self, other):
+        return isinstance(other, Mesh) and other.key == self.key
+
+    def __hash__(self):
+        return hash(self.key)
+
+    def __repr__(self):
+        extras = [n for n in ("normals", "colors", "uvs") if getattr(self, n) is not None]
+        return (f"Mesh({len(self.positions)} positions, {len(self.faces)} faces"
+                + (f", with {', '.join(extras)}" if extras else "") + ")")
+
+    @property
+    def triangle_count(self) -> int:
+        return int(len(self.faces))
+
+
+def _colors(value, n: int) -> np.ndarray:
+    array = _array(value, "colors", (3, 4), n)
+    if array.dtype == np.uint8:
+        array = array.astype(np.float64) / 255.0
+    elif array.dtype.kind == "f":
+        array = array.astype(np.float64)
+        if not np.isfinite(array).all() or array.min(initial=0.0) < 0.0 or array.max(initial=0.0) > 1.0:
+            raise SceneError(f"colors: float colours must be finite and in [0, 1], got values in "
+                             f"[{np.nanmin(array):g}, {np.nanmax(array):g}]")
+    else:
+        raise SceneError(f"colors: expected floats in [0, 1] or uint8, got dtype {array.dtype}")
+    if array.shape[1] == 3:
+        array = np.hstack([array, np.ones((n, 1))])
+    return array
+
+
+def is_mesh_input(value) -> bool:
+    """A renderer.Mesh, or a trimesh.Trimesh / trimesh.Scene (checked without importing trimesh)."""
+    if isinstance(value, Mesh):
+        return True
+    module = type(value).__module__ or ""
+    return module.startswith("trimesh.") and type(value).__name__ in ("Trimesh", "Scene")
+
+
+def as_mesh(value, name: str = "mesh") -> Mesh:
+    """A renderer.Mesh from a renderer.Mesh (itself), a trimesh.Trimesh or a trimesh.Scene."""
+    if isinstance(value, Mesh):
+        return value
+    try:
+        return from_trimesh(value)
+    except SceneError as error:
+        raise SceneError(f"{name}: {error}") from None
+
+
+def file_normals(loaded) -> np.ndarray | None:
+    """The vertex normals a trimesh.Trimesh was given (by its file or its maker), or None.
+    trimesh computes normals lazily, so only those already in its cache are the mesh's own
+    (it keeps them only when loading without force="mesh")."""
+    stored = loaded._cache.cache.get("vertex_normals")
+    if stored is None or len(stored) != len(loaded.vertices):
+        return None
+    stored = np.asarray(stored, dtype=np.float64)
+    length = np.linalg.norm(stored, axis=1, keepdims=True)
+    if not np.isfinite(stored).all() or (length == 0).any():
+        return None                       # unusable normals: fall back to our own
+    return stored / length
+
+
+def _vertex_colors(loaded) -> np.ndarray | None:
+    """Per-vertex colours the Trimesh carries (PLY colours, glTF COLOR_0), or None: trimesh's
+    ColorVisuals invents a grey for meshes without any, so only kind "vertex" counts."""
+    visual = getattr(loaded, "visual", None)
+    if visual is None:
+        return None
+    if getattr(visual, "kind", None) == "vertex":
+        colors = np.asarray(visual.vertex_colors)
+    else:
+        colors = getattr(visual, "vertex_attributes", {}).get("color")   # glTF COLOR_0 beside a material
+        if colors is None:
+            return None
+        colors = np.asarray(colors)
+    if colors.ndim != 2 or len(colors) != len(loaded.vertices):
+        return None
+    if colors.dtype.kind == "f":
+        colors = np.clip(colors, 0.0, 1.0)
+    elif colors.dtype != np.uint8:
+        colors = colors.astype(np.uint8)
+    return colors
+
+
+def _one(loaded) -> Mesh:
+    normals = file_normals(loaded)
+    return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces), normals=normals,
+                colors=_vertex_colors(loaded))
+
+
+def from_trimesh(loaded) -> Mesh:
+    """A renderer.Mesh from a trimesh.Trimesh, or from a trimesh.Scene with each node's transform
+    applied (its geometry concatenated in node order). The file path renders through this too,
+    so a mesh given this way and the same file render alike."""
+    import trimesh
+
+    if isinstance(loaded, trimesh.Scene):
+        parts = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+        if not parts:
+            raise SceneError("the trimesh.Scene has no triangle meshes")
+        pieces = [_one(part) for part in parts]
+        if len(pieces) == 1:
+            return pieces[0]
+        return _concatenate(pieces)
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise SceneError(f"expected a trimesh.Trimesh or trimesh.Scene, got {type(loaded).__name__}")
+    return _one(loaded)
+
+
+def _concatenate(pieces: list[Mesh]) -> Mesh:
+    """One Mesh of several; an attribute only some pieces have is dropped for all (normals are
+    then computed, colours are white where a piece had none)."""
+    offsets = np.cumsum([0] + [len(p.positions) for p in pieces[:-1]])
+    faces = np.concatenate([p.faces + o for p, o in zip(pieces, offsets)])
+    positions = np.concatenate([p.positions for p in pieces])
+    normals = (np.concatenate([p.normals for p in pieces])
+               if all(p.normals is not None for p in pieces) else None)
+    colors = None
+    if any(p.colors is not None for p in pieces):
+        colors = np.concatenate([p.colors if p.colors is not None else np.ones((len(p.positions), 4))
+                                 for p in pieces])
+    uvs = np.concatenate([p.uvs for p in pieces]) if all(p.uvs is not None for p in pieces) else None
+    return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs)

@@ -1,0 +1,243 @@
+"""Geometry from Python (renderer.Mesh, trimesh objects) and the normals of meshes without
+usable ones: validation, content-keyed caches, file and array alike byte for byte, welding,
+crease-aware normals, consistent winding."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+import renderer
+from renderer import limits, reference
+from renderer import mesh as meshes
+from renderer.compare import compare
+from renderer.errors import SceneError
+from renderer.prepare import prepare_frame
+from renderer.scene import Scene, SceneObject
+from renderer.shading import to_unorm8
+
+SIZE = (64, 48)
+MAX_ABS = 2     # as tests/test_reference_vs_gpu.py: float32 GPU against float64, off the edge mask
+
+
+def scene_of(mesh, **obj):
+    """A lit three-quarter view of one object (a directional light, no specular)."""
+    return Scene.from_dict({
+        "camera": {"eye": [2.6, 2.0, 3.4], "target": [0, 0, 0], "fovy": 45},
+        "lights": [{"type": "directional", "direction": [-0.3, -0.5, -1.0]}],
+        "materials": {"m": {"ambient": [0.2, 0.2, 0.2], "diffuse": [0.8, 0.7, 0.6]}},
+        "objects": [{"mesh": mesh, "material": "m", **obj}],
+    })
+
+
+def soup(tm: trimesh.Trimesh) -> renderer.Mesh:
+    """The triangles of tm with every corner its own vertex, as an STL file stores them."""
+    return renderer.Mesh(tm.vertices[tm.faces].reshape(-1, 3), np.arange(3 * len(tm.faces)).reshape(-1, 3))
+
+
+def assert_matches_reference(gpu, prepared):
+    ref = reference.render_prepared(prepared)
+    background = tuple(int(v) for v in to_unorm8(prepared.background))
+    report = compare(gpu.color, ref.color, max_abs=MAX_ABS, max_coverage_fraction=0.001,
+                     exclude=ref.edge_mask, background=background)
+    assert report.passed, str(report)
+
+
+def covered(image) -> int:
+    return int((image[..., :3] != 0).any(axis=-1).sum())
+
+
+# --- validation -----------------------------------------------------------------------------------
+TRI = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"positions": np.zeros((3, 2))}, r"positions: expected shape \(N, 3\)"),
+    ({"positions": [[0, 0, 0], [1, 0, np.nan], [0, 1, 0]]}, "positions: row 1 is not finite"),
+    ({"positions": np.array([["a", "b", "c"]] * 3)}, "positions: expected numbers"),
+    ({"faces": [[0, 1, 3]]}, "faces: index 3 out of range for 3 positions"),
+    ({"faces": [[0, -1, 2]]}, "faces: index -1 out of range"),
+    ({"faces": [[0.0, 1.0, 2.0]]}, "faces: expected integers"),
+    ({"faces": [0, 1, 2]}, r"faces: expected shape \(N, 3\)"),
+    ({"normals": np.zeros((2, 3))}, "normals: expected 3 rows"),
+    ({"colors": np.full((3, 3), 1.5)}, r"colors: float colours must be finite and in \[0, 1\]"),
+    ({"colors": np.zeros((3, 5))}, r"colors: expected shape \(N, 3\) or \(N, 4\)"),
+    ({"colors": np.zeros((3, 3), dtype=np.int32)}, "colors: expected floats in"),
+    ({"uvs": np.zeros((3, 3))}, r"uvs: expected shape \(N, 2\)"),
+])
+def test_bad_arrays_are_errors_naming_the_argument(kwargs, message):
+    args = {"positions": TRI, "faces": [[0, 1, 2]], **kwargs}
+    with pytest.raises(SceneError, match=message) as error:
+        renderer.Mesh(**args)
+    assert len(str(error.value)) <= 300 and "\n" not in str(error.value)
+
+
+def test_the_triangle_limit_is_checked(monkeypatch):
+    monkeypatch.setattr(limits, "MAX_TRIANGLES", 1)
+    with pytest.raises(SceneError, match="faces: 2 triangles exceed the limit of 1 .*MAX_TRIANGLES"):
+        renderer.Mesh(TRI, [[0, 1, 2], [0, 2, 1]])
+
+
+def test_arrays_are_copied_read_only_and_keyed_by_content():
+    positions = TRI.copy()
+    a = renderer.Mesh(positions, [[0, 1, 2]], colors=np.full((3, 3), 255, dtype=np.uint8))
+    assert np.array_equal(a.colors, np.ones((3, 4)))          # uint8 -> [0, 1], alpha 1
+    with pytest.raises(ValueError):
+        a.positions[0, 0] = 5.0
+    with pytest.raises(ValueError):
+        a.positions.flags.writeable = True
+    with pytest.raises(AttributeError):
+        a.positions = positions
+    b = renderer.Mesh(positions.astype(np.float32), np.array([[0, 1, 2]], dtype=np.uint16),
+                      colors=np.ones((3, 4)))
+    assert a == b and hash(a) == hash(b) and a.key == b.key
+    positions[0, 0] = 0.5
+    assert a.positions[0, 0] == 0.0                            # the copy did not change
+    assert renderer.Mesh(positions, [[0, 1, 2]]) != renderer.Mesh(TRI, [[0, 1, 2]])
+
+
+def test_objects_accept_meshes_from_python_and_name_the_field():
+    box = trimesh.creation.box()
+    for given in (box, trimesh.Scene(box), renderer.Mesh(box.vertices, box.faces)):
+        scene = Scene.from_dict({"objects": [{"mesh": given}]})
+        assert isinstance(scene.objects[0].mesh, renderer.Mesh)
+        assert scene.objects[0].mesh == renderer.Mesh(box.vertices, box.faces)
+        assert SceneObject(mesh=given) == scene.objects[0]
+        assert Scene.from_dict(scene.to_dict()) == scene
+    with pytest.raises(SceneError, match=r"objects\[0\]\.mesh: the trimesh.Scene has no triangle meshes"):
+        Scene.from_dict({"objects": [{"mesh": trimesh.Scene()}]})
+    with pytest.raises(SceneError, match=r"objects\[0\]\.crease_angle: must be in \[0, 180\]"):
+        Scene.from_dict({"objects": [{"mesh": box, "crease_angle": 181}]})
+    with pytest.raises(SceneError, match=r"objects\[0\]\.crease_angle: only for mesh files"):
+        Scene.from_dict({"objects": [{"mesh": "cube", "crease_angle": 30}]})
+    with pytest.raises(SceneError, match=r"objects\[0\]\.fix_winding: expected true or false"):
+        Scene.from_dict({"objects": [{"mesh": box, "fix_winding": 1}]})
+
+
+def test_scene_nodes_keep_their_transforms():
+    box = trimesh.creation.box((1, 1, 1))
+    scene = trimesh.Scene()
+    scene.add_geometry(box, transform=trimesh.transformations.translation_matrix([3, 0, 0]))
+    scene.add_geometry(box, transform=trimesh.transformations.translation_matrix([-3, 0, 0]))
+    mesh = renderer.geometry.as_mesh(scene)
+    assert len(mesh.faces) == 24
+    assert np.allclose(mesh.positions.min(0), [-3.5, -0.5, -0.5]) and np.allclose(mesh.positions.max(0), [3.5, 0.5, 0.5])
+
+
+# --- the same mesh from a file and from Python ----------------------------------------------------
+@pytest.mark.parametrize("shading", ["flat", "phong"])
+def test_a_mesh_from_python_renders_as_the_same_file(renderer_for, tmp_path, shading):
+    tm = trimesh.creation.icosphere(2)
+    stl, obj = tmp_path / "ball.stl", tmp_path / "ball.obj"
+    tm.export(stl)
+    tm.export(obj)
+    r = renderer_for(*SIZE)
+    for path in (stl, obj):
+        from_file = r.render(scene_of(str(path), shading=shading)).color
+        loaded = trimesh.load(path, process=False)
+        assert covered(from_file) > 300
+        for given in (loaded, trimesh.Scene(loaded), renderer.geometry.from_trimesh(loaded)):
+            np.testing.assert_array_equal(r.render(scene_of(given, shading=shading)).color, from_file)
+    # an STL's soup of corners is exactly the arrays a user would pass
+    loaded = trimesh.load(stl, process=False)
+    arrays = renderer.Mesh(np.array(loaded.vertices), np.array(loaded.faces))
+    np.testing.assert_array_equal(r.render(scene_of(arrays, shading=shading)).color,
+                                  r.render(scene_of(str(stl), shading=shading)).color)
+
+
+def test_equal_arrays_share_gpu_buffers_and_changed_arrays_are_not_stale(gl_factory, backend):
+    r = gl_factory.new_renderer(backend, *SIZE)
+    tm = trimesh.creation.icosphere(2)
+    positions, faces = np.array(tm.vertices), np.array(tm.faces)
+    first = r.render(scene_of(renderer.Mesh(positions, faces))).color
+    again = r.render(scene_of(renderer.Mesh(positions.copy(), faces.copy()))).color
+    np.testing.assert_array_equal(first, again)
+    assert len(r.backend._buffers) == 1                        # one upload for equal content
+    positions *= 0.5                                           # the caller's array, in place
+    smaller = r.render(scene_of(renderer.Mesh(positions, faces))).color
+    assert covered(smaller) < 0.5 * covered(first)
+    assert len(r.backend._buffers) == 2
+    tm.vertices *= 0.5                                         # a Trimesh changed in place
+    np.testing.assert_array_equal(r.render(scene_of(tm)).color, smaller)
+
+
+# --- normals for meshes without usable ones -------------------------------------------------------
+def test_soups_are_welded_into_smooth_normals():
+    tm = trimesh.creation.icosphere(3)
+    m = meshes.build_mesh(soup(tm))
+    assert len(m.positions) == len(tm.vertices) and m.closed
+    radial = m.positions / np.linalg.norm(m.positions, axis=1, keepdims=True)
+    assert np.einsum("ij,ij->i", m.normals, radial).min() > 0.9999
+
+
+def test_a_block_keeps_its_edges_sharp_and_180_degrees_smooths_everything(tmp_path):
+    box = trimesh.creation.box((2, 2, 2))
+    path = tmp_path / "block.stl"
+    box.export(path)
+    m = meshes.load_mesh_file(path)
+    faces = meshes.face_normals(m.positions, m.indices)
+    assert np.allclose(m.normals[m.indices], faces[:, None, :], atol=1e-6)   # each face flat
+    assert len(m.positions) == 24 and m.closed
+    smooth = meshes.load_mesh_file(path, crease_angle=180.0)
+    assert len(smooth.positions) == 8
+    assert np.allclose(np.abs(smooth.normals), 1 / np.sqrt(3), atol=1e-6)
+    # crease 0: a flat face split into triangles is still one smooth (flat) group
+    assert len(meshes.load_mesh_file(path, crease_angle=0.0).positions) == 24
+
+
+def test_a_cylinder_splits_at_its_rims_only():
+    cyl = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=24)
+    m = meshes.build_mesh(soup(cyl))                    # 15 degrees between side facets: smooth
+    side = np.abs(m.normals[:, 2]) < 1e-6
+    assert side.sum() == 48                                    # 24 around, top and bottom ring
+    assert np.allclose(np.linalg.norm(m.normals[side][:, :2], axis=1), 1.0, atol=1e-6)
+    assert np.allclose(np.abs(m.normals[~side][:, 2]), 1.0)   # caps point along the axis
+    faceted = meshes.build_mesh(soup(cyl), crease_angle=10.0)
+    assert len(faceted.positions) > len(m.positions)
+
+
+def test_file_normals_are_kept_unless_a_crease_angle_is_given(tmp_path):
+    path = tmp_path / "tri.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0.6 0 0.8\nvn 0 0.6 0.8\nvn 0 0 1\nf 1//1 2//2 3//3\n")
+    kept = meshes.load_mesh_file(path)
+    assert not np.allclose(kept.normals, [0, 0, 1])
+    assert np.allclose(meshes.load_mesh_file(path, crease_angle=30.0).normals, [0, 0, 1])
+
+
+def test_fix_winding_turns_faces_and_inside_out_meshes_outwards():
+    box = trimesh.creation.box((2, 2, 2))
+    faces = np.array(box.faces)
+    faces[[0, 5, 7]] = faces[[0, 5, 7]][:, [0, 2, 1]]         # three triangles inside out
+    broken = renderer.Mesh(box.vertices, faces)
+    assert not meshes.build_mesh(broken).closed
+    for given in (broken, renderer.Mesh(box.vertices, box.faces[:, [0, 2, 1]])):
+        fixed = meshes.build_mesh(given, fix_winding=True)
+        assert fixed.closed
+        centres = fixed.positions[fixed.indices].astype(float).mean(1)
+        normals = meshes.face_normals(fixed.positions, fixed.indices)
+        assert (np.einsum("ij,ij->i", normals, centres) > 0).all()
+
+
+def _render_pair(renderer_for, mesh, **obj):
+    scene = scene_of(mesh, **obj)
+    prepared = prepare_frame(scene, *SIZE)
+    return renderer_for(*SIZE).render_prepared(prepared).color, prepared
+
+
+def test_stl_under_phong_is_smooth_and_a_block_is_flat(renderer_for, tmp_path):
+    ball, block = tmp_path / "ball.stl", tmp_path / "block.stl"
+    trimesh.creation.icosphere(2).export(ball)
+    trimesh.creation.box((1.6, 1.6, 1.6)).export(block)
+    smooth, prepared = _render_pair(renderer_for, str(ball))
+    assert_matches_reference(renderer_for(*SIZE).render_prepared(prepared), prepared)
+    faceted, _ = _render_pair(renderer_for, str(ball), shading="flat")
+    # faceted: few distinct shades (one a face); smooth: a gradient of many
+    assert len(np.unique(smooth[..., 0])) > 2 * len(np.unique(faceted[..., 0]))
+    flat_faces, prepared = _render_pair(renderer_for, str(block))
+    assert_matches_reference(renderer_for(*SIZE).render_prepared(prepared), prepared)
+    # a directional light and no specular: each face of the block is one colour, as flat shading gives
+    flat, _ = _render_pair(renderer_for, str(block), shading="flat")
+    assert np.abs(flat_faces.astype(int) - flat.astype(int)).max() <= 1
+    assert len(np.unique(flat_faces.reshape(-1, 4), axis=0)) <= 4   # background and three faces
+    rounded, _ = _render_pair(renderer_for, str(block), crease_angle=180)
+    assert len(np.unique(rounded.reshape(-1, 4), axis=0)) > 20      # creases smeared
