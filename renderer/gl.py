@@ -256,7 +256,9 @@ class GLBackend:
     def _vertex_array(self, mesh, program_key, program):
         buffers = self._buffers.get(mesh.key)
         if buffers is None:
-            interleaved = np.hstack([mesh.positions, mesh.normals]).astype("f4")
+            # Interleaved per vertex: position (3 floats), normal (3), then the RGBA colour (4) if any.
+            columns = [mesh.positions, mesh.normals] + ([mesh.colors] if mesh.colors is not None else [])
+            interleaved = np.hstack(columns).astype("f4")
             buffers = self._buffers[mesh.key] = (self.ctx.buffer(interleaved.tobytes()),
                                                  self.ctx.buffer(mesh.indices.tobytes()))
             while len(self._buffers) > GPU_MESH_CAPACITY:
@@ -266,11 +268,16 @@ class GLBackend:
         vao = self._arrays.get((mesh.key, program_key))
         if vao is None:
             vbo, ibo = buffers
-            # A variant without lights compiles in_normal out: skip its 12 bytes instead.
-            if program.get("in_normal", None) is None:
-                layout = (vbo, "3f 3x4", "in_position")
-            else:
-                layout = (vbo, "3f 3f", "in_position", "in_normal")
+            # An attribute the variant compiled out (in_normal without lights) is skipped, not bound.
+            attributes = [("in_position", 3), ("in_normal", 3)] + ([("in_color", 4)] if mesh.colors is not None else [])
+            formats, names = [], []
+            for name, size in attributes:
+                if program.get(name, None) is None:
+                    formats.append(f"{size}x4")
+                else:
+                    formats.append(f"{size}f")
+                    names.append(name)
+            layout = (vbo, " ".join(formats), *names)
             vao = self._arrays[(mesh.key, program_key)] = self.ctx.vertex_array(
                 program, [layout], index_buffer=ibo, index_element_size=4)
         return vao

@@ -277,12 +277,14 @@ class _DrawShader:
         self.eye_position = p @ draw.model_view[:3, :3].T + draw.model_view[:3, 3]
         self.eye_normal = draw.mesh.normals.astype(np.float64) @ draw.normal_matrix.T
         self.indices = draw.mesh.indices.astype(np.int64)
+        # Vertex colours c as the GPU reads them (float32), or None (c = 1).
+        self.base = None if draw.mesh.colors is None else draw.mesh.colors.astype(np.float64)
         self._colors: dict[tuple, np.ndarray] = {}
 
-    def _shade(self, position, normal) -> np.ndarray:
+    def _shade(self, position, normal, base=None) -> np.ndarray:
         prepared = self.prepared
         return shade(position, normal, view_vectors(position, prepared.viewer_at_infinity),
-                     self.draw.material, prepared.lights, prepared.global_ambient, prepared.blinn)
+                     self.draw.material, prepared.lights, prepared.global_ambient, prepared.blinn, base)
 
     def _vertex_colors(self, kind: str, which: np.ndarray, back: bool) -> np.ndarray:
         """Colours the vertex shader computes for vertices `which` (back: with -normal), cached by kind."""
@@ -290,7 +292,8 @@ class _DrawShader:
         found = self._colors.get(key)
         if found is None:
             sign = -1.0 if back else 1.0
-            found = self._colors[key] = self._shade(self.eye_position[which], sign * self.eye_normal[which])
+            base = None if self.base is None else self.base[which]
+            found = self._colors[key] = self._shade(self.eye_position[which], sign * self.eye_normal[which], base)
         return found
 
     def colors(self, tri: np.ndarray, b: np.ndarray, front: np.ndarray) -> np.ndarray:
@@ -302,7 +305,8 @@ class _DrawShader:
             position = np.einsum("fk,fki->fi", b, self.eye_position[idx])
             normal = np.einsum("fk,fki->fi", b, self.eye_normal[idx])
             normal[back] *= -1.0
-            return self._shade(position, normal)
+            base = None if self.base is None else np.einsum("fk,fkc->fc", b, self.base[idx])
+            return self._shade(position, normal, base)
         out = np.empty((len(tri), 4))
         all_vertices = np.arange(len(self.eye_position))
         for is_back in (False, True):

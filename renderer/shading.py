@@ -105,27 +105,33 @@ def specular_term(n, l, v, shininess: float, blinn: bool) -> np.ndarray:
     return np.where(l_dot_n > 0.0, s, 0.0)
 
 
-def shade(position, normal, view, material: EyeMaterial, lights, global_ambient, blinn: bool) -> np.ndarray:
+def shade(position, normal, view, material: EyeMaterial, lights, global_ambient, blinn: bool,
+          color: np.ndarray | None = None) -> np.ndarray:
     """The lighting formula of docs/lighting.md at (N, 3) eye-space points; returns (N, 4) RGBA in [0, 1].
 
     normal: (N, 3), need not be unit (it is normalized here, as per fragment in GLSL);
-    view: (N, 3) vectors towards the eye (normalized here).
+    view: (N, 3) vectors towards the eye (normalized here); color: (N, 4) vertex colours c
+    (None: 1), so that ka' = ka c, kd' = kd c and alpha' = alpha c_a.
     """
     position = np.asarray(position, dtype=np.float64)
     n = safe_normalize(normal)
     v = safe_normalize(view)
-    rgb = np.broadcast_to(material.emissive + material.ambient * np.asarray(global_ambient), position.shape).copy()
+    ka, kd, alpha = material.ambient, material.diffuse, material.alpha
+    if color is not None:
+        color = np.asarray(color, dtype=np.float64)
+        ka, kd, alpha = ka * color[..., :3], kd * color[..., :3], alpha * color[..., 3]
+    rgb = np.broadcast_to(material.emissive + ka * np.asarray(global_ambient), position.shape).copy()
     for light in lights:
         l, distance = light_vector(light, position)
         f = attenuation_factor(light, distance) * spot_factor(light, l)
         diffuse = np.maximum(dot3(l, n), 0.0)
         specular = specular_term(n, l, v, material.shininess, blinn)
-        rgb += material.ambient * light.ambient
-        rgb += f[..., None] * (material.diffuse * light.diffuse * diffuse[..., None]
+        rgb += ka * light.ambient
+        rgb += f[..., None] * (kd * light.diffuse * diffuse[..., None]
                                + material.specular * light.specular * specular[..., None])
     rgba = np.empty(position.shape[:-1] + (4,))
     rgba[..., :3] = np.clip(rgb, 0.0, 1.0)
-    rgba[..., 3] = material.alpha
+    rgba[..., 3] = alpha
     return rgba
 
 

@@ -57,11 +57,14 @@ vec3 view_vector(vec3 position) {
 #endif
 }
 
-// The lighting formula at an eye-space point; n and view need not be unit.
-vec4 shade(vec3 position, vec3 normal, vec3 view) {
+// The lighting formula at an eye-space point; n and view need not be unit. base is the vertex
+// colour c (vec4(1.0) without one, which the compiler folds away): ka' = ka c, kd' = kd c, alpha c.a.
+vec4 shade(vec3 position, vec3 normal, vec3 view, vec4 base) {
     vec3 n = safe_normalize(normal);
     vec3 v = safe_normalize(view);
-    vec3 rgb = u_ke + u_ka * u_global_ambient;
+    vec3 ka = u_ka * base.rgb;
+    vec3 kd = u_kd * base.rgb;
+    vec3 rgb = u_ke + ka * u_global_ambient;
 #if NUM_LIGHTS > 0
     for (int i = 0; i < NUM_LIGHTS; ++i) {
         vec3 l;
@@ -85,7 +88,7 @@ vec4 shade(vec3 position, vec3 normal, vec3 view) {
 #endif
         }
         float l_dot_n = dot(l, n);
-        vec3 lit = u_kd * u_light_diffuse[i] * max(l_dot_n, 0.0);
+        vec3 lit = kd * u_light_diffuse[i] * max(l_dot_n, 0.0);
 #ifdef HAS_SPECULAR
 #ifdef BLINN
         float cos_spec = dot(n, safe_normalize(l + v));
@@ -95,8 +98,8 @@ vec4 shade(vec3 position, vec3 normal, vec3 view) {
         float s = l_dot_n > 0.0 ? safe_pow(max(cos_spec, 0.0), u_shininess) : 0.0;
         lit += u_ks * u_light_specular[i] * s;
 #endif
-        rgb += u_ka * u_light_ambient[i] + f * lit;
+        rgb += ka * u_light_ambient[i] + f * lit;
     }
 #endif
-    return vec4(clamp(rgb, 0.0, 1.0), u_alpha);
+    return vec4(clamp(rgb, 0.0, 1.0), u_alpha * base.a);
 }

@@ -6,6 +6,9 @@
 #if defined(SHADING_PHONG)
 in vec3 v_position;
 in vec3 v_normal;
+#ifdef HAS_VERTEX_COLOR
+in vec4 v_vertex_color;   // perspective-correct interpolation of the vertex colours
+#endif
 #elif defined(SHADING_GOURAUD)
 in vec4 v_color_front;
 #ifdef TWO_SIDED
@@ -26,7 +29,12 @@ void main() {
 #ifdef TWO_SIDED
     if (!gl_FrontFacing) normal = -normal;
 #endif
-    f_color = shade(v_position, normal, view_vector(v_position));
+#ifdef HAS_VERTEX_COLOR
+    vec4 base = v_vertex_color;
+#else
+    vec4 base = vec4(1.0);
+#endif
+    f_color = shade(v_position, normal, view_vector(v_position), base);
 #else
 #ifdef TWO_SIDED
     f_color = gl_FrontFacing ? v_color_front : v_color_back;

@@ -1,10 +1,15 @@
 #version 330 core
 // One vertex shader for every shading variant (SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG).
 // Gouraud and flat light here, per vertex; Phong passes eye-space position and normal on.
+// HAS_VERTEX_COLOR: each vertex carries an RGBA colour c (Gouraud and flat light with it here,
+// Phong interpolates it for the fragment stage).
 #include "lighting.glsl"
 
 in vec3 in_position;
 in vec3 in_normal;
+#ifdef HAS_VERTEX_COLOR
+in vec4 in_color;
+#endif
 
 uniform mat4 u_mvp;            // P @ V @ M, built in float64, uploaded once as float32
 uniform mat4 u_model_view;     // V @ M (camera-relative: the eye is subtracted in float64)
@@ -13,6 +18,9 @@ uniform mat3 u_normal_matrix;  // inverse transpose of the model-view's upper 3x
 #if defined(SHADING_PHONG)
 out vec3 v_position;
 out vec3 v_normal;
+#ifdef HAS_VERTEX_COLOR
+out vec4 v_vertex_color;
+#endif
 #elif defined(SHADING_GOURAUD)
 out vec4 v_color_front;
 #ifdef TWO_SIDED
@@ -30,14 +38,22 @@ void main() {
     vec3 position = (u_model_view * vec4(in_position, 1.0)).xyz;
     vec3 normal = u_normal_matrix * in_normal;
     gl_Position = u_mvp * vec4(in_position, 1.0);
+#ifdef HAS_VERTEX_COLOR
+    vec4 base = in_color;
+#else
+    vec4 base = vec4(1.0);
+#endif
 #if defined(SHADING_PHONG)
     v_position = position;
     v_normal = normal;
+#ifdef HAS_VERTEX_COLOR
+    v_vertex_color = base;
+#endif
 #else
     vec3 view = view_vector(position);
-    v_color_front = shade(position, normal, view);
+    v_color_front = shade(position, normal, view, base);
 #ifdef TWO_SIDED
-    v_color_back = shade(position, -normal, view);
+    v_color_back = shade(position, -normal, view, base);
 #endif
 #endif
 }
