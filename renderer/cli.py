@@ -1,18 +1,29 @@
 """The `renderer` command: render, info, compare, check.
 
 main(argv) returns the exit code: 0 success, 1 failed comparison (compare/check) or an
-internal error (a traceback), 2 bad input with a one-line message. Only the project's own
-errors are caught; outputs are written atomically, never half.
+internal error (a traceback), 2 bad input with one line of at most 300 characters, 130/143
+after SIGINT/SIGTERM. Only the project's own errors (and OSError) are caught; outputs are
+claimed before rendering and written atomically, never half.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import re
+import signal
 import sys
+import threading
 from pathlib import Path
 
+from .backends import BACKENDS, GL_CONTEXTS
+from .compare import DEFAULT_MAX_ABS
 from .errors import RendererError
+from .gl import SAMPLE_COUNTS
+from .scene import SHADINGS
+
+MESSAGE_LIMIT = 300              # longest error line the command prints
 
 
 def _positive_int(text: str) -> int:
@@ -25,46 +36,63 @@ def _positive_int(text: str) -> int:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line like every other bad input (not the usage)."""
+
+    def error(self, message: str):
+        prefix = f"{self.prog}: error: "
+        hint = f" (see {self.prog} --help)"
+        self.exit(2, prefix + one_line(message, MESSAGE_LIMIT - len(prefix) - len(hint)) + hint + "\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="renderer", description="Headless GLSL renderer on ModernGL.")
+    from . import __version__
+
+    parser = _Parser(prog="renderer", description="Headless GLSL renderer on ModernGL.")
+    parser.add_argument("--version", action="version", version=f"renderer {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    render = commands.add_parser("render", help="render a scene file to a PNG")
+    render = commands.add_parser("render", help="render a scene file to an image")
     render.add_argument("scene", nargs="?", help="scene .toml (default: the Utah teapot shipped in scenes/)")
-    render.add_argument("-o", "--output", required=True, help="PNG to write")
+    render.add_argument("-o", "--output", required=True,
+                        help="image to write; the extension picks the format (.png, .jpg/.jpeg, "
+                             ".webp, .tif/.tiff); - writes PNG to standard output")
     _size_options(render)
-    render.add_argument("--samples", type=int, choices=(1, 2, 4), default=1, help="MSAA samples")
-    render.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None,
-                        help="GL backend (default: $RENDERER_GL_BACKEND or auto: EGL, then OSMesa)")
-    render.add_argument("--shading", choices=("flat", "gouraud", "phong"), help="override every object's shading")
+    render.add_argument("--samples", type=int, choices=SAMPLE_COUNTS, default=1,
+                        help="MSAA samples (default: %(default)s)")
+    render.add_argument("--backend", choices=BACKENDS, default=None,
+                        help="egl or osmesa (the GPU), or reference (NumPy); default: $RENDERER_GL_BACKEND or auto: EGL, then OSMesa")
+    render.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
     render.add_argument("--depth", metavar="OUT.npy", help="also write window depth (H, W) float32")
     render.add_argument("--require-gpu", action="store_true", help="fail instead of rendering in software")
 
     info = commands.add_parser("info", help="print the GL backend and renderer")
-    info.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None)
+    info.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None)
     info.add_argument("--json", action="store_true", help="machine-readable output")
     info.add_argument("--require-gpu", action="store_true", help="exit 2 if the renderer is a software one")
 
     compare = commands.add_parser("compare", help="compare two PNGs (exit 0 pass, 1 fail)")
     compare.add_argument("actual")
     compare.add_argument("expected")
-    compare.add_argument("--max-abs", type=int, default=2, help="max per-channel error on covered pixels (0-255)")
-    compare.add_argument("--flip", type=float, default=None, help="max FLIP mean error")
+    compare.add_argument("--max-abs", type=int, default=DEFAULT_MAX_ABS,
+                         help="max per-channel error on covered pixels, 0-255 (default: %(default)s)")
+    compare.add_argument("--flip", type=float, default=None,
+                         help="max FLIP mean error (needs flip-evaluator: pip install 'renderer[flip]')")
     compare.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
     check = commands.add_parser("check", help="render on the GPU and with the NumPy reference, compare")
     check.add_argument("scene", nargs="?", help="scene .toml (default: the teapot)")
     _size_options(check, width=320, height=240)
-    check.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None)
-    check.add_argument("--shading", choices=("flat", "gouraud", "phong"))
+    check.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None, help="the GPU side's backend")
+    check.add_argument("--shading", choices=SHADINGS)
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
     return parser
 
 
 def _size_options(parser, width: int = 640, height: int = 480) -> None:
-    parser.add_argument("--width", type=_positive_int, default=width)
-    parser.add_argument("--height", type=_positive_int, default=height)
+    parser.add_argument("--width", type=_positive_int, default=width, help="pixels (default: %(default)s)")
+    parser.add_argument("--height", type=_positive_int, default=height, help="pixels (default: %(default)s)")
 
 
 def _scene_path(arg: str | None) -> Path:
@@ -73,18 +101,23 @@ def _scene_path(arg: str | None) -> Path:
     return Path(arg) if arg else default_scene_path()
 
 
-def _write_npy(array, path: str) -> None:
-    import numpy as np
+def _outputs(stack: contextlib.ExitStack, *named: tuple[str, str | None]) -> list:
+    """Claim every output (OutputFile) before any work: each checked, none the same file."""
+    from .errors import OutputError
+    from .frame import STDOUT, claim
 
-    from .frame import atomic_write
-
-    atomic_write(path, lambda handle: np.save(handle, array))
-
-
-def _check_output_dir(path: str, field: str) -> None:
-    parent = Path(path).parent
-    if not parent.is_dir():
-        raise RendererError(f"{field}: directory does not exist: {parent}")
+    claimed, seen = [], {}
+    for field, path in named:
+        if path is None:
+            claimed.append(None)
+            continue
+        output = claim(stack, path, field)
+        key = STDOUT if output.stdout else os.path.normcase(str(output.path))
+        if key in seen:
+            raise OutputError(f"{field}: the same file as {seen[key]}: {path[:100]}")
+        seen[key] = field
+        claimed.append(output)
+    return claimed
 
 
 def _open_renderer(args, **options):
@@ -106,18 +139,29 @@ def _as_options(error: RendererError) -> RendererError:
 
 
 def _cmd_render(args) -> int:
+    import numpy as np
+
+    from .frame import encode_image, image_format
     from .scene import as_scene
 
-    _check_output_dir(args.output, "--output")
-    if args.depth:
-        _check_output_dir(args.depth, "--depth")
-    scene = as_scene(_scene_path(args.scene))        # validate before creating a context
-    with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
-        frame = renderer.render(scene, shading=args.shading, outputs=("color", "depth") if args.depth else None)
-    if args.depth:
-        _write_npy(frame.depth, args.depth)
-    frame.save(args.output)
-    print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})")
+    image_type = image_format(args.output, "--output")
+    if args.depth is not None and not args.depth.lower().endswith(".npy") and args.depth != "-":
+        from .errors import OutputError
+
+        raise OutputError(f"--depth: writes a NumPy .npy file; give a name ending in .npy "
+                          f"(or - for standard output), got {args.depth[:100]!r}")
+    with contextlib.ExitStack() as stack:
+        output, depth_output = _outputs(stack, ("--output", args.output), ("--depth", args.depth))
+        scene = as_scene(_scene_path(args.scene))      # the scene file, before a context exists
+        # The size is checked against the GPU's maxima first, then mesh and patch files are read.
+        with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
+            frame = renderer.render(scene, shading=args.shading, outputs=("color", "depth") if args.depth else None)
+        if depth_output is not None:
+            depth_output.commit(lambda handle: np.save(handle, frame.depth))
+        output.commit(lambda handle: encode_image(frame.color, handle, image_type))
+    # With the image on standard output, the note goes to standard error.
+    print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})",
+          file=sys.stderr if output.stdout else sys.stdout)
     return 0
 
 
@@ -144,36 +188,76 @@ def _cmd_check(args) -> int:
     from . import limits
     from .backends import open_backend
     from .compare import compare, diff_image
+    from .frame import encode_image, image_format
     from .scene import as_scene
 
     try:
         limits.check_reference_size(args.width, args.height)    # before rendering on the GPU
     except RendererError as error:
         raise _as_options(error) from None
-    scene = as_scene(_scene_path(args.scene))
-    with _open_renderer(args) as renderer:
-        prepared = renderer.prepare(scene, shading=args.shading)
-        gpu = renderer.render_prepared(prepared)
-    with open_backend("reference", args.width, args.height) as numpy_reference:
-        expected = numpy_reference.render_prepared(prepared)
-    report = compare(gpu, expected, exclude=expected.edge_mask, background=None)
-    print(f"GPU: {gpu.gl_renderer}   reference: {expected.gl_renderer}")
-    print(report)
-    if args.diff:
-        from .frame import save_png
-
-        save_png(diff_image(gpu.color, expected.color, report), args.diff)
+    diff_type = image_format(args.diff, "--diff") if args.diff else None
+    with contextlib.ExitStack() as stack:
+        (diff_output,) = _outputs(stack, ("--diff", args.diff))
+        scene = as_scene(_scene_path(args.scene))      # the scene file, before a context exists
+        with _open_renderer(args) as renderer:
+            prepared = renderer.prepare(scene, shading=args.shading)
+            gpu = renderer.render_prepared(prepared)
+        with open_backend("reference", args.width, args.height) as numpy_reference:
+            expected = numpy_reference.render_prepared(prepared)
+        report = compare(gpu, expected, exclude=expected.edge_mask, background=None)
+        if diff_output is not None:
+            image = diff_image(gpu.color, expected.color, report)
+            diff_output.commit(lambda handle: encode_image(image, handle, diff_type))
+    out = sys.stderr if diff_output is not None and diff_output.stdout else sys.stdout
+    print(f"GPU: {gpu.gl_renderer}   reference: {expected.gl_renderer}", file=out)
+    print(report, file=out)
     return 0 if report.passed else 1
+
+
+def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    """Whitespace (newlines included) collapsed to single spaces, cut to `limit` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _describe(error: BaseException) -> str:
+    if isinstance(error, OSError) and not isinstance(error, RendererError) and error.strerror:
+        # "[Errno 13] ..." says nothing to a user; the wrapped messages already name the option
+        return f"{error.strerror}: {error.filename}" if error.filename else error.strerror
+    return str(error) or type(error).__name__
+
+
+@contextlib.contextmanager
+def _terminate_cleanly():
+    """SIGTERM and SIGINT raise SystemExit(143) / KeyboardInterrupt while a command runs, but
+    never while an output is being claimed (frame.on_signal), so claimed outputs are removed
+    on the way out. Main thread only: signal handlers cannot be set from another thread."""
+    from .frame import on_signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signum: signal.signal(signum, on_signal) for signum in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check}[args.command]
+    prefix = f"renderer {args.command}: error: "
     try:
-        return handler(args)
+        with _terminate_cleanly():
+            return handler(args)
     except (RendererError, OSError) as error:
-        print(f"renderer {args.command}: error: {error}", file=sys.stderr)
+        print(prefix + one_line(_describe(error), MESSAGE_LIMIT - len(prefix)), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"renderer {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

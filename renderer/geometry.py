@@ -12,6 +12,7 @@ import numpy as np
 
 from . import limits
 from .errors import SceneError
+from .ranges import COORD_MAX, largest_magnitude
 
 __all__ = ["Mesh", "as_mesh", "from_trimesh", "is_mesh_input"]
 
@@ -60,6 +61,9 @@ class Mesh:
 
     def __init__(self, positions, faces, normals=None, colors=None, uvs=None):
         positions = _floats(positions, "positions", (3,))
+        if largest_magnitude(positions) > COORD_MAX:
+            raise SceneError(f"positions: coordinates must be within +-{COORD_MAX:g} (the float32 range "
+                             f"the GPU carries), got {largest_magnitude(positions):.3g}")
         n = len(positions)
         faces = _array(faces, "faces", (3,))
         if faces.dtype.kind not in "iu":

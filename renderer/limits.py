@@ -79,10 +79,9 @@ def check_triangles(field: str, count: int, what: str = "triangles") -> None:
                          f"triangles per frame (MAX_TRIANGLES)")
 
 
-def check_file_size(field: str, path: str | os.PathLike, limit: int, kind: str, name: str) -> None:
-    """SceneError if the file at `path` is larger than `limit` bytes (checked before reading it).
-    OSError from stat (a missing file) passes through for the caller to report."""
-    size = os.stat(path).st_size
+def check_file_size(field: str, size: int, limit: int, kind: str, name: str) -> None:
+    """SceneError if a file of `size` bytes is larger than `limit` (checked before reading it:
+    inputs.read_regular calls this with the size fstat gives)."""
     if size > limit:
         raise SceneError(f"{field}: the {kind} file is {size} bytes, more than the limit of "
                          f"{limit} bytes ({limit / 2 ** 20:g} MiB, {name})")

@@ -307,34 +307,67 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
                 colors=None if colors is None else colors[source_vertex])
 
 
+# Text formats whose bytes we decode ourselves: trimesh would guess other encodings with
+# charset_normalizer, an optional package, and report its absence instead of the file's fault.
+_TEXT_FORMATS = (".obj", ".off")
+
+
 def load_geometry(path: str | Path, field_path: str = "mesh") -> geometry.Mesh:
     """A mesh file through trimesh (imported only here) as a renderer.Mesh: positions, faces,
     the file's normals and vertex colours when it has them, every node of a scene file
-    with its transform."""
+    with its transform. The file must be a regular file; the files it names (an OBJ's mtllib
+    and textures, a glTF's buffers) are read only from inside its own directory tree
+    (inputs.restricted_resolver). Vertices must lie within +-ranges.COORD_MAX."""
+    import io
+
     import trimesh
 
+    from .inputs import read_regular, restricted_resolver, show_path
+    from .ranges import COORD_MAX, largest_magnitude
+
     path = Path(path)
-    limits.check_file_size(field_path, path, limits.MAX_MESH_FILE_BYTES, "mesh", "MAX_MESH_FILE_BYTES")
+    shown = show_path(path)
+    data = read_regular(path, field_path, limit=(limits.MAX_MESH_FILE_BYTES, "mesh", "MAX_MESH_FILE_BYTES"))
+    suffix = path.suffix.lower()
+    if suffix in _TEXT_FORMATS:
+        # Undecodable bytes become U+FFFD: harmless in a comment, a parse error in a number.
+        data = data.decode("utf-8", errors="replace").encode("utf-8")
     try:
-        loaded = trimesh.load(path, process=False)
+        loaded = trimesh.load(io.BytesIO(data), file_type=suffix.lstrip("."), process=False,
+                              resolver=restricted_resolver(path.parent, field_path))
+        if isinstance(loaded, trimesh.Scene):       # glTF/GLB and multi-object files: count before dump()
+            limits.check_triangles(field_path, sum(len(g.faces) for g in loaded.geometry.values()
+                                                   if isinstance(g, trimesh.Trimesh)))
+            if not any(isinstance(g, trimesh.Trimesh) and len(g.faces) for g in loaded.geometry.values()):
+                loaded = None
+    except SceneError:
+        raise
+    except ModuleNotFoundError as error:
+        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: trimesh needs the optional "
+                         f"package {error.name!r} for this file") from None
+    except RecursionError:
+        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: nested too deeply") from None
     except Exception as error:   # trimesh raises many types for unreadable files; report them all the same way
-        raise SceneError(f"{field_path}: cannot load mesh {str(path)!r}: {error}") from error
-    if isinstance(loaded, trimesh.Scene):
-        parts = [g for g in loaded.geometry.values() if isinstance(g, trimesh.Trimesh)]
-        if parts:
-            limits.check_triangles(field_path, sum(len(g.faces) for g in parts))
-    if not isinstance(loaded, (trimesh.Trimesh, trimesh.Scene)):
-        raise SceneError(f"{field_path}: no triangles in mesh file {str(path)!r}")
-    if isinstance(loaded, trimesh.Trimesh):
-        if len(loaded.faces) == 0:
-            raise SceneError(f"{field_path}: no triangles in mesh file {str(path)!r}")
+        # Only the exception's type: trimesh's messages can quote the file, which may be any file.
+        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: not a readable {suffix} file "
+                         f"(trimesh raised {type(error).__name__})") from None
+    if isinstance(loaded, trimesh.Trimesh) and len(loaded.faces):
         limits.check_triangles(field_path, len(loaded.faces))    # before the normals, the costly part
+    elif not isinstance(loaded, trimesh.Scene):
+        raise SceneError(f"{field_path}: no triangles in mesh file {shown!r}")
+    parts = [g for g in (loaded.geometry.values() if isinstance(loaded, trimesh.Scene) else [loaded])
+             if isinstance(g, trimesh.Trimesh)]
+    for positions in [np.asarray(g.vertices, dtype=np.float64) for g in parts]:
+        if not np.isfinite(positions).all():
+            raise SceneError(f"{field_path}: non-finite vertex positions in {shown!r}")
+        largest = largest_magnitude(positions)
+        if largest > COORD_MAX:
+            raise SceneError(f"{field_path}: vertex coordinates must be within +-{COORD_MAX:g} (the "
+                             f"float32 range the GPU carries), got {largest:.3g} in {shown!r}")
     try:
-        source = geometry.from_trimesh(loaded)
+        source = geometry.from_trimesh(loaded)     # a scene's nodes with their transforms applied
     except SceneError as error:
-        raise SceneError(f"{field_path}: in mesh file {str(path)!r}: {error}") from None
-    if len(source.faces) == 0:
-        raise SceneError(f"{field_path}: no triangles in mesh file {str(path)!r}")
+        raise SceneError(f"{field_path}: in mesh file {shown!r}: {error}") from None
     return source
 
 

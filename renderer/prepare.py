@@ -18,7 +18,7 @@ from .bezier_objects import bezier_mesh
 from . import transforms
 from .culling import box_corners, outside_frustum
 from .errors import SceneError
-from .lights import MAX_LIGHTS, EyeLight, eye_light, light_defines
+from .lights import EyeLight, eye_light, light_defines
 from .scene import SHADINGS
 from .shading import EyeMaterial
 
@@ -202,8 +202,6 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     lights = tuple(eye_light(light, view) for light in scene.lights)
     for index, light in enumerate(lights):
         _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
-    if len(lights) > MAX_LIGHTS:
-        raise SceneError(f"lights: at most {MAX_LIGHTS} lights, got {len(lights)}")
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, obj in enumerate(scene.objects):
@@ -219,6 +217,14 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             _check_float32(f"objects[{index}]", what, matrix, "check scale and translate")
         _check_float32_scale(f"objects[{index}]", "the model-view matrix", model_view[:3, :3], "check scale")
         mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z, cull)
+        if mesh is not None:
+            # Vertices transform linearly, so the bounding box's corners bound every vertex on
+            # the GPU: a float32 mesh at 1e30 under a scale of 1e10 overflows there, not here.
+            corners = box_corners(mesh.bounds)
+            for space, matrix in (("eye", model_view), ("clip", mvp)):
+                _check_float32(f"objects[{index}]", f"the mesh's {space}-space extent",
+                               corners @ matrix[:, :3].T + matrix[:, 3],
+                               "check scale, translate and the size of the mesh")
         if mesh is None or (cull and bool(outside_frustum(box_corners(mesh.bounds), mvp, camera.reverse_z))):
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
