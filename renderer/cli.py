@@ -53,7 +53,8 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     render = commands.add_parser("render", help="render a scene file to an image")
-    render.add_argument("scene", nargs="?", help="scene .toml (default: the Utah teapot shipped in scenes/)")
+    render.add_argument("scene", nargs="?", help="scene .toml, or a mesh file (.obj .stl .ply .off .glb .gltf) "
+                                                 "framed and lit by default (default: the Utah teapot shipped in scenes/)")
     render.add_argument("-o", "--output", required=True,
                         help="image to write; the extension picks the format (.png, .jpg/.jpeg, "
                              ".webp, .tif/.tiff); - writes PNG to standard output")
@@ -65,6 +66,9 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
     render.add_argument("--depth", metavar="OUT.npy", help="also write window depth (H, W) float32")
     render.add_argument("--require-gpu", action="store_true", help="fail instead of rendering in software")
+    render.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position (overrides the scene's)")
+    render.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point the camera looks at")
+    render.add_argument("--fovy", type=float, metavar="DEGREES", help="vertical field of view (perspective cameras)")
 
     info = commands.add_parser("info", help="print the GL backend and renderer")
     info.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None)
@@ -152,7 +156,7 @@ def _cmd_render(args) -> int:
                           f"(or - for standard output), got {args.depth[:100]!r}")
     with contextlib.ExitStack() as stack:
         output, depth_output = _outputs(stack, ("--output", args.output), ("--depth", args.depth))
-        scene = as_scene(_scene_path(args.scene))      # the scene file, before a context exists
+        scene = _render_scene(args)                    # the scene file, before a context exists
         # The size is checked against the GPU's maxima first, then mesh and patch files are read.
         with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
             frame = renderer.render(scene, shading=args.shading, outputs=("color", "depth") if args.depth else None)
@@ -163,6 +167,37 @@ def _cmd_render(args) -> int:
     print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})",
           file=sys.stderr if output.stdout else sys.stdout)
     return 0
+
+
+_CAMERA_OPTIONS = ("eye", "target", "fovy")
+
+
+def _render_scene(args):
+    """The scene to render: a .toml file, or a mesh file framed by renderer.framing; --eye,
+    --target and --fovy replace the camera's values either way (errors name the option)."""
+    from dataclasses import replace
+
+    from .errors import SceneError
+    from .scene import MESH_EXTENSIONS, as_scene
+
+    path = _scene_path(args.scene)
+    given = {name: getattr(args, name) for name in _CAMERA_OPTIONS if getattr(args, name) is not None}
+    try:
+        if path.suffix.lower() in MESH_EXTENSIONS:
+            from .framing import mesh_file_scene
+
+            return mesh_file_scene(path, args.width, args.height, **given)
+        scene = as_scene(path)
+        if not given:
+            return scene
+        return replace(scene, camera=replace(scene.camera, **{k: tuple(v) if k != "fovy" else v
+                                                              for k, v in given.items()}))
+    except SceneError as error:
+        message = str(error)
+        for name in _CAMERA_OPTIONS:
+            if message.startswith(f"camera.{name}: ") and name in given:
+                raise SceneError(f"--{name}: " + message.split(": ", 1)[1]) from None
+        raise
 
 
 def _cmd_info(args) -> int:
