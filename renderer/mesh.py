@@ -151,9 +151,18 @@ def sphere(segments: int = 32) -> Mesh:
 
 def weld(positions: np.ndarray) -> np.ndarray:
     """(V,) id of each vertex's position: vertices at exactly the same position share one.
-    STL and polygon soups repeat a position once per triangle, bit for bit."""
-    _, inverse = np.unique(np.asarray(positions, dtype=np.float64), axis=0, return_inverse=True)
-    return inverse.reshape(-1)
+    STL and polygon soups repeat a position once per triangle, bit for bit. (Sorted by the
+    coordinates' bit patterns, -0.0 made 0.0: much faster than np.unique(axis=0).)"""
+    p = np.ascontiguousarray(np.asarray(positions, dtype=np.float64).reshape(-1, 3) + 0.0)
+    if len(p) == 0:
+        return np.zeros(0, dtype=np.int64)
+    bits = p.view(np.int64)
+    order = np.lexsort((bits[:, 2], bits[:, 1], bits[:, 0]))
+    ordered = bits[order]
+    starts = np.concatenate([[True], (ordered[1:] != ordered[:-1]).any(axis=1)])
+    ids = np.empty(len(p), dtype=np.int64)
+    ids[order] = np.cumsum(starts) - 1
+    return ids
 
 
 def _edge_pairs(welded: np.ndarray):
@@ -166,12 +175,13 @@ def _edge_pairs(welded: np.ndarray):
     following = corner - corner % 3 + (corner + 1) % 3
     end = start[following]
     real = start != end
-    key = np.sort(np.stack([start, end], axis=1), axis=1)[real]
     ids = corner[real]
     if len(ids) == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0, dtype=bool), following
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    low, high = np.minimum(start, end)[real], np.maximum(start, end)[real]
+    key = low * (int(start.max()) + 1) + high          # one integer per undirected edge
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
     order = np.argsort(inverse, kind="stable")
     paired = counts[inverse[order]] == 2
@@ -197,7 +207,7 @@ def _components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
             return labels
 
 
-def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: float):
+def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: float, pairs=None):
     """Normals that are smooth across edges whose dihedral angle is at most crease_angle and
     split at sharper ones: ((T * 3,) smoothing group of each corner, (G, 3) unit group normals).
 
@@ -207,7 +217,7 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     p = np.asarray(positions, dtype=np.float64)
     indices = np.asarray(indices, dtype=np.int64)
     faces = face_normals(p, indices)
-    h1, h2, same_way, following = _edge_pairs(weld(p)[indices])
+    h1, h2, same_way, following = pairs if pairs is not None else _edge_pairs(weld(p)[indices])
     t1, t2 = h1 // 3, h2 // 3
     cosine = np.einsum("ij,ij->i", faces[t1], faces[t2])
     # A small slack so that a flat region split into triangles (angle 0 up to rounding) is smooth at 0.
@@ -270,14 +280,14 @@ def consistent_winding(positions: np.ndarray, indices: np.ndarray) -> np.ndarray
     return indices
 
 
-def is_closed(positions: np.ndarray, indices: np.ndarray) -> bool:
+def is_closed(positions: np.ndarray, indices: np.ndarray, pairs=None) -> bool:
     """Every edge (vertices welded by position) joins exactly two triangles that run it in
     opposite directions: watertight and consistently wound, so back faces are never seen."""
-    welded = weld(positions)[np.asarray(indices, dtype=np.int64)]
-    if len(welded) == 0:
+    count = len(indices)
+    if count == 0:
         return False
-    h1, h2, same_way, _ = _edge_pairs(welded)
-    return 2 * len(h1) == 3 * len(welded) and not same_way.any()
+    h1, h2, same_way, _ = pairs if pairs is not None else _edge_pairs(weld(positions)[np.asarray(indices, np.int64)])
+    return 2 * len(h1) == 3 * count and not same_way.any()
 
 
 def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_winding: bool = False) -> Mesh:
@@ -290,13 +300,14 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     positions, indices, colors = source.positions, source.faces, source.colors
     if fix_winding:
         indices = consistent_winding(positions, indices)
-    closed = is_closed(positions, indices)
+    pairs = _edge_pairs(weld(positions)[np.asarray(indices, dtype=np.int64)])   # shared by both uses
+    closed = is_closed(positions, indices, pairs)
     if source.normals is not None and crease_angle is None:
         length = np.linalg.norm(source.normals, axis=1, keepdims=True)
         if np.isfinite(source.normals).all() and (length > 0).all():
             return Mesh(positions, source.normals / length, indices, closed=closed, colors=colors)
     angle = DEFAULT_CREASE_ANGLE if crease_angle is None else crease_angle
-    group, normals = crease_normals(positions, indices, angle)
+    group, normals = crease_normals(positions, indices, angle, pairs)
     corner_vertex = np.asarray(indices, dtype=np.int64).reshape(-1)
     # One output vertex per smoothing group, or per (group, source vertex) where vertices at
     # one position carry different colours (uvs alike).
