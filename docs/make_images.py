@@ -1,6 +1,9 @@
 """Render the images shown in README.md and docs/: `python docs/make_images.py`."""
 from pathlib import Path
 
+import numpy as np
+import trimesh
+
 import renderer
 from renderer.scene import Scene
 from renderer.resources import scenes_dir
@@ -15,6 +18,21 @@ def coarse_teapot(shading: str) -> Scene:
     return Scene.from_dict(scene)
 
 
+def vertex_coloured_torus() -> dict:
+    """README, "Your own meshes": a torus from trimesh with a rainbow of vertex colours."""
+    torus = trimesh.creation.torus(major_radius=1.0, minor_radius=0.4, major_sections=96, minor_sections=48)
+    hue = np.arctan2(torus.vertices[:, 1], torus.vertices[:, 0]) / (2 * np.pi)   # around its axis, z
+    colors = 0.5 + 0.5 * np.cos(2 * np.pi * (hue[:, None] + [0.0, 1 / 3, 2 / 3]))
+    mesh = renderer.Mesh(torus.vertices, torus.faces, colors=colors)
+    return {
+        "camera": {"eye": [0.0, 2.6, 3.0], "target": [0.0, 0.0, 0.0], "fovy": 40},
+        "lights": [{"type": "point", "position": [2.0, 4.0, 3.0], "specular": [0.6, 0.6, 0.6]}],
+        "materials": {"paint": {"ambient": [0.3, 0.3, 0.3], "diffuse": [0.9, 0.9, 0.9],
+                                "specular": [0.4, 0.4, 0.4], "shininess": 50}},
+        "objects": [{"mesh": mesh, "material": "paint", "rotate": [-90, 1, 0, 0]}],   # z up to y up
+    }
+
+
 def main() -> None:
     OUT.mkdir(exist_ok=True)
     renderer.render(scenes_dir() / "teapot.toml", 640, 480).save(OUT / "teapot.png")
@@ -22,6 +40,7 @@ def main() -> None:
     for shading in ("phong", "gouraud"):
         # 3 x 3 segments a patch: where per-vertex lighting visibly loses the highlight
         renderer.render(coarse_teapot(shading), 480, 360).save(OUT / f"teapot_coarse_{shading}.png")
+    renderer.render(vertex_coloured_torus(), 480, 320).save(OUT / "vertex_colors.png")
 
 
 if __name__ == "__main__":
