@@ -180,10 +180,20 @@ def _vertex_colors(loaded) -> np.ndarray | None:
     return colors
 
 
+def _uvs(loaded) -> np.ndarray | None:
+    """The texture coordinates of a Trimesh with TextureVisuals (OBJ vt, glTF TEXCOORD_0;
+    trimesh already flips glTF's v to OpenGL's v = 0 at the bottom), or None."""
+    uv = getattr(getattr(loaded, "visual", None), "uv", None)
+    if uv is None or getattr(loaded.visual, "kind", None) != "texture":
+        return None
+    uv = np.asarray(uv, dtype=np.float64)
+    return uv if uv.shape == (len(loaded.vertices), 2) and np.isfinite(uv).all() else None
+
+
 def _one(loaded) -> Mesh:
     normals = file_normals(loaded)
     return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces), normals=normals,
-                colors=_vertex_colors(loaded))
+                colors=_vertex_colors(loaded), uvs=_uvs(loaded))
 
 
 def from_trimesh(loaded) -> Mesh:
@@ -219,3 +229,59 @@ def _concatenate(pieces: list[Mesh]) -> Mesh:
                                  for p in pieces])
     uvs = np.concatenate([p.uvs for p in pieces]) if all(p.uvs is not None for p in pieces) else None
     return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs)
+
+
+MAX_TEXTURE_SIDE = 8192        # texels along either side of a texture: the GL 3.3 minimum of
+                               # GL_MAX_TEXTURE_SIZE on current drivers is 16384; 8192^2 RGBA is 256 MiB
+
+
+class Texture:
+    """An RGBA8 image for a material's `texture`: from an (H, W, 3|4) uint8 array or a PIL image.
+
+    Row 0 is the top of the image (texture coordinate v = 1); values are used as stored (no
+    colour-space conversion). Copied on entry, read-only, keyed by content like Mesh.
+    """
+
+    __slots__ = ("rgba", "key")
+
+    def __init__(self, image, name: str = "texture"):
+        if type(image).__module__.startswith("PIL."):
+            image = np.asarray(image.convert("RGBA"))
+        try:
+            array = np.asarray(image)
+        except Exception as error:   # ragged lists and the like
+            raise SceneError(f"{name}: expected an image array, got {type(image).__name__} ({error})") from None
+        if array.ndim != 3 or array.shape[2] not in (3, 4):
+            raise SceneError(f"{name}: expected an (H, W, 3) or (H, W, 4) array, got shape {array.shape}")
+        if array.dtype != np.uint8:
+            raise SceneError(f"{name}: expected a uint8 image, got dtype {array.dtype}")
+        height, width = array.shape[:2]
+        if not (1 <= width <= MAX_TEXTURE_SIDE and 1 <= height <= MAX_TEXTURE_SIDE):
+            raise SceneError(f"{name}: {width} x {height} texels; each side must be in [1, {MAX_TEXTURE_SIDE}] "
+                             f"(MAX_TEXTURE_SIDE)")
+        if array.shape[2] == 3:
+            array = np.concatenate([array, np.full((height, width, 1), 255, np.uint8)], axis=2)
+        object.__setattr__(self, "rgba", _frozen(array))
+        digest = hashlib.blake2b(str(array.shape).encode() + array.tobytes(), digest_size=16)
+        object.__setattr__(self, "key", digest.hexdigest())
+
+    def __setattr__(self, name, value):
+        raise AttributeError("renderer.geometry.Texture is immutable: build a new one")
+
+    def __eq__(self, other):
+        return isinstance(other, Texture) and other.key == self.key
+
+    def __hash__(self):
+        return hash(self.key)
+
+    def __repr__(self):
+        return f"Texture({self.rgba.shape[1]} x {self.rgba.shape[0]})"
+
+    @property
+    def translucent(self) -> bool:
+        return bool((self.rgba[..., 3] < 255).any())
+
+
+def is_image_input(value) -> bool:
+    """A Texture, a NumPy array or a PIL image (checked without importing PIL)."""
+    return isinstance(value, (Texture, np.ndarray)) or type(value).__module__.startswith("PIL.")

@@ -33,6 +33,11 @@ _GL_LOWER_LEFT = 0x8CA1
 _GL_NEGATIVE_ONE_TO_ONE = 0x935E
 _GL_ZERO_TO_ONE = 0x935F
 _GL_PACK_INVERT_MESA = 0x8758   # GL_MESA_pack_invert: glReadPixels returns the top row first
+_GL_TEXTURE_2D = 0x0DE1
+_GL_TEXTURE_WRAP_S = 0x2802
+_GL_TEXTURE_WRAP_T = 0x2803
+_GL_MIRRORED_REPEAT = 0x8370
+GPU_TEXTURE_CAPACITY = 16   # textures kept on the GPU; the least recently drawn beyond it are released
 
 
 class _RawGL:
@@ -48,6 +53,7 @@ class _RawGL:
             "glRenderbufferStorageMultisample", ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_int,
             ctypes.c_int)
         self.pixel_store = function("glPixelStorei", ctypes.c_uint, ctypes.c_int)
+        self.tex_parameter = function("glTexParameteri", ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
 
     def float_depth(self, renderbuffer, samples: int, width: int, height: int) -> None:
         """Re-specify a ModernGL depth renderbuffer as 32-bit float (reverse-Z needs the precision)."""
@@ -97,6 +103,7 @@ class GLBackend:
             raise ContextError(f"samples: {self.samples} requested, {self.info.renderer} supports {ctx.max_samples}")
         self._raw = _RawGL(self._gl)
         self._buffers: OrderedDict[str, tuple] = OrderedDict()   # mesh key -> (vbo, ibo), LRU
+        self._textures: OrderedDict[tuple, object] = OrderedDict()  # (texture key, filter, wrap) -> Texture, LRU
         self._programs: dict[tuple, object] = {}  # sorted defines -> Program
         self._arrays: dict[tuple, object] = {}    # (mesh key, program key) -> VertexArray
         self._targets: dict[bool, tuple] = {}     # reverse_z -> framebuffers
@@ -120,6 +127,7 @@ class GLBackend:
                     self._release_objects()
             finally:
                 self._arrays.clear(), self._buffers.clear(), self._programs.clear(), self._targets.clear()
+                self._textures.clear()
                 self._uniform_slots.clear()
                 self._payloads = (None, {})
                 self._gl.release()
@@ -132,6 +140,8 @@ class GLBackend:
             ibo.release()
         for program in self._programs.values():
             program.release()
+        for texture in self._textures.values():
+            texture.release()
         for target in self._targets.values():
             for obj in target:
                 if obj is not None:
@@ -257,7 +267,8 @@ class GLBackend:
         buffers = self._buffers.get(mesh.key)
         if buffers is None:
             # Interleaved per vertex: position (3 floats), normal (3), then the RGBA colour (4) if any.
-            columns = [mesh.positions, mesh.normals] + ([mesh.colors] if mesh.colors is not None else [])
+            # then the texture coordinates (2) if any.
+            columns = [mesh.positions, mesh.normals] + [a for a in (mesh.colors, mesh.uvs) if a is not None]
             interleaved = np.hstack(columns).astype("f4")
             buffers = self._buffers[mesh.key] = (self.ctx.buffer(interleaved.tobytes()),
                                                  self.ctx.buffer(mesh.indices.tobytes()))
@@ -269,7 +280,8 @@ class GLBackend:
         if vao is None:
             vbo, ibo = buffers
             # An attribute the variant compiled out (in_normal without lights) is skipped, not bound.
-            attributes = [("in_position", 3), ("in_normal", 3)] + ([("in_color", 4)] if mesh.colors is not None else [])
+            attributes = [("in_position", 3), ("in_normal", 3)] + ([("in_color", 4)] if mesh.colors is not None else []) \
+                + ([("in_uv", 2)] if mesh.uvs is not None else [])
             formats, names = [], []
             for name, size in attributes:
                 if program.get(name, None) is None:
@@ -281,6 +293,34 @@ class GLBackend:
             vao = self._arrays[(mesh.key, program_key)] = self.ctx.vertex_array(
                 program, [layout], index_buffer=ibo, index_element_size=4)
         return vao
+
+    def _texture(self, material):
+        """The material's texture on the GPU, uploaded once per (content, filter, wrap). Row 0 of
+        the image is its top; GL's first row is t = 0, the bottom, so the rows go up reversed."""
+        key = (material.texture.key, material.texture_filter, material.texture_wrap)
+        texture = self._textures.get(key)
+        if texture is None:
+            rgba = material.texture.rgba
+            texture = self.ctx.texture((rgba.shape[1], rgba.shape[0]), 4, np.ascontiguousarray(rgba[::-1]).tobytes(),
+                                       alignment=1)
+            if material.texture_filter == "mipmap":
+                texture.build_mipmaps()
+                texture.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+            elif material.texture_filter == "linear":
+                texture.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
+            else:
+                texture.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+            texture.repeat_x = texture.repeat_y = material.texture_wrap == "repeat"
+            if material.texture_wrap == "mirror":     # ModernGL knows repeat and clamp only
+                texture.use(0)
+                for axis in (_GL_TEXTURE_WRAP_S, _GL_TEXTURE_WRAP_T):
+                    self._raw.tex_parameter(_GL_TEXTURE_2D, axis, _GL_MIRRORED_REPEAT)
+            self._textures[key] = texture
+            while len(self._textures) > GPU_TEXTURE_CAPACITY:
+                self._textures.popitem(last=False)[1].release()
+        else:
+            self._textures.move_to_end(key)
+        return texture
 
     def _evict(self, mesh_key: str) -> None:
         """Release one mesh's buffers and every vertex array that reads them."""
@@ -321,11 +361,13 @@ class GLBackend:
             ctx.cull_face = "back"
         else:
             ctx.disable(ctx.CULL_FACE)
+        if draw.material.texture is not None:
+            self._texture(draw.material).use(0)    # unit 0: u_texture's value (uniform_values)
         self._vertex_array(draw.mesh, program_key, program).render(ctx.TRIANGLES)
 
     def live_object_count(self) -> int:
         """GPU objects this renderer holds (buffers, arrays, programs, framebuffers)."""
-        return (2 * len(self._buffers) + len(self._arrays) + len(self._programs)
+        return (2 * len(self._buffers) + len(self._arrays) + len(self._programs) + len(self._textures)
                 + sum(sum(o is not None for o in t) for t in self._targets.values()))
 
 
@@ -346,6 +388,8 @@ def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
         ("u_shininess", f32([material.shininess])),
         ("u_alpha", f32([material.alpha])),
     ]
+    if material.texture is not None:
+        values.append(("u_texture", np.int32(0).tobytes()))
     values += light_uniforms(prepared.lights)
     return values
 

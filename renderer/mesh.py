@@ -25,6 +25,7 @@ class Mesh:
     indices: np.ndarray     # (T, 3) uint32, counter-clockwise seen from the front
     closed: bool = False    # watertight and consistently wound: back faces are never visible
     colors: np.ndarray | None = None   # (V, 4) float32 RGBA vertex colours c, or None (c = 1)
+    uvs: np.ndarray | None = None      # (V, 2) float32 texture coordinates (v = 0 at the image's bottom), or None
     key: str = field(default="")   # content hash: the GPU buffer cache key
     bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)), repr=False)  # (2, 3) min, max
 
@@ -34,6 +35,8 @@ class Mesh:
         object.__setattr__(self, "indices", np.ascontiguousarray(self.indices, dtype=np.uint32).reshape(-1, 3))
         if self.colors is not None:
             object.__setattr__(self, "colors", np.ascontiguousarray(self.colors, dtype=np.float32).reshape(-1, 4))
+        if self.uvs is not None:
+            object.__setattr__(self, "uvs", np.ascontiguousarray(self.uvs, dtype=np.float32).reshape(-1, 2))
         if len(self.positions):
             object.__setattr__(self, "bounds", np.stack([self.positions.min(0), self.positions.max(0)]))
         if not self.key:
@@ -42,6 +45,8 @@ class Mesh:
                 digest.update(array.tobytes())
             if self.colors is not None:
                 digest.update(b"colors" + self.colors.tobytes())
+            if self.uvs is not None:
+                digest.update(b"uvs" + self.uvs.tobytes())
             object.__setattr__(self, "key", digest.hexdigest())
 
     @property
@@ -97,7 +102,8 @@ def flat_mesh(mesh: Mesh) -> Mesh:
     normals = np.repeat(face_normals(mesh.positions, mesh.indices), 3, axis=0)
     indices = np.arange(len(positions), dtype=np.uint32).reshape(-1, 3)
     colors = None if mesh.colors is None else mesh.colors[mesh.indices].reshape(-1, 4)
-    return Mesh(positions, normals, indices, closed=mesh.closed, colors=colors)
+    uvs = None if mesh.uvs is None else mesh.uvs[mesh.indices].reshape(-1, 2)
+    return Mesh(positions, normals, indices, closed=mesh.closed, colors=colors, uvs=uvs)
 
 
 def plane() -> Mesh:
@@ -297,7 +303,7 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     they are crease normals (default DEFAULT_CREASE_ANGLE degrees), with vertices welded by
     position and split where a crease or a colour seam needs it.
     """
-    positions, indices, colors = source.positions, source.faces, source.colors
+    positions, indices, colors, uvs = source.positions, source.faces, source.colors, source.uvs
     if fix_winding:
         indices = consistent_winding(positions, indices)
     pairs = _edge_pairs(weld(positions)[np.asarray(indices, dtype=np.int64)])   # shared by both uses
@@ -305,17 +311,43 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     if source.normals is not None and crease_angle is None:
         length = np.linalg.norm(source.normals, axis=1, keepdims=True)
         if np.isfinite(source.normals).all() and (length > 0).all():
-            return Mesh(positions, source.normals / length, indices, closed=closed, colors=colors)
+            return Mesh(positions, source.normals / length, indices, closed=closed, colors=colors, uvs=uvs)
     angle = DEFAULT_CREASE_ANGLE if crease_angle is None else crease_angle
     group, normals = crease_normals(positions, indices, angle, pairs)
     corner_vertex = np.asarray(indices, dtype=np.int64).reshape(-1)
     # One output vertex per smoothing group, or per (group, source vertex) where vertices at
     # one position carry different colours (uvs alike).
-    key = group if colors is None else group * len(positions) + corner_vertex
+    key = group if colors is None and uvs is None else group * len(positions) + corner_vertex
     _, first, new_index = np.unique(key, return_index=True, return_inverse=True)
     source_vertex = corner_vertex[first]
     return Mesh(positions[source_vertex], normals[group[first]], new_index.reshape(-1, 3), closed=closed,
-                colors=None if colors is None else colors[source_vertex])
+                colors=None if colors is None else colors[source_vertex],
+                uvs=None if uvs is None else uvs[source_vertex])
+
+
+def load_texture(path: str | Path, field_path: str = "texture") -> geometry.Texture:
+    """An image file (any format Pillow reads) as a Texture; a regular file of at most
+    MAX_MESH_FILE_BYTES, its size checked from the header before the pixels are decoded."""
+    import io
+
+    from PIL import Image
+
+    from .inputs import read_regular, show_path
+
+    data = read_regular(path, field_path, limit=(limits.MAX_MESH_FILE_BYTES, "texture", "MAX_MESH_FILE_BYTES"))
+    try:
+        with Image.open(io.BytesIO(data)) as image:
+            width, height = image.size
+            if not (1 <= width <= geometry.MAX_TEXTURE_SIDE and 1 <= height <= geometry.MAX_TEXTURE_SIDE):
+                raise SceneError(f"{field_path}: {width} x {height} texels in {show_path(path)!r}; each side "
+                                 f"must be in [1, {geometry.MAX_TEXTURE_SIDE}] (MAX_TEXTURE_SIDE)")
+            rgba = np.asarray(image.convert("RGBA"))
+    except SceneError:
+        raise
+    except Exception as error:   # Pillow raises several types for files it cannot read
+        raise SceneError(f"{field_path}: cannot read the image {show_path(path)!r} "
+                         f"(Pillow raised {type(error).__name__})") from None
+    return geometry.Texture(rgba, field_path)
 
 
 # Text formats whose bytes we decode ourselves: trimesh would guess other encodings with

@@ -90,16 +90,16 @@ _BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)
 
 
 def file_stamps(scene: Scene) -> tuple | None:
-    """(path, mtime_ns, size) of every mesh and patch file the scene reads; None if one is
-    missing (prepare_frame then reports it). A changed file makes the scene a new one."""
+    """(path, mtime_ns, size) of every mesh, patch and texture file the scene reads; None if one
+    is missing (prepare_frame then reports it). A changed file makes the scene a new one."""
     stamps = []
-    for obj in scene.objects:
-        for source in (obj.mesh, obj.bezier):
-            if not isinstance(source, str) or source in _BUILTIN_SOURCES:
-                continue                  # in-memory meshes take part in == by their content hash
-            try:
-                stat = os.stat(source)
-            except OSError:
-                return None
-            stamps.append((source, stat.st_mtime_ns, stat.st_size))
+    textures = [m.texture for m in scene.materials.values()]
+    for source in [s for obj in scene.objects for s in (obj.mesh, obj.bezier)] + textures:
+        if not isinstance(source, str) or source in _BUILTIN_SOURCES:
+            continue                      # in-memory meshes and images take part in == by content hash
+        try:
+            stat = os.stat(source)
+        except OSError:
+            return None
+        stamps.append((source, stat.st_mtime_ns, stat.st_size))
     return tuple(stamps)

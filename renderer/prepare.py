@@ -39,7 +39,8 @@ class DrawItem:
 
     @property
     def transparent(self) -> bool:
-        return self.material.alpha < 1.0 or self.mesh.translucent
+        texture = self.material.texture
+        return self.material.alpha < 1.0 or self.mesh.translucent or (texture is not None and texture.translucent)
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +68,8 @@ class PreparedFrame:
             defines["TWO_SIDED"] = True
         if draw.mesh.colors is not None:
             defines["HAS_VERTEX_COLOR"] = True
+        if draw.material.texture is not None:
+            defines["HAS_TEXTURE"] = True
         if self.viewer_at_infinity:
             defines["VIEWER_AT_INFINITY"] = True
         return defines
@@ -99,10 +102,27 @@ def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
     return matrix * np.exp2(-exponent)
 
 
-def eye_material(material) -> EyeMaterial:
+def eye_material(material, texture=None) -> EyeMaterial:
+    """The material as the shaders take it; texture is the loaded geometry.Texture, if any."""
     return EyeMaterial(ambient=np.asarray(material.ambient, float), diffuse=np.asarray(material.diffuse, float),
                        specular=np.asarray(material.specular, float), emissive=np.asarray(material.emissive, float),
-                       shininess=float(material.shininess), alpha=float(material.alpha))
+                       shininess=float(material.shininess), alpha=float(material.alpha), texture=texture,
+                       texture_filter=material.texture_filter, texture_wrap=material.texture_wrap)
+
+
+def material_texture(material, name: str, cache: "MeshCache"):
+    """The material's Texture: given in Python, or its image file read once (cached by path,
+    modification time and size, as mesh files are)."""
+    texture = material.texture
+    if texture is None or not isinstance(texture, str):
+        return texture
+    field = f"materials.{name}.texture"
+    try:
+        stat = Path(texture).stat()
+    except OSError as error:
+        raise SceneError(f"{field}: file not found: {texture}") from error
+    return cache.get(("texture", texture, stat.st_mtime_ns, stat.st_size),
+                     lambda: meshes.load_texture(texture, field))
 
 
 class MeshCache:
@@ -232,10 +252,15 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         if object_shading == "flat":
             base = mesh
             mesh = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
+        material = scene.materials[obj.material]
+        texture = material_texture(material, obj.material, cache)
+        if texture is not None and mesh.uvs is None:
+            raise SceneError(f"objects[{index}].material: {obj.material!r} has a texture, but the object's mesh "
+                             f"has no texture coordinates (uvs)")
         draw = DrawItem(mesh=mesh, shading=object_shading, two_sided=obj.two_sided,
                         cull_back=mesh.closed and not obj.two_sided,
                         mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
-                        material=eye_material(scene.materials[obj.material]),
+                        material=eye_material(material, texture),
                         model_view=model_view, mvp=mvp, normal_matrix=normal_matrix)
         (transparent if draw.transparent else opaque).append(draw)
     return PreparedFrame(

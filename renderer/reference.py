@@ -16,7 +16,8 @@ from .frame import Frame
 from .masks import dilate3x3, label_changes
 from .outputs import resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
-from .shading import shade, to_unorm8, view_vectors
+from . import sampling
+from .shading import shade, shade_parts, to_unorm8, view_vectors
 from .transforms import clip_to_window
 
 GL_RENDERER = "reference (NumPy float64)"
@@ -280,10 +281,38 @@ class _DrawShader:
         # Vertex colours c as the GPU reads them (float32), or None (c = 1).
         self.base = None if draw.mesh.colors is None else draw.mesh.colors.astype(np.float64)
         self._colors: dict[tuple, np.ndarray] = {}
+        material = draw.material
+        self.texture = material.texture
+        if self.texture is not None:
+            self.uvs = draw.mesh.uvs.astype(np.float64)
+            self.clip = clip_coordinates(draw)
+            self.chain = sampling.mipmaps(self.texture.rgba) if material.texture_filter == "mipmap" else None
 
-    def _shade(self, position, normal, base=None) -> np.ndarray:
+    def _uv(self, tri: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        b = _barycentrics(self.clip, self.indices, tri, x, y, self.prepared.width, self.prepared.height)
+        return np.einsum("fk,fkc->fc", b, self.uvs[self.indices[tri]])
+
+    def texels(self, tri: np.ndarray, b: np.ndarray, pixel: np.ndarray) -> np.ndarray:
+        """(F, 4) texture colours t: uv interpolated perspective-correctly; for mipmaps the
+        footprint rho from differences across the fragment's 2 x 2 quad (its lower-left
+        pixel to the right and up, as llvmpipe takes one rho per quad)."""
+        material = self.draw.material
+        uv = np.einsum("fk,fkc->fc", b, self.uvs[self.indices[tri]])
+        rho = None
+        if material.texture_filter == "mipmap":
+            width = self.prepared.width
+            x, y = (pixel % width) & ~1, (pixel // width) & ~1
+            origin = self._uv(tri, x, y)
+            d_x, d_y = self._uv(tri, x + 1, y) - origin, self._uv(tri, x, y + 1) - origin
+            size = np.array(self.texture.rgba.shape[1::-1], dtype=np.float64)   # (W, H)
+            rho = np.sqrt(np.maximum(((d_x * size) ** 2).sum(axis=1), ((d_y * size) ** 2).sum(axis=1)))
+        return sampling.sample(self.texture.rgba, uv, material.texture_filter, material.texture_wrap,
+                               rho, self.chain)
+
+    def _shade(self, position, normal, base=None, parts: bool = False):
         prepared = self.prepared
-        return shade(position, normal, view_vectors(position, prepared.viewer_at_infinity),
+        light = shade_parts if parts else shade
+        return light(position, normal, view_vectors(position, prepared.viewer_at_infinity),
                      self.draw.material, prepared.lights, prepared.global_ambient, prepared.blinn, base)
 
     def _vertex_colors(self, kind: str, which: np.ndarray, back: bool) -> np.ndarray:
@@ -293,21 +322,29 @@ class _DrawShader:
         if found is None:
             sign = -1.0 if back else 1.0
             base = None if self.base is None else self.base[which]
-            found = self._colors[key] = self._shade(self.eye_position[which], sign * self.eye_normal[which], base)
+            found = self._shade(self.eye_position[which], sign * self.eye_normal[which], base,
+                                parts=self.texture is not None)
+            if self.texture is not None:          # Gouraud and flat: modulated and added terms side by side
+                found = np.concatenate(found, axis=-1)
+            self._colors[key] = found
         return found
 
-    def colors(self, tri: np.ndarray, b: np.ndarray, front: np.ndarray) -> np.ndarray:
-        """(F, 4) float RGBA fragment colours for fragments of triangles tri with barycentrics b."""
+    def colors(self, tri: np.ndarray, b: np.ndarray, front: np.ndarray, pixel: np.ndarray) -> np.ndarray:
+        """(F, 4) float RGBA fragment colours for fragments of triangles tri with barycentrics b
+        at pixels (flat index in GL rows)."""
         draw = self.draw
         idx = self.indices[tri]                            # (F, 3)
         back = ~front if draw.two_sided else np.zeros(len(tri), dtype=bool)
+        t = None if self.texture is None else self.texels(tri, b, pixel)
         if draw.shading == "phong":
             position = np.einsum("fk,fki->fi", b, self.eye_position[idx])
             normal = np.einsum("fk,fki->fi", b, self.eye_normal[idx])
             normal[back] *= -1.0
             base = None if self.base is None else np.einsum("fk,fkc->fc", b, self.base[idx])
+            if t is not None:
+                base = t if base is None else base * t
             return self._shade(position, normal, base)
-        out = np.empty((len(tri), 4))
+        out = np.empty((len(tri), 7 if t is not None else 4))
         all_vertices = np.arange(len(self.eye_position))
         for is_back in (False, True):
             sel = back == is_back
@@ -320,7 +357,11 @@ class _DrawShader:
             else:                                          # gouraud: interpolate clamped vertex colours
                 vertex = self._vertex_colors("all", all_vertices, is_back)
                 out[sel] = np.einsum("fk,fkc->fc", b[sel], vertex[idx[sel]])
-        return out
+        if t is None:
+            return out
+        modulated, added = out[:, :4], out[:, 4:]
+        return np.concatenate([np.clip(modulated[:, :3] * t[:, :3] + added, 0.0, 1.0),
+                               modulated[:, 3:4] * t[:, 3:4]], axis=1)
 
 
 # --- blending -------------------------------------------------------------------------------------
@@ -498,7 +539,7 @@ def _resolve_opaque(target: _Target, fragments, shaders, opaque: list[int], reve
     for d in opaque:
         sel = win[draw_id[win] == d]
         if sel.size:
-            target.color[pixel[sel]] = to_unorm8(shaders[d].colors(parent[sel], b[sel], front[sel]))
+            target.color[pixel[sel]] = to_unorm8(shaders[d].colors(parent[sel], b[sel], front[sel], pixel[sel]))
 
 
 def _blend_transparent(target: _Target, fragments, shaders, transparent: list[int], reverse_z: bool) -> None:
@@ -513,7 +554,7 @@ def _blend_transparent(target: _Target, fragments, shaders, transparent: list[in
     for d in transparent:
         sel = draw_id == d
         if sel.any():
-            src[sel] = shaders[d].colors(parent[sel], b[sel], front[sel])
+            src[sel] = shaders[d].colors(parent[sel], b[sel], front[sel], pixel[sel])
     order = np.lexsort((parent, draw_id, pixel))
     sorted_pixel = pixel[order]
     starts = np.ones(len(order), dtype=bool)

@@ -52,6 +52,8 @@ PROJECTIONS = ("perspective", "frustum", "ortho")
 LIGHT_TYPES = tuple(LIGHT_KINDS)
 LIGHT_SPACES = ("world", "camera")
 SHADINGS = ("flat", "gouraud", "phong")
+TEXTURE_FILTERS = ("mipmap", "linear", "nearest")
+TEXTURE_WRAPS = ("repeat", "clamp", "mirror")
 LIGHTING_MODELS = ("phong", "blinn")
 
 # |up x dir| <= _PARALLEL_TOL * |up| |dir| counts as parallel: look_at would divide by ~0.
@@ -241,6 +243,22 @@ def _file_source(value: Any, name: str, builtins: tuple[str, ...],
         return str(path.resolve(strict=True))
     except (OSError, RuntimeError) as exc:   # replaced between the check and here
         raise _err(name, f"cannot resolve {show_path(path)} ({exc})") from None
+
+
+def _image_file(value: Any, name: str) -> str:
+    """An existing regular file (any image Pillow reads) as an absolute path."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str) or not value:
+        raise _err(name, f"expected an image file path (or, in Python, a uint8 array or PIL image), "
+                         f"got {_show(value)}")
+    if "\x00" in value:
+        raise _err(name, f"the path contains a NUL byte, got {_show(value)}")
+    path = _expand(value, name)
+    if not path.is_absolute():
+        path = Path.cwd() / path
+    check_regular(path, name)
+    return str(path.resolve())
 
 
 def _expand(value: str | os.PathLike, name: str) -> Path:
@@ -474,6 +492,9 @@ class Material:
     """Surface reflectances (linear RGB, each >= 0; above 1 allowed, the shader clamps).
 
     shininess is the specular exponent (>= 0); alpha in [0, 1] (< 1 blends).
+    texture: an image file path, or in Python an (H, W, 3|4) uint8 array, a PIL image or a
+    geometry.Texture; it multiplies ambient, diffuse and alpha (docs/lighting.md), sampled with
+    texture_filter ("mipmap" | "linear" | "nearest") and texture_wrap ("repeat" | "clamp" | "mirror").
     """
     ambient: tuple[float, float, float] = (0.2, 0.2, 0.2)
     diffuse: tuple[float, float, float] = (0.8, 0.8, 0.8)
@@ -481,6 +502,9 @@ class Material:
     emissive: tuple[float, float, float] = (0.0, 0.0, 0.0)
     shininess: float = 32.0
     alpha: float = 1.0
+    texture: Any = None
+    texture_filter: str = "mipmap"
+    texture_wrap: str = "repeat"
 
     def __post_init__(self) -> None:
         for name in ("ambient", "diffuse", "specular", "emissive"):
@@ -493,11 +517,22 @@ class Material:
         if not 0.0 <= alpha <= 1.0:
             raise _err("alpha", f"must be in [0, 1], got {_show(self.alpha)}")
         _set(self, "alpha", alpha)
+        if self.texture is not None:
+            if geometry.is_image_input(self.texture):
+                if not isinstance(self.texture, geometry.Texture):
+                    _set(self, "texture", geometry.Texture(self.texture))
+            else:
+                _set(self, "texture", _image_file(self.texture, "texture"))
+        _set(self, "texture_filter", _choice(self.texture_filter, TEXTURE_FILTERS, "texture_filter"))
+        _set(self, "texture_wrap", _choice(self.texture_wrap, TEXTURE_WRAPS, "texture_wrap"))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ambient": list(self.ambient), "diffuse": list(self.diffuse),
-                "specular": list(self.specular), "emissive": list(self.emissive),
-                "shininess": self.shininess, "alpha": self.alpha}
+        d = {"ambient": list(self.ambient), "diffuse": list(self.diffuse),
+             "specular": list(self.specular), "emissive": list(self.emissive),
+             "shininess": self.shininess, "alpha": self.alpha}
+        if self.texture is not None:
+            d.update(texture=self.texture, texture_filter=self.texture_filter, texture_wrap=self.texture_wrap)
+        return d
 
 
 @dataclass(frozen=True)
@@ -809,6 +844,8 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
             path = f"materials.{_key(name)}"
             table = _table(table, path)
             _check_keys(table, _MATERIAL_KEYS, path)
+            if "texture" in table:           # relative to the scene file, as mesh paths are
+                table = {**table, "texture": _resolve(table["texture"], (), base)}
             with _within(path):
                 materials[name] = Material(**table)
         kwargs["materials"] = materials

@@ -32,6 +32,9 @@ class EyeMaterial:
     emissive: np.ndarray       # (3,) ke
     shininess: float
     alpha: float
+    texture: object = None          # geometry.Texture (RGBA8, row 0 at the top) or None
+    texture_filter: str = "mipmap"  # "mipmap" | "linear" | "nearest"
+    texture_wrap: str = "repeat"    # "repeat" | "clamp" | "mirror"
 
 
 def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -133,6 +136,34 @@ def shade(position, normal, view, material: EyeMaterial, lights, global_ambient,
     rgba[..., :3] = np.clip(rgb, 0.0, 1.0)
     rgba[..., 3] = alpha
     return rgba
+
+
+def shade_parts(position, normal, view, material: EyeMaterial, lights, global_ambient, blinn: bool,
+                color: np.ndarray | None = None):
+    """Gouraud and flat with a texture (lighting.glsl's shade_parts): ((N, 4) the terms the
+    texture modulates, ka' Ga + sum(ka' La + f kd' Ld max(l.n, 0)), clamped, with alpha;
+    (N, 3) those it does not, ke + sum(f ks Ls S), clamped). The fragment stage draws
+    clamp(modulated t + added), alpha times t's."""
+    position = np.asarray(position, dtype=np.float64)
+    n = safe_normalize(normal)
+    v = safe_normalize(view)
+    ka, kd, alpha = material.ambient, material.diffuse, material.alpha
+    if color is not None:
+        color = np.asarray(color, dtype=np.float64)
+        ka, kd, alpha = ka * color[..., :3], kd * color[..., :3], alpha * color[..., 3]
+    modulated = np.broadcast_to(ka * np.asarray(global_ambient), position.shape).copy()
+    added = np.broadcast_to(material.emissive, position.shape).copy()
+    for light in lights:
+        l, distance = light_vector(light, position)
+        f = attenuation_factor(light, distance) * spot_factor(light, l)
+        diffuse = np.maximum(dot3(l, n), 0.0)
+        specular = specular_term(n, l, v, material.shininess, blinn)
+        modulated += ka * light.ambient + f[..., None] * kd * light.diffuse * diffuse[..., None]
+        added += f[..., None] * material.specular * light.specular * specular[..., None]
+    rgba = np.empty(position.shape[:-1] + (4,))
+    rgba[..., :3] = np.clip(modulated, 0.0, 1.0)
+    rgba[..., 3] = alpha
+    return rgba, np.clip(added, 0.0, 1.0)
 
 
 def view_vectors(position: np.ndarray, viewer_at_infinity: bool) -> np.ndarray:

@@ -1,6 +1,7 @@
 // Lighting shared by every shading variant; NumPy twins in renderer/shading.py
 // (same names, same guards). The formula is written out in docs/lighting.md.
-// Defines: NUM_LIGHTS (0..8), BLINN, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY.
+// Defines: NUM_LIGHTS (0..8), BLINN, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY,
+// HAS_TEXTURE (shade_parts for Gouraud and flat).
 // Constants, injected from Python (renderer/shading.py GLSL_CONSTANTS, the light kind table in
 // renderer/lights.py) so that GLSL and NumPy cannot drift: LIGHT_POINT, LIGHT_DIRECTIONAL,
 // LIGHT_SPOT, MIN_LENGTH (shorter vectors count as zero) and POSITION_REL_EPS (a light nearer
@@ -57,8 +58,45 @@ vec3 view_vector(vec3 position) {
 #endif
 }
 
+#if NUM_LIGHTS > 0
+// Unit vector from the point towards light i (zero when the light is at the point) and, in f,
+// its attenuation times its spot factor.
+vec3 light_vector(int i, vec3 position, out float f) {
+    f = 1.0;
+    if (u_light_kind[i] == LIGHT_DIRECTIONAL) return u_light_position[i];
+    vec3 to_light = u_light_position[i] - position;
+    float d = safe_length(to_light);
+    float resolution = POSITION_REL_EPS * max(safe_length(u_light_position[i]), safe_length(position));
+    vec3 l = d > resolution ? to_light / d : vec3(0.0);   // d is the length: no second normalize
+#ifdef HAS_ATTENUATION
+    vec3 abc = u_light_attenuation[i];
+    f = 1.0 / (abc.x + d * (abc.y + abc.z * d));
+#endif
+#ifdef HAS_SPOT
+    if (u_light_kind[i] == LIGHT_SPOT) {
+        float cos_angle = -dot(l, u_light_axis[i]);
+        f *= cos_angle >= u_light_cos_cutoff[i] ? safe_pow(cos_angle, u_light_exponent[i]) : 0.0;
+    }
+#endif
+    return l;
+}
+
+#ifdef HAS_SPECULAR
+// S: max(r.v, 0)^shininess (max(n.h, 0)^shininess for BLINN), 0 where l.n <= 0.
+float specular_factor(vec3 n, vec3 l, vec3 v, float l_dot_n) {
+#ifdef BLINN
+    float cos_spec = dot(n, safe_normalize(l + v));
+#else
+    float cos_spec = dot(2.0 * l_dot_n * n - l, v);
+#endif
+    return l_dot_n > 0.0 ? safe_pow(max(cos_spec, 0.0), u_shininess) : 0.0;
+}
+#endif
+#endif
+
 // The lighting formula at an eye-space point; n and view need not be unit. base is the vertex
-// colour c (vec4(1.0) without one, which the compiler folds away): ka' = ka c, kd' = kd c, alpha c.a.
+// colour c times the texture colour t (vec4(1.0) without either, which the compiler folds away):
+// ka' = ka base, kd' = kd base, alpha base.a.
 vec4 shade(vec3 position, vec3 normal, vec3 view, vec4 base) {
     vec3 n = safe_normalize(normal);
     vec3 v = safe_normalize(view);
@@ -67,39 +105,43 @@ vec4 shade(vec3 position, vec3 normal, vec3 view, vec4 base) {
     vec3 rgb = u_ke + ka * u_global_ambient;
 #if NUM_LIGHTS > 0
     for (int i = 0; i < NUM_LIGHTS; ++i) {
-        vec3 l;
-        float f = 1.0;
-        if (u_light_kind[i] == LIGHT_DIRECTIONAL) {
-            l = u_light_position[i];
-        } else {
-            vec3 to_light = u_light_position[i] - position;
-            float d = safe_length(to_light);
-            float resolution = POSITION_REL_EPS * max(safe_length(u_light_position[i]), safe_length(position));
-            l = d > resolution ? to_light / d : vec3(0.0);   // d is the length: no second normalize
-#ifdef HAS_ATTENUATION
-            vec3 abc = u_light_attenuation[i];
-            f = 1.0 / (abc.x + d * (abc.y + abc.z * d));
-#endif
-#ifdef HAS_SPOT
-            if (u_light_kind[i] == LIGHT_SPOT) {
-                float cos_angle = -dot(l, u_light_axis[i]);
-                f *= cos_angle >= u_light_cos_cutoff[i] ? safe_pow(cos_angle, u_light_exponent[i]) : 0.0;
-            }
-#endif
-        }
+        float f;
+        vec3 l = light_vector(i, position, f);
         float l_dot_n = dot(l, n);
         vec3 lit = kd * u_light_diffuse[i] * max(l_dot_n, 0.0);
 #ifdef HAS_SPECULAR
-#ifdef BLINN
-        float cos_spec = dot(n, safe_normalize(l + v));
-#else
-        float cos_spec = dot(2.0 * l_dot_n * n - l, v);
-#endif
-        float s = l_dot_n > 0.0 ? safe_pow(max(cos_spec, 0.0), u_shininess) : 0.0;
-        lit += u_ks * u_light_specular[i] * s;
+        lit += u_ks * u_light_specular[i] * specular_factor(n, l, v, l_dot_n);
 #endif
         rgb += ka * u_light_ambient[i] + f * lit;
     }
 #endif
     return vec4(clamp(rgb, 0.0, 1.0), u_alpha * base.a);
 }
+
+#ifdef HAS_TEXTURE
+// Gouraud and flat with a texture: the vertex stage splits the formula into the terms the
+// texture modulates, ka' Ga + sum(ka' La + f kd' Ld max(l.n, 0)) (returned, clamped, with
+// alpha), and those it does not, ke + sum(f ks Ls S) (`added`, clamped); the fragment stage
+// draws clamp(modulated t + added) with alpha times t.a.
+vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 added) {
+    vec3 n = safe_normalize(normal);
+    vec3 v = safe_normalize(view);
+    vec3 ka = u_ka * base.rgb;
+    vec3 kd = u_kd * base.rgb;
+    vec3 modulated = ka * u_global_ambient;
+    added = u_ke;
+#if NUM_LIGHTS > 0
+    for (int i = 0; i < NUM_LIGHTS; ++i) {
+        float f;
+        vec3 l = light_vector(i, position, f);
+        float l_dot_n = dot(l, n);
+        modulated += ka * u_light_ambient[i] + f * (kd * u_light_diffuse[i] * max(l_dot_n, 0.0));
+#ifdef HAS_SPECULAR
+        added += f * (u_ks * u_light_specular[i] * specular_factor(n, l, v, l_dot_n));
+#endif
+    }
+#endif
+    added = clamp(added, 0.0, 1.0);
+    return vec4(clamp(modulated, 0.0, 1.0), u_alpha * base.a);
+}
+#endif

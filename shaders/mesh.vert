@@ -2,13 +2,18 @@
 // One vertex shader for every shading variant (SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG).
 // Gouraud and flat light here, per vertex; Phong passes eye-space position and normal on.
 // HAS_VERTEX_COLOR: each vertex carries an RGBA colour c (Gouraud and flat light with it here,
-// Phong interpolates it for the fragment stage).
+// Phong interpolates it for the fragment stage). HAS_TEXTURE: texture coordinates go on to the
+// fragment stage; Gouraud and flat then pass the modulated and the added terms apart (shade_parts).
 #include "lighting.glsl"
 
 in vec3 in_position;
 in vec3 in_normal;
 #ifdef HAS_VERTEX_COLOR
 in vec4 in_color;
+#endif
+#ifdef HAS_TEXTURE
+in vec2 in_uv;
+out vec2 v_uv;
 #endif
 
 uniform mat4 u_mvp;            // P @ V @ M, built in float64, uploaded once as float32
@@ -33,11 +38,25 @@ flat out vec4 v_color_front;
 flat out vec4 v_color_back;
 #endif
 #endif
+#if defined(HAS_TEXTURE) && !defined(SHADING_PHONG)
+#ifdef SHADING_FLAT
+#define ADDED_OUT flat out
+#else
+#define ADDED_OUT out
+#endif
+ADDED_OUT vec3 v_added_front;   // emissive + specular: the terms the texture does not modulate
+#ifdef TWO_SIDED
+ADDED_OUT vec3 v_added_back;
+#endif
+#endif
 
 void main() {
     vec3 position = (u_model_view * vec4(in_position, 1.0)).xyz;
     vec3 normal = u_normal_matrix * in_normal;
     gl_Position = u_mvp * vec4(in_position, 1.0);
+#ifdef HAS_TEXTURE
+    v_uv = in_uv;
+#endif
 #ifdef HAS_VERTEX_COLOR
     vec4 base = in_color;
 #else
@@ -51,9 +70,16 @@ void main() {
 #endif
 #else
     vec3 view = view_vector(position);
+#ifdef HAS_TEXTURE
+    v_color_front = shade_parts(position, normal, view, base, v_added_front);
+#ifdef TWO_SIDED
+    v_color_back = shade_parts(position, -normal, view, base, v_added_back);
+#endif
+#else
     v_color_front = shade(position, normal, view, base);
 #ifdef TWO_SIDED
     v_color_back = shade(position, -normal, view, base);
+#endif
 #endif
 #endif
 }
