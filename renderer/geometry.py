@@ -231,8 +231,7 @@ def _concatenate(pieces: list[Mesh]) -> Mesh:
     return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs)
 
 
-MAX_TEXTURE_SIDE = 8192        # texels along either side of a texture: the GL 3.3 minimum of
-                               # GL_MAX_TEXTURE_SIZE on current drivers is 16384; 8192^2 RGBA is 256 MiB
+MAX_TEXTURE_SIDE = limits.MAX_TEXTURE_SIDE
 
 
 class Texture:

@@ -12,7 +12,7 @@ from .errors import RendererError, SceneError
 
 __all__ = [
     "MAX_BPT_FILE_BYTES", "MAX_IMAGE_SAMPLES", "MAX_MESH_FILE_BYTES", "MAX_OBJECTS",
-    "MAX_PATCH_SEGMENTS", "MAX_REFERENCE_PIXELS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
+    "MAX_PATCH_SEGMENTS", "MAX_TEXTURE_SIDE", "MAX_REFERENCE_PIXELS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
     "check_at_most", "check_file_size", "check_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
 ]
 
@@ -43,6 +43,10 @@ MAX_SCENE_FILE_BYTES = 4 * 2 ** 20
 # STL (50 bytes a triangle; loading one took 26 s and 2.7 GB) and about 160 MiB as OBJ text, so
 # 256 MiB admits any mesh a frame can draw; larger files are refused unread.
 MAX_MESH_FILE_BYTES = 256 * 2 ** 20
+
+# Texels along either side of a texture: every GL 3.3 driver here allows 16384
+# (GL_MAX_TEXTURE_SIZE), and 8192 x 8192 RGBA is 256 MiB before its mipmaps (a third more).
+MAX_TEXTURE_SIDE = 8192
 
 # .bpt patch files: 32,000 patches (1,000 teapots, as write_bpt writes them) took 7.2 MiB and
 # 4.7 s to read with the pure-Python reader, so 8 MiB admits about 35,000 patches.
