@@ -33,6 +33,36 @@ def vertex_coloured_torus() -> dict:
     }
 
 
+def textured_globe() -> dict:
+    """README, "Your own meshes": a latitude-longitude sphere with texture coordinates and a
+    texture drawn with Pillow (bands of colour, a grid and a label)."""
+    from PIL import Image, ImageDraw
+
+    image = Image.new("RGB", (512, 256), (20, 40, 90))
+    draw = ImageDraw.Draw(image)
+    for k, colour in enumerate([(230, 80, 60), (240, 200, 60), (80, 200, 120), (60, 160, 230)]):
+        draw.rectangle([0, 40 + 44 * k, 511, 62 + 44 * k], fill=colour)
+    for x in range(0, 512, 32):
+        draw.line([x, 0, x, 255], fill=(255, 255, 255), width=2)
+    draw.text((200, 10), "renderer", fill=(255, 255, 255))
+    rows, columns = 48, 96
+    theta, phi = np.meshgrid(np.linspace(0, np.pi, rows + 1), np.linspace(0, 2 * np.pi, columns + 1), indexing="ij")
+    positions = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), np.sin(theta) * np.cos(phi)], -1).reshape(-1, 3)
+    uvs = np.stack([phi / (2 * np.pi), 1 - theta / np.pi], -1).reshape(-1, 2)   # v = 0 at the bottom
+    index = np.arange((rows + 1) * (columns + 1)).reshape(rows + 1, columns + 1)
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, :-1], index[1:, 1:]
+    faces = np.concatenate([np.stack([a, c, d], -1).reshape(-1, 3), np.stack([a, d, b], -1).reshape(-1, 3)])
+    globe = renderer.Mesh(positions, faces, normals=positions, uvs=uvs)
+    return {
+        "camera": {"eye": [2.2, 1.2, 2.2], "target": [0.0, 0.0, 0.0], "fovy": 40},
+        "lights": [{"type": "directional", "direction": [-1.0, -0.5, -0.6], "specular": [0.5, 0.5, 0.5]}],
+        "ambient": [0.25, 0.25, 0.25],
+        "materials": {"map": {"ambient": [1, 1, 1], "diffuse": [1, 1, 1], "specular": [0.3, 0.3, 0.3],
+                              "texture": np.asarray(image), "texture_filter": "mipmap"}},
+        "objects": [{"mesh": globe, "material": "map"}],
+    }
+
+
 def main() -> None:
     OUT.mkdir(exist_ok=True)
     renderer.render(scenes_dir() / "teapot.toml", 640, 480).save(OUT / "teapot.png")
@@ -41,6 +71,7 @@ def main() -> None:
         # 3 x 3 segments a patch: where per-vertex lighting visibly loses the highlight
         renderer.render(coarse_teapot(shading), 480, 360).save(OUT / f"teapot_coarse_{shading}.png")
     renderer.render(vertex_coloured_torus(), 480, 320).save(OUT / "vertex_colors.png")
+    renderer.render(textured_globe(), 480, 320).save(OUT / "textured.png")
 
 
 if __name__ == "__main__":
