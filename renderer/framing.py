@@ -95,8 +95,8 @@ def framing_camera(bounds, width: int, height: int, fovy: float = DEFAULT_FOVY) 
 
 
 def mesh_file_scene(path, width: int, height: int, *, eye=None, target=None, fovy=None) -> Scene:
-    """The scene `renderer render model.obj` draws: the file's mesh (with its vertex colours) in
-    MATERIAL under LIGHTS, framed by framing_camera; eye, target and fovy override the view
+    """The scene `renderer render model.obj` draws: the file's mesh with its own materials and
+    vertex colours (MATERIAL where it has none) under LIGHTS, framed by framing_camera; eye, target and fovy override the view
     (near and far follow the eye; a given eye without a target looks at the box's centre)."""
     source = load_geometry(path, "scene")
     bounds = np.stack([source.positions.min(axis=0), source.positions.max(axis=0)])
@@ -109,4 +109,4 @@ def mesh_file_scene(path, width: int, height: int, *, eye=None, target=None, fov
         radius = float(np.linalg.norm(bounds[1] - bounds[0])) / 2 or 1.0
         camera = _clip_planes(camera, bounds.mean(axis=0), radius)
     return Scene(background=BACKGROUND, ambient=AMBIENT, camera=camera, lights=LIGHTS,
-                 materials={"model": MATERIAL}, objects=(SceneObject(mesh=source, material="model"),))
+                 materials={"default": MATERIAL}, objects=(SceneObject(mesh=source),))

@@ -57,9 +57,9 @@ class Mesh:
     Two meshes with equal arrays are equal (== and hash compare the content key).
     """
 
-    __slots__ = ("positions", "faces", "normals", "colors", "uvs", "key")
+    __slots__ = ("positions", "faces", "normals", "colors", "uvs", "groups", "materials", "key")
 
-    def __init__(self, positions, faces, normals=None, colors=None, uvs=None):
+    def __init__(self, positions, faces, normals=None, colors=None, uvs=None, *, groups=None, materials=()):
         positions = _floats(positions, "positions", (3,))
         if largest_magnitude(positions) > COORD_MAX:
             raise SceneError(f"positions: coordinates must be within +-{COORD_MAX:g} (the float32 range "
@@ -79,16 +79,27 @@ class Mesh:
             colors = _colors(colors, n)
         if uvs is not None:
             uvs = _floats(uvs, "uvs", (2,), n)
+        # A file's materials: piece g is the faces with groups == g, drawn with materials[g]
+        # (a FileMaterial) unless the object names a material of its own.
+        materials = tuple(materials)
+        if groups is not None:
+            groups = np.asarray(groups, dtype=np.int64).reshape(-1)
+            if len(groups) != len(faces) or (len(groups) and (groups.min() < 0 or groups.max() >= len(materials))):
+                raise SceneError(f"groups: expected one index into materials ({len(materials)}) per face")
         digest = hashlib.blake2b(digest_size=16)
-        for name, array in (("p", positions), ("f", faces), ("n", normals), ("c", colors), ("t", uvs)):
+        for name, array in (("p", positions), ("f", faces), ("n", normals), ("c", colors), ("t", uvs), ("g", groups)):
             if array is not None:
                 digest.update(name.encode() + str(array.shape).encode() + array.tobytes())
+        for material in materials:
+            digest.update(material.key.encode())
         set_ = object.__setattr__
         set_(self, "positions", _frozen(positions))
         set_(self, "faces", _frozen(faces))
         set_(self, "normals", None if normals is None else _frozen(normals))
         set_(self, "colors", None if colors is None else _frozen(colors))
         set_(self, "uvs", None if uvs is None else _frozen(uvs))
+        set_(self, "groups", None if groups is None else _frozen(groups))
+        set_(self, "materials", materials)
         set_(self, "key", digest.hexdigest())
 
     def __setattr__(self, name, value):
@@ -192,8 +203,11 @@ def _uvs(loaded) -> np.ndarray | None:
 
 def _one(loaded) -> Mesh:
     normals = file_normals(loaded)
+    material = file_material(getattr(getattr(loaded, "visual", None), "material", None))
     return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces), normals=normals,
-                colors=_vertex_colors(loaded), uvs=_uvs(loaded))
+                colors=_vertex_colors(loaded), uvs=_uvs(loaded),
+                groups=None if material is None else np.zeros(len(loaded.faces), np.int64),
+                materials=() if material is None else (material,))
 
 
 def from_trimesh(loaded) -> Mesh:
@@ -216,8 +230,8 @@ def from_trimesh(loaded) -> Mesh:
 
 
 def _concatenate(pieces: list[Mesh]) -> Mesh:
-    """One Mesh of several; an attribute only some pieces have is dropped for all (normals are
-    then computed, colours are white where a piece had none)."""
+    """One Mesh of several: normals only if every piece has them (else all are computed),
+    colours white and texture coordinates zero where a piece has none, one group per material."""
     offsets = np.cumsum([0] + [len(p.positions) for p in pieces[:-1]])
     faces = np.concatenate([p.faces + o for p, o in zip(pieces, offsets)])
     positions = np.concatenate([p.positions for p in pieces])
@@ -227,8 +241,20 @@ def _concatenate(pieces: list[Mesh]) -> Mesh:
     if any(p.colors is not None for p in pieces):
         colors = np.concatenate([p.colors if p.colors is not None else np.ones((len(p.positions), 4))
                                  for p in pieces])
-    uvs = np.concatenate([p.uvs for p in pieces]) if all(p.uvs is not None for p in pieces) else None
-    return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs)
+    uvs = None
+    if any(p.uvs is not None for p in pieces):   # zeros where a piece has none (it samples no texture)
+        uvs = np.concatenate([p.uvs if p.uvs is not None else np.zeros((len(p.positions), 2)) for p in pieces])
+    # One piece per distinct material; a piece without one gets the renderer's default material.
+    materials, groups = [], []
+    for p in pieces:
+        material = p.materials[0] if p.materials else FileMaterial()
+        if material not in materials:
+            materials.append(material)
+        groups.append(np.full(len(p.faces), materials.index(material)))
+    if not any(p.materials for p in pieces):
+        return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs)
+    return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs, groups=np.concatenate(groups),
+                materials=materials)
 
 
 MAX_TEXTURE_SIDE = limits.MAX_TEXTURE_SIDE
@@ -284,3 +310,99 @@ class Texture:
 def is_image_input(value) -> bool:
     """A Texture, a NumPy array or a PIL image (checked without importing PIL)."""
     return isinstance(value, (Texture, np.ndarray)) or type(value).__module__.startswith("PIL.")
+
+
+class FileMaterial:
+    """A material a mesh file (or a trimesh object) carries, in the renderer's terms: the fields
+    of scene.Material (defaults where the file is silent) and an optional Texture. Keyed by content."""
+
+    __slots__ = ("ambient", "diffuse", "specular", "emissive", "shininess", "alpha", "texture", "key")
+    texture_filter = "mipmap"         # as scene.Material's defaults
+    texture_wrap = "repeat"
+
+    def __init__(self, ambient=(0.2, 0.2, 0.2), diffuse=(0.8, 0.8, 0.8), specular=(0.0, 0.0, 0.0),
+                 emissive=(0.0, 0.0, 0.0), shininess=32.0, alpha=1.0, texture=None):
+        values = {}
+        for name, value, size in (("ambient", ambient, 3), ("diffuse", diffuse, 3), ("specular", specular, 3),
+                                  ("emissive", emissive, 3), ("shininess", shininess, 1), ("alpha", alpha, 1)):
+            array = np.asarray(value, dtype=np.float64).reshape(-1)
+            if array.size == 1 and size == 3:
+                array = np.repeat(array, 3)          # MTL allows one number for a grey
+            if array.size != size or not np.isfinite(array).all() or (array < 0).any():
+                raise SceneError(f"material {name}: expected {size} finite numbers >= 0, got {value!r}")
+            values[name] = tuple(float(x) for x in array) if size == 3 else float(array[0])
+        values["shininess"] = min(values["shininess"], 1e6)
+        values["alpha"] = min(values["alpha"], 1.0)
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "texture", texture)
+        text = repr(sorted(values.items())) + (texture.key if texture is not None else "")
+        object.__setattr__(self, "key", hashlib.blake2b(text.encode(), digest_size=16).hexdigest())
+
+    def __setattr__(self, name, value):
+        raise AttributeError("FileMaterial is immutable")
+
+    def __eq__(self, other):
+        return isinstance(other, FileMaterial) and other.key == self.key
+
+    def __hash__(self):
+        return hash(self.key)
+
+    def __repr__(self):
+        return f"FileMaterial(diffuse={self.diffuse}, texture={self.texture!r})"
+
+
+def _mtl_numbers(kwargs: dict, key: str):
+    value = kwargs.get(key)
+    if value is None:
+        return None
+    try:
+        return [float(x) for x in (value if isinstance(value, (list, tuple)) else [value])]
+    except (TypeError, ValueError):
+        return None
+
+
+def file_material(material) -> FileMaterial | None:
+    """A trimesh material as a FileMaterial, or None for none (or trimesh's invented default).
+
+    OBJ/MTL (trimesh's SimpleMaterial keeps the MTL's own numbers in .kwargs): Ka, Kd, Ks, Ns,
+    Ke, alpha from d or 1 - Tr, map_Kd. glTF (PBRMaterial): baseColorFactor and baseColorTexture
+    into ambient and diffuse (and alpha), emissiveFactor, and metallic-roughness as
+    ks = 0.04 (1 - metallic) + baseColor metallic, shininess = 2 / roughness^4 - 2 (at most 1e6)."""
+    if material is None:
+        return None
+    kind = type(material).__name__
+    if kind == "SimpleMaterial":
+        kwargs = getattr(material, "kwargs", {}) or {}
+        image = getattr(material, "image", None)
+        if not kwargs and image is None:
+            return None                   # trimesh's default material: the file named none
+        fields = {}
+        for key, name in (("ka", "ambient"), ("kd", "diffuse"), ("ks", "specular"), ("ke", "emissive")):
+            numbers = _mtl_numbers(kwargs, key)
+            if numbers:
+                fields[name] = numbers[:3] if len(numbers) >= 3 else numbers[:1]
+        shininess = _mtl_numbers(kwargs, "ns")
+        if shininess:
+            fields["shininess"] = shininess[0]
+        d, tr = _mtl_numbers(kwargs, "d"), _mtl_numbers(kwargs, "tr")
+        if d:
+            fields["alpha"] = d[0]
+        elif tr:
+            fields["alpha"] = 1.0 - tr[0]
+        texture = Texture(image) if image is not None else None
+        return FileMaterial(**fields, texture=texture)
+    if kind == "PBRMaterial":
+        base = np.asarray(material.baseColorFactor if material.baseColorFactor is not None else [255] * 4,
+                          dtype=np.float64)
+        base = base / 255.0 if base.max() > 1.0 or np.asarray(material.baseColorFactor).dtype == np.uint8 else base
+        metallic = float(material.metallicFactor) if material.metallicFactor is not None else 1.0
+        roughness = float(material.roughnessFactor) if material.roughnessFactor is not None else 1.0
+        emissive = material.emissiveFactor if material.emissiveFactor is not None else (0.0, 0.0, 0.0)
+        specular = 0.04 * (1 - metallic) + base[:3] * metallic
+        shininess = 2.0 / max(roughness, 1e-3) ** 4 - 2.0
+        image = material.baseColorTexture
+        return FileMaterial(ambient=base[:3], diffuse=base[:3], specular=specular, emissive=emissive,
+                            shininess=max(shininess, 0.0), alpha=float(base[3]) if len(base) > 3 else 1.0,
+                            texture=Texture(image) if image is not None else None)
+    return None

@@ -325,6 +325,16 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
                 uvs=None if uvs is None else uvs[source_vertex])
 
 
+def select_faces(mesh: Mesh, chosen: np.ndarray) -> Mesh:
+    """The triangles `chosen` (a boolean mask) of a Mesh with only the vertices they use."""
+    indices = mesh.indices[chosen].astype(np.int64)
+    used, compact = np.unique(indices, return_inverse=True)
+    pick = lambda a: None if a is None else a[used]   # noqa: E731
+    return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3),
+                closed=is_closed(mesh.positions[used], compact.reshape(-1, 3)),
+                colors=pick(mesh.colors), uvs=pick(mesh.uvs))
+
+
 def load_texture(path: str | Path, field_path: str = "texture") -> geometry.Texture:
     """An image file (any format Pillow reads) as a Texture; a regular file of at most
     MAX_MESH_FILE_BYTES, its size checked from the header before the pixels are decoded."""

@@ -148,30 +148,53 @@ class MeshCache:
         return len(self._meshes)
 
 
+def object_source(obj, index: int, cache: MeshCache):
+    """The geometry.Mesh of a mesh file (read once per path, modification time and size) or
+    from Python; None for built-ins and Bezier objects."""
+    if isinstance(obj.mesh, geometry.Mesh):
+        return obj.mesh
+    if obj.mesh is None or obj.mesh in ("plane", "cube", "sphere"):
+        return None
+    path = Path(obj.mesh)
+    try:
+        stat = path.stat()
+    except OSError as error:
+        raise SceneError(f"objects[{index}].mesh: file not found: {path}") from error
+    return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
+                     lambda: meshes.load_geometry(path, f"objects[{index}].mesh"))
+
+
+def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]:
+    """(mesh, material, name) for each piece the object draws: one per material of its file
+    when the object names no material, else the whole mesh with the named (or default) one."""
+    source = object_source(obj, index, cache) if obj.material is None else None
+    if source is None or not source.materials:
+        name = obj.material or "default"
+        return [(mesh, scene.materials[name], name)]
+    pieces = []
+    for group, material in enumerate(source.materials):
+        chosen = source.groups == group
+        piece = cache.get(("piece", mesh.key, group), lambda: meshes.select_faces(mesh, chosen))
+        pieces.append((piece, material, f"file material {group}"))
+    return pieces
+
+
 def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width, height,
                 reverse_z: bool = False, cull: bool = True) -> meshes.Mesh | None:
     """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache;
     None for a Bezier object whose every patch lies outside the view (only when cull)."""
     field = f"objects[{index}]"
-    options = (obj.crease_angle, obj.fix_winding)
-    if isinstance(obj.mesh, geometry.Mesh):      # from Python: keyed by its content hash
-        return cache.get(("data", obj.mesh.key) + options,
-                         lambda: meshes.build_mesh(obj.mesh, *options))
+    source = object_source(obj, index, cache)
+    if source is not None:                   # files and Python geometry: one path, keyed by content
+        options = (obj.crease_angle, obj.fix_winding)
+        return cache.get(("data", source.key) + options, lambda: meshes.build_mesh(source, *options))
     if obj.mesh is not None:
         if obj.mesh == "plane":
             return cache.get(("plane",), meshes.plane)
         if obj.mesh == "cube":
             return cache.get(("cube",), meshes.cube)
-        if obj.mesh == "sphere":
-            segments = obj.segments or 32
-            return cache.get(("sphere", segments), lambda: meshes.sphere(segments))
-        path = Path(obj.mesh)
-        try:
-            stat = path.stat()
-        except OSError as error:
-            raise SceneError(f"{field}.mesh: file not found: {path}") from error
-        return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size) + options,
-                         lambda: meshes.load_mesh_file(path, f"{field}.mesh", *options))
+        segments = obj.segments or 32
+        return cache.get(("sphere", segments), lambda: meshes.sphere(segments))
     return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z, cull=cull)
 
 
@@ -249,20 +272,20 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
         limits.check_triangles(f"objects[{index}]", triangles, "triangles in the frame up to this object")
-        if object_shading == "flat":
-            base = mesh
-            mesh = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
-        material = scene.materials[obj.material]
-        texture = material_texture(material, obj.material, cache)
-        if texture is not None and mesh.uvs is None:
-            raise SceneError(f"objects[{index}].material: {obj.material!r} has a texture, but the object's mesh "
-                             f"has no texture coordinates (uvs)")
-        draw = DrawItem(mesh=mesh, shading=object_shading, two_sided=obj.two_sided,
-                        cull_back=mesh.closed and not obj.two_sided,
-                        mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
-                        material=eye_material(material, texture),
-                        model_view=model_view, mvp=mvp, normal_matrix=normal_matrix)
-        (transparent if draw.transparent else opaque).append(draw)
+        for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
+            if object_shading == "flat":
+                base = piece
+                piece = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
+            texture = material_texture(material, name, cache)
+            if texture is not None and piece.uvs is None:
+                raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
+                                 f"has no texture coordinates (uvs)")
+            draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided,
+                            cull_back=piece.closed and not obj.two_sided,
+                            mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
+                            material=eye_material(material, texture),
+                            model_view=model_view, mvp=mvp, normal_matrix=normal_matrix)
+            (transparent if draw.transparent else opaque).append(draw)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),
         projection=projection, view=view, lights=lights, global_ambient=np.asarray(scene.ambient, float),

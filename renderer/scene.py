@@ -547,11 +547,13 @@ class SceneObject:
     built-in sphere; subdivisions / tolerance (world units) / tolerance_px
     (pixels) choose how a Bezier surface is tessellated, at most one of them.
     crease_angle (degrees, 0..180; None: 30 where the mesh has no normals of its own) and
-    fix_winding are for mesh files and meshes from Python.
+    fix_winding are for mesh files and meshes from Python. material None (the default) draws
+    each piece of a mesh file (or trimesh.Scene) with its own material, and anything else with
+    the scene's "default" material; a name overrides the file's materials.
     """
     mesh: Any = None
     bezier: str | None = None
-    material: str = "default"
+    material: str | None = None
     shading: str = "phong"
     two_sided: bool = False
     translate: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -577,7 +579,7 @@ class SceneObject:
         else:
             _set(self, "bezier", _file_source(self.bezier, "bezier", BUILTIN_BEZIERS,
                                               BEZIER_EXTENSIONS, "bezier"))
-        if not isinstance(self.material, str) or not self.material:
+        if self.material is not None and (not isinstance(self.material, str) or not self.material):
             raise _err("material", f"expected a material name, got {_show(self.material)}")
         _set(self, "shading", _choice(self.shading, SHADINGS, "shading"))
         _set(self, "two_sided", _flag(self.two_sided, "two_sided"))
@@ -649,7 +651,9 @@ class SceneObject:
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = ({"mesh": self.mesh} if self.mesh is not None
                              else {"bezier": self.bezier})
-        d.update(material=self.material, shading=self.shading, two_sided=self.two_sided,
+        if self.material is not None:
+            d["material"] = self.material
+        d.update(shading=self.shading, two_sided=self.two_sided,
                  translate=list(self.translate), rotate=list(self.rotate),
                  scale=list(self.scale))
         for name in ("segments", "subdivisions", "tolerance", "tolerance_px", "crease_angle"):
@@ -709,7 +713,7 @@ class Scene:
         objects = self._sequence(self.objects, "objects", SceneObject)
         limits.check_at_most("objects", len(objects), limits.MAX_OBJECTS, "MAX_OBJECTS", "objects")
         for i, obj in enumerate(objects):
-            if obj.material not in materials:
+            if obj.material is not None and obj.material not in materials:
                 raise _err(f"objects[{i}].material",
                            f"unknown material {_show(obj.material)} "
                            f"(defined: {_cut(', '.join(_key(m) for m in sorted(materials)))})")

@@ -265,7 +265,8 @@ def test_defaults() -> None:
            ((1.0, 0.0, 0.0), 30.0, 10.0, "world")
 
     obj = Scene.from_dict({"objects": [{"mesh": "cube"}]}).objects[0]
-    assert (obj.material, obj.shading, obj.two_sided) == ("default", "phong", False)
+    # material None: a file's own materials, else the scene's "default" (issue 11)
+    assert (obj.material, obj.shading, obj.two_sided) == (None, "phong", False)
     assert (obj.translate, obj.rotate, obj.scale) == \
            ((0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (1.0, 1.0, 1.0))
     assert (obj.bezier, obj.segments, obj.subdivisions, obj.tolerance, obj.tolerance_px) == \
