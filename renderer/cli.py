@@ -64,7 +64,13 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--backend", choices=BACKENDS, default=None,
                         help="egl or osmesa (the GPU), or reference (NumPy); default: $RENDERER_GL_BACKEND or auto: EGL, then OSMesa")
     render.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
-    render.add_argument("--depth", metavar="OUT.npy", help="also write window depth (H, W) float32")
+    render.add_argument("--depth", metavar="D.npy", help="also write window depth (H, W) float32")
+    render.add_argument("--linear-depth", metavar="L.npy",
+                        help="also write the eye-space distance along the view axis (H, W) float32, inf on background")
+    render.add_argument("--normal", metavar="N.png|N.npy",
+                        help="also write world-space normals: .png as n * 0.5 + 0.5 (8 bits), .npy (H, W, 3) float32")
+    render.add_argument("--object-id", metavar="ID.png|ID.npy",
+                        help="also write object IDs (k + 1 for objects[k], 0 background): .png 16-bit, .npy int32")
     render.add_argument("--require-gpu", action="store_true", help="fail instead of rendering in software")
     render.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position (overrides the scene's)")
     render.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point the camera looks at")
@@ -142,26 +148,28 @@ def _as_options(error: RendererError) -> RendererError:
     return error
 
 
-def _cmd_render(args) -> int:
-    import numpy as np
+# The render command's outputs besides -o: (option, args attribute, output name of renderer.outputs).
+_OUTPUT_OPTIONS = (("--depth", "depth", "depth"), ("--linear-depth", "linear_depth", "linear_depth"),
+                   ("--normal", "normal", "normal"), ("--object-id", "object_id", "object_id"))
 
-    from .frame import encode_image, image_format
+
+def _cmd_render(args) -> int:
+    from .frame import encode_image, image_format, output_encoder
     from .scene import as_scene
 
     image_type = image_format(args.output, "--output")
-    if args.depth is not None and not args.depth.lower().endswith(".npy") and args.depth != "-":
-        from .errors import OutputError
-
-        raise OutputError(f"--depth: writes a NumPy .npy file; give a name ending in .npy "
-                          f"(or - for standard output), got {args.depth[:100]!r}")
+    given = [(option, getattr(args, attribute), name) for option, attribute, name in _OUTPUT_OPTIONS
+             if getattr(args, attribute) is not None]
+    encoders = {name: output_encoder(name, path, option) for option, path, name in given}   # by extension
     with contextlib.ExitStack() as stack:
-        output, depth_output = _outputs(stack, ("--output", args.output), ("--depth", args.depth))
+        output, *claimed = _outputs(stack, ("--output", args.output), *[(option, path) for option, path, _ in given])
         scene = _render_scene(args)                    # the scene file, before a context exists
         # The size is checked against the GPU's maxima first, then mesh and patch files are read.
         with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
-            frame = renderer.render(scene, shading=args.shading, outputs=("color", "depth") if args.depth else None)
-        if depth_output is not None:
-            depth_output.commit(lambda handle: np.save(handle, frame.depth))
+            frame = renderer.render(scene, shading=args.shading, outputs=("color", *encoders))
+        for (_, _, name), claim in zip(given, claimed):
+            array = getattr(frame, name)
+            claim.commit(lambda handle, encode=encoders[name], array=array: encode(array, handle))
         output.commit(lambda handle: encode_image(frame.color, handle, image_type))
     # With the image on standard output, the note goes to standard error.
     print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})",

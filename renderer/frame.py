@@ -1,8 +1,9 @@
-"""The Frame (colour, optional depth, provenance) and how images reach files.
+"""The Frame (the outputs asked for, provenance) and how its arrays reach files.
 
-Images are (H, W, 4) uint8 with row 0 at the top; depth is window depth in [0, 1] as
-float32. Outputs are claimed before rendering (OutputFile: regular files only, symlinks
-written through, formats by extension) and written atomically.
+Images are (H, W, 4) uint8 with row 0 at the top; every other output (renderer.outputs) is
+None unless asked for. Outputs are claimed before rendering (OutputFile: regular files only,
+symlinks written through, formats by extension) and written atomically: colour in an image
+format, normals as PNG (n * 0.5 + 0.5) or .npy, object IDs as 16-bit PNG or .npy, depths as .npy.
 """
 from __future__ import annotations
 
@@ -25,6 +26,9 @@ from .errors import OutputError
 class Frame:
     color: np.ndarray                      # (H, W, 4) uint8, row 0 = top
     depth: np.ndarray | None = None        # (H, W) float32 window depth, or None
+    linear_depth: np.ndarray | None = None # (H, W) float32 eye-space distance (inf on background), or None
+    normal: np.ndarray | None = None       # (H, W, 3) float32 world-space unit normals (0 on background), or None
+    object_id: np.ndarray | None = None    # (H, W) int32: k + 1 where scene.objects[k] is seen, 0 on background
     gl_renderer: str = ""                  # GL_RENDERER of the context that made it
     projection: np.ndarray = field(default_factory=lambda: np.eye(4))  # (4, 4) float64
     reverse_z: bool = False                # depth holds n/z (cleared to 0) instead of [0,1] GL depth
@@ -38,31 +42,37 @@ class Frame:
     def height(self) -> int:
         return int(self.color.shape[0])
 
-    def linear_depth(self) -> np.ndarray:
-        """Eye-space distance along the view axis, (H, W) float64; inf where nothing was drawn.
-
-        Inverts the projection's depth rows, so it holds for perspective, frustum and
-        ortho alike: z_ndc = (P22 z_e + P23) / (P32 z_e + P33) solved for z_e.
-        """
-        if self.depth is None:
-            raise ValueError("depth: this frame was rendered without the \"depth\" output")
-        d = self.depth.astype(np.float64)
-        P = self.projection
-        if self.reverse_z:
-            background = d <= 0.0
-            z_ndc = d                      # [0, 1] clip range (glClipControl ZERO_TO_ONE)
-        else:
-            background = d >= 1.0
-            z_ndc = 2.0 * d - 1.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z_eye = (P[2, 3] - z_ndc * P[3, 3]) / (z_ndc * P[3, 2] - P[2, 2])
-        dist = -z_eye
-        dist[background] = np.inf
-        return dist
-
     def save(self, path: str | os.PathLike) -> Path:
         """Write the colour image in the format its extension names (IMAGE_FORMATS); atomically."""
         return save_image(self.color, path)
+
+    def _repr_png_(self) -> bytes:
+        """The colour image as PNG bytes: Jupyter shows a Frame as its picture."""
+        buffer = io.BytesIO()
+        encode_image(self.color, buffer, "PNG")
+        return buffer.getvalue()
+
+
+def linear_depth_from(depth: np.ndarray, projection: np.ndarray, reverse_z: bool) -> np.ndarray:
+    """Eye-space distance along the view axis, (H, W) float32, from read-back window depth;
+    inf where nothing was drawn (the cleared depth). The "linear_depth" output, on every backend.
+
+    Inverts the projection's depth rows, so it holds for perspective, frustum and ortho alike:
+    z_ndc = (P22 z_e + P23) / (P32 z_e + P33) solved for z_e, in float64.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    P = projection
+    if reverse_z:
+        background = d <= 0.0
+        z_ndc = d                          # [0, 1] clip range (glClipControl ZERO_TO_ONE)
+    else:
+        background = d >= 1.0
+        z_ndc = 2.0 * d - 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_eye = (P[2, 3] - z_ndc * P[3, 3]) / (z_ndc * P[3, 2] - P[2, 2])
+    dist = -z_eye
+    dist[background] = np.inf
+    return dist.astype(np.float32)
 
 
 # Extension -> Pillow format. JPEG has no alpha channel: it is dropped there.
@@ -275,3 +285,64 @@ def load_png(path: str | os.PathLike, field: str = "image") -> np.ndarray:
     data = read_regular(path, field, error=ValueError)
     with Image.open(io.BytesIO(data)) as img:
         return np.asarray(img.convert("RGBA")).copy()
+
+
+def normal_image(normal: np.ndarray) -> np.ndarray:
+    """World-space normals (H, W, 3) as an 8-bit RGB image: round((n * 0.5 + 0.5) * 255), so a
+    component of -1 is 0, 0 is 128 (the background's (0, 0, 0) is (128, 128, 128)) and 1 is 255."""
+    return np.rint(np.clip(np.asarray(normal, np.float64) * 0.5 + 0.5, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def encode_npy(array: np.ndarray, handle) -> None:
+    """NumPy's .npy, the dtype kept (float32 normals and depths, int32 IDs)."""
+    np.save(handle, array)
+
+
+def encode_normal_png(normal: np.ndarray, handle) -> None:
+    encode_image(normal_image(normal), handle, "PNG")
+
+
+def encode_id_png(object_id: np.ndarray, handle) -> None:
+    """(H, W) object IDs as a 16-bit greyscale PNG (Pillow mode "I;16")."""
+    from PIL import Image
+
+    ids = np.asarray(object_id)
+    if ids.ndim != 2 or (ids.size and (ids.min() < 0 or ids.max() > 0xFFFF)):
+        raise ValueError(f"object_id: a 16-bit PNG holds (H, W) values in [0, 65535], got shape {ids.shape}")
+    Image.fromarray(np.ascontiguousarray(ids.astype("<u2"))).save(handle, format="PNG")   # uint16: "I;16"
+
+
+# How each output other than colour (IMAGE_FORMATS) is written: what the file is, and its
+# encoder by extension; "-" (standard output) writes the first.
+OUTPUT_ENCODINGS = {
+    "depth": ("a NumPy .npy file", {".npy": encode_npy}),
+    "linear_depth": ("a NumPy .npy file", {".npy": encode_npy}),
+    "normal": ("a PNG (n * 0.5 + 0.5, 8 bits) or a NumPy .npy file",
+               {".png": encode_normal_png, ".npy": encode_npy}),
+    "object_id": ("a 16-bit PNG or a NumPy .npy file", {".png": encode_id_png, ".npy": encode_npy}),
+}
+
+
+def output_encoder(name: str, path: str | os.PathLike, field: str = "path"):
+    """encode(array, binary_file) for output `name` written to `path`, by its extension
+    (OUTPUT_ENCODINGS); OutputError naming `field` for any other extension."""
+    what, encoders = OUTPUT_ENCODINGS[name]
+    text = os.fspath(path)
+    if text == STDOUT:
+        return next(iter(encoders.values()))
+    suffix = os.path.splitext(text)[1].lower()
+    if suffix not in encoders:
+        raise OutputError(f"{field}: writes {what}; give a name ending in {' or '.join(encoders)} "
+                          f"(or - for standard output), got {text[:100]!r}")
+    return encoders[suffix]
+
+
+def save_output(frame: Frame, name: str, path: str | os.PathLike, field: str = "path") -> Path:
+    """Write output `name` of `frame` to `path` in the format its extension names, atomically."""
+    if name == "color":
+        return save_image(frame.color, path, field)
+    encode = output_encoder(name, path, field)
+    array = getattr(frame, name)
+    if array is None:
+        raise ValueError(f"{name}: this frame was rendered without the {name!r} output")
+    return atomic_write(path, lambda handle: encode(array, handle), field)

@@ -39,7 +39,25 @@ flat in vec4 v_color_back;
 #endif
 #endif
 
+#if defined(OUT_NORMAL) || defined(OUT_OBJECT_ID)
+// More outputs from the same draw (renderer/outputs.py): each define's value is its location,
+// the index of its colour attachment.
+layout(location = 0) out vec4 f_color;
+#else
 out vec4 f_color;
+#endif
+#ifdef OUT_NORMAL
+#ifdef SHADING_FLAT
+flat in vec3 v_world_normal;
+#else
+in vec3 v_world_normal;
+#endif
+layout(location = OUT_NORMAL) out vec4 f_normal;
+#endif
+#ifdef OUT_OBJECT_ID
+uniform int u_object_id;       // k + 1 for scene.objects[k]
+layout(location = OUT_OBJECT_ID) out int f_object_id;
+#endif
 
 void main() {
 #if defined(SHADING_PHONG)
@@ -71,5 +89,17 @@ void main() {
     vec4 t = texture(u_texture, v_uv);
     f_color = vec4(clamp(f_color.rgb * t.rgb + added, 0.0, 1.0), f_color.a * t.a);
 #endif
+#endif
+#ifdef OUT_NORMAL
+    vec3 world_normal = safe_normalize(v_world_normal);
+#ifdef TWO_SIDED
+    if (!gl_FrontFacing) world_normal = -world_normal;
+#endif
+    // Alpha 1: a transparent draw's blend (SRC_ALPHA, ONE_MINUS_SRC_ALPHA) replaces the normal
+    // of the surface behind it instead of mixing the two (integer IDs never blend).
+    f_normal = vec4(world_normal, 1.0);
+#endif
+#ifdef OUT_OBJECT_ID
+    f_object_id = u_object_id;
 #endif
 }
