@@ -53,7 +53,8 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     render = commands.add_parser("render", help="render a scene file to an image")
-    render.add_argument("scene", nargs="?", help="scene .toml (default: the Utah teapot shipped in scenes/)")
+    render.add_argument("scene", nargs="?", help="scene .toml, or a mesh file (.obj .stl .ply .off .glb .gltf) "
+                                                 "framed and lit by default (default: the Utah teapot shipped in scenes/)")
     render.add_argument("-o", "--output", required=True,
                         help="image to write; the extension picks the format (.png, .jpg/.jpeg, "
                              ".webp, .tif/.tiff); - writes PNG to standard output")
@@ -75,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="render N frames orbiting the target about the up axis into an animation "
                              "(-o .gif, .webp, .png as APNG, or .mp4 with renderer[video]); frame 0 is the still")
     render.add_argument("--fps", type=float, default=None, help="turntable frames per second (default 25: GIF counts in hundredths of a second)")
+    render.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position (overrides the scene's)")
+    render.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point the camera looks at")
+    render.add_argument("--fovy", type=float, metavar="DEGREES", help="vertical field of view (perspective cameras)")
 
     info = commands.add_parser("info", help="print the GL backend and renderer")
     info.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None)
@@ -185,7 +189,7 @@ def _cmd_render(args) -> int:
     encoders = {name: output_encoder(name, path, option) for option, path, name in given}   # by extension
     with contextlib.ExitStack() as stack:
         output, *claimed = _outputs(stack, ("--output", args.output), *[(option, path) for option, path, _ in given])
-        scene = as_scene(_scene_path(args.scene))      # the scene file, before a context exists
+        scene = _render_scene(args)                    # the scene file, before a context exists
         # The size is checked against the GPU's maxima first, then mesh and patch files are read.
         with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
             frame = renderer.render(scene, shading=args.shading, outputs=("color", *encoders))
@@ -203,7 +207,6 @@ def _render_turntable(args) -> int:
     """--turntable N: renderer.orbit's N views (view 0 the scene's own camera) as one animation."""
     from . import limits
     from .animation import check_animation_path, check_fps, write_animation
-    from .scene import as_scene
     from .views import check_views, orbit
 
     for option, attribute, name in _OUTPUT_OPTIONS:
@@ -216,7 +219,7 @@ def _render_turntable(args) -> int:
     limits.check_animation(args.turntable, args.width, args.height)
     with contextlib.ExitStack() as stack:
         output, = _outputs(stack, ("--output", args.output))
-        scene = as_scene(_scene_path(args.scene))        # the scene file, before a context exists
+        scene = _render_scene(args)                      # the scene file, before a context exists
         cameras = orbit(scene, args.turntable)
         with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
             frames = [frame.color for frame in renderer.render_views(scene, cameras, shading=args.shading)]
@@ -247,6 +250,37 @@ def _cmd_batch(args) -> int:
     count = len(args.scenes)
     print(f"wrote {args.out}: {count} scene{'s' if count > 1 else ''}, {result.summary()}")
     return 0
+
+
+_CAMERA_OPTIONS = ("eye", "target", "fovy")
+
+
+def _render_scene(args):
+    """The scene to render: a .toml file, or a mesh file framed by renderer.framing; --eye,
+    --target and --fovy replace the camera's values either way (errors name the option)."""
+    from dataclasses import replace
+
+    from .errors import SceneError
+    from .scene import MESH_EXTENSIONS, as_scene
+
+    path = _scene_path(args.scene)
+    given = {name: getattr(args, name) for name in _CAMERA_OPTIONS if getattr(args, name) is not None}
+    try:
+        if path.suffix.lower() in MESH_EXTENSIONS:
+            from .framing import mesh_file_scene
+
+            return mesh_file_scene(path, args.width, args.height, **given)
+        scene = as_scene(path)
+        if not given:
+            return scene
+        return replace(scene, camera=replace(scene.camera, **{k: tuple(v) if k != "fovy" else v
+                                                              for k, v in given.items()}))
+    except SceneError as error:
+        message = str(error)
+        for name in _CAMERA_OPTIONS:
+            if message.startswith(f"camera.{name}: ") and name in given:
+                raise SceneError(f"--{name}: " + message.split(": ", 1)[1]) from None
+        raise
 
 
 def _cmd_info(args) -> int:

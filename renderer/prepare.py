@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import limits
+from . import geometry, limits
 from . import mesh as meshes
 from .bezier_objects import bezier_mesh
 from . import transforms
@@ -47,7 +47,8 @@ class DrawItem:
 
     @property
     def transparent(self) -> bool:
-        return self.material.alpha < 1.0
+        texture = self.material.texture
+        return self.material.alpha < 1.0 or self.mesh.translucent or (texture is not None and texture.translucent)
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,6 +74,10 @@ class PreparedFrame:
             defines["HAS_SPECULAR"] = True
         if draw.two_sided:
             defines["TWO_SIDED"] = True
+        if draw.mesh.colors is not None:
+            defines["HAS_VERTEX_COLOR"] = True
+        if draw.material.texture is not None:
+            defines["HAS_TEXTURE"] = True
         if self.viewer_at_infinity:
             defines["VIEWER_AT_INFINITY"] = True
         return defines
@@ -108,10 +113,27 @@ def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
     return matrix * np.exp2(-exponent)
 
 
-def eye_material(material) -> EyeMaterial:
+def eye_material(material, texture=None) -> EyeMaterial:
+    """The material as the shaders take it; texture is the loaded geometry.Texture, if any."""
     return EyeMaterial(ambient=np.asarray(material.ambient, float), diffuse=np.asarray(material.diffuse, float),
                        specular=np.asarray(material.specular, float), emissive=np.asarray(material.emissive, float),
-                       shininess=float(material.shininess), alpha=float(material.alpha))
+                       shininess=float(material.shininess), alpha=float(material.alpha), texture=texture,
+                       texture_filter=material.texture_filter, texture_wrap=material.texture_wrap)
+
+
+def material_texture(material, name: str, cache: "MeshCache"):
+    """The material's Texture: given in Python, or its image file read once (cached by path,
+    modification time and size, as mesh files are)."""
+    texture = material.texture
+    if texture is None or not isinstance(texture, str):
+        return texture
+    field = f"materials.{name}.texture"
+    try:
+        stat = Path(texture).stat()
+    except OSError as error:
+        raise SceneError(f"{field}: file not found: {texture}") from error
+    return cache.get(("texture", texture, stat.st_mtime_ns, stat.st_size),
+                     lambda: meshes.load_texture(texture, field))
 
 
 class MeshCache:
@@ -137,26 +159,53 @@ class MeshCache:
         return len(self._meshes)
 
 
+def object_source(obj, index: int, cache: MeshCache):
+    """The geometry.Mesh of a mesh file (read once per path, modification time and size) or
+    from Python; None for built-ins and Bezier objects."""
+    if isinstance(obj.mesh, geometry.Mesh):
+        return obj.mesh
+    if obj.mesh is None or obj.mesh in ("plane", "cube", "sphere"):
+        return None
+    path = Path(obj.mesh)
+    try:
+        stat = path.stat()
+    except OSError as error:
+        raise SceneError(f"objects[{index}].mesh: file not found: {path}") from error
+    return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
+                     lambda: meshes.load_geometry(path, f"objects[{index}].mesh"))
+
+
+def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]:
+    """(mesh, material, name) for each piece the object draws: one per material of its file
+    when the object names no material, else the whole mesh with the named (or default) one."""
+    source = object_source(obj, index, cache) if obj.material is None else None
+    if source is None or not source.materials:
+        name = obj.material or "default"
+        return [(mesh, scene.materials[name], name)]
+    pieces = []
+    for group, material in enumerate(source.materials):
+        chosen = source.groups == group
+        piece = cache.get(("piece", mesh.key, group), lambda: meshes.select_faces(mesh, chosen))
+        pieces.append((piece, material, f"file material {group}"))
+    return pieces
+
+
 def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width, height,
                 reverse_z: bool = False, cull: bool = True) -> meshes.Mesh | None:
     """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache;
     None for a Bezier object whose every patch lies outside the view (only when cull)."""
     field = f"objects[{index}]"
+    source = object_source(obj, index, cache)
+    if source is not None:                   # files and Python geometry: one path, keyed by content
+        options = (obj.crease_angle, obj.fix_winding)
+        return cache.get(("data", source.key) + options, lambda: meshes.build_mesh(source, *options))
     if obj.mesh is not None:
         if obj.mesh == "plane":
             return cache.get(("plane",), meshes.plane)
         if obj.mesh == "cube":
             return cache.get(("cube",), meshes.cube)
-        if obj.mesh == "sphere":
-            segments = obj.segments or 32
-            return cache.get(("sphere", segments), lambda: meshes.sphere(segments))
-        path = Path(obj.mesh)
-        try:
-            stat = path.stat()
-        except OSError as error:
-            raise SceneError(f"{field}.mesh: file not found: {path}") from error
-        return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
-                         lambda: meshes.load_mesh_file(path, f"{field}.mesh"))
+        segments = obj.segments or 32
+        return cache.get(("sphere", segments), lambda: meshes.sphere(segments))
     return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z, cull=cull)
 
 
@@ -235,18 +284,23 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
         limits.check_triangles(f"objects[{index}]", triangles, "triangles in the frame up to this object")
-        if object_shading == "flat":
-            base = mesh
-            mesh = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
-        draw = DrawItem(mesh=mesh, shading=object_shading, two_sided=obj.two_sided,
-                        cull_back=mesh.closed and not obj.two_sided,
-                        mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
-                        material=eye_material(scene.materials[obj.material]),
-                        model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
-                        # the inverse view rotation after the eye-space normal matrix: the world
-                        # normal is the shaded normal rotated back (look_at's rotation is orthonormal)
-                        world_normal_matrix=view[:3, :3].T @ normal_matrix)
-        (transparent if draw.transparent else opaque).append(draw)
+        for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
+            if object_shading == "flat":
+                base = piece
+                piece = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
+            texture = material_texture(material, name, cache)
+            if texture is not None and piece.uvs is None:
+                raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
+                                 f"has no texture coordinates (uvs)")
+            draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided,
+                            cull_back=piece.closed and not obj.two_sided,
+                            mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
+                            material=eye_material(material, texture),
+                            model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
+                            # the inverse view rotation after the eye-space normal matrix: the world
+                            # normal is the shaded normal rotated back (look_at's rotation is orthonormal)
+                            world_normal_matrix=view[:3, :3].T @ normal_matrix)
+            (transparent if draw.transparent else opaque).append(draw)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),
         projection=projection, view=view, lights=lights, global_ambient=np.asarray(scene.ambient, float),

@@ -112,3 +112,13 @@ def test_bad_turntables_are_one_line_errors(tmp_path, capsys, argv, message):
     line = err.strip()
     assert "\n" not in line and len(line) <= 300 and message in line, line
     assert list(tmp_path.iterdir()) == []                         # nothing written
+
+
+def test_camera_options_move_the_turntable_too(tmp_path, default_backend, capsys):
+    size = ["--width", str(W), "--height", str(H), "--eye", "0", "3", "8", "--fovy", "30"]
+    assert run(["render", "-o", str(tmp_path / "still.png"), *size], capsys)[0] == 0
+    assert run(["render", "--turntable", "3", "-o", str(tmp_path / "spin.png"), *size], capsys)[0] == 0
+    still = load_png(tmp_path / "still.png")
+    assert np.array_equal(frames_of(tmp_path / "spin.png")[0], still)
+    assert run(["render", "-o", str(tmp_path / "default.png"), "--width", str(W), "--height", str(H)], capsys)[0] == 0
+    assert not np.array_equal(load_png(tmp_path / "default.png"), still)
