@@ -24,7 +24,7 @@ from .errors import RendererError
 from .frame import atomic_write
 from .outputs import resolve as outputs_of
 from .backends import BACKENDS
-from .scene import SHADINGS, Camera, Scene, as_scene
+from .scene import MESH_EXTENSIONS, SHADINGS, Camera, Scene, as_scene
 from .views import camera_record, check_views, orbit
 
 __all__ = ["batch", "BatchResult", "CAMERAS_FILE", "CONVENTION"]
@@ -376,6 +376,16 @@ def _named_scenes(scenes) -> list[tuple[str, Any]]:
     return pairs
 
 
+def _scene_of(source, width: int, height: int) -> Scene:
+    """A Scene, dict or .toml path as renderer.render takes it; a mesh file framed as
+    `renderer render model.obj` frames it (renderer.framing)."""
+    if isinstance(source, (str, os.PathLike)) and Path(source).suffix.lower() in MESH_EXTENSIONS:
+        from .framing import mesh_file_scene
+
+        return mesh_file_scene(Path(source), width, height)
+    return as_scene(source)
+
+
 def _shown(scene) -> str:
     return str(scene)[:80] if isinstance(scene, (str, os.PathLike)) else "a Scene"
 
@@ -411,7 +421,8 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
           shading: str | None = None, progress=True) -> BatchResult:
     """Render `views` views of every scene on renderer.orbit (view 0: the scene's own camera).
 
-    scenes: .toml paths, Scenes with a source file, or a mapping {name: scene}; each writes
+    scenes: .toml or mesh file paths (a mesh framed as `renderer render model.obj` frames it),
+    Scenes with a source file, or a mapping {name: scene}; each writes
     out/<name>/<view:04d>.png and, when outputs other than "color" are asked for (renderer.outputs),
     out/<name>/<view:04d>.npz with those arrays; out/cameras.json lists every image with its K and
     matrices (see CONVENTION). workers=K renders in K spawned processes; ray=True (or an address)
@@ -455,7 +466,7 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
     tasks: list[_Task] = []
     for name, source in pairs:
         try:
-            scene = as_scene(source)
+            scene = _scene_of(source, width, height)
             cameras = orbit(scene, views)
             records[name] = [camera_record(camera, width, height) for camera in cameras]
         except (RendererError, ValueError, OSError) as error:

@@ -259,3 +259,12 @@ def test_ray_at_an_address_where_nothing_listens_is_one_line(tmp_path, capsys, m
     assert code == 2 and err.startswith(f"renderer batch: error: --ray: cannot reach the cluster at "
                                         f"'127.0.0.1:{port}': "), err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_mesh_file_is_a_scene_framed_as_render_frames_it(tmp_path, default_backend, capsys):
+    mesh = tmp_path / "tetra.obj"
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    assert run(["render", mesh, "-o", tmp_path / "still.png", "--width", W, "--height", H], capsys)[0] == 0
+    assert run(["batch", mesh, "--views", "2", "--out", tmp_path / "out", "--width", W, "--height", H], capsys)[0] == 0
+    first = load_png(tmp_path / "out" / "tetra" / "0000.png")
+    assert np.array_equal(first, load_png(tmp_path / "still.png")) and np.mean(first[..., :3].sum(-1) > 30) > 0.02
