@@ -1,4 +1,4 @@
-"""The `renderer` command: render, info, compare, check.
+"""The `renderer` command: render (a still or a turntable), batch, info, compare, check.
 
 main(argv) returns the exit code: 0 success, 1 failed comparison (compare/check) or an
 internal error (a traceback), 2 bad input with one line of at most 300 characters, 130/143
@@ -52,7 +52,8 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     render = commands.add_parser("render", help="render a scene file to an image")
-    render.add_argument("scene", nargs="?", help="scene .toml (default: the Utah teapot shipped in scenes/)")
+    render.add_argument("scene", nargs="?", help="scene .toml, or a mesh file (.obj .stl .ply .off .glb .gltf) "
+                                                 "framed and lit by default (default: the Utah teapot shipped in scenes/)")
     render.add_argument("-o", "--output", required=True,
                         help="image to write; the extension picks the format (.png, .jpg/.jpeg, "
                              ".webp, .tif/.tiff); - writes PNG to standard output")
@@ -70,6 +71,13 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--object-id", metavar="ID.png|ID.npy",
                         help="also write object IDs (k + 1 for objects[k], 0 background): .png 16-bit, .npy int32")
     render.add_argument("--require-gpu", action="store_true", help="fail instead of rendering in software")
+    render.add_argument("--turntable", type=_positive_int, metavar="N",
+                        help="render N frames orbiting the target about the up axis into an animation "
+                             "(-o .gif, .webp, .png as APNG, or .mp4 with renderer[video]); frame 0 is the still")
+    render.add_argument("--fps", type=float, default=None, help="turntable frames per second (default 25: GIF counts in hundredths of a second)")
+    render.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position (overrides the scene's)")
+    render.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point the camera looks at")
+    render.add_argument("--fovy", type=float, metavar="DEGREES", help="vertical field of view (perspective cameras)")
 
     info = commands.add_parser("info", help="print the GL backend and renderer")
     info.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None)
@@ -93,6 +101,24 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None, help="the GPU side's backend")
     check.add_argument("--shading", choices=SHADINGS)
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
+
+    batch = commands.add_parser("batch", help="render many views of scenes into a dataset folder")
+    batch.add_argument("scenes", nargs="+", metavar="SCENE", help="scene .toml files")
+    batch.add_argument("--views", type=_positive_int, required=True, metavar="N",
+                       help="views per scene on an orbit about the up axis (view 0: the scene's camera)")
+    batch.add_argument("--out", required=True, metavar="DIR",
+                       help="writes DIR/<scene>/<view>.png, .npz for the other outputs, DIR/cameras.json")
+    _size_options(batch, width=256, height=256)
+    batch.add_argument("--outputs", default="color", metavar="NAMES",
+                       help="comma-separated outputs (renderer.outputs), e.g. color,depth (default: color)")
+    parallel = batch.add_mutually_exclusive_group()
+    parallel.add_argument("--workers", type=_positive_int, metavar="K",
+                          help="render in K local processes (spawned), each with its own Renderer")
+    parallel.add_argument("--ray", nargs="?", const=True, default=None, metavar="ADDRESS",
+                          help="render on Ray actors (renderer[ray]): a local cluster, or the one at ADDRESS")
+    batch.add_argument("--resume", action="store_true", help="skip views whose files are already complete")
+    batch.add_argument("--backend", choices=BACKENDS, default=None, help="as for render")
+    batch.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
 
     return parser
 
@@ -154,13 +180,17 @@ def _cmd_render(args) -> int:
     from .frame import encode_image, image_format, output_encoder
     from .scene import as_scene
 
+    if args.turntable is not None:
+        return _render_turntable(args)
+    if args.fps is not None:
+        raise RendererError(f"--fps: only with --turntable, got {args.fps!r}")
     image_type = image_format(args.output, "--output")
     given = [(option, getattr(args, attribute), name) for option, attribute, name in _OUTPUT_OPTIONS
              if getattr(args, attribute) is not None]
     encoders = {name: output_encoder(name, path, option) for option, path, name in given}   # by extension
     with contextlib.ExitStack() as stack:
         output, *claimed = _outputs(stack, ("--output", args.output), *[(option, path) for option, path, _ in given])
-        scene = as_scene(_scene_path(args.scene))      # the scene file, before a context exists
+        scene = _render_scene(args)                    # the scene file, before a context exists
         # The size is checked against the GPU's maxima first, then mesh and patch files are read.
         with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
             frame = renderer.render(scene, shading=args.shading, outputs=("color", *encoders))
@@ -172,6 +202,86 @@ def _cmd_render(args) -> int:
     print(f"wrote {args.output} ({args.width}x{args.height}, {frame.gl_renderer})",
           file=sys.stderr if output.stdout else sys.stdout)
     return 0
+
+
+def _render_turntable(args) -> int:
+    """--turntable N: renderer.orbit's N views (view 0 the scene's own camera) as one animation."""
+    from . import limits
+    from .animation import check_animation_path, check_fps, write_animation
+    from .views import check_views, orbit
+
+    for option, attribute, name in _OUTPUT_OPTIONS:
+        if getattr(args, attribute) is not None:
+            raise RendererError(f"{option}: not with --turntable (renderer batch --outputs {name} writes it "
+                                f"for many views)")
+    suffix = check_animation_path(args.output)
+    fps = check_fps(args.fps if args.fps is not None else 25.0)
+    check_views(args.turntable, "--turntable")
+    limits.check_animation(args.turntable, args.width, args.height)
+    with contextlib.ExitStack() as stack:
+        output, = _outputs(stack, ("--output", args.output))
+        scene = _render_scene(args)                      # the scene file, before a context exists
+        cameras = orbit(scene, args.turntable)
+        with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
+            frames = [frame.color for frame in renderer.render_views(scene, cameras, shading=args.shading)]
+            name = renderer.backend.renderer_name
+        output.commit(lambda handle: write_animation(frames, handle, suffix, fps))
+    print(f"wrote {args.output} ({args.turntable} frames, {args.width}x{args.height}, {fps:g} fps, {name})")
+    return 0
+
+
+def _cmd_batch(args) -> int:
+    from .batch import batch
+
+    outputs = tuple(name.strip() for name in args.outputs.split(",") if name.strip())
+    try:
+        result = batch(args.scenes, args.views, args.out, width=args.width, height=args.height, outputs=outputs,
+                       workers=args.workers, ray=args.ray, resume=args.resume, backend=args.backend,
+                       shading=args.shading)
+    except RendererError as error:
+        field, sep, rest = str(error).partition(": ")
+        if sep and set(field.split()) <= {"views", "outputs", "workers", "out", "ray", "width", "height", "x"}:
+            raise type(error)(re.sub(r"\b(views|outputs|workers|out|ray|width|height)\b", r"--\1", field)
+                              + sep + rest) from None
+        raise
+    if not result.ok:
+        print(f"renderer batch: {len(result.failed)} of {len(args.scenes)} scenes failed; {result.summary()}",
+              file=sys.stderr)
+        return 1
+    count = len(args.scenes)
+    print(f"wrote {args.out}: {count} scene{'s' if count > 1 else ''}, {result.summary()}")
+    return 0
+
+
+_CAMERA_OPTIONS = ("eye", "target", "fovy")
+
+
+def _render_scene(args):
+    """The scene to render: a .toml file, or a mesh file framed by renderer.framing; --eye,
+    --target and --fovy replace the camera's values either way (errors name the option)."""
+    from dataclasses import replace
+
+    from .errors import SceneError
+    from .scene import MESH_EXTENSIONS, as_scene
+
+    path = _scene_path(args.scene)
+    given = {name: getattr(args, name) for name in _CAMERA_OPTIONS if getattr(args, name) is not None}
+    try:
+        if path.suffix.lower() in MESH_EXTENSIONS:
+            from .framing import mesh_file_scene
+
+            return mesh_file_scene(path, args.width, args.height, **given)
+        scene = as_scene(path)
+        if not given:
+            return scene
+        return replace(scene, camera=replace(scene.camera, **{k: tuple(v) if k != "fovy" else v
+                                                              for k, v in given.items()}))
+    except SceneError as error:
+        message = str(error)
+        for name in _CAMERA_OPTIONS:
+            if message.startswith(f"camera.{name}: ") and name in given:
+                raise SceneError(f"--{name}: " + message.split(": ", 1)[1]) from None
+        raise
 
 
 def _cmd_info(args) -> int:
@@ -257,7 +367,8 @@ def _terminate_cleanly():
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check}[args.command]
+    handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check,
+               "batch": _cmd_batch}[args.command]
     prefix = f"renderer {args.command}: error: "
     try:
         with _terminate_cleanly():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from contextlib import nullcontext
+from typing import Iterator
 
 from .backends import open_backend
 from .context import ThreadGuard, forked_after_gl
@@ -16,6 +17,7 @@ from .frame import Frame
 from .outputs import resolve as outputs_of
 from .prepare import MeshCache, PreparedFrame, prepare_frame
 from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene, as_scene
+from .views import cameras_of, with_camera
 
 
 class Renderer:
@@ -56,6 +58,21 @@ class Renderer:
         with self._guard.use("render"):
             return self.backend.render_prepared(self._prepare(as_scene(scene), shading), names)
 
+    def render_views(self, scene, cameras, *, shading: str | None = None, outputs=None) -> Iterator[Frame]:
+        """One Frame per camera (renderer.orbit makes them), lazily, in order; each equals
+        render() of the scene with that camera, byte for byte. The scene is read and checked
+        once; each view prepares only what depends on the camera (matrices, eye-space lights,
+        culling) and takes meshes, tessellations and GPU buffers from this Renderer's caches."""
+        names = outputs_of(outputs)
+        scene = as_scene(scene)
+        for index, camera in enumerate(cameras_of(cameras)):
+            view_scene = with_camera(scene, camera, f"cameras[{index}]")
+            # The guard is held per view, not across the yield: between views the caller may
+            # use this Renderer for something else on the same thread.
+            with self._guard.use("render_views"):
+                frame = self.backend.render_prepared(self._prepare(view_scene, shading), names)
+            yield frame
+
     def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:
         with self._guard.use("render_prepared"):
             return self.backend.render_prepared(prepared, outputs)
@@ -90,16 +107,16 @@ _BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)
 
 
 def file_stamps(scene: Scene) -> tuple | None:
-    """(path, mtime_ns, size) of every mesh and patch file the scene reads; None if one is
-    missing (prepare_frame then reports it). A changed file makes the scene a new one."""
+    """(path, mtime_ns, size) of every mesh, patch and texture file the scene reads; None if one
+    is missing (prepare_frame then reports it). A changed file makes the scene a new one."""
     stamps = []
-    for obj in scene.objects:
-        for source in (obj.mesh, obj.bezier):
-            if source is None or source in _BUILTIN_SOURCES:
-                continue
-            try:
-                stat = os.stat(source)
-            except OSError:
-                return None
-            stamps.append((source, stat.st_mtime_ns, stat.st_size))
+    textures = [m.texture for m in scene.materials.values()]
+    for source in [s for obj in scene.objects for s in (obj.mesh, obj.bezier)] + textures:
+        if not isinstance(source, str) or source in _BUILTIN_SOURCES:
+            continue                      # in-memory meshes and images take part in == by content hash
+        try:
+            stat = os.stat(source)
+        except OSError:
+            return None
+        stamps.append((source, stat.st_mtime_ns, stat.st_size))
     return tuple(stamps)

@@ -7,23 +7,22 @@ reference (reference.py) can never disagree because they were fed different inpu
 from __future__ import annotations
 
 import math
-import os
 import struct
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from . import limits
+from . import geometry, limits
 from . import mesh as meshes
 from .bezier_objects import bezier_mesh
 from . import transforms
 from .culling import box_corners, outside_clip
 from .errors import SceneError
 from .lights import EyeLight, eye_light, light_defines
-from .scene import SHADINGS
+from .scene import SHADINGS, Camera
 from .shading import EyeMaterial
 
 
@@ -51,7 +50,8 @@ class DrawItem:
 
     @property
     def transparent(self) -> bool:
-        return self.material.alpha < 1.0
+        texture = self.material.texture
+        return self.material.alpha < 1.0 or self.mesh.translucent or (texture is not None and texture.translucent)
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +77,10 @@ class PreparedFrame:
             defines["HAS_SPECULAR"] = True
         if draw.two_sided:
             defines["TWO_SIDED"] = True
+        if draw.mesh.colors is not None:
+            defines["HAS_VERTEX_COLOR"] = True
+        if draw.material.texture is not None:
+            defines["HAS_TEXTURE"] = True
         if self.viewer_at_infinity:
             defines["VIEWER_AT_INFINITY"] = True
         return defines
@@ -87,6 +91,9 @@ def projection_matrix(camera, width: int, height: int) -> np.ndarray:
     if camera.projection == "perspective":
         aspect = camera.aspect if camera.aspect is not None else width / height
         return transforms.perspective(camera.fovy, aspect, camera.near, camera.far, reverse_z=camera.reverse_z)
+    if camera.projection == "intrinsics":        # K in pixels of this width x height image
+        return transforms.intrinsics(camera.fx, camera.fy, camera.cx, camera.cy, width, height,
+                                     camera.near, camera.far, reverse_z=camera.reverse_z)
     build = transforms.frustum if camera.projection == "frustum" else transforms.ortho
     return build(camera.left, camera.right, camera.bottom, camera.top, camera.near, camera.far,
                  reverse_z=camera.reverse_z)
@@ -109,10 +116,27 @@ def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
     return matrix * np.exp2(-exponent)
 
 
-def eye_material(material) -> EyeMaterial:
+def eye_material(material, texture=None) -> EyeMaterial:
+    """The material as the shaders take it; texture is the loaded geometry.Texture, if any."""
     return EyeMaterial(ambient=np.asarray(material.ambient, float), diffuse=np.asarray(material.diffuse, float),
                        specular=np.asarray(material.specular, float), emissive=np.asarray(material.emissive, float),
-                       shininess=float(material.shininess), alpha=float(material.alpha))
+                       shininess=float(material.shininess), alpha=float(material.alpha), texture=texture,
+                       texture_filter=material.texture_filter, texture_wrap=material.texture_wrap)
+
+
+def material_texture(material, name: str, cache: "MeshCache"):
+    """The material's Texture: given in Python, or its image file read once (cached by path,
+    modification time and size, as mesh files are)."""
+    texture = material.texture
+    if texture is None or not isinstance(texture, str):
+        return texture
+    field = f"materials.{name}.texture"
+    try:
+        stat = Path(texture).stat()
+    except OSError as error:
+        raise SceneError(f"{field}: file not found: {texture}") from error
+    return cache.get(("texture", texture, stat.st_mtime_ns, stat.st_size),
+                     lambda: meshes.load_texture(texture, field))
 
 
 class MeshCache:
@@ -138,25 +162,53 @@ class MeshCache:
         return len(self._meshes)
 
 
+def object_source(obj, index: int, cache: MeshCache):
+    """The geometry.Mesh of a mesh file (read once per path, modification time and size) or
+    from Python; None for built-ins and Bezier objects."""
+    if isinstance(obj.mesh, geometry.Mesh):
+        return obj.mesh
+    if obj.mesh is None or obj.mesh in ("plane", "cube", "sphere"):
+        return None
+    path = Path(obj.mesh)
+    try:
+        stat = path.stat()
+    except OSError as error:
+        raise SceneError(f"objects[{index}].mesh: file not found: {path}") from error
+    return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
+                     lambda: meshes.load_geometry(path, f"objects[{index}].mesh"))
+
+
+def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]:
+    """(mesh, material, name) for each piece the object draws: one per material of its file
+    when the object names no material, else the whole mesh with the named (or default) one."""
+    source = object_source(obj, index, cache) if obj.material is None else None
+    if source is None or not source.materials:
+        name = obj.material or "default"
+        return [(mesh, scene.materials[name], name)]
+    pieces = []
+    for group, material in enumerate(source.materials):
+        chosen = source.groups == group
+        piece = cache.get(("piece", mesh.key, group), lambda: meshes.select_faces(mesh, chosen))
+        pieces.append((piece, material, f"file material {group}"))
+    return pieces
+
+
 def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width, height,
                 reverse_z: bool = False, cull: bool = True) -> meshes.Mesh | None:
     """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache;
     None for a Bezier object whose every patch lies outside the view (only when cull)."""
     field = f"objects[{index}]"
+    source = object_source(obj, index, cache)
+    if source is not None:                   # files and Python geometry: one path, keyed by content
+        options = (obj.crease_angle, obj.fix_winding)
+        return cache.get(("data", source.key) + options, lambda: meshes.build_mesh(source, *options))
     if obj.mesh is not None:
         if obj.mesh == "plane":
             return cache.get(("plane",), meshes.plane)
         if obj.mesh == "cube":
             return cache.get(("cube",), meshes.cube)
-        if obj.mesh == "sphere":
-            segments = obj.segments or 32
-            return cache.get(("sphere", segments), lambda: meshes.sphere(segments))
-        try:
-            stat = os.stat(obj.mesh)             # every frame: a changed file is a new mesh
-        except OSError as error:
-            raise SceneError(f"{field}.mesh: file not found: {Path(obj.mesh)}") from error
-        return cache.get(("file", obj.mesh, stat.st_mtime_ns, stat.st_size),
-                         lambda: meshes.load_mesh_file(Path(obj.mesh), f"{field}.mesh"))
+        segments = obj.segments or 32
+        return cache.get(("sphere", segments), lambda: meshes.sphere(segments))
     return bezier_mesh(obj, field, cache, model_view, projection, width, height, reverse_z, cull=cull)
 
 
@@ -205,7 +257,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
     _check_float32("camera", "the projection matrix", projection,
-                   "check fovy, aspect, near, far (or left, right, bottom, top)")
+                   "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)")
     lights = tuple(eye_light(light, view) for light in scene.lights)
     for index, light in enumerate(lights):
         _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
@@ -241,18 +293,23 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
         limits.check_triangles(field, triangles, "triangles in the frame up to this object")
-        if object_shading == "flat":
-            base = mesh
-            mesh = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
-        draw = DrawItem(mesh=mesh, shading=object_shading, two_sided=obj.two_sided,
-                        cull_back=mesh.closed and not obj.two_sided,
-                        mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
-                        material=_eye_material(scene.materials[obj.material]),
-                        model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
-                        # the inverse view rotation after the eye-space normal matrix: the world
-                        # normal is the shaded normal rotated back (look_at's rotation is orthonormal)
-                        world_normal_matrix=view[:3, :3].T @ normal_matrix)
-        (transparent if draw.transparent else opaque).append(draw)
+        for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
+            if object_shading == "flat":
+                base = piece
+                piece = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
+            texture = material_texture(material, name, cache)
+            if texture is not None and piece.uvs is None:
+                raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
+                                 f"has no texture coordinates (uvs)")
+            draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided,
+                            cull_back=piece.closed and not obj.two_sided,
+                            mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
+                            material=_eye_material(material, texture),
+                            model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
+                            # the inverse view rotation after the eye-space normal matrix: the world
+                            # normal is the shaded normal rotated back (look_at's rotation is orthonormal)
+                            world_normal_matrix=view[:3, :3].T @ normal_matrix)
+            (transparent if draw.transparent else opaque).append(draw)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),
         projection=projection, view=view, lights=lights, global_ambient=np.asarray(scene.ambient, float),
@@ -263,7 +320,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
 
 # --- caches of what a new camera does not change -----------------------------------------------
 # Keyed by the exact values (the bits of the floats as well, so that -0.0 and 0.0 stay apart);
-# the arrays they hold are read-only, so no frame can change another's.
+# the arrays they hold are read-only, so no frame can change another's. lru_cache is thread-safe.
 
 def _read_only(array: np.ndarray) -> np.ndarray:
     array.flags.writeable = False
@@ -282,6 +339,20 @@ def _largest(*arrays: np.ndarray) -> float:
     return max(float(np.abs(array).max()) for array in arrays)
 
 
+class _Keyed:
+    """A cache argument compared by `key` alone, carrying the object the value is built from."""
+    __slots__ = ("key", "source")
+
+    def __init__(self, key, source):
+        self.key, self.source = key, source
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __eq__(self, other) -> bool:
+        return self.key == other.key
+
+
 @dataclass(frozen=True)
 class _Pose:
     translate: tuple
@@ -290,53 +361,45 @@ class _Pose:
 
 
 @lru_cache(maxsize=256)
-def _model_matrix_of(bits: bytes, pose: _Pose) -> np.ndarray:
-    return _read_only(model_matrix(pose))
+def _model_matrix_of(pose: _Keyed) -> np.ndarray:
+    return _read_only(model_matrix(pose.source))
 
 
 def _model_matrix(translate, rotate, scale) -> np.ndarray:
     """model_matrix of a pose, cached by its exact numbers."""
-    return _model_matrix_of(_bits(translate + rotate + scale), _Pose(translate, rotate, scale))
+    return _model_matrix_of(_Keyed(_bits(translate + rotate + scale), _Pose(translate, rotate, scale)))
 
 
-@dataclass(frozen=True)
-class _Lens:
-    """The fields of a Camera that projection_matrix reads."""
-    projection: str
-    fovy: float
-    aspect: float | None
-    near: float
-    far: float
-    left: float | None
-    right: float | None
-    bottom: float | None
-    top: float | None
-    reverse_z: bool
+# Every Camera field but where it stands and looks: what projection_matrix may read.
+_LENS_FIELDS = tuple(f.name for f in fields(Camera) if f.name not in ("eye", "target", "up"))
 
 
 @lru_cache(maxsize=64)
-def _projection_of(bits: bytes, lens: _Lens, width: int, height: int) -> np.ndarray:
-    return _read_only(projection_matrix(lens, width, height))
+def _projection_of(lens: _Keyed, width: int, height: int) -> np.ndarray:
+    return _read_only(projection_matrix(lens.source, width, height))
 
 
 def _projection(camera, width: int, height: int) -> np.ndarray:
-    """projection_matrix of the camera at this size, cached by its exact values (a new eye keeps
-    the projection; an error is raised anew each time, lru_cache keeps results only)."""
-    lens = _Lens(camera.projection, camera.fovy, camera.aspect, camera.near, camera.far, camera.left,
-                 camera.right, camera.bottom, camera.top, camera.reverse_z)
-    return _projection_of(_bits((lens.fovy, lens.aspect, lens.near, lens.far, lens.left, lens.right,
-                                 lens.bottom, lens.top)), lens, width, height)
+    """projection_matrix of the camera at this size, cached by the exact values of its lens fields
+    (a new eye keeps the projection; an error is raised anew each time, lru_cache keeps results only)."""
+    values = tuple(getattr(camera, name) for name in _LENS_FIELDS)
+    key = tuple((v, math.copysign(1.0, v)) if type(v) is float else v for v in values)
+    return _projection_of(_Keyed(key, camera), width, height)
 
 
 @lru_cache(maxsize=256)
-def _eye_material_of(bits: bytes, material) -> EyeMaterial:
-    eye = eye_material(material)
+def _eye_material_of(material: _Keyed) -> EyeMaterial:
+    eye = eye_material(material.source)
     for array in (eye.ambient, eye.diffuse, eye.specular, eye.emissive):
         _read_only(array)
     return eye
 
 
-def _eye_material(material) -> EyeMaterial:
-    """eye_material, cached by the material's exact numbers."""
-    return _eye_material_of(_bits(material.ambient + material.diffuse + material.specular + material.emissive
-                                  + (material.shininess, material.alpha)), material)
+def _eye_material(material, texture=None) -> EyeMaterial:
+    """eye_material, cached by the untextured material's exact numbers and texture options (a
+    textured one is made each frame: its texture is cached by content elsewhere)."""
+    if texture is not None or material.texture is not None:
+        return eye_material(material, texture)
+    key = (_bits(material.ambient + material.diffuse + material.specular + material.emissive
+                 + (material.shininess, material.alpha)), material.texture_filter, material.texture_wrap)
+    return _eye_material_of(_Keyed(key, material))

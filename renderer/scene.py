@@ -22,7 +22,7 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
     import tomli as tomllib  # type: ignore[no-redef]
 
-from renderer import limits
+from renderer import geometry, limits
 from renderer.errors import SceneError
 from renderer.inputs import check_regular, read_regular, show_path
 from renderer.lights import KIND_FIELDS, LIGHT_KINDS, MAX_LIGHTS, NO_ATTENUATION
@@ -48,10 +48,12 @@ BUILTIN_MESHES = ("sphere", "cube", "plane")
 BUILTIN_BEZIERS = ("teapot",)
 MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what trimesh loads for us
 BEZIER_EXTENSIONS = (".bpt",)
-PROJECTIONS = ("perspective", "frustum", "ortho")
+PROJECTIONS = ("perspective", "frustum", "ortho", "intrinsics")
 LIGHT_TYPES = tuple(LIGHT_KINDS)
 LIGHT_SPACES = ("world", "camera")
 SHADINGS = ("flat", "gouraud", "phong")
+TEXTURE_FILTERS = ("mipmap", "linear", "nearest")
+TEXTURE_WRAPS = ("repeat", "clamp", "mirror")
 LIGHTING_MODELS = ("phong", "blinn")
 
 # |up x dir| <= _PARALLEL_TOL * |up| |dir| counts as parallel: look_at would divide by ~0.
@@ -243,6 +245,22 @@ def _file_source(value: Any, name: str, builtins: tuple[str, ...],
         raise _err(name, f"cannot resolve {show_path(path)} ({exc})") from None
 
 
+def _image_file(value: Any, name: str) -> str:
+    """An existing regular file (any image Pillow reads) as an absolute path."""
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
+    if not isinstance(value, str) or not value:
+        raise _err(name, f"expected an image file path (or, in Python, a uint8 array or PIL image), "
+                         f"got {_show(value)}")
+    if "\x00" in value:
+        raise _err(name, f"the path contains a NUL byte, got {_show(value)}")
+    path = _expand(value, name)
+    if not path.is_absolute():
+        path = Path.cwd() / path
+    check_regular(path, name)
+    return str(path.resolve())
+
+
 def _expand(value: str | os.PathLike, name: str) -> Path:
     """Path(value) with ~ expanded; an unknown ~user (or no home directory) is named, not a RuntimeError."""
     try:
@@ -263,8 +281,10 @@ class Camera:
     """Viewer and projection. Vectors are world-space (x, y, z); angles in degrees.
 
     perspective uses fovy (vertical, degrees) and aspect (None: width / height of
-    the render); frustum and ortho use left/right/bottom/top on the near plane.
-    far may be math.inf for perspective and frustum (the infinite far plane).
+    the render); frustum and ortho use left/right/bottom/top on the near plane;
+    intrinsics uses fx, fy, cx, cy in pixels of the render (OpenCV's K: pixel
+    centres at integer coordinates, x right, y down; transforms.intrinsics).
+    far may be math.inf for every projection but ortho (the infinite far plane).
     """
     eye: tuple[float, float, float] = (0.0, 0.0, 5.0)
     target: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -278,6 +298,10 @@ class Camera:
     right: float | None = None
     bottom: float | None = None
     top: float | None = None
+    fx: float | None = None
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
     reverse_z: bool = False
 
     def __post_init__(self) -> None:
@@ -298,8 +322,9 @@ class Camera:
         _set(self, "fovy", fovy)
         if self.aspect is not None:
             if projection != "perspective":
-                raise _err(p + "aspect", f"only for the perspective projection (frustum and ortho "
-                                         f"take left/right/bottom/top), "
+                takes = ("intrinsics takes fx, fy, cx, cy" if projection == "intrinsics"
+                         else "frustum and ortho take left/right/bottom/top")
+                raise _err(p + "aspect", f"only for the perspective projection ({takes}), "
                                          f"got {_show(self.aspect)}")
             aspect = _number(self.aspect, p + "aspect")
             if not SIZE_MIN <= aspect <= 1.0 / SIZE_MIN:
@@ -313,7 +338,7 @@ class Camera:
             raise _err(p + "far", f"must be finite or inf, got {_show(self.far)}")
         if far == math.inf and projection == "ortho":
             raise _err(p + "far", f"must be finite for the ortho projection (inf is only for "
-                                  f"perspective and frustum), got {_show(self.far)}")
+                                  f"perspective, frustum and intrinsics), got {_show(self.far)}")
         if projection != "ortho" and near <= 0.0:
             raise _err(p + "near", f"must be > 0, got {_show(self.near)}")
         if projection != "ortho" and near < SIZE_MIN:
@@ -325,17 +350,19 @@ class Camera:
         _set(self, "far", far)
 
         bounds = ("left", "right", "bottom", "top")
+        takes = {"perspective": "fovy and aspect", "intrinsics": "fx, fy, cx and cy"}
         for b in bounds:
             value = getattr(self, b)
-            if projection == "perspective":
+            if projection in takes:
                 if value is not None:
                     raise _err(p + b, f"only for the frustum and ortho projections "
-                                      f"(perspective takes fovy and aspect), got {_show(value)}")
+                                      f"({projection} takes {takes[projection]}), got {_show(value)}")
             elif value is None:
                 raise _err(p + b, f"required for the {projection} projection")
             else:
                 _set(self, b, _number(value, p + b))
-        if projection != "perspective":
+        self._check_intrinsics(takes)
+        if projection not in takes:
             if self.left == self.right:
                 raise _err(p + "right", f"must differ from left = {_show(raw['left'])}, "
                                         f"got {_show(raw['right'])}")
@@ -368,6 +395,24 @@ class Camera:
                 raise _err(p + name, f"components must be within +-{FLOAT32_MAX:.4g} (float32, "
                                      f"which the GPU computes in), got {_show(raw[name])}")
 
+    def _check_intrinsics(self, takes: dict[str, str]) -> None:
+        """fx, fy (focal lengths, > 0) and cx, cy (principal point, anywhere): all four for the
+        intrinsics projection, none for the others."""
+        p = "camera."
+        for name in ("fx", "fy", "cx", "cy"):
+            value = getattr(self, name)
+            if self.projection != "intrinsics":
+                if value is not None:
+                    others = f"{self.projection} takes {takes.get(self.projection, 'left/right/bottom/top')}"
+                    raise _err(p + name, f"only for the intrinsics projection ({others}), got {_show(value)}")
+                continue
+            if value is None:
+                raise _err(p + name, "required for the intrinsics projection (pixels, as in OpenCV's K)")
+            number = _number(value, p + name)
+            if name in ("fx", "fy") and number <= 0.0:
+                raise _err(p + name, f"must be > 0 (a focal length in pixels), got {_show(value)}")
+            _set(self, name, number)
+
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped table; only the fields that this projection uses."""
         d: dict[str, Any] = {"eye": list(self.eye), "target": list(self.target),
@@ -376,6 +421,8 @@ class Camera:
             d["fovy"] = self.fovy
             if self.aspect is not None:
                 d["aspect"] = self.aspect
+        elif self.projection == "intrinsics":
+            d.update(fx=self.fx, fy=self.fy, cx=self.cx, cy=self.cy)
         else:
             d.update(left=self.left, right=self.right, bottom=self.bottom, top=self.top)
         d.update(near=self.near, far=self.far, reverse_z=self.reverse_z)
@@ -474,6 +521,9 @@ class Material:
     """Surface reflectances (linear RGB, each >= 0; above 1 allowed, the shader clamps).
 
     shininess is the specular exponent (>= 0); alpha in [0, 1] (< 1 blends).
+    texture: an image file path, or in Python an (H, W, 3|4) uint8 array, a PIL image or a
+    geometry.Texture; it multiplies ambient, diffuse and alpha (docs/lighting.md), sampled with
+    texture_filter ("mipmap" | "linear" | "nearest") and texture_wrap ("repeat" | "clamp" | "mirror").
     """
     ambient: tuple[float, float, float] = (0.2, 0.2, 0.2)
     diffuse: tuple[float, float, float] = (0.8, 0.8, 0.8)
@@ -481,6 +531,9 @@ class Material:
     emissive: tuple[float, float, float] = (0.0, 0.0, 0.0)
     shininess: float = 32.0
     alpha: float = 1.0
+    texture: Any = None
+    texture_filter: str = "mipmap"
+    texture_wrap: str = "repeat"
 
     def __post_init__(self) -> None:
         for name in ("ambient", "diffuse", "specular", "emissive"):
@@ -493,25 +546,43 @@ class Material:
         if not 0.0 <= alpha <= 1.0:
             raise _err("alpha", f"must be in [0, 1], got {_show(self.alpha)}")
         _set(self, "alpha", alpha)
+        if self.texture is not None:
+            if geometry.is_image_input(self.texture):
+                if not isinstance(self.texture, geometry.Texture):
+                    _set(self, "texture", geometry.Texture(self.texture))
+            else:
+                _set(self, "texture", _image_file(self.texture, "texture"))
+        _set(self, "texture_filter", _choice(self.texture_filter, TEXTURE_FILTERS, "texture_filter"))
+        _set(self, "texture_wrap", _choice(self.texture_wrap, TEXTURE_WRAPS, "texture_wrap"))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"ambient": list(self.ambient), "diffuse": list(self.diffuse),
-                "specular": list(self.specular), "emissive": list(self.emissive),
-                "shininess": self.shininess, "alpha": self.alpha}
+        d = {"ambient": list(self.ambient), "diffuse": list(self.diffuse),
+             "specular": list(self.specular), "emissive": list(self.emissive),
+             "shininess": self.shininess, "alpha": self.alpha}
+        if self.texture is not None:
+            d.update(texture=self.texture, texture_filter=self.texture_filter, texture_wrap=self.texture_wrap)
+        return d
 
 
 @dataclass(frozen=True)
 class SceneObject:
-    """One drawable: a mesh (built-in or file) or a Bezier surface, its material and pose.
+    """One drawable: a mesh (built-in, file or geometry from Python) or a Bezier surface, its
+    material and pose.
 
+    mesh may also be a renderer.Mesh, a trimesh.Trimesh or a trimesh.Scene: those are copied
+    into a renderer.Mesh on entry (a later change to the caller's arrays is not seen).
     model = T @ R @ S with translate (x, y, z), rotate (angle_deg, ax, ay, az)
     and scale (sx, sy, sz). File paths are stored absolute. segments is for the
     built-in sphere; subdivisions / tolerance (world units) / tolerance_px
     (pixels) choose how a Bezier surface is tessellated, at most one of them.
+    crease_angle (degrees, 0..180; None: 30 where the mesh has no normals of its own) and
+    fix_winding are for mesh files and meshes from Python. material None (the default) draws
+    each piece of a mesh file (or trimesh.Scene) with its own material, and anything else with
+    the scene's "default" material; a name overrides the file's materials.
     """
-    mesh: str | None = None
+    mesh: Any = None
     bezier: str | None = None
-    material: str = "default"
+    material: str | None = None
     shading: str = "phong"
     two_sided: bool = False
     translate: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -521,19 +592,23 @@ class SceneObject:
     subdivisions: int | None = None
     tolerance: float | None = None
     tolerance_px: float | None = None
+    crease_angle: float | None = None
+    fix_winding: bool = False
 
     def __post_init__(self) -> None:
         if (self.mesh is None) == (self.bezier is None):
             got = ("neither" if self.mesh is None else
                    f"both (mesh = {_show(self.mesh)}, bezier = {_show(self.bezier)})")
             raise _err("mesh", f"give exactly one of mesh and bezier, got {got}")
-        if self.mesh is not None:
+        if self.mesh is not None and geometry.is_mesh_input(self.mesh):
+            _set(self, "mesh", geometry.as_mesh(self.mesh, "mesh"))
+        elif self.mesh is not None:
             _set(self, "mesh", _file_source(self.mesh, "mesh", BUILTIN_MESHES,
                                             MESH_EXTENSIONS, "mesh"))
         else:
             _set(self, "bezier", _file_source(self.bezier, "bezier", BUILTIN_BEZIERS,
                                               BEZIER_EXTENSIONS, "bezier"))
-        if not isinstance(self.material, str) or not self.material:
+        if self.material is not None and (not isinstance(self.material, str) or not self.material):
             raise _err("material", f"expected a material name, got {_show(self.material)}")
         _set(self, "shading", _choice(self.shading, SHADINGS, "shading"))
         _set(self, "two_sided", _flag(self.two_sided, "two_sided"))
@@ -584,6 +659,19 @@ class SceneObject:
                 if x <= 0.0:
                     raise _err(name, f"must be > 0, got {_show(value)}")
                 _set(self, name, x)
+        user_mesh = self.mesh is not None and not (isinstance(self.mesh, str) and self.mesh in BUILTIN_MESHES)
+        if self.crease_angle is not None:
+            if not user_mesh:
+                raise _err("crease_angle", f"only for mesh files and meshes from Python, got "
+                                           f"{_show(self.crease_angle)} for {self._source_text()}")
+            angle = _number(self.crease_angle, "crease_angle")
+            if not 0.0 <= angle <= 180.0:
+                raise _err("crease_angle", f"must be in [0, 180] degrees, got {_show(self.crease_angle)}")
+            _set(self, "crease_angle", angle)
+        _set(self, "fix_winding", _flag(self.fix_winding, "fix_winding"))
+        if self.fix_winding and not user_mesh:
+            raise _err("fix_winding", f"only for mesh files and meshes from Python, got true for "
+                                      f"{self._source_text()}")
 
     def _source_text(self) -> str:
         source = self.mesh if self.mesh is not None else self.bezier
@@ -592,13 +680,17 @@ class SceneObject:
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = ({"mesh": self.mesh} if self.mesh is not None
                              else {"bezier": self.bezier})
-        d.update(material=self.material, shading=self.shading, two_sided=self.two_sided,
+        if self.material is not None:
+            d["material"] = self.material
+        d.update(shading=self.shading, two_sided=self.two_sided,
                  translate=list(self.translate), rotate=list(self.rotate),
                  scale=list(self.scale))
-        for name in ("segments", "subdivisions", "tolerance", "tolerance_px"):
+        for name in ("segments", "subdivisions", "tolerance", "tolerance_px", "crease_angle"):
             value = getattr(self, name)
             if value is not None:
                 d[name] = value
+        if self.fix_winding:
+            d["fix_winding"] = True
         return d
 
 
@@ -650,7 +742,7 @@ class Scene:
         objects = self._sequence(self.objects, "objects", SceneObject)
         limits.check_at_most("objects", len(objects), limits.MAX_OBJECTS, "MAX_OBJECTS", "objects")
         for i, obj in enumerate(objects):
-            if obj.material not in materials:
+            if obj.material is not None and obj.material not in materials:
                 raise _err(f"objects[{i}].material",
                            f"unknown material {_show(obj.material)} "
                            f"(defined: {_cut(', '.join(_key(m) for m in sorted(materials)))})")
@@ -749,9 +841,10 @@ def _camera_from_dict(value: Any) -> Camera:
     table = _table(value, "camera")
     _check_keys(table, _CAMERA_KEYS, "camera")
     projection = table.get("projection", "perspective")
-    if projection in ("frustum", "ortho") and "fovy" in table:
+    if projection in ("frustum", "ortho", "intrinsics") and "fovy" in table:
+        takes = "fx, fy, cx, cy" if projection == "intrinsics" else "left/right/bottom/top"
         raise _err("camera.fovy", f"only for the perspective projection ({projection} takes "
-                                  f"left/right/bottom/top), got {_show(table['fovy'])}")
+                                  f"{takes}), got {_show(table['fovy'])}")
     return Camera(**table)         # Camera's messages already start with "camera."
 
 
@@ -785,6 +878,8 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
             path = f"materials.{_key(name)}"
             table = _table(table, path)
             _check_keys(table, _MATERIAL_KEYS, path)
+            if "texture" in table:           # relative to the scene file, as mesh paths are
+                table = {**table, "texture": _resolve(table["texture"], (), base)}
             with _within(path):
                 materials[name] = Material(**table)
         kwargs["materials"] = materials

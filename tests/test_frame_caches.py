@@ -125,7 +125,9 @@ def plain_uniforms(prepared, draw) -> list[tuple[str, bytes]]:
              ("u_normal_matrix", plain(draw.normal_matrix)), ("u_world_normal_matrix", plain(draw.world_normal_matrix)),
              ("u_object_id", np.int32(draw.object_index + 1).tobytes()), ("u_global_ambient", f32(prepared.global_ambient)),
              ("u_ka", f32(m.ambient)), ("u_kd", f32(m.diffuse)), ("u_ks", f32(m.specular)), ("u_ke", f32(m.emissive)),
-             ("u_shininess", f32([m.shininess])), ("u_alpha", f32([m.alpha]))] + light_uniforms(prepared.lights))
+             ("u_shininess", f32([m.shininess])), ("u_alpha", f32([m.alpha]))]
+            + ([("u_texture", np.int32(0).tobytes())] if m.texture is not None else [])
+            + light_uniforms(prepared.lights))
 
 
 def test_uniform_bytes_equal_one_conversion_each():
