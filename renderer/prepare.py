@@ -7,6 +7,7 @@ reference (reference.py) can never disagree because they were fed different inpu
 from __future__ import annotations
 
 import math
+import os
 import struct
 from collections import OrderedDict
 from dataclasses import dataclass, fields
@@ -169,13 +170,12 @@ def object_source(obj, index: int, cache: MeshCache):
         return obj.mesh
     if obj.mesh is None or obj.mesh in ("plane", "cube", "sphere"):
         return None
-    path = Path(obj.mesh)
     try:
-        stat = path.stat()
+        stat = os.stat(obj.mesh)                 # every frame: a changed file is a new mesh
     except OSError as error:
-        raise SceneError(f"objects[{index}].mesh: file not found: {path}") from error
-    return cache.get(("file", str(path), stat.st_mtime_ns, stat.st_size),
-                     lambda: meshes.load_geometry(path, f"objects[{index}].mesh"))
+        raise SceneError(f"objects[{index}].mesh: file not found: {Path(obj.mesh)}") from error
+    return cache.get(("file", obj.mesh, stat.st_mtime_ns, stat.st_size),
+                     lambda: meshes.load_geometry(Path(obj.mesh), f"objects[{index}].mesh"))
 
 
 def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]:
