@@ -76,9 +76,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="render N frames orbiting the target about the up axis into an animation "
                              "(-o .gif, .webp, .png as APNG, or .mp4 with renderer[video]); frame 0 is the still")
     render.add_argument("--fps", type=float, default=None, help="turntable frames per second (default 25: GIF counts in hundredths of a second)")
-    render.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position (overrides the scene's)")
-    render.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point the camera looks at")
-    render.add_argument("--fovy", type=float, metavar="DEGREES", help="vertical field of view (perspective cameras)")
+    _camera_arguments(render)
 
     info = commands.add_parser("info", help="print the GL backend and renderer")
     info.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None)
@@ -95,8 +93,9 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
     check = commands.add_parser("check", help="render on the GPU and with the NumPy reference, compare")
-    check.add_argument("scene", nargs="?", help="scene .toml (default: the teapot)")
+    check.add_argument("scene", nargs="?", help="scene .toml or a mesh file (default: the teapot)")
     _size_options(check, width=320, height=240)
+    _camera_arguments(check)
     check.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None, help="the GPU side's backend")
     check.add_argument("--shading", choices=SHADINGS)
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
@@ -255,6 +254,13 @@ def _cmd_batch(args) -> int:
 _CAMERA_OPTIONS = ("eye", "target", "fovy")
 
 
+def _camera_arguments(parser) -> None:
+    """--eye, --target, --fovy: the camera of any scene, a scene file or a mesh file (_render_scene)."""
+    parser.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position (overrides the scene's)")
+    parser.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point the camera looks at")
+    parser.add_argument("--fovy", type=float, metavar="DEGREES", help="vertical field of view (perspective cameras)")
+
+
 def _render_scene(args):
     """The scene to render: a .toml file, or a mesh file framed by renderer.framing; --eye,
     --target and --fovy replace the camera's values either way (errors name the option)."""
@@ -307,7 +313,6 @@ def _cmd_check(args) -> int:
     from .backends import open_backend
     from .compare import compare, diff_image
     from .frame import encode_image, image_format
-    from .scene import as_scene
 
     try:
         limits.check_reference_size(args.width, args.height)    # before rendering on the GPU
@@ -316,7 +321,7 @@ def _cmd_check(args) -> int:
     diff_type = image_format(args.diff, "--diff") if args.diff else None
     with contextlib.ExitStack() as stack:
         (diff_output,) = _outputs(stack, ("--diff", args.diff))
-        scene = as_scene(_scene_path(args.scene))      # the scene file, before a context exists
+        scene = _render_scene(args)                    # the scene or mesh file, before a context exists
         with _open_renderer(args) as renderer:
             prepared = renderer.prepare(scene, shading=args.shading)
             gpu = renderer.render_prepared(prepared)

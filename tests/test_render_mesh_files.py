@@ -106,3 +106,12 @@ def test_a_broken_mesh_file_exits_2(tmp_path, capsys):
     path.write_bytes(b"solid nothing\nendsolid\n")
     assert main(["render", str(path), "-o", str(tmp_path / "x.png")]) == 2
     assert "scene: " in capsys.readouterr().err
+
+
+def test_check_takes_a_mesh_file_and_camera_options_too(tmp_path, backend, capsys):
+    """`renderer check model.obj` frames the mesh as render does (it parsed the OBJ as TOML)."""
+    path, _ = model(tmp_path, "tower")
+    assert main(["check", str(path), "--width", "64", "--height", "48", "--backend", backend]) == 0
+    assert "result: PASS" in capsys.readouterr().out
+    assert main(["check", str(path), "--eye", "3", "2", "4", "--width", "64", "--height", "48",
+                 "--backend", backend]) == 0
