@@ -110,21 +110,27 @@ def restricted_resolver(root: Path, field: str):
 
     trimesh asks its resolver for every file an OBJ names (`mtllib`, `map_Kd` textures) and
     a glTF's buffers and images; anything outside root, or not a regular file, is reported
-    to trimesh as missing (trimesh then loads the geometry without it).
+    to trimesh as missing and recorded in `refused` (name, why): trimesh would load the geometry
+    without it, so the caller makes it an error naming the file.
     """
     from trimesh.resolvers import Resolver
+
+    refused: list[tuple[str, str]] = []       # shared by the namespaced resolvers
 
     class _Restricted(Resolver):
         def __init__(self, directory: Path):
             self.parent = Path(directory)
+            self.refused = refused
 
         def get(self, name):
             path = inside(self.parent, str(name).strip())
             if path is None:
+                refused.append((str(name)[:100], "outside the mesh file's directory"))
                 raise FileNotFoundError(f"{name!r} is outside {self.parent}")
             try:
                 return read_regular(path, field)
             except SceneError as exc:
+                refused.append((str(name)[:100], str(exc).split(": ", 1)[-1]))
                 raise FileNotFoundError(str(exc)) from None
 
         def write(self, name, data):
@@ -133,6 +139,7 @@ def restricted_resolver(root: Path, field: str):
         def namespaced(self, namespace):
             path = inside(self.parent, str(namespace))
             if path is None:
+                refused.append((str(namespace)[:100], "outside the mesh file's directory"))
                 raise FileNotFoundError(f"{namespace!r} is outside {self.parent}")
             return _Restricted(path)
 

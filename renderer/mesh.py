@@ -385,9 +385,9 @@ def load_geometry(path: str | Path, field_path: str = "mesh") -> geometry.Mesh:
     if suffix in _TEXT_FORMATS:
         # Undecodable bytes become U+FFFD: harmless in a comment, a parse error in a number.
         data = data.decode("utf-8", errors="replace").encode("utf-8")
+    resolver = restricted_resolver(path.parent, field_path)
     try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=suffix.lstrip("."), process=False,
-                              resolver=restricted_resolver(path.parent, field_path))
+        loaded = trimesh.load(io.BytesIO(data), file_type=suffix.lstrip("."), process=False, resolver=resolver)
         if isinstance(loaded, trimesh.Scene):       # glTF/GLB and multi-object files: count before dump()
             limits.check_triangles(field_path, sum(len(g.faces) for g in loaded.geometry.values()
                                                    if isinstance(g, trimesh.Trimesh)))
@@ -404,6 +404,9 @@ def load_geometry(path: str | Path, field_path: str = "mesh") -> geometry.Mesh:
         # Only the exception's type: trimesh's messages can quote the file, which may be any file.
         raise SceneError(f"{field_path}: cannot load mesh {shown!r}: not a readable {suffix} file "
                          f"(trimesh raised {type(error).__name__})") from None
+    if resolver.refused:                  # trimesh loaded on without a file the mesh file names
+        name, why = resolver.refused[0]
+        raise SceneError(f"{field_path}: {shown!r} refers to {name!r}: {why}")
     if isinstance(loaded, trimesh.Trimesh) and len(loaded.faces):
         limits.check_triangles(field_path, len(loaded.faces))    # before the normals, the costly part
     elif not isinstance(loaded, trimesh.Scene):

@@ -131,3 +131,21 @@ def test_glb_with_two_materials_and_a_texture(renderer_for, tmp_path):
     assert report.passed, str(report)
     assert gpu.color[16, 12, 1] > 2 * gpu.color[16, 12, 2]                 # green on the left
     assert len(np.unique(gpu.color[4:28, 36:60, 0])) >= 2                  # texture on the right
+
+
+@pytest.mark.parametrize("texture", ["missing.png", "../outside.png"])
+def test_a_texture_the_file_names_must_be_there(tmp_path, texture):
+    """A missing texture (or one outside the mesh's directory tree) is an error naming the object
+    and the file: trimesh would load the mesh without it and draw it untextured."""
+    from renderer.errors import SceneError
+
+    directory = tmp_path / "model"
+    directory.mkdir()
+    (tmp_path / "outside.png").write_bytes(b"")
+    path = write_obj(directory)
+    (directory / "two.mtl").write_text(MTL.replace("map_Kd check.png", f"map_Kd {texture}"))
+    with pytest.raises(SceneError) as caught:
+        prepare_frame(front_view(str(path)), 32, 16)
+    message = str(caught.value)
+    assert message.startswith("objects[0].mesh: ") and f"refers to {texture!r}" in message
+    assert "two.obj" in message and "\n" not in message

@@ -16,6 +16,7 @@ import pytest
 from PIL import Image
 
 from renderer.cli import main
+from renderer.errors import SceneError
 from renderer.frame import load_png
 
 DATA = Path(__file__).parent / "data" / "scenes"
@@ -224,13 +225,21 @@ def test_mesh_references_stay_inside_the_mesh_directory(tmp_path, monkeypatch):
 
     monkeypatch.setattr(inputs, "read_regular", spy)
     for reference in ("../../outside.mtl", "../../../../../../../../etc/passwd", "/etc/passwd",
-                      "escape.mtl", "inside.mtl"):
+                      "escape.mtl", "inside.mtl", "missing.mtl"):
         opened.clear()
         (mesh_dir / "m.obj").write_text(f"mtllib {reference}\n{TRIANGLE}")
-        assert load_mesh_file(mesh_dir / "m.obj").triangle_count == 1
+        if reference == "inside.mtl":
+            assert load_mesh_file(mesh_dir / "m.obj").triangle_count == 1
+        else:                       # a file the mesh names and the renderer will not read: an error
+            with pytest.raises(SceneError) as caught:
+                load_mesh_file(mesh_dir / "m.obj", "objects[2].mesh")
+            message = str(caught.value)
+            assert message.startswith("objects[2].mesh: ") and f"refers to {reference!r}: " in message
+            assert "\n" not in message and len(message) <= 300
         assert opened[0] == mesh_dir / "m.obj"
         assert all(p.resolve().is_relative_to(mesh_dir.resolve()) for p in opened), (reference, opened)
-        assert (len(opened) == 2) == (reference == "inside.mtl"), (reference, opened)
+        # read (or tried, for the missing one) only inside the mesh's directory
+        assert (len(opened) == 2) == (reference in ("inside.mtl", "missing.mtl")), (reference, opened)
 
 
 def test_restricted_resolver_refuses_what_is_outside_or_not_a_file(tmp_path):
@@ -254,12 +263,17 @@ def test_mtllib_fifo_does_not_hang(tmp_path):
     (tmp_path / "s.toml").write_text('[[objects]]\nmesh = "m.obj"\n')
     result = subprocess.run([sys.executable, "-m", "renderer", "render", str(tmp_path / "s.toml"),
                              "-o", str(tmp_path / "x.png"), *SIZE], capture_output=True, timeout=120)
-    assert result.returncode == 0, result.stderr
+    # never a hang: one line naming the object, the mesh file and the FIFO it names, exit 2
+    assert result.returncode == 2, result.stderr
+    message = result.stderr.decode().strip()
+    assert "\n" not in message and "objects[0].mesh: " in message
+    assert "refers to 'pipe.mtl': a FIFO, not a regular file" in message
+    assert not (tmp_path / "x.png").exists()
 
 
 def test_fifo_swapped_in_after_the_check_is_caught_on_the_descriptor(tmp_path, monkeypatch):
     from renderer import inputs
-    from renderer.errors import SceneError
+    from renderer.errors import SceneError, SceneError
 
     os.mkfifo(tmp_path / "late.obj")
     monkeypatch.setattr(inputs, "check_regular", lambda *args, **kwargs: None)   # the race won
