@@ -19,7 +19,7 @@ from pathlib import Path
 if __package__ in (None, ""):          # run as a script: make the checkout's packages importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import cold_start, frames, machine, quality, skipping, tessellation  # noqa: E402
+from benchmarks import cold_start, frames, machine, quality, skipping, tessellation, views  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,10 @@ class Config:
     row_spheres: int = 100
     backface_sphere: int = 7
     tolerances_px: tuple = (0.5, 2.0)
+    batch_views: int = 240                # renderer.batch views per second (benchmarks/views.py)
+    batch_size: int = 256
+    batch_rounds: int = 3
+    batch_ray: bool = True                # a local Ray cluster too, when Ray is installed
 
 
 CONFIGS = {
@@ -57,13 +61,14 @@ CONFIGS = {
                     warm_sizes=((640, 480),), warm_spheres=(5,), cold_repeats=3, tess_repeats=3,
                     tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003), recursive_depths=(3, 5),
                     shading_size=(640, 480), cameras=20, skip_size=(640, 480), cache_rounds=3, backface_sphere=5,
-                    tolerances_px=(0.5,)),
+                    tolerances_px=(0.5,), batch_views=40, batch_rounds=1),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
     "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
                     warm_sizes=((96, 72),), warm_spheres=(2,), cold_repeats=1, tess_repeats=1, tess_size=(96, 72),
                     n_values=(2, 4), tolerances=(0.03,), recursive_depths=(2,), shading_size=(96, 72),
                     reference_n=8, cameras=4, skip_size=(96, 72), cache_rounds=1, row_spheres=8,
-                    backface_sphere=2, tolerances_px=(2.0,)),
+                    backface_sphere=2, tolerances_px=(2.0,), batch_views=4, batch_size=32, batch_rounds=1,
+                    batch_ray=False),
 }
 
 SECTIONS = (
@@ -76,6 +81,9 @@ SECTIONS = (
     ("Shading: Gouraud vs Phong", quality.shading),
     ("Matrices: float64 vs float32", quality.matrices),
     ("Skip what a scene doesn't need", skipping.skipping),
+    ("Batches: views per second", lambda bench: views.markdown(views.measure(
+        bench.config.batch_views, bench.config.batch_size, bench.config.batch_size, bench.config.batch_rounds,
+        use_ray=bench.config.batch_ray))),
 )
 
 

@@ -45,47 +45,74 @@ def best_of(modes: dict[str, dict], views: int, out: Path, rounds: int) -> dict[
     return {label: min(runs) for label, runs in times.items()}
 
 
+def measure(views: int, width: int, height: int, rounds: int, use_ray: bool = True) -> dict:
+    """Seconds of each batch mode (the best round), Ray's start and overhead; Ray only when asked
+    for and installed."""
+    size = dict(width=width, height=height)
+    result: dict = {"views": views, "width": width, "height": height, "rounds": rounds}
+    with tempfile.TemporaryDirectory(prefix="renderer-views-") as tmp:
+        out = Path(tmp) / "out"
+        timed(min(views, 16), out, **size)                      # warm-up: imports, files cache
+        result["modes"] = best_of({"one process": size, "--workers 2 (spawn)": dict(workers=2, **size)},
+                                  views, out, rounds)
+        if not use_ray:
+            return result
+        try:
+            import ray
+        except ImportError:
+            result["ray"] = "not installed (pip install 'renderer[ray]')"
+            return result
+        start = time.perf_counter()
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+        result["ray_init"] = time.perf_counter() - start
+        try:
+            best = best_of({"--ray, 2 actors": dict(ray=True, **size),
+                            "--ray, 1 actor": dict(ray=True, workers=1, **size),
+                            "one process (Ray up)": size}, views, out, rounds)
+            # A batch of one view: what a Ray batch costs before its first view (the actor's
+            # process and Renderer) against a Renderer made in this process.
+            single = {label: min(timed(1, out, **options) for _ in range(rounds))
+                      for label, options in (("ray", dict(ray=True, workers=1, **size)), ("here", size))}
+        finally:
+            ray.shutdown()
+        result["modes"].update(best)
+        result["ray_overhead"] = (best["--ray, 1 actor"] - best["one process (Ray up)"]) / views
+        result["ray_actor_start"] = single["ray"] - single["here"]
+        return result
+
+
+def markdown(result: dict) -> str:
+    views = result["views"]
+    rows = ["| mode | seconds for the batch | views per second |", "|---|---:|---:|"]
+    rows += [f"| {label} | {seconds:.2f} | {views / seconds:.1f} |" for label, seconds in result["modes"].items()]
+    text = (f"`renderer.batch` of the default teapot scene, {views} views at {result['width']} x "
+            f"{result['height']}, colour only, PNG files written: the wall time of the whole call (Renderers, "
+            f"processes and actors started, files written), the best of {result['rounds']} rounds with the "
+            f"modes alternating.\n\n" + "\n".join(rows) + "\n")
+    if isinstance(result.get("ray"), str):
+        return text + f"\nRay: {result['ray']}.\n"
+    if "ray_overhead" in result:
+        overhead, start = result["ray_overhead"], result["ray_actor_start"]
+        text += (f"\nRay on a local cluster of 2 CPUs (`ray.init` took {result['ray_init']:.2f} s, in no figure "
+                 f"above): its overhead per view, one actor against one process with the cluster up, is "
+                 f"{overhead * 1000:.2f} ms, of which starting the actor (its process and Renderer) is "
+                 f"{start:.2f} s once ({start / views * 1000:.2f} ms a view over this batch). Each actor "
+                 f"owns one Renderer and prepares, draws, reads back and encodes its views on its own; the "
+                 f"driver receives the encoded files and writes them, and schedules the tasks: those are "
+                 f"the serial parts when one actor runs per GPU.\n")
+    return text
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--views", type=int, default=240)
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
-    size = dict(width=args.size, height=args.size)
     with renderer.Renderer(8, 8) as probe:
         gl = probe.info.renderer if probe.info else "?"
     print(f"machine: {cpu_model()}, {usable_cpus()} usable CPUs, load {os.getloadavg()[0]:.2f}; GL: {gl}")
-    print(f"batch of the teapot at {args.size} x {args.size}, {args.views} views, color only")
-    with tempfile.TemporaryDirectory(prefix="renderer-views-") as tmp:
-        out = Path(tmp) / "out"
-        timed(16, out, **size)                                   # warm-up: imports, files cache
-        best_of({"one process": size, "--workers 2 (spawn)": dict(workers=2, **size)}, args.views, out,
-                args.rounds)
-        try:
-            import ray
-        except ImportError:
-            print("--ray: not measured (pip install 'renderer[ray]')")
-            return
-        start = time.perf_counter()
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-        print(f"ray.init(num_cpus=2): {time.perf_counter() - start:.2f} s (in no figure)")
-        try:
-            best = best_of({"--ray, 2 actors": dict(ray=True, **size),
-                            "--ray, 1 actor": dict(ray=True, workers=1, **size),
-                            "one process (Ray up)": size}, args.views, out, args.rounds)
-            # A batch of one view: what a Ray batch costs before its first view (the actor's
-            # process and Renderer) against a Renderer made in this process.
-            single = {label: min(timed(1, out, **options) for _ in range(args.rounds))
-                      for label, options in (("ray", dict(ray=True, workers=1, **size)), ("here", size))}
-        finally:
-            ray.shutdown()
-        overhead = (best["--ray, 1 actor"] - best["one process (Ray up)"]) / args.views
-        fixed = single["ray"] - single["here"]
-        print(f"Ray overhead per view (1 actor against one process): {overhead * 1000:.2f} ms over "
-              f"{args.views} views; of it, starting the actor: {fixed:.2f} s once "
-              f"({fixed / args.views * 1000:.2f} ms a view), the rest "
-              f"{overhead * 1000 - fixed / args.views * 1000:.2f} ms a view (tasks, files sent to the driver)")
-        print(f"load at the end: {os.getloadavg()[0]:.2f}")
+    print(markdown(measure(args.views, args.size, args.size, args.rounds)))
 
 
 if __name__ == "__main__":
