@@ -199,10 +199,10 @@ def _edge_pairs(welded: np.ndarray):
     return h1, h2, start[h1] == start[h2], following
 
 
-def _components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Connected-component label (the smallest member) of each of `count` nodes joined by the
-    pairs (a, b): minimum-label propagation with pointer jumping (no SciPy here)."""
-    labels = np.arange(count)
+def connected_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected-component label (the smallest member), (count,) int64, of each of `count` nodes
+    joined by the pairs (a, b): minimum-label propagation with pointer jumping (no SciPy here)."""
+    labels = np.arange(count, dtype=np.int64)
     while True:
         low = np.minimum(labels[a], labels[b])
         before = labels.copy()
@@ -232,7 +232,7 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     # Join the corners at each end of a smooth edge: same-way edges pair start with start.
     a = np.concatenate([h1, following[h1]])
     b = np.concatenate([np.where(same_way, h2, following[h2]), np.where(same_way, following[h2], h2)])
-    labels = _components(3 * len(indices), a, b)
+    labels = connected_components(3 * len(indices), a, b)
     _, group = np.unique(labels, return_inverse=True)
     group = group.reshape(-1)
     weights = corner_angles(p[indices]).reshape(-1)
@@ -272,7 +272,7 @@ def consistent_winding(positions: np.ndarray, indices: np.ndarray) -> np.ndarray
                     flip[u] = flip[t] ^ relation[k]
                     queue.append(u)
     indices[flip] = indices[flip][:, [0, 2, 1]]
-    piece = _components(count, t1, t2)
+    piece = connected_components(count, t1, t2)
     welded = weld(p)[indices]
     h1, h2, same_way, _ = _edge_pairs(welded)
     paired_edges = np.bincount(np.concatenate([h1 // 3, h2 // 3]), minlength=count)

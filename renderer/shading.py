@@ -108,6 +108,16 @@ def specular_term(n, l, v, shininess: float, blinn: bool) -> np.ndarray:
     return np.where(l_dot_n > 0.0, s, 0.0)
 
 
+def _surface(position, normal, view, material: EyeMaterial, color):
+    """The point in float64, unit n and v, and ka', kd', alpha' with the vertex colour applied."""
+    ka, kd, alpha = material.ambient, material.diffuse, material.alpha
+    if color is not None:
+        color = np.asarray(color, dtype=np.float64)
+        ka, kd, alpha = ka * color[..., :3], kd * color[..., :3], alpha * color[..., 3]
+    return (np.asarray(position, dtype=np.float64), safe_normalize(normal), safe_normalize(view),
+            ka, kd, alpha)
+
+
 def shade(position, normal, view, material: EyeMaterial, lights, global_ambient, blinn: bool,
           color: np.ndarray | None = None) -> np.ndarray:
     """The lighting formula of docs/lighting.md at (N, 3) eye-space points; returns (N, 4) RGBA in [0, 1].
@@ -116,13 +126,7 @@ def shade(position, normal, view, material: EyeMaterial, lights, global_ambient,
     view: (N, 3) vectors towards the eye (normalized here); color: (N, 4) vertex colours c
     (None: 1), so that ka' = ka c, kd' = kd c and alpha' = alpha c_a.
     """
-    position = np.asarray(position, dtype=np.float64)
-    n = safe_normalize(normal)
-    v = safe_normalize(view)
-    ka, kd, alpha = material.ambient, material.diffuse, material.alpha
-    if color is not None:
-        color = np.asarray(color, dtype=np.float64)
-        ka, kd, alpha = ka * color[..., :3], kd * color[..., :3], alpha * color[..., 3]
+    position, n, v, ka, kd, alpha = _surface(position, normal, view, material, color)
     rgb = np.broadcast_to(material.emissive + ka * np.asarray(global_ambient), position.shape).copy()
     for light in lights:
         l, distance = light_vector(light, position)
@@ -144,13 +148,7 @@ def shade_parts(position, normal, view, material: EyeMaterial, lights, global_am
     texture modulates, ka' Ga + sum(ka' La + f kd' Ld max(l.n, 0)), clamped, with alpha;
     (N, 3) those it does not, ke + sum(f ks Ls S), clamped). The fragment stage draws
     clamp(modulated t + added), alpha times t's."""
-    position = np.asarray(position, dtype=np.float64)
-    n = safe_normalize(normal)
-    v = safe_normalize(view)
-    ka, kd, alpha = material.ambient, material.diffuse, material.alpha
-    if color is not None:
-        color = np.asarray(color, dtype=np.float64)
-        ka, kd, alpha = ka * color[..., :3], kd * color[..., :3], alpha * color[..., 3]
+    position, n, v, ka, kd, alpha = _surface(position, normal, view, material, color)
     modulated = np.broadcast_to(ka * np.asarray(global_ambient), position.shape).copy()
     added = np.broadcast_to(material.emissive, position.shape).copy()
     for light in lights:

@@ -13,6 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from renderer.mesh import connected_components
 from renderer.bezier import (
     _check_patches,
     bernstein,
@@ -269,23 +270,6 @@ def edge_classes(patches, weld_rel: float = WELD_REL) -> EdgeClasses:
                        size)
 
 
-def _components(n_nodes: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Connected components of the graph with edges (a[k], b[k]): the smallest node id of
-    each node's component, (n_nodes,) int64 (min-label propagation with pointer jumping)."""
-    labels = np.arange(n_nodes, dtype=np.int64)
-    if a.size == 0:
-        return labels
-    while True:
-        m = np.minimum(labels[a], labels[b])
-        new = labels.copy()
-        np.minimum.at(new, a, m)
-        np.minimum.at(new, b, m)
-        new = new[new]
-        if np.array_equal(new, labels):
-            return labels
-        labels = new
-
-
 def _match_segments(grid: np.ndarray, ec: EdgeClasses) -> np.ndarray:
     """Raise segment counts so that every shared (non-degenerate) edge has one count on both
     sides: union-find over (patch, direction) nodes, taking the maximum in each component."""
@@ -298,7 +282,7 @@ def _match_segments(grid: np.ndarray, ec: EdgeClasses) -> np.ndarray:
     c_sorted = cls[live][order]
     n_sorted = node[live][order]
     same = c_sorted[1:] == c_sorted[:-1]
-    labels = _components(2 * n, n_sorted[:-1][same], n_sorted[1:][same])
+    labels = connected_components(2 * n, n_sorted[:-1][same], n_sorted[1:][same])
     counts = grid.reshape(-1).astype(np.int64)
     best = np.zeros(2 * n, dtype=np.int64)
     np.maximum.at(best, labels, counts)
@@ -499,7 +483,7 @@ def _weld_labels(ec: EdgeClasses, nu, nv, grid_offset, g_total: int) -> np.ndarr
     order = np.argsort(key, kind="stable")
     ks, gs = key[order], gid[order]
     same = ks[1:] == ks[:-1]
-    return _components(g_total, gs[:-1][same], gs[1:][same])
+    return connected_components(g_total, gs[:-1][same], gs[1:][same])
 
 
 # ------------------------------------------------------------------------- measured error
