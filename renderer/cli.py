@@ -177,7 +177,6 @@ _OUTPUT_OPTIONS = (("--depth", "depth", "depth"), ("--linear-depth", "linear_dep
 
 def _cmd_render(args) -> int:
     from .frame import encode_image, image_format, output_encoder
-    from .scene import as_scene
 
     if args.turntable is not None:
         return _render_turntable(args)

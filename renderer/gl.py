@@ -8,7 +8,6 @@ everything and is idempotent.
 from __future__ import annotations
 
 import ctypes
-import os
 from collections import OrderedDict
 from contextlib import nullcontext
 

@@ -6,7 +6,6 @@ and the limit (the command line exits 2). docs/scene-format.md ("Limits") lists 
 """
 from __future__ import annotations
 
-import os
 
 from .errors import RendererError, SceneError
 

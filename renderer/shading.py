@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lights import LIGHT_DIRECTIONAL, LIGHT_KINDS, LIGHT_POINT, LIGHT_SPOT, EyeLight  # noqa: F401 (re-exported)
+from .lights import LIGHT_DIRECTIONAL, LIGHT_KINDS, LIGHT_POINT, LIGHT_SPOT, EyeLight  # noqa: F401 (LIGHT_POINT re-exported)
 
 # Vectors shorter than this are treated as zero (normalize would divide by ~0).
 MIN_LENGTH = 1e-12             # safe_normalize compares lengths (safe_length cannot overflow)

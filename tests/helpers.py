@@ -149,3 +149,18 @@ REVERSE_Z_PAIRS = [(0.5, (0.5, 2.0 ** -30), "first"),        # far below half a 
                    (0.5, (0.5, 2.0 ** -24), "second"),
                    # Where D24 ties (4j and 4j+1 share a D24 value) float32 still separates.
                    (quarter_depth(4 * J), quarter_depth(4 * J + 1), "second")]
+
+
+# --- GPU against the reference --------------------------------------------------------------------
+def assert_matches_reference(gpu, prepared):
+    """The GPU frame equals the reference's within compare's default tolerances (float32 GPU
+    arithmetic against float64), off the reference's exclusion mask. Returns the reference frame."""
+    from renderer import reference
+    from renderer.compare import compare
+    from renderer.shading import to_unorm8
+
+    ref = reference.render_prepared(prepared)
+    background = tuple(int(v) for v in to_unorm8(prepared.background))
+    report = compare(gpu.color, ref.color, exclude=ref.edge_mask, background=background)
+    assert report.passed, str(report)
+    return ref

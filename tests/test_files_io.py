@@ -273,7 +273,6 @@ def test_mtllib_fifo_does_not_hang(tmp_path):
 
 def test_fifo_swapped_in_after_the_check_is_caught_on_the_descriptor(tmp_path, monkeypatch):
     from renderer import inputs
-    from renderer.errors import SceneError, SceneError
 
     os.mkfifo(tmp_path / "late.obj")
     monkeypatch.setattr(inputs, "check_regular", lambda *args, **kwargs: None)   # the race won

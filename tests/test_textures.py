@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 import renderer
-from helpers import frame, light_towards_viewer, material, window_mvp
+from helpers import frame, light_towards_viewer, window_mvp
 from renderer import reference, sampling
 from renderer import mesh as meshes
 from renderer.errors import SceneError

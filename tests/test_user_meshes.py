@@ -8,16 +8,14 @@ import pytest
 import trimesh
 
 import renderer
-from renderer import limits, reference
+from helpers import assert_matches_reference
+from renderer import limits
 from renderer import mesh as meshes
-from renderer.compare import compare
 from renderer.errors import SceneError
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene, SceneObject
-from renderer.shading import to_unorm8
 
 SIZE = (64, 48)
-MAX_ABS = 2     # as tests/test_reference_vs_gpu.py: float32 GPU against float64, off the edge mask
 
 
 def scene_of(mesh, **obj):
@@ -35,12 +33,6 @@ def soup(tm: trimesh.Trimesh) -> renderer.Mesh:
     return renderer.Mesh(tm.vertices[tm.faces].reshape(-1, 3), np.arange(3 * len(tm.faces)).reshape(-1, 3))
 
 
-def assert_matches_reference(gpu, prepared):
-    ref = reference.render_prepared(prepared)
-    background = tuple(int(v) for v in to_unorm8(prepared.background))
-    report = compare(gpu.color, ref.color, max_abs=MAX_ABS, max_coverage_fraction=0.001,
-                     exclude=ref.edge_mask, background=background)
-    assert report.passed, str(report)
 
 
 def covered(image) -> int:

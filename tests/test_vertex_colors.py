@@ -8,25 +8,14 @@ import pytest
 import trimesh
 
 import renderer
-from helpers import frame, light_towards_viewer, material, window_mvp
-from renderer import reference
+from helpers import assert_matches_reference, frame, light_towards_viewer, material, window_mvp
 from renderer import mesh as meshes
-from renderer.compare import compare
 from renderer.prepare import DrawItem, prepare_frame
 from renderer.scene import Scene
-from renderer.shading import to_unorm8
 
 SIZE = (64, 48)
-MAX_ABS = 2     # as tests/test_reference_vs_gpu.py: float32 GPU against float64, off the edge mask
 
 
-def assert_matches_reference(gpu, prepared):
-    ref = reference.render_prepared(prepared)
-    background = tuple(int(v) for v in to_unorm8(prepared.background))
-    report = compare(gpu.color, ref.color, max_abs=MAX_ABS, max_coverage_fraction=0.001,
-                     exclude=ref.edge_mask, background=background)
-    assert report.passed, str(report)
-    return ref
 
 
 def coloured_item(colors, shading, size=(24, 24), mat=None):
