@@ -47,7 +47,21 @@ def _floats(value, name: str, columns: tuple[int, ...], rows: int | None = None)
     return array
 
 
-class Mesh:
+class _ContentKeyed:
+    """Immutable, equal and hashed by `key`, a digest of the content (the caches' key)."""
+    key: str
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"renderer.{type(self).__name__} is immutable: build a new one")
+
+    def __eq__(self, other):
+        return type(other) is type(self) and other.key == self.key
+
+    def __hash__(self):
+        return hash(self.key)
+
+
+class Mesh(_ContentKeyed):
     """Triangles from arrays: `renderer.Mesh(positions, faces, normals=None, colors=None, uvs=None)`.
 
     positions (N, 3) numbers; faces (M, 3) integers indexing positions, counter-clockwise seen
@@ -101,15 +115,6 @@ class Mesh:
         set_(self, "groups", None if groups is None else _frozen(groups))
         set_(self, "materials", materials)
         set_(self, "key", digest.hexdigest())
-
-    def __setattr__(self, name, value):
-        raise AttributeError("renderer.Mesh is immutable: build a new one")
-
-    def __eq__(self, other):
-        return isinstance(other, Mesh) and other.key == self.key
-
-    def __hash__(self):
-        return hash(self.key)
 
     def __repr__(self):
         extras = [n for n in ("normals", "colors", "uvs") if getattr(self, n) is not None]
@@ -260,7 +265,7 @@ def _concatenate(pieces: list[Mesh]) -> Mesh:
 MAX_TEXTURE_SIDE = limits.MAX_TEXTURE_SIDE
 
 
-class Texture:
+class Texture(_ContentKeyed):
     """An RGBA8 image for a material's `texture`: from an (H, W, 3|4) uint8 array or a PIL image.
 
     Row 0 is the top of the image (texture coordinate v = 1); values are used as stored (no
@@ -290,15 +295,6 @@ class Texture:
         digest = hashlib.blake2b(str(array.shape).encode() + array.tobytes(), digest_size=16)
         object.__setattr__(self, "key", digest.hexdigest())
 
-    def __setattr__(self, name, value):
-        raise AttributeError("renderer.geometry.Texture is immutable: build a new one")
-
-    def __eq__(self, other):
-        return isinstance(other, Texture) and other.key == self.key
-
-    def __hash__(self):
-        return hash(self.key)
-
     def __repr__(self):
         return f"Texture({self.rgba.shape[1]} x {self.rgba.shape[0]})"
 
@@ -312,7 +308,7 @@ def is_image_input(value) -> bool:
     return isinstance(value, (Texture, np.ndarray)) or type(value).__module__.startswith("PIL.")
 
 
-class FileMaterial:
+class FileMaterial(_ContentKeyed):
     """A material a mesh file (or a trimesh object) carries, in the renderer's terms: the fields
     of scene.Material (defaults where the file is silent) and an optional Texture. Keyed by content."""
 
@@ -338,15 +334,6 @@ class FileMaterial:
         object.__setattr__(self, "texture", texture)
         text = repr(sorted(values.items())) + (texture.key if texture is not None else "")
         object.__setattr__(self, "key", hashlib.blake2b(text.encode(), digest_size=16).hexdigest())
-
-    def __setattr__(self, name, value):
-        raise AttributeError("FileMaterial is immutable")
-
-    def __eq__(self, other):
-        return isinstance(other, FileMaterial) and other.key == self.key
-
-    def __hash__(self):
-        return hash(self.key)
 
     def __repr__(self):
         return f"FileMaterial(diffuse={self.diffuse}, texture={self.texture!r})"
