@@ -54,7 +54,7 @@ def test_mesh_files_are_framed_centred_filling_the_shorter_side(tmp_path, backen
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 3           # lit: several shades
 
 
-def test_camera_options_override_a_scene_file(tmp_path, backend):
+def test_camera_options_override_a_scene_file(tmp_path, backend, gl_factory):
     scene = load_scene(default_scene_path())
     toml = tmp_path / "moved.toml"
     text = default_scene_path().read_text()
@@ -68,10 +68,8 @@ def test_camera_options_override_a_scene_file(tmp_path, backend):
     # the same camera written into the file draws the same image
     from dataclasses import replace
 
-    from renderer.pipeline import Renderer
-
     moved = replace(scene, camera=replace(scene.camera, eye=(0, 4, 9), target=(0, 1, 0), fovy=30.0))
-    with Renderer(64, 48, backend=backend) as r:
+    with gl_factory.new_renderer(backend, 64, 48) as r:
         np.testing.assert_array_equal(r.render(moved).color, load_png(a))
 
 

@@ -34,17 +34,17 @@ TEAPOT = {"objects": [{"bezier": "teapot", "subdivisions": 6, "rotate": [30, 0, 
 CHILD_TIMEOUT_S = 60       # a fork child that hangs is killed: the test fails instead of hanging
 
 
-def fresh_frame(scene, width, height, backend):
-    with Renderer(width, height, backend=backend) as fresh:
+def fresh_frame(gl_factory, scene, width, height, backend):
+    with gl_factory.new_renderer(backend, width, height) as fresh:
         return fresh.render(scene).color
 
 
-def test_render_from_four_threads_is_exact(renderer_for, backend):
+def test_render_from_four_threads_is_exact(renderer_for, backend, gl_factory):
     """4 threads x 100 frames through renderer.render(), two scenes and two sizes (one size shared
     by all threads): every frame equals a fresh single-threaded render, and nothing raises."""
     renderer_for(48, 36)                          # skips (or fails in CI) without the backend
     jobs = [(SPHERE, 48, 36), (TEAPOT, 48, 36), (SPHERE, 40, 30), (TEAPOT, 40, 30)]
-    expected = [fresh_frame(scene, w, h, backend) for scene, w, h in jobs]
+    expected = [fresh_frame(gl_factory, scene, w, h, backend) for scene, w, h in jobs]
     wrong, errors = [], []
 
     def worker(offset):
