@@ -294,20 +294,21 @@ class _DrawShader:
 
     def texels(self, tri: np.ndarray, b: np.ndarray, pixel: np.ndarray) -> np.ndarray:
         """(F, 4) texture colours t: uv interpolated perspective-correctly; for mipmaps the
-        footprint rho from differences across the fragment's 2 x 2 quad (its lower-left
-        pixel to the right and up, as llvmpipe takes one rho per quad)."""
+        squared footprint rho2 from differences across the fragment's 2 x 2 quad (its lower-left
+        pixel to the right and up, as llvmpipe takes one rho per quad), left squared as
+        llvmpipe leaves it for its log2 (sampling.level_of_detail)."""
         material = self.draw.material
         uv = np.einsum("fk,fkc->fc", b, self.uvs[self.indices[tri]])
-        rho = None
+        rho2 = None
         if material.texture_filter == "mipmap":
             width = self.prepared.width
             x, y = (pixel % width) & ~1, (pixel // width) & ~1
             origin = self._uv(tri, x, y)
             d_x, d_y = self._uv(tri, x + 1, y) - origin, self._uv(tri, x, y + 1) - origin
             size = np.array(self.texture.rgba.shape[1::-1], dtype=np.float64)   # (W, H)
-            rho = np.sqrt(np.maximum(((d_x * size) ** 2).sum(axis=1), ((d_y * size) ** 2).sum(axis=1)))
+            rho2 = np.maximum(((d_x * size) ** 2).sum(axis=1), ((d_y * size) ** 2).sum(axis=1))
         return sampling.sample(self.texture.rgba, uv, material.texture_filter, material.texture_wrap,
-                               rho, self.chain)
+                               rho2, self.chain)
 
     def _shade(self, position, normal, base=None, parts: bool = False):
         prepared = self.prepared

@@ -1,5 +1,6 @@
 """Texture sampling as the GPU does it, in NumPy: wrap modes, nearest and bilinear filtering at
-texel centres, the mipmap chain glGenerateMipmap builds and llvmpipe's level selection.
+texel centres, the mipmap chain glGenerateMipmap builds and llvmpipe's level selection
+(its piecewise-linear log2 of the squared footprint).
 
 Images arrive as (H, W, 4) uint8 with row 0 at the top; GL's texel row 0 is the bottom
 (texture coordinate v = 0), so levels are kept bottom row first here, values in [0, 1].
@@ -69,29 +70,37 @@ def mipmaps(rgba: np.ndarray) -> list[np.ndarray]:
     return chain
 
 
-def level_of_detail(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(magnify, level, blend) from rho, the texel footprint of a pixel, GL's scale factor
-    max(|d(uv)/dx|, |d(uv)/dy|) in texels: magnify where lambda = log2(rho) <= 0; else the
-    level floor(lambda) and the weight frac(lambda) of the next one (LINEAR_MIPMAP_LINEAR).
-    Measured against llvmpipe (Mesa 22.3), this exact form fits better than gallivm's
-    "brilinear" and max-of-components approximations (docs/lighting.md, "Textures")."""
-    lam = np.log2(np.maximum(rho, 1e-300))
+def fast_log2(x: np.ndarray) -> np.ndarray:
+    """gallivm's lp_build_fast_log2: the exponent plus the mantissa's fraction, a piecewise-linear
+    log2 exact at powers of two (x = m 2^e, m in [1, 2): e + m - 1)."""
+    mantissa, exponent = np.frexp(x)                  # mantissa in [0.5, 1)
+    return (exponent - 1) + (2.0 * mantissa - 1.0)
+
+
+def level_of_detail(rho2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(magnify, level, blend) from rho2, the squared texel footprint of a pixel,
+    max(|d(u W, v H)/dx|^2, |d(u W, v H)/dy|^2), as llvmpipe (Mesa 22.3) selects levels: lambda =
+    fast_log2(rho2) / 2 (rho stays squared, the log halved), magnify where lambda <= 0; else
+    the level floor(lambda) and the weight frac(lambda) of the next one (LINEAR_MIPMAP_LINEAR).
+    Measured on llvmpipe, this fits within 2/255 where the exact log2 and fast_log2 of the
+    unsquared rho are off by up to 7/255 and 10/255 (docs/lighting.md, "Textures")."""
+    lam = 0.5 * fast_log2(np.maximum(rho2, 1e-300))
     magnify = lam <= 0.0
     lam = np.maximum(lam, 0.0)
     level = np.floor(lam).astype(np.int64)
     return magnify, level, lam - level
 
 
-def sample(rgba: np.ndarray, uv: np.ndarray, filter: str, mode: str, rho: np.ndarray | None = None,
+def sample(rgba: np.ndarray, uv: np.ndarray, filter: str, mode: str, rho2: np.ndarray | None = None,
            chain: list[np.ndarray] | None = None) -> np.ndarray:
-    """(N, 4) texture colours at (N, 2) texture coordinates; rho (N,) for "mipmap" (see
+    """(N, 4) texture colours at (N, 2) texture coordinates; rho2 (N,) for "mipmap" (see
     level_of_detail); chain: mipmaps(rgba) when already built."""
     if filter == "nearest":
         return nearest(rgba[::-1].astype(np.float64) / 255.0, uv, mode)
     if filter == "linear":
         return bilinear(rgba[::-1].astype(np.float64) / 255.0, uv, mode)
     chain = chain if chain is not None else mipmaps(rgba)
-    magnify, level, blend = level_of_detail(rho)
+    magnify, level, blend = level_of_detail(rho2)
     last = len(chain) - 1
     level = np.clip(level, 0, last)
     out = np.empty((len(uv), 4))

@@ -120,31 +120,35 @@ def floor_scene(texture, filter, shading="phong", size=(96, 64)):
     }), size
 
 
+def floor_textures(filter):
+    """nearest and linear: squares of 8 x 8 texels of random colours; mipmap: those squares
+    (sharp edges in every level: the level selection must be llvmpipe's to within 3/255) and
+    texel noise (level 0 unlike level 1)."""
+    rng = np.random.default_rng(7)
+    squares = np.kron(rng.integers(0, 256, size=(16, 16, 3)), np.ones((8, 8, 1))).astype(np.uint8)
+    if filter != "mipmap":
+        return [squares]
+    return [squares, np.random.default_rng(7).integers(0, 256, size=(128, 128, 3)).astype(np.uint8)]
+
+
 @pytest.mark.parametrize("filter", ["nearest", "linear", "mipmap"])
 @pytest.mark.parametrize("shading", ["gouraud", "phong"])
 def test_a_receding_textured_floor_matches_the_reference(renderer_for, filter, shading):
-    """nearest and linear: squares of 8 x 8 texels of random colours; mipmap: texel noise (with
-    the squares, sharp edges in every level, the 99.9th percentile is 4/255 on llvmpipe: the
-    reference's level selection is GL's exact formula, not yet llvmpipe's own arithmetic)."""
-    rng = np.random.default_rng(7)
-    if filter == "mipmap":
-        image = rng.integers(0, 256, size=(128, 128, 3)).astype(np.uint8)
-    else:
-        image = np.kron(rng.integers(0, 256, size=(16, 16, 3)), np.ones((8, 8, 1))).astype(np.uint8)
-    scene, size = floor_scene(image, filter, shading)
-    prepared = prepare_frame(scene, *size)
-    gpu = renderer_for(*size).render_prepared(prepared)
-    ref = reference.render_prepared(prepared)
-    keep = ~ref.edge_mask
-    diff = np.abs(gpu.color[..., :3].astype(int) - ref.color[..., :3].astype(int)).max(axis=-1)[keep]
-    assert (ref.color[..., :3].max(axis=-1) > 30).mean() > 0.3          # the floor is there
-    if filter == "mipmap":
-        assert np.percentile(diff, 99.9) <= 3, np.percentile(diff, [50, 99, 99.9, 100])
-    else:
-        # nearest: a pixel whose texture coordinate lies within float32 rounding of a texel
-        # boundary may pick the neighbour; anything else within 1/255
-        bad = diff > 1
-        assert bad.mean() <= (0.002 if filter == "nearest" else 0.0), np.percentile(diff, [50, 99, 99.9, 100])
+    for image in floor_textures(filter):
+        scene, size = floor_scene(image, filter, shading)
+        prepared = prepare_frame(scene, *size)
+        gpu = renderer_for(*size).render_prepared(prepared)
+        ref = reference.render_prepared(prepared)
+        keep = ~ref.edge_mask
+        diff = np.abs(gpu.color[..., :3].astype(int) - ref.color[..., :3].astype(int)).max(axis=-1)[keep]
+        assert (ref.color[..., :3].max(axis=-1) > 30).mean() > 0.3          # the floor is there
+        if filter == "mipmap":
+            assert np.percentile(diff, 99.9) <= 3, np.percentile(diff, [50, 99, 99.9, 100])
+        else:
+            # nearest: a pixel whose texture coordinate lies within float32 rounding of a texel
+            # boundary may pick the neighbour; anything else within 1/255
+            bad = diff > 1
+            assert bad.mean() <= (0.002 if filter == "nearest" else 0.0), np.percentile(diff, [50, 99, 99.9, 100])
 
 
 def test_texture_from_files_arrays_and_pil_alike(renderer_for, tmp_path):
@@ -210,3 +214,16 @@ def test_mirror_wrap_matches_the_gl_formula():
     index = np.arange(-8, 8)
     np.testing.assert_array_equal(sampling.wrap(index, 4, "mirror"),
                                   [0, 1, 2, 3, 3, 2, 1, 0, 0, 1, 2, 3, 3, 2, 1, 0])
+
+
+@pytest.mark.parametrize("n", [36, 45, 51])
+def test_mipmap_blend_follows_llvmpipes_log2(renderer_for, n):
+    """A 64-texel texture on n pixels: lambda = log2(64 / n) inside level 0..1, where llvmpipe's
+    piecewise-linear log2 of rho^2, halved, sets the blend (the exact log2 is 7/255 off at n = 36
+    and 51, the piecewise-linear log2 of rho 10/255 at n = 45). Green: one-texel stripes, so
+    level 0 and level 1 differ by up to 127."""
+    rng = np.random.default_rng(3)
+    tex = rng.integers(0, 256, size=(64, 64, 3)).astype(np.uint8)
+    tex[:, :, 1] = np.where(np.arange(64)[None, :] % 2, 255, 0)
+    gpu, ref = render_both(renderer_for, textured(tex, (n, n), filter="mipmap"))
+    assert np.abs(gpu - ref).max() <= 1
