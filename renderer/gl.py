@@ -125,7 +125,10 @@ class GLBackend:
         self._uniform_slots: dict[tuple, dict[str, list]] = {}
         # (PreparedFrame, output defines, {draw index: (defines, uniform bytes)}) of the last frame
         self._payloads: tuple = (None, None, {})
-        self._clip_mode: int | None = None       # glClipControl depth mode last set
+        # The context state the draws set (blend, winding, culling, depth test and function, clip
+        # mode, provoking vertex), as last set: the context is this backend's alone, so what it
+        # set is still in force, and a draw sets only what differs.
+        self._context_state: dict[str, object] = {}
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
 
@@ -200,20 +203,21 @@ class GLBackend:
             raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
                                f"{self.info.renderer}; without it reverse-Z gains little")
         clip_mode = _GL_ZERO_TO_ONE if prepared.reverse_z else _GL_NEGATIVE_ONE_TO_ONE
-        if self._raw.clip_control is not None and clip_mode != self._clip_mode:
+        if self._raw.clip_control is not None and self._changes("clip_mode", clip_mode):
             # Reverse-Z uses the [0, 1] clip range so that depth = n / z keeps float32's precision.
-            # The context is this renderer's own, so the mode it set last is still in force.
             self._raw.clip_control(_GL_LOWER_LEFT, clip_mode)
-            self._clip_mode = clip_mode
         extras = outputs.attachments(names)
         target = self._framebuffers(prepared.reverse_z, extras)
         draw_fbo = target.draw
-        draw_fbo.use()                           # also sets the viewport to the whole framebuffer
-        ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
-        ctx.disable(ctx.BLEND)
-        ctx.enable(ctx.DEPTH_TEST)
-        ctx.depth_func = ">" if prepared.reverse_z else "<"
-        draw_fbo.depth_mask = True
+        # Also sets the viewport, and the depth mask to the framebuffer's own: True between frames.
+        draw_fbo.use()
+        if self._changes("provoking_vertex", True):
+            ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
+        if self._changes("depth_test", True):
+            ctx.enable(ctx.DEPTH_TEST)
+        depth_func = ">" if prepared.reverse_z else "<"
+        if self._changes("depth_func", depth_func):
+            ctx.depth_func = depth_func
         payloads = self._draw_payloads(prepared, outputs.shader_defines(names))
         background = payloads.get("background")
         if background is None:                   # clamped to [0, 1] as floats (scene validation keeps them so)
@@ -221,9 +225,11 @@ class GLBackend:
         draw_fbo.clear(*background, depth=0.0 if prepared.reverse_z else 1.0)
         for index, output in enumerate(extras, start=1):
             self._raw.clear_attachment(index, output)
+        depth_write = True                       # draw_fbo's depth mask (ModernGL keeps it per framebuffer)
         for index, draw in enumerate(prepared.draws):
-            self._draw(prepared, draw, index, payloads, draw_fbo)
-        draw_fbo.depth_mask = True
+            depth_write = self._draw(prepared, draw, index, payloads, draw_fbo, depth_write)
+        if not depth_write:
+            draw_fbo.depth_mask = True           # the next frame's clear writes depth
         if target.resolve is not None:           # MSAA only: resolve into single-sample storage
             ctx.copy_framebuffer(target.resolve, target.blit_source)
             self._resolve_unblended(target, extras)
@@ -282,6 +288,7 @@ class GLBackend:
         the sample of integer ones to the driver; texelFetch of sample 0 does neither."""
         ctx = self.ctx
         ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
+        self._context_state.update(cull=False, blend=False)
         for index, output in enumerate(extras, start=1):
             program, vao = self._resolver(output.integer)
             target.resolved[output.name].use()
@@ -375,7 +382,17 @@ class GLBackend:
         vbo.release()
         ibo.release()
 
-    def _draw(self, prepared: PreparedFrame, draw, index: int, payloads: dict, fbo) -> None:
+    def _changes(self, name: str, value) -> bool:
+        """Whether the context's `name` state is not `value` yet; records it as `value` (the
+        caller sets it now)."""
+        state = self._context_state
+        if name in state and state[name] == value:
+            return False
+        state[name] = value
+        return True
+
+    def _draw(self, prepared: PreparedFrame, draw, index: int, payloads: dict, fbo, depth_write: bool) -> bool:
+        """One draw; returns the framebuffer's depth mask after it."""
         ctx = self.ctx
         cached = payloads.get(index)
         if cached is None:
@@ -401,22 +418,29 @@ class GLBackend:
             if slot[1] is not data and slot[1] != data:
                 slot[0].write(data)
                 slot[1] = data
-        if draw.transparent:
-            ctx.enable(ctx.BLEND)
-            ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
-            fbo.depth_mask = False
-        else:
-            ctx.disable(ctx.BLEND)
-            fbo.depth_mask = True
-        ctx.front_face = "cw" if draw.mirrored else "ccw"
-        if draw.cull_back:
-            ctx.enable(ctx.CULL_FACE)
-            ctx.cull_face = "back"
-        else:
-            ctx.disable(ctx.CULL_FACE)
+        transparent = draw.transparent
+        if self._changes("blend", transparent):
+            if transparent:
+                ctx.enable(ctx.BLEND)
+                if self._changes("blend_func", True):
+                    ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
+            else:
+                ctx.disable(ctx.BLEND)
+        if depth_write == transparent:           # transparent draws test depth but do not write it
+            depth_write = fbo.depth_mask = not transparent
+        if self._changes("front_face", draw.mirrored):
+            ctx.front_face = "cw" if draw.mirrored else "ccw"
+        if self._changes("cull", draw.cull_back):
+            if draw.cull_back:
+                ctx.enable(ctx.CULL_FACE)
+                if self._changes("cull_face", True):
+                    ctx.cull_face = "back"
+            else:
+                ctx.disable(ctx.CULL_FACE)
         if draw.material.texture is not None:
             self._texture(draw.material).use(0)    # unit 0: u_texture's value (uniform_values)
         vao.render(ctx.TRIANGLES)
+        return depth_write
 
     def live_object_count(self) -> int:
         """GPU objects this renderer holds (buffers, arrays, programs, framebuffers)."""

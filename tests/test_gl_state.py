@@ -1,0 +1,57 @@
+"""The GL backend sets a context state (blend, depth writes, winding, culling, depth function,
+clip mode) only when a draw needs it changed: scenes that flip each of them, in shuffled order
+on one Renderer, equal fresh Renderers byte for byte (colour and depth)."""
+from __future__ import annotations
+
+import itertools
+import random
+
+import numpy as np
+
+from renderer.scene import Camera, Material, Scene, SceneObject, load_scene
+from renderer.resources import scenes_dir
+
+WIDTH, HEIGHT = 80, 60
+
+
+def state_scene(transparent: bool, mirrored: bool, culled: bool, reverse_z: bool) -> Scene:
+    """Two opaque spheres, the nearer first (depth writes decide which shows) and cut by the near
+    plane (culling decides whether its inside shows); scale x = -1 mirrors them; optionally a
+    translucent sphere in front (blending, no depth writes)."""
+    sx = -1.0 if mirrored else 1.0
+    materials = {"red": Material(diffuse=(0.9, 0.2, 0.2)), "blue": Material(diffuse=(0.2, 0.3, 0.9)),
+                 "glass": Material(diffuse=(0.2, 0.9, 0.4), specular=(0.5, 0.5, 0.5), alpha=0.5)}
+    objects = [SceneObject(mesh="sphere", translate=(0.3, 0.0, 0.6), scale=(sx, 1.0, 1.0), rotate=(20.0, 0.0, 1.0, 0.0),
+                           material="red", two_sided=not culled),
+               SceneObject(mesh="sphere", translate=(-0.6, 0.2, -1.5), scale=(sx * 1.2, 1.2, 1.2), material="blue",
+                           two_sided=not culled)]
+    if transparent:
+        objects.append(SceneObject(mesh="sphere", translate=(-0.4, -0.3, 1.0), scale=(0.4, 0.4, 0.4),
+                                   material="glass"))
+    camera = Camera(eye=(0.0, 0.0, 3.0), near=1.7, far=12.0, reverse_z=reverse_z)
+    return Scene(camera=camera, lights=load_scene(scenes_dir() / "teapot.toml").lights, materials=materials,
+                 objects=tuple(objects))
+
+
+def test_state_changes_in_any_order_match_fresh_renders(gl_factory, backend):
+    scenes = [state_scene(*flags) for flags in itertools.product((False, True), repeat=4)]
+    truth = []
+    for scene in scenes:
+        with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
+            frame = fresh.render(scene, outputs=("color", "depth"))
+            truth.append((frame.color, frame.depth))
+    # Each flag changes the image: a state left over from the frame before would show.
+    for a, b in itertools.combinations(range(len(scenes)), 2):
+        assert not (np.array_equal(truth[a][0], truth[b][0]) and np.array_equal(truth[a][1], truth[b][1])), (a, b)
+    order = list(range(len(scenes))) * 3
+    random.Random(13).shuffle(order)
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as shared:
+        differing = []
+        for i in order:
+            frame = shared.render(scenes[i], outputs=("color", "depth"))
+            if not (np.array_equal(frame.color, truth[i][0]) and np.array_equal(frame.depth, truth[i][1])):
+                differing.append(i)
+        # the views of render_views share the state too
+        views = list(shared.render_views(scenes[5], [s.camera for s in scenes[::-1]], outputs=("color", "depth")))
+    assert differing == [], f"frames that differ from a fresh render: scenes {sorted(set(differing))}"
+    assert len(views) == len(scenes)
