@@ -74,6 +74,7 @@ def small_viewport(bench) -> str:
                                    median_ms(times[f"ours, {kind}"]), median_ms(times[f"floor, {kind}"]),
                                    difference, rounds, prepare_ms=prepare_ms))
     bench.results["small_viewport"] = results
+    views = _many_views(bench, mesh_scene(path), size, faces)
     costs = []
     for same, moving in zip(results[::2], results[1::2]):
         costs.append(f"{same['case'].split(':')[0]}: {1e3 * (moving['ours_ms'] - same['ours_ms']):.0f} us "
@@ -94,9 +95,55 @@ by the renderer as the camera turns, the floor keeps the first mesh.
 {table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
         "max diff / pixels differing", "rounds"], rows)}
 
+`Renderer.render_views(scene, orbit(scene, {views['views']}))` of the icosphere (every view drawn and read
+back; the loop takes each Frame and drops it) against the floor drawing the same {views['views']} cameras one at
+a time (a new camera, a frame, a read-back each); medians of {views['runs']} alternating rounds of all the views.
+
+{table(["case", "size", "triangles", "views", "renderer views / s", "floor views / s", "renderer / floor (views / s)",
+        "renderer ms / view", "floor ms / view", "overhead us / view", "max diff / pixels differing (all views)",
+        "rounds"],
+       [[views["case"], views["size"], f"{views['triangles']:,}", views["views"], f"{views['ours_per_s']:.0f}",
+         f"{views['floor_per_s']:.0f}", f"**{views['speed_ratio']:.2f}**", f(views["ours_ms"], 3),
+         f(views["floor_ms"], 3), f"{views['overhead_us']:.0f}", f"{views['max_diff']} / {views['diff_pixels']}",
+         views["runs"]]])}
+
 What a new camera costs over the same Scene (new camera minus same Scene, medians; prepare_frame,
 the uniform uploads and the slower frame that follows more CPU work on this machine):
 {"; ".join(costs)}."""
+
+
+def _many_views(bench, scene, size: int, faces: int) -> dict:
+    """render_views of config.small_views orbit cameras against the floor drawing the same
+    cameras one at a time; per-view medians and views per second."""
+    from renderer.views import orbit
+
+    config = bench.config
+    cameras = orbit(scene, config.small_views)
+    eyes = [camera.eye for camera in cameras]        # orbit keeps target, up and the lens: the floor's
+    renderer, prepared, floor = _pair(bench, scene, size, size)
+    try:
+        differences = [image_difference(frame.color, floor.frame(eye))
+                       for frame, eye in zip(renderer.render_views(scene, cameras), eyes, strict=True)]
+
+        def ours():
+            for _ in renderer.render_views(scene, cameras):
+                pass
+
+        def floors():
+            for eye in eyes:
+                floor.frame(eye)
+
+        times = alternate({"ours": ours, "floor": floors}, config.repeats)
+    finally:
+        renderer.close(), floor.close()
+    count = len(cameras)
+    ours_ms, floor_ms = median_ms(times["ours"]) / count, median_ms(times["floor"]) / count
+    result = _result(f"icosphere, {faces:,} triangles: render_views", f"{size}x{size}",
+                     sum(d.mesh.triangle_count for d in prepared.draws), ours_ms, floor_ms,
+                     (max(d[0] for d in differences), sum(d[1] for d in differences)), config.repeats,
+                     views=count, ours_per_s=1e3 / ours_ms, floor_per_s=1e3 / floor_ms, speed_ratio=floor_ms / ours_ms)
+    bench.results["small_viewport_views"] = result
+    return result
 
 
 def warm_frames(bench) -> str:

@@ -32,6 +32,7 @@ class Config:
     warm_rounds: int                      # ...and this many at the larger sizes
     small_size: int = 64
     small_sphere: int = 4                 # icosphere subdivisions: 5,120 triangles
+    small_views: int = 256                # Renderer.render_views of this many views at small_size
     warm_sizes: tuple = ((640, 480), (1920, 1080))
     warm_spheres: tuple = (5, 7)          # 20,480 and 327,680 triangles
     warm_samples: tuple = (1, 4)
@@ -68,6 +69,7 @@ CONFIGS = {
                     n_values=(2, 4), tolerances=(0.03,), recursive_depths=(2,), shading_size=(96, 72),
                     reference_n=8, cameras=4, skip_size=(96, 72), cache_rounds=1, row_spheres=8,
                     backface_sphere=2, tolerances_px=(2.0,), batch_views=4, batch_size=32, batch_rounds=1,
+                    small_views=8,
                     batch_ray=False),
 }
 
