@@ -87,7 +87,14 @@ def with_camera(scene: Scene, camera: Camera, field: str = "camera") -> Scene:
         raise SceneError(f"{field}: expected a Camera, got {type(camera).__name__}")
     if camera is scene.camera:
         return scene
-    return dataclasses.replace(scene, camera=camera)
+    if type(scene) is not Scene:
+        return dataclasses.replace(scene, camera=camera)
+    # A Scene was validated when made, and its validation reads nothing of the camera but its
+    # type: the copy skips validating lights, materials and objects again (per view the largest
+    # cost of render_views). The materials dict, the one mutable field, is copied as replace does.
+    view = object.__new__(Scene)
+    view.__dict__.update(scene.__dict__, camera=camera, materials=dict(scene.materials))
+    return view
 
 
 def camera_record(camera: Camera, width: int, height: int) -> dict[str, Any]:

@@ -74,3 +74,31 @@ def test_bad_cameras_are_named(renderer_for):
     next(views)
     with pytest.raises(SceneError, match=r"^cameras\[1\]: expected a Camera, got str$"):
         next(views)
+
+
+def test_many_small_views_equal_single_renders(backend, gl_factory, tmp_path):
+    """The benchmark's case: 256 views at 64x64 of a 5,120-triangle icosphere, each the same bytes
+    as render() of the scene with that camera on a fresh Renderer."""
+    from benchmarks.scenes import icosphere_file, mesh_scene
+
+    path, faces = icosphere_file(tmp_path, 4)
+    scene = mesh_scene(path)
+    cameras = orbit(scene, 256)
+    views = list(gl_factory.new_renderer(backend, 64, 64).render_views(scene, cameras, outputs=("color", "depth")))
+    fresh = gl_factory.new_renderer(backend, 64, 64)
+    for camera, frame in zip(cameras, views, strict=True):
+        _same(frame, fresh.render(with_camera(scene, camera), outputs=("color", "depth")))
+    assert faces == 5120 and len({f.color.tobytes() for f in views}) > 200   # the lit side turns
+
+
+def test_with_camera_equals_a_replaced_scene():
+    """with_camera's copy (no second validation) equals dataclasses.replace field for field, and
+    owns its materials dict as replace's does."""
+    import dataclasses
+
+    scene = as_scene(default_scene_path())
+    for camera in orbit(scene, 3)[1:]:
+        view, replaced = with_camera(scene, camera), dataclasses.replace(scene, camera=camera)
+        assert view == replaced and view.camera is camera and view.source == replaced.source
+        assert list(view.__dict__) == list(replaced.__dict__) and list(view.materials) == list(replaced.materials)
+        assert view.materials is not scene.materials
