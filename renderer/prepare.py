@@ -112,7 +112,10 @@ def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
     factor sqrt(2) of 1. Normals are only directions, but a huge scale (say 1e12) would shrink
     them below the shaders' MIN_LENGTH and turn them into zero vectors (black); a power of two
     changes no bit of any normalized normal, on the GPU or in the reference."""
-    matrix = transforms.normal_matrix(model_view)
+    return _power_of_two_scaled(transforms.normal_matrix(model_view))
+
+
+def _power_of_two_scaled(matrix: np.ndarray) -> np.ndarray:
     exponent = np.round(np.log2(np.abs(matrix).max()))
     return matrix * np.exp2(-exponent)
 
@@ -265,11 +268,19 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, obj in enumerate(scene.objects):
         field = f"objects[{index}]"
-        model_view = view @ _model_matrix(obj.translate, obj.rotate, obj.scale)
-        try:
-            normal_matrix = unit_normal_matrix(model_view)
-        except ValueError as error:
-            raise SceneError(f"{field}.scale: {error}") from error
+        model, regular, model_mirrored = _model(obj.translate, obj.rotate, obj.scale)
+        model_view = view @ model
+        if regular and np.isfinite(model_view).all():
+            # The view's rotation keeps the singular values and the sign of the determinant, so
+            # the model's own (cached) stand for the product's: no SVD or det per frame.
+            normal_matrix = _power_of_two_scaled(np.linalg.inv(model_view[:3, :3]).T)
+            mirrored = model_mirrored
+        else:
+            try:
+                normal_matrix = unit_normal_matrix(model_view)
+            except ValueError as error:
+                raise SceneError(f"{field}.scale: {error}") from error
+            mirrored = bool(np.linalg.det(model_view[:3, :3]) < 0.0)
         object_shading = shading or obj.shading
         mvp = projection @ model_view
         if not _largest(model_view, normal_matrix, mvp) <= _FLOAT32_MAX:   # NaN too: the checks tell
@@ -303,7 +314,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                                  f"has no texture coordinates (uvs)")
             draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided,
                             cull_back=piece.closed and not obj.two_sided,
-                            mirrored=bool(np.linalg.det(model_view[:3, :3]) < 0.0),
+                            mirrored=mirrored,
                             material=_eye_material(material, texture),
                             model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
                             # the inverse view rotation after the eye-space normal matrix: the world
@@ -360,14 +371,32 @@ class _Pose:
     scale: tuple
 
 
+# The model's 3x3 counts as regular when its singular values lie far inside the range
+# transforms.normal_matrix accepts (a ratio 100 times its limit, a largest one nowhere near
+# float64's limits): a rotation on the left changes them by rounding only, so the check of
+# the model-view matrix cannot come out otherwise.
+_REGULAR_RATIO = 100.0 * transforms._SINGULAR_RTOL
+_REGULAR_RANGE = (1e-100, 1e100)
+
+
 @lru_cache(maxsize=256)
-def _model_matrix_of(pose: _Keyed) -> np.ndarray:
-    return _read_only(model_matrix(pose.source))
+def _model_matrix_of(pose: _Keyed) -> tuple[np.ndarray, bool, bool]:
+    matrix = _read_only(model_matrix(pose.source))
+    singular = np.linalg.svd(matrix[:3, :3], compute_uv=False)
+    regular = bool(_REGULAR_RANGE[0] < singular[0] < _REGULAR_RANGE[1]
+                   and singular[-1] >= _REGULAR_RATIO * singular[0])
+    return matrix, regular, bool(np.linalg.det(matrix[:3, :3]) < 0.0)
+
+
+def _model(translate, rotate, scale) -> tuple[np.ndarray, bool, bool]:
+    """(model_matrix of a pose, whether its 3x3 is regular (above), whether it mirrors), cached
+    by the pose's exact numbers."""
+    return _model_matrix_of(_Keyed(_bits(translate + rotate + scale), _Pose(translate, rotate, scale)))
 
 
 def _model_matrix(translate, rotate, scale) -> np.ndarray:
     """model_matrix of a pose, cached by its exact numbers."""
-    return _model_matrix_of(_Keyed(_bits(translate + rotate + scale), _Pose(translate, rotate, scale)))
+    return _model(translate, rotate, scale)[0]
 
 
 # Every Camera field but where it stands and looks: what projection_matrix may read.

@@ -212,3 +212,27 @@ def test_a_frame_with_more_meshes_than_the_gpu_keeps_draws_again_the_same(gl_fac
         frames = [again.render_prepared(prepared).color for _ in range(3)]
     assert expected[..., :3].max() > 0
     assert all(np.array_equal(frame, expected) for frame in frames)
+
+
+def test_normal_matrix_and_mirroring_from_the_cached_model_equal_the_plain_ones():
+    """prepare_frame takes the SVD check and the determinant's sign from the cached model matrix:
+    for random poses (mirrored, non-uniform, huge and tiny scales) and cameras, its normal matrix
+    and mirrored flag have the bits of unit_normal_matrix(model_view) and det(model_view) < 0."""
+    rng = np.random.default_rng(5)
+    lights = load_scene(scenes_dir() / "teapot.toml").lights
+    for k in range(200):
+        # every 7th pose up to the scene's largest ratio of scale factors (1e11), where the SVD
+        # is taken of the model-view matrix again
+        spread = 5.4 if k % 7 == 0 else 1.0
+        scale = tuple(float(v) for v in rng.choice([-1.0, 1.0], 3) * 10.0 ** rng.uniform(-spread, spread, 3))
+        obj = SceneObject(mesh="sphere", scale=scale, translate=tuple(float(v) for v in rng.uniform(-1, 1, 3)),
+                          rotate=(float(rng.uniform(-180, 180)), *(float(v) for v in rng.standard_normal(3))))
+        eye = tuple(float(v) for v in rng.standard_normal(3) * 5.0 + np.array([0.0, 0.0, 8.0]))
+        scene = Scene(camera=Camera(eye=eye, far=1e6), lights=lights, objects=(obj,))
+        draws = prepare_frame(scene, 32, 32, cull=False).draws
+        view = transforms.look_at(eye, (0.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+        model_view = view @ prepare.model_matrix(obj)
+        assert draws[0].model_view.tobytes() == model_view.tobytes()
+        assert draws[0].normal_matrix.tobytes() == prepare.unit_normal_matrix(model_view).tobytes()
+        assert draws[0].mirrored == bool(np.linalg.det(model_view[:3, :3]) < 0.0)
+
