@@ -53,6 +53,7 @@ class _RawGL:
             "glRenderbufferStorageMultisample", ctypes.c_uint, ctypes.c_int, ctypes.c_uint, ctypes.c_int,
             ctypes.c_int)
         self.pixel_store = function("glPixelStorei", ctypes.c_uint, ctypes.c_int)
+        self.flush = function("glFlush")
         self.tex_parameter = function("glTexParameteri", ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
         # The outputs' own attachments are cleared one by one: glClear would give them the
         # background colour, and is undefined for integer formats.
@@ -175,29 +176,31 @@ class GLBackend:
         self.close()
 
     # --- rendering ------------------------------------------------------------------------------
-    def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:
+    def render_prepared(self, prepared: PreparedFrame, outputs=None, meanwhile=None) -> Frame:
         """Draw a PreparedFrame of this backend's size; the Frame holds the named `outputs`
-        (renderer.outputs; default: colour only)."""
+        (renderer.outputs; default: colour only). `meanwhile()`, if given, runs after the draws
+        are sent and before the read-back waits for them: CPU work (the next view's prepare)
+        that overlaps the GPU's (or llvmpipe's threads') rasterizing; it must not use GL."""
         names = outputs_of(outputs)
         with self._guard.use("render_prepared"):
             self._check_open()
             if (prepared.width, prepared.height) != (self.width, self.height):
                 raise ValueError(f"prepared frame is {prepared.width}x{prepared.height}, "
                                  f"renderer is {self.width}x{self.height}")
-            return self._draw_frame(prepared, names)
+            return self._draw_frame(prepared, names, meanwhile)
 
     def _check_open(self) -> None:
         if self._closed:
             raise RuntimeError("GLBackend: render after close()")
 
-    def _draw_frame(self, prepared: PreparedFrame, names: tuple[str, ...]) -> Frame:
+    def _draw_frame(self, prepared: PreparedFrame, names: tuple[str, ...], meanwhile=None) -> Frame:
         self._gl.make_current()
         try:
-            return self._draw_current(prepared, names)
+            return self._draw_current(prepared, names, meanwhile)
         finally:
             self._gl.release_current()           # so the next frame may come from another thread
 
-    def _draw_current(self, prepared: PreparedFrame, names: tuple[str, ...]) -> Frame:
+    def _draw_current(self, prepared: PreparedFrame, names: tuple[str, ...], meanwhile=None) -> Frame:
         ctx = self.ctx
         if prepared.reverse_z and self._raw.clip_control is None:
             raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
@@ -233,6 +236,10 @@ class GLBackend:
         if target.resolve is not None:           # MSAA only: resolve into single-sample storage
             ctx.copy_framebuffer(target.resolve, target.blit_source)
             self._resolve_unblended(target, extras)
+        if meanwhile is not None:
+            if self._raw.flush is not None:
+                self._raw.flush()                # start rasterizing now, not at the read-back
+            meanwhile()
         arrays = self._read(target, names)
         if "linear_depth" in names:
             arrays["linear_depth"] = linear_depth_from(arrays["depth"], prepared.projection, prepared.reverse_z)

@@ -62,15 +62,37 @@ class Renderer:
         """One Frame per camera (renderer.orbit makes them), lazily, in order; each equals
         render() of the scene with that camera, byte for byte. The scene is read and checked
         once; each view prepares only what depends on the camera (matrices, eye-space lights,
-        culling) and takes meshes, tessellations and GPU buffers from this Renderer's caches."""
+        culling) and takes meshes, tessellations and GPU buffers from this Renderer's caches.
+        A view is prepared while the one before it rasterizes (one camera ahead); an error of
+        view k + 1 is raised after view k has been yielded."""
         names = outputs_of(outputs)
         scene = as_scene(scene)
-        for index, camera in enumerate(cameras_of(cameras)):
-            view_scene = with_camera(scene, camera, f"cameras[{index}]")
+        views = enumerate(cameras_of(cameras))
+        ahead: list = []                         # [prepared frame] or [exception] of the next view
+
+        def prepare_next() -> None:
+            try:
+                index, camera = next(views)
+                ahead.append(self._prepare(with_camera(scene, camera, f"cameras[{index}]"), shading))
+            except StopIteration:
+                pass
+            except Exception as error:           # raised in its turn, after the view before it
+                ahead.append(error)
+
+        with self._guard.use("render_views"):
+            prepare_next()
+        while ahead:
+            prepared = ahead.pop()
+            if isinstance(prepared, Exception):
+                raise prepared
             # The guard is held per view, not across the yield: between views the caller may
             # use this Renderer for something else on the same thread.
             with self._guard.use("render_views"):
-                frame = self.backend.render_prepared(self._prepare(view_scene, shading), names)
+                if self.backend.name == "gl":      # it takes CPU work to overlap its rasterizing
+                    frame = self.backend.render_prepared(prepared, names, meanwhile=prepare_next)
+                else:
+                    frame = self.backend.render_prepared(prepared, names)
+                    prepare_next()
             yield frame
 
     def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:

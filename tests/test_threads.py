@@ -88,10 +88,10 @@ def test_concurrent_use_of_one_renderer_raises(renderer_for, monkeypatch):
     inside, go_on = threading.Event(), threading.Event()
     draw = r.backend._draw_current
 
-    def slow_draw(prepared, names):
+    def slow_draw(prepared, names, *rest):
         inside.set()
         go_on.wait(30)
-        return draw(prepared, names)
+        return draw(prepared, names, *rest)
 
     monkeypatch.setattr(r.backend, "_draw_current", slow_draw)
     result = {}

@@ -102,3 +102,16 @@ def test_with_camera_equals_a_replaced_scene():
         assert view == replaced and view.camera is camera and view.source == replaced.source
         assert list(view.__dict__) == list(replaced.__dict__) and list(view.materials) == list(replaced.materials)
         assert view.materials is not scene.materials
+
+
+def test_renders_between_views_change_no_view(backend, gl_factory):
+    """render_views prepares view k + 1 while view k rasterizes; a render() of another scene
+    between the yields (on the same Renderer) changes neither that render nor the views."""
+    scene = as_scene(default_scene_path())
+    other = as_scene(_sphere("world"))
+    cameras = orbit(scene, 4)
+    shared, fresh = gl_factory.new_renderer(backend, *SIZE), gl_factory.new_renderer(backend, *SIZE)
+    expected_other = fresh.render(other, outputs=("color", "depth"))
+    for camera, frame in zip(cameras, shared.render_views(scene, cameras, outputs=("color", "depth")), strict=True):
+        _same(shared.render(other, outputs=("color", "depth")), expected_other)
+        _same(frame, fresh.render(with_camera(scene, camera), outputs=("color", "depth")))
