@@ -132,12 +132,23 @@ def test_the_machine_is_described_from_what_was_detected(smoke_run):
 def test_frame_tables_hold_consistent_figures(smoke_run):
     _, text, _, _ = smoke_run
     tables = _tables(text)
-    small = tables["Small viewports against the floor"]
+    small, views = tables["Small viewports against the floor"][:5], tables["Small viewports against the floor"][5:]
     assert len(small) == 1 + 4                                   # icosphere and teapot, same and new camera
     assert all(row[1] == "64x64" for row in small[1:])
     assert _number(small[1][2]) == 5120
-    for title in ("Small viewports against the floor", "Warm frames against the floor"):
-        header, body = tables[title][0], tables[title][1:]
+    # render_views of the icosphere: views per second are 1000 / ms per view; the ratio is theirs
+    assert len(views) == 2 and views[1][1] == "64x64" and _number(views[1][2]) == 5120
+    view = dict(zip(views[0], views[1]))
+    (ours, d_ours), (floor, d_floor) = _rounded(view["renderer ms / view"]), _rounded(view["floor ms / view"])
+    assert abs(_number(view["renderer views / s"]) - 1e3 / ours) <= 1e3 * d_ours / (ours - d_ours) ** 2 + 0.5
+    assert abs(_number(view["floor views / s"]) - 1e3 / floor) <= 1e3 * d_floor / (floor - d_floor) ** 2 + 0.5
+    ratio, d_ratio = _rounded(view["renderer / floor (views / s)"])
+    assert (floor - d_floor) / (ours + d_ours) - d_ratio <= ratio <= (floor + d_floor) / (ours - d_ours) + d_ratio
+    assert abs(_number(view["overhead us / view"]) - 1e3 * (ours - floor)) <= 1e3 * (d_ours + d_floor) + 0.5
+    assert _number(view["max diff / pixels differing (all views)"]) <= 1
+    for title, rows in (("Small viewports against the floor", small),
+                        ("Warm frames against the floor", tables["Warm frames against the floor"])):
+        header, body = rows[0], rows[1:]
         col = {name: next(i for i, h in enumerate(header) if h.startswith(name))
                for name in ("renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
                             "max diff / pixels differing")}
