@@ -26,7 +26,9 @@ class Backend(Protocol):
     height: int
     samples: int
 
-    def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame: ...
+    def render_prepared(self, prepared: PreparedFrame, outputs=None, meanwhile=None) -> Frame:
+        """The Frame of `prepared` with the named outputs; `meanwhile()`, if given, is CPU work the
+        backend runs before it returns, overlapping its own work where it can."""
 
     def close(self) -> None: ...
 

@@ -88,11 +88,8 @@ class Renderer:
             # The guard is held per view, not across the yield: between views the caller may
             # use this Renderer for something else on the same thread.
             with self._guard.use("render_views"):
-                if self.backend.name == "gl":      # it takes CPU work to overlap its rasterizing
-                    frame = self.backend.render_prepared(prepared, names, meanwhile=prepare_next)
-                else:
-                    frame = self.backend.render_prepared(prepared, names)
-                    prepare_next()
+                # the next view is prepared while this one rasterizes (where the backend can overlap)
+                frame = self.backend.render_prepared(prepared, names, meanwhile=prepare_next)
             yield frame
 
     def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:

@@ -699,11 +699,14 @@ class ReferenceBackend:
         self.width, self.height = limits.check_size(width, height)
         limits.check_reference_size(self.width, self.height)
 
-    def render_prepared(self, prepared: PreparedFrame, outputs=None) -> Frame:
+    def render_prepared(self, prepared: PreparedFrame, outputs=None, meanwhile=None) -> Frame:
         if (prepared.width, prepared.height) != (self.width, self.height):
             raise ValueError(f"prepared frame is {prepared.width}x{prepared.height}, "
                              f"renderer is {self.width}x{self.height}")
-        return render_prepared(prepared, outputs)
+        frame = render_prepared(prepared, outputs)
+        if meanwhile is not None:           # nothing to overlap: the NumPy work is this thread's
+            meanwhile()
+        return frame
 
     def close(self) -> None:
         """Nothing to release: the reference holds no resources between frames."""
