@@ -375,7 +375,12 @@ class GLContext:
         if self._released:
             raise ContextError(f"make_current: the {self.info.backend} context was released")
         check_not_forked("make_current")
-        _release_current_egl()
+        if self._egl_handle is not None and _current_egl_context() == self._egl_handle:
+            # EGL skips eglMakeCurrent of the context it takes to be current, though an OSMesa
+            # context may hold the GL dispatch since (see _release_current_egl): unbind it first.
+            # Binding over any other context is a real switch already. (OSMesa's own enter
+            # unbinds EGL.)
+            _release_current_egl()
         self.ctx.__enter__()
         # An EGL context can be current on one thread only: eglMakeCurrent of a context still
         # current elsewhere fails (EGL_BAD_ACCESS) and glcontext ignores that, so every GL call

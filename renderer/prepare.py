@@ -22,9 +22,9 @@ from .bezier_objects import bezier_mesh
 from . import transforms
 from .culling import box_corners, outside_clip
 from .errors import SceneError
-from .lights import EyeLight, eye_light, light_defines
+from .lights import LIGHT_DIRECTIONAL, EyeLight, eye_light, light_defines
 from .scene import SHADINGS, Camera
-from .shading import EyeMaterial
+from .shading import PLAIN_LENGTH_RANGE, EyeMaterial
 
 
 
@@ -44,6 +44,7 @@ class DrawItem:
     # (3, 3) model to world normals: view[:3, :3].T @ normal_matrix. None (hand-made items, whose
     # view is the identity) means normal_matrix itself.
     world_normal_matrix: np.ndarray | None = None
+    plain_lengths: bool = False  # the shaders may measure vectors without scaling (plain_lengths)
 
     def __post_init__(self):
         if self.world_normal_matrix is None:
@@ -84,6 +85,8 @@ class PreparedFrame:
             defines["HAS_TEXTURE"] = True
         if self.viewer_at_infinity:
             defines["VIEWER_AT_INFINITY"] = True
+        if draw.plain_lengths:
+            defines["PLAIN_LENGTHS"] = True
         return defines
 
 
@@ -264,6 +267,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     lights = tuple(eye_light(light, view) for light in scene.lights)
     for index, light in enumerate(lights):
         _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
+    light_reach = [math.hypot(*light.position) for light in lights if light.kind != LIGHT_DIRECTIONAL]
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, obj in enumerate(scene.objects):
@@ -304,6 +308,10 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
         limits.check_triangles(field, triangles, "triangles in the frame up to this object")
+        # Phong lights fragments, which lie in the view volume: |p| >= near there (half of it
+        # for the float32 rounding of the interpolated position).
+        plain = plain_lengths(eye_corners, light_reach,
+                              max(camera.near, 0.0) / 2 if object_shading == "phong" else 0.0)
         for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
             if object_shading == "flat":
                 base = piece
@@ -319,7 +327,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                             model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
                             # the inverse view rotation after the eye-space normal matrix: the world
                             # normal is the shaded normal rotated back (look_at's rotation is orthonormal)
-                            world_normal_matrix=view[:3, :3].T @ normal_matrix)
+                            world_normal_matrix=view[:3, :3].T @ normal_matrix, plain_lengths=plain)
             (transparent if draw.transparent else opaque).append(draw)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),
@@ -327,6 +335,26 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         blinn=scene.lighting == "blinn", viewer_at_infinity=camera.projection == "ortho",
         reverse_z=bool(camera.reverse_z), draws=tuple(opaque + transparent),
     )
+
+
+def plain_lengths(eye_corners: np.ndarray, light_reach: list[float], fragment_near: float) -> bool:
+    """Whether the shaders of a draw may take every length as sqrt(dot(v, v)) (PLAIN_LENGTHS)
+    and get what safe_length gives, to rounding. They measure the eye-space point p (within the
+    hull of the mesh box's eye_corners), p's way to each light L (|L| in light_reach, directional
+    lights having none) and unit-scale normals (the normal matrix's entries are below 2).
+    Overflow: every |p| and |L| within PLAIN_LENGTH_RANGE[1], so no square exceeds 1.2e37.
+    Underflow: for each positional light, max(|L|, |p|) >= PLAIN_LENGTH_RANGE[0] wherever it
+    lights, so the distance POSITION_REL_EPS of that still counts has a normal square; |p| is
+    at least the distance from the eye to the ball around the corners, or fragment_near."""
+    low, high = PLAIN_LENGTH_RANGE
+    reach = math.sqrt(float(np.einsum("ij,ij->i", eye_corners, eye_corners).max()))
+    if not (reach <= high and all(r <= high for r in light_reach)):    # NaN and inf: scaled
+        return False
+    if fragment_near >= low or all(r >= low for r in light_reach):
+        return True
+    center = eye_corners.mean(axis=0)
+    radius = math.sqrt(float(((eye_corners - center) ** 2).sum(axis=1).max()))
+    return math.hypot(*center) - radius >= low
 
 
 # --- caches of what a new camera does not change -----------------------------------------------

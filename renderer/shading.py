@@ -18,6 +18,14 @@ MIN_LENGTH = 1e-12             # safe_normalize compares lengths (safe_length ca
 # it) would otherwise give l a random direction where it is undefined.
 POSITION_REL_EPS = 1e-6
 
+# Where the shaders may take |v| as sqrt(dot(v, v)) (PLAIN_LENGTHS, about 10% of a Phong
+# fragment on llvmpipe) instead of safe_length's scaled m |v / m|: a draw qualifies when every
+# eye-space point it lights is within PLAIN_LENGTH_RANGE[1] of the eye (so no square overflows
+# float32) and every distance d it compares with POSITION_REL_EPS max(|L|, |p|) has that bound
+# at least PLAIN_LENGTH_RANGE[0] (so a d the comparison keeps is far above float32's underflow).
+# prepare.plain_lengths decides; the reference always uses the exact float64 length.
+PLAIN_LENGTH_RANGE = (1e-12, 1e18)
+
 # The constants lighting.glsl uses, injected into every shader as #defines (gl.py), so the GLSL
 # and these NumPy twins cannot drift apart: the light kind numbers and the two guards above.
 GLSL_CONSTANTS = {**{f"LIGHT_{kind.name.upper()}": kind.number for kind in LIGHT_KINDS.values()},

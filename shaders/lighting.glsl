@@ -1,7 +1,8 @@
 // Lighting shared by every shading variant; NumPy twins in renderer/shading.py
 // (same names, same guards). The formula is written out in docs/lighting.md.
 // Defines: NUM_LIGHTS (0..8), BLINN, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY,
-// HAS_TEXTURE (shade_parts for Gouraud and flat).
+// HAS_TEXTURE (shade_parts for Gouraud and flat), PLAIN_LENGTHS (prepare.plain_lengths proved
+// that no length this draw takes can overflow or underflow: safe_length is length()).
 // Constants, injected from Python (renderer/shading.py GLSL_CONSTANTS, the light kind table in
 // renderer/lights.py) so that GLSL and NumPy cannot drift: LIGHT_POINT, LIGHT_DIRECTIONAL,
 // LIGHT_SPOT, MIN_LENGTH (shorter vectors count as zero) and POSITION_REL_EPS (a light nearer
@@ -32,10 +33,15 @@ uniform float u_shininess;
 uniform float u_alpha;
 
 // |v| without overflow or underflow in the square: dot(v, v) is inf in float32 once
-// |v| > 1.8e19 (a far light), which made normalize give 0 and the attenuation NaN.
+// |v| > 1.8e19 (a far light), which made normalize give 0 and the attenuation NaN. Where the
+// draw's numbers rule that out (PLAIN_LENGTHS) the plain length is as exact and cheaper.
 float safe_length(vec3 v) {
+#ifdef PLAIN_LENGTHS
+    return length(v);
+#else
     float m = max(max(abs(v.x), abs(v.y)), abs(v.z));
     return m > 0.0 ? m * length(v / m) : 0.0;
+#endif
 }
 
 // normalize() of a zero vector is undefined in GLSL: return zero instead
@@ -58,15 +64,25 @@ vec3 view_vector(vec3 position) {
 #endif
 }
 
+// safe_normalize(view) for view = view_vector(position), given safe_length(position): |-p| is
+// |p| bit for bit, so the one length serves the view vector and every light.
+vec3 unit_view(vec3 view, float position_length) {
+#ifdef VIEWER_AT_INFINITY
+    return view;
+#else
+    return position_length > MIN_LENGTH ? view / position_length : vec3(0.0);
+#endif
+}
+
 #if NUM_LIGHTS > 0
 // Unit vector from the point towards light i (zero when the light is at the point) and, in f,
-// its attenuation times its spot factor.
-vec3 light_vector(int i, vec3 position, out float f) {
+// its attenuation times its spot factor; position_length is safe_length(position).
+vec3 light_vector(int i, vec3 position, float position_length, out float f) {
     f = 1.0;
     if (u_light_kind[i] == LIGHT_DIRECTIONAL) return u_light_position[i];
     vec3 to_light = u_light_position[i] - position;
     float d = safe_length(to_light);
-    float resolution = POSITION_REL_EPS * max(safe_length(u_light_position[i]), safe_length(position));
+    float resolution = POSITION_REL_EPS * max(safe_length(u_light_position[i]), position_length);
     vec3 l = d > resolution ? to_light / d : vec3(0.0);   // d is the length: no second normalize
 #ifdef HAS_ATTENUATION
     vec3 abc = u_light_attenuation[i];
@@ -94,19 +110,20 @@ float specular_factor(vec3 n, vec3 l, vec3 v, float l_dot_n) {
 #endif
 #endif
 
-// The lighting formula at an eye-space point; n and view need not be unit. base is the vertex
+// The lighting formula at an eye-space point; n need not be unit, view is view_vector(position). base is the vertex
 // colour c times the texture colour t (vec4(1.0) without either, which the compiler folds away):
 // ka' = ka base, kd' = kd base, alpha base.a.
 vec4 shade(vec3 position, vec3 normal, vec3 view, vec4 base) {
     vec3 n = safe_normalize(normal);
-    vec3 v = safe_normalize(view);
+    float position_length = safe_length(position);
+    vec3 v = unit_view(view, position_length);
     vec3 ka = u_ka * base.rgb;
     vec3 kd = u_kd * base.rgb;
     vec3 rgb = u_ke + ka * u_global_ambient;
 #if NUM_LIGHTS > 0
     for (int i = 0; i < NUM_LIGHTS; ++i) {
         float f;
-        vec3 l = light_vector(i, position, f);
+        vec3 l = light_vector(i, position, position_length, f);
         float l_dot_n = dot(l, n);
         vec3 lit = kd * u_light_diffuse[i] * max(l_dot_n, 0.0);
 #ifdef HAS_SPECULAR
@@ -125,7 +142,8 @@ vec4 shade(vec3 position, vec3 normal, vec3 view, vec4 base) {
 // draws clamp(modulated t + added) with alpha times t.a.
 vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 added) {
     vec3 n = safe_normalize(normal);
-    vec3 v = safe_normalize(view);
+    float position_length = safe_length(position);
+    vec3 v = unit_view(view, position_length);
     vec3 ka = u_ka * base.rgb;
     vec3 kd = u_kd * base.rgb;
     vec3 modulated = ka * u_global_ambient;
@@ -133,7 +151,7 @@ vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 adde
 #if NUM_LIGHTS > 0
     for (int i = 0; i < NUM_LIGHTS; ++i) {
         float f;
-        vec3 l = light_vector(i, position, f);
+        vec3 l = light_vector(i, position, position_length, f);
         float l_dot_n = dot(l, n);
         modulated += ka * u_light_ambient[i] + f * (kd * u_light_diffuse[i] * max(l_dot_n, 0.0));
 #ifdef HAS_SPECULAR
