@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import re
 import signal
@@ -295,6 +294,8 @@ def _cmd_info(args) -> int:
     with create_context(args.backend, require_gpu=args.require_gpu) as gl:
         info = gl.info.as_dict()
     if args.json:
+        import json                             # this subcommand only (cold start)
+
         print(json.dumps(info, indent=2))
     else:
         for key, value in info.items():

@@ -6,7 +6,6 @@ trip ``Scene.from_dict`` / ``Scene.to_dict`` and the TOML loader ``load_scene``.
 """
 from __future__ import annotations
 
-import difflib
 import math
 import numbers
 import os
@@ -808,6 +807,8 @@ def _check_keys(table: Mapping[str, Any], allowed: tuple[str, ...], path: str) -
         if not isinstance(key, str):
             raise _err(path, f"keys must be strings, got {_show(key)}")
         if key not in allowed:
+            import difflib                      # only for the error message (cold start)
+
             hint = difflib.get_close_matches(key[:_KEY_LIMIT], allowed, n=1)
             message = f"unknown key {_show(key)} (allowed: {', '.join(allowed)})"
             if hint:
