@@ -17,7 +17,7 @@ def outside_clip(clip: np.ndarray, reverse_z: bool) -> np.ndarray:
     """outside_frustum of point sets already in clip space, (..., K, 4) -> (...) bool. The six
     comparisons go into one boolean array and are reduced together (reductions over a middle
     axis, or of floats, cost NumPy several times more on arrays this small)."""
-    x, y, z, w = np.moveaxis(clip, -1, 0)
+    x, y, z, w = clip[..., 0], clip[..., 1], clip[..., 2], clip[..., 3]
     z_low = 0.0 if reverse_z else -1.0                # the [0, 1] clip range of reverse-Z
     beyond = np.empty((6,) + w.shape, dtype=bool)
     np.greater(x, w, out=beyond[0])

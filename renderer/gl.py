@@ -124,6 +124,7 @@ class GLBackend:
         self._resolvers: dict[bool, tuple] = {}   # integer? -> (program, vertex array): MSAA sample-0 resolve
         # program key -> {uniform name: [Uniform, bytes last written]}: unchanged values are not re-sent
         self._uniform_slots: dict[tuple, dict[str, list]] = {}
+        self._uniform_names: dict[tuple, frozenset] = {}   # program key -> the uniforms it has
         # (PreparedFrame, output defines, {draw index: (defines, uniform bytes)}) of the last frame
         self._payloads: tuple = (None, None, {})
         # The context state the draws set (blend, winding, culling, depth test and function, clip
@@ -149,6 +150,7 @@ class GLBackend:
                 self._textures.clear()
                 self._resolvers.clear()
                 self._uniform_slots.clear()
+                self._uniform_names.clear()
                 self._payloads = (None, None, {})
                 self._gl.release()
 
@@ -408,14 +410,18 @@ class GLBackend:
             slots = self._uniform_slots.get(program_key)
             if slots is None:
                 slots = self._uniform_slots[program_key] = {}
+            # After a program's first draw only the uniforms it has are computed.
+            wanted = self._uniform_names.get(program_key)
             pairs = []
-            for name, data in uniform_values(prepared, draw):
+            for name, data in uniform_values(prepared, draw, wanted):
                 slot = slots.get(name)
                 if slot is None:
                     # A uniform the variant compiled out (or the GLSL compiler removed) is simply absent.
                     slot = slots[name] = [program.get(name, None), None]
                 if slot[0] is not None:
                     pairs.append((slot, data))
+            if wanted is None:
+                self._uniform_names[program_key] = frozenset(n for n, slot in slots.items() if slot[0] is not None)
             cached = payloads[index] = (pairs, self._vertex_array(draw.mesh, program_key, program))
         else:
             self._buffers.move_to_end(draw.mesh.key)   # drawn again: the most recently used
@@ -506,25 +512,29 @@ class _Target:
         return (self.resolve if self.resolve is not None else self.draw), (-1 if output.source == "depth" else 0)
 
 
-def uniform_values(prepared: PreparedFrame, draw) -> list[tuple[str, bytes]]:
+def uniform_values(prepared: PreparedFrame, draw, wanted: frozenset | None = None) -> list[tuple[str, bytes]]:
     """(uniform name, bytes) for one draw: matrices through transforms.to_gl (the one
-    float64 -> float32 place), colours and light arrays as float32, light kinds as int32."""
+    float64 -> float32 place), colours and light arrays as float32, light kinds as int32.
+    wanted: the names a program has (None: every name); no other value is computed."""
     material = draw.material
+    values = [(name, transforms.to_gl(getattr(draw, field))) for name, field in _MATRICES
+              if wanted is None or name in wanted]
+    if wanted is None or "u_object_id" in wanted:                                # the object_id output
+        values.append(("u_object_id", np.int32(draw.object_index + 1).tobytes()))
     # The colours in one float32 conversion, then each uniform's slice (the same bytes as one each).
     colours = np.concatenate([prepared.global_ambient, material.ambient, material.diffuse, material.specular,
                               material.emissive, (material.shininess, material.alpha)]).astype("f4").tobytes()
-    values = [
-        ("u_mvp", transforms.to_gl(draw.mvp)),
-        ("u_model_view", transforms.to_gl(draw.model_view)),
-        ("u_normal_matrix", transforms.to_gl(draw.normal_matrix)),
-        ("u_world_normal_matrix", transforms.to_gl(draw.world_normal_matrix)),   # the normal output
-        ("u_object_id", np.int32(draw.object_index + 1).tobytes()),              # the object_id output
-    ]
-    values += [(name, colours[4 * start:4 * stop]) for name, start, stop in _COLOUR_SLICES]
+    values += [(name, colours[4 * start:4 * stop]) for name, start, stop in _COLOUR_SLICES
+               if wanted is None or name in wanted]
     if material.texture is not None:
         values.append(("u_texture", np.int32(0).tobytes()))
-    values += light_uniforms(prepared.lights)
+    values += light_uniforms(prepared.lights, wanted)
     return values
+
+
+# (uniform, DrawItem field) of the matrices; u_world_normal_matrix serves the normal output.
+_MATRICES = (("u_mvp", "mvp"), ("u_model_view", "model_view"), ("u_normal_matrix", "normal_matrix"),
+             ("u_world_normal_matrix", "world_normal_matrix"))
 
 
 # Where each colour uniform lies in uniform_values' float32 array.

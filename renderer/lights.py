@@ -55,14 +55,19 @@ def unit_direction(direction, to_eye: np.ndarray) -> np.ndarray:
     return moved / np.linalg.norm(moved)
 
 
+_ZERO = np.zeros(3)                    # the position or axis a kind has not (shared: read-only)
+_IDENTITY = np.eye(4)                  # camera-space lights are in eye space already
+_ZERO.flags.writeable = _IDENTITY.flags.writeable = False
+
+
 def eye_light(light, view: np.ndarray) -> EyeLight:
     """A scene light moved into eye space (world lights through V; camera lights as given):
     a position moves as a point, a direction as a vector."""
     kind = LIGHT_KINDS[light.type]
-    to_eye = view if light.space == "world" else np.eye(4)
-    position, axis = np.zeros(3), np.zeros(3)
+    to_eye = view if light.space == "world" else _IDENTITY
+    position = axis = _ZERO
     if "position" in kind.fields:
-        position = (to_eye @ np.append(light.position, 1.0))[:3]
+        position = (to_eye @ np.array((*light.position, 1.0)))[:3]
     if "direction" in kind.fields:
         travel = unit_direction(light.direction, to_eye)
         if kind.number == LIGHT_DIRECTIONAL:
@@ -105,9 +110,10 @@ LIGHT_UNIFORMS = (
 )
 
 
-def light_uniforms(lights: tuple[EyeLight, ...]) -> list[tuple[str, bytes]]:
-    """(uniform name, bytes) of every per-light array, float32 or int32, in light order."""
+def light_uniforms(lights: tuple[EyeLight, ...], wanted: frozenset | None = None) -> list[tuple[str, bytes]]:
+    """(uniform name, bytes) of every per-light array, float32 or int32, in light order; only
+    the names in `wanted` when given (those a program has)."""
     if not lights:
         return []
     return [(name, np.asarray([getattr(light, field) for light in lights], dtype=dtype).tobytes())
-            for name, dtype, field in LIGHT_UNIFORMS]
+            for name, dtype, field in LIGHT_UNIFORMS if wanted is None or name in wanted]

@@ -104,6 +104,8 @@ def check_file_size(field: str, size: int, limit: int, kind: str, name: str) -> 
 def check_size(width, height) -> tuple[int, int]:
     """(width, height) as ints if both are positive integers, else ValueError naming the one
     that is not (the one size check of the backends and of prepare_frame)."""
+    if type(width) is int and type(height) is int and width >= 1 and height >= 1:
+        return width, height                     # the per-frame case, without the ABC checks
     import numbers
 
     for name, value in (("width", width), ("height", height)):

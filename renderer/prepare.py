@@ -7,6 +7,7 @@ reference (reference.py) can never disagree because they were fed different inpu
 from __future__ import annotations
 
 import math
+import operator
 import os
 import struct
 from collections import OrderedDict
@@ -119,8 +120,10 @@ def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
 
 
 def _power_of_two_scaled(matrix: np.ndarray) -> np.ndarray:
-    exponent = np.round(np.log2(np.abs(matrix).max()))
-    return matrix * np.exp2(-exponent)
+    largest = float(np.abs(matrix).max())
+    if not 0.0 < largest < math.inf:             # zero, inf or NaN: as NumPy computes it
+        return matrix * np.exp2(-np.round(np.log2(largest)))
+    return matrix * 2.0 ** -round(math.log2(largest))
 
 
 def eye_material(material, texture=None) -> EyeMaterial:
@@ -258,15 +261,16 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     cache = cache if cache is not None else MeshCache()
     camera = scene.camera
     try:
-        view = transforms.look_at(camera.eye, camera.target, camera.up)
+        view = transforms.look_at_finite(camera.eye, camera.target, camera.up)   # a validated Camera
         projection = _projection(camera, width, height)
+    except SceneError:
+        raise                             # the projection's float32 check names its field itself
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
-    _check_float32("camera", "the projection matrix", projection,
-                   "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)")
     lights = tuple(eye_light(light, view) for light in scene.lights)
-    for index, light in enumerate(lights):
-        _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
+    if lights and not max(abs(x) for light in lights for x in light.position.tolist()) <= _FLOAT32_MAX:
+        for index, light in enumerate(lights):
+            _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
     light_reach = [math.hypot(*light.position) for light in lights if light.kind != LIGHT_DIRECTIONAL]
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
@@ -274,7 +278,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         field = f"objects[{index}]"
         model, regular, model_mirrored = _model(obj.translate, obj.rotate, obj.scale)
         model_view = view @ model
-        if regular and np.isfinite(model_view).all():
+        model_view_largest = float(np.abs(model_view).max())       # NaN if one entry is NaN
+        if regular and model_view_largest < math.inf:
             # The view's rotation keeps the singular values and the sign of the determinant, so
             # the model's own (cached) stand for the product's: no SVD or det per frame.
             normal_matrix = _power_of_two_scaled(np.linalg.inv(model_view[:3, :3]).T)
@@ -287,7 +292,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             mirrored = bool(np.linalg.det(model_view[:3, :3]) < 0.0)
         object_shading = shading or obj.shading
         mvp = projection @ model_view
-        if not _largest(model_view, normal_matrix, mvp) <= _FLOAT32_MAX:   # NaN too: the checks tell
+        if not max(model_view_largest, _largest(normal_matrix, mvp)) <= _FLOAT32_MAX:  # NaN: the checks tell
             for what, matrix in (("the model-view matrix", model_view), ("the normal matrix", normal_matrix),
                                  ("the model-view-projection matrix", mvp)):
                 _check_float32(field, what, matrix, "check scale and translate")
@@ -300,7 +305,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         corners = cache.get(("corners", mesh.key), lambda: _read_only(box_corners(mesh.bounds)))
         eye_corners = corners @ model_view[:, :3].T + model_view[:, 3]
         clip_corners = corners @ mvp[:, :3].T + mvp[:, 3]
-        if not _largest(eye_corners, clip_corners) <= _FLOAT32_MAX:
+        eye_largest = float(np.abs(eye_corners).max())
+        if not max(eye_largest, _largest(clip_corners)) <= _FLOAT32_MAX:
             for space, extent in (("eye", eye_corners), ("clip", clip_corners)):
                 _check_float32(field, f"the mesh's {space}-space extent", extent,
                                "check scale, translate and the size of the mesh")
@@ -310,7 +316,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         limits.check_triangles(field, triangles, "triangles in the frame up to this object")
         # Phong lights fragments, which lie in the view volume: |p| >= near there (half of it
         # for the float32 rounding of the interpolated position).
-        plain = plain_lengths(eye_corners, light_reach,
+        plain = plain_lengths(eye_corners, eye_largest, light_reach,
                               max(camera.near, 0.0) / 2 if object_shading == "phong" else 0.0)
         for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
             if object_shading == "flat":
@@ -337,18 +343,19 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     )
 
 
-def plain_lengths(eye_corners: np.ndarray, light_reach: list[float], fragment_near: float) -> bool:
+def plain_lengths(eye_corners: np.ndarray, eye_largest: float, light_reach: list[float],
+                  fragment_near: float) -> bool:
     """Whether the shaders of a draw may take every length as sqrt(dot(v, v)) (PLAIN_LENGTHS)
     and get what safe_length gives, to rounding. They measure the eye-space point p (within the
-    hull of the mesh box's eye_corners), p's way to each light L (|L| in light_reach, directional
-    lights having none) and unit-scale normals (the normal matrix's entries are below 2).
-    Overflow: every |p| and |L| within PLAIN_LENGTH_RANGE[1], so no square exceeds 1.2e37.
+    hull of the mesh box's eye_corners, whose largest |coordinate| is eye_largest), p's way to
+    each light L (|L| in light_reach, directional lights having none) and unit-scale normals (the
+    normal matrix's entries are below 2). Overflow: every |p| (at most sqrt(3) eye_largest) and
+    |L| within PLAIN_LENGTH_RANGE[1], so no square exceeds 1.2e37.
     Underflow: for each positional light, max(|L|, |p|) >= PLAIN_LENGTH_RANGE[0] wherever it
     lights, so the distance POSITION_REL_EPS of that still counts has a normal square; |p| is
     at least the distance from the eye to the ball around the corners, or fragment_near."""
     low, high = PLAIN_LENGTH_RANGE
-    reach = math.sqrt(float(np.einsum("ij,ij->i", eye_corners, eye_corners).max()))
-    if not (reach <= high and all(r <= high for r in light_reach)):    # NaN and inf: scaled
+    if not (math.sqrt(3.0) * eye_largest <= high and all(r <= high for r in light_reach)):  # NaN, inf: scaled
         return False
     if fragment_near >= low or all(r >= low for r in light_reach):
         return True
@@ -429,17 +436,21 @@ def _model_matrix(translate, rotate, scale) -> np.ndarray:
 
 # Every Camera field but where it stands and looks: what projection_matrix may read.
 _LENS_FIELDS = tuple(f.name for f in fields(Camera) if f.name not in ("eye", "target", "up"))
+_lens_values = operator.attrgetter(*_LENS_FIELDS)
 
 
 @lru_cache(maxsize=64)
 def _projection_of(lens: _Keyed, width: int, height: int) -> np.ndarray:
-    return _read_only(projection_matrix(lens.source, width, height))
+    projection = projection_matrix(lens.source, width, height)
+    _check_float32("camera", "the projection matrix", projection,       # raised anew: not cached
+                   "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)")
+    return _read_only(projection)
 
 
 def _projection(camera, width: int, height: int) -> np.ndarray:
     """projection_matrix of the camera at this size, cached by the exact values of its lens fields
     (a new eye keeps the projection; an error is raised anew each time, lru_cache keeps results only)."""
-    values = tuple(getattr(camera, name) for name in _LENS_FIELDS)
+    values = _lens_values(camera)
     key = tuple((v, math.copysign(1.0, v)) if type(v) is float else v for v in values)
     return _projection_of(_Keyed(key, camera), width, height)
 

@@ -91,12 +91,13 @@ def _array(func: str, name: str, value, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
-    """(v / |v|, |v|); scaled by max|v_i| first so tiny vectors do not underflow."""
-    m = float(np.abs(v).max())
+    """(v / |v|, |v|) of a finite 3-vector; scaled by max|v_i| first so tiny vectors do not
+    underflow. (Python's max and math.sqrt give NumPy's bits here, with fewer calls.)"""
+    m = max(abs(x) for x in v.tolist())
     if m == 0.0:
         return v.copy(), 0.0
     w = v / m
-    n = float(np.sqrt(w @ w))
+    n = math.sqrt(float(w @ w))
     return w / n, n * m
 
 
@@ -189,6 +190,16 @@ def look_at(eye, target, up) -> np.ndarray:
     e = _array("look_at", "eye", eye, (3,))
     t = _array("look_at", "target", target, (3,))
     up_v = _array("look_at", "up", up, (3,))
+    return _look_at(e, t, up_v)
+
+
+def look_at_finite(eye, target, up) -> np.ndarray:
+    """look_at of finite 3-vectors already checked (a validated Camera's, every frame)."""
+    return _look_at(np.array(eye, dtype=np.float64), np.array(target, dtype=np.float64),
+                    np.array(up, dtype=np.float64))
+
+
+def _look_at(e: np.ndarray, t: np.ndarray, up_v: np.ndarray) -> np.ndarray:
     # The seed slide writes n = at - eye; with rows u, v, n that frame looks
     # down +z, behind OpenGL's projection (which keeps points with z_e < 0).
     # Angel's text and gluLookAt use n = normalize(eye - at): the camera then
@@ -203,7 +214,7 @@ def look_at(eye, target, up) -> np.ndarray:
     if up_len == 0.0:
         raise ValueError(f"look_at: up must be nonzero, got up={_fmt_vec(up_v)}")
     u_raw = _cross(up_hat, n)
-    if float(np.sqrt(u_raw @ u_raw)) < _PARALLEL_TOL:
+    if math.sqrt(float(u_raw @ u_raw)) < _PARALLEL_TOL:
         raise ValueError(
             "look_at: up is parallel to the view direction "
             f"(up={_fmt_vec(up_v)}, view={_fmt_vec(t - e)})"

@@ -137,6 +137,22 @@ def test_uniform_bytes_equal_one_conversion_each():
             assert uniform_values(prepared, draw) == plain_uniforms(prepared, draw)
 
 
+def test_uniform_values_of_a_program_are_its_own_names_only(renderer_for):
+    """After a program's first draw the backend asks for the uniforms it has: the same bytes as
+    the full list, filtered, and the frame the same."""
+    renderer = renderer_for(WIDTH, HEIGHT)
+    for scene in varied_scenes():
+        prepared = prepare_frame(scene, WIDTH, HEIGHT)
+        renderer.render_prepared(prepared)
+        backend = renderer.backend
+        for draw in prepared.draws:
+            key = tuple(sorted(prepared.defines(draw).items()))
+            wanted = backend._uniform_names[key]
+            assert wanted and wanted <= {name for name, _ in uniform_values(prepared, draw)}
+            assert uniform_values(prepared, draw, wanted) == [
+                (name, data) for name, data in uniform_values(prepared, draw) if name in wanted]
+
+
 def test_to_gl_fast_path_keeps_every_check():
     rng = np.random.default_rng(5)
     for shape in ((4, 4), (3, 3)):

@@ -28,6 +28,8 @@ def corners(center, half):
     (corners([0, 0, -5], 1.0), [7.0], 0.0, True),                   # an ordinary scene
     (corners([0, 0, -5], 1.0), [], 0.0, True),                      # directional lights only
     (corners([0, 0, -2e18], 1.0), [7.0], 0.0, False),               # |p| beyond HIGH
+    (corners([0, 0, -5e17], 1.0), [7.0], 0.0, True),                # sqrt(3) 5e17 within HIGH
+    (corners([0, 0, -6e17], 1.0), [7.0], 0.0, False),               # sqrt(3) 6e17 beyond it
     (corners([0, 0, -5], 1.0), [2e18], 0.0, False),                 # |L| beyond HIGH
     (corners([0, 0, -5], np.inf), [7.0], 0.0, False),               # inf (and NaN) never plain
     (corners([0, 0, -5], 1.0), [0.0], 0.0, True),                   # headlight, object 4 away
@@ -38,7 +40,7 @@ def corners(center, half):
     (corners([0, 0, -1e-11], 1e-12), [0.0], 0.0, True),             # ball stays beyond LOW
 ])
 def test_plain_lengths_cases(eye_corners, reach, near, expected):
-    assert plain_lengths(eye_corners, reach, near) is expected
+    assert plain_lengths(eye_corners, float(np.abs(eye_corners).max()), reach, near) is expected
 
 
 def _sphere_scene(lights, shading="phong", eye=(0.0, 0.5, 3.0), scale=1.0, near=0.5):
