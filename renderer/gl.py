@@ -37,6 +37,7 @@ _GL_TEXTURE_WRAP_S = 0x2802
 _GL_TEXTURE_WRAP_T = 0x2803
 _GL_MIRRORED_REPEAT = 0x8370
 GPU_TEXTURE_CAPACITY = 16   # textures kept on the GPU; the least recently drawn beyond it are released
+DRAW_MEMO_CAPACITY = 256    # draws whose program and camera-free uniforms are kept (_payload)
 _GL_COLOR = 0x1800
 
 
@@ -127,6 +128,9 @@ class GLBackend:
         self._uniform_names: dict[tuple, frozenset] = {}   # program key -> the uniforms it has
         # (PreparedFrame, output defines, {draw index: (defines, uniform bytes)}) of the last frame
         self._payloads: tuple = (None, None, {})
+        # What a new camera leaves as it was, by what a draw is drawn with (_memo_key): program
+        # key, the camera-free (slot, bytes) pairs, the camera uniforms' names, vertex array. LRU.
+        self._draw_memos: OrderedDict[tuple, tuple] = OrderedDict()
         # The context state the draws set (blend, winding, culling, depth test and function, clip
         # mode, provoking vertex), as last set: the context is this backend's alone, so what it
         # set is still in force, and a draw sets only what differs.
@@ -151,6 +155,7 @@ class GLBackend:
                 self._resolvers.clear()
                 self._uniform_slots.clear()
                 self._uniform_names.clear()
+                self._draw_memos.clear()
                 self._payloads = (None, None, {})
                 self._gl.release()
 
@@ -385,6 +390,8 @@ class GLBackend:
         # The payloads may hold one of those vertex arrays: the next frame builds them anew (this
         # frame's output defines stay, its draws still being made).
         self._payloads = (None, self._payloads[1], {})
+        for key in [k for k in self._draw_memos if k[0] == mesh_key]:
+            del self._draw_memos[key]            # they hold its vertex arrays
         vbo, ibo = self._buffers.pop(mesh_key)
         for key in [k for k in self._arrays if k[0] == mesh_key]:
             self._arrays.pop(key).release()
@@ -405,24 +412,7 @@ class GLBackend:
         ctx = self.ctx
         cached = payloads.get(index)
         if cached is None:
-            # the scene's variant plus this frame's output defines (held with the payloads)
-            program_key, program = self._program({**prepared.defines(draw), **self._payloads[1]})
-            slots = self._uniform_slots.get(program_key)
-            if slots is None:
-                slots = self._uniform_slots[program_key] = {}
-            # After a program's first draw only the uniforms it has are computed.
-            wanted = self._uniform_names.get(program_key)
-            pairs = []
-            for name, data in uniform_values(prepared, draw, wanted):
-                slot = slots.get(name)
-                if slot is None:
-                    # A uniform the variant compiled out (or the GLSL compiler removed) is simply absent.
-                    slot = slots[name] = [program.get(name, None), None]
-                if slot[0] is not None:
-                    pairs.append((slot, data))
-            if wanted is None:
-                self._uniform_names[program_key] = frozenset(n for n, slot in slots.items() if slot[0] is not None)
-            cached = payloads[index] = (pairs, self._vertex_array(draw.mesh, program_key, program))
+            cached = payloads[index] = self._payload(prepared, draw)
         else:
             self._buffers.move_to_end(draw.mesh.key)   # drawn again: the most recently used
         pairs, vao = cached
@@ -454,6 +444,48 @@ class GLBackend:
             self._texture(draw.material).use(0)    # unit 0: u_texture's value (uniform_values)
         vao.render(ctx.TRIANGLES)
         return depth_write
+
+    def _payload(self, prepared: PreparedFrame, draw) -> tuple:
+        """(uniform (slot, bytes) pairs, vertex array) of a draw of a new PreparedFrame. A draw
+        with the same mesh, material, lights' colours and shader variant as one before (a new
+        camera) takes its program, vertex array and camera-free bytes from the memo, and
+        computes only the matrices and the lights' eye-space positions and axes."""
+        key = _memo_key(prepared, draw, self._payloads[1])
+        memo = self._draw_memos.get(key)
+        if memo is not None:
+            self._draw_memos.move_to_end(key)
+            program_key, constant_pairs, camera_slots, vao = memo[:4]
+            camera_values = uniform_values(prepared, draw, camera_slots.keys(), camera_only=True)
+            return constant_pairs + [(camera_slots[name], data) for name, data in camera_values], vao
+        # the scene's variant plus this frame's output defines (held with the payloads)
+        program_key, program = self._program({**prepared.defines(draw), **self._payloads[1]})
+        slots = self._uniform_slots.get(program_key)
+        if slots is None:
+            slots = self._uniform_slots[program_key] = {}
+        # After a program's first draw only the uniforms it has are computed.
+        wanted = self._uniform_names.get(program_key)
+        pairs, constant_pairs, camera_slots = [], [], {}
+        for name, data in uniform_values(prepared, draw, wanted):
+            slot = slots.get(name)
+            if slot is None:
+                # A uniform the variant compiled out (or the GLSL compiler removed) is simply absent.
+                slot = slots[name] = [program.get(name, None), None]
+            if slot[0] is not None:
+                pairs.append((slot, data))
+                if name in CAMERA_UNIFORMS:
+                    camera_slots[name] = slot
+                else:
+                    constant_pairs.append((slot, data))
+        if wanted is None:
+            self._uniform_names[program_key] = frozenset(n for n, slot in slots.items() if slot[0] is not None)
+        vao = self._vertex_array(draw.mesh, program_key, program)
+        if key is not None:
+            # The arrays ride along, so the ids in the key stay theirs.
+            self._draw_memos[key] = (program_key, constant_pairs, camera_slots, vao, draw.material,
+                                     prepared.lights)
+            while len(self._draw_memos) > DRAW_MEMO_CAPACITY:
+                self._draw_memos.popitem(last=False)
+        return pairs, vao
 
     def live_object_count(self) -> int:
         """GPU objects this renderer holds (buffers, arrays, programs, framebuffers)."""
@@ -512,13 +544,16 @@ class _Target:
         return (self.resolve if self.resolve is not None else self.draw), (-1 if output.source == "depth" else 0)
 
 
-def uniform_values(prepared: PreparedFrame, draw, wanted: frozenset | None = None) -> list[tuple[str, bytes]]:
+def uniform_values(prepared: PreparedFrame, draw, wanted=None, camera_only: bool = False) -> list[tuple[str, bytes]]:
     """(uniform name, bytes) for one draw: matrices through transforms.to_gl (the one
     float64 -> float32 place), colours and light arrays as float32, light kinds as int32.
-    wanted: the names a program has (None: every name); no other value is computed."""
+    wanted: the names a program has (None: every name); no other value is computed.
+    camera_only: only those of CAMERA_UNIFORMS (what a new camera changes)."""
     material = draw.material
     values = [(name, transforms.to_gl(getattr(draw, field))) for name, field in _MATRICES
               if wanted is None or name in wanted]
+    if camera_only:
+        return values + light_uniforms(prepared.lights, [n for n in _LIGHT_CAMERA_UNIFORMS if n in wanted])
     if wanted is None or "u_object_id" in wanted:                                # the object_id output
         values.append(("u_object_id", np.int32(draw.object_index + 1).tobytes()))
     # The colours in one float32 conversion, then each uniform's slice (the same bytes as one each).
@@ -535,6 +570,29 @@ def uniform_values(prepared: PreparedFrame, draw, wanted: frozenset | None = Non
 # (uniform, DrawItem field) of the matrices; u_world_normal_matrix serves the normal output.
 _MATRICES = (("u_mvp", "mvp"), ("u_model_view", "model_view"), ("u_normal_matrix", "normal_matrix"),
              ("u_world_normal_matrix", "world_normal_matrix"))
+_LIGHT_CAMERA_UNIFORMS = ("u_light_position", "u_light_axis")     # eye space: they move with the camera
+# What a new camera changes; every other uniform of a draw depends on its material, lights' colours,
+# object index and the scene's ambient only (_memo_key).
+CAMERA_UNIFORMS = frozenset(name for name, _ in _MATRICES) | frozenset(_LIGHT_CAMERA_UNIFORMS)
+
+
+def _memo_key(prepared: PreparedFrame, draw, output_defines: dict) -> tuple | None:
+    """What a draw's program, vertex array and camera-free uniforms depend on: the mesh (by
+    content), the material's and each light's numbers (by the identity of their arrays, which
+    prepare makes once per set of numbers, read-only), the draw's and the frame's shader
+    switches and the scene's ambient. None where an array may change (writable: made by hand)
+    or is made anew every frame (a textured material)."""
+    material = draw.material
+    arrays = [material.ambient, material.diffuse, material.specular, material.emissive]
+    for light in prepared.lights:
+        arrays += (light.ambient, light.diffuse, light.specular, light.attenuation)
+    if material.texture is not None or any(array.flags.writeable for array in arrays):
+        return None
+    return (draw.mesh.key, draw.shading, draw.two_sided, draw.plain_lengths, draw.object_index,
+            material.shininess, material.alpha, prepared.blinn, prepared.viewer_at_infinity,
+            tuple(output_defines.items()), prepared.global_ambient.tobytes(),
+            tuple((light.kind, light.cos_cutoff, light.exponent) for light in prepared.lights),
+            tuple(map(id, arrays)))
 
 
 # Where each colour uniform lies in uniform_values' float32 array.

@@ -4,7 +4,9 @@ prepared frame (prepare.py), the shader defines and the uniform upload (gl.py) a
 """
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -74,14 +76,46 @@ def eye_light(light, view: np.ndarray) -> EyeLight:
             position = -travel          # the shaders want the way towards the light
         else:
             axis = travel
-    return EyeLight(
-        kind=kind.number, position=position, axis=axis,
-        ambient=np.asarray(light.ambient, float), diffuse=np.asarray(light.diffuse, float),
-        specular=np.asarray(light.specular, float),
-        attenuation=np.asarray(light.attenuation if "attenuation" in kind.fields else NO_ATTENUATION, float),
-        cos_cutoff=float(np.cos(np.radians(light.cutoff))) if "cutoff" in kind.fields else -1.0,
-        exponent=float(light.exponent) if "exponent" in kind.fields else 0.0,
-    )
+    ambient, diffuse, specular, attenuation, cos_cutoff, exponent = _camera_free_part(light, kind)
+    return EyeLight(kind=kind.number, position=position, axis=axis, ambient=ambient, diffuse=diffuse,
+                    specular=specular, attenuation=attenuation, cos_cutoff=cos_cutoff, exponent=exponent)
+
+
+def _camera_free_part(light, kind: LightKind) -> tuple:
+    """(ambient, diffuse, specular, attenuation, cos_cutoff, exponent) of a scene light, the
+    arrays read-only and the same objects for the same numbers (their bits: -0.0 is not 0.0),
+    so that a new camera builds none of them and the GPU backend knows them again."""
+    attenuation = light.attenuation if "attenuation" in kind.fields else NO_ATTENUATION
+    cutoff = (light.cutoff,) if "cutoff" in kind.fields else ()
+    exponent = (light.exponent,) if "exponent" in kind.fields else ()
+    numbers = (*light.ambient, *light.diffuse, *light.specular, *attenuation, *cutoff, *exponent)
+    return _camera_free_of(_Numbers(kind.number, struct.pack(f"{len(numbers)}d", *numbers), numbers))
+
+
+class _Numbers:
+    """A cache argument: a light kind and its numbers, compared by their exact bits."""
+    __slots__ = ("kind", "bits", "values")
+
+    def __init__(self, kind: int, bits: bytes, values: tuple):
+        self.kind, self.bits, self.values = kind, bits, values
+
+    def __hash__(self) -> int:
+        return hash((self.kind, self.bits))
+
+    def __eq__(self, other) -> bool:
+        return self.kind == other.kind and self.bits == other.bits
+
+
+@lru_cache(maxsize=256)
+def _camera_free_of(numbers: _Numbers) -> tuple:
+    values = numbers.values
+    arrays = [np.asarray(values[start:start + 3], float) for start in (0, 3, 6, 9)]
+    for array in arrays:
+        array.flags.writeable = False
+    spot = numbers.kind == LIGHT_SPOT
+    cos_cutoff = float(np.cos(np.radians(values[12]))) if spot else -1.0
+    exponent = float(values[13]) if spot else 0.0
+    return (*arrays, cos_cutoff, exponent)
 
 
 def light_defines(lights: tuple[EyeLight, ...]) -> dict[str, object]:

@@ -4,6 +4,7 @@ at once, and a GLBackend reusing a prepared frame's uniform slots and vertex arr
 compared with the plain computation, and frames of a shuffled camera sequence with fresh ones."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 
@@ -15,7 +16,7 @@ from renderer.culling import outside_frustum
 from renderer.gl import uniform_values
 from renderer.prepare import MeshCache, prepare_frame
 from renderer.resources import scenes_dir
-from renderer.scene import Camera, Material, Scene, SceneObject, load_scene
+from renderer.scene import Camera, Light, Material, Scene, SceneObject, load_scene
 
 WIDTH, HEIGHT = 96, 72
 
@@ -252,3 +253,85 @@ def test_normal_matrix_and_mirroring_from_the_cached_model_equal_the_plain_ones(
         assert draws[0].normal_matrix.tobytes() == prepare.unit_normal_matrix(model_view).tobytes()
         assert draws[0].mirrored == bool(np.linalg.det(model_view[:3, :3]) < 0.0)
 
+
+
+def memo_variants() -> list[tuple[Scene, tuple]]:
+    """(scene, outputs): two objects and two lights seen from three cameras, and from one of them
+    with a light's colour, a material's colour, the ambient, the lighting model, the object order
+    or the outputs changed: each may be drawn from a memo made by another (a GLBackend keeps a
+    draw's program and camera-free uniforms by what the draw is drawn with)."""
+    lights = (Light(type="point", position=(2.0, 3.0, 4.0), specular=(1.0, 1.0, 1.0)),
+              Light(type="spot", position=(0.0, 2.5, 1.5), direction=(0.0, -1.0, -0.5), cutoff=30.0,
+                    exponent=4.0, attenuation=(1.0, 0.1, 0.0)))
+    materials = {"red": Material(diffuse=(0.8, 0.2, 0.1), specular=(0.5, 0.5, 0.5)),
+                 "blue": Material(diffuse=(0.1, 0.3, 0.9))}
+    objects = (SceneObject(mesh="sphere", material="red", translate=(-0.6, 0.0, 0.0), scale=(0.6, 0.6, 0.6)),
+               SceneObject(mesh="cube", material="blue", translate=(0.7, 0.0, 0.0), scale=(0.4, 0.4, 0.4),
+                           rotate=(30.0, 1.0, 1.0, 0.0)))
+    base = Scene(camera=Camera(eye=(0.3, 1.0, 4.0)), lights=lights, materials=materials, objects=objects)
+    color = ("color",)
+    variants = [(scene, color) for scene in orbit(base, 3, 20.0)]
+    brighter = (dataclasses.replace(lights[0], diffuse=(1.0, 0.9, 0.5)), lights[1])
+    variants += [
+        (dataclasses.replace(base, lights=brighter), color),
+        (dataclasses.replace(base, materials={**materials, "red": Material(diffuse=(0.2, 0.8, 0.1))}), color),
+        (dataclasses.replace(base, ambient=(0.3, 0.1, 0.1)), color),
+        (dataclasses.replace(base, lighting="blinn"), color),
+        (dataclasses.replace(base, objects=objects[::-1]), ("color", "object_id")),
+        (base, ("color", "normal", "object_id")),
+    ]
+    return variants
+
+
+def test_draw_memos_match_fresh_renders(gl_factory, backend):
+    """One Renderer through the memo variants in a shuffled order, each three times, equals a
+    fresh Renderer per variant byte for byte, in every output; and the memos were used."""
+    variants = memo_variants()
+    truth = []
+    for scene, outputs in variants:
+        with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
+            truth.append(fresh.render(scene, outputs=outputs))
+    shared = gl_factory.new_renderer(backend, WIDTH, HEIGHT)
+    hits = []
+    memos = shared.backend._draw_memos
+
+    class Counting(type(memos)):
+        def get(self, key, default=None):
+            found = super().get(key, default)
+            hits.append(found is not None)
+            return found
+
+    shared.backend._draw_memos = Counting()
+    order = list(range(len(variants))) * 3
+    random.Random(5).shuffle(order)
+    differing = []
+    for i in order:
+        scene, outputs = variants[i]
+        frame = shared.render(scene, outputs=outputs)
+        for name in outputs:
+            if not np.array_equal(getattr(frame, name), getattr(truth[i], name)):
+                differing.append((i, name))
+    assert differing == [], f"outputs that differ from a fresh render: {sorted(set(differing))}"
+    assert sum(hits) >= 10 and not all(hits), (sum(hits), len(hits))
+    assert all(frame.color[..., :3].max() > 0 for frame in truth)
+
+
+def test_draw_memos_drop_the_vertex_arrays_of_evicted_meshes(gl_factory, backend):
+    """More meshes than GPU_MESH_CAPACITY seen from two cameras in turn: each frame evicts
+    buffers the memos' vertex arrays read; the frames still equal fresh renders."""
+    from renderer.gl import GPU_MESH_CAPACITY
+
+    count = GPU_MESH_CAPACITY + 4
+    objects = tuple(SceneObject(mesh="sphere", segments=3 + k, scale=(0.15, 0.15, 0.15),
+                                translate=(-1.5 + 3.0 * (k % 6) / 5, -1.0 + 2.0 * (k // 6) / 6, 0.0))
+                    for k in range(count))
+    scene = Scene(camera=Camera(eye=(0.0, 0.0, 4.0)), lights=load_scene(scenes_dir() / "teapot.toml").lights,
+                  objects=objects)
+    views = orbit(scene, 2, 3.0)
+    truth = []
+    for view in views:
+        with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
+            truth.append(fresh.render(view).color)
+    shared = gl_factory.new_renderer(backend, WIDTH, HEIGHT)
+    for k in range(4):
+        assert np.array_equal(shared.render(views[k % 2]).color, truth[k % 2]), k
