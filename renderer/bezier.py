@@ -311,6 +311,44 @@ def _words(fields: list[str]) -> str:
     return f"a line of {len(fields)} word{'s' if len(fields) != 1 else ''}"
 
 
+def _bpt_points(path: Path, lines: list, count: int, coord_max: float) -> np.ndarray:
+    """(count, 16, 3) control points of the patch lines after the count. The whole file is
+    converted at once (a cold start reads the teapot's 512 points); only a file that fails is
+    walked line by line, to name the first bad line."""
+    points = [lines[2 + 17 * p + k][1] for p in range(count) for k in range(16)]
+    if (all(lines[1 + 17 * p][1] == ["3", "3"] for p in range(count))
+            and all(len(fields) == 3 for fields in points)):
+        try:
+            out = np.array([float(f) for fields in points for f in fields]).reshape(count, 16, 3)
+        except ValueError:
+            out = None
+        if out is not None and np.isfinite(out).all() and not np.abs(out).max() > coord_max:
+            return out
+    out = np.empty((count, 16, 3), dtype=np.float64)
+    for p in range(count):
+        no, fields = lines[1 + 17 * p]
+        if fields != ["3", "3"]:
+            raise _bpt_error(path, no, f"patch {p}: degrees must be '3 3' (bicubic), "
+                                       f"got {_words(fields)}")
+        for k in range(16):
+            no, fields = lines[2 + 17 * p + k]
+            if len(fields) != 3:
+                raise _bpt_error(path, no, f"patch {p} point {k}: expected 3 numbers "
+                                           f"'x y z', got {_words(fields)}")
+            try:
+                xyz = [float(f) for f in fields]
+            except ValueError:
+                raise _bpt_error(path, no, f"patch {p} point {k}: non-numeric value") from None
+            if not all(np.isfinite(xyz)):
+                raise _bpt_error(path, no, f"patch {p} point {k}: non-finite value")
+            if max(abs(x) for x in xyz) > coord_max:
+                raise _bpt_error(path, no, f"patch {p} point {k}: coordinates must be within "
+                                           f"+-{coord_max:g} (the float32 range the GPU carries), "
+                                           f"got {max(abs(x) for x in xyz):.3g}")
+            out[p, k] = xyz
+    raise AssertionError("unreachable: the line-by-line walk finds what the bulk conversion refused")
+
+
 def load_bpt(path) -> np.ndarray:
     """Read a .bpt Bezier patch file: a patch count, then per patch "3 3" and 16 "x y z" lines.
 
@@ -351,28 +389,7 @@ def load_bpt(path) -> np.ndarray:
     if len(lines) > needed:
         raise _bpt_error(path, lines[needed][0],
                          f"unexpected data after the {count} declared patches")
-    out = np.empty((count, 16, 3), dtype=np.float64)
-    for p in range(count):
-        no, fields = lines[1 + 17 * p]
-        if fields != ["3", "3"]:
-            raise _bpt_error(path, no, f"patch {p}: degrees must be '3 3' (bicubic), "
-                                       f"got {_words(fields)}")
-        for k in range(16):
-            no, fields = lines[2 + 17 * p + k]
-            if len(fields) != 3:
-                raise _bpt_error(path, no, f"patch {p} point {k}: expected 3 numbers "
-                                           f"'x y z', got {_words(fields)}")
-            try:
-                xyz = [float(f) for f in fields]
-            except ValueError:
-                raise _bpt_error(path, no, f"patch {p} point {k}: non-numeric value") from None
-            if not all(np.isfinite(xyz)):
-                raise _bpt_error(path, no, f"patch {p} point {k}: non-finite value")
-            if max(abs(x) for x in xyz) > COORD_MAX:
-                raise _bpt_error(path, no, f"patch {p} point {k}: coordinates must be within "
-                                           f"+-{COORD_MAX:g} (the float32 range the GPU carries), "
-                                           f"got {max(abs(x) for x in xyz):.3g}")
-            out[p, k] = xyz
+    out = _bpt_points(path, lines, count, COORD_MAX)
     # The patch's width (second singular value of its centred points) must survive float32:
     # against its own length and position (24-bit mantissa) and against underflow (SIZE_MIN).
     centred = out - out.mean(axis=1, keepdims=True)

@@ -145,7 +145,9 @@ class OutputFile:
             raise OutputError(f"{field}: directory does not exist: {show_path(directory)}")
         self.path = target
         try:
-            fd, self.tmp = tempfile.mkstemp(prefix=f".{target.name[:64]}.", suffix=".tmp", dir=directory)
+            # The target's extension last, so that Pillow takes the format from the name (encode_image).
+            fd, self.tmp = tempfile.mkstemp(prefix=f".{target.name[:64]}.", suffix=".tmp" + target.suffix[:16],
+                                            dir=directory)
         except OSError as exc:
             raise OSError(exc.errno, f"{field}: cannot write in {show_path(directory)}: "
                                      f"{exc.strerror or exc}") from None
@@ -259,7 +261,13 @@ def encode_image(image: np.ndarray, handle, format: str = "PNG") -> None:
         image = np.ascontiguousarray(image[..., :3])
     img = Image.fromarray(image, "RGBA" if image.shape[2] == 4 else "RGB")
     options = {"JPEG": {"quality": 95}, "WEBP": {"lossless": True}, "TIFF": {"compression": "tiff_deflate"}}
-    img.save(handle, format=format, **options.get(format, {}))
+    name = getattr(handle, "name", None)
+    if isinstance(name, str) and IMAGE_FORMATS.get(os.path.splitext(name)[1].lower()) == format:
+        # Pillow takes the format from the name and imports that plugin alone; given format=
+        # it imports five (5-7 ms of a cold start).
+        img.save(handle, **options.get(format, {}))
+    else:
+        img.save(handle, format=format, **options.get(format, {}))
 
 
 def save_image(image: np.ndarray, path: str | os.PathLike, field: str = "path") -> Path:

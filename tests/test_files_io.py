@@ -194,7 +194,7 @@ def test_signal_removes_the_temporary_file(tmp_path, signum, code):
                              "--width", "1600", "--height", "1200"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
-    while not list(tmp_path.glob(".big.png.*.tmp")):              # the output is claimed ...
+    while not list(tmp_path.glob(".big.png.*.tmp.png")):          # the output is claimed ...
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.002)

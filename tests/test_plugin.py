@@ -143,7 +143,7 @@ def test_update_flag_writes_baseline_then_it_passes(inner):
     result.stdout.fnmatch_lines(["*BaselineWrittenWarning: image_baseline: wrote baseline*test_new.png"])
     baseline = inner.path / "baselines" / "test_new.png"
     assert np.array_equal(load_png(baseline), make_image(delta=7))
-    assert not list(baseline.parent.glob(".*.tmp"))        # written through a temporary
+    assert not list(baseline.parent.glob(".*.tmp*"))       # written through a temporary
     run(inner).assert_outcomes(passed=1)
     # The flag rewrites an existing baseline too.
     write_baseline(inner, "test_new", make_image())
