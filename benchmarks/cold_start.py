@@ -34,8 +34,13 @@ def cold_start(bench) -> str:
         return f"Not measured: the bare script uses EGL and this run's backend is {bench.machine['backend']}."
     env = _environment(bench)
     ours_png, bare_png = bench.tmp / "ours.png", bench.tmp / "bare.png"
+    # The installed command where this interpreter has one (what a user types), else python -m;
+    # PYTHONPATH puts this checkout's package first either way.
+    script = Path(sys.executable).parent / "renderer"
+    ours, shown = (([str(script)], "renderer") if script.is_file() and os.access(script, os.X_OK)
+                   else ([sys.executable, "-m", "renderer"], "python -m renderer"))
     commands = {
-        "renderer render": [sys.executable, "-m", "renderer", "render", "-o", str(ours_png)],
+        "renderer render": ours + ["render", "-o", str(ours_png)],
         "bare script": [sys.executable, str(BARE_SCRIPT), str(bare_png)],
     }
 
@@ -46,7 +51,7 @@ def cold_start(bench) -> str:
     times = alternate({name: launcher(argv) for name, argv in commands.items()}, repeats)
     ours_ms, bare_ms = median_ms(times["renderer render"]), median_ms(times["bare script"])
     bench.results["cold_start"] = {"ours_ms": ours_ms, "bare_ms": bare_ms, "ratio": ours_ms / bare_ms}
-    rows = [["`python -m renderer render -o out.png` (default scene, 640x480)", f(ours_ms, 1)],
+    rows = [[f"`{shown} render -o out.png` (default scene, 640x480)", f(ours_ms, 1)],
             ["`python scripts/bare_cold_start.py out.png` (640x480)", f(bare_ms, 1)],
             ["ratio", f"**{ours_ms / bare_ms:.2f}**"]]
     return f"""Process start to PNG written: medians of {repeats} alternating runs of each (ms), after one
@@ -56,7 +61,7 @@ context, draws one Phong-lit sphere (64 x 32 segments) into a 640x480 framebuffe
 
 {table(["command", "ms"], rows)}
 
-{import_profile(bench, commands["renderer render"], env)}"""
+{import_profile(bench, ([sys.executable, str(script)] if shown == "renderer" else ours) + commands["renderer render"][len(ours):], shown, env)}"""
 
 
 def parse_importtime(stderr: str) -> list[tuple[int, int, str]]:
@@ -70,8 +75,9 @@ def parse_importtime(stderr: str) -> list[tuple[int, int, str]]:
     return entries
 
 
-def import_profile(bench, argv: list[str], env: dict) -> str:
-    """One render under `python -X importtime`: the largest imports and any that should not be there."""
+def import_profile(bench, argv: list[str], shown: str, env: dict) -> str:
+    """One render under `python -X importtime` (argv starts with the interpreter): the largest
+    imports and any that should not be there."""
     result = subprocess.run([argv[0], "-X", "importtime"] + argv[1:], env=env, cwd=bench.tmp,
                             capture_output=True, text=True, check=True)
     entries = parse_importtime(result.stderr)
@@ -79,11 +85,12 @@ def import_profile(bench, argv: list[str], env: dict) -> str:
     total_ms = sum(us for us, depth, _ in entries if depth == 0) / 1e3
     present = [name for name in UNWANTED if name in loaded]
     bench.results["imports"] = {"present_unwanted": present, "total_ms": total_ms}
-    shown = sorted((e for e in entries if e[1] <= 2 and e[0] >= 2000), reverse=True)[:20]
-    rows = [[f"`{name}`", depth, f(us / 1e3, 1)] for us, depth, name in shown]
+    largest = sorted((e for e in entries if e[1] <= 2 and e[0] >= 2000), reverse=True)[:20]
+    rows = [[f"`{name}`", depth, f(us / 1e3, 1)] for us, depth, name in largest]
     verdict = ("none of " + ", ".join(f"`{n}`" for n in UNWANTED) + " is imported" if not present
                else "imported although a render does not need them: " + ", ".join(f"`{n}`" for n in present))
-    return f"""Import profile of one such render (`python -X importtime -m renderer render ...`; one run,
+    command = "python -X importtime " + ("$(which renderer)" if shown == "renderer" else "-m renderer")  # as timed
+    return f"""Import profile of one such render (`{command} render ...`; one run,
 {total_ms:.0f} ms of imports in all; cumulative ms of every import of 2 ms or more, nesting depth
 0 = imported by the command itself): {verdict}.
 

@@ -184,7 +184,10 @@ def test_tessellation_table_errors_fall_with_n(smoke_run):
 def test_cold_start_and_matrices_tables(smoke_run):
     _, text, _, _ = smoke_run
     cold = {r[0]: r[1] for r in _tables(text)["Cold start"] if len(r) == 2}
-    ours = _number(cold["`python -m renderer render -o out.png` (default scene, 640x480)"])
+    ours_rows = [label for label in cold if label.endswith("render -o out.png` (default scene, 640x480)")]
+    assert len(ours_rows) == 1 and ours_rows[0] in ("`renderer render -o out.png` (default scene, 640x480)",
+                                                    "`python -m renderer render -o out.png` (default scene, 640x480)")
+    ours = _number(cold[ours_rows[0]])
     bare = _number(cold["`python scripts/bare_cold_start.py out.png` (640x480)"])
     assert _number(cold["ratio"]) == pytest.approx(ours / bare, abs=0.01)
     assert "none of `trimesh`" in text                            # a render imports no mesh-file or compare code
