@@ -101,14 +101,6 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, float]:
     return w / n, n * m
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """np.cross of two 3-vectors, term for term the same float64 products and differences
-    (so the same bits), without np.cross's general machinery (the per-frame camera calls it)."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
 def _check_result(func: str, m: np.ndarray) -> np.ndarray:
     # Finite inputs can still overflow (e.g. near * far beyond 1e308).
     if not np.isfinite(m).all():
@@ -204,27 +196,53 @@ def _look_at(e: np.ndarray, t: np.ndarray, up_v: np.ndarray) -> np.ndarray:
     # down +z, behind OpenGL's projection (which keeps points with z_e < 0).
     # Angel's text and gluLookAt use n = normalize(eye - at): the camera then
     # looks down -z as the projections below expect.
-    n, dist = _unit(e - t)
+    # Per frame, so in Python floats where they give NumPy's bits (differences, divisions,
+    # products, the cross products) and in NumPy where they would not: the dot products and
+    # the matrix-vector product (NumPy's BLAS may fuse multiply and add).
+    n, dist = _unit3([a - b for a, b in zip(e.tolist(), t.tolist())])
     if dist == 0.0:
         raise ValueError(
             f"look_at: eye and target must differ, got eye={_fmt_vec(e)}, "
             f"target={_fmt_vec(t)}"
         )
-    up_hat, up_len = _unit(up_v)
+    up_hat, up_len = _unit3(up_v.tolist())
     if up_len == 0.0:
         raise ValueError(f"look_at: up must be nonzero, got up={_fmt_vec(up_v)}")
-    u_raw = _cross(up_hat, n)
-    if math.sqrt(float(u_raw @ u_raw)) < _PARALLEL_TOL:
+    u_raw = _cross3(up_hat, n)
+    if math.sqrt(_dot3(u_raw)) < _PARALLEL_TOL:
         raise ValueError(
             "look_at: up is parallel to the view direction "
             f"(up={_fmt_vec(up_v)}, view={_fmt_vec(t - e)})"
         )
-    u, _ = _unit(u_raw)
-    v = _cross(n, u)
-    m = np.eye(4)
-    m[0, :3], m[1, :3], m[2, :3] = u, v, n
+    u, _ = _unit3(u_raw)
+    v = _cross3(n, u)
+    m = np.array([[*u, 0.0], [*v, 0.0], [*n, 0.0], [0.0, 0.0, 0.0, 1.0]])
     m[:3, 3] = -(m[:3, :3] @ e)
     return m
+
+
+def _dot3(w: list[float]) -> float:
+    """w . w as NumPy's `w @ w` computes it (bit for bit)."""
+    array = np.array(w)
+    return float(array @ array)
+
+
+def _unit3(v: list[float]) -> tuple[list[float], float]:
+    """_unit of a finite 3-vector given as floats, the same bits."""
+    m = max(abs(x) for x in v)
+    if m == 0.0:
+        return list(v), 0.0
+    w = [x / m for x in v]
+    n = math.sqrt(_dot3(w))
+    return [x / n for x in w], n * m
+
+
+def _cross3(a: list[float], b: list[float]) -> list[float]:
+    """np.cross of two 3-vectors given as floats: term for term the same products and
+    differences, so the same bits."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
 
 
 # --------------------------------------------------------------------------

@@ -189,7 +189,38 @@ def test_look_at_cross_products_are_numpy_bits():
     rng = np.random.default_rng(11)
     for _ in range(2000):
         a, b = (rng.standard_normal(3) * np.exp(rng.uniform(-30, 30, 3)) for _ in range(2))
-        assert transforms._cross(a, b).tobytes() == np.cross(a, b).tobytes()
+        assert np.array(transforms._cross3(a.tolist(), b.tolist())).tobytes() == np.cross(a, b).tobytes()
+
+
+def numpy_look_at(eye, target, up) -> np.ndarray:
+    """look_at in NumPy arrays throughout (as it was written before its Python-float path)."""
+    def unit(v):
+        m = float(np.abs(v).max())
+        w = v / m
+        n = float(np.sqrt(w @ w))
+        return w / n
+
+    e, t, up = (np.asarray(x, dtype=np.float64) for x in (eye, target, up))
+    n = unit(e - t)
+    u = unit(np.cross(unit(up), n))
+    v = np.cross(n, u)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = u, v, n
+    m[:3, 3] = -(m[:3, :3] @ e)
+    return m
+
+
+def test_look_at_is_the_numpy_formula_bit_for_bit():
+    """The per-frame look_at (Python floats where they give NumPy's bits) against the same
+    formula in NumPy arrays, over random cameras at every scale."""
+    rng = np.random.default_rng(12)
+    for _ in range(3000):
+        scale = np.exp(rng.uniform(-40, 40))
+        eye, target = rng.standard_normal(3) * scale, rng.standard_normal(3) * scale
+        up = rng.standard_normal(3) * np.exp(rng.uniform(-20, 20))
+        expected = numpy_look_at(eye, target, up)
+        assert transforms.look_at(eye, target, up).tobytes() == expected.tobytes()
+        assert transforms.look_at_finite(tuple(eye), tuple(target), tuple(up)).tobytes() == expected.tobytes()
 
 
 def test_shuffled_cameras_match_fresh_renders(renderer_for, gl_factory, backend):
