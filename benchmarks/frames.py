@@ -64,6 +64,14 @@ def small_viewport(bench) -> str:
             counter = iter(range(len(others)))
             prepare_ms = median_ms(alternate({"prepare": lambda: moving_r.prepare(others[next(counter)])},
                                              rounds)["prepare"])
+            # The uploads: a frame of a new camera's PreparedFrame against one of an unchanged one
+            # (the same draws; only the new matrices and lights go up), cameras of a third orbit.
+            fresh = [moving_r.prepare(with_eye(scene, eye))
+                     for eye in orbit_eyes(scene, rounds + 2, 2 * ORBIT_STEP)[1:]]
+            fresh_counter, unchanged = iter(range(len(fresh))), fresh[-1]
+            uploads = alternate({"new": lambda: moving_r.render_prepared(fresh[next(fresh_counter)]),
+                                 "unchanged": lambda: moving_r.render_prepared(unchanged)}, rounds)
+            uploads_ms = median_ms(uploads["new"]) - median_ms(uploads["unchanged"])
         finally:
             for closing in (still_r, moving_r, still_floor, moving_floor):
                 closing.close()
@@ -72,14 +80,16 @@ def small_viewport(bench) -> str:
             label = "same Scene every frame" if kind == "same" else "new camera every frame"
             results.append(_result(f"{name}: {label}", f"{size}x{size}", triangles,
                                    median_ms(times[f"ours, {kind}"]), median_ms(times[f"floor, {kind}"]),
-                                   difference, rounds, prepare_ms=prepare_ms))
+                                   difference, rounds, prepare_ms=prepare_ms, uploads_ms=uploads_ms))
     bench.results["small_viewport"] = results
     views = _many_views(bench, mesh_scene(path), size, faces)
     costs = []
     for same, moving in zip(results[::2], results[1::2]):
         costs.append(f"{same['case'].split(':')[0]}: {1e3 * (moving['ours_ms'] - same['ours_ms']):.0f} us "
-                     f"(the floor's: {1e3 * (moving['floor_ms'] - same['floor_ms']):.0f} us), of which "
-                     f"`Renderer.prepare` of a new camera, timed alone: {1e3 * moving['prepare_ms']:.0f} us")
+                     f"(the floor's: {1e3 * (moving['floor_ms'] - same['floor_ms']):.0f} us); `Renderer.prepare` "
+                     f"of a new camera, timed alone: {1e3 * moving['prepare_ms']:.0f} us, and its uploads: "
+                     f"{1e3 * moving['uploads_ms']:.0f} us, together "
+                     f"**{1e3 * (moving['prepare_ms'] + moving['uploads_ms']):.0f} us**")
     rows = [[r["case"], r["size"], f"{r['triangles']:,}", f(r["ours_ms"], 3), f(r["floor_ms"], 3),
              f"**{r['ratio']:.2f}**", f"{r['overhead_us']:.0f}", f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
             for r in results]
@@ -108,7 +118,10 @@ a time (a new camera, a frame, a read-back each); medians of {views['runs']} alt
          views["runs"]]])}
 
 What a new camera costs over the same Scene (new camera minus same Scene, medians; prepare_frame,
-the uniform uploads and the slower frame that follows more CPU work on this machine):
+the uniform uploads and the slower frame that follows more CPU work on this machine), and the two
+parts timed alone: `Renderer.prepare` of scenes with cameras not seen before, back to back, and
+the uploads as `render_prepared` of a new camera's PreparedFrame minus that of an unchanged one
+(alternating; the difference also holds what llvmpipe does with changed uniforms):
 {"; ".join(costs)}."""
 
 

@@ -168,6 +168,15 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
                 assert abs(loop - 1e3 * (ours - harness)) <= 1e3 * (d_ours + d_harness) + 0.5
 
 
+def test_new_camera_costs_add_up(smoke_run):
+    """Each scene's prepare + uploads figure is the sum of its two parts as printed."""
+    _, text, _, _ = smoke_run
+    found = re.findall(r"timed alone: (-?\d+) us, and its uploads: (-?\d+) us, together \*\*(-?\d+) us\*\*", text)
+    assert len(found) == 2                                       # icosphere and teapot
+    for prepare, uploads, together in found:
+        assert int(prepare) > 0 and abs(int(prepare) + int(uploads) - int(together)) <= 1
+
+
 def test_tessellation_table_errors_fall_with_n(smoke_run):
     _, text, _, _ = smoke_run
     rows = _tables(text)["Tessellation"]
