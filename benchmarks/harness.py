@@ -43,8 +43,8 @@ class ShaderHarness:
             self.draws.append((vao, ctx.DEPTH_TEST | (ctx.CULL_FACE if draw.cull_back else 0)))
         size, s = (prepared.width, prepared.height), (samples if samples > 1 else 0)
         self.fbo = ctx.framebuffer([ctx.renderbuffer(size, 4, samples=s)], ctx.depth_renderbuffer(size, samples=s))
-        self.resolve = (ctx.framebuffer([ctx.renderbuffer(size, 4)], ctx.depth_renderbuffer(size))
-                        if force_resolve or s else None)
+        # Colour only, as the renderer resolves a colour frame (and the floor does).
+        self.resolve = ctx.framebuffer([ctx.renderbuffer(size, 4)]) if force_resolve or s else None
         self.background = tuple(float(c) for c in prepared.background)
         self.out = np.empty((prepared.height, prepared.width, 4), np.uint8)
 

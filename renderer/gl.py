@@ -241,7 +241,9 @@ class GLBackend:
         if not depth_write:
             draw_fbo.depth_mask = True           # the next frame's clear writes depth
         if target.resolve is not None:           # MSAA only: resolve into single-sample storage
-            ctx.copy_framebuffer(target.resolve, target.blit_source)
+            # Depth only where an output reads it: resolving it costs more than the colour.
+            ctx.copy_framebuffer(target.resolve if outputs.needs_depth(names) else target.resolve_color,
+                                 target.blit_source)
             self._resolve_unblended(target, extras)
         if meanwhile is not None:
             if self._raw.flush is not None:
@@ -516,7 +518,7 @@ class _Target:
         self.draw = own(ctx.framebuffer(color_attachments=[color, *storage], depth_attachment=depth))
         self.attachment = {o.name: index for index, o in enumerate(extras, start=1)}
         self.samples_of = {o.name: texture for o, texture in zip(extras, storage)} if ms else {}
-        self.resolve = self.blit_source = None
+        self.resolve = self.resolve_color = self.blit_source = None
         self.resolved: dict[str, object] = {}    # MSAA: output name -> its single-sample framebuffer
         if ms:
             # The blit resolves colour and depth only (ModernGL blits attachment i to i).
@@ -525,8 +527,11 @@ class _Target:
             resolve_depth = own(ctx.depth_renderbuffer(size))
             if reverse_z:
                 raw.float_depth(resolve_depth, 0, *size)
-            self.resolve = own(ctx.framebuffer(color_attachments=[own(ctx.renderbuffer(size, components=4))],
-                                               depth_attachment=resolve_depth))
+            resolved_color = own(ctx.renderbuffer(size, components=4))
+            self.resolve = own(ctx.framebuffer(color_attachments=[resolved_color], depth_attachment=resolve_depth))
+            # The same colour storage without the depth: a frame whose outputs read no depth
+            # resolves the colour alone (a blit to a framebuffer with depth resolves depth too).
+            self.resolve_color = own(ctx.framebuffer(color_attachments=[resolved_color]))
             for o in extras:
                 single = own(ctx.renderbuffer(size, o.storage[1], dtype=o.storage[0]))
                 self.resolved[o.name] = own(ctx.framebuffer(color_attachments=[single]))

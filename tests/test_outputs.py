@@ -3,6 +3,8 @@ backends, with and without MSAA) against the NumPy reference and against closed-
 their files (PNG and .npy), the command's output options, and Frame's PNG for Jupyter."""
 from __future__ import annotations
 
+import dataclasses
+
 import io
 
 import numpy as np
@@ -208,6 +210,25 @@ def test_colour_only_frames_are_unchanged(renderer_for):
         np.testing.assert_array_equal(only_id.object_id, full.object_id)
         assert plain.normal is None and plain.object_id is None and plain.linear_depth is None
         assert only_id.depth is None and only_id.normal is None
+        # MSAA resolves the depth only for a frame that reads it: the colour is the same without.
+        np.testing.assert_array_equal(renderer.render_prepared(prepared, ("color",)).color, plain.color)
+
+
+def test_msaa_depth_after_colour_only_frames_is_this_frames(renderer_for, gl_factory, backend):
+    """Colour-only MSAA frames leave the resolved depth alone; a depth frame after them of
+    another camera resolves its own depth (a fresh Renderer's, byte for byte)."""
+    scene = mixed_scene()
+    moved = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, eye=(1.0, 1.5, 3.0)))
+    renderer = renderer_for(96, 72, 4)
+    renderer.render(scene, outputs=("color", "depth"))
+    renderer.render(scene)
+    renderer.render(moved)
+    after = renderer.render(moved, outputs=("color", "linear_depth"))
+    with gl_factory.new_renderer(backend, 96, 72, samples=4) as fresh:
+        expected = fresh.render(moved, outputs=("color", "linear_depth"))
+    np.testing.assert_array_equal(after.linear_depth, expected.linear_depth)
+    np.testing.assert_array_equal(after.color, expected.color)
+    assert np.isfinite(after.linear_depth).sum() > 500
 
 
 def test_unknown_output_is_named():
