@@ -171,9 +171,23 @@ def patch_scale(P) -> np.ndarray:
 
 
 def _normalize(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    length = np.linalg.norm(n, axis=-1)
+    length = row_lengths(n)
     safe = np.where(length > 0.0, length, 1.0)
     return n / safe[..., None], length
+
+
+# Row-wise cross products and lengths of (K, 3) arrays, written out: the same operations in the
+# same order as np.cross and np.linalg.norm(axis=-1), so the same bits, at a fraction of their
+# cost on the vertex counts a tessellation has (tests/test_tessellate.py compares them).
+def row_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def row_lengths(x: np.ndarray) -> np.ndarray:
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
 
 
 def scattered_normals(P, patch_index, u, v, pu=None, pv=None) -> np.ndarray:
@@ -193,7 +207,7 @@ def scattered_normals(P, patch_index, u, v, pu=None, pv=None) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64).ravel()
     if pu is None or pv is None:
         _, pu, pv = patch_eval(P, idx, u, v, order=1)
-    n, length = _normalize(np.cross(pu, pv))
+    n, length = _normalize(row_cross(pu, pv))
     thresh = _DEGENERATE_REL * patch_scale(P)[idx] ** 2
     bad = np.flatnonzero(length <= thresh)
     if bad.size == 0:
@@ -202,7 +216,7 @@ def scattered_normals(P, patch_index, u, v, pu=None, pv=None) -> np.ndarray:
     _, qu, qv, quu, quv, qvv = patch_eval(P, bi, bu, bv, order=2)
     du = (0.5 - bu)[:, None]
     dv = (0.5 - bv)[:, None]
-    limit = np.cross(quu * du + quv * dv, qv) + np.cross(qu, quv * du + qvv * dv)
+    limit = row_cross(quu * du + quv * dv, qv) + row_cross(qu, quv * du + qvv * dv)
     ln, llen = _normalize(limit)
     # The first-order term is of size |d| |second derivatives| |first derivatives|.
     ok = llen > thresh[bad]
@@ -214,7 +228,7 @@ def scattered_normals(P, patch_index, u, v, pu=None, pv=None) -> np.ndarray:
         su = u[still] + step * (0.5 - u[still])
         sv = v[still] + step * (0.5 - v[still])
         _, su_, sv_ = patch_eval(P, idx[still], su, sv, order=1)
-        sn, slen = _normalize(np.cross(su_, sv_))
+        sn, slen = _normalize(row_cross(su_, sv_))
         ok = slen > thresh[still]
         n[still[ok]] = sn[ok]
         still = still[~ok]

@@ -18,6 +18,7 @@ from renderer.bezier import (
     _check_patches,
     bernstein,
     patch_eval,
+    row_lengths,
     scattered_normals,
 )
 
@@ -430,7 +431,7 @@ def _weld(points: _GridPoints, labels: np.ndarray):
     nrm = points.normals
     summed = np.stack([np.bincount(final, weights=nrm[:, k], minlength=uniq.size)
                        for k in range(3)], axis=1)
-    length = np.linalg.norm(summed, axis=1)
+    length = row_lengths(summed)
     # Opposite normals on one seam (inconsistently oriented data) would cancel: keep one.
     keep_own = length <= 1e-6 * np.bincount(final, minlength=uniq.size)
     normals = np.where(keep_own[:, None], nrm[uniq],
@@ -453,13 +454,17 @@ def _grid_triangles(nu: np.ndarray, nv: np.ndarray, grid_offset: np.ndarray, fin
     g10 = g00 + stride
     g11 = g10 + 1
     g01 = g00 + 1
-    tri_g = np.stack([np.stack([g00, g10, g11], axis=1), np.stack([g00, g11, g01], axis=1)], axis=1)
+    tri_g = np.empty((len(g00), 2, 3), dtype=g00.dtype)      # per cell the two corner triples
+    for triangle, corners in enumerate(((g00, g10, g11), (g00, g11, g01))):
+        for k, corner in enumerate(corners):
+            tri_g[:, triangle, k] = corner
     tri_g = tri_g.reshape(-1, 3)
     tri_patch = np.repeat(q_patch, 2)
     tri = final[tri_g]
     ok = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
     if not ok.all():
-        tri, tri_g, tri_patch = tri[ok], tri_g[ok], tri_patch[ok]
+        keep = np.flatnonzero(ok)
+        tri, tri_g, tri_patch = tri.take(keep, axis=0), tri_g.take(keep, axis=0), tri_patch[keep]
     return tri, tri_g, tri_patch
 
 

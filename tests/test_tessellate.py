@@ -291,3 +291,15 @@ def test_tessellate_input_errors():
         tessellate(TEAPOT, tolerance=1e-9, max_segments=64)
     with pytest.raises(ValueError, match="P: patches"):
         tessellate(np.zeros((4, 4, 3)), subdivisions=2)
+
+
+def test_row_cross_and_lengths_are_numpy_bits():
+    """bezier.row_cross and row_lengths (written out for speed) give np.cross's and
+    np.linalg.norm(axis=-1)'s bits, over magnitudes from 1e-150 to 1e150."""
+    from renderer.bezier import row_cross, row_lengths
+
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((20000, 3)) * np.exp(rng.uniform(-345, 345, (20000, 1)))
+    b = rng.standard_normal((20000, 3)) * np.exp(rng.uniform(-345, 345, (20000, 1)))
+    assert row_cross(a, b).tobytes() == np.cross(a, b).tobytes()
+    assert row_lengths(a).tobytes() == np.linalg.norm(a, axis=-1).tobytes()
