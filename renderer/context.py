@@ -235,10 +235,10 @@ def _create_egl(device: int | None) -> moderngl.Context:
 # so newer distributions have no libOSMesa; there EGL (with llvmpipe on the CPU)
 # is the headless path.
 
-# find_library first (honours the linker cache), then the sonames of Mesa >= 10 and older.
-_OSMESA_CANDIDATES: tuple[str | None, ...] = (
-    ctypes.util.find_library("OSMesa"), "libOSMesa.so.8", "libOSMesa.so.6",
-)
+# The sonames of Mesa >= 10 and older (the dynamic linker searches its cache and paths for
+# them), then whatever find_library finds: it runs ldconfig in a subprocess, so only when
+# OSMesa is asked for and neither soname loads (not at import: a cold start paid 5 ms for it).
+_OSMESA_SONAMES = ("libOSMesa.so.8", "libOSMesa.so.6")
 _osmesa_lib: ctypes.CDLL | None = None
 
 
@@ -248,7 +248,7 @@ def _osmesa_library() -> ctypes.CDLL:
     if _osmesa_lib is not None:
         return _osmesa_lib
     failures = []
-    for name in dict.fromkeys(n for n in _OSMESA_CANDIDATES if n):
+    for name in _osmesa_candidates():
         try:
             lib = ctypes.CDLL(name)
         except OSError as exc:
@@ -273,6 +273,14 @@ def _osmesa_library() -> ctypes.CDLL:
         _osmesa_lib = lib
         return lib
     raise OSError("could not load libOSMesa: " + "; ".join(failures or ["no library name found"]))
+
+
+def _osmesa_candidates():
+    """The library names to try, in order; find_library's only after the sonames."""
+    yield from _OSMESA_SONAMES
+    found = ctypes.util.find_library("OSMesa")
+    if found and found not in _OSMESA_SONAMES:
+        yield found
 
 
 class _OSMesaLoader:

@@ -319,7 +319,7 @@ def test_all_backends_failing_gives_one_error_listing_each(monkeypatch):
     # Real failures, not fakes: glcontext really dlopens the missing libEGL, and
     # ctypes really fails to load the missing libOSMesa.
     monkeypatch.setenv("GLCONTEXT_LINUX_LIBEGL", "/nonexistent/libEGL-missing.so.1")
-    monkeypatch.setattr(context, "_OSMESA_CANDIDATES", ("libOSMesa-missing.so.8",))
+    monkeypatch.setattr(context, "_osmesa_candidates", lambda: iter(("libOSMesa-missing.so.8",)))
     monkeypatch.setattr(context, "_osmesa_lib", None)
     monkeypatch.delenv("RENDERER_GL_BACKEND", raising=False)
     with pytest.raises(ContextError) as err:
@@ -336,7 +336,7 @@ def test_all_backends_failing_gives_one_error_listing_each(monkeypatch):
 
 
 def test_single_backend_failure_names_only_that_backend(monkeypatch):
-    monkeypatch.setattr(context, "_OSMESA_CANDIDATES", ("libOSMesa-missing.so.8",))
+    monkeypatch.setattr(context, "_osmesa_candidates", lambda: iter(("libOSMesa-missing.so.8",)))
     monkeypatch.setattr(context, "_osmesa_lib", None)
     with pytest.raises(ContextError) as err:
         create_context("osmesa")

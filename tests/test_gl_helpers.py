@@ -18,7 +18,7 @@ def no_probes(monkeypatch):
 @pytest.fixture
 def osmesa_missing(monkeypatch, no_probes):
     # A real load failure, as on a machine without libosmesa6 (as in test_context).
-    monkeypatch.setattr(context, "_OSMESA_CANDIDATES", ("libOSMesa-missing.so.8",))
+    monkeypatch.setattr(context, "_osmesa_candidates", lambda: iter(("libOSMesa-missing.so.8",)))
     monkeypatch.setattr(context, "_osmesa_lib", None)
 
 

@@ -45,3 +45,23 @@ def test_installed_wheel_renders_the_default_scene(wheel, tmp_path, default_back
 
     image = load_png(out)
     assert image.shape == (48, 64, 4) and len({tuple(p) for p in image.reshape(-1, 4)}) > 10
+
+
+def test_a_render_starts_no_subprocess(tmp_path, default_backend):
+    """`renderer render` of the default scene runs no other program (find_library's ldconfig
+    at import cost every cold start 5 ms, OSMesa or not)."""
+    code = ("import subprocess, sys\n"
+            "started = []\n"
+            "original = subprocess.Popen.__init__\n"
+            "def record(self, *args, **kwargs):\n"
+            "    started.append(args[0] if args else kwargs.get('args'))\n"
+            "    return original(self, *args, **kwargs)\n"
+            "subprocess.Popen.__init__ = record\n"
+            "from renderer.cli import main\n"
+            f"code = main(['render', '-o', {str(tmp_path / 'out.png')!r}])\n"
+            "print('started', started)\n"
+            "sys.exit(code)\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "started []" in result.stdout, result.stdout
+    assert (tmp_path / "out.png").stat().st_size > 1000
