@@ -27,7 +27,7 @@ KIND_FIELDS = ("position", "direction", "attenuation", "cutoff", "exponent")
 
 LIGHT_KINDS: dict[str, LightKind] = {kind.name: kind for kind in (
     LightKind("point", 0, ("position", "attenuation"), ("position",)),
-    LightKind("directional", 1, ("direction",), ("direction",)),
+    LightKind("directional", 1, ("direction",), ("direction",), define="HAS_DIRECTIONAL"),
     LightKind("spot", 2, ("position", "direction", "attenuation", "cutoff", "exponent"),
               ("position", "direction"), define="HAS_SPOT"),
 )}

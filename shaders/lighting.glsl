@@ -1,6 +1,6 @@
 // Lighting shared by every shading variant; NumPy twins in renderer/shading.py
 // (same names, same guards). The formula is written out in docs/lighting.md.
-// Defines: NUM_LIGHTS (0..8), BLINN, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY,
+// Defines: NUM_LIGHTS (0..8), BLINN, HAS_DIRECTIONAL, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY,
 // HAS_TEXTURE (shade_parts for Gouraud and flat), PLAIN_LENGTHS (prepare.plain_lengths proved
 // that no length this draw takes can overflow or underflow: safe_length is length()).
 // Constants, injected from Python (renderer/shading.py GLSL_CONSTANTS, the light kind table in
@@ -79,7 +79,10 @@ vec3 unit_view(vec3 view, float position_length) {
 // its attenuation times its spot factor; position_length is safe_length(position).
 vec3 light_vector(int i, vec3 position, float position_length, out float f) {
     f = 1.0;
+#ifdef HAS_DIRECTIONAL
+    // Compiled in only where a light is directional: SIMD shaders (llvmpipe) run both sides.
     if (u_light_kind[i] == LIGHT_DIRECTIONAL) return u_light_position[i];
+#endif
     vec3 to_light = u_light_position[i] - position;
     float d = safe_length(to_light);
     float resolution = POSITION_REL_EPS * max(safe_length(u_light_position[i]), position_length);

@@ -94,5 +94,5 @@ def test_shipped_shaders_compile_in_every_variant_the_renderer_uses(renderer_for
             if on:
                 defines[name] = True
         if lights:
-            defines.update(HAS_SPOT=True, HAS_ATTENUATION=True, HAS_SPECULAR=True)
+            defines.update(HAS_DIRECTIONAL=True, HAS_SPOT=True, HAS_ATTENUATION=True, HAS_SPECULAR=True)
         shaders.build_program(ctx, "mesh.vert", "mesh.frag", defines).release()
