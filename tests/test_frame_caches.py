@@ -241,18 +241,22 @@ def test_shuffled_cameras_match_fresh_renders(renderer_for, gl_factory, backend)
     assert all(image[..., :3].max() > 0 for image in truth)   # something was drawn in each
 
 
+def more_meshes_than_the_gpu_keeps() -> Scene:
+    """GPU_MESH_CAPACITY + 4 distinct small spheres in a grid, one scene."""
+    from renderer.gl import GPU_MESH_CAPACITY
+
+    objects = tuple(SceneObject(mesh="sphere", segments=3 + k, scale=(0.15, 0.15, 0.15),
+                                translate=(-1.5 + 3.0 * (k % 6) / 5, -1.0 + 2.0 * (k // 6) / 6, 0.0))
+                    for k in range(GPU_MESH_CAPACITY + 4))
+    return Scene(camera=Camera(eye=(0.0, 0.0, 4.0)), lights=load_scene(scenes_dir() / "teapot.toml").lights,
+                 objects=objects)
+
+
 def test_a_frame_with_more_meshes_than_the_gpu_keeps_draws_again_the_same(gl_factory, backend):
     """A frame whose meshes overflow GPU_MESH_CAPACITY evicts some of its own buffers while it
     draws; drawing the same prepared frame again must rebuild what it cached, not reuse released
     vertex arrays."""
-    from renderer.gl import GPU_MESH_CAPACITY
-
-    count = GPU_MESH_CAPACITY + 4
-    objects = tuple(SceneObject(mesh="sphere", segments=3 + k, scale=(0.15, 0.15, 0.15),
-                                translate=(-1.5 + 3.0 * (k % 6) / 5, -1.0 + 2.0 * (k // 6) / 6, 0.0))
-                    for k in range(count))
-    scene = Scene(camera=Camera(eye=(0.0, 0.0, 4.0)), lights=load_scene(scenes_dir() / "teapot.toml").lights,
-                  objects=objects)
+    scene = more_meshes_than_the_gpu_keeps()
     with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
         expected = fresh.render(scene).color
     with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as again:
@@ -350,14 +354,7 @@ def test_draw_memos_match_fresh_renders(gl_factory, backend):
 def test_draw_memos_drop_the_vertex_arrays_of_evicted_meshes(gl_factory, backend):
     """More meshes than GPU_MESH_CAPACITY seen from two cameras in turn: each frame evicts
     buffers the memos' vertex arrays read; the frames still equal fresh renders."""
-    from renderer.gl import GPU_MESH_CAPACITY
-
-    count = GPU_MESH_CAPACITY + 4
-    objects = tuple(SceneObject(mesh="sphere", segments=3 + k, scale=(0.15, 0.15, 0.15),
-                                translate=(-1.5 + 3.0 * (k % 6) / 5, -1.0 + 2.0 * (k // 6) / 6, 0.0))
-                    for k in range(count))
-    scene = Scene(camera=Camera(eye=(0.0, 0.0, 4.0)), lights=load_scene(scenes_dir() / "teapot.toml").lights,
-                  objects=objects)
+    scene = more_meshes_than_the_gpu_keeps()
     views = orbit(scene, 2, 3.0)
     truth = []
     for view in views:
