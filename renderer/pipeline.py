@@ -15,7 +15,7 @@ from .backends import open_backend
 from .context import ThreadGuard, forked_after_gl
 from .frame import Frame
 from .outputs import resolve as outputs_of
-from .prepare import MeshCache, PreparedFrame, prepare_frame
+from .prepare import MeshCache, PreparedFrame, prepare_frame, scene_plan
 from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene, as_scene
 from .views import cameras_of, with_camera
 
@@ -36,7 +36,7 @@ class Renderer:
                                     require_gpu=require_gpu)
         self.width, self.height, self.samples = self.backend.width, self.backend.height, self.backend.samples
         self.mesh_cache = MeshCache()
-        self._last: tuple | None = None   # (scene, key, PreparedFrame) of the last prepared frame
+        self._last: tuple | None = None   # (scene, key, PreparedFrame, scene plan) of the last prepared frame
         self._guard = ThreadGuard("Renderer")
         self.closed = False
 
@@ -101,10 +101,15 @@ class Renderer:
         key = (shading, tuple(scene.materials.items()), stamps)
         last = self._last
         # The key holds a copy of the materials: the one mutable part of a frozen Scene.
-        if stamps is not None and last is not None and last[1] == key and (last[0] is scene or last[0] == scene):
+        same_files = stamps is not None and last is not None and last[1] == key
+        if same_files and (last[0] is scene or last[0] == scene):
             return last[2]
-        prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache)
-        self._last = (scene, key, prepared) if stamps is not None else None
+        # Only the camera or the lights differ (an orbit, a batch): the objects' camera-free
+        # part (prepare.scene_plan) is the last frame's.
+        plan = last[3] if same_files and last[0].objects == scene.objects else \
+            scene_plan(scene, shading, self.mesh_cache)
+        prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache, plan=plan)
+        self._last = (scene, key, prepared, plan) if stamps is not None else None
         return prepared
 
     def close(self) -> None:

@@ -202,10 +202,11 @@ def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]
     return pieces
 
 
-def object_mesh(obj, index: int, cache: MeshCache, model_view, projection, width, height,
-                reverse_z: bool = False, cull: bool = True) -> meshes.Mesh | None:
+def object_mesh(obj, index: int, cache: MeshCache, model_view=None, projection=None, width: int = 0,
+                height: int = 0, reverse_z: bool = False, cull: bool = True) -> meshes.Mesh | None:
     """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache;
-    None for a Bezier object whose every patch lies outside the view (only when cull)."""
+    None for a Bezier object whose every patch lies outside the view (only when cull). Only a
+    Bezier object needs the camera arguments."""
     field = f"objects[{index}]"
     source = object_source(obj, index, cache)
     if source is not None:                   # files and Python geometry: one path, keyed by content
@@ -245,8 +246,58 @@ def _check_float32_scale(field: str, what: str, block, hint: str) -> None:
                          f"{largest:.3g} < {_FLOAT32_TINY:.3g}); {hint}")
 
 
+@dataclass(frozen=True, eq=False)
+class ObjectPlan:
+    """What a new camera does not change of one scene object (scene_plan)."""
+    model: np.ndarray          # (4, 4) model matrix, read-only
+    regular: bool              # its 3x3 is well inside the accepted range (_model)
+    mirrored: bool             # det(model) < 0
+    shading: str
+    mesh: meshes.Mesh | None   # None: a Bezier object, tessellated for each camera
+    corners: np.ndarray | None # (8, 3) box corners of mesh
+    pieces: tuple | None       # ((piece mesh, EyeMaterial), ...) it draws; None with mesh None
+
+
+def scene_plan(scene, shading: str | None, cache: MeshCache) -> tuple[ObjectPlan, ...]:
+    """Each object's camera-free part: model matrix, mesh, box corners and the pieces it draws
+    with their materials (textures loaded, uvs checked; a Bezier object's wait for its mesh).
+    A Renderer keeps it while only the camera changes (pipeline); prepare_frame makes it anew
+    otherwise. Objects outside the view are planned too: an error does not hang on the camera."""
+    plans = []
+    for index, obj in enumerate(scene.objects):
+        model, regular, mirrored = _model(obj.translate, obj.rotate, obj.scale)
+        object_shading = shading or obj.shading
+        mesh = corners = pieces = None
+        if obj.bezier is None:
+            mesh = object_mesh(obj, index, cache)
+            corners = _corners(mesh, cache)
+            pieces = _pieces(obj, index, mesh, scene, cache, object_shading)
+        plans.append(ObjectPlan(model, regular, mirrored, object_shading, mesh, corners, pieces))
+    return tuple(plans)
+
+
+def _corners(mesh: meshes.Mesh, cache: MeshCache) -> np.ndarray:
+    return cache.get(("corners", mesh.key), lambda: _read_only(box_corners(mesh.bounds)))
+
+
+def _pieces(obj, index: int, mesh: meshes.Mesh, scene, cache: MeshCache, object_shading: str) -> tuple:
+    """((piece mesh, EyeMaterial), ...) of the object: flat pieces unwelded, textures loaded."""
+    pieces = []
+    for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
+        if object_shading == "flat":
+            base = piece
+            piece = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
+        texture = material_texture(material, name, cache)
+        if texture is not None and piece.uvs is None:
+            raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
+                             f"has no texture coordinates (uvs)")
+        pieces.append((piece, _eye_material(material, texture)))
+    return tuple(pieces)
+
+
 def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
-                  cache: MeshCache | None = None, cull: bool = True) -> PreparedFrame:
+                  cache: MeshCache | None = None, cull: bool = True,
+                  plan: tuple[ObjectPlan, ...] | None = None) -> PreparedFrame:
     """Everything a frame needs, in float64, from a validated Scene.
 
     shading overrides every object's shading ("flat" | "gouraud" | "phong") when given.
@@ -254,11 +305,15 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     (the image is the same; the benchmark measures what culling saves).
     What depends on the camera is computed per frame; what does not (model matrices, materials,
     projections, box corners) comes from caches keyed by content, so a new camera costs little.
+    plan: scene_plan(scene, shading, cache) made before (the caller vouches that it is this
+    scene's: same objects, materials, files and shading).
     """
     if shading is not None and shading not in SHADINGS:
         raise SceneError(f"shading: expected one of {', '.join(SHADINGS)}, got {shading!r}")
     width, height = limits.check_size(width, height)
     cache = cache if cache is not None else MeshCache()
+    if plan is None:
+        plan = scene_plan(scene, shading, cache)
     camera = scene.camera
     try:
         view = transforms.look_at_finite(camera.eye, camera.target, camera.up)   # a validated Camera
@@ -274,35 +329,36 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     light_reach = [math.hypot(*light.position) for light in lights if light.kind != LIGHT_DIRECTIONAL]
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
-    for index, obj in enumerate(scene.objects):
+    for index, (obj, planned) in enumerate(zip(scene.objects, plan, strict=True)):
         field = f"objects[{index}]"
-        model, regular, model_mirrored = _model(obj.translate, obj.rotate, obj.scale)
-        model_view = view @ model
+        model_view = view @ planned.model
         model_view_largest = float(np.abs(model_view).max())       # NaN if one entry is NaN
-        if regular and model_view_largest < math.inf:
+        if planned.regular and model_view_largest < math.inf:
             # The view's rotation keeps the singular values and the sign of the determinant, so
             # the model's own (cached) stand for the product's: no SVD or det per frame.
             normal_matrix = _power_of_two_scaled(np.linalg.inv(model_view[:3, :3]).T)
-            mirrored = model_mirrored
+            mirrored = planned.mirrored
         else:
             try:
                 normal_matrix = unit_normal_matrix(model_view)
             except ValueError as error:
                 raise SceneError(f"{field}.scale: {error}") from error
             mirrored = bool(np.linalg.det(model_view[:3, :3]) < 0.0)
-        object_shading = shading or obj.shading
+        object_shading = planned.shading
         mvp = projection @ model_view
         if not max(model_view_largest, _largest(normal_matrix, mvp)) <= _FLOAT32_MAX:  # NaN: the checks tell
             for what, matrix in (("the model-view matrix", model_view), ("the normal matrix", normal_matrix),
                                  ("the model-view-projection matrix", mvp)):
                 _check_float32(field, what, matrix, "check scale and translate")
         _check_float32_scale(field, "the model-view matrix", model_view[:3, :3], "check scale")
-        mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z, cull)
-        if mesh is None:
-            continue                      # a Bezier object with no patch in view
-        # Vertices transform linearly, so the bounding box's corners bound every vertex on
-        # the GPU: a float32 mesh at 1e30 under a scale of 1e10 overflows there, not here.
-        corners = cache.get(("corners", mesh.key), lambda: _read_only(box_corners(mesh.bounds)))
+        mesh, corners = planned.mesh, planned.corners
+        if mesh is None:                  # Bezier: tessellated for this camera
+            mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z, cull)
+            if mesh is None:
+                continue                  # no patch in view
+            # Vertices transform linearly, so the bounding box's corners bound every vertex on
+            # the GPU: a float32 mesh at 1e30 under a scale of 1e10 overflows there, not here.
+            corners = _corners(mesh, cache)
         eye_corners = corners @ model_view[:, :3].T + model_view[:, 3]
         clip_corners = corners @ mvp[:, :3].T + mvp[:, 3]
         eye_largest = float(np.abs(eye_corners).max())
@@ -318,18 +374,13 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         # for the float32 rounding of the interpolated position).
         plain = plain_lengths(eye_corners, eye_largest, light_reach,
                               max(camera.near, 0.0) / 2 if object_shading == "phong" else 0.0)
-        for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
-            if object_shading == "flat":
-                base = piece
-                piece = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
-            texture = material_texture(material, name, cache)
-            if texture is not None and piece.uvs is None:
-                raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
-                                 f"has no texture coordinates (uvs)")
+        pieces = planned.pieces if planned.pieces is not None else _pieces(obj, index, mesh, scene, cache,
+                                                                           object_shading)
+        for piece, material in pieces:
             draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided,
                             cull_back=piece.closed and not obj.two_sided,
                             mirrored=mirrored,
-                            material=_eye_material(material, texture),
+                            material=material,
                             model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
                             # the inverse view rotation after the eye-space normal matrix: the world
                             # normal is the shaded normal rotated back (look_at's rotation is orthonormal)

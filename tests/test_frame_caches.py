@@ -363,3 +363,25 @@ def test_draw_memos_drop_the_vertex_arrays_of_evicted_meshes(gl_factory, backend
     shared = gl_factory.new_renderer(backend, WIDTH, HEIGHT)
     for k in range(4):
         assert np.array_equal(shared.render(views[k % 2]).color, truth[k % 2]), k
+
+
+def test_a_renderer_keeps_the_scene_plan_while_only_the_camera_changes(renderer_for, tmp_path):
+    """Renderer.prepare takes the objects' camera-free part from the frame before when only the
+    camera (or the lights) changed, and plans anew when a material, an object or a file did;
+    each prepared frame equals a cold prepare_frame's."""
+    renderer = renderer_for(WIDTH, HEIGHT)
+    base, moved = orbit(varied_scenes()[-3], 2, 30.0)
+    recoloured = dataclasses.replace(moved, materials={**moved.materials, "glass": Material(diffuse=(1.0, 0.0, 0.0))})
+
+    def plan_after(scene):
+        prepared = renderer.prepare(scene)
+        cold = prepare_frame(scene, WIDTH, HEIGHT)
+        for ours, theirs in zip(prepared.draws, cold.draws, strict=True):
+            assert ours.mesh.key == theirs.mesh.key and ours.material == theirs.material
+            assert ours.mvp.tobytes() == theirs.mvp.tobytes()
+        return renderer._last[3]
+
+    first = plan_after(base)
+    assert plan_after(moved) is first                        # the camera moved: kept
+    assert plan_after(recoloured) is not first               # a material changed: planned anew
+    assert plan_after(dataclasses.replace(recoloured, objects=recoloured.objects[:2])) is not first
