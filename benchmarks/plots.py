@@ -25,11 +25,7 @@ def plot(results: dict, directory: Path) -> list[Path]:
                       label="uniform n" if kind == "uniform" else "error-bounded (tolerance)")
             for x in pts:
                 ax.annotate(x["label"].split("= ")[1], (x["cpu_ms"] + x["gpu_ms"], x["error"]), fontsize=7)
-        ax.set_xlabel("tessellation + frame time (ms)")
-        ax.set_ylabel("measured geometric error (object units)")
-        ax.set_title("Teapot: error vs time")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+        _label(ax, "tessellation + frame time (ms)", "measured geometric error (object units)", "Teapot: error vs time")
         written.append(_save(plt, fig, directory / "tessellation.png"))
     shade = results.get("shading", [])
     if shade:
@@ -39,11 +35,7 @@ def plot(results: dict, directory: Path) -> list[Path]:
             ax.semilogy([x["ms"] for x in pts], [max(x["mean_error"], 1e-3) for x in pts], marker, label=shading)
             for x in pts:
                 ax.annotate(f"n={x['n']}", (x["ms"], max(x["mean_error"], 1e-3)), fontsize=7)
-        ax.set_xlabel("frame time (ms)")
-        ax.set_ylabel("mean abs error vs the reference image (8-bit levels)")
-        ax.set_title("Gouraud vs Phong")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
+        _label(ax, "frame time (ms)", "mean abs error vs the reference image (8-bit levels)", "Gouraud vs Phong")
         written.append(_save(plt, fig, directory / "shading.png"))
     frames = results.get("small_viewport", []) + results.get("warm_frames", [])
     if frames:
@@ -57,6 +49,15 @@ def plot(results: dict, directory: Path) -> list[Path]:
         ax.set_title("Frame time relative to the plain ModernGL floor")
         written.append(_save(plt, fig, directory / "frames.png"))
     return written
+
+
+def _label(ax, xlabel: str, ylabel: str, title: str) -> None:
+    """Axis labels, title, a log grid and the legend of a line plot."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
 
 
 def _save(plt, fig, path: Path) -> Path:

@@ -327,8 +327,8 @@ def _words(fields: list[str]) -> str:
 
 def _bpt_points(path: Path, lines: list, count: int, coord_max: float) -> np.ndarray:
     """(count, 16, 3) control points of the patch lines after the count. The whole file is
-    converted at once (a cold start reads the teapot's 512 points); only a file that fails is
-    walked line by line, to name the first bad line."""
+    converted at once (a cold start reads the teapot's 512 points); a file that fails is walked
+    line by line, which names the first bad line."""
     points = [lines[2 + 17 * p + k][1] for p in range(count) for k in range(16)]
     if (all(lines[1 + 17 * p][1] == ["3", "3"] for p in range(count))
             and all(len(fields) == 3 for fields in points)):
@@ -360,7 +360,7 @@ def _bpt_points(path: Path, lines: list, count: int, coord_max: float) -> np.nda
                                            f"+-{coord_max:g} (the float32 range the GPU carries), "
                                            f"got {max(abs(x) for x in xyz):.3g}")
             out[p, k] = xyz
-    raise AssertionError("unreachable: the line-by-line walk finds what the bulk conversion refused")
+    return out                        # (reached only if the walk finds nothing the bulk refused)
 
 
 def load_bpt(path) -> np.ndarray:
