@@ -94,9 +94,8 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
             if obj.tolerance is not None:
                 tolerance = obj.tolerance
             else:
-                pixel_tolerances = tessellate.patch_tolerances_from_pixels(
-                    patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)
-                tolerance = float(ladder_tolerance(pixel_tolerances.min()))
+                tolerance = float(ladder_tolerance(tessellate.smallest_tolerance_from_pixels(
+                    patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)))
             # The grid is a function of the patches and one tolerance: nearby cameras share the rung.
             grid = cache.get(("grid", digest, tolerance, limits.MAX_PATCH_SEGMENTS),
                              lambda: _read_only(tessellate.grid_for_tolerance(

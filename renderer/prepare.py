@@ -21,7 +21,7 @@ from . import geometry, limits
 from . import mesh as meshes
 from .bezier_objects import bezier_mesh
 from . import transforms
-from .culling import box_corners, outside_clip
+from .culling import box_corners, box_outside_clip
 from .errors import SceneError
 from .lights import LIGHT_DIRECTIONAL, EyeLight, eye_light, light_defines
 from .scene import SHADINGS, Camera
@@ -366,7 +366,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             for space, extent in (("eye", eye_corners), ("clip", clip_corners)):
                 _check_float32(field, f"the mesh's {space}-space extent", extent,
                                "check scale, translate and the size of the mesh")
-        if mesh.triangle_count == 0 or (cull and bool(outside_clip(clip_corners, camera.reverse_z))):
+        if mesh.triangle_count == 0 or (cull and box_outside_clip(clip_corners.tolist(), camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
         limits.check_triangles(field, triangles, "triangles in the frame up to this object")

@@ -195,6 +195,31 @@ def patch_tolerances_from_pixels(patches, model_view, projection, width: int, he
     return tolerance_px * pixel / sigma
 
 
+def smallest_tolerance_from_pixels(patches: np.ndarray, model_view: np.ndarray, projection: np.ndarray,
+                                   width: int, height: int, tolerance_px: float) -> float:
+    """patch_tolerances_from_pixels(...).min() of checked arguments (a prepared frame's), the
+    same bits in fewer steps. Each patch's tolerance is a non-decreasing function of its
+    smallest clip w (rounded products and quotients by positive numbers, the clamp to the near
+    plane and the minimum of the two image directions all keep order), so the smallest
+    tolerance is that function of the smallest w over every control point. The eye-space points
+    are computed as rows (the same bits as patch_tolerances_from_pixels' (M, 3) product, tested)
+    and w from them as there, since the dot with row 3 is BLAS's and its bits depend on the layout."""
+    pr = projection
+    gx, gy, near_w = _projection_terms(pr.tobytes())
+    mv = model_view
+    eye = np.ascontiguousarray((mv[:3, :3] @ np.ascontiguousarray(patches.reshape(-1, 3).T) + mv[:3, 3:]).T)
+    w = float((eye @ pr[3, :3]).min()) + float(pr[3, 3])
+    if near_w is not None:
+        w = max(w, near_w) if w == w else w       # np.maximum keeps a NaN
+    elif pr[3, 3] <= 0.0:
+        raise ValueError(f"projection: orthographic w must be > 0, got {pr[3, 3]}")
+    pixel = min(2.0 * w / (width * gx), 2.0 * w / (height * gy)) if w == w else w
+    sigma = float(np.linalg.svd(mv[:3, :3], compute_uv=False)[0])
+    if sigma == 0.0:
+        raise ValueError("model_view: the 3x3 part must not be singular")
+    return tolerance_px * pixel / sigma
+
+
 @lru_cache(maxsize=64)
 def _projection_terms(projection: bytes) -> tuple[float, float, float | None]:
     """(gx, gy, near w or None for an orthographic projection) of a projection matrix given by

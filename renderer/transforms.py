@@ -15,6 +15,7 @@ matrix and the float32 column-major conversion for uniforms (`to_gl`).
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 
@@ -182,16 +183,15 @@ def look_at(eye, target, up) -> np.ndarray:
     e = _array("look_at", "eye", eye, (3,))
     t = _array("look_at", "target", target, (3,))
     up_v = _array("look_at", "up", up, (3,))
-    return _look_at(e, t, up_v)
+    return _look_at(e.tolist(), t.tolist(), up_v.tolist())
 
 
 def look_at_finite(eye, target, up) -> np.ndarray:
     """look_at of finite 3-vectors already checked (a validated Camera's, every frame)."""
-    return _look_at(np.array(eye, dtype=np.float64), np.array(target, dtype=np.float64),
-                    np.array(up, dtype=np.float64))
+    return _look_at([float(x) for x in eye], [float(x) for x in target], [float(x) for x in up])
 
 
-def _look_at(e: np.ndarray, t: np.ndarray, up_v: np.ndarray) -> np.ndarray:
+def _look_at(e: list[float], t: list[float], up_v: list[float]) -> np.ndarray:
     # The seed slide writes n = at - eye; with rows u, v, n that frame looks
     # down +z, behind OpenGL's projection (which keeps points with z_e < 0).
     # Angel's text and gluLookAt use n = normalize(eye - at): the camera then
@@ -199,26 +199,41 @@ def _look_at(e: np.ndarray, t: np.ndarray, up_v: np.ndarray) -> np.ndarray:
     # Per frame, so in Python floats where they give NumPy's bits (differences, divisions,
     # products, the cross products) and in NumPy where they would not: the dot products and
     # the matrix-vector product (NumPy's BLAS may fuse multiply and add).
-    n, dist = _unit3([a - b for a, b in zip(e.tolist(), t.tolist())])
+    n, dist = _unit3([a - b for a, b in zip(e, t)])
     if dist == 0.0:
         raise ValueError(
-            f"look_at: eye and target must differ, got eye={_fmt_vec(e)}, "
-            f"target={_fmt_vec(t)}"
+            f"look_at: eye and target must differ, got eye={_fmt_vec(np.array(e))}, "
+            f"target={_fmt_vec(np.array(t))}"
         )
-    up_hat, up_len = _unit3(up_v.tolist())
+    up_hat, up_len = _unit_up(up_v)
     if up_len == 0.0:
-        raise ValueError(f"look_at: up must be nonzero, got up={_fmt_vec(up_v)}")
+        raise ValueError(f"look_at: up must be nonzero, got up={_fmt_vec(np.array(up_v))}")
     u_raw = _cross3(up_hat, n)
     if math.sqrt(_dot3(u_raw)) < _PARALLEL_TOL:
         raise ValueError(
             "look_at: up is parallel to the view direction "
-            f"(up={_fmt_vec(up_v)}, view={_fmt_vec(t - e)})"
+            f"(up={_fmt_vec(np.array(up_v))}, view={_fmt_vec(np.array(t) - np.array(e))})"
         )
     u, _ = _unit3(u_raw)
     v = _cross3(n, u)
     m = np.array([[*u, 0.0], [*v, 0.0], [*n, 0.0], [0.0, 0.0, 0.0, 1.0]])
-    m[:3, 3] = -(m[:3, :3] @ e)
+    m[:3, 3] = -(m[:3, :3] @ np.array(e))
     return m
+
+
+_UP_UNITS: dict[bytes, tuple] = {}       # up's bits -> _unit3(up): an orbit keeps its up
+
+
+def _unit_up(up: list[float]) -> tuple:
+    """_unit3 of a camera's up vector, kept by its exact bits (-0.0 is not 0.0)."""
+    key = struct.pack("3d", *up)
+    found = _UP_UNITS.get(key)
+    if found is None:
+        if len(_UP_UNITS) >= 64:
+            _UP_UNITS.clear()
+        hat, length = _unit3(up)
+        found = _UP_UNITS[key] = (tuple(hat), length)
+    return found
 
 
 def _dot3(w: list[float]) -> float:

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from renderer import prepare, transforms
-from renderer.culling import outside_frustum
+from renderer import Mesh
+from renderer.culling import box_outside_clip, clip_rows, outside_frustum
 from renderer.gl import uniform_values
 from renderer.prepare import MeshCache, prepare_frame
 from renderer.resources import scenes_dir
@@ -385,3 +386,105 @@ def test_a_renderer_keeps_the_scene_plan_while_only_the_camera_changes(renderer_
     assert plan_after(moved) is first                        # the camera moved: kept
     assert plan_after(recoloured) is not first               # a material changed: planned anew
     assert plan_after(dataclasses.replace(recoloured, objects=recoloured.objects[:2])) is not first
+
+
+def test_a_file_changed_under_the_same_scene_object_is_read_again(renderer_for, gl_factory, backend, tmp_path):
+    """The same Scene object rendered again takes its files' stamps again (only their list is
+    the last frame's): a mesh or texture file rewritten between two frames shows in the second,
+    as in a fresh Renderer's frame, and rewriting it back gives the first frame again."""
+    import trimesh
+    from PIL import Image
+
+    mesh_path, texture_path = tmp_path / "shape.ply", tmp_path / "skin.png"
+    Image.fromarray(np.full((4, 4, 3), (250, 40, 40), np.uint8)).save(texture_path)
+    trimesh.creation.icosphere(2).export(mesh_path)
+    floor = Mesh([[-2, -1, 2], [2, -1, 2], [2, -1, -2], [-2, -1, -2]], [[0, 1, 2], [0, 2, 3]],
+                 normals=np.tile([0.0, 1.0, 0.0], (4, 1)), uvs=[[0, 0], [1, 0], [1, 1], [0, 1]])
+    scene = Scene.from_dict({
+        "camera": {"eye": [0.0, 0.4, 3.0]},
+        "materials": {"m": {"diffuse": [0.3, 0.7, 0.3]}, "skin": {"texture": str(texture_path), "diffuse": [1, 1, 1]}},
+        "objects": [{"mesh": str(mesh_path), "material": "m"}, {"mesh": floor, "material": "skin"}],
+        "lights": [{"type": "point", "position": [2.0, 3.0, 4.0]}],
+    })
+    renderer = renderer_for(WIDTH, HEIGHT)
+    first = renderer.render(scene).color
+    assert np.array_equal(renderer.render(scene).color, first)          # unchanged: the same frame
+
+    def fresh() -> np.ndarray:
+        with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as other:
+            return other.render(scene).color
+
+    trimesh.creation.box((1.2, 1.2, 1.2)).export(mesh_path)
+    boxed = renderer.render(scene).color
+    assert not np.array_equal(boxed, first) and np.array_equal(boxed, fresh())
+    Image.fromarray(np.full((8, 8, 3), (40, 40, 250), np.uint8)).save(texture_path)
+    recoloured = renderer.render(scene).color
+    assert not np.array_equal(recoloured, boxed) and np.array_equal(recoloured, fresh())
+    trimesh.creation.icosphere(2).export(mesh_path)
+    Image.fromarray(np.full((4, 4, 3), (250, 40, 40), np.uint8)).save(texture_path)
+    assert np.array_equal(renderer.render(scene).color, first)
+
+
+def test_clip_rows_are_the_bits_of_the_point_rows_product():
+    """culling.clip_rows multiplies (4, 3) by points as rows (3, M): the same bits as the
+    points (M, 3) times the matrix's transpose, which the culling was first written with."""
+    rng = np.random.default_rng(31)
+    for _ in range(2000):
+        points = rng.standard_normal((int(rng.integers(1, 600)), 3)) * np.exp(rng.uniform(-20, 20))
+        mvp = rng.standard_normal((4, 4)) * np.exp(rng.uniform(-5, 5, (4, 4)))
+        rows = clip_rows(np.ascontiguousarray(points.T), mvp)
+        assert rows.T.tobytes() == np.ascontiguousarray(points @ mvp[:, :3].T + mvp[:, 3]).tobytes()
+
+
+def test_box_culling_in_floats_matches_the_array_test():
+    """box_outside_clip (Python floats, for an object's 8 box corners) against outside_frustum,
+    infinities and NaNs included."""
+    rng = np.random.default_rng(32)
+    for _ in range(3000):
+        points = rng.standard_normal((8, 3)) * 3 + rng.standard_normal(3) * 4
+        mvp = rng.standard_normal((4, 4))
+        if rng.random() < 0.2:
+            points.flat[rng.integers(points.size, size=2)] = rng.choice([np.inf, -np.inf, np.nan], 2)
+        with np.errstate(invalid="ignore", over="ignore"):
+            clip = points @ mvp[:, :3].T + mvp[:, 3]
+            for reverse_z in (False, True):
+                assert box_outside_clip(clip.tolist(), reverse_z) == bool(outside_frustum(points, mvp, reverse_z))
+
+
+def test_smallest_pixel_tolerance_is_the_minimum_of_the_patches_bit_for_bit():
+    """smallest_tolerance_from_pixels (one minimum over every control point's w) equals the
+    smallest of patch_tolerances_from_pixels, bit for bit, for perspective, reverse-Z, frustum
+    and ortho lenses, any pose and scale, any image size and pixel tolerance."""
+    from renderer.bezier import teapot_patches
+    from renderer.tessellate import patch_tolerances_from_pixels, smallest_tolerance_from_pixels
+
+    patches = teapot_patches()
+    rng = np.random.default_rng(33)
+    for k in range(1500):
+        eye = rng.standard_normal(3) * math.exp(rng.uniform(-3, 5))
+        view = transforms.look_at(eye, rng.standard_normal(3), (0.0, 1.0, 0.0))
+        model = (transforms.rotate(rng.uniform(0, 360), rng.standard_normal(3))
+                 @ transforms.scale(np.exp(rng.uniform(-5, 5, 3))))
+        lens = k % 4
+        if lens < 2:
+            projection = transforms.perspective(rng.uniform(5, 120), rng.uniform(0.3, 3),
+                                                math.exp(rng.uniform(-6, 0)), 100.0, reverse_z=lens == 1)
+        elif lens == 2:
+            projection = transforms.frustum(-1.0, 1.5, -0.5, 1.0, 0.2, 30.0)
+        else:
+            projection = transforms.ortho(-2.0, 2.0, -1.5, 1.5, 0.1, 50.0)
+        width, height = (int(v) for v in rng.integers(1, 4000, 2))
+        tolerance_px = math.exp(rng.uniform(-4, 2))
+        expected = patch_tolerances_from_pixels(patches, view @ model, projection, width, height, tolerance_px).min()
+        got = smallest_tolerance_from_pixels(patches, view @ model, projection, width, height, tolerance_px)
+        assert np.float64(got).tobytes() == np.float64(expected).tobytes()
+
+
+def test_the_kept_up_vector_keeps_the_sign_of_zero():
+    """look_at keeps each up vector's unit by its bits: (0, 1, -0.0) and (0, 1, 0.0) in either
+    order give the bits the NumPy formula gives each."""
+    eye, target = (1.0, 2.0, 3.0), (0.0, 0.0, 0.0)
+    for ups in (((0.0, 1.0, -0.0), (0.0, 1.0, 0.0)), ((0.0, 1.0, 0.0), (0.0, 1.0, -0.0))):
+        transforms._UP_UNITS.clear()
+        for up in ups + ups:
+            assert transforms.look_at_finite(eye, target, up).tobytes() == numpy_look_at(eye, target, up).tobytes()
