@@ -154,6 +154,7 @@ class _GuardUse:
 # --------------------------------------------------------------------------- EGL
 
 _egl_lib: ctypes.CDLL | None = None
+_EGL_DRAW, _EGL_READ = 0x3059, 0x305A   # eglGetCurrentSurface's readdraw
 
 
 def _egl_library() -> ctypes.CDLL | None:
@@ -185,6 +186,8 @@ def _egl_library() -> ctypes.CDLL | None:
         lib.eglGetCurrentContext.argtypes = []
         lib.eglMakeCurrent.restype = ctypes.c_uint
         lib.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+        lib.eglGetCurrentSurface.restype = ctypes.c_void_p
+        lib.eglGetCurrentSurface.argtypes = [ctypes.c_int]
         _egl_lib = lib
     return _egl_lib
 
@@ -372,6 +375,14 @@ class GLContext:
         # The EGL handle, so release() can unbind it: EGL defers destroying a
         # context that is still current.
         self._egl_handle = _current_egl_context() if osmesa is None else None
+        # What glcontext binds (display, draw and read surfaces, context), as it left them
+        # current: make_current binds them itself, one EGL call instead of glcontext's enter
+        # and a check after it (every frame).
+        self._egl_binding = None
+        if self._egl_handle is not None:
+            lib = _egl_library()
+            self._egl_binding = (lib, lib.eglGetCurrentDisplay(), lib.eglGetCurrentSurface(_EGL_DRAW),
+                                 lib.eglGetCurrentSurface(_EGL_READ), self._egl_handle)
         self._released = False
 
     @property
@@ -383,17 +394,19 @@ class GLContext:
         if self._released:
             raise ContextError(f"make_current: the {self.info.backend} context was released")
         check_not_forked("make_current")
-        if self._egl_handle is not None and _current_egl_context() == self._egl_handle:
+        if self._egl_binding is None:
+            self.ctx.__enter__()                 # OSMesa (its own enter unbinds EGL)
+            return
+        lib, display, draw, read, handle = self._egl_binding
+        if lib.eglGetCurrentContext() == handle:
             # EGL skips eglMakeCurrent of the context it takes to be current, though an OSMesa
             # context may hold the GL dispatch since (see _release_current_egl): unbind it first.
-            # Binding over any other context is a real switch already. (OSMesa's own enter
-            # unbinds EGL.)
-            _release_current_egl()
-        self.ctx.__enter__()
+            # Binding over any other context is a real switch already.
+            lib.eglMakeCurrent(display, None, None, None)
         # An EGL context can be current on one thread only: eglMakeCurrent of a context still
-        # current elsewhere fails (EGL_BAD_ACCESS) and glcontext ignores that, so every GL call
-        # that follows would go nowhere and the frame would be garbage.
-        if self._egl_handle is not None and _current_egl_context() != self._egl_handle:
+        # current elsewhere fails (EGL_BAD_ACCESS), and every GL call that followed would go
+        # nowhere and the frame would be garbage.
+        if not lib.eglMakeCurrent(display, draw, read, handle):
             raise ContextError("make_current: the EGL context is current on another thread; "
                                "call release_current() on that thread first")
 
@@ -403,8 +416,10 @@ class GLContext:
         OSMesa crashes when one is current on two)."""
         if self._released or _forked_after_gl:
             return
-        if self._egl_handle is not None and _current_egl_context() == self._egl_handle:
-            _release_current_egl()
+        if self._egl_binding is not None:
+            lib, display, _, _, handle = self._egl_binding
+            if lib.eglGetCurrentContext() == handle and not lib.eglMakeCurrent(display, None, None, None):
+                raise ContextError("eglMakeCurrent(EGL_NO_CONTEXT) failed while releasing the context")
         if self._osmesa is not None:
             self._osmesa.release_current()
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 from collections import OrderedDict
 from contextlib import nullcontext
+from functools import lru_cache
 
 import numpy as np
 
@@ -216,8 +217,9 @@ class GLBackend:
         if self._raw.clip_control is not None and self._changes("clip_mode", clip_mode):
             # Reverse-Z uses the [0, 1] clip range so that depth = n / z keeps float32's precision.
             self._raw.clip_control(_GL_LOWER_LEFT, clip_mode)
-        extras = outputs.attachments(names)
-        target = self._framebuffers(prepared.reverse_z, extras)
+        plan = _output_plan(names)
+        extras = plan.extras
+        target = self._framebuffers(prepared.reverse_z, plan)
         draw_fbo = target.draw
         # Also sets the viewport, and the depth mask to the framebuffer's own: True between frames.
         draw_fbo.use()
@@ -228,7 +230,7 @@ class GLBackend:
         depth_func = ">" if prepared.reverse_z else "<"
         if self._changes("depth_func", depth_func):
             ctx.depth_func = depth_func
-        payloads = self._draw_payloads(prepared, outputs.shader_defines(names))
+        payloads = self._draw_payloads(prepared, plan.defines)
         background = payloads.get("background")
         if background is None:                   # clamped to [0, 1] as floats (scene validation keeps them so)
             background = payloads["background"] = tuple(min(max(c, 0.0), 1.0) for c in prepared.background.tolist())
@@ -242,14 +244,14 @@ class GLBackend:
             draw_fbo.depth_mask = True           # the next frame's clear writes depth
         if target.resolve is not None:           # MSAA only: resolve into single-sample storage
             # Depth only where an output reads it: resolving it costs more than the colour.
-            ctx.copy_framebuffer(target.resolve if outputs.needs_depth(names) else target.resolve_color,
+            ctx.copy_framebuffer(target.resolve if plan.needs_depth else target.resolve_color,
                                  target.blit_source)
             self._resolve_unblended(target, extras)
         if meanwhile is not None:
             if self._raw.flush is not None:
                 self._raw.flush()                # start rasterizing now, not at the read-back
             meanwhile()
-        arrays = self._read(target, names)
+        arrays = self._read(target, plan)
         if "linear_depth" in names:
             arrays["linear_depth"] = linear_depth_from(arrays["depth"], prepared.projection, prepared.reverse_z)
         if "depth" not in names:
@@ -258,20 +260,15 @@ class GLBackend:
                      reverse_z=prepared.reverse_z)
 
     # --- internals ------------------------------------------------------------------------------
-    def _read(self, target: "_Target", names: tuple[str, ...]) -> dict[str, np.ndarray]:
-        """Each named output the GPU holds (and depth, if a derived output needs it) as a new
-        array, row 0 at the top. GL's row 0 is the bottom: with GL_MESA_pack_invert the driver
-        writes the rows top first straight into the result; elsewhere a flipped copy of the read."""
-        read = [outputs.OUTPUTS[name] for name in names if outputs.OUTPUTS[name].source != "derived"]
-        if outputs.needs_depth(names) and "depth" not in names:
-            read.append(outputs.OUTPUTS["depth"])
+    def _read(self, target: "_Target", plan: "_OutputPlan") -> dict[str, np.ndarray]:
+        """Each output the GPU holds that the frame reads (plan.read) as a new array, row 0 at
+        the top. GL's row 0 is the bottom: with GL_MESA_pack_invert the driver writes the rows
+        top first straight into the result; elsewhere a flipped copy of the read."""
         if not self._pack_invert:
-            return {output.name: self._read_output(target, output)[::-1].copy() for output in read}
-        self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
-        try:
-            return {output.name: self._read_output(target, output) for output in read}
-        finally:                                 # leave the pack state as GL's default for others
-            self._raw.pixel_store(_GL_PACK_INVERT_MESA, 0)
+            return {output.name: self._read_output(target, output)[::-1].copy() for output in plan.read}
+        if self._changes("pack_invert", True):  # every read of this context is top first
+            self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
+        return {output.name: self._read_output(target, output) for output in plan.read}
 
     def _read_output(self, target: "_Target", output: outputs.Output) -> np.ndarray:
         """glReadPixels of the output's attachment into an (H, W[, C]) array of its dtype."""
@@ -290,12 +287,12 @@ class GLBackend:
             self._payloads = (prepared, output_defines, {})
         return self._payloads[2]
 
-    def _framebuffers(self, reverse_z: bool, extras: tuple[outputs.Output, ...]) -> "_Target":
-        key = (reverse_z, tuple(output.name for output in extras))
+    def _framebuffers(self, reverse_z: bool, plan: "_OutputPlan") -> "_Target":
+        key = (reverse_z, plan.attachment_names)
         target = self._targets.get(key)
         if target is None:
             target = self._targets[key] = _Target(self.ctx, self._raw, self.width, self.height,
-                                                  self.samples, reverse_z, extras)
+                                                  self.samples, reverse_z, plan.extras)
         return target
 
     def _resolve_unblended(self, target: "_Target", extras: tuple[outputs.Output, ...]) -> None:
@@ -494,6 +491,28 @@ class GLBackend:
         return (2 * len(self._buffers) + len(self._arrays) + len(self._programs) + 2 * len(self._resolvers)
                 + len(self._textures)
                 + sum(len(target.objects) for target in self._targets.values()))
+
+
+class _OutputPlan:
+    """What a set of resolved output names asks of a frame, worked out once per set: the
+    outputs with attachments of their own, their shader defines, whether depth is resolved,
+    and the outputs read back (depth too where a derived output needs it)."""
+    __slots__ = ("extras", "attachment_names", "defines", "needs_depth", "read")
+
+    def __init__(self, names: tuple[str, ...]):
+        self.extras = outputs.attachments(names)
+        self.attachment_names = tuple(output.name for output in self.extras)
+        self.defines = outputs.shader_defines(names)   # shared by the frames: never changed
+        self.needs_depth = outputs.needs_depth(names)
+        read = [outputs.OUTPUTS[name] for name in names if outputs.OUTPUTS[name].source != "derived"]
+        if self.needs_depth and "depth" not in names:
+            read.append(outputs.OUTPUTS["depth"])
+        self.read = tuple(read)
+
+
+@lru_cache(maxsize=64)
+def _output_plan(names: tuple[str, ...]) -> _OutputPlan:
+    return _OutputPlan(names)
 
 
 class _Target:

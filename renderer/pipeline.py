@@ -36,7 +36,7 @@ class Renderer:
                                     require_gpu=require_gpu)
         self.width, self.height, self.samples = self.backend.width, self.backend.height, self.backend.samples
         self.mesh_cache = MeshCache()
-        self._last: tuple | None = None   # (scene, key, PreparedFrame, scene plan) of the last prepared frame
+        self._last: tuple | None = None   # (scene, key, PreparedFrame, scene plan, file sources) of the last frame
         self._guard = ThreadGuard("Renderer")
         self.closed = False
 
@@ -97,19 +97,24 @@ class Renderer:
             return self.backend.render_prepared(prepared, outputs)
 
     def _prepare(self, scene: Scene, shading: str | None) -> PreparedFrame:
-        stamps = file_stamps(scene)
-        key = (shading, tuple(scene.materials.items()), stamps)
+        materials = tuple(scene.materials.items())
         last = self._last
+        # The scene of the last frame again: the files it reads are the same, so only their
+        # stamps are taken again (every frame: a changed file makes the scene a new one).
+        same_sources = last is not None and last[0] is scene and last[1][:2] == (shading, materials)
+        sources = last[4] if same_sources else file_sources(scene)
+        stamps = stamps_of(sources)
+        key = (shading, materials, stamps)
         # The key holds a copy of the materials: the one mutable part of a frozen Scene.
         same_files = stamps is not None and last is not None and last[1] == key
-        if same_files and (last[0] is scene or last[0] == scene):
+        if same_files and (same_sources or last[0] == scene):
             return last[2]
         # Only the camera or the lights differ (an orbit, a batch): the objects' camera-free
         # part (prepare.scene_plan) is the last frame's.
         plan = last[3] if same_files and last[0].objects == scene.objects else \
             scene_plan(scene, shading, self.mesh_cache)
         prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache, plan=plan)
-        self._last = (scene, key, prepared, plan) if stamps is not None else None
+        self._last = (scene, key, prepared, plan, sources) if stamps is not None else None
         return prepared
 
     def close(self) -> None:
@@ -130,14 +135,19 @@ class Renderer:
 _BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)
 
 
-def file_stamps(scene: Scene) -> tuple | None:
-    """(path, mtime_ns, size) of every mesh, patch and texture file the scene reads; None if one
-    is missing (prepare_frame then reports it). A changed file makes the scene a new one."""
-    stamps = []
+def file_sources(scene: Scene) -> list[str]:
+    """The paths of every mesh, patch and texture file the scene reads (in-memory meshes and
+    images take part in == by content hash)."""
     textures = [m.texture for m in scene.materials.values()]
-    for source in [s for obj in scene.objects for s in (obj.mesh, obj.bezier)] + textures:
-        if not isinstance(source, str) or source in _BUILTIN_SOURCES:
-            continue                      # in-memory meshes and images take part in == by content hash
+    return [source for source in [s for obj in scene.objects for s in (obj.mesh, obj.bezier)] + textures
+            if isinstance(source, str) and source not in _BUILTIN_SOURCES]
+
+
+def stamps_of(sources: list[str]) -> tuple | None:
+    """(path, mtime_ns, size) of each file; None if one is missing (prepare_frame then reports
+    it). A changed file makes the scene a new one."""
+    stamps = []
+    for source in sources:
         try:
             stat = os.stat(source)
         except OSError:

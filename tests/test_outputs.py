@@ -232,8 +232,22 @@ def test_msaa_depth_after_colour_only_frames_is_this_frames(renderer_for, gl_fac
 
 
 def test_unknown_output_is_named():
-    with pytest.raises(ValueError, match="outputs: unknown output 'normals'"):
-        outputs.resolve(("color", "normals"))
+    for _ in range(2):                           # the second time past the resolved names' memo
+        with pytest.raises(ValueError, match="outputs: unknown output 'normals'"):
+            outputs.resolve(("color", "normals"))
+        with pytest.raises(ValueError, match=r"outputs: unknown output \['depth'\]"):
+            outputs.resolve(("color", ["depth"]))
+
+
+def test_resolved_names_are_the_same_each_time():
+    """resolve keeps what it worked out for each way of asking: a second call gives the same
+    tuple as a fresh resolution, in declaration order, for every subset and order."""
+    import itertools
+    for count in range(1, len(outputs.OUTPUTS) + 1):
+        for names in itertools.permutations(outputs.OUTPUTS, count):
+            expected = tuple(name for name in outputs.OUTPUTS if name in names or name == "color")
+            assert outputs.resolve(names) == expected and outputs.resolve(list(names)) == expected
+    assert outputs.resolve("depth") == ("color", "depth") and outputs.resolve(None) == ("color",)
 
 
 def test_repr_png_is_the_colour_image(renderer_for):
