@@ -127,8 +127,22 @@ class ThreadGuard:
         self._lock = threading.Lock()
 
     def use(self, what: str) -> "_GuardUse":
-        """`with guard.use("render"): ...` (a plain context manager: it runs twice a frame)."""
+        """`with guard.use("render"): ...`."""
         return _GuardUse(self, what)
+
+    def acquire(self, what: str) -> None:
+        """Take the guard for `what` (the frame paths pair it with release() in try/finally:
+        no context manager object a frame)."""
+        if _forked_after_gl:                          # before the lock: a fork may have copied it held
+            check_not_forked(f"{self._owner}.{what}")
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError(
+                f"{self._owner}.{what}: this {self._owner} is in use by another thread; it serves "
+                f"one thread at a time (give each thread its own, or use renderer.render(), which is "
+                f"thread-safe)")
+
+    def release(self) -> None:
+        self._lock.release()
 
 
 class _GuardUse:
@@ -138,17 +152,10 @@ class _GuardUse:
         self._guard, self._what = guard, what
 
     def __enter__(self) -> None:
-        guard = self._guard
-        if _forked_after_gl:                          # before the lock: a fork may have copied it held
-            check_not_forked(f"{guard._owner}.{self._what}")
-        if not guard._lock.acquire(blocking=False):
-            raise RuntimeError(
-                f"{guard._owner}.{self._what}: this {guard._owner} is in use by another thread; it serves "
-                f"one thread at a time (give each thread its own, or use renderer.render(), which is "
-                f"thread-safe)")
+        self._guard.acquire(self._what)
 
     def __exit__(self, *exc) -> None:
-        self._guard._lock.release()
+        self._guard.release()
 
 
 # --------------------------------------------------------------------------- EGL

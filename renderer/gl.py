@@ -190,12 +190,16 @@ class GLBackend:
         are sent and before the read-back waits for them: CPU work (the next view's prepare)
         that overlaps the GPU's (or llvmpipe's threads') rasterizing; it must not use GL."""
         names = outputs_of(outputs)
-        with self._guard.use("render_prepared"):
+        guard = self._guard
+        guard.acquire("render_prepared")
+        try:
             self._check_open()
-            if (prepared.width, prepared.height) != (self.width, self.height):
+            if prepared.width != self.width or prepared.height != self.height:
                 raise ValueError(f"prepared frame is {prepared.width}x{prepared.height}, "
                                  f"renderer is {self.width}x{self.height}")
             return self._draw_frame(prepared, names, meanwhile)
+        finally:
+            guard.release()
 
     def _check_open(self) -> None:
         if self._closed:

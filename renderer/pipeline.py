@@ -55,8 +55,12 @@ class Renderer:
     def render(self, scene, *, shading: str | None = None, outputs=None) -> Frame:
         """Render a Scene, dict or .toml path to a Frame holding `outputs` (default: colour)."""
         names = outputs_of(outputs)
-        with self._guard.use("render"):
+        guard = self._guard
+        guard.acquire("render")
+        try:
             return self.backend.render_prepared(self._prepare(as_scene(scene), shading), names)
+        finally:
+            guard.release()
 
     def render_views(self, scene, cameras, *, shading: str | None = None, outputs=None) -> Iterator[Frame]:
         """One Frame per camera (renderer.orbit makes them), lazily, in order; each equals

@@ -12,7 +12,7 @@ import os
 import struct
 from collections import OrderedDict
 from dataclasses import dataclass, fields
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +51,7 @@ class DrawItem:
         if self.world_normal_matrix is None:
             object.__setattr__(self, "world_normal_matrix", self.normal_matrix)
 
-    @property
+    @cached_property                             # asked by every frame that draws it
     def transparent(self) -> bool:
         texture = self.material.texture
         return self.material.alpha < 1.0 or self.mesh.translucent or (texture is not None and texture.translucent)
