@@ -136,6 +136,7 @@ class GLBackend:
         # mode, provoking vertex), as last set: the context is this backend's alone, so what it
         # set is still in force, and a draw sets only what differs.
         self._context_state: dict[str, object] = {}
+        self._replay: _Replay | None = None      # the last frame, where drawing it again may skip the set-up
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
 
@@ -157,6 +158,7 @@ class GLBackend:
                 self._uniform_slots.clear()
                 self._uniform_names.clear()
                 self._draw_memos.clear()
+                self._replay = None
                 self._payloads = (None, None, {})
                 self._gl.release()
 
@@ -213,6 +215,10 @@ class GLBackend:
             self._gl.release_current()           # so the next frame may come from another thread
 
     def _draw_current(self, prepared: PreparedFrame, names: tuple[str, ...], meanwhile=None) -> Frame:
+        replay = self._replay
+        if replay is not None and replay.prepared is prepared and replay.names == names:
+            return self._replay_frame(replay, meanwhile)
+        self._replay = None                      # this frame changes what the context holds
         ctx = self.ctx
         if prepared.reverse_z and self._raw.clip_control is None:
             raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
@@ -246,11 +252,34 @@ class GLBackend:
             depth_write = self._draw(prepared, draw, index, payloads, draw_fbo, depth_write)
         if not depth_write:
             draw_fbo.depth_mask = True           # the next frame's clear writes depth
+        frame = self._finish(prepared, names, plan, target, meanwhile)
+        self._replay = _Replay.of(self, prepared, names, plan, target, payloads, background)
+        return frame
+
+    def _replay_frame(self, replay: "_Replay", meanwhile) -> Frame:
+        """The frame drawn last, again, with nothing drawn in between: every program holds its
+        draw's uniforms, and the context the state the draws set (_Replay.of says when), so a
+        frame is the clear, the draw calls and the read-back of the full path."""
+        draw_fbo = replay.target.draw
+        draw_fbo.use()
+        draw_fbo.clear(*replay.background, depth=replay.clear_depth)
+        for index, output in enumerate(replay.plan.extras, start=1):
+            self._raw.clear_attachment(index, output)
+        triangles = self.ctx.TRIANGLES
+        for vao, texture in replay.draws:
+            if texture is not None:
+                texture.use(0)
+            vao.render(triangles)
+        return self._finish(replay.prepared, replay.names, replay.plan, replay.target, meanwhile)
+
+    def _finish(self, prepared: PreparedFrame, names: tuple[str, ...], plan: "_OutputPlan", target: "_Target",
+                meanwhile) -> Frame:
+        """After the draws: the MSAA resolve, `meanwhile`, the read-back and the Frame."""
         if target.resolve is not None:           # MSAA only: resolve into single-sample storage
             # Depth only where an output reads it: resolving it costs more than the colour.
-            ctx.copy_framebuffer(target.resolve if plan.needs_depth else target.resolve_color,
-                                 target.blit_source)
-            self._resolve_unblended(target, extras)
+            self.ctx.copy_framebuffer(target.resolve if plan.needs_depth else target.resolve_color,
+                                      target.blit_source)
+            self._resolve_unblended(target, plan.extras)
         if meanwhile is not None:
             if self._raw.flush is not None:
                 self._raw.flush()                # start rasterizing now, not at the read-back
@@ -495,6 +524,43 @@ class GLBackend:
         return (2 * len(self._buffers) + len(self._arrays) + len(self._programs) + 2 * len(self._resolvers)
                 + len(self._textures)
                 + sum(len(target.objects) for target in self._targets.values()))
+
+
+class _Replay:
+    """A frame that may be drawn again as it was (GLBackend._replay_frame): its prepared frame,
+    outputs, framebuffers, clear values and (vertex array, texture or None) per draw."""
+    __slots__ = ("prepared", "names", "plan", "target", "background", "clear_depth", "draws")
+
+    @classmethod
+    def of(cls, backend: GLBackend, prepared: PreparedFrame, names, plan: "_OutputPlan", target: "_Target",
+           payloads: dict, background: tuple) -> "_Replay | None":
+        """The frame just drawn as a _Replay, or None where drawing it again needs more than its
+        draw calls: a transparent draw (the depth mask changes within the frame), draws with
+        different winding or culling (state set between draws), two draws of one program (its
+        uniforms are rewritten between them), MSAA (its resolve sets other state), or GPU
+        objects of the frame released while it was drawn (more meshes or textures than kept)."""
+        draws = prepared.draws
+        if (target.resolve is not None or backend._payloads[2] is not payloads
+                or any(draw.transparent for draw in draws)
+                or len({(draw.mirrored, draw.cull_back) for draw in draws}) > 1):
+            return None
+        arrays = [payloads[index][1] for index in range(len(draws))]
+        if len({id(vao.program) for vao in arrays}) < len(arrays):
+            return None
+        textures = []
+        for draw in draws:
+            material = draw.material
+            texture = None
+            if material.texture is not None:
+                texture = backend._textures.get((material.texture.key, material.texture_filter, material.texture_wrap))
+                if texture is None:
+                    return None
+            textures.append(texture)
+        replay = cls()
+        replay.prepared, replay.names, replay.plan, replay.target = prepared, names, plan, target
+        replay.background, replay.clear_depth = background, 0.0 if prepared.reverse_z else 1.0
+        replay.draws = tuple(zip(arrays, textures))
+        return replay
 
 
 class _OutputPlan:

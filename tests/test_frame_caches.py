@@ -488,3 +488,109 @@ def test_the_kept_up_vector_keeps_the_sign_of_zero():
         transforms._UP_UNITS.clear()
         for up in ups + ups:
             assert transforms.look_at_finite(eye, target, up).tobytes() == numpy_look_at(eye, target, up).tobytes()
+
+
+def replay_variants() -> list[tuple[Scene, tuple, bool]]:
+    """(scene, outputs, may replay): frames a GLBackend may draw again as they were (one or
+    several opaque draws of their own programs, textures, extra outputs, reverse-Z) and frames
+    it must set up again (a transparent draw, draws of one program, different culling)."""
+    lights = (Light(type="point", position=(2.0, 3.0, 4.0), specular=(1.0, 1.0, 1.0)),)
+    checker = np.kron((np.indices((4, 4)).sum(0) % 2)[..., None] * np.array([200, 30, 30, 255]),
+                      np.ones((1, 1, 1))).astype(np.uint8)
+    checker[..., 3] = 255
+    floor = Mesh([[-2, -1, 2], [2, -1, 2], [2, -1, -2], [-2, -1, -2]], [[0, 1, 2], [0, 2, 3]],
+                 normals=np.tile([0.0, 1.0, 0.0], (4, 1)), uvs=[[0, 0], [2, 0], [2, 2], [0, 2]])
+    materials = {"red": Material(diffuse=(0.8, 0.2, 0.1), specular=(0.5, 0.5, 0.5)),
+                 "blue": Material(diffuse=(0.1, 0.3, 0.9)), "glass": Material(diffuse=(0.2, 0.5, 0.9), alpha=0.5),
+                 "tiles": Material(texture=checker, diffuse=(1.0, 1.0, 1.0))}
+    sphere = SceneObject(mesh="sphere", material="red", translate=(-0.6, 0.0, 0.0), scale=(0.6, 0.6, 0.6))
+    cube = SceneObject(mesh="cube", material="blue", translate=(0.7, 0.0, 0.0), scale=(0.4, 0.4, 0.4),
+                       rotate=(30.0, 1.0, 1.0, 0.0), shading="flat")
+    camera = Camera(eye=(0.3, 1.0, 4.0))
+    scene = lambda *objects, **options: Scene(camera=options.get("camera", camera), lights=lights,
+                                              materials=materials, objects=objects)
+    color = ("color",)
+    return [
+        (scene(sphere), color, True),
+        (scene(sphere, cube), ("color", "normal", "object_id", "linear_depth"), True),
+        (scene(SceneObject(mesh=floor, material="tiles")), ("color", "depth"), True),
+        (scene(sphere, cube, camera=Camera(eye=(0.3, 1.0, 4.0), reverse_z=True)), ("color", "depth"), True),
+        (scene(sphere, dataclasses.replace(cube, material="glass", shading="phong")), color, False),
+        (scene(sphere, dataclasses.replace(sphere, translate=(0.8, 0.0, 0.0))), color, False),   # one program
+        # A two-sided quad and a mirrored sphere: winding and culling differ between the draws.
+        (scene(SceneObject(mesh=floor, material="blue", two_sided=True, rotate=(60.0, 1.0, 0.0, 0.0)),
+               dataclasses.replace(sphere, scale=(-0.6, 0.6, 0.6))), color, False),
+    ]
+
+
+def test_frames_drawn_again_as_they_were_match_fresh_renders(gl_factory, backend):
+    """A GLBackend draws the frame it drew last again with its clear, draw calls and read-back
+    alone (the replay) where nothing else needs setting; in a shuffled order with repeats, every
+    output of every frame equals a fresh Renderer's byte for byte, the replay was taken for the
+    frames that allow it and never for the others."""
+    variants = replay_variants()
+    truth = []
+    for scene, outputs, _ in variants:
+        with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
+            truth.append(fresh.render(scene, outputs=outputs))
+    shared = gl_factory.new_renderer(backend, WIDTH, HEIGHT)
+    replayed = []
+    original = shared.backend._replay_frame
+
+    def counting(replay, meanwhile):
+        replayed.append(replay.prepared)
+        return original(replay, meanwhile)
+
+    shared.backend._replay_frame = counting
+    runs = [[i] * (2 + i % 2) for i in range(len(variants))] + [[i] for i in range(len(variants))] * 2
+    random.Random(8).shuffle(runs)
+    order = [i for run in runs for i in run]     # every frame drawn again at once, and in between others
+    differing, prepared_of = [], {}
+    for i in order:
+        scene, outputs, _ = variants[i]
+        before = len(replayed)
+        frame = shared.render(scene, outputs=outputs)
+        prepared_of.setdefault(i, set()).update(replayed[before:])
+        differing += [(i, name) for name in outputs if not np.array_equal(getattr(frame, name), getattr(truth[i], name))]
+    assert differing == [], f"outputs that differ from a fresh render: {sorted(set(differing))}"
+    for i, (_, _, may_replay) in enumerate(variants):
+        repeats = sum(1 for a, b in zip(order, order[1:]) if a == b == i)
+        assert (len(prepared_of.get(i, ())) > 0) == (may_replay and repeats > 0), (i, may_replay, repeats)
+    assert all(frame.color[..., :3].max() > 0 for frame in truth)
+
+
+def test_a_frame_with_more_textures_than_the_gpu_keeps_is_set_up_again(gl_factory, backend):
+    """More textured draws in one frame than GPU_TEXTURE_CAPACITY: uploading the last ones
+    releases the first, so the frame is never replayed; drawing it again equals a fresh render."""
+    from renderer.gl import GPU_TEXTURE_CAPACITY
+
+    count = GPU_TEXTURE_CAPACITY + 2
+    quad = Mesh([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]], [[0, 1, 2], [0, 2, 3]],
+                normals=np.tile([0.0, 0.0, 1.0], (4, 1)), uvs=[[0, 0], [1, 0], [1, 1], [0, 1]])
+    materials = {f"t{k}": Material(texture=np.full((2, 2, 4), (10 * k, 255 - 10 * k, 128, 255), np.uint8),
+                                   diffuse=(1.0, 1.0, 1.0)) for k in range(count)}
+    objects = tuple(SceneObject(mesh=quad, material=f"t{k}", translate=(-2.0 + 0.25 * k, 0.0, -0.01 * k),
+                                scale=(0.3, 0.3, 0.3)) for k in range(count))
+    scene = Scene(camera=Camera(eye=(0.0, 0.0, 4.0)), lights=(Light(type="point", position=(0.0, 0.0, 5.0)),),
+                  materials=materials, objects=objects)
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
+        expected = fresh.render(scene).color
+    again = gl_factory.new_renderer(backend, WIDTH, HEIGHT)
+    frames = [again.render(scene).color for _ in range(3)]
+    assert again.backend._replay is None
+    assert len(np.unique(expected.reshape(-1, 4), axis=0)) > count
+    assert all(np.array_equal(frame, expected) for frame in frames)
+
+
+def test_msaa_frames_are_set_up_again_and_match_fresh_renders(gl_factory, backend):
+    """With MSAA the resolve sets state of its own after the draws, so a frame drawn again takes
+    the full path (no replay); every output still equals a fresh MSAA Renderer's."""
+    scene, outputs, _ = replay_variants()[1]
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT, samples=4) as fresh:
+        expected = fresh.render(scene, outputs=outputs)
+    shared = gl_factory.new_renderer(backend, WIDTH, HEIGHT, samples=4)
+    for _ in range(3):
+        frame = shared.render(scene, outputs=outputs)
+        assert shared.backend._replay is None
+        for name in outputs:
+            np.testing.assert_array_equal(getattr(frame, name), getattr(expected, name))
