@@ -33,7 +33,9 @@ def alternate(functions: dict, repeats: int, warmup: int = 1) -> dict[str, list[
 
 def rounds_for(function, least: int, most: int, seconds: float) -> int:
     """How many rounds give about `seconds` of calls to `function` (one call timed), clamped
-    to [least, most]: short frames are the noisiest, so they get more rounds."""
+    to [least, most]: short frames are the noisiest, so they get more rounds. The call timed is
+    the second: the first may compile shaders or fill caches, and would give too few rounds."""
+    function()
     start = time.perf_counter()
     function()
     once = max(time.perf_counter() - start, 1e-6)

@@ -58,7 +58,17 @@ class Renderer:
         guard = self._guard
         guard.acquire("render")
         try:
-            return self.backend.render_prepared(self._prepare(as_scene(scene), shading), names)
+            scene = as_scene(scene)
+            last = self._last
+            if last is not None and last[0] is scene and last[1][:2] == (shading, tuple(scene.materials.items())):
+                # The scene of the last frame again: its files' stamps are taken while the frame
+                # rasterizes, and the frame is kept only if they are the last frame's.
+                stamps = []
+                frame = self.backend.render_prepared(last[2], names,
+                                                     meanwhile=lambda: stamps.append(stamps_of(last[4])))
+                if stamps and stamps[0] is not None and stamps[0] == last[1][2]:
+                    return frame
+            return self.backend.render_prepared(self._prepare(scene, shading), names)
         finally:
             guard.release()
 
