@@ -479,6 +479,23 @@ def clip_to_window(clip, width: int, height: int) -> np.ndarray:
     return (clip[..., :2] / clip[..., 3:4] + clip.dtype.type(1.0)) * half
 
 
+def to_gl_each(matrices: list) -> list[bytes]:
+    """[to_gl(m) for m in matrices], the same bytes, in one range test and one float32
+    conversion (a new camera uploads three or four matrices per draw)."""
+    if not matrices:
+        return []
+    if all(type(m) is np.ndarray and m.dtype == np.float64 and m.shape in ((4, 4), (3, 3)) for m in matrices):
+        columns = np.concatenate([m.T.ravel() for m in matrices])     # column-major, as to_gl's
+        if float(np.abs(columns).max()) <= _FLOAT32_MAX:
+            data = columns.astype(np.float32).tobytes()
+            sizes = [4 * m.size for m in matrices]
+            starts = [0]
+            for size in sizes:
+                starts.append(starts[-1] + size)
+            return [data[a:b] for a, b in zip(starts, starts[1:])]
+    return [to_gl(m) for m in matrices]          # raises to_gl's error for the one that fails
+
+
 def to_gl(matrix) -> bytes:
     """Bytes for ModernGL's uniform.write: float32, column-major (GLSL order).
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+import re
 
 import numpy as np
 import pytest
@@ -166,6 +167,25 @@ def test_to_gl_fast_path_keeps_every_check():
             m[0, 1] = bad
             with pytest.raises(ValueError, match="to_gl"):
                 transforms.to_gl(m)
+
+
+def test_matrices_converted_together_are_the_bytes_of_each():
+    """to_gl_each (one range test, one float32 conversion) gives to_gl's bytes for each matrix,
+    and where one matrix is out of range or not finite, the error to_gl gives for it."""
+    rng = np.random.default_rng(34)
+    for _ in range(500):
+        matrices = [rng.standard_normal(shape) * np.exp(rng.uniform(-80, 80, shape))
+                    for shape in rng.choice([(4, 4), (3, 3)], int(rng.integers(1, 5)))]
+        if rng.random() < 0.3:
+            matrices[int(rng.integers(len(matrices)))].flat[0] = rng.choice([np.inf, np.nan, 1e39])
+        try:
+            expected = [transforms.to_gl(m) for m in matrices]
+        except ValueError as error:
+            with pytest.raises(ValueError, match=re.escape(str(error).splitlines()[0])):
+                transforms.to_gl_each(matrices)
+        else:
+            assert transforms.to_gl_each(matrices) == expected
+    assert transforms.to_gl_each([]) == []
 
 
 def test_culling_matches_plane_by_plane():
