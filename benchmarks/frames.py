@@ -4,6 +4,8 @@ and the overhead per frame in microseconds, alternating in one process.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from benchmarks.floor import Floor
@@ -36,9 +38,27 @@ def _result(name, size, triangles, ours_ms, floor_ms, difference, runs, **extra)
             "max_diff": difference[0], "diff_pixels": difference[1], "runs": runs, **extra}
 
 
+def _backend_ms(renderer, pairs: list) -> tuple[float, float]:
+    """(uploads, backend's extra) in ms for new cameras. Each round draws a new camera's
+    PreparedFrame, the same PreparedFrame again (which the backend redraws without set-up) and
+    its twin (the same camera prepared again: an equal PreparedFrame, another object, so the
+    full path, computing the same uniform bytes but finding them in the program already).
+    Uploads = new minus twin; the extra = new minus the repeat. Medians."""
+    new, repeat, twin = [], [], []
+    renderer.render_prepared(pairs[0][0])              # warm-up
+    for fresh, same_camera in pairs[1:]:
+        for prepared, times in ((fresh, new), (fresh, repeat), (same_camera, twin)):
+            start = time.perf_counter()
+            renderer.render_prepared(prepared)
+            times.append(time.perf_counter() - start)
+    return median_ms(new) - median_ms(twin), median_ms(new) - median_ms(repeat)
+
+
 def small_viewport(bench) -> str:
     """64x64: a 5,120-triangle icosphere and the default teapot, the same Scene every frame and
     a new Scene (a new camera) every frame."""
+    from renderer.prepare import prepare_frame
+
     config = bench.config
     size = config.small_size
     path, faces = icosphere_file(bench.tmp, config.small_sphere)
@@ -64,14 +84,11 @@ def small_viewport(bench) -> str:
             counter = iter(range(len(others)))
             prepare_ms = median_ms(alternate({"prepare": lambda: moving_r.prepare(others[next(counter)])},
                                              rounds)["prepare"])
-            # The uploads: a frame of a new camera's PreparedFrame against one of an unchanged one
-            # (the same draws; only the new matrices and lights go up), cameras of a third orbit.
-            fresh = [moving_r.prepare(with_eye(scene, eye))
-                     for eye in orbit_eyes(scene, rounds + 2, 2 * ORBIT_STEP)[1:]]
-            fresh_counter, unchanged = iter(range(len(fresh))), fresh[-1]
-            uploads = alternate({"new": lambda: moving_r.render_prepared(fresh[next(fresh_counter)]),
-                                 "unchanged": lambda: moving_r.render_prepared(unchanged)}, rounds)
-            uploads_ms = median_ms(uploads["new"]) - median_ms(uploads["unchanged"])
+            # The uploads: a frame of a new camera's PreparedFrame, then its twin's (cameras of a
+            # third orbit).
+            third = [with_eye(scene, eye) for eye in orbit_eyes(scene, rounds + 2, 2 * ORBIT_STEP)[1:]]
+            uploads_ms, backend_ms = _backend_ms(moving_r, [
+                (moving_r.prepare(view), prepare_frame(view, size, size, cache=moving_r.mesh_cache)) for view in third])
         finally:
             for closing in (still_r, moving_r, still_floor, moving_floor):
                 closing.close()
@@ -80,7 +97,8 @@ def small_viewport(bench) -> str:
             label = "same Scene every frame" if kind == "same" else "new camera every frame"
             results.append(_result(f"{name}: {label}", f"{size}x{size}", triangles,
                                    median_ms(times[f"ours, {kind}"]), median_ms(times[f"floor, {kind}"]),
-                                   difference, rounds, prepare_ms=prepare_ms, uploads_ms=uploads_ms))
+                                   difference, rounds, prepare_ms=prepare_ms, uploads_ms=uploads_ms,
+                                   backend_ms=backend_ms))
     bench.results["small_viewport"] = results
     views = _many_views(bench, mesh_scene(path), size, faces)
     costs = []
@@ -89,7 +107,8 @@ def small_viewport(bench) -> str:
                      f"(the floor's: {1e3 * (moving['floor_ms'] - same['floor_ms']):.0f} us); `Renderer.prepare` "
                      f"of a new camera, timed alone: {1e3 * moving['prepare_ms']:.0f} us, and its uploads: "
                      f"{1e3 * moving['uploads_ms']:.0f} us, together "
-                     f"**{1e3 * (moving['prepare_ms'] + moving['uploads_ms']):.0f} us**")
+                     f"**{1e3 * (moving['prepare_ms'] + moving['uploads_ms']):.0f} us** (the backend's whole extra "
+                     f"over a repeat of the frame: {1e3 * moving['backend_ms']:.0f} us)")
     rows = [[r["case"], r["size"], f"{r['triangles']:,}", f(r["ours_ms"], 3), f(r["floor_ms"], 3),
              f"**{r['ratio']:.2f}**", f"{r['overhead_us']:.0f}", f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
             for r in results]
@@ -120,8 +139,12 @@ a time (a new camera, a frame, a read-back each); medians of {views['runs']} alt
 What a new camera costs over the same Scene (new camera minus same Scene, medians; prepare_frame,
 the uniform uploads and the slower frame that follows more CPU work on this machine), and the two
 parts timed alone: `Renderer.prepare` of scenes with cameras not seen before, back to back, and
-the uploads as `render_prepared` of a new camera's PreparedFrame minus that of an unchanged one
-(alternating; the difference also holds what llvmpipe does with changed uniforms):
+the uploads as `render_prepared` of a new camera's PreparedFrame minus that of its twin (the same
+camera prepared again, an equal PreparedFrame: both frames take the full path and compute the same
+uniform bytes, only the first sends them; the difference also holds what llvmpipe does with changed
+uniforms). In brackets, the backend's whole extra for a new camera: its frame minus the same
+PreparedFrame drawn again right after it, which the backend redraws with no set-up (the uniform
+bytes, the draw memo, the state checks and the uploads):
 {"; ".join(costs)}."""
 
 

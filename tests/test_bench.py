@@ -169,11 +169,13 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
 
 
 def test_new_camera_costs_add_up(smoke_run):
-    """Each scene's prepare + uploads figure is the sum of its two parts as printed."""
+    """Each scene's prepare + uploads figure is the sum of its two parts as printed, and the
+    backend's whole extra for a new camera is printed beside it."""
     _, text, _, _ = smoke_run
-    found = re.findall(r"timed alone: (-?\d+) us, and its uploads: (-?\d+) us, together \*\*(-?\d+) us\*\*", text)
+    found = re.findall(r"timed alone: (-?\d+) us, and its uploads: (-?\d+) us, together \*\*(-?\d+) us\*\* "
+                       r"\(the backend's whole extra over a repeat of the frame: (-?\d+) us\)", text)
     assert len(found) == 2                                       # icosphere and teapot
-    for prepare, uploads, together in found:
+    for prepare, uploads, together, _ in found:
         assert int(prepare) > 0 and abs(int(prepare) + int(uploads) - int(together)) <= 1
 
 
