@@ -109,7 +109,11 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
         matched = tessellate.matched_grid(patches, grid)
         limits.check_triangles(f"{field}.{option}", 2 * int(matched.prod(axis=1, dtype=np.int64).sum()))
         tessellated = tessellate.tessellate(patches, subdivisions=matched)
-        return tessellated, Mesh(tessellated.positions, tessellated.normals, tessellated.indices)
+        # Its content is a function of the patches and the matched grid: they key the GPU
+        # buffers, and its arrays need no hashing.
+        content = hashlib.blake2b(b"bezier" + digest.encode() + matched.astype(np.int64).tobytes(), digest_size=16)
+        return tessellated, Mesh(tessellated.positions, tessellated.normals, tessellated.indices,
+                                 key=f"bezier-{content.hexdigest()}")
 
     key = ("bezier", digest, grid.tobytes())
     tessellated, whole = cache.get(key, build)

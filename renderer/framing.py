@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from . import transforms
-from .mesh import load_geometry
+from .mesh import bounds_of, load_geometry
 from .scene import Camera, Light, Material, Scene, SceneObject
 
 FILL = 0.75                      # the projected box's larger side / the image's shorter side
@@ -99,7 +99,7 @@ def mesh_file_scene(path, width: int, height: int, *, eye=None, target=None, fov
     vertex colours (MATERIAL where it has none) under LIGHTS, framed by framing_camera; eye, target and fovy override the view
     (near and far follow the eye; a given eye without a target looks at the box's centre)."""
     source = load_geometry(path, "scene")
-    bounds = np.stack([source.positions.min(axis=0), source.positions.max(axis=0)])
+    bounds = bounds_of(source.positions)
     camera = framing_camera(bounds, width, height, DEFAULT_FOVY if fovy is None else fovy)
     if eye is not None or target is not None:
         # A new eye without a target looks at the box's centre.

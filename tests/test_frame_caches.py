@@ -614,3 +614,36 @@ def test_msaa_frames_are_set_up_again_and_match_fresh_renders(gl_factory, backen
         assert shared.backend._replay is None
         for name in outputs:
             np.testing.assert_array_equal(getattr(frame, name), getattr(expected, name))
+
+
+def test_a_bezier_mesh_key_stands_for_its_content():
+    """A tessellated Bezier mesh is keyed by its patches and matched grid instead of a hash of
+    its arrays: over cameras and image sizes that choose several grids, one key always comes
+    with the same arrays, and another grid with another key."""
+    from renderer.mesh import Mesh as GpuMesh
+
+    teapot = load_scene(scenes_dir() / "teapot.toml")
+    content_of: dict[str, tuple] = {}
+    for k, view in enumerate(orbit(teapot, 6, 40.0)):
+        for width, height in ((64, 48), (320, 240), (1280, 960)):
+            mesh = prepare_frame(view, width, height, cache=MeshCache()).draws[0].mesh
+            assert mesh.key.startswith("bezier-")
+            arrays = tuple(a.tobytes() for a in (mesh.positions, mesh.normals, mesh.indices))
+            assert content_of.setdefault(mesh.key, arrays) == arrays
+            assert GpuMesh(mesh.positions, mesh.normals, mesh.indices).key not in content_of
+    assert len(content_of) >= 3
+    assert len(set(content_of.values())) == len(content_of)
+
+
+def test_bounds_along_rows_equal_the_first_axis_reduction():
+    from renderer.mesh import bounds_of
+
+    rng = np.random.default_rng(35)
+    for n in (1, 2, 3, 7, 100, 4099):
+        for dtype in (np.float32, np.float64):
+            points = (rng.standard_normal((n, 3)) * np.exp(rng.uniform(-30, 30, (n, 3)))).astype(dtype)
+            expected = np.stack([points.min(0), points.max(0)])
+            assert bounds_of(points).dtype == expected.dtype
+            assert np.array_equal(bounds_of(points), expected)
+            points[rng.integers(n)] = (np.nan, -0.0, np.inf)
+            assert np.array_equal(bounds_of(points), np.stack([points.min(0), points.max(0)]), equal_nan=True)
