@@ -7,12 +7,11 @@ of the current camera alone and nearby cameras share it (no history, no new mesh
 """
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 
-from . import bezier, limits, tessellate
+from . import bezier, geometry, limits, tessellate
 from .culling import visible_patches
 from .errors import SceneError
 from .mesh import Mesh
@@ -44,7 +43,7 @@ def _patches(obj, field: str, cache) -> tuple[np.ndarray, str]:
 
     def with_digest():
         patches = load()
-        return patches, hashlib.blake2b(patches.tobytes(), digest_size=16).hexdigest()
+        return patches, geometry.blake2b(patches.tobytes(), digest_size=16).hexdigest()
 
     return cache.get(key, with_digest)
 
@@ -111,7 +110,7 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
         tessellated = tessellate.tessellate(patches, subdivisions=matched)
         # Its content is a function of the patches and the matched grid: they key the GPU
         # buffers, and its arrays need no hashing.
-        content = hashlib.blake2b(b"bezier" + digest.encode() + matched.astype(np.int64).tobytes(), digest_size=16)
+        content = geometry.blake2b(b"bezier" + digest.encode() + matched.astype(np.int64).tobytes(), digest_size=16)
         return tessellated, Mesh(tessellated.positions, tessellated.normals, tessellated.indices,
                                  key=f"bezier-{content.hexdigest()}")
 

@@ -6,9 +6,14 @@ caches and GPU buffers, and changing the caller's array later cannot make a fram
 """
 from __future__ import annotations
 
-import hashlib
-
 import numpy as np
+
+try:
+    # hashlib's own blake2b (the same object): importing hashlib also loads its OpenSSL bindings,
+    # 4 ms of a cold start for hashes this package never asks for.
+    from _blake2 import blake2b
+except ImportError:                              # a Python built without it: hashlib's
+    from hashlib import blake2b
 
 from . import limits
 from .errors import SceneError
@@ -100,7 +105,7 @@ class Mesh(_ContentKeyed):
             groups = np.asarray(groups, dtype=np.int64).reshape(-1)
             if len(groups) != len(faces) or (len(groups) and (groups.min() < 0 or groups.max() >= len(materials))):
                 raise SceneError(f"groups: expected one index into materials ({len(materials)}) per face")
-        digest = hashlib.blake2b(digest_size=16)
+        digest = blake2b(digest_size=16)
         for name, array in (("p", positions), ("f", faces), ("n", normals), ("c", colors), ("t", uvs), ("g", groups)):
             if array is not None:
                 digest.update(name.encode() + str(array.shape).encode() + array.tobytes())
@@ -292,7 +297,7 @@ class Texture(_ContentKeyed):
         if array.shape[2] == 3:
             array = np.concatenate([array, np.full((height, width, 1), 255, np.uint8)], axis=2)
         object.__setattr__(self, "rgba", _frozen(array))
-        digest = hashlib.blake2b(str(array.shape).encode() + array.tobytes(), digest_size=16)
+        digest = blake2b(str(array.shape).encode() + array.tobytes(), digest_size=16)
         object.__setattr__(self, "key", digest.hexdigest())
 
     def __repr__(self):
@@ -333,7 +338,7 @@ class FileMaterial(_ContentKeyed):
             object.__setattr__(self, name, value)
         object.__setattr__(self, "texture", texture)
         text = repr(sorted(values.items())) + (texture.key if texture is not None else "")
-        object.__setattr__(self, "key", hashlib.blake2b(text.encode(), digest_size=16).hexdigest())
+        object.__setattr__(self, "key", blake2b(text.encode(), digest_size=16).hexdigest())
 
     def __repr__(self):
         return f"FileMaterial(diffuse={self.diffuse}, texture={self.texture!r})"

@@ -6,7 +6,6 @@ Geometry from users (files, renderer.Mesh, trimesh objects) becomes one through 
 """
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,7 +39,7 @@ class Mesh:
         if len(self.positions):
             object.__setattr__(self, "bounds", bounds_of(self.positions))
         if not self.key:
-            digest = hashlib.blake2b(digest_size=16)
+            digest = geometry.blake2b(digest_size=16)
             for array in (self.positions, self.normals, self.indices):
                 digest.update(array.tobytes())
             if self.colors is not None:

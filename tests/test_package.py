@@ -49,7 +49,8 @@ def test_installed_wheel_renders_the_default_scene(wheel, tmp_path, default_back
 
 def test_a_render_starts_no_subprocess(tmp_path, default_backend):
     """`renderer render` of the default scene runs no other program (find_library's ldconfig
-    at import cost every cold start 5 ms, OSMesa or not)."""
+    at import cost every cold start 5 ms, OSMesa or not), nor loads hashlib's OpenSSL bindings
+    (4 ms; the content keys take blake2b from _blake2)."""
     code = ("import subprocess, sys\n"
             "started = []\n"
             "original = subprocess.Popen.__init__\n"
@@ -59,9 +60,9 @@ def test_a_render_starts_no_subprocess(tmp_path, default_backend):
             "subprocess.Popen.__init__ = record\n"
             "from renderer.cli import main\n"
             f"code = main(['render', '-o', {str(tmp_path / 'out.png')!r}])\n"
-            "print('started', started)\n"
+            "print('started', started, 'hashlib' in sys.modules, '_hashlib' in sys.modules)\n"
             "sys.exit(code)\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
-    assert "started []" in result.stdout, result.stdout
+    assert "started [] False False" in result.stdout, result.stdout
     assert (tmp_path / "out.png").stat().st_size > 1000
