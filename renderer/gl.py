@@ -364,7 +364,7 @@ class GLBackend:
             # Interleaved per vertex: position (3 floats), normal (3), then the RGBA colour (4) if any.
             # then the texture coordinates (2) if any.
             columns = [mesh.positions, mesh.normals] + [a for a in (mesh.colors, mesh.uvs) if a is not None]
-            interleaved = np.hstack(columns).astype("f4")
+            interleaved = np.hstack(columns).astype("f4", copy=False)   # float32 already: no second copy
             buffers = self._buffers[mesh.key] = (self.ctx.buffer(interleaved.tobytes()),
                                                  self.ctx.buffer(mesh.indices.tobytes()))
             while len(self._buffers) > GPU_MESH_CAPACITY:
