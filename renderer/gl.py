@@ -136,7 +136,11 @@ class GLBackend:
         # mode, provoking vertex), as last set: the context is this backend's alone, so what it
         # set is still in force, and a draw sets only what differs.
         self._context_state: dict[str, object] = {}
-        self._replay: _Replay | None = None      # the last frame, where drawing it again may skip the set-up
+        # The frame drawn last (prepared, names, plan, target, payloads, background), and whether
+        # drawing it again may skip the set-up: its _Replay, False, or None until it is asked for.
+        self._last_frame: tuple | None = None
+        self._clear_colours: dict[bytes, tuple] = {}   # background bits -> the clear colour
+        self._replay: _Replay | bool | None = None
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
 
@@ -158,7 +162,7 @@ class GLBackend:
                 self._uniform_slots.clear()
                 self._uniform_names.clear()
                 self._draw_memos.clear()
-                self._replay = None
+                self._last_frame = self._replay = None
                 self._payloads = (None, None, {})
                 self._gl.release()
 
@@ -215,10 +219,13 @@ class GLBackend:
             self._gl.release_current()           # so the next frame may come from another thread
 
     def _draw_current(self, prepared: PreparedFrame, names: tuple[str, ...], meanwhile=None) -> Frame:
-        replay = self._replay
-        if replay is not None and replay.prepared is prepared and replay.names == names:
-            return self._replay_frame(replay, meanwhile)
-        self._replay = None                      # this frame changes what the context holds
+        last = self._last_frame
+        if last is not None and last[0] is prepared and last[1] == names:
+            if self._replay is None:             # asked for the first time: worked out once
+                self._replay = _Replay.of(self, *last) or False
+            if self._replay:
+                return self._replay_frame(self._replay, meanwhile)
+        self._last_frame = self._replay = None   # this frame changes what the context holds
         ctx = self.ctx
         if prepared.reverse_z and self._raw.clip_control is None:
             raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
@@ -241,9 +248,13 @@ class GLBackend:
         if self._changes("depth_func", depth_func):
             ctx.depth_func = depth_func
         payloads = self._draw_payloads(prepared, plan.defines)
-        background = payloads.get("background")
+        bits = prepared.background.tobytes()    # a new camera's frame brings its own array
+        background = self._clear_colours.get(bits)
         if background is None:                   # clamped to [0, 1] as floats (scene validation keeps them so)
-            background = payloads["background"] = tuple(min(max(c, 0.0), 1.0) for c in prepared.background.tolist())
+            if len(self._clear_colours) >= 64:
+                self._clear_colours.clear()
+            background = self._clear_colours[bits] = tuple(min(max(c, 0.0), 1.0)
+                                                           for c in prepared.background.tolist())
         draw_fbo.clear(*background, depth=0.0 if prepared.reverse_z else 1.0)
         for index, output in enumerate(extras, start=1):
             self._raw.clear_attachment(index, output)
@@ -253,7 +264,7 @@ class GLBackend:
         if not depth_write:
             draw_fbo.depth_mask = True           # the next frame's clear writes depth
         frame = self._finish(prepared, names, plan, target, meanwhile)
-        self._replay = _Replay.of(self, prepared, names, plan, target, payloads, background)
+        self._last_frame = (prepared, names, plan, target, payloads, background)
         return frame
 
     def _replay_frame(self, replay: "_Replay", meanwhile) -> Frame:
@@ -534,11 +545,12 @@ class _Replay:
     @classmethod
     def of(cls, backend: GLBackend, prepared: PreparedFrame, names, plan: "_OutputPlan", target: "_Target",
            payloads: dict, background: tuple) -> "_Replay | None":
-        """The frame just drawn as a _Replay, or None where drawing it again needs more than its
-        draw calls: a transparent draw (the depth mask changes within the frame), draws with
-        different winding or culling (state set between draws), two draws of one program (its
-        uniforms are rewritten between them), MSAA (its resolve sets other state), or GPU
-        objects of the frame released while it was drawn (more meshes or textures than kept)."""
+        """The frame drawn last as a _Replay (asked for before anything else is drawn), or None
+        where drawing it again needs more than its draw calls: a transparent draw (the depth mask
+        changes within the frame), draws with different winding or culling (state set between
+        draws), two draws of one program (its uniforms are rewritten between them), MSAA (its
+        resolve sets other state), or GPU objects of the frame released while it was drawn (more
+        meshes or textures than kept)."""
         draws = prepared.draws
         if (target.resolve is not None or backend._payloads[2] is not payloads
                 or any(draw.transparent for draw in draws)
