@@ -60,13 +60,21 @@ class Renderer:
         try:
             scene = as_scene(scene)
             last = self._last
-            if last is not None and last[0] is scene and last[1][:2] == (shading, tuple(scene.materials.items())):
-                # The scene of the last frame again: its files' stamps are taken while the frame
-                # rasterizes, and the frame is kept only if they are the last frame's.
+            if (last is not None and last[1][:2] == (shading, tuple(scene.materials.items()))
+                    and (last[0] is scene or last[0].objects == scene.objects)):
+                # The last frame's objects and materials again (the same Scene, or only the camera
+                # or the lights moved): the files are taken to be the last frame's, their stamps
+                # are taken while this frame rasterizes, and the frame is kept only if they are
+                # the last frame's; else it is drawn anew from a fresh prepare.
+                same = last[0] is scene or last[0] == scene
+                prepared = last[2] if same else prepare_frame(scene, self.width, self.height, shading=shading,
+                                                              cache=self.mesh_cache, plan=last[3])
                 stamps = []
-                frame = self.backend.render_prepared(last[2], names,
+                frame = self.backend.render_prepared(prepared, names,
                                                      meanwhile=lambda: stamps.append(stamps_of(last[4])))
                 if stamps and stamps[0] is not None and stamps[0] == last[1][2]:
+                    if not same:
+                        self._last = (scene, last[1], prepared, last[3], last[4])
                     return frame
             return self.backend.render_prepared(self._prepare(scene, shading), names)
         finally:

@@ -443,6 +443,17 @@ def test_a_file_changed_under_the_same_scene_object_is_read_again(renderer_for, 
     trimesh.creation.icosphere(2).export(mesh_path)
     Image.fromarray(np.full((4, 4, 3), (250, 40, 40), np.uint8)).save(texture_path)
     assert np.array_equal(renderer.render(scene).color, first)
+    # A moving camera (new Scene objects, the same objects and materials) takes the last plan
+    # and checks the stamps while it draws: a file rewritten between two views shows in the second.
+    views = orbit(scene, 3, 10.0)[1:]
+    renderer.render(views[0])
+    trimesh.creation.box((1.2, 1.2, 1.2)).export(mesh_path)
+    moved = renderer.render(views[1]).color
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as other:
+        assert np.array_equal(moved, other.render(views[1]).color)
+    trimesh.creation.icosphere(2).export(mesh_path)
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as other:
+        assert not np.array_equal(moved, other.render(views[1]).color)
 
 
 def test_clip_rows_are_the_bits_of_the_point_rows_product():
