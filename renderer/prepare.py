@@ -256,6 +256,7 @@ class ObjectPlan:
     mesh: meshes.Mesh | None   # None: a Bezier object, tessellated for each camera
     corners: np.ndarray | None # (8, 3) box corners of mesh
     pieces: tuple | None       # ((piece mesh, EyeMaterial), ...) it draws; None with mesh None
+    material: EyeMaterial | None = None   # a Bezier object's: its one piece is its mesh of the frame
 
 
 def scene_plan(scene, shading: str | None, cache: MeshCache) -> tuple[ObjectPlan, ...]:
@@ -267,13 +268,37 @@ def scene_plan(scene, shading: str | None, cache: MeshCache) -> tuple[ObjectPlan
     for index, obj in enumerate(scene.objects):
         model, regular, mirrored = _model(obj.translate, obj.rotate, obj.scale)
         object_shading = shading or obj.shading
-        mesh = corners = pieces = None
+        mesh = corners = pieces = material = None
         if obj.bezier is None:
             mesh = object_mesh(obj, index, cache)
             corners = _corners(mesh, cache)
             pieces = _pieces(obj, index, mesh, scene, cache, object_shading)
-        plans.append(ObjectPlan(model, regular, mirrored, object_shading, mesh, corners, pieces))
+        else:
+            material = _bezier_material(obj, index, scene, cache)
+        plans.append(ObjectPlan(model, regular, mirrored, object_shading, mesh, corners, pieces, material))
     return tuple(plans)
+
+
+def _bezier_material(obj, index: int, scene, cache: MeshCache) -> EyeMaterial:
+    """The EyeMaterial a Bezier object draws with: its named or the default material (its
+    tessellated meshes have no texture coordinates, so a texture is refused here, whatever the
+    camera)."""
+    name = obj.material or "default"
+    return _piece_material(index, name, scene.materials[name], False, cache)
+
+
+def _piece_material(index: int, name: str, material, has_uvs: bool, cache: MeshCache) -> EyeMaterial:
+    """The EyeMaterial of a piece, its texture loaded; a texture on a mesh without uvs is refused."""
+    texture = material_texture(material, name, cache)
+    if texture is not None and not has_uvs:
+        raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
+                         f"has no texture coordinates (uvs)")
+    return _eye_material(material, texture)
+
+
+def _flat(mesh: meshes.Mesh, cache: MeshCache) -> meshes.Mesh:
+    """The mesh unwelded with face normals (flat shading), from the cache."""
+    return cache.get(("flat", mesh.key), lambda: meshes.flat_mesh(mesh))
 
 
 def _corners(mesh: meshes.Mesh, cache: MeshCache) -> np.ndarray:
@@ -285,13 +310,8 @@ def _pieces(obj, index: int, mesh: meshes.Mesh, scene, cache: MeshCache, object_
     pieces = []
     for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
         if object_shading == "flat":
-            base = piece
-            piece = cache.get(("flat", base.key), lambda: meshes.flat_mesh(base))
-        texture = material_texture(material, name, cache)
-        if texture is not None and piece.uvs is None:
-            raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
-                             f"has no texture coordinates (uvs)")
-        pieces.append((piece, _eye_material(material, texture)))
+            piece = _flat(piece, cache)
+        pieces.append((piece, _piece_material(index, name, material, piece.uvs is not None, cache)))
     return tuple(pieces)
 
 
@@ -374,8 +394,9 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         # for the float32 rounding of the interpolated position).
         plain = plain_lengths(eye_corners, eye_largest, light_reach,
                               max(camera.near, 0.0) / 2 if object_shading == "phong" else 0.0)
-        pieces = planned.pieces if planned.pieces is not None else _pieces(obj, index, mesh, scene, cache,
-                                                                           object_shading)
+        pieces = planned.pieces
+        if pieces is None:                # Bezier: this frame's mesh with the planned material
+            pieces = ((_flat(mesh, cache) if object_shading == "flat" else mesh, planned.material),)
         for piece, material in pieces:
             draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided,
                             cull_back=piece.closed and not obj.two_sided,

@@ -183,6 +183,13 @@ def test_texture_errors_name_the_field(tmp_path):
     with pytest.raises(SceneError, match=r"objects\[0\]\.material: 'm' has a texture, but the object's mesh "
                                          r"has no texture coordinates"):
         prepare_frame(scene, 8, 8)
+    # A Bezier object's tessellation has no uvs either: refused whether or not it is in view.
+    for camera in ({"eye": [0, 1, 4]}, {"eye": [0, 1, 4], "target": [0, 1, 40]}):   # the second looks away
+        scene = Scene.from_dict({"materials": {"m": {"texture": np.zeros((2, 2, 3), np.uint8)}}, "camera": camera,
+                                 "objects": [{"bezier": "teapot", "material": "m"}]})
+        with pytest.raises(SceneError, match=r"objects\[0\]\.material: 'm' has a texture, but the object's "
+                                             r"mesh has no texture coordinates"):
+            prepare_frame(scene, 8, 8)
     with pytest.raises(SceneError, match=r"materials\.m\.texture_filter: unknown value 'cubic'"):
         Scene.from_dict({"materials": {"m": {"texture_filter": "cubic"}}})
     with pytest.raises(SceneError, match=r"materials\.m\.texture: file not found"):
