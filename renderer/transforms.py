@@ -6,7 +6,7 @@ counter-clockwise front faces, depth test LESS, colours linear floats in [0, 1]
 until the final round(clip(c) * 255), images (H, W, 4) uint8 with row 0 at the
 top. NumPy matrices are float64 in mathematical order everywhere; they are
 transposed and cast to float32 in exactly one place, the uniform upload (see
-`to_gl`).
+`to_gl` and `to_gl_each`).
 
 This module owns the model, view and projection matrix builders, the normal
 matrix and the float32 column-major conversion for uniforms (`to_gl`).
@@ -500,7 +500,8 @@ def to_gl(matrix) -> bytes:
     """Bytes for ModernGL's uniform.write: float32, column-major (GLSL order).
 
     matrix is a (4, 4) or (3, 3) array in mathematical order (p' = M @ p).
-    This is the only place a matrix is transposed and cast to float32.
+    This and to_gl_each (several at once) are the only places a matrix is transposed and cast
+    to float32.
     """
     func = "to_gl"
     if type(matrix) is np.ndarray and matrix.dtype == np.float64 and matrix.shape in ((4, 4), (3, 3)):
