@@ -136,11 +136,11 @@ class GLBackend:
         # mode, provoking vertex), as last set: the context is this backend's alone, so what it
         # set is still in force, and a draw sets only what differs.
         self._context_state: dict[str, object] = {}
-        # The frame drawn last (prepared, names, plan, target, payloads, background), and whether
-        # drawing it again may skip the set-up: its _Replay, False, or None until it is asked for.
+        # The frame drawn last (prepared, names, plan, target, payloads, background), and its
+        # _Replay once it was drawn again without set-up (_Replay.of says when it may be).
         self._last_frame: tuple | None = None
+        self._replay: _Replay | None = None
         self._clear_colours: dict[bytes, tuple] = {}   # background bits -> the clear colour
-        self._replay: _Replay | bool | None = None
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
 
@@ -221,10 +221,10 @@ class GLBackend:
     def _draw_current(self, prepared: PreparedFrame, names: tuple[str, ...], meanwhile=None) -> Frame:
         last = self._last_frame
         if last is not None and last[0] is prepared and last[1] == names:
-            if self._replay is None:             # asked for the first time: worked out once
-                self._replay = _Replay.of(self, *last) or False
-            if self._replay:
-                return self._replay_frame(self._replay, meanwhile)
+            replay = self._replay or _Replay.of(self, *last)   # worked out when first asked for
+            if replay is not None:
+                self._replay = replay
+                return self._replay_frame(replay, meanwhile)
         self._last_frame = self._replay = None   # this frame changes what the context holds
         ctx = self.ctx
         if prepared.reverse_z and self._raw.clip_control is None:
@@ -325,8 +325,7 @@ class GLBackend:
 
     def _draw_payloads(self, prepared: PreparedFrame, output_defines: dict) -> dict:
         """What a frame's draws need, built once per PreparedFrame and set of outputs (a repeated
-        frame reuses it): by draw index the (uniform slot, bytes) pairs and the vertex array; the
-        clear colour."""
+        frame reuses it): by draw index the (uniform slot, bytes) pairs and the vertex array."""
         if self._payloads[0] is not prepared or self._payloads[1] != output_defines:
             self._payloads = (prepared, output_defines, {})
         return self._payloads[2]
@@ -403,7 +402,7 @@ class GLBackend:
     def _texture(self, material):
         """The material's texture on the GPU, uploaded once per (content, filter, wrap). Row 0 of
         the image is its top; GL's first row is t = 0, the bottom, so the rows go up reversed."""
-        key = (material.texture.key, material.texture_filter, material.texture_wrap)
+        key = _texture_key(material)
         texture = self._textures.get(key)
         if texture is None:
             rgba = material.texture.rgba
@@ -564,7 +563,7 @@ class _Replay:
             material = draw.material
             texture = None
             if material.texture is not None:
-                texture = backend._textures.get((material.texture.key, material.texture_filter, material.texture_wrap))
+                texture = backend._textures.get(_texture_key(material))
                 if texture is None:
                     return None
             textures.append(texture)
@@ -573,6 +572,11 @@ class _Replay:
         replay.background, replay.clear_depth = background, 0.0 if prepared.reverse_z else 1.0
         replay.draws = tuple(zip(arrays, textures))
         return replay
+
+
+def _texture_key(material) -> tuple:
+    """What a GPU texture is kept by: the image's content, its filter and its wrap."""
+    return material.texture.key, material.texture_filter, material.texture_wrap
 
 
 class _OutputPlan:
