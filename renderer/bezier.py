@@ -90,7 +90,7 @@ def curve_points(P, u, derivative: int = 0) -> np.ndarray:
     return np.einsum("mk,...kc->...mc", b, P)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)   # arrays: compared by identity
 class PatchEval:
     """Patch evaluation on a grid: each array (N, len(u), len(v), 3) float64, or None."""
 

@@ -27,7 +27,7 @@ from renderer.bezier import (
 WELD_REL = 1e-9
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)   # arrays: compared by identity
 class BezierMesh:
     """An indexed triangle mesh of bicubic patches, with what is needed to measure its error.
 
@@ -265,7 +265,7 @@ def patch_edges(patches) -> np.ndarray:
     return np.stack([P[:, :, 0], P[:, 3, :], P[:, :, 3], P[:, 0, :]], axis=1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)   # arrays: compared by identity
 class EdgeClasses:
     """Patch sides grouped by identical boundary curves: arrays over the 4N sides (p, s)."""
 
@@ -388,7 +388,7 @@ def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)   # arrays: compared by identity
 class _GridPoints:
     """Every patch's (n_u + 1) x (n_v + 1) grid points before welding, (G,) rows each."""
     positions: np.ndarray    # (G, 3)
