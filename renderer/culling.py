@@ -57,5 +57,4 @@ def box_corners(bounds: np.ndarray) -> np.ndarray:
 def visible_patches(patches: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.ndarray:
     """(N,) bool: patches whose control net is not wholly outside one clip plane (a patch lies in
     the convex hull of its control points, so the others cannot be seen)."""
-    return ~outside_clip_rows(clip_rows(np.ascontiguousarray(patches.reshape(-1, 3).T), mvp), 16, reverse_z)
-
+    return ~outside_frustum(patches.reshape(len(patches), 16, 3), mvp, reverse_z)

@@ -660,8 +660,8 @@ def uniform_values(prepared: PreparedFrame, draw, wanted=None, camera_only: bool
     wanted: the names a program has (None: every name); no other value is computed.
     camera_only: only those of CAMERA_UNIFORMS (what a new camera changes)."""
     material = draw.material
-    matrices = [(name, getattr(draw, field)) for name, field in _MATRICES if wanted is None or name in wanted]
-    values = list(zip([name for name, _ in matrices], transforms.to_gl_each([m for _, m in matrices])))
+    fields = [(name, field) for name, field in _MATRICES if wanted is None or name in wanted]
+    values = list(zip([name for name, _ in fields], transforms.to_gl_each([getattr(draw, f) for _, f in fields])))
     if camera_only:
         return values + light_uniforms(prepared.lights, [n for n in _LIGHT_CAMERA_UNIFORMS if n in wanted])
     if wanted is None or "u_object_id" in wanted:                                # the object_id output

@@ -487,12 +487,11 @@ def to_gl_each(matrices: list) -> list[bytes]:
     if all(type(m) is np.ndarray and m.dtype == np.float64 and m.shape in ((4, 4), (3, 3)) for m in matrices):
         columns = np.concatenate([m.T.ravel() for m in matrices])     # column-major, as to_gl's
         if float(np.abs(columns).max()) <= _FLOAT32_MAX:
-            data = columns.astype(np.float32).tobytes()
-            sizes = [4 * m.size for m in matrices]
-            starts = [0]
-            for size in sizes:
-                starts.append(starts[-1] + size)
-            return [data[a:b] for a, b in zip(starts, starts[1:])]
+            data, start, each = columns.astype(np.float32).tobytes(), 0, []
+            for m in matrices:
+                each.append(data[start:start + 4 * m.size])
+                start += 4 * m.size
+            return each
     return [to_gl(m) for m in matrices]          # raises to_gl's error for the one that fails
 
 
