@@ -195,39 +195,51 @@ def warm_frames(bench) -> str:
             for name, scene in cases:
                 renderer, prepared, floor = _pair(bench, scene, width, height, samples)
                 harness = ShaderHarness(prepared, bench.backend, samples=samples)
+                # The A/A control: a second instance of the floor, the same program drawing the same
+                # triangles in its own context. Its ratio to the first is this run's noise.
+                twin = Floor(floor_spec(scene, prepared), width, height, samples)
                 try:
                     ours = renderer.render(scene).color
                     difference = image_difference(ours, floor.frame())
                     harness_difference = image_difference(ours, harness.frame())
+                    twin_difference = image_difference(floor.frame()[::-1], twin.frame())
                     rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
                     times = alternate({"ours": lambda: renderer.render(scene), "harness": harness.frame,
-                                       "floor": floor.frame}, rounds)
+                                       "floor": floor.frame, "twin": twin.frame}, rounds)
                 finally:
-                    renderer.close(), floor.close(), harness.close()
+                    renderer.close(), floor.close(), harness.close(), twin.close()
                 triangles = sum(d.mesh.triangle_count for d in prepared.draws)
                 results.append(_result(name, f"{width}x{height}", triangles, median_ms(times["ours"]),
                                        median_ms(times["floor"]), difference, rounds, samples=samples,
-                                       harness_ms=median_ms(times["harness"]), harness_diff=harness_difference[0]))
+                                       harness_ms=median_ms(times["harness"]), harness_diff=harness_difference[0],
+                                       twin_ms=median_ms(times["twin"]), twin_diff=twin_difference[0]))
     bench.results["warm_frames"] = results
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["harness_ms"]),
              f(r["floor_ms"]), f"**{r['ratio']:.3f}**", f"{r['overhead_us']:.0f}",
-             f"{1e3 * (r['ours_ms'] - r['harness_ms']):.0f}", f"{r['max_diff']} / {r['diff_pixels']}",
-             r["harness_diff"], r["runs"]] for r in results]
+             f"{1e3 * (r['ours_ms'] - r['harness_ms']):.0f}", f(r["twin_ms"]), f"{r['twin_ms'] / r['floor_ms']:.3f}",
+             f"{r['max_diff']} / {r['diff_pixels']}", r["harness_diff"], r["twin_diff"], r["runs"]] for r in results]
     loop = [1e3 * (r["ours_ms"] - r["harness_ms"]) for r in results]
     shaders = [r["harness_ms"] / r["floor_ms"] for r in results]
+    spread = [abs(r["twin_ms"] / r["floor_ms"] - 1) for r in results]
     faster = sum(x < 0 for x in loop)
     noise = (f" In {faster} of {len(loop)} rows the renderer was faster than the bare harness of its own shaders: "
              f"there the difference is below the noise of this machine." if faster else "")
+    noise += (f" The floor's twin (the A/A control) differed from the floor by {100 * np.median(spread):.1f}% in the "
+              f"median row and by up to {100 * max(spread):.1f}%: differences of that size between any two columns "
+              f"are this run's noise.")
     return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
 (rows bottom first), MSAA resolve included where samples = 4; medians, the three alternating. To
 tell the renderer's frame loop from its shaders, a third column runs the renderer's own shader
 variant and uniform values in a bare harness (benchmarks/harness.py: clear, draw, read, nothing
-else): renderer minus harness is the frame loop's cost, harness against floor the shaders'.
+else): renderer minus harness is the frame loop's cost, harness against floor the shaders'. A
+fourth column, the floor's twin, is a second instance of the floor (the same program and
+triangles in a context of its own), alternating with the other three: an A/A control, whose
+ratio to the floor would be 1 on a quiet machine.
 
 {table(["scene", "size", "MSAA", "triangles", "renderer ms", "harness ms", "floor ms", "renderer / floor",
-        "overhead us / frame", "renderer - harness us", "max diff / pixels differing (floor)",
-        "max diff (harness)", "rounds"], rows)}
+        "overhead us / frame", "renderer - harness us", "twin ms", "twin / floor",
+        "max diff / pixels differing (floor)", "max diff (harness)", "max diff (twin)", "rounds"], rows)}
 
 Medians over these rows: the frame loop (renderer minus harness) costs {np.median(loop):.0f} us per frame, and
 the renderer's shaders take {np.median(shaders):.2f} times the floor's time (harness / floor).{noise}"""

@@ -166,6 +166,11 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
                 harness, d_harness = _rounded(row[header.index("harness ms")])
                 loop = _number(row[header.index("renderer - harness us")])
                 assert abs(loop - 1e3 * (ours - harness)) <= 1e3 * (d_ours + d_harness) + 0.5
+                # The A/A control: the floor's twin draws the same bytes, and its ratio is its time's
+                assert _number(row[header.index("max diff (twin)")]) == 0
+                twin, d_twin = _rounded(row[header.index("twin ms")])
+                aa, d_aa = _rounded(row[header.index("twin / floor")])
+                assert (twin - d_twin) / (floor + d_floor) - d_aa <= aa <= (twin + d_twin) / (floor - d_floor) + d_aa
 
 
 def test_new_camera_costs_add_up(smoke_run):
