@@ -66,6 +66,7 @@ def small_viewport(bench) -> str:
     for name, scene in ((f"icosphere, {faces:,} triangles", mesh_scene(path)), ("default teapot", teapot_scene())):
         still_r, prepared, still_floor = _pair(bench, scene, size, size)
         moving_r, _, moving_floor = _pair(bench, scene, size, size)
+        twin = Floor(floor_spec(scene, prepared), size, size)     # the A/A control (see warm_frames)
         try:
             rounds = rounds_for(still_floor.frame, config.repeats, config.small_rounds, config.frame_seconds)
             eyes = orbit_eyes(scene, rounds + 2, ORBIT_STEP)          # + the warm-up frame
@@ -77,6 +78,7 @@ def small_viewport(bench) -> str:
                 "floor, same": still_floor.frame,
                 "ours, moving": lambda: moving_r.render(scenes[next(counters["ours"])]),
                 "floor, moving": lambda: moving_floor.frame(eyes[next(counters["floor"])]),
+                "twin": twin.frame,
             }, rounds)
             moved = image_difference(moving_r.render(scenes[-1]).color, moving_floor.frame(eyes[-1]))
             # prepare_frame alone for cameras not seen before (the orbit the other way round).
@@ -90,7 +92,7 @@ def small_viewport(bench) -> str:
             uploads_ms, backend_ms = _backend_ms(moving_r, [
                 (moving_r.prepare(view), prepare_frame(view, size, size, cache=moving_r.mesh_cache)) for view in third])
         finally:
-            for closing in (still_r, moving_r, still_floor, moving_floor):
+            for closing in (still_r, moving_r, still_floor, moving_floor, twin):
                 closing.close()
         triangles = sum(d.mesh.triangle_count for d in prepared.draws)
         for kind, difference in (("same", still), ("moving", moved)):
@@ -98,7 +100,7 @@ def small_viewport(bench) -> str:
             results.append(_result(f"{name}: {label}", f"{size}x{size}", triangles,
                                    median_ms(times[f"ours, {kind}"]), median_ms(times[f"floor, {kind}"]),
                                    difference, rounds, prepare_ms=prepare_ms, uploads_ms=uploads_ms,
-                                   backend_ms=backend_ms))
+                                   backend_ms=backend_ms, twin_ms=median_ms(times["twin"])))
     bench.results["small_viewport"] = results
     views = _many_views(bench, mesh_scene(path), size, faces)
     costs = []
@@ -109,6 +111,7 @@ def small_viewport(bench) -> str:
                      f"{1e3 * moving['uploads_ms']:.0f} us, together "
                      f"**{1e3 * (moving['prepare_ms'] + moving['uploads_ms']):.0f} us** (the backend's whole extra "
                      f"over a repeat of the frame: {1e3 * moving['backend_ms']:.0f} us)")
+    twins = " and ".join(f"{r['twin_ms'] / r['floor_ms']:.3f} ({r['case'].split(':')[0]})" for r in results[::2])
     rows = [[r["case"], r["size"], f"{r['triangles']:,}", f(r["ours_ms"], 3), f(r["floor_ms"], 3),
              f"**{r['ratio']:.2f}**", f"{r['overhead_us']:.0f}", f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
             for r in results]
@@ -119,7 +122,9 @@ same triangles with its uniforms unchanged. "New camera": a new Scene every fram
 against the floor building and uploading its new matrices every frame. The four runs of a scene
 alternate round by round; medians of {results[0]['runs']} rounds. Overhead = renderer minus floor, per frame.
 The floor draws the triangles of the renderer's first frame; a moving teapot may be tessellated anew
-by the renderer as the camera turns, the floor keeps the first mesh.
+by the renderer as the camera turns, the floor keeps the first mesh. A fifth run alternating with
+them, a twin of the floor (the same program, triangles and uniforms in a context of its own: an A/A
+control), took {twins} times the floor's same-Scene time: differences of that size are this run's noise.
 
 {table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
         "max diff / pixels differing", "rounds"], rows)}
