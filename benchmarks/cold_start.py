@@ -43,6 +43,7 @@ def cold_start(bench) -> str:
     commands = {
         "renderer render": ours + ["render", "-o", str(ours_png)],
         "bare script": [sys.executable, str(BARE_SCRIPT), str(bare_png)],
+        "bare script, again": [sys.executable, str(BARE_SCRIPT), str(bare_png)],     # the A/A control
     }
 
     def launcher(argv):
@@ -51,14 +52,20 @@ def cold_start(bench) -> str:
     repeats = bench.config.cold_repeats
     times = alternate({name: launcher(argv) for name, argv in commands.items()}, repeats)
     ours_ms, bare_ms = median_ms(times["renderer render"]), median_ms(times["bare script"])
-    bench.results["cold_start"] = {"ours_ms": ours_ms, "bare_ms": bare_ms, "ratio": ours_ms / bare_ms}
+    again_ms = median_ms(times["bare script, again"])
+    bench.results["cold_start"] = {"ours_ms": ours_ms, "bare_ms": bare_ms, "ratio": ours_ms / bare_ms,
+                                   "again_ms": again_ms}
     rows = [[f"`{shown} render -o out.png` (default scene, 640x480)", f(ours_ms, 1)],
             ["`python scripts/bare_cold_start.py out.png` (640x480)", f(bare_ms, 1)],
-            ["ratio", f"**{ours_ms / bare_ms:.2f}**"]]
+            ["ratio", f"**{ours_ms / bare_ms:.2f}**"],
+            ["the bare script again, as a third command (the A/A control)", f(again_ms, 1)],
+            ["its ratio to the bare script", f"{again_ms / bare_ms:.2f}"]]
     return f"""Process start to PNG written: medians of {repeats} alternating runs of each (ms), after one
 untimed run of each that byte-compiles the modules (into a temporary PYTHONPYCACHEPREFIX, as an
 installed package has them). The bare script imports numpy, moderngl and PIL, creates an EGL
 context, draws one Phong-lit sphere (64 x 32 segments) into a 640x480 framebuffer and writes it.
+The bare script also runs a second time in each round, as a command of its own: the spread between
+its two medians is this run's noise.
 
 {table(["command", "ms"], rows)}
 

@@ -206,6 +206,8 @@ def test_cold_start_and_matrices_tables(smoke_run):
     ours = _number(cold[ours_rows[0]])
     bare = _number(cold["`python scripts/bare_cold_start.py out.png` (640x480)"])
     assert _number(cold["ratio"]) == pytest.approx(ours / bare, abs=0.01)
+    again = _number(cold["the bare script again, as a third command (the A/A control)"])
+    assert _number(cold["its ratio to the bare script"]) == pytest.approx(again / bare, abs=0.01)
     assert "none of `trimesh`" in text                            # a render imports no mesh-file or compare code
     matrices = _tables(text)["Matrices: float64 vs float32"][1:]
     assert max(_number(r[2]) for r in matrices) < 0.01            # float64-built matrices: sub-pixel everywhere
