@@ -57,7 +57,7 @@ class Config:
 
 
 CONFIGS = {
-    "full": Config("full", repeats=15, frame_seconds=1.5, small_rounds=401, warm_rounds=101),
+    "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
                     warm_sizes=((640, 480),), warm_spheres=(5,), cold_repeats=3, tess_repeats=3,
                     tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003), recursive_depths=(3, 5),
