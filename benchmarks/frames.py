@@ -100,7 +100,8 @@ def small_viewport(bench) -> str:
             results.append(_result(f"{name}: {label}", f"{size}x{size}", triangles,
                                    median_ms(times[f"ours, {kind}"]), median_ms(times[f"floor, {kind}"]),
                                    difference, rounds, prepare_ms=prepare_ms, uploads_ms=uploads_ms,
-                                   backend_ms=backend_ms, twin_ms=median_ms(times["twin"])))
+                                   backend_ms=backend_ms,
+                                   **({"twin_ms": median_ms(times["twin"])} if kind == "same" else {})))
     bench.results["small_viewport"] = results
     views = _many_views(bench, mesh_scene(path), size, faces)
     costs = []
