@@ -208,6 +208,7 @@ def warm_frames(bench) -> str:
                     ours = renderer.render(scene).color
                     difference = image_difference(ours, floor.frame())
                     harness_difference = image_difference(ours, harness.frame())
+                    # the floor's frame turned top first, as image_difference takes its first image
                     twin_difference = image_difference(floor.frame()[::-1], twin.frame())
                     rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
                     times = alternate({"ours": lambda: renderer.render(scene), "harness": harness.frame,
@@ -235,7 +236,7 @@ def warm_frames(bench) -> str:
               f"are this run's noise.")
     return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
-(rows bottom first), MSAA resolve included where samples = 4; medians, the three alternating. To
+(rows bottom first), MSAA resolve included where samples = 4; medians, the runs alternating. To
 tell the renderer's frame loop from its shaders, a third column runs the renderer's own shader
 variant and uniform values in a bare harness (benchmarks/harness.py: clear, draw, read, nothing
 else): renderer minus harness is the frame loop's cost, harness against floor the shaders'. A
