@@ -19,7 +19,8 @@ from pathlib import Path
 if __package__ in (None, ""):          # run as a script: make the checkout's packages importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import cold_start, frames, machine, quality, skipping, tessellation, views  # noqa: E402
+from benchmarks import cold_start, frames, heap, machine, quality, skipping, tessellation, views  # noqa: E402
+from renderer.heap import keep_freed_memory  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,8 @@ class Config:
     warm_spheres: tuple = (5, 7)          # 20,480 and 327,680 triangles
     warm_samples: tuple = (1, 4)
     cold_repeats: int = 15
+    heap_frames: int = 30                 # the heap section: timed frames per process...
+    heap_rounds: int = 3                  # ...and alternating rounds of its processes
     tess_repeats: int = 9
     tess_size: tuple = (1920, 1080)
     n_values: tuple = (2, 4, 8, 16, 32, 64)
@@ -59,13 +62,15 @@ class Config:
 CONFIGS = {
     "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
-                    warm_sizes=((640, 480),), warm_spheres=(5,), cold_repeats=3, tess_repeats=3,
+                    warm_sizes=((640, 480),), warm_spheres=(5,), cold_repeats=3, heap_frames=10, heap_rounds=1,
+                    tess_repeats=3,
                     tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003), recursive_depths=(3, 5),
                     shading_size=(640, 480), cameras=20, skip_size=(640, 480), cache_rounds=3, backface_sphere=5,
                     tolerances_px=(0.5,), batch_views=40, batch_rounds=1),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
     "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
-                    warm_sizes=((96, 72),), warm_spheres=(2,), cold_repeats=1, tess_repeats=1, tess_size=(96, 72),
+                    warm_sizes=((96, 72),), warm_spheres=(2,), cold_repeats=1, heap_frames=2, heap_rounds=1,
+                    tess_repeats=1, tess_size=(96, 72),
                     n_values=(2, 4), tolerances=(0.03,), recursive_depths=(2,), shading_size=(96, 72),
                     reference_n=8, cameras=4, skip_size=(96, 72), cache_rounds=1, row_spheres=8,
                     backface_sphere=2, tolerances_px=(2.0,), batch_views=4, batch_size=32, batch_rounds=1,
@@ -78,6 +83,7 @@ SECTIONS = (
     ("The floor", lambda bench: bench.floor_section()),
     ("Small viewports against the floor", lambda bench: bench.if_floor(frames.small_viewport)),
     ("Warm frames against the floor", lambda bench: bench.if_floor(frames.warm_frames)),
+    ("The heap", heap.heap),
     ("Cold start", cold_start.cold_start),
     ("Tessellation", tessellation.tessellation),
     ("Shading: Gouraud vs Phong", quality.shading),
@@ -89,11 +95,16 @@ SECTIONS = (
 )
 
 
+# The benchmark's process keeps freed memory, as the renderer command does (renderer.heap).
+KEPT_NOTE = ("This process fixes glibc's malloc thresholds first (`renderer.heap.keep_freed_memory()`, as the "
+             "`renderer` command does), for the floor and the renderer alike; \"The heap\" shows what that changes.")
+
+
 class Bench:
     """One run: its configuration, GL backend, scratch directory, detected machine and results."""
 
-    def __init__(self, config: Config, backend: str | None, tmp: Path):
-        self.config, self.backend, self.tmp = config, backend, tmp
+    def __init__(self, config: Config, backend: str | None, tmp: Path, kept_memory: bool = False):
+        self.config, self.backend, self.tmp, self.kept_memory = config, backend, tmp, kept_memory
         self.results: dict[str, object] = {}
         with self.renderer(8, 8) as r:
             self.machine = machine.detect(r.info)
@@ -130,7 +141,8 @@ class Bench:
         parts = ["# Benchmarks", "",
                  f"Every figure below was produced by `{command}` (run from the repository root) on "
                  f"{datetime.date.today().isoformat()}, on the machine described in the first section; times are "
-                 f"medians of repeated runs, and runs that are compared alternate in one process."
+                 f"medians of repeated runs, and runs that are compared alternate in one process. "
+                 f"{KEPT_NOTE if self.kept_memory else ''}"
                  f"{quick.get(self.config.name, '')}", ""]
         for title, section in SECTIONS:
             started = time.perf_counter()
@@ -176,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     config = CONFIGS["quick" if args.quick else "smoke" if args.smoke else "full"]
     command = "python benchmarks/run.py " + " ".join(shlex.quote(a) for a in argv)
     with tempfile.TemporaryDirectory(prefix="renderer-bench-") as tmp:
-        bench = Bench(config, args.backend, Path(tmp))
+        bench = Bench(config, args.backend, Path(tmp), kept_memory=keep_freed_memory())
         document = bench.document(command)
     if args.plot:
         from benchmarks.plots import plot

@@ -1,8 +1,11 @@
-"""`python -m renderer` and the `renderer` script: the command, with the cyclic garbage collector off.
+"""`python -m renderer` and the `renderer` script: the command, with the cyclic garbage collector off
+and freed memory kept in the process.
 
 A command runs once and exits; its imports (NumPy, ModernGL) and its frame make many objects and
 next to no reference cycles, so collecting them only costs time: 15-25 ms of a cold start here.
-Memory is still freed by reference counting as usual.
+Memory is still freed by reference counting as usual. The process is the command's own, so it
+also fixes glibc's malloc thresholds (renderer.heap): a turntable's or a batch's frames then do
+not fault llvmpipe's buffers back in one by one.
 """
 import gc
 import sys
@@ -10,6 +13,9 @@ import sys
 
 def run() -> int:
     gc.disable()
+    from .heap import keep_freed_memory
+
+    keep_freed_memory()
     from .cli import main
 
     return main()

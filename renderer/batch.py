@@ -22,6 +22,7 @@ import numpy as np
 from . import limits
 from .errors import RendererError
 from .frame import atomic_write
+from .heap import keep_freed_memory
 from .outputs import resolve as outputs_of
 from .backends import BACKENDS
 from .scene import MESH_EXTENSIONS, SHADINGS, Camera, Scene, as_scene
@@ -218,7 +219,9 @@ def _run_processes(job: _Job, tasks: list[_Task], failed: dict, workers: int):
     # spawn: a fork child of a process that used GL could not render (context.forked_after_gl).
     context = multiprocessing.get_context("spawn")
     queue = list(reversed(tasks))
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context)
+    # The workers are processes of their own, rendering only: freed memory stays in them (renderer.heap).
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context,
+                               initializer=keep_freed_memory)
     try:
         pending = set()
         while queue or pending:

@@ -85,7 +85,11 @@ def egl():
 def smoke_run(tmp_path_factory, egl):
     directory = tmp_path_factory.mktemp("bench")
     before = _git_status()
-    assert run.main(["--smoke", "--output", str(directory / "benchmarks.md"), "--plot", str(directory)]) == 0
+    # The allocator setting is process-wide: this test process keeps glibc's defaults (the heap
+    # section's child processes and tests/test_heap.py exercise the real call).
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(run, "keep_freed_memory", lambda: True)
+        assert run.main(["--smoke", "--output", str(directory / "benchmarks.md"), "--plot", str(directory)]) == 0
     return directory, (directory / "benchmarks.md").read_text(), before, _git_status()
 
 
@@ -211,6 +215,21 @@ def test_cold_start_and_matrices_tables(smoke_run):
     assert "none of `trimesh`" in text                            # a render imports no mesh-file or compare code
     matrices = _tables(text)["Matrices: float64 vs float32"][1:]
     assert max(_number(r[2]) for r in matrices) < 0.01            # float64-built matrices: sub-pixel everywhere
+
+
+def test_the_heap_section_compares_both_settings_in_fresh_processes(smoke_run):
+    """Each program and size once with glibc's defaults and once with freed memory kept; kept
+    leaves no page fault per frame, and the pixels are the same either way."""
+    _, text, _, _ = smoke_run
+    assert run.KEPT_NOTE in text
+    rows = _body_rows(text)["The heap"]
+    seen = {(row[0], row[1], row[2]): row for row in rows}
+    assert {(k, s) for k, _, s in seen} == {(k, s) for k in ("floor", "renderer") for s in ("default", "kept")}
+    for (kind, size, setting), row in seen.items():
+        assert float(row[3]) > 0, row
+        if setting == "kept":
+            assert float(row[4].replace(",", "")) < 20, row      # none but the odd Python object
+    assert "The last frame's pixels were byte-identical" in text
 
 
 def test_a_missing_output_directory_is_one_line_and_exit_2(tmp_path, capsys):

@@ -1,0 +1,83 @@
+"""renderer.heap: glibc's malloc thresholds fixed for a rendering process. The setting is
+process-wide, so every test that makes it runs in a process of its own."""
+from __future__ import annotations
+
+import gc
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import renderer.__main__
+import renderer.cli
+import renderer.heap
+from renderer.heap import keep_freed_memory
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _glibc() -> bool:
+    try:
+        return (os.confstr("CS_GNU_LIBC_VERSION") or "").startswith("glibc")
+    except (ValueError, OSError):
+        return False
+
+
+needs_glibc = pytest.mark.skipif(not _glibc(), reason="the C library is not glibc")
+
+
+@needs_glibc
+def test_keeping_freed_memory_takes_on_glibc_and_may_be_repeated():
+    out = subprocess.run([sys.executable, "-c", "from renderer.heap import keep_freed_memory as k; print(k(), k())"],
+                         check=True, capture_output=True, text=True).stdout
+    assert out.split() == ["True", "True"]
+
+
+def test_another_c_library_is_left_alone(monkeypatch):
+    """Where confstr names no glibc, nothing is called and the answer is False."""
+    import ctypes
+
+    def no_call(*args, **kwargs):
+        raise AssertionError("mallopt looked up on a C library that is not glibc")
+
+    monkeypatch.setattr(ctypes, "CDLL", no_call)
+    for answer in (None, "musl libc", ValueError("unrecognized configuration name")):
+        def confstr(name, answer=answer):
+            if isinstance(answer, Exception):
+                raise answer
+            return answer
+
+        monkeypatch.setattr(renderer.heap.os, "confstr", confstr)
+        assert keep_freed_memory() is False
+
+
+@needs_glibc
+def test_kept_memory_leaves_frames_without_page_faults_and_the_same_pixels(backend):
+    """The default teapot at 160x120, the same Scene every frame, in two fresh processes: with
+    glibc's defaults llvmpipe's per-draw buffers may be returned and faulted in each frame; kept,
+    a frame faults next to nothing. The image is the same bytes either way."""
+    runs = {}
+    for setting in ("default", "kept"):
+        out = subprocess.run([sys.executable, "-m", "benchmarks.heap", "renderer", setting, "160", "120", "4"],
+                             cwd=REPO, check=True, capture_output=True, text=True,
+                             env={**os.environ, "RENDERER_GL_BACKEND": backend}).stdout
+        runs[setting] = json.loads(out.splitlines()[-1])
+    assert runs["kept"]["faults"] < 20, runs           # the odd Python object, not a draw's buffers
+    assert runs["kept"]["digest"] == runs["default"]["digest"]
+
+
+def test_the_command_keeps_freed_memory_before_it_runs(monkeypatch):
+    """`renderer` (renderer.__main__.run) fixes the thresholds first: its process is its own."""
+    calls = []
+    monkeypatch.setattr(renderer.heap, "keep_freed_memory", lambda: calls.append("heap") or True)
+    monkeypatch.setattr(renderer.cli, "main", lambda: calls.append("main") or 0)
+    enabled = gc.isenabled()
+    try:
+        assert renderer.__main__.run() == 0
+    finally:
+        if enabled:
+            gc.enable()                          # run() turns the collector off for the command
+    assert calls == ["heap", "main"]
