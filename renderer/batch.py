@@ -62,6 +62,7 @@ class _Job:
 
 @dataclass(frozen=True)
 class _Task:
+    """Some views of one scene, rendered by one worker."""
     scene_name: str
     scene: Scene
     views: tuple[int, ...]

@@ -24,6 +24,8 @@ from .errors import OutputError
 
 @dataclass
 class Frame:
+    """One rendered image and the outputs asked for with it (renderer.outputs), as NumPy arrays
+    with row 0 at the top; `save(path)` writes the colour image."""
     color: np.ndarray                      # (H, W, 4) uint8, row 0 = top
     depth: np.ndarray | None = None        # (H, W) float32 window depth, or None
     linear_depth: np.ndarray | None = None # (H, W) float32 eye-space distance (inf on background), or None

@@ -15,6 +15,7 @@ MAX_LIGHTS = 8          # the shaders' uniform arrays hold this many lights
 
 @dataclass(frozen=True)
 class LightKind:
+    """One kind of light: its scene name, shader number, fields and shader define."""
     name: str                     # the scene's `type`
     number: int                   # LIGHT_<NAME> in the shaders (injected as a define)
     fields: tuple[str, ...]       # the kind's own fields (besides type, colours and space)

@@ -19,6 +19,8 @@ DEFAULT_CREASE_ANGLE = 30.0   # degrees: docs/scene-format.md, `crease_angle`
 
 @dataclass(frozen=True, eq=False)
 class Mesh:
+    """GPU-ready triangles: float32 positions and unit normals, uint32 indices, optional colours
+    and texture coordinates, the bounding box and a content key (the GPU buffer cache's)."""
     positions: np.ndarray   # (V, 3) float32, object space
     normals: np.ndarray     # (V, 3) float32, unit
     indices: np.ndarray     # (T, 3) uint32, counter-clockwise seen from the front

@@ -12,6 +12,7 @@ from typing import Iterable
 
 @dataclass(frozen=True)
 class Output:
+    """One output a frame can carry: its array, where the GPU leaves it, how it is read back."""
     name: str
     dtype: str           # NumPy dtype of the Frame array
     components: int      # 1: an (H, W) array; more: (H, W, components)

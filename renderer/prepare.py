@@ -59,6 +59,8 @@ class DrawItem:
 
 @dataclass(frozen=True, eq=False)
 class PreparedFrame:
+    """Everything a backend needs to draw one frame, in float64: the camera's matrices, the
+    eye-space lights and the draws (prepare_frame makes it; backends see nothing else)."""
     width: int
     height: int
     background: np.ndarray      # (4,) RGBA float
@@ -473,6 +475,7 @@ class _Keyed:
 
 @dataclass(frozen=True)
 class _Pose:
+    """An object's translate, rotate and scale: the key of its model matrix."""
     translate: tuple
     rotate: tuple
     scale: tuple

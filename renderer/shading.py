@@ -34,6 +34,7 @@ GLSL_CONSTANTS = {**{f"LIGHT_{kind.name.upper()}": kind.number for kind in LIGHT
 
 @dataclass(frozen=True)
 class EyeMaterial:
+    """A material's numbers as the shaders and their NumPy twins take them (read-only arrays)."""
     ambient: np.ndarray        # (3,) ka
     diffuse: np.ndarray        # (3,) kd
     specular: np.ndarray       # (3,) ks
