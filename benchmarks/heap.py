@@ -20,7 +20,9 @@ from benchmarks.cold_start import REPO
 from benchmarks.timing import f, table
 from renderer.heap import MMAP_THRESHOLD, TRIM_THRESHOLD
 
-KINDS = ("floor", "renderer")
+# The renderer twice: holding the last Frame while the next renders (`frame = r.render(scene)` in a
+# loop) and dropping each Frame at once; where a frame's array lies decides what glibc can trim.
+KINDS = ("floor", "renderer", "renderer, frames dropped")
 SETTINGS = ("default", "kept")
 
 
@@ -30,7 +32,8 @@ def _faults() -> int:
 
 def child(kind: str, setting: str, width: int, height: int, frames: int) -> dict:
     """Median seconds and page faults per frame of `frames` frames after three untimed ones, and
-    a digest of the last frame's pixels (rows bottom first for the floor, top first for the renderer)."""
+    a digest of the last frame's pixels (rows bottom first for the floor, top first for the
+    renderer)."""
     if setting == "kept":
         from renderer.heap import keep_freed_memory
 
@@ -50,7 +53,10 @@ def child(kind: str, setting: str, width: int, height: int, frames: int) -> dict
         from renderer.pipeline import Renderer
 
         target = Renderer(width, height)
-        frame = lambda: target.render(scene).color      # noqa: E731
+        if kind == "renderer":
+            frame = lambda: target.render(scene).color      # noqa: E731
+        else:
+            frame = lambda: target.render(scene) and None   # noqa: E731
     try:
         for _ in range(3):
             frame()
@@ -60,6 +66,8 @@ def child(kind: str, setting: str, width: int, height: int, frames: int) -> dict
             image = frame()
             times.append(time.perf_counter() - start)
         faults = (_faults() - start_faults) / frames
+        if image is None:                                   # dropped: one more frame, kept
+            image = target.render(scene).color
         digest = hashlib.blake2b(image.tobytes(), digest_size=16).hexdigest()
     finally:
         target.close()
@@ -75,7 +83,7 @@ def heap(bench) -> str:
     for round_ in range(config.heap_rounds):
         shift = round_ % len(cases)
         for kind, setting, (width, height) in cases[shift:] + cases[:shift]:
-            argv = [sys.executable, "-m", "benchmarks.heap", kind, setting, str(width), str(height),
+            argv = [sys.executable, "-m", "benchmarks.heap", *kind.split(), setting, str(width), str(height),
                     str(config.heap_frames)]
             out = subprocess.run(argv, cwd=REPO, check=True, capture_output=True, text=True).stdout
             runs[(kind, setting, (width, height))].append(json.loads(out.splitlines()[-1]))
@@ -92,21 +100,23 @@ def heap(bench) -> str:
         rows.append([kind, f"{width}x{height}", setting, f(ms), f"{faults:,.0f}"])
     bench.results["heap"] = {"rows": results, "same_images": same}
     by = {(r["kind"], r["setting"], r["size"]): r["ms"] for r in results}
-    gains = ", ".join(f"the {kind} at {size} {by[(kind, 'kept', size)] / by[(kind, 'default', size)]:.2f}"
+    gains = "; ".join(f"{kind} at {size}: {by[(kind, 'kept', size)] / by[(kind, 'default', size)]:.2f}"
                       for size in dict.fromkeys(r["size"] for r in results) for kind in KINDS)
     return f"""Frames of the default teapot, the same Scene every frame, each run a fresh process: three
 untimed frames, then the median of {config.heap_frames}; medians over {config.heap_rounds} alternating rounds of
-every run. "default": glibc's malloc as it comes; "kept": `renderer.heap.keep_freed_memory()` first
+every run. The floor reads into one preallocated array; "renderer" holds the last Frame while the
+next one renders (`frame = r.render(scene)` in a loop), "renderer, frames dropped" lets each go at
+once (`r.render(scene)`): where the frames' arrays lie decides what glibc hands back. "default": glibc's malloc as it comes; "kept": `renderer.heap.keep_freed_memory()` first
 (mmap threshold {MMAP_THRESHOLD >> 20} MiB, trim threshold {TRIM_THRESHOLD >> 20} MiB), as the `renderer` command, renderer.batch's
 worker processes and this benchmark's own process do. Page faults are the process's minor faults
 per timed frame (getrusage).
 
 {table(["program", "size", "malloc", "ms / frame", "page faults / frame"], rows)}
 
-Kept over default, ms per frame: {gains}. The last frame's pixels were {"byte-identical" if same else "NOT the same"}
-in every run of a program and size, with either setting."""
+Kept over default, ms per frame: {gains}. The last frame's pixels were
+{"byte-identical" if same else "NOT the same"} in every run of a program and size, with either setting."""
 
 
 if __name__ == "__main__":
-    kind, setting, width, height, frames = sys.argv[1:6]
-    print(json.dumps(child(kind, setting, int(width), int(height), int(frames))))
+    *kind, setting, width, height, frames = sys.argv[1:]
+    print(json.dumps(child(" ".join(kind), setting, int(width), int(height), int(frames))))

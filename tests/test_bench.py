@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks import run
+from benchmarks import heap, run
 from benchmarks.floor import Floor
 from benchmarks.frames import image_difference
 from benchmarks.recursive import tessellate_recursive
@@ -218,18 +218,19 @@ def test_cold_start_and_matrices_tables(smoke_run):
 
 
 def test_the_heap_section_compares_both_settings_in_fresh_processes(smoke_run):
-    """Each program and size once with glibc's defaults and once with freed memory kept; kept
-    leaves no page fault per frame, and the pixels are the same either way."""
+    """Each program (the floor, the renderer holding or dropping its frames) and size once with
+    glibc's defaults and once with freed memory kept; kept leaves next to no page fault per frame,
+    and the pixels are the same either way."""
     _, text, _, _ = smoke_run
     assert run.KEPT_NOTE in text
     rows = _body_rows(text)["The heap"]
     seen = {(row[0], row[1], row[2]): row for row in rows}
-    assert {(k, s) for k, _, s in seen} == {(k, s) for k in ("floor", "renderer") for s in ("default", "kept")}
+    assert {(k, s) for k, _, s in seen} == {(k, s) for k in heap.KINDS for s in ("default", "kept")}
     for (kind, size, setting), row in seen.items():
         assert float(row[3]) > 0, row
         if setting == "kept":
             assert float(row[4].replace(",", "")) < 20, row      # none but the odd Python object
-    assert "The last frame's pixels were byte-identical" in text
+    assert "The last frame's pixels were\nbyte-identical in every run" in text
 
 
 def test_a_missing_output_directory_is_one_line_and_exit_2(tmp_path, capsys):
