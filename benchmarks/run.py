@@ -39,7 +39,7 @@ class Config:
     warm_samples: tuple = (1, 4)
     cold_repeats: int = 15
     heap_frames: int = 30                 # the heap section: timed frames per process...
-    heap_rounds: int = 3                  # ...and alternating rounds of its processes
+    heap_rounds: int = 5                  # ...and alternating rounds of its processes (each a fresh one)
     tess_repeats: int = 9
     tess_size: tuple = (1920, 1080)
     n_values: tuple = (2, 4, 8, 16, 32, 64)
