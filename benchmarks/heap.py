@@ -53,10 +53,10 @@ def child(kind: str, setting: str, width: int, height: int, frames: int) -> dict
         from renderer.pipeline import Renderer
 
         target = Renderer(width, height)
-        if kind == "renderer":
-            frame = lambda: target.render(scene).color      # noqa: E731
-        else:
-            frame = lambda: target.render(scene) and None   # noqa: E731
+
+        def frame():
+            held = target.render(scene)
+            return held.color if kind == "renderer" else None    # else the Frame goes at once
     try:
         for _ in range(3):
             frame()
@@ -106,10 +106,11 @@ def heap(bench) -> str:
 untimed frames, then the median of {config.heap_frames}; medians over {config.heap_rounds} alternating rounds of
 every run. The floor reads into one preallocated array; "renderer" holds the last Frame while the
 next one renders (`frame = r.render(scene)` in a loop), "renderer, frames dropped" lets each go at
-once (`r.render(scene)`): where the frames' arrays lie decides what glibc hands back. "default": glibc's malloc as it comes; "kept": `renderer.heap.keep_freed_memory()` first
-(mmap threshold {MMAP_THRESHOLD >> 20} MiB, trim threshold {TRIM_THRESHOLD >> 20} MiB), as the `renderer` command, renderer.batch's
-worker processes and this benchmark's own process do. Page faults are the process's minor faults
-per timed frame (getrusage).
+once (`r.render(scene)`): where the frames' arrays lie decides what glibc hands back.
+"default": glibc's malloc as it comes; "kept": `renderer.heap.keep_freed_memory()` first (mmap
+threshold {MMAP_THRESHOLD >> 20} MiB, trim threshold {TRIM_THRESHOLD >> 20} MiB), as the `renderer` command, renderer.batch's worker
+processes and this benchmark's own process do. Page faults are the process's minor faults per
+timed frame (getrusage).
 
 {table(["program", "size", "malloc", "ms / frame", "page faults / frame"], rows)}
 

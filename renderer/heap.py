@@ -20,13 +20,18 @@ TRIM_THRESHOLD = 256 << 20     # free memory a heap keeps at its top before it t
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3      # mallopt's parameter numbers (malloc.h)
 
 
+def is_glibc() -> bool:
+    """Whether the C library this interpreter runs on is glibc."""
+    try:
+        return (os.confstr("CS_GNU_LIBC_VERSION") or "").startswith("glibc")
+    except (ValueError, OSError):        # no such confstr name: not glibc
+        return False
+
+
 def keep_freed_memory() -> bool:
     """Fix glibc's mmap and trim thresholds for this process (idempotent); False where the C
     library is not glibc (nothing is changed there)."""
-    try:
-        if not (os.confstr("CS_GNU_LIBC_VERSION") or "").startswith("glibc"):
-            return False
-    except (ValueError, OSError):        # no such confstr name: not glibc
+    if not is_glibc():
         return False
     import ctypes
 

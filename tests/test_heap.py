@@ -14,19 +14,12 @@ import pytest
 import renderer.__main__
 import renderer.cli
 import renderer.heap
-from renderer.heap import keep_freed_memory
+from renderer.heap import is_glibc, keep_freed_memory
 
 REPO = Path(__file__).resolve().parent.parent
 
 
-def _glibc() -> bool:
-    try:
-        return (os.confstr("CS_GNU_LIBC_VERSION") or "").startswith("glibc")
-    except (ValueError, OSError):
-        return False
-
-
-needs_glibc = pytest.mark.skipif(not _glibc(), reason="the C library is not glibc")
+needs_glibc = pytest.mark.skipif(not is_glibc(), reason="the C library is not glibc")
 
 
 @needs_glibc
@@ -37,7 +30,7 @@ def test_keeping_freed_memory_takes_on_glibc_and_may_be_repeated():
 
 
 def test_another_c_library_is_left_alone(monkeypatch):
-    """Where confstr names no glibc, nothing is called and the answer is False."""
+    """Where confstr names no glibc, nothing is called and the answers are False."""
     import ctypes
 
     def no_call(*args, **kwargs):
@@ -51,7 +44,7 @@ def test_another_c_library_is_left_alone(monkeypatch):
             return answer
 
         monkeypatch.setattr(renderer.heap.os, "confstr", confstr)
-        assert keep_freed_memory() is False
+        assert is_glibc() is False and keep_freed_memory() is False
 
 
 @needs_glibc
