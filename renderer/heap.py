@@ -24,7 +24,7 @@ def is_glibc() -> bool:
     """Whether the C library this interpreter runs on is glibc."""
     try:
         return (os.confstr("CS_GNU_LIBC_VERSION") or "").startswith("glibc")
-    except (ValueError, OSError):        # no such confstr name: not glibc
+    except (AttributeError, ValueError, OSError):     # no confstr (Windows) or no such name: not glibc
         return False
 
 

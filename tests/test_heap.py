@@ -37,7 +37,7 @@ def test_another_c_library_is_left_alone(monkeypatch):
         raise AssertionError("mallopt looked up on a C library that is not glibc")
 
     monkeypatch.setattr(ctypes, "CDLL", no_call)
-    for answer in (None, "musl libc", ValueError("unrecognized configuration name")):
+    for answer in (None, "musl libc", ValueError("unrecognized configuration name"), AttributeError("confstr")):
         def confstr(name, answer=answer):
             if isinstance(answer, Exception):
                 raise answer
