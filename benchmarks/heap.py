@@ -18,7 +18,7 @@ import numpy as np
 
 from benchmarks.cold_start import REPO
 from benchmarks.timing import f, table
-from renderer.heap import MMAP_THRESHOLD, TRIM_THRESHOLD
+from renderer.heap import MMAP_THRESHOLD, TRIM_THRESHOLD, is_glibc, keep_freed_memory
 
 # The renderer twice: holding the last Frame while the next renders (`frame = r.render(scene)` in a
 # loop) and dropping each Frame at once; where a frame's array lies decides what glibc can trim.
@@ -34,11 +34,8 @@ def child(kind: str, setting: str, width: int, height: int, frames: int) -> dict
     """Median seconds and page faults per frame of `frames` frames after three untimed ones, and
     a digest of the last frame's pixels (rows bottom first for the floor, top first for the
     renderer)."""
-    if setting == "kept":
-        from renderer.heap import keep_freed_memory
-
-        if not keep_freed_memory():
-            return {"skipped": "the C library is not glibc"}
+    if setting == "kept" and not keep_freed_memory():
+        raise SystemExit("benchmarks.heap: the C library is not glibc")
     from benchmarks.scenes import teapot_scene
 
     scene = teapot_scene()
@@ -77,6 +74,8 @@ def child(kind: str, setting: str, width: int, height: int, frames: int) -> dict
 def heap(bench) -> str:
     if bench.machine["backend"] != "egl":
         return f"Not measured: the floor uses EGL and this run's backend is {bench.machine['backend']}."
+    if not is_glibc():
+        return "Not measured: the C library is not glibc."
     config = bench.config
     cases = [(kind, setting, size) for size in config.warm_sizes for kind in KINDS for setting in SETTINGS]
     runs: dict[tuple, list[dict]] = {case: [] for case in cases}
@@ -87,8 +86,6 @@ def heap(bench) -> str:
                     str(config.heap_frames)]
             out = subprocess.run(argv, cwd=REPO, check=True, capture_output=True, text=True).stdout
             runs[(kind, setting, (width, height))].append(json.loads(out.splitlines()[-1]))
-    if any("skipped" in run for results in runs.values() for run in results):
-        return "Not measured: the C library is not glibc."
     # A setting of the allocator changes no pixel: one image per program and size.
     same = all(len({run["digest"] for setting in SETTINGS for run in runs[(kind, setting, size)]}) == 1
                for kind in KINDS for size in config.warm_sizes)
