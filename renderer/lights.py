@@ -86,11 +86,22 @@ def _camera_free_part(light, kind: LightKind) -> tuple:
     """(ambient, diffuse, specular, attenuation, cos_cutoff, exponent) of a scene light, the
     arrays read-only and the same objects for the same numbers (their bits: -0.0 is not 0.0),
     so that a new camera builds none of them and the GPU backend knows them again."""
+    found = _FREE_PARTS.get(id(light))
+    if found is not None and found[0] is light:  # the scene's own Light again (frozen: the same numbers)
+        return found[1]
     attenuation = light.attenuation if "attenuation" in kind.fields else NO_ATTENUATION
     cutoff = (light.cutoff,) if "cutoff" in kind.fields else ()
     exponent = (light.exponent,) if "exponent" in kind.fields else ()
     numbers = (*light.ambient, *light.diffuse, *light.specular, *attenuation, *cutoff, *exponent)
-    return _camera_free_of(_Numbers(kind.number, struct.pack(f"{len(numbers)}d", *numbers), numbers))
+    part = _camera_free_of(_Numbers(kind.number, struct.pack(f"{len(numbers)}d", *numbers), numbers))
+    if len(_FREE_PARTS) >= 64:
+        _FREE_PARTS.clear()
+    _FREE_PARTS[id(light)] = (light, part)      # the entry holds the Light, so its id stays its own
+    return part
+
+
+# id(Light) -> (the Light, its _camera_free_part): a new camera over the same scene's lights.
+_FREE_PARTS: dict[int, tuple] = {}
 
 
 class _Numbers:
@@ -147,8 +158,21 @@ LIGHT_UNIFORMS = (
 
 def light_uniforms(lights: tuple[EyeLight, ...], wanted: frozenset | None = None) -> list[tuple[str, bytes]]:
     """(uniform name, bytes) of every per-light array, float32 or int32, in light order; only
-    the names in `wanted` when given (those a program has)."""
+    the names in `wanted` when given (those a program has). Packed by struct from Python
+    numbers: the same bytes as NumPy's float32 and int32 arrays, without a NumPy call per array
+    (a new camera's frame converts the eye-space positions and axes)."""
     if not lights:
         return []
-    return [(name, np.asarray([getattr(light, field) for light in lights], dtype=dtype).tobytes())
-            for name, dtype, field in LIGHT_UNIFORMS if wanted is None or name in wanted]
+    uniforms = []
+    for name, dtype, field in LIGHT_UNIFORMS:
+        if wanted is None or name in wanted:
+            values = [getattr(light, field) for light in lights]
+            if isinstance(values[0], np.ndarray):
+                values = [x for array in values for x in array.tolist()]
+            elif not isinstance(values[0], (int, float)):        # a sequence given by hand
+                values = [float(x) for value in values for x in value]
+            uniforms.append((name, struct.pack(f"{len(values)}{_STRUCT_CODES[dtype]}", *values)))
+    return uniforms
+
+
+_STRUCT_CODES = {"f4": "f", "i4": "i"}

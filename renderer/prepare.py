@@ -13,6 +13,7 @@ import struct
 from collections import OrderedDict
 from dataclasses import dataclass, fields
 from functools import cached_property, lru_cache
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -121,11 +122,14 @@ def unit_normal_matrix(model_view: np.ndarray) -> np.ndarray:
     return _power_of_two_scaled(transforms.normal_matrix(model_view))
 
 
-def _power_of_two_scaled(matrix: np.ndarray) -> np.ndarray:
-    largest = float(np.abs(matrix).max())
+def _power_of_two_scaled(matrix: np.ndarray, largest: float | None = None) -> np.ndarray:
+    """largest: max |entry| of a finite matrix, if known."""
+    if largest is None:
+        largest = float(np.abs(matrix).max())
     if not 0.0 < largest < math.inf:             # zero, inf or NaN: as NumPy computes it
         return matrix * np.exp2(-np.round(np.log2(largest)))
-    return matrix * 2.0 ** -round(math.log2(largest))
+    exponent = round(math.log2(largest))
+    return matrix * 2.0 ** -exponent if exponent else matrix     # times 1.0 changes no bit
 
 
 def eye_material(material, texture=None) -> EyeMaterial:
@@ -344,21 +348,26 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         raise                             # the projection's float32 check names its field itself
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
-    lights = tuple(eye_light(light, view) for light in scene.lights)
-    if lights and not max(abs(x) for light in lights for x in light.position.tolist()) <= _FLOAT32_MAX:
+    lights = tuple([eye_light(light, view) for light in scene.lights])
+    positions = [light.position.tolist() for light in lights]
+    if not all(_within_float32(position) for position in positions):
         for index, light in enumerate(lights):
             _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
-    light_reach = [math.hypot(*light.position) for light in lights if light.kind != LIGHT_DIRECTIONAL]
+    light_reach = [math.hypot(*position) for position, light in zip(positions, lights)
+                   if light.kind != LIGHT_DIRECTIONAL]
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, (obj, planned) in enumerate(zip(scene.objects, plan, strict=True)):
         field = f"objects[{index}]"
         model_view = view @ planned.model
-        model_view_largest = float(np.abs(model_view).max())       # NaN if one entry is NaN
-        if planned.regular and model_view_largest < math.inf:
+        # The checks of a new camera's matrices read Python floats: each kind of NumPy call costs
+        # tens of us the first time after a frame's wait, a float comparison does not.
+        mv = model_view.ravel().tolist()
+        if planned.regular and all(map(math.isfinite, mv)):
             # The view's rotation keeps the singular values and the sign of the determinant, so
             # the model's own (cached) stand for the product's: no SVD or det per frame.
-            normal_matrix = _power_of_two_scaled(np.linalg.inv(model_view[:3, :3]).T)
+            inverse = transforms.inverse_regular(model_view[:3, :3])
+            normal_matrix = _power_of_two_scaled(inverse.T, max(map(abs, chain.from_iterable(inverse.tolist()))))
             mirrored = planned.mirrored
         else:
             try:
@@ -368,11 +377,13 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             mirrored = bool(np.linalg.det(model_view[:3, :3]) < 0.0)
         object_shading = planned.shading
         mvp = projection @ model_view
-        if not max(model_view_largest, _largest(normal_matrix, mvp)) <= _FLOAT32_MAX:  # NaN: the checks tell
+        if not (_within_float32(mv) and _within_float32(chain.from_iterable(normal_matrix.tolist()))
+                and _within_float32(mvp.ravel().tolist())):
             for what, matrix in (("the model-view matrix", model_view), ("the normal matrix", normal_matrix),
                                  ("the model-view-projection matrix", mvp)):
                 _check_float32(field, what, matrix, "check scale and translate")
-        _check_float32_scale(field, "the model-view matrix", model_view[:3, :3], "check scale")
+        if max(map(abs, (*mv[0:3], *mv[4:7], *mv[8:11]))) < _FLOAT32_TINY:      # (with a NaN: it decides)
+            _check_float32_scale(field, "the model-view matrix", model_view[:3, :3], "check scale")
         mesh, corners = planned.mesh, planned.corners
         if mesh is None:                  # Bezier: tessellated for this camera
             mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z, cull)
@@ -383,12 +394,15 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             corners = _corners(mesh, cache)
         eye_corners = corners @ model_view[:, :3].T + model_view[:, 3]
         clip_corners = corners @ mvp[:, :3].T + mvp[:, 3]
-        eye_largest = float(np.abs(eye_corners).max())
-        if not max(eye_largest, _largest(clip_corners)) <= _FLOAT32_MAX:
+        eye_list, clip_list = eye_corners.tolist(), clip_corners.tolist()
+        if _within_float32(chain.from_iterable(eye_list)) and _within_float32(chain.from_iterable(clip_list)):
+            eye_largest = max(map(abs, chain.from_iterable(eye_list)))
+        else:
+            eye_largest = float(np.abs(eye_corners).max())         # NaN if one entry is NaN
             for space, extent in (("eye", eye_corners), ("clip", clip_corners)):
                 _check_float32(field, f"the mesh's {space}-space extent", extent,
                                "check scale, translate and the size of the mesh")
-        if mesh.triangle_count == 0 or (cull and box_outside_clip(clip_corners.tolist(), camera.reverse_z)):
+        if mesh.triangle_count == 0 or (cull and box_outside_clip(clip_list, camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
         limits.check_triangles(field, triangles, "triangles in the frame up to this object")
@@ -454,9 +468,9 @@ def _bits(values) -> bytes:
     return struct.pack(f"{len(values)}d", *values)
 
 
-def _largest(*arrays: np.ndarray) -> float:
-    """The largest |entry| of the arrays (NaN if one holds a NaN)."""
-    return max(float(np.abs(array).max()) for array in arrays)
+def _within_float32(values) -> bool:
+    """Every |value| at most float32's largest (False for a NaN): floats, compared in C."""
+    return all(map(_FLOAT32_MAX.__ge__, map(abs, values)))
 
 
 class _Keyed:
@@ -525,9 +539,22 @@ def _projection_of(lens: _Keyed, width: int, height: int) -> np.ndarray:
 def _projection(camera, width: int, height: int) -> np.ndarray:
     """projection_matrix of the camera at this size, cached by the exact values of its lens fields
     (a new eye keeps the projection; an error is raised anew each time, lru_cache keeps results only)."""
+    global _last_lens
     values = _lens_values(camera)
+    last = _last_lens                    # one tuple, replaced whole: safe between threads
+    # The last lens again (an orbit): equal values, the zeros of the same sign (-0.0 == 0.0).
+    if last[0] == values and last[1] == (width, height) and all(
+            math.copysign(1.0, values[i]) == sign for i, sign in last[2]):
+        return last[3]
     key = tuple((v, math.copysign(1.0, v)) if type(v) is float else v for v in values)
-    return _projection_of(_Keyed(key, camera), width, height)
+    projection = _projection_of(_Keyed(key, camera), width, height)
+    _last_lens = (values, (width, height), tuple((i, math.copysign(1.0, v)) for i, v in enumerate(values)
+                                                 if isinstance(v, (int, float)) and v == 0), projection)
+    return projection
+
+
+# (lens values, size, ((index, sign) of each zero), projection) of the last _projection.
+_last_lens: tuple = (None, None, (), None)
 
 
 @lru_cache(maxsize=256)

@@ -470,6 +470,23 @@ def normal_matrix(model_view) -> np.ndarray:
     return np.linalg.inv(a).T
 
 
+try:
+    # The gufunc np.linalg.inv calls after its checks and error state: the same LAPACK routine,
+    # so the same bits (tests/test_frame_caches.py checks), at a third of its cost after a frame's
+    # wait. Private to NumPy, so the public function stands in where it is missing.
+    from numpy.linalg import _umath_linalg as _linalg_gufuncs
+except ImportError:                                  # pragma: no cover - a NumPy without it
+    _linalg_gufuncs = None
+
+
+def inverse_regular(a: np.ndarray) -> np.ndarray:
+    """np.linalg.inv of a float64 square matrix known to be far from singular (a per-frame
+    normal matrix): nothing to check, so the gufunc alone."""
+    if _linalg_gufuncs is None:
+        return np.linalg.inv(a)
+    return _linalg_gufuncs.inv(a, signature="d->d")
+
+
 def clip_to_window(clip, width: int, height: int) -> np.ndarray:
     """(..., 2) window x, y from (..., 4) clip coordinates with w > 0: GL's viewport transform of
     a width x height viewport at the origin (origin bottom-left, pixel i spans [i, i + 1]).
@@ -481,13 +498,15 @@ def clip_to_window(clip, width: int, height: int) -> np.ndarray:
 
 def to_gl_each(matrices: list) -> list[bytes]:
     """[to_gl(m) for m in matrices], the same bytes, in one range test and one float32
-    conversion (a new camera uploads three or four matrices per draw)."""
+    conversion (a new camera uploads three or four matrices per draw). Python floats and
+    struct's float32 (C's double -> float cast, as NumPy's astype): each kind of NumPy call
+    costs tens of us the first time after a frame's wait."""
     if not matrices:
         return []
     if all(type(m) is np.ndarray and m.dtype == np.float64 and m.shape in ((4, 4), (3, 3)) for m in matrices):
-        columns = np.concatenate([m.T.ravel() for m in matrices])     # column-major, as to_gl's
-        if float(np.abs(columns).max()) <= _FLOAT32_MAX:
-            data, start, each = columns.astype(np.float32).tobytes(), 0, []
+        columns = [value for m in matrices for column in m.T.tolist() for value in column]   # column-major
+        if all(map(_FLOAT32_MAX.__ge__, map(abs, columns))):       # False for a NaN
+            data, start, each = struct.pack(f"{len(columns)}f", *columns), 0, []
             for m in matrices:
                 each.append(data[start:start + 4 * m.size])
                 start += 4 * m.size

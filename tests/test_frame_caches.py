@@ -12,7 +12,7 @@ import re
 import numpy as np
 import pytest
 
-from renderer import prepare, transforms
+from renderer import lights, prepare, transforms
 from renderer import Mesh
 from renderer.culling import box_outside_clip, clip_rows, outside_frustum
 from renderer.gl import uniform_values
@@ -24,8 +24,11 @@ WIDTH, HEIGHT = 96, 72
 
 
 def clear_caches() -> None:
-    for cached in (prepare._model_matrix_of, prepare._projection_of, prepare._eye_material_of):
+    for cached in (prepare._model_matrix_of, prepare._projection_of, prepare._eye_material_of,
+                   lights._camera_free_of):
         cached.cache_clear()
+    prepare._last_lens = (None, None, (), None)
+    lights._FREE_PARTS.clear()
 
 
 def orbit(scene: Scene, count: int, step_degrees: float) -> list[Scene]:
@@ -118,8 +121,8 @@ def test_errors_are_raised_again_from_a_warm_cache():
 
 
 def plain_uniforms(prepared, draw) -> list[tuple[str, bytes]]:
-    """uniform_values as it was: each value converted on its own."""
-    from renderer.lights import light_uniforms
+    """uniform_values as it was: each value converted on its own, by NumPy."""
+    from renderer.lights import LIGHT_UNIFORMS
 
     f32 = lambda values: np.asarray(values, dtype="f4").tobytes()   # noqa: E731
     m = draw.material
@@ -130,7 +133,8 @@ def plain_uniforms(prepared, draw) -> list[tuple[str, bytes]]:
              ("u_ka", f32(m.ambient)), ("u_kd", f32(m.diffuse)), ("u_ks", f32(m.specular)), ("u_ke", f32(m.emissive)),
              ("u_shininess", f32([m.shininess])), ("u_alpha", f32([m.alpha]))]
             + ([("u_texture", np.int32(0).tobytes())] if m.texture is not None else [])
-            + light_uniforms(prepared.lights))
+            + ([(name, np.asarray([getattr(light, field) for light in prepared.lights], dtype=dtype).tobytes())
+                for name, dtype, field in LIGHT_UNIFORMS] if prepared.lights else []))
 
 
 def test_uniform_bytes_equal_one_conversion_each():
@@ -308,6 +312,52 @@ def test_normal_matrix_and_mirroring_from_the_cached_model_equal_the_plain_ones(
         assert draws[0].model_view.tobytes() == model_view.tobytes()
         assert draws[0].normal_matrix.tobytes() == prepare.unit_normal_matrix(model_view).tobytes()
         assert draws[0].mirrored == bool(np.linalg.det(model_view[:3, :3]) < 0.0)
+
+
+def test_the_per_frame_inverse_is_numpys_bit_for_bit():
+    """transforms.inverse_regular (the gufunc behind np.linalg.inv, without its checks) against
+    np.linalg.inv, on random 3x3 blocks at every scale and of 4x4 matrices (strided)."""
+    rng = np.random.default_rng(41)
+    for _ in range(3000):
+        m = rng.standard_normal((4, 4)) * np.exp(rng.uniform(-60, 60))
+        for block in (m[:3, :3], np.ascontiguousarray(m[:3, :3])):
+            assert transforms.inverse_regular(block).tobytes() == np.linalg.inv(block).tobytes()
+
+
+def test_light_uniforms_are_numpys_float32_and_int32_arrays():
+    """light_uniforms packs Python numbers by struct: the bytes of NumPy's arrays, for random
+    lights of every kind at every scale (subnormal and overflowing float32 included)."""
+    rng = np.random.default_rng(42)
+    kinds = list(lights.LIGHT_KINDS.values())
+    for _ in range(300):
+        eye_lights = []
+        for _ in range(int(rng.integers(1, lights.MAX_LIGHTS + 1))):
+            vector = lambda: rng.standard_normal(3) * np.exp(rng.uniform(-110, 95, 3))  # noqa: E731
+            eye_lights.append(lights.EyeLight(
+                kind=kinds[int(rng.integers(len(kinds)))].number, position=vector(), axis=vector(),
+                ambient=rng.random(3), diffuse=rng.random(3), specular=rng.random(3), attenuation=vector(),
+                cos_cutoff=float(rng.uniform(-1, 1)), exponent=float(rng.uniform(0, 128))))
+        with np.errstate(over="ignore"):              # NumPy warns where a value overflows float32
+            expected = [(name, np.asarray([getattr(light, field) for light in eye_lights], dtype=dtype).tobytes())
+                        for name, dtype, field in lights.LIGHT_UNIFORMS]
+        assert lights.light_uniforms(tuple(eye_lights)) == expected
+        wanted = frozenset(["u_light_position", "u_light_axis"])
+        assert lights.light_uniforms(tuple(eye_lights), wanted) == [(n, d) for n, d in expected if n in wanted]
+
+
+def test_the_last_lens_is_kept_by_its_values_and_the_signs_of_its_zeros():
+    """_projection keeps the last lens: cameras that differ in their eye, in a lens value or only
+    in the sign of a zero (near = -0.0 and 0.0 of an ortho camera), in turn, at two sizes, each
+    give the projection matrix computed afresh."""
+    ortho = dict(projection="ortho", left=-2.0, right=2.0, bottom=-1.5, top=1.5, far=10.0)
+    cameras = [Camera(eye=(0.0, 0.0, 4.0)), Camera(eye=(1.0, 0.0, 4.0)), Camera(eye=(1.0, 0.0, 4.0), fovy=50.0),
+               Camera(eye=(0.0, 0.0, 4.0), near=-0.0, **ortho), Camera(eye=(0.0, 0.0, 4.0), near=0.0, **ortho),
+               Camera(eye=(0.0, 1.0, 4.0), near=0.0, **ortho), Camera(eye=(0.0, 0.0, 4.0), near=-0.0, **ortho)]
+    order = [i for i in range(len(cameras)) for _ in range(2)] + [4, 3, 4, 3, 0, 2, 0, 6, 5]
+    for i in order:
+        for width, height in ((WIDTH, HEIGHT), (HEIGHT, HEIGHT)):
+            got = prepare._projection(cameras[i], width, height)
+            assert got.tobytes() == prepare.projection_matrix(cameras[i], width, height).tobytes(), (i, width)
 
 
 
