@@ -209,16 +209,16 @@ def _look_at(e: list[float], t: list[float], up_v: list[float]) -> np.ndarray:
     if up_len == 0.0:
         raise ValueError(f"look_at: up must be nonzero, got up={_fmt_vec(np.array(up_v))}")
     u_raw = _cross3(up_hat, n)
-    if math.sqrt(_dot3(u_raw)) < _PARALLEL_TOL:
+    u, u_length = _unit3(u_raw)
+    if u_length < _PARALLEL_TOL:
         raise ValueError(
             "look_at: up is parallel to the view direction "
             f"(up={_fmt_vec(np.array(up_v))}, view={_fmt_vec(np.array(t) - np.array(e))})"
         )
-    u, _ = _unit3(u_raw)
     v = _cross3(n, u)
-    m = np.array([[*u, 0.0], [*v, 0.0], [*n, 0.0], [0.0, 0.0, 0.0, 1.0]])
-    m[:3, 3] = -(m[:3, :3] @ np.array(e))
-    return m
+    # The rotation times the eye in NumPy (its bits), negated in floats, and one array built.
+    x, y, z = (np.array([u, v, n]) @ np.array(e)).tolist()
+    return np.array([[*u, -x], [*v, -y], [*n, -z], [0.0, 0.0, 0.0, 1.0]])
 
 
 _UP_UNITS: dict[bytes, tuple] = {}       # up's bits -> _unit3(up): an orbit keeps its up
