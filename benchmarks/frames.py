@@ -188,6 +188,32 @@ def _many_views(bench, scene, size: int, faces: int) -> dict:
     return result
 
 
+def _warm_set(bench, scene, width: int, height: int, samples: int, times: dict) -> tuple:
+    """One set of the warm frames: a Renderer, the floor, the harness and the twin made anew,
+    alternating; their seconds are added to `times`. Returns the image differences (floor,
+    harness, twin) and the frame's triangles."""
+    config = bench.config
+    renderer, prepared, floor = _pair(bench, scene, width, height, samples)
+    harness = ShaderHarness(prepared, bench.backend, samples=samples)
+    # The A/A control: a second instance of the floor, the same program drawing the same
+    # triangles in its own context. Its ratio to the first is this run's noise.
+    twin = Floor(floor_spec(scene, prepared), width, height, samples)
+    try:
+        ours = renderer.render(scene).color
+        difference = image_difference(ours, floor.frame())
+        harness_difference = image_difference(ours, harness.frame())
+        # the floor's frame turned top first, as image_difference takes its first image
+        twin_difference = image_difference(floor.frame()[::-1], twin.frame())
+        rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
+        rounds = max(config.warm_set_rounds, -(-rounds // config.warm_sets))
+        for run, seconds in alternate({"ours": lambda: renderer.render(scene), "harness": harness.frame,
+                                       "floor": floor.frame, "twin": twin.frame}, rounds).items():
+            times[run] += seconds
+    finally:
+        renderer.close(), floor.close(), harness.close(), twin.close()
+    return (difference, harness_difference, twin_difference), sum(d.mesh.triangle_count for d in prepared.draws)
+
+
 def warm_frames(bench) -> str:
     """The same Scene every frame at the larger sizes, MSAA off and on."""
     config = bench.config
@@ -199,25 +225,14 @@ def warm_frames(bench) -> str:
     for samples in config.warm_samples:
         for width, height in config.warm_sizes:
             for name, scene in cases:
-                renderer, prepared, floor = _pair(bench, scene, width, height, samples)
-                harness = ShaderHarness(prepared, bench.backend, samples=samples)
-                # The A/A control: a second instance of the floor, the same program drawing the same
-                # triangles in its own context. Its ratio to the first is this run's noise.
-                twin = Floor(floor_spec(scene, prepared), width, height, samples)
-                try:
-                    ours = renderer.render(scene).color
-                    difference = image_difference(ours, floor.frame())
-                    harness_difference = image_difference(ours, harness.frame())
-                    # the floor's frame turned top first, as image_difference takes its first image
-                    twin_difference = image_difference(floor.frame()[::-1], twin.frame())
-                    rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
-                    times = alternate({"ours": lambda: renderer.render(scene), "harness": harness.frame,
-                                       "floor": floor.frame, "twin": twin.frame}, rounds)
-                finally:
-                    renderer.close(), floor.close(), harness.close(), twin.close()
-                triangles = sum(d.mesh.triangle_count for d in prepared.draws)
-                results.append(_result(name, f"{width}x{height}", triangles, median_ms(times["ours"]),
-                                       median_ms(times["floor"]), difference, rounds, samples=samples,
+                times = {"ours": [], "harness": [], "floor": [], "twin": []}
+                # Each set in contexts of its own: two instances of one program came out up to a few
+                # percent apart in one alternation, and in another order in the next set.
+                sets = [_warm_set(bench, scene, width, height, samples, times) for _ in range(config.warm_sets)]
+                difference, harness_difference, twin_difference = (
+                    tuple(max(one[k][i] for one, _ in sets) for i in range(2)) for k in range(3))
+                results.append(_result(name, f"{width}x{height}", sets[0][1], median_ms(times["ours"]),
+                                       median_ms(times["floor"]), difference, len(times["ours"]), samples=samples,
                                        harness_ms=median_ms(times["harness"]), harness_diff=harness_difference[0],
                                        twin_ms=median_ms(times["twin"]), twin_diff=twin_difference[0]))
     bench.results["warm_frames"] = results
@@ -234,9 +249,14 @@ def warm_frames(bench) -> str:
     noise += (f" The floor's twin (the A/A control) differed from the floor by {100 * np.median(spread):.1f}% in the "
               f"median row and by up to {100 * max(spread):.1f}%: differences of that size between any two columns "
               f"are this run's noise.")
+    sets = (f"medians over {config.warm_sets} sets, each made anew (the renderer, the floor and the two below, "
+            f"each in a context of its own), the four runs alternating within a set (rounds: all the sets' "
+            f"together); two instances of one program came out a few percent apart in one set and in another "
+            f"order in the next, so the sets share that out" if config.warm_sets > 1
+            else "medians, the runs alternating")
     return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
-(rows bottom first), MSAA resolve included where samples = 4; medians, the runs alternating. To
+(rows bottom first), MSAA resolve included where samples = 4; {sets}. To
 tell the renderer's frame loop from its shaders, a third column runs the renderer's own shader
 variant and uniform values in a bare harness (benchmarks/harness.py: clear, draw, read, nothing
 else): renderer minus harness is the frame loop's cost, harness against floor the shaders'. A

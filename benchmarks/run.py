@@ -37,6 +37,8 @@ class Config:
     warm_sizes: tuple = ((640, 480), (1920, 1080))
     warm_spheres: tuple = (5, 7)          # 20,480 and 327,680 triangles
     warm_samples: tuple = (1, 4)
+    warm_sets: int = 3                    # the warm frames: sets of fresh contexts per row...
+    warm_set_rounds: int = 7              # ...of at least this many rounds each
     cold_repeats: int = 15
     heap_frames: int = 30                 # the heap section: timed frames per process...
     heap_rounds: int = 5                  # ...and alternating rounds of its processes (each a fresh one)
@@ -62,15 +64,15 @@ class Config:
 CONFIGS = {
     "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
-                    warm_sizes=((640, 480),), warm_spheres=(5,), cold_repeats=3, heap_frames=10, heap_rounds=1,
-                    tess_repeats=3,
+                    warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, cold_repeats=3, heap_frames=10,
+                    heap_rounds=1, tess_repeats=3,
                     tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003), recursive_depths=(3, 5),
                     shading_size=(640, 480), cameras=20, skip_size=(640, 480), cache_rounds=3, backface_sphere=5,
                     tolerances_px=(0.5,), batch_views=40, batch_rounds=1),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
     "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
-                    warm_sizes=((96, 72),), warm_spheres=(2,), cold_repeats=1, heap_frames=2, heap_rounds=1,
-                    tess_repeats=1, tess_size=(96, 72),
+                    warm_sizes=((96, 72),), warm_spheres=(2,), warm_sets=2, warm_set_rounds=1, cold_repeats=1,
+                    heap_frames=2, heap_rounds=1, tess_repeats=1, tess_size=(96, 72),
                     n_values=(2, 4), tolerances=(0.03,), recursive_depths=(2,), shading_size=(96, 72),
                     reference_n=8, cameras=4, skip_size=(96, 72), cache_rounds=1, row_spheres=8,
                     backface_sphere=2, tolerances_px=(2.0,), batch_views=4, batch_size=32, batch_rounds=1,
