@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from . import bezier, geometry, limits, tessellate
-from .culling import visible_patches
+from .culling import box_corners, box_inside_clip, visible_patches
 from .errors import SceneError
 from .mesh import Mesh
 
@@ -56,6 +56,13 @@ def _subset(mesh: Mesh, tessellated, visible: np.ndarray) -> Mesh:
     return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3).astype(np.uint32))
 
 
+def _box_of(patches: np.ndarray) -> tuple[np.ndarray, list[float]]:
+    """The control points' box: its 8 corners (read-only) and largest |coordinate| per axis."""
+    points = patches.reshape(-1, 3)
+    bounds = np.stack([points.min(axis=0), points.max(axis=0)])
+    return _read_only(box_corners(bounds)), np.abs(bounds).max(axis=0).tolist()
+
+
 def _read_only(array: np.ndarray) -> np.ndarray:
     array.flags.writeable = False            # shared through the cache: no frame may change it
     return array
@@ -80,10 +87,15 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
     """The tessellated Mesh of a Bezier object's visible patches (float32 positions, analytic
     normals), or None when no patch is in view; cull=False keeps every patch."""
     patches, digest = _patches(obj, field, cache)
-    visible = (visible_patches(patches, projection @ model_view, reverse_z) if cull
-               else np.ones(len(patches), dtype=bool))
-    if not visible.any():
-        return None
+    visible = None                          # every patch
+    if cull:
+        mvp = projection @ model_view
+        corners, extent = cache.get(("patch box", digest), lambda: _box_of(patches))
+        # A box of the control points well inside the view needs no test of each patch.
+        if not box_inside_clip((corners @ mvp[:, :3].T + mvp[:, 3]).tolist(), extent, mvp.tolist(), reverse_z):
+            visible = visible_patches(patches, mvp, reverse_z)
+            if not visible.any():
+                return None
     option = ("subdivisions" if obj.subdivisions is not None else
               "tolerance" if obj.tolerance is not None else "tolerance_px")
     try:
@@ -116,6 +128,6 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
 
     key = ("bezier", digest, grid.tobytes())
     tessellated, whole = cache.get(key, build)
-    if visible.all():
+    if visible is None or visible.all():
         return whole
     return cache.get(key + (np.packbits(visible).tobytes(),), lambda: _subset(whole, tessellated, visible))

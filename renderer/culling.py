@@ -2,6 +2,8 @@
 the view volume. Used by the pipeline for objects and by the Bezier objects for patches."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -44,6 +46,34 @@ def box_outside_clip(clip_corners: list, reverse_z: bool) -> bool:
     return (all(x > w for x, _, _, w in clip_corners) or all(x < -w for x, _, _, w in clip_corners)
             or all(y > w for _, y, _, w in clip_corners) or all(y < -w for _, y, _, w in clip_corners)
             or all(z > w for _, _, z, w in clip_corners) or all(z < z_low * w for _, _, z, w in clip_corners))
+
+
+# Rounding allowance of a clip coordinate, per unit of the sum of its terms' magnitudes: a
+# 3-term dot plus a constant in float64 is off by at most about 4 ulps of that sum, with or
+# without FMA; 32 leaves room for the allowance's own arithmetic.
+_CLIP_ROUNDING = 32 * 2.0 ** -52
+
+
+def box_inside_clip(clip_corners: list, extent: list, mvp_rows: list, reverse_z: bool) -> bool:
+    """Whether every point of a box lies inside the clip volume with room for rounding: then
+    outside_frustum is False for any set of points in the box, however each point's clip
+    coordinates round (a Bezier object in view skips the test of its patches). clip_corners: the
+    box's 8 corners in clip space as floats, [[x, y, z, w], ...]; extent: the largest |coordinate|
+    of the box per axis; mvp_rows: the matrix as floats. Conservative: a box touching a plane (or
+    NaN, inf) is not inside.
+
+    Each plane is a(q) <= 0 (x - w, -x - w, y - w, -y - w, z - w, z_low w - z), linear in q, so
+    its largest value over the box is at a corner; a point's computed a and the corners' are
+    each within E of the exact ones, E the rounding allowance of the rows involved; so
+    a(corner) + 2 E <= 0 at every corner keeps every point's computed a <= 0."""
+    x_err, y_err, z_err, w_err = (_CLIP_ROUNDING * (abs(r0) * extent[0] + abs(r1) * extent[1]
+                                                    + abs(r2) * extent[2] + abs(r3))
+                                  for r0, r1, r2, r3 in mvp_rows)
+    x_room, y_room = 2.0 * (x_err + w_err), 2.0 * (y_err + w_err)
+    far_room = 2.0 * (z_err + w_err)
+    z_low, near_room = (0.0, 2.0 * z_err) if reverse_z else (-1.0, far_room)
+    return all(abs(x) + x_room <= w < math.inf and abs(y) + y_room <= w and z + far_room <= w
+               and z_low * w + near_room <= z for x, y, z, w in clip_corners)
 
 
 _CORNER_IS_MIN = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)]) == 0

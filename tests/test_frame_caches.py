@@ -14,7 +14,7 @@ import pytest
 
 from renderer import lights, prepare, transforms
 from renderer import Mesh
-from renderer.culling import box_outside_clip, clip_rows, outside_frustum
+from renderer.culling import box_corners, box_inside_clip, box_outside_clip, clip_rows, outside_frustum
 from renderer.gl import uniform_values
 from renderer.prepare import MeshCache, prepare_frame
 from renderer.resources import scenes_dir
@@ -530,6 +530,72 @@ def test_box_culling_in_floats_matches_the_array_test():
             clip = points @ mvp[:, :3].T + mvp[:, 3]
             for reverse_z in (False, True):
                 assert box_outside_clip(clip.tolist(), reverse_z) == bool(outside_frustum(points, mvp, reverse_z))
+
+
+def test_a_box_inside_the_view_holds_no_point_set_outside_it():
+    """box_inside_clip (a Bezier object's patches skip their test) is sound: where it holds, no
+    set of points in the box, corners and faces included, is outside one plane by outside_frustum;
+    for random matrices (perspective-like and affine), boxes at every scale and both depth
+    ranges. Boxes just inside a plane by less than rounding are not taken to be inside, and both
+    answers occur."""
+    rng = np.random.default_rng(43)
+    answers = set()
+    for k in range(4000):
+        scale = np.exp(rng.uniform(-20, 20))
+        low = rng.standard_normal(3) * scale
+        bounds = np.stack([low, low + rng.uniform(0.01, 2, 3) * scale])
+        corners = box_corners(bounds)
+        mvp = rng.standard_normal((4, 4)) / scale
+        mvp[3] = [0.0, 0.0, 0.0, 1.0] if k % 2 else mvp[3]          # affine (ortho-like) or projective
+        if k % 3 == 0:                                                 # move the box near the view's centre
+            mvp[:3, 3] -= (corners @ mvp[:3, :3].T).mean(axis=0)
+            mvp[3, 3] += 1.5 * np.abs(corners @ mvp[:3, :3].T).max() + abs(float((corners @ mvp[3, :3]).min()))
+        # the corners, the face centres and random points of the box, in sets of 16 (a patch's size)
+        t = rng.random((14 * 16, 3))
+        t[:8 * 16:16] = corners - bounds[0]
+        t[:8 * 16:16] /= bounds[1] - bounds[0]
+        points = bounds[0] + t * (bounds[1] - bounds[0])
+        extent = np.abs(bounds).max(axis=0).tolist()
+        for reverse_z in (False, True):
+            clip = (corners @ mvp[:, :3].T + mvp[:, 3]).tolist()
+            inside = box_inside_clip(clip, extent, mvp.tolist(), reverse_z)
+            answers.add(inside)
+            if inside:
+                assert not outside_frustum(points.reshape(-1, 16, 3), mvp, reverse_z).any()
+                assert not outside_frustum(corners[:, None, :], mvp, reverse_z).any()
+    assert answers == {True, False}
+    # A box touching the x plane to within rounding is not inside; well within, it is.
+    corners = box_corners(np.array([[-1.0, -0.5, -0.5], [1.0, 0.5, 0.5]]))
+    for margin, expected in ((0.0, False), (1e-15, False), (1e-6, True)):
+        mvp = np.diag([1.0 - margin, 1.0, 1.0, 1.0])
+        clip = (corners @ mvp[:, :3].T + mvp[:, 3]).tolist()
+        assert box_inside_clip(clip, [1.0, 0.5, 0.5], mvp.tolist(), False) is expected
+
+
+def test_a_bezier_object_well_in_view_is_the_mesh_of_every_patch_test(monkeypatch):
+    """bezier_mesh with the box test (patches in view untested) gives the mesh it gives with the
+    patch test alone, for cameras around the teapot, near and far, in, partly in and out of view."""
+    from renderer import bezier_objects
+
+    obj = load_scene(scenes_dir() / "teapot.toml").objects[0]
+    box_test = bezier_objects.box_inside_clip
+    answers = []
+    rng = np.random.default_rng(44)
+    for _ in range(80):
+        camera = Camera(eye=tuple(float(v) for v in rng.standard_normal(3) * rng.uniform(3, 40)),
+                        target=tuple(float(v) for v in rng.standard_normal(3) * 2), fovy=float(rng.uniform(10, 90)))
+        model_view = transforms.look_at(camera.eye, camera.target, camera.up) @ prepare.model_matrix(obj)
+        projection = prepare.projection_matrix(camera, WIDTH, HEIGHT)
+        meshes = []
+        for test in (lambda *a: answers.append(box_test(*a)) or answers[-1], lambda *a: False):
+            monkeypatch.setattr(bezier_objects, "box_inside_clip", test)
+            meshes.append(bezier_objects.bezier_mesh(obj, "objects[0]", MeshCache(), model_view, projection,
+                                                     WIDTH, HEIGHT))
+        got, expected = meshes
+        assert (got is None) == (expected is None)
+        if got is not None:
+            assert got.key == expected.key and got.indices.tobytes() == expected.indices.tobytes()
+    assert True in answers and False in answers
 
 
 def test_smallest_pixel_tolerance_is_the_minimum_of_the_patches_bit_for_bit():
