@@ -4,10 +4,17 @@ and the overhead per frame in microseconds, alternating in one process.
 """
 from __future__ import annotations
 
+import dataclasses
+import json
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
+from benchmarks.cold_start import REPO
 from benchmarks.floor import Floor
 from benchmarks.harness import ShaderHarness
 from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, orbit_eyes, teapot_scene, with_eye
@@ -54,9 +61,9 @@ def _backend_ms(renderer, pairs: list) -> tuple[float, float]:
     return median_ms(new) - median_ms(twin), median_ms(new) - median_ms(repeat)
 
 
-def small_viewport(bench) -> str:
-    """64x64: a 5,120-triangle icosphere and the default teapot, the same Scene every frame and
-    a new Scene (a new camera) every frame."""
+def small_viewport_runs(bench) -> list[dict]:
+    """One process's measurement of the small viewports (64x64): a 5,120-triangle icosphere and
+    the default teapot, the same Scene every frame and a new Scene (a new camera) every frame."""
     from renderer.prepare import prepare_frame
 
     config = bench.config
@@ -102,33 +109,72 @@ def small_viewport(bench) -> str:
                                    difference, rounds, prepare_ms=prepare_ms, uploads_ms=uploads_ms,
                                    backend_ms=backend_ms,
                                    **({"twin_ms": median_ms(times["twin"])} if kind == "same" else {})))
+    return results
+
+
+# The figures of one process's small viewports that are times: the median over the processes is taken.
+_SMALL_TIMES = ("ours_ms", "floor_ms", "prepare_ms", "uploads_ms", "backend_ms", "twin_ms")
+
+
+def _small_viewport_child(bench) -> list[dict]:
+    """small_viewport_runs in a fresh process (`python -m benchmarks.frames CONFIG BACKEND MALLOC`)."""
+    argv = [sys.executable, "-m", "benchmarks.frames", json.dumps(dataclasses.asdict(bench.config)),
+            bench.backend or "auto", "kept" if bench.kept_memory else "default"]
+    out = subprocess.run(argv, cwd=REPO, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.splitlines()[-1])
+
+
+def small_viewport(bench) -> str:
+    """The small viewports, each figure the median over config.small_processes fresh processes:
+    how fast a process runs Python code can depend on where its code and data land in memory
+    (on the machine these figures were first taken on, the same prepare back to back differed by
+    up to two times between processes, and little within one)."""
+    config = bench.config
+    size = config.small_size
+    processes = [_small_viewport_child(bench) for _ in range(config.small_processes)]
+    results = []
+    for rows in zip(*processes, strict=True):
+        merged = dict(rows[0])
+        for key in _SMALL_TIMES:
+            if key in merged:
+                merged[key] = float(np.median([row[key] for row in rows]))
+        merged.update(ratio=merged["ours_ms"] / merged["floor_ms"], overhead_us=1e3 * (merged["ours_ms"] - merged["floor_ms"]),
+                      max_diff=max(row["max_diff"] for row in rows), diff_pixels=max(row["diff_pixels"] for row in rows),
+                      ratios=[row["ratio"] for row in rows], prepare_all=[row["prepare_ms"] for row in rows])
+        results.append(merged)
     bench.results["small_viewport"] = results
+    path, faces = icosphere_file(bench.tmp, config.small_sphere)
     views = _many_views(bench, mesh_scene(path), size, faces)
     costs = []
     for same, moving in zip(results[::2], results[1::2]):
         costs.append(f"{same['case'].split(':')[0]}: {1e3 * (moving['ours_ms'] - same['ours_ms']):.0f} us "
                      f"(the floor's: {1e3 * (moving['floor_ms'] - same['floor_ms']):.0f} us); `Renderer.prepare` "
-                     f"of a new camera, timed alone: {1e3 * moving['prepare_ms']:.0f} us, and its uploads: "
+                     f"of a new camera, timed alone: {1e3 * moving['prepare_ms']:.0f} us ({1e3 * min(moving['prepare_all']):.0f} "
+                     f"to {1e3 * max(moving['prepare_all']):.0f} us over the processes), and its uploads: "
                      f"{1e3 * moving['uploads_ms']:.0f} us, together "
                      f"**{1e3 * (moving['prepare_ms'] + moving['uploads_ms']):.0f} us** (the backend's whole extra "
                      f"over a repeat of the frame: {1e3 * moving['backend_ms']:.0f} us)")
     twins = " and ".join(f"{r['twin_ms'] / r['floor_ms']:.3f} ({r['case'].split(':')[0]})" for r in results[::2])
     rows = [[r["case"], r["size"], f"{r['triangles']:,}", f(r["ours_ms"], 3), f(r["floor_ms"], 3),
-             f"**{r['ratio']:.2f}**", f"{r['overhead_us']:.0f}", f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
+             f"**{r['ratio']:.2f}**", f"{min(r['ratios']):.2f} - {max(r['ratios']):.2f}", f"{r['overhead_us']:.0f}",
+             f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
             for r in results]
     return f"""The regime where rasterizing is cheap, so a frame costs mostly the renderer's own CPU work.
 "Same Scene": `Renderer.render(scene)` of one Scene object every frame, against the floor drawing the
 same triangles with its uniforms unchanged. "New camera": a new Scene every frame, its camera turned
 {ORBIT_STEP:g} degrees further about the target each time (the Scenes are built before the timing),
 against the floor building and uploading its new matrices every frame. The four runs of a scene
-alternate round by round; medians of {results[0]['runs']} rounds. Overhead = renderer minus floor, per frame.
+alternate round by round, {results[0]['runs']} rounds, in each of {config.small_processes} fresh processes (how fast a
+process runs Python code can depend on where its code and data land in memory); every time is
+the median of the process's rounds, then the median over the processes, and the ratio's range
+over the processes is given beside it. Overhead = renderer minus floor, per frame.
 The floor draws the triangles of the renderer's first frame; a moving teapot may be tessellated anew
 by the renderer as the camera turns, the floor keeps the first mesh. A fifth run alternating with
 them, a twin of the floor (the same program, triangles and uniforms in a context of its own: an A/A
 control), took {twins} times the floor's same-Scene time: differences of that size are this run's noise.
 
-{table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
-        "max diff / pixels differing", "rounds"], rows)}
+{table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor", "renderer / floor over the processes",
+        "overhead us / frame", "max diff / pixels differing", "rounds per process"], rows)}
 
 `Renderer.render_views(scene, orbit(scene, {views['views']}))` of the icosphere (every view drawn and read
 back; the loop takes each Frame and drops it) against the floor drawing the same {views['views']} cameras one at
@@ -279,3 +325,18 @@ back-face culling where the renderer culls) and glReadPixels into a preallocated
 renderer's own triangle arrays, taken once before the timing. "max diff / pixels differing" compares
 the two images of the same frame byte by byte (8-bit levels; the floor normalizes vectors with GLSL's
 normalize, the renderer with an overflow-safe one, so a few pixels may round one level apart)."""
+
+
+if __name__ == "__main__":
+    # python -m benchmarks.frames CONFIG BACKEND MALLOC: one process's small viewports as JSON.
+    config_json, backend, malloc = sys.argv[1:]
+    if malloc == "kept":
+        from renderer.heap import keep_freed_memory
+
+        keep_freed_memory()
+    from benchmarks.run import Bench, Config
+
+    config = Config(**json.loads(config_json))
+    with tempfile.TemporaryDirectory(prefix="renderer-bench-") as tmp:
+        child = Bench(config, None if backend == "auto" else backend, Path(tmp), kept_memory=malloc == "kept")
+        print(json.dumps(small_viewport_runs(child)))

@@ -34,6 +34,7 @@ class Config:
     small_size: int = 64
     small_sphere: int = 4                 # icosphere subdivisions: 5,120 triangles
     small_views: int = 256                # Renderer.render_views of this many views at small_size
+    small_processes: int = 3              # the small viewports are measured in this many fresh processes
     warm_sizes: tuple = ((640, 480), (1920, 1080))
     warm_spheres: tuple = (5, 7)          # 20,480 and 327,680 triangles
     warm_samples: tuple = (1, 4)
@@ -64,7 +65,8 @@ class Config:
 CONFIGS = {
     "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
-                    warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, cold_repeats=3, heap_frames=10,
+                    warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, small_processes=1, cold_repeats=3,
+                    heap_frames=10,
                     heap_rounds=1, tess_repeats=3,
                     tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003), recursive_depths=(3, 5),
                     shading_size=(640, 480), cameras=20, skip_size=(640, 480), cache_rounds=3, backface_sphere=5,
@@ -76,7 +78,7 @@ CONFIGS = {
                     n_values=(2, 4), tolerances=(0.03,), recursive_depths=(2,), shading_size=(96, 72),
                     reference_n=8, cameras=4, skip_size=(96, 72), cache_rounds=1, row_spheres=8,
                     backface_sphere=2, tolerances_px=(2.0,), batch_views=4, batch_size=32, batch_rounds=1,
-                    small_views=8,
+                    small_views=8, small_processes=2,
                     batch_ray=False),
 }
 

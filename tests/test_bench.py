@@ -140,6 +140,10 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
     assert len(small) == 1 + 4                                   # icosphere and teapot, same and new camera
     assert all(row[1] == "64x64" for row in small[1:])
     assert _number(small[1][2]) == 5120
+    over = small[0].index("renderer / floor over the processes")   # the smoke run takes two processes
+    for row in small[1:]:
+        low, high = (float(x) for x in row[over].split(" - "))
+        assert 0 < low <= high
     # render_views of the icosphere: views per second are 1000 / ms per view; the ratio is theirs
     assert len(views) == 2 and views[1][1] == "64x64" and _number(views[1][2]) == 5120
     view = dict(zip(views[0], views[1]))
@@ -181,11 +185,13 @@ def test_new_camera_costs_add_up(smoke_run):
     """Each scene's prepare + uploads figure is the sum of its two parts as printed, and the
     backend's whole extra for a new camera is printed beside it."""
     _, text, _, _ = smoke_run
-    found = re.findall(r"timed alone: (-?\d+) us, and its uploads: (-?\d+) us, together \*\*(-?\d+) us\*\* "
+    found = re.findall(r"timed alone: (-?\d+) us \((-?\d+) to (-?\d+) us over the processes\), and its uploads: "
+                       r"(-?\d+) us, together \*\*(-?\d+) us\*\* "
                        r"\(the backend's whole extra over a repeat of the frame: (-?\d+) us\)", text)
     assert len(found) == 2                                       # icosphere and teapot
-    for prepare, uploads, together, _ in found:
+    for prepare, low, high, uploads, together, _ in found:
         assert int(prepare) > 0 and abs(int(prepare) + int(uploads) - int(together)) <= 1
+        assert int(low) <= int(prepare) <= int(high)             # the median of the processes' figures
 
 
 def test_tessellation_table_errors_fall_with_n(smoke_run):
