@@ -56,11 +56,13 @@ def _subset(mesh: Mesh, tessellated, visible: np.ndarray) -> Mesh:
     return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3).astype(np.uint32))
 
 
-def _box_of(patches: np.ndarray) -> tuple[np.ndarray, list[float]]:
-    """The control points' box: its 8 corners (read-only) and largest |coordinate| per axis."""
+def _box_of(patches: np.ndarray) -> tuple[np.ndarray, list[float], np.ndarray]:
+    """What a new camera needs of the control points and does not change: their box's 8 corners
+    and largest |coordinate| per axis, and the points as contiguous rows (3, 16 N), read-only."""
     points = patches.reshape(-1, 3)
     bounds = np.stack([points.min(axis=0), points.max(axis=0)])
-    return _read_only(box_corners(bounds)), np.abs(bounds).max(axis=0).tolist()
+    return (_read_only(box_corners(bounds)), np.abs(bounds).max(axis=0).tolist(),
+            _read_only(np.ascontiguousarray(points.T)))
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -87,13 +89,13 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
     """The tessellated Mesh of a Bezier object's visible patches (float32 positions, analytic
     normals), or None when no patch is in view; cull=False keeps every patch."""
     patches, digest = _patches(obj, field, cache)
+    corners, extent, points_t = cache.get(("patch box", digest), lambda: _box_of(patches))
     visible = None                          # every patch
     if cull:
         mvp = projection @ model_view
-        corners, extent = cache.get(("patch box", digest), lambda: _box_of(patches))
         # A box of the control points well inside the view needs no test of each patch.
         if not box_inside_clip((corners @ mvp[:, :3].T + mvp[:, 3]).tolist(), extent, mvp.tolist(), reverse_z):
-            visible = visible_patches(patches, mvp, reverse_z)
+            visible = visible_patches(patches, mvp, reverse_z, points_t)
             if not visible.any():
                 return None
     option = ("subdivisions" if obj.subdivisions is not None else
@@ -106,7 +108,8 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
                 tolerance = obj.tolerance
             else:
                 tolerance = float(ladder_tolerance(tessellate.smallest_tolerance_from_pixels(
-                    patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX)))
+                    patches, model_view, projection, width, height, obj.tolerance_px or DEFAULT_TOLERANCE_PX,
+                    points_t)))
             # The grid is a function of the patches and one tolerance: nearby cameras share the rung.
             grid = cache.get(("grid", digest, tolerance, limits.MAX_PATCH_SEGMENTS),
                              lambda: _read_only(tessellate.grid_for_tolerance(

@@ -84,7 +84,11 @@ def box_corners(bounds: np.ndarray) -> np.ndarray:
     return np.where(_CORNER_IS_MIN, bounds[0], bounds[1])
 
 
-def visible_patches(patches: np.ndarray, mvp: np.ndarray, reverse_z: bool) -> np.ndarray:
+def visible_patches(patches: np.ndarray, mvp: np.ndarray, reverse_z: bool,
+                    points_t: np.ndarray | None = None) -> np.ndarray:
     """(N,) bool: patches whose control net is not wholly outside one clip plane (a patch lies in
-    the convex hull of its control points, so the others cannot be seen)."""
-    return ~outside_frustum(patches.reshape(len(patches), 16, 3), mvp, reverse_z)
+    the convex hull of its control points, so the others cannot be seen). points_t: the control
+    points as rows (3, 16 N), as outside_frustum makes them, when kept (camera-free)."""
+    if points_t is None:
+        return ~outside_frustum(patches.reshape(len(patches), 16, 3), mvp, reverse_z)
+    return ~outside_clip_rows(clip_rows(points_t, mvp), 16, reverse_z)

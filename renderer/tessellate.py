@@ -196,18 +196,22 @@ def patch_tolerances_from_pixels(patches, model_view, projection, width: int, he
 
 
 def smallest_tolerance_from_pixels(patches: np.ndarray, model_view: np.ndarray, projection: np.ndarray,
-                                   width: int, height: int, tolerance_px: float) -> float:
+                                   width: int, height: int, tolerance_px: float,
+                                   points_t: np.ndarray | None = None) -> float:
     """patch_tolerances_from_pixels(...).min() of checked arguments (a prepared frame's), the
     same bits in fewer steps. Each patch's tolerance is a non-decreasing function of its
     smallest clip w (rounded products and quotients by positive numbers, the clamp to the near
     plane and the minimum of the two image directions all keep order), so the smallest
     tolerance is that function of the smallest w over every control point. The eye-space points
     are computed as rows (the same bits as patch_tolerances_from_pixels' (M, 3) product, tested)
-    and w from them as there, since the dot with row 3 is BLAS's and its bits depend on the layout."""
+    and w from them as there, since the dot with row 3 is BLAS's and its bits depend on the layout.
+    points_t: the control points as rows (3, M), contiguous, when kept (camera-free)."""
     pr = projection
     gx, gy, near_w = _projection_terms(pr.tobytes())
     mv = model_view
-    eye = np.ascontiguousarray((mv[:3, :3] @ np.ascontiguousarray(patches.reshape(-1, 3).T) + mv[:3, 3:]).T)
+    if points_t is None:
+        points_t = np.ascontiguousarray(patches.reshape(-1, 3).T)
+    eye = np.ascontiguousarray((mv[:3, :3] @ points_t + mv[:3, 3:]).T)
     w = float((eye @ pr[3, :3]).min()) + float(pr[3, 3])
     if near_w is not None:
         w = max(w, near_w) if w == w else w       # np.maximum keeps a NaN

@@ -14,7 +14,8 @@ import pytest
 
 from renderer import lights, prepare, transforms
 from renderer import Mesh
-from renderer.culling import box_corners, box_inside_clip, box_outside_clip, clip_rows, outside_frustum
+from renderer.culling import (box_corners, box_inside_clip, box_outside_clip, clip_rows, outside_frustum,
+                              visible_patches)
 from renderer.gl import uniform_values
 from renderer.prepare import MeshCache, prepare_frame
 from renderer.resources import scenes_dir
@@ -579,7 +580,7 @@ def test_a_bezier_object_well_in_view_is_the_mesh_of_every_patch_test(monkeypatc
 
     obj = load_scene(scenes_dir() / "teapot.toml").objects[0]
     box_test = bezier_objects.box_inside_clip
-    answers = []
+    answers, caches = [], (MeshCache(), MeshCache())           # one per way: grids shared between cameras
     rng = np.random.default_rng(44)
     for _ in range(80):
         camera = Camera(eye=tuple(float(v) for v in rng.standard_normal(3) * rng.uniform(3, 40)),
@@ -587,9 +588,10 @@ def test_a_bezier_object_well_in_view_is_the_mesh_of_every_patch_test(monkeypatc
         model_view = transforms.look_at(camera.eye, camera.target, camera.up) @ prepare.model_matrix(obj)
         projection = prepare.projection_matrix(camera, WIDTH, HEIGHT)
         meshes = []
-        for test in (lambda *a: answers.append(box_test(*a)) or answers[-1], lambda *a: False):
+        for test, cache in ((lambda *a: answers.append(box_test(*a)) or answers[-1], caches[0]),
+                            (lambda *a: False, caches[1])):
             monkeypatch.setattr(bezier_objects, "box_inside_clip", test)
-            meshes.append(bezier_objects.bezier_mesh(obj, "objects[0]", MeshCache(), model_view, projection,
+            meshes.append(bezier_objects.bezier_mesh(obj, "objects[0]", cache, model_view, projection,
                                                      WIDTH, HEIGHT))
         got, expected = meshes
         assert (got is None) == (expected is None)
@@ -606,6 +608,7 @@ def test_smallest_pixel_tolerance_is_the_minimum_of_the_patches_bit_for_bit():
     from renderer.tessellate import patch_tolerances_from_pixels, smallest_tolerance_from_pixels
 
     patches = teapot_patches()
+    points_t = np.ascontiguousarray(patches.reshape(-1, 3).T)
     rng = np.random.default_rng(33)
     for k in range(1500):
         eye = rng.standard_normal(3) * math.exp(rng.uniform(-3, 5))
@@ -625,6 +628,12 @@ def test_smallest_pixel_tolerance_is_the_minimum_of_the_patches_bit_for_bit():
         expected = patch_tolerances_from_pixels(patches, view @ model, projection, width, height, tolerance_px).min()
         got = smallest_tolerance_from_pixels(patches, view @ model, projection, width, height, tolerance_px)
         assert np.float64(got).tobytes() == np.float64(expected).tobytes()
+        # with the control points as rows kept (bezier_objects keeps them per patch set)
+        kept = smallest_tolerance_from_pixels(patches, view @ model, projection, width, height, tolerance_px,
+                                              points_t)
+        assert np.float64(kept).tobytes() == np.float64(expected).tobytes()
+        mvp = projection @ view @ model
+        assert np.array_equal(visible_patches(patches, mvp, lens == 1, points_t), visible_patches(patches, mvp, lens == 1))
 
 
 def test_the_kept_up_vector_keeps_the_sign_of_zero():
