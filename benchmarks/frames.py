@@ -127,8 +127,8 @@ def _small_viewport_child(bench) -> list[dict]:
 def small_viewport(bench) -> str:
     """The small viewports, each figure the median over config.small_processes fresh processes:
     how fast a process runs Python code can depend on where its code and data land in memory
-    (on the machine these figures were first taken on, the same prepare back to back differed by
-    up to two times between processes, and little within one)."""
+    (the same prepare, back to back, has been seen to take up to twice as long in one fresh
+    process as in another, and to vary little within one)."""
     config = bench.config
     size = config.small_size
     processes = [_small_viewport_child(bench) for _ in range(config.small_processes)]
@@ -138,8 +138,10 @@ def small_viewport(bench) -> str:
         for key in _SMALL_TIMES:
             if key in merged:
                 merged[key] = float(np.median([row[key] for row in rows]))
-        merged.update(ratio=merged["ours_ms"] / merged["floor_ms"], overhead_us=1e3 * (merged["ours_ms"] - merged["floor_ms"]),
-                      max_diff=max(row["max_diff"] for row in rows), diff_pixels=max(row["diff_pixels"] for row in rows),
+        merged.update(ratio=merged["ours_ms"] / merged["floor_ms"],
+                      overhead_us=1e3 * (merged["ours_ms"] - merged["floor_ms"]),
+                      max_diff=max(row["max_diff"] for row in rows),
+                      diff_pixels=max(row["diff_pixels"] for row in rows),
                       ratios=[row["ratio"] for row in rows], prepare_all=[row["prepare_ms"] for row in rows])
         results.append(merged)
     bench.results["small_viewport"] = results
@@ -149,8 +151,9 @@ def small_viewport(bench) -> str:
     for same, moving in zip(results[::2], results[1::2]):
         costs.append(f"{same['case'].split(':')[0]}: {1e3 * (moving['ours_ms'] - same['ours_ms']):.0f} us "
                      f"(the floor's: {1e3 * (moving['floor_ms'] - same['floor_ms']):.0f} us); `Renderer.prepare` "
-                     f"of a new camera, timed alone: {1e3 * moving['prepare_ms']:.0f} us ({1e3 * min(moving['prepare_all']):.0f} "
-                     f"to {1e3 * max(moving['prepare_all']):.0f} us over the processes), and its uploads: "
+                     f"of a new camera, timed alone: {1e3 * moving['prepare_ms']:.0f} us "
+                     f"({1e3 * min(moving['prepare_all']):.0f} to {1e3 * max(moving['prepare_all']):.0f} us over the "
+                     f"processes), and its uploads: "
                      f"{1e3 * moving['uploads_ms']:.0f} us, together "
                      f"**{1e3 * (moving['prepare_ms'] + moving['uploads_ms']):.0f} us** (the backend's whole extra "
                      f"over a repeat of the frame: {1e3 * moving['backend_ms']:.0f} us)")
@@ -173,8 +176,9 @@ by the renderer as the camera turns, the floor keeps the first mesh. A fifth run
 them, a twin of the floor (the same program, triangles and uniforms in a context of its own: an A/A
 control), took {twins} times the floor's same-Scene time: differences of that size are this run's noise.
 
-{table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor", "renderer / floor over the processes",
-        "overhead us / frame", "max diff / pixels differing", "rounds per process"], rows)}
+{table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor",
+        "renderer / floor over the processes", "overhead us / frame", "max diff / pixels differing",
+        "rounds per process"], rows)}
 
 `Renderer.render_views(scene, orbit(scene, {views['views']}))` of the icosphere (every view drawn and read
 back; the loop takes each Frame and drops it) against the floor drawing the same {views['views']} cameras one at

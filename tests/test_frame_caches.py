@@ -633,7 +633,8 @@ def test_smallest_pixel_tolerance_is_the_minimum_of_the_patches_bit_for_bit():
                                               points_t)
         assert np.float64(kept).tobytes() == np.float64(expected).tobytes()
         mvp = projection @ view @ model
-        assert np.array_equal(visible_patches(patches, mvp, lens == 1, points_t), visible_patches(patches, mvp, lens == 1))
+        assert np.array_equal(visible_patches(patches, mvp, lens == 1, points_t),
+                              visible_patches(patches, mvp, lens == 1))
 
 
 def test_the_kept_up_vector_keeps_the_sign_of_zero():
