@@ -66,9 +66,8 @@ CONFIGS = {
     "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
                     warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, small_processes=1, cold_repeats=3,
-                    heap_frames=10,
-                    heap_rounds=1, tess_repeats=3,
-                    tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003), recursive_depths=(3, 5),
+                    heap_frames=10, heap_rounds=1, tess_repeats=3, tess_size=(640, 480), n_values=(2, 8, 32),
+                    tolerances=(0.03, 0.003), recursive_depths=(3, 5),
                     shading_size=(640, 480), cameras=20, skip_size=(640, 480), cache_rounds=3, backface_sphere=5,
                     tolerances_px=(0.5,), batch_views=40, batch_rounds=1),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.

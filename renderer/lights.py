@@ -167,10 +167,8 @@ def light_uniforms(lights: tuple[EyeLight, ...], wanted: frozenset | None = None
     for name, dtype, field in LIGHT_UNIFORMS:
         if wanted is None or name in wanted:
             values = [getattr(light, field) for light in lights]
-            if isinstance(values[0], np.ndarray):
+            if isinstance(values[0], np.ndarray):              # the (3,) arrays; else numbers
                 values = [x for array in values for x in array.tolist()]
-            elif not isinstance(values[0], (int, float)):        # a sequence given by hand
-                values = [float(x) for value in values for x in value]
             uniforms.append((name, struct.pack(f"{len(values)}{_STRUCT_CODES[dtype]}", *values)))
     return uniforms
 
