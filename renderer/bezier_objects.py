@@ -65,6 +65,13 @@ def _box_of(patches: np.ndarray) -> tuple[np.ndarray, list[float], np.ndarray]:
             _read_only(np.ascontiguousarray(points.T)))
 
 
+def _edges_of(patches: np.ndarray) -> tessellate.EdgeClasses:
+    edges = tessellate.edge_classes(patches)
+    for array in (edges.cls, edges.reversed, edges.degenerate, edges.size):
+        _read_only(array)
+    return edges
+
+
 def _read_only(array: np.ndarray) -> np.ndarray:
     array.flags.writeable = False            # shared through the cache: no frame may change it
     return array
@@ -120,9 +127,11 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
     def build():
         # Shared sides take the larger count of their two patches: count after matching, before
         # any vertex is allocated.
-        matched = tessellate.matched_grid(patches, grid)
+        # The sides' classes depend on the patches alone: every grid of them shares one.
+        edges = cache.get(("edge classes", digest), lambda: _edges_of(patches))
+        matched = tessellate.matched_grid(patches, grid, edges)
         limits.check_triangles(f"{field}.{option}", 2 * int(matched.prod(axis=1, dtype=np.int64).sum()))
-        tessellated = tessellate.tessellate(patches, subdivisions=matched)
+        tessellated = tessellate.tessellate(patches, subdivisions=matched, edges=edges)
         # Its content is a function of the patches and the matched grid: they key the GPU
         # buffers, and its arrays need no hashing.
         content = geometry.blake2b(b"bezier" + digest.encode() + matched.astype(np.int64).tobytes(), digest_size=16)

@@ -34,8 +34,29 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _help_formatter(prog: str) -> argparse.HelpFormatter:
+    """argparse's formatter, as wide as the terminal the way shutil.get_terminal_size finds it
+    ($COLUMNS, else standard output's terminal, else 80) without importing shutil: argparse
+    makes a formatter for every add_argument, and shutil (with bz2 and lzma) costs every cold
+    start milliseconds."""
+    try:
+        columns = int(os.environ.get("COLUMNS", "0"))
+    except ValueError:
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return argparse.HelpFormatter(prog, width=(columns or 80) - 2)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a bad argument is one line like every other bad input (not the usage)."""
+    """argparse, but a bad argument is one line like every other bad input (not the usage), and
+    help as wide as the terminal (_help_formatter)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, formatter_class=_help_formatter, **kwargs)
 
     def error(self, message: str):
         prefix = f"{self.prog}: error: "

@@ -8,7 +8,6 @@ fork guard, the diagnostics in ContextInfo, and the one ContextError that lists 
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import dataclasses
 import os
 import threading
@@ -179,7 +178,9 @@ def _egl_library() -> ctypes.CDLL | None:
             try:
                 lib = ctypes.CDLL("libEGL.so.1")
             except OSError:
-                name = ctypes.util.find_library("EGL")
+                from ctypes.util import find_library   # here only: it imports subprocess (ms)
+
+                name = find_library("EGL")
                 if not name:
                     return None
         if lib is None:
@@ -220,24 +221,40 @@ def _release_current_egl() -> None:
         raise ContextError("eglMakeCurrent(EGL_NO_CONTEXT) failed while switching GL contexts")
 
 
+# glcontext's variables, which override the keywords in its own EGL wrapper (and so here).
+_GLCONTEXT_VARIABLES = (("device_index", "GLCONTEXT_DEVICE_INDEX", int), ("glversion", "GLCONTEXT_GLVERSION", int),
+                        ("libgl", "GLCONTEXT_LINUX_LIBGL", str), ("libegl", "GLCONTEXT_LINUX_LIBEGL", str))
+
+
 def _create_egl(device: int | None) -> moderngl.Context:
-    """An EGL context on `device` (glcontext's device_index; its default is device 0)."""
+    """An EGL context on `device` (glcontext's device_index; its default is device 0).
+
+    glcontext.egl's loader is made as moderngl.create_context(backend="egl") makes it through
+    glcontext's wrapper, less the wrapper's find_library calls: find_library runs ldconfig in
+    a subprocess each, and ctypes.util imports subprocess and tempfile (a cold start's
+    milliseconds). The libraries are the sonames find_library gives on Linux, where they
+    load; find_library is asked only for one that does not.
+    """
     _release_current_egl()
-    kwargs = {"backend": "egl", "require": REQUIRED_GL}
-    if device is not None:
-        kwargs["device_index"] = device
-    # The sonames glcontext's find_library("GL"/"EGL") would return on Linux, where they load:
-    # find_library runs ldconfig in a subprocess each (a cold start's milliseconds). The
-    # GLCONTEXT_LINUX_LIBGL / _LIBEGL variables still override them (glcontext applies them after).
-    for key, soname in (("libgl", "libGL.so.1"), ("libegl", "libEGL.so.1")):
+    settings = {"mode": "standalone", "glversion": REQUIRED_GL, "device_index": device}
+    for key, soname, name in (("libgl", "libGL.so.1", "GL"), ("libegl", "libEGL.so.1", "EGL")):
         try:
             ctypes.CDLL(soname)
+            settings[key] = soname
         except OSError:
-            continue                                # glcontext looks for it itself
-        kwargs[key] = soname
+            from ctypes.util import find_library
+
+            settings[key] = find_library(name)
+    for key, variable, kind in _GLCONTEXT_VARIABLES:
+        value = os.environ.get(variable, settings[key])
+        if value:
+            settings[key] = kind(value)
+    from glcontext import egl
+
     # glcontext picks the display with eglQueryDevicesEXT/EGL_PLATFORM_DEVICE_EXT, so
     # no X server or DISPLAY is involved.
-    return moderngl.create_standalone_context(**kwargs)
+    loader = egl.create_context(**{key: value for key, value in settings.items() if value is not None})
+    return moderngl.create_context(require=REQUIRED_GL, standalone=True, context=loader)
 
 
 # ------------------------------------------------------------------------ OSMesa
@@ -288,7 +305,9 @@ def _osmesa_library() -> ctypes.CDLL:
 def _osmesa_candidates():
     """The library names to try, in order; find_library's only after the sonames."""
     yield from _OSMESA_SONAMES
-    found = ctypes.util.find_library("OSMesa")
+    from ctypes.util import find_library       # here only: it imports subprocess (ms)
+
+    found = find_library("OSMesa")
     if found and found not in _OSMESA_SONAMES:
         yield found
 

@@ -8,11 +8,11 @@ format, normals as PNG (n * 0.5 + 0.5) or .npy, object IDs as 16-bit PNG or .npy
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import os
 import signal
 import stat
-import tempfile
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -103,6 +103,23 @@ def _umask() -> int:
     return mask
 
 
+# tempfile.mkstemp's flags: a new file (never an existing one, nor through a symlink), closed on exec.
+_NEW_FILE_FLAGS = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+
+
+def new_file_beside(directory, prefix: str, suffix: str) -> tuple[int, str]:
+    """(descriptor, path) of a new empty file, mode 0600, named prefix + 12 random hex digits +
+    suffix in `directory`: tempfile.mkstemp's file, without importing tempfile (with shutil
+    and random, milliseconds of every cold start)."""
+    for _ in range(100):
+        path = os.path.join(directory, f"{prefix}{os.urandom(6).hex()}{suffix}")
+        try:
+            return os.open(path, _NEW_FILE_FLAGS, 0o600), path
+        except FileExistsError:
+            continue                                   # a name taken: draw another
+    raise FileExistsError(errno.EEXIST, f"no unused temporary name in {directory}")
+
+
 class OutputFile:
     """One output, claimed before the work that fills it and written atomically after.
 
@@ -148,8 +165,7 @@ class OutputFile:
         self.path = target
         try:
             # The target's extension last, so that Pillow takes the format from the name (encode_image).
-            fd, self.tmp = tempfile.mkstemp(prefix=f".{target.name[:64]}.", suffix=".tmp" + target.suffix[:16],
-                                            dir=directory)
+            fd, self.tmp = new_file_beside(directory, f".{target.name[:64]}.", ".tmp" + target.suffix[:16])
         except OSError as exc:
             raise OSError(exc.errno, f"{field}: cannot write in {show_path(directory)}: "
                                      f"{exc.strerror or exc}") from None

@@ -321,11 +321,12 @@ def _match_segments(grid: np.ndarray, ec: EdgeClasses) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- tessellation
 
-def matched_grid(patches, grid) -> np.ndarray:
+def matched_grid(patches, grid, edges: EdgeClasses | None = None) -> np.ndarray:
     """The (N, 2) grid tessellate uses for `grid`: every shared side raised to the larger segment
-    count of its two patches (so tessellate(P, subdivisions=matched_grid(P, g)) is the same mesh)."""
+    count of its two patches (so tessellate(P, subdivisions=matched_grid(P, g)) is the same mesh).
+    `edges`: edge_classes(patches), where the caller keeps it."""
     P = _check_patches(patches)
-    return _match_segments(_grid_from_subdivisions(grid, P.shape[0]), edge_classes(P))
+    return _match_segments(_grid_from_subdivisions(grid, P.shape[0]), edges or edge_classes(P))
 
 
 def _grid_from_subdivisions(subdivisions, n_patches: int) -> np.ndarray:
@@ -348,7 +349,7 @@ def _grid_from_subdivisions(subdivisions, n_patches: int) -> np.ndarray:
 
 
 def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1024,
-               weld_rel: float = WELD_REL) -> BezierMesh:
+               weld_rel: float = WELD_REL, edges: EdgeClasses | None = None) -> BezierMesh:
     """Tessellate patches (N, 4, 4, 3) into one crack-free indexed triangle mesh.
 
     Give exactly one of subdivisions (segments per patch side: an int, (N,) or (N, 2) as
@@ -357,7 +358,8 @@ def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1
     <= its tolerance). Segment counts are then raised so that every shared boundary has the
     same count on both sides; vertices on shared boundaries are welded into one vertex
     (one position, one normal: the normalised mean of the patches' normals there), points
-    of collapsed edges into one, and triangles that degenerate are dropped.
+    of collapsed edges into one, and triangles that degenerate are dropped. `edges`:
+    edge_classes(patches, weld_rel), where the caller keeps it (it depends on nothing else).
     """
     P = _check_patches(patches)
     n = P.shape[0]
@@ -370,25 +372,26 @@ def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1
         grid = _grid_from_subdivisions(subdivisions, n)
     else:
         grid = grid_for_tolerance(P, tolerance, max_segments=max_segments)
-    ec = edge_classes(P, weld_rel)
+    ec = edges or edge_classes(P, weld_rel)
     grid = _match_segments(grid, ec)
     nu = grid[:, 0].astype(np.int64)
     nv = grid[:, 1].astype(np.int64)
     points = _grid_points(P, nu, nv)
     labels = _weld_labels(ec, nu, nv, points.grid_offset, len(points.positions))
     uniq, final, positions, normals = _weld(points, labels)
+    final = final.astype(np.uint32)               # the mesh's indices (the limits keep them in range)
     tri, tri_g, tri_patch = _grid_triangles(nu, nv, points.grid_offset, final)
     return BezierMesh(
         positions=positions,
         normals=normals,
-        indices=tri.astype(np.uint32),
+        indices=tri,
         uv=np.stack([points.u[uniq], points.v[uniq]], axis=1),
         patch=points.patch[uniq].astype(np.int32),
         triangle_patch=tri_patch.astype(np.int32),
         triangle_grid=tri_g,
         grid=grid,
         grid_offset=points.grid_offset,
-        grid_vertex=final.astype(np.uint32),
+        grid_vertex=final,
     )
 
 
@@ -462,9 +465,9 @@ def _weld(points: _GridPoints, labels: np.ndarray):
                        for k in range(3)], axis=1)
     length = row_lengths(summed)
     # Opposite normals on one seam (inconsistently oriented data) would cancel: keep one.
-    keep_own = length <= 1e-6 * np.bincount(final, minlength=uniq.size)
-    normals = np.where(keep_own[:, None], nrm[uniq],
-                       summed / np.where(length > 0.0, length, 1.0)[:, None])
+    keep_own = np.flatnonzero(length <= 1e-6 * np.bincount(final, minlength=uniq.size))
+    normals = summed / np.where(length > 0.0, length, 1.0)[:, None]
+    normals[keep_own] = nrm[uniq[keep_own]]
     return uniq, final, positions, normals
 
 
@@ -480,21 +483,19 @@ def _grid_triangles(nu: np.ndarray, nv: np.ndarray, grid_offset: np.ndarray, fin
     qb = q_local % nv[q_patch]
     stride = nv[q_patch] + 1
     g00 = grid_offset[q_patch] + qa * stride + qb
-    g10 = g00 + stride
-    g11 = g10 + 1
-    g01 = g00 + 1
-    tri_g = np.empty((len(g00), 2, 3), dtype=g00.dtype)      # per cell the two corner triples
-    for triangle, corners in enumerate(((g00, g10, g11), (g00, g11, g01))):
-        for k, corner in enumerate(corners):
-            tri_g[:, triangle, k] = corner
-    tri_g = tri_g.reshape(-1, 3)
+    # Per cell the two corner triples (g00, g10, g11) and (g00, g11, g01), where g10 = g00 +
+    # stride, g11 = g10 + 1, g01 = g00 + 1: g00 + the cell's stride times one pattern plus another.
+    tri_g = (g00[:, None] + stride[:, None] * _CELL_STRIDES + _CELL_STEPS).reshape(-1, 3)
     tri_patch = np.repeat(q_patch, 2)
     tri = final[tri_g]
     ok = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
     if not ok.all():
-        keep = np.flatnonzero(ok)
-        tri, tri_g, tri_patch = tri.take(keep, axis=0), tri_g.take(keep, axis=0), tri_patch[keep]
+        tri, tri_g, tri_patch = tri[ok], tri_g[ok], tri_patch[ok]
     return tri, tri_g, tri_patch
+
+
+_CELL_STRIDES = np.array([0, 1, 1, 0, 1, 0])      # rows of the cell's corners above g00
+_CELL_STEPS = np.array([0, 0, 1, 0, 1, 1])        # columns
 
 
 def _weld_labels(ec: EdgeClasses, nu, nv, grid_offset, g_total: int) -> np.ndarray:

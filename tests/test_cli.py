@@ -174,3 +174,22 @@ def test_render_help_shows_the_defaults(capsys):
     for option, default in (("--width WIDTH", "640"), ("--height HEIGHT", "480"),
                             ("--samples {1,2,4}", "1")):
         assert re.search(re.escape(option) + r"\s+[^-]*\(default: " + default + r"\)", options), options
+
+
+@pytest.mark.parametrize("columns", ["60", "100", "0", "wide"])
+def test_help_is_as_wide_as_argparse_makes_it(monkeypatch, columns):
+    """cli._help_formatter finds the width as shutil.get_terminal_size does: the help of every
+    command is argparse's own, to the character."""
+    import argparse
+
+    import renderer.cli as cli
+
+    def helps():
+        parser = cli._parser()
+        commands = parser._subparsers._group_actions[0].choices
+        return [parser.format_help()] + [command.format_help() for command in commands.values()]
+
+    monkeypatch.setenv("COLUMNS", columns)
+    ours = helps()
+    monkeypatch.setattr(cli, "_help_formatter", argparse.HelpFormatter)
+    assert ours == helps()

@@ -375,3 +375,31 @@ def test_osmesa_release_destroys_the_native_context(gl_factory):
     assert loader._handle is None
     gl.release()
     assert loader._handle is None
+
+
+def test_library_lookups_fall_back_to_find_library(monkeypatch):
+    """libEGL and libOSMesa are loaded by soname first; find_library (ctypes.util, imported only
+    then) is asked only when the sonames do not load, and its answer is loaded."""
+    import ctypes
+    import ctypes.util
+
+    loaded = []
+    real_cdll = ctypes.CDLL
+
+    def cdll(name, *args, **kwargs):
+        loaded.append(name)
+        if name in ("libEGL.so.1", *context._OSMESA_SONAMES):
+            raise OSError(f"{name}: cannot open shared object file")
+        return real_cdll(None)                       # this process: a library that loads
+
+    monkeypatch.setattr(context.ctypes, "CDLL", cdll)
+    monkeypatch.setattr(ctypes.util, "find_library", lambda name: f"/found/lib{name}.so")
+    monkeypatch.setattr(context, "_egl_lib", None)
+    monkeypatch.delenv("GLCONTEXT_LINUX_LIBEGL", raising=False)
+    try:
+        lib = context._egl_library()
+    except AttributeError:                           # this process lacks the EGL symbols it sets up
+        lib = None
+    assert loaded[:2] == ["libEGL.so.1", "/found/libEGL.so"], loaded
+    assert list(context._osmesa_candidates()) == [*context._OSMESA_SONAMES, "/found/libOSMesa.so"]
+    del lib

@@ -127,14 +127,38 @@ def test_output_symlink_loop_and_missing_directory(tmp_path, capsys, no_renderin
 
 
 def test_unwritable_directory_names_the_option(tmp_path, capsys, no_rendering, monkeypatch):
-    import tempfile
+    from renderer import frame
 
     def denied(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(tempfile, "mkstemp", denied)
+    monkeypatch.setattr(frame, "new_file_beside", denied)
     assert main(["render", str(MINIMAL), "-o", str(tmp_path / "x.png"), *SIZE]) == 2
     assert error_line(capsys) == f"--output: cannot write in {tmp_path}: Permission denied"
+
+
+def test_new_file_beside_is_a_new_private_file_and_never_an_existing_one(tmp_path, monkeypatch):
+    """The temporary file of an output: created (O_EXCL) as tempfile.mkstemp creates it, mode
+    0600, a name taken is drawn again, and it never writes through a symlink of that name."""
+    from renderer import frame
+
+    fd, path = frame.new_file_beside(tmp_path, ".out.png.", ".tmp.png")
+    os.close(fd)
+    name = Path(path).name
+    assert Path(path).parent == tmp_path and name.startswith(".out.png.") and name.endswith(".tmp.png")
+    assert len(name) == len(".out.png.") + 12 + len(".tmp.png")
+    assert os.stat(path).st_mode & 0o777 == 0o600 and os.path.getsize(path) == 0
+    draws = iter([b"\x00" * 6, b"\x00" * 6, b"\x01" * 6])        # the first name twice, then another
+    monkeypatch.setattr(frame.os, "urandom", lambda n: next(draws))
+    taken = tmp_path / "x000000000000.tmp"
+    taken.symlink_to(tmp_path / "elsewhere")                           # a dangling link of that name
+    fd, path = frame.new_file_beside(tmp_path, "x", ".tmp")
+    os.close(fd)
+    assert Path(path).name == "x010101010101.tmp"
+    assert taken.is_symlink() and not (tmp_path / "elsewhere").exists()
+    monkeypatch.setattr(frame.os, "urandom", lambda n: b"\x00" * n)   # every name taken
+    with pytest.raises(FileExistsError, match="no unused temporary name"):
+        frame.new_file_beside(tmp_path, "x", ".tmp")
 
 
 def test_output_and_depth_may_not_be_one_file(tmp_path, capsys, no_rendering):
