@@ -13,10 +13,12 @@ from benchmarks.timing import alternate, f, median_ms, table
 
 REPO = Path(__file__).resolve().parent.parent
 BARE_SCRIPT = REPO / "scripts" / "bare_cold_start.py"
-# Imported by a render only if something is wrong: mesh-file, comparison and test code, and
-# hashlib's OpenSSL bindings (the content keys take blake2b from _blake2).
+# Imported by a render only if something is wrong: mesh-file, comparison and test code,
+# hashlib's OpenSSL bindings (the content keys take blake2b from _blake2), and the process and
+# temporary-file modules (tests/test_package.py says why none is needed).
 UNWANTED = ("trimesh", "scipy", "flip_evaluator", "renderer.compare", "renderer.reference",
-            "matplotlib", "pyrr", "hypothesis", "glm", "benchmarks", "_hashlib")
+            "matplotlib", "pyrr", "hypothesis", "glm", "benchmarks", "_hashlib", "subprocess", "tempfile",
+            "shutil")
 
 
 def _environment(bench) -> dict:

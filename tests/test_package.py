@@ -1,12 +1,15 @@
 """A built wheel carries shaders/ and scenes/ and renders from outside the source tree."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
+
+from gl_helpers import require_backend
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -65,4 +68,22 @@ def test_a_render_starts_no_subprocess(tmp_path, default_backend):
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert "started [] False False" in result.stdout, result.stdout
+    assert (tmp_path / "out.png").stat().st_size > 1000
+
+
+def test_a_render_imports_no_process_or_temporary_file_modules(tmp_path):
+    """`renderer render` on EGL imports neither subprocess, tempfile nor shutil (with ctypes.util,
+    bz2, lzma and random: milliseconds of every cold start): the EGL loader is made without
+    find_library, the output's temporary file without tempfile, argparse's help width without shutil."""
+    require_backend("egl")
+    code = ("import sys\n"
+            "from renderer.cli import main\n"
+            f"code = main(['render', '-o', {str(tmp_path / 'out.png')!r}, '--width', '64', '--height', '48'])\n"
+            "print('imported', sorted(m for m in ('subprocess', 'tempfile', 'shutil', 'ctypes.util', 'random')"
+            " if m in sys.modules))\n"
+            "sys.exit(code)\n")
+    env = {**os.environ, "RENDERER_GL_BACKEND": "egl"}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert result.returncode == 0, result.stderr
+    assert "imported []" in result.stdout, result.stdout
     assert (tmp_path / "out.png").stat().st_size > 1000
