@@ -34,11 +34,11 @@ class Config:
     small_size: int = 64
     small_sphere: int = 4                 # icosphere subdivisions: 5,120 triangles
     small_views: int = 256                # Renderer.render_views of this many views at small_size
-    small_processes: int = 3              # the small viewports are measured in this many fresh processes
+    small_processes: int = 5              # the small viewports are measured in this many fresh processes
     warm_sizes: tuple = ((640, 480), (1920, 1080))
     warm_spheres: tuple = (5, 7)          # 20,480 and 327,680 triangles
     warm_samples: tuple = (1, 4)
-    warm_sets: int = 3                    # the warm frames: sets of fresh contexts per row...
+    warm_sets: int = 5                    # the warm frames: sets of fresh contexts per row...
     warm_set_rounds: int = 7              # ...of at least this many rounds each
     cold_repeats: int = 15
     heap_frames: int = 30                 # the heap section: timed frames per process...
