@@ -326,7 +326,7 @@ def matched_grid(patches, grid, edges: EdgeClasses | None = None) -> np.ndarray:
     count of its two patches (so tessellate(P, subdivisions=matched_grid(P, g)) is the same mesh).
     `edges`: edge_classes(patches), where the caller keeps it."""
     P = _check_patches(patches)
-    return _match_segments(_grid_from_subdivisions(grid, P.shape[0]), edges or edge_classes(P))
+    return _match_segments(_grid_from_subdivisions(grid, P.shape[0]), edges if edges is not None else edge_classes(P))
 
 
 def _grid_from_subdivisions(subdivisions, n_patches: int) -> np.ndarray:
@@ -372,7 +372,7 @@ def tessellate(patches, subdivisions=None, tolerance=None, max_segments: int = 1
         grid = _grid_from_subdivisions(subdivisions, n)
     else:
         grid = grid_for_tolerance(P, tolerance, max_segments=max_segments)
-    ec = edges or edge_classes(P, weld_rel)
+    ec = edges if edges is not None else edge_classes(P, weld_rel)
     grid = _match_segments(grid, ec)
     nu = grid[:, 0].astype(np.int64)
     nv = grid[:, 1].astype(np.int64)
