@@ -680,7 +680,7 @@ def uniform_values(prepared: PreparedFrame, draw, wanted=None, camera_only: bool
 # (uniform, DrawItem field) of the matrices; u_world_normal_matrix serves the normal output.
 _MATRICES = (("u_mvp", "mvp"), ("u_model_view", "model_view"), ("u_normal_matrix", "normal_matrix"),
              ("u_world_normal_matrix", "world_normal_matrix"))
-_LIGHT_CAMERA_UNIFORMS = ("u_light_position", "u_light_axis", "u_light_distance")  # eye space: move with the camera
+_LIGHT_CAMERA_UNIFORMS = ("u_light_position", "u_light_axis")     # eye space: they move with the camera
 # What a new camera changes; every other uniform of a draw depends on its material, lights' colours,
 # object index and the scene's ambient only (_memo_key).
 CAMERA_UNIFORMS = frozenset(name for name, _ in _MATRICES) | frozenset(_LIGHT_CAMERA_UNIFORMS)

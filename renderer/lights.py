@@ -4,7 +4,6 @@ prepared frame (prepare.py), the shader defines and the uniform upload (gl.py) a
 """
 from __future__ import annotations
 
-import math
 import struct
 from dataclasses import dataclass
 from functools import lru_cache
@@ -171,21 +170,7 @@ def light_uniforms(lights: tuple[EyeLight, ...], wanted: frozenset | None = None
             if isinstance(values[0], np.ndarray):              # the (3,) arrays; else numbers
                 values = [x for array in values for x in array.tolist()]
             uniforms.append((name, struct.pack(f"{len(values)}{_STRUCT_CODES[dtype]}", *values)))
-    if wanted is None or LIGHT_DISTANCE in wanted:
-        uniforms.append((LIGHT_DISTANCE, struct.pack(f"{len(lights)}f", *map(float32_length, lights))))
     return uniforms
-
-
-# |L| of each light's uploaded position: the shaders' light_vector scales its resolution by it,
-# the same for every fragment, so it is worked out here once a frame instead of per fragment.
-LIGHT_DISTANCE = "u_light_distance"
-
-
-def float32_length(light: EyeLight) -> float:
-    """|L| of the light's position as the shaders get it (float32 components), in float64, so
-    that no square overflows or underflows (the shaders' safe_length, correctly rounded)."""
-    x, y, z = struct.unpack("3f", struct.pack("3f", *light.position.tolist()))
-    return math.hypot(x, y, z)
 
 
 _STRUCT_CODES = {"f4": "f", "i4": "i"}

@@ -14,7 +14,6 @@ uniform vec3 u_light_position[NUM_LIGHTS];    // eye space; directional: unit ve
 uniform vec3 u_light_ambient[NUM_LIGHTS];
 uniform vec3 u_light_diffuse[NUM_LIGHTS];
 uniform vec3 u_light_specular[NUM_LIGHTS];
-uniform float u_light_distance[NUM_LIGHTS];   // |u_light_position[i]|, from the CPU: one per frame, not per fragment
 #ifdef HAS_ATTENUATION
 uniform vec3 u_light_attenuation[NUM_LIGHTS]; // a, b, c; validation guarantees a > 0, b, c >= 0
 #endif
@@ -86,7 +85,7 @@ vec3 light_vector(int i, vec3 position, float position_length, out float f) {
 #endif
     vec3 to_light = u_light_position[i] - position;
     float d = safe_length(to_light);
-    float resolution = POSITION_REL_EPS * max(u_light_distance[i], position_length);
+    float resolution = POSITION_REL_EPS * max(safe_length(u_light_position[i]), position_length);
     vec3 l = d > resolution ? to_light / d : vec3(0.0);   // d is the length: no second normalize
 #ifdef HAS_ATTENUATION
     vec3 abc = u_light_attenuation[i];

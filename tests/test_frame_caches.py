@@ -135,15 +135,7 @@ def plain_uniforms(prepared, draw) -> list[tuple[str, bytes]]:
              ("u_shininess", f32([m.shininess])), ("u_alpha", f32([m.alpha]))]
             + ([("u_texture", np.int32(0).tobytes())] if m.texture is not None else [])
             + ([(name, np.asarray([getattr(light, field) for light in prepared.lights], dtype=dtype).tobytes())
-                for name, dtype, field in LIGHT_UNIFORMS] + [("u_light_distance", plain_distances(prepared.lights))]
-               if prepared.lights else []))
-
-
-def plain_distances(eye_lights) -> bytes:
-    """u_light_distance by NumPy: the float64 norm of each float32 position, as float32."""
-    positions = np.asarray([light.position for light in eye_lights], dtype="f4").astype(np.float64)
-    with np.errstate(over="ignore"):              # a norm beyond float32's range is inf there
-        return np.linalg.norm(positions, axis=1).astype("f4").tobytes()
+                for name, dtype, field in LIGHT_UNIFORMS] if prepared.lights else []))
 
 
 def test_uniform_bytes_equal_one_conversion_each():
@@ -349,9 +341,8 @@ def test_light_uniforms_are_numpys_float32_and_int32_arrays():
         with np.errstate(over="ignore"):              # NumPy warns where a value overflows float32
             expected = [(name, np.asarray([getattr(light, field) for light in eye_lights], dtype=dtype).tobytes())
                         for name, dtype, field in lights.LIGHT_UNIFORMS]
-            expected.append(("u_light_distance", plain_distances(eye_lights)))
         assert lights.light_uniforms(tuple(eye_lights)) == expected
-        wanted = frozenset(["u_light_position", "u_light_axis", "u_light_distance"])
+        wanted = frozenset(["u_light_position", "u_light_axis"])
         assert lights.light_uniforms(tuple(eye_lights), wanted) == [(n, d) for n, d in expected if n in wanted]
 
 
