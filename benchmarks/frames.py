@@ -264,6 +264,57 @@ def _warm_set(bench, scene, width: int, height: int, samples: int, times: dict) 
     return (difference, harness_difference, twin_difference), sum(d.mesh.triangle_count for d in prepared.draws)
 
 
+_GL_PACK_INVERT_MESA = 0x8758
+
+
+def _read_backs(bench, scene, width: int, height: int) -> dict | None:
+    """The read-back alone, after the floor's frame has finished (glFinish): the floor's kind
+    (rows bottom first into its preallocated array) against the renderer's (rows top first by
+    GL_MESA_pack_invert, into a new array each frame), alternating; plain ModernGL and ctypes
+    calls on the floor's context. None where the driver has no GL_MESA_pack_invert."""
+    import ctypes
+
+    from renderer.prepare import prepare_frame
+
+    floor = Floor(floor_spec(scene, prepare_frame(scene, width, height)), width, height)
+    try:
+        if "GL_MESA_pack_invert" not in floor.ctx.extensions:
+            return None
+        egl = ctypes.CDLL("libEGL.so.1")
+        egl.eglGetProcAddress.restype, egl.eglGetProcAddress.argtypes = ctypes.c_void_p, (ctypes.c_char_p,)
+        pixel_store = ctypes.CFUNCTYPE(None, ctypes.c_uint, ctypes.c_int)(egl.eglGetProcAddress(b"glPixelStorei"))
+        images = {}
+
+        def read(top_first: bool):
+            def timed():
+                floor.frame()                    # draws, reads bottom first (untimed), then:
+                floor.ctx.finish()
+                if top_first:
+                    pixel_store(_GL_PACK_INVERT_MESA, 1)
+                out = np.empty_like(floor.out) if top_first else floor.out
+                start = time.perf_counter()
+                floor.fbo.read_into(out, components=4, alignment=1)
+                seconds = time.perf_counter() - start
+                if top_first:
+                    pixel_store(_GL_PACK_INVERT_MESA, 0)
+                images[top_first] = out
+                return seconds
+            return timed
+
+        rounds = bench.config.warm_rounds
+        seconds: dict = {"bottom": [], "top": []}
+        for round_ in range(rounds + 1):         # the first round is a warm-up
+            for name in (("bottom", "top") if round_ % 2 else ("top", "bottom")):
+                value = read(name == "top")()
+                if round_:
+                    seconds[name].append(value)
+        same = bool(np.array_equal(images[True], images[False][::-1]))
+    finally:
+        floor.close()
+    return {"size": f"{width}x{height}", "bottom_us": 1e3 * median_ms(seconds["bottom"]),
+            "top_us": 1e3 * median_ms(seconds["top"]), "same": same, "rounds": rounds}
+
+
 def warm_frames(bench) -> str:
     """The same Scene every frame at the larger sizes, MSAA off and on."""
     config = bench.config
@@ -286,6 +337,9 @@ def warm_frames(bench) -> str:
                                        harness_ms=median_ms(times["harness"]), harness_diff=harness_difference[0],
                                        twin_ms=median_ms(times["twin"]), twin_diff=twin_difference[0]))
     bench.results["warm_frames"] = results
+    cheapest = cases[1]                          # the smaller icosphere: where the read weighs most
+    reads = [r for r in (_read_backs(bench, cheapest[1], w, h) for w, h in config.warm_sizes) if r is not None]
+    bench.results["read_backs"] = reads
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["harness_ms"]),
              f(r["floor_ms"]), f"**{r['ratio']:.3f}**", f"{r['overhead_us']:.0f}",
              f"{1e3 * (r['ours_ms'] - r['harness_ms']):.0f}", f(r["twin_ms"]), f"{r['twin_ms'] / r['floor_ms']:.3f}",
@@ -319,7 +373,30 @@ ratio to the floor would be 1 on a quiet machine.
         "max diff / pixels differing (floor)", "max diff (harness)", "max diff (twin)", "rounds"], rows)}
 
 Medians over these rows: the frame loop (renderer minus harness) costs {np.median(loop):.0f} us per frame, and
-the renderer's shaders take {np.median(shaders):.2f} times the floor's time (harness / floor).{noise}"""
+the renderer's shaders take {np.median(shaders):.2f} times the floor's time (harness / floor).{noise}
+
+{_read_back_text(reads, results, cheapest[0])}"""
+
+
+def _read_back_text(reads: list[dict], results: list[dict], case: str) -> str:
+    """The read-back table: what rows top first in a new array cost over the floor's read."""
+    if not reads:
+        return "The read-back alone: not measured (the driver has no GL_MESA_pack_invert)."
+    rows = []
+    for read in reads:
+        floor_ms = next(r["floor_ms"] for r in results
+                        if r["case"] == case and r["size"] == read["size"] and r["samples"] == 1)
+        extra = read["top_us"] - read["bottom_us"]
+        rows.append([read["size"], f"{read['bottom_us']:.0f}", f"{read['top_us']:.0f}", f"{extra:.0f}",
+                     f"{100 * extra / (1e3 * floor_ms):.1f}%", "yes" if read["same"] else "**no**", read["rounds"]])
+    return f"""The read-back alone, timed after the floor's frame has finished (glFinish), on the floor's context:
+its own read (rows bottom first, into its preallocated array) against the renderer's kind (rows top
+first by GL_MESA_pack_invert, into a new array every frame), alternating; medians. The difference is
+what rows in image order and a frame the caller may keep cost on this driver, and the floor does not
+pay. The last column but one checks that the two reads hold the same image, rows reversed.
+
+{table(["size", "floor's read us", "top first, new array us", "difference us",
+        f"difference / floor's frame ({case}, MSAA 1)", "same image", "rounds"], rows)}"""
 
 
 FLOOR_NOTE = """The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its

@@ -154,8 +154,9 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
     assert (floor - d_floor) / (ours + d_ours) - d_ratio <= ratio <= (floor + d_floor) / (ours - d_ours) + d_ratio
     assert abs(_number(view["overhead us / view"]) - 1e3 * (ours - floor)) <= 1e3 * (d_ours + d_floor) + 0.5
     assert _number(view["max diff / pixels differing (all views)"]) <= 1
-    for title, rows in (("Small viewports against the floor", small),
-                        ("Warm frames against the floor", tables["Warm frames against the floor"])):
+    warm = tables["Warm frames against the floor"]
+    warm = warm[:next((i for i, row in enumerate(warm) if row[0] == "size"), len(warm))]   # the read-backs follow
+    for title, rows in (("Small viewports against the floor", small), ("Warm frames against the floor", warm)):
         header, body = rows[0], rows[1:]
         col = {name: next(i for i, h in enumerate(header) if h.startswith(name))
                for name in ("renderer ms", "floor ms", "renderer / floor", "overhead us / frame",
@@ -179,6 +180,26 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
                 twin, d_twin = _rounded(row[header.index("twin ms")])
                 aa, d_aa = _rounded(row[header.index("twin / floor")])
                 assert (twin - d_twin) / (floor + d_floor) - d_aa <= aa <= (twin + d_twin) / (floor - d_floor) + d_aa
+
+
+def test_the_read_back_table_compares_the_same_image(smoke_run):
+    """The read-back alone: one row per warm size, both reads holding the same image (rows
+    reversed), the difference their printed times' (to rounding)."""
+    _, text, _, _ = smoke_run
+    section = text.split("## Warm frames against the floor")[1].split("\n## ")[0]
+    if "The read-back alone: not measured" in section:      # a driver without GL_MESA_pack_invert
+        return
+    rows = _tables(text)["Warm frames against the floor"]
+    start = next(i for i, row in enumerate(rows) if row[0] == "size")
+    header, body = rows[start], rows[start + 1:]
+    assert [row[0] for row in body] == ["96x72"]
+    for row in body:
+        cell = dict(zip(header, row))
+        assert cell["same image"] == "yes"
+        bottom, top = _number(cell["floor's read us"]), _number(cell["top first, new array us"])
+        assert bottom > 0 and top > 0
+        assert abs(_number(cell["difference us"]) - (top - bottom)) <= 1
+        assert int(cell["rounds"]) >= 1
 
 
 def test_new_camera_costs_add_up(smoke_run):
