@@ -241,7 +241,7 @@ def _many_views(bench, scene, size: int, faces: int) -> dict:
 def _warm_set(bench, scene, width: int, height: int, samples: int, times: dict) -> tuple:
     """One set of the warm frames: a Renderer, the floor, the harness and the twin made anew,
     alternating; their seconds are added to `times`. Returns the image differences (floor,
-    harness, twin) and the frame's triangles."""
+    harness, twin), the frame's triangles and the set's own ratios (renderer / floor, twin / floor)."""
     config = bench.config
     renderer, prepared, floor = _pair(bench, scene, width, height, samples)
     harness = ShaderHarness(prepared, bench.backend, samples=samples)
@@ -256,12 +256,21 @@ def _warm_set(bench, scene, width: int, height: int, samples: int, times: dict) 
         twin_difference = image_difference(floor.frame()[::-1], twin.frame())
         rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
         rounds = max(config.warm_set_rounds, -(-rounds // config.warm_sets))
-        for run, seconds in alternate({"ours": lambda: renderer.render(scene), "harness": harness.frame,
-                                       "floor": floor.frame, "twin": twin.frame}, rounds).items():
+        measured = alternate({"ours": lambda: renderer.render(scene), "harness": harness.frame,
+                              "floor": floor.frame, "twin": twin.frame}, rounds)
+        for run, seconds in measured.items():
             times[run] += seconds
     finally:
         renderer.close(), floor.close(), harness.close(), twin.close()
-    return (difference, harness_difference, twin_difference), sum(d.mesh.triangle_count for d in prepared.draws)
+    floor_ms = median_ms(measured["floor"])
+    ratios = (median_ms(measured["ours"]) / floor_ms, median_ms(measured["twin"]) / floor_ms)
+    return ((difference, harness_difference, twin_difference), sum(d.mesh.triangle_count for d in prepared.draws),
+            ratios)
+
+
+def _spread(ratios: list[float]) -> str:
+    """The range of a ratio over the sets (each set's own medians)."""
+    return f"{min(ratios):.3f} - {max(ratios):.3f}"
 
 
 _GL_PACK_INVERT_MESA = 0x8758
@@ -331,18 +340,20 @@ def warm_frames(bench) -> str:
                 # percent apart in one alternation, and in another order in the next set.
                 sets = [_warm_set(bench, scene, width, height, samples, times) for _ in range(config.warm_sets)]
                 difference, harness_difference, twin_difference = (
-                    tuple(max(one[k][i] for one, _ in sets) for i in range(2)) for k in range(3))
+                    tuple(max(one[0][k][i] for one in sets) for i in range(2)) for k in range(3))
                 results.append(_result(name, f"{width}x{height}", sets[0][1], median_ms(times["ours"]),
                                        median_ms(times["floor"]), difference, len(times["ours"]), samples=samples,
                                        harness_ms=median_ms(times["harness"]), harness_diff=harness_difference[0],
-                                       twin_ms=median_ms(times["twin"]), twin_diff=twin_difference[0]))
+                                       twin_ms=median_ms(times["twin"]), twin_diff=twin_difference[0],
+                                       set_ratios=[one[2][0] for one in sets], twin_set_ratios=[one[2][1] for one in sets]))
     bench.results["warm_frames"] = results
     cheapest = cases[1]                          # the smaller icosphere: where the read weighs most
     reads = [r for r in (_read_backs(bench, cheapest[1], w, h) for w, h in config.warm_sizes) if r is not None]
     bench.results["read_backs"] = reads
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["harness_ms"]),
-             f(r["floor_ms"]), f"**{r['ratio']:.3f}**", f"{r['overhead_us']:.0f}",
+             f(r["floor_ms"]), f"**{r['ratio']:.3f}**", _spread(r["set_ratios"]), f"{r['overhead_us']:.0f}",
              f"{1e3 * (r['ours_ms'] - r['harness_ms']):.0f}", f(r["twin_ms"]), f"{r['twin_ms'] / r['floor_ms']:.3f}",
+             _spread(r["twin_set_ratios"]),
              f"{r['max_diff']} / {r['diff_pixels']}", r["harness_diff"], r["twin_diff"], r["runs"]] for r in results]
     loop = [1e3 * (r["ours_ms"] - r["harness_ms"]) for r in results]
     shaders = [r["harness_ms"] / r["floor_ms"] for r in results]
@@ -356,7 +367,8 @@ def warm_frames(bench) -> str:
     sets = (f"medians over {config.warm_sets} sets, each made anew (the renderer, the floor and the two below, "
             f"each in a context of its own), the four runs alternating within a set (rounds: all the sets' "
             f"together); two instances of one program came out a few percent apart in one set and in another "
-            f"order in the next, so the sets share that out" if config.warm_sets > 1
+            f"order in the next, so the sets share that out; beside each ratio its range over the sets "
+            f"(each set's own medians)" if config.warm_sets > 1
             else "medians, the runs alternating")
     return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
@@ -369,7 +381,8 @@ triangles in a context of its own), alternating with the other three: an A/A con
 ratio to the floor would be 1 on a quiet machine.
 
 {table(["scene", "size", "MSAA", "triangles", "renderer ms", "harness ms", "floor ms", "renderer / floor",
-        "overhead us / frame", "renderer - harness us", "twin ms", "twin / floor",
+        "renderer / floor over the sets", "overhead us / frame", "renderer - harness us", "twin ms", "twin / floor",
+        "twin / floor over the sets",
         "max diff / pixels differing (floor)", "max diff (harness)", "max diff (twin)", "rounds"], rows)}
 
 Medians over these rows: the frame loop (renderer minus harness) costs {np.median(loop):.0f} us per frame, and

@@ -180,6 +180,9 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
                 twin, d_twin = _rounded(row[header.index("twin ms")])
                 aa, d_aa = _rounded(row[header.index("twin / floor")])
                 assert (twin - d_twin) / (floor + d_floor) - d_aa <= aa <= (twin + d_twin) / (floor - d_floor) + d_aa
+                for column in ("renderer / floor over the sets", "twin / floor over the sets"):   # each set's own
+                    low, high = (float(x) for x in row[header.index(column)].split(" - "))
+                    assert 0 < low <= high
 
 
 def test_the_read_back_table_compares_the_same_image(smoke_run):
