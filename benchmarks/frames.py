@@ -294,34 +294,30 @@ def _read_backs(bench, scene, width: int, height: int) -> dict | None:
         pixel_store = ctypes.CFUNCTYPE(None, ctypes.c_uint, ctypes.c_int)(egl.eglGetProcAddress(b"glPixelStorei"))
         images = {}
 
-        def read(top_first: bool):
-            def timed():
-                floor.frame()                    # draws, reads bottom first (untimed), then:
-                floor.ctx.finish()
-                if top_first:
-                    pixel_store(_GL_PACK_INVERT_MESA, 1)
-                out = np.empty_like(floor.out) if top_first else floor.out
-                start = time.perf_counter()
-                floor.fbo.read_into(out, components=4, alignment=1)
-                seconds = time.perf_counter() - start
-                if top_first:
-                    pixel_store(_GL_PACK_INVERT_MESA, 0)
-                images[top_first] = out
-                return seconds
-            return timed
+        def timed_read(top_first: bool) -> float:
+            floor.frame()                        # draws, reads bottom first (untimed), then:
+            floor.ctx.finish()
+            pixel_store(_GL_PACK_INVERT_MESA, int(top_first))
+            out = np.empty_like(floor.out) if top_first else floor.out
+            start = time.perf_counter()
+            floor.fbo.read_into(out, components=4, alignment=1)
+            seconds = time.perf_counter() - start
+            pixel_store(_GL_PACK_INVERT_MESA, 0)  # the floor's own reads stay bottom first
+            images[top_first] = out
+            return seconds
 
         rounds = bench.config.warm_rounds
-        seconds: dict = {"bottom": [], "top": []}
+        seconds: dict = {False: [], True: []}
         for round_ in range(rounds + 1):         # the first round is a warm-up
-            for name in (("bottom", "top") if round_ % 2 else ("top", "bottom")):
-                value = read(name == "top")()
+            for top_first in ((False, True) if round_ % 2 else (True, False)):
+                value = timed_read(top_first)
                 if round_:
-                    seconds[name].append(value)
+                    seconds[top_first].append(value)
         same = bool(np.array_equal(images[True], images[False][::-1]))
     finally:
         floor.close()
-    return {"size": f"{width}x{height}", "bottom_us": 1e3 * median_ms(seconds["bottom"]),
-            "top_us": 1e3 * median_ms(seconds["top"]), "same": same, "rounds": rounds}
+    return {"size": f"{width}x{height}", "bottom_us": 1e3 * median_ms(seconds[False]),
+            "top_us": 1e3 * median_ms(seconds[True]), "same": same, "rounds": rounds}
 
 
 def warm_frames(bench) -> str:

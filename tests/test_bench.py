@@ -190,8 +190,8 @@ def test_the_read_back_table_compares_the_same_image(smoke_run):
     reversed), the difference their printed times' (to rounding)."""
     _, text, _, _ = smoke_run
     section = text.split("## Warm frames against the floor")[1].split("\n## ")[0]
-    if "The read-back alone: not measured" in section:      # a driver without GL_MESA_pack_invert
-        return
+    if "The read-back alone: not measured" in section:
+        pytest.skip("this driver has no GL_MESA_pack_invert")
     rows = _tables(text)["Warm frames against the floor"]
     start = next(i for i, row in enumerate(rows) if row[0] == "size")
     header, body = rows[start], rows[start + 1:]
