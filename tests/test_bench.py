@@ -3,7 +3,7 @@ numbers and only where it is told; the floor shares no code with the renderer an
 same image; prepare_frame(cull=False); the Renderer's hot-path caches never change a frame.
 
 No test here asserts a time: only the presence and consistency of the measured numbers. The
-full quick run is marked slow (deselected by default, run by .ci/run).
+smoke run's checks and the full quick run are marked slow (deselected by default, run by .ci/run).
 """
 from __future__ import annotations
 
@@ -81,6 +81,8 @@ def egl():
     require_backend("egl")                       # the floor and the bare script use EGL
 
 
+# The smoke run takes about 15 s (fresh processes for several sections): the tests that read it are
+# marked slow, so that the default run stays within its budget.
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory, egl):
     directory = tmp_path_factory.mktemp("bench")
@@ -93,6 +95,7 @@ def smoke_run(tmp_path_factory, egl):
     return directory, (directory / "benchmarks.md").read_text(), before, _git_status()
 
 
+@pytest.mark.slow
 def test_a_run_writes_only_where_it_is_told(smoke_run):
     directory, text, before, after = smoke_run
     assert before == after                                       # nothing in the checkout changed
@@ -105,6 +108,7 @@ def test_a_run_writes_only_where_it_is_told(smoke_run):
         assert written == ["benchmarks.md"]
 
 
+@pytest.mark.slow
 def test_every_section_appears_with_numbers(smoke_run):
     _, text, _, _ = smoke_run
     assert f"`python benchmarks/run.py --smoke --output " in text   # the command that produced it
@@ -119,6 +123,7 @@ def test_every_section_appears_with_numbers(smoke_run):
             assert any(re.match(r"\**-?\d[\d,]*(\.\d+)?", cell) for cell in row), (title, row)
 
 
+@pytest.mark.slow
 def test_the_machine_is_described_from_what_was_detected(smoke_run):
     from benchmarks.machine import cpu_model
     from renderer.context import create_context
@@ -133,6 +138,7 @@ def test_the_machine_is_described_from_what_was_detected(smoke_run):
         assert stale not in text
 
 
+@pytest.mark.slow
 def test_frame_tables_hold_consistent_figures(smoke_run):
     _, text, _, _ = smoke_run
     tables = _tables(text)
@@ -185,6 +191,7 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
                     assert 0 < low <= high
 
 
+@pytest.mark.slow
 def test_the_read_back_table_compares_the_same_image(smoke_run):
     """The read-back alone: one row per warm size, both reads holding the same image (rows
     reversed), the difference their printed times' (to rounding)."""
@@ -205,6 +212,7 @@ def test_the_read_back_table_compares_the_same_image(smoke_run):
         assert int(cell["rounds"]) >= 1
 
 
+@pytest.mark.slow
 def test_new_camera_costs_add_up(smoke_run):
     """Each scene's prepare + uploads figure is the sum of its two parts as printed, and the
     backend's whole extra for a new camera is printed beside it."""
@@ -218,6 +226,7 @@ def test_new_camera_costs_add_up(smoke_run):
         assert int(low) <= int(prepare) <= int(high)             # the median of the processes' figures
 
 
+@pytest.mark.slow
 def test_tessellation_table_errors_fall_with_n(smoke_run):
     _, text, _, _ = smoke_run
     rows = _tables(text)["Tessellation"]
@@ -231,6 +240,7 @@ def test_tessellation_table_errors_fall_with_n(smoke_run):
             assert _number(row[header.index("measured error")]) <= _number(row[header.index("requested tolerance")])
 
 
+@pytest.mark.slow
 def test_cold_start_and_matrices_tables(smoke_run):
     _, text, _, _ = smoke_run
     cold = {r[0]: r[1] for r in _tables(text)["Cold start"] if len(r) == 2}
@@ -247,6 +257,7 @@ def test_cold_start_and_matrices_tables(smoke_run):
     assert max(_number(r[2]) for r in matrices) < 0.01            # float64-built matrices: sub-pixel everywhere
 
 
+@pytest.mark.slow
 def test_the_heap_section_compares_both_settings_in_fresh_processes(smoke_run):
     """Each program (the floor, the renderer holding or dropping its frames) and size once with
     glibc's defaults and once with freed memory kept; kept leaves next to no page fault per frame,
