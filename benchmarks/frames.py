@@ -320,6 +320,49 @@ def _read_backs(bench, scene, width: int, height: int) -> dict | None:
             "top_us": 1e3 * median_ms(seconds[True]), "same": same, "rounds": rounds}
 
 
+# The renderer's unit vectors (its length, then a division per component: each rounded once)
+# and GLSL's normalize(), which the floor uses, as they read in the expanded fragment shader.
+_BUILTIN_NORMALIZE = (
+    ("len > MIN_LENGTH ? v / len : vec3(0.0)", "normalize(v)"),                          # the normal
+    ("d > resolution ? to_light / d : vec3(0.0)", "normalize(to_light)"),                # the light vector
+    ("position_length > MIN_LENGTH ? view / position_length : vec3(0.0)", "normalize(view)"),   # the view
+)
+
+
+def builtin_normalize(source: str) -> str:
+    """The fragment shader `source` with its three unit vectors taken by GLSL's normalize()."""
+    for exact, builtin in _BUILTIN_NORMALIZE:
+        if exact not in source:
+            raise ValueError(f"builtin_normalize: the fragment shader has no {exact!r}")
+        source = source.replace(exact, builtin)
+    return source
+
+
+def _normalize_cost(bench, scene, width: int, height: int) -> dict:
+    """The renderer's shaders in the bare harness as they are against the same with normalize()
+    (builtin_normalize), alternating, in config.warm_sets sets of fresh pairs (as the warm rows);
+    medians over all the sets' rounds and the image difference."""
+    from renderer.prepare import prepare_frame
+
+    config = bench.config
+    prepared = prepare_frame(scene, width, height)
+    rounds = max(config.warm_set_rounds, -(-config.warm_rounds // config.warm_sets))
+    times: dict = {"exact": [], "builtin": []}
+    difference = (0, 0)
+    for _ in range(config.warm_sets):
+        exact = ShaderHarness(prepared, bench.backend)
+        builtin = ShaderHarness(prepared, bench.backend, edit_fragment=builtin_normalize)
+        try:
+            difference = max(difference, image_difference(exact.frame()[::-1], builtin.frame()))
+            for run, seconds in alternate({"exact": exact.frame, "builtin": builtin.frame}, rounds).items():
+                times[run] += seconds
+        finally:
+            exact.close(), builtin.close()
+    return {"size": f"{width}x{height}", "exact_ms": median_ms(times["exact"]),
+            "builtin_ms": median_ms(times["builtin"]), "max_diff": difference[0], "diff_pixels": difference[1],
+            "rounds": len(times["exact"])}
+
+
 def warm_frames(bench) -> str:
     """The same Scene every frame at the larger sizes, MSAA off and on."""
     config = bench.config
@@ -346,6 +389,8 @@ def warm_frames(bench) -> str:
     cheapest = cases[1]                          # the smaller icosphere: where the read weighs most
     reads = [r for r in (_read_backs(bench, cheapest[1], w, h) for w, h in config.warm_sizes) if r is not None]
     bench.results["read_backs"] = reads
+    units = [_normalize_cost(bench, cheapest[1], w, h) for w, h in config.warm_sizes]
+    bench.results["unit_vectors"] = units
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["harness_ms"]),
              f(r["floor_ms"]), f"**{r['ratio']:.3f}**", _spread(r["set_ratios"]), f"{r['overhead_us']:.0f}",
              f"{1e3 * (r['ours_ms'] - r['harness_ms']):.0f}", f(r["twin_ms"]), f"{r['twin_ms'] / r['floor_ms']:.3f}",
@@ -384,7 +429,31 @@ ratio to the floor would be 1 on a quiet machine.
 Medians over these rows: the frame loop (renderer minus harness) costs {np.median(loop):.0f} us per frame, and
 the renderer's shaders take {np.median(shaders):.2f} times the floor's time (harness / floor).{noise}
 
-{_read_back_text(reads, results, cheapest[0])}"""
+{_read_back_text(reads, results, cheapest[0])}
+
+{_unit_vector_text(units, results, cheapest[0])}"""
+
+
+def _unit_vector_text(units: list[dict], results: list[dict], case: str) -> str:
+    """The unit-vector table: what the renderer's exact unit vectors cost over normalize()."""
+    rows = []
+    for unit in units:
+        floor_ms = next(r["floor_ms"] for r in results
+                        if r["case"] == case and r["size"] == unit["size"] and r["samples"] == 1)
+        extra = 1e3 * (unit["exact_ms"] - unit["builtin_ms"])
+        rows.append([unit["size"], f(unit["exact_ms"]), f(unit["builtin_ms"]), f"{extra:.0f}",
+                     f"{100 * extra / (1e3 * floor_ms):.1f}%", f"{unit['max_diff']} / {unit['diff_pixels']}",
+                     unit["rounds"]])
+    return f"""The renderer's unit vectors alone: its fragment shader in the bare harness ({case}, MSAA 1)
+as it is and with its three unit vectors (the normal, the view and the light vector) taken by GLSL's
+normalize() instead, as the floor takes them (builtin_normalize in benchmarks/frames.py), alternating
+in sets of fresh pairs as in the rows above; medians over all the sets' rounds. The renderer divides
+each component by the vector's length, so that each is rounded once; how normalize() rounds is left
+to the driver. The difference is what the renderer's way costs on this driver; the last column but
+one counts the pixels it changes.
+
+{table(["size", "as it is ms", "with normalize() ms", "difference us",
+        f"difference / floor's frame ({case}, MSAA 1)", "max diff / pixels differing", "rounds"], rows)}"""
 
 
 def _read_back_text(reads: list[dict], results: list[dict], case: str) -> str:

@@ -20,10 +20,11 @@ def upload_uniforms(program, prepared, draw) -> None:
 
 class ShaderHarness:
     """The renderer's shader variant of each draw (or `defines(prepared, draw)`), uniforms set
-    once; a frame is clear, draw, (resolve), read into a preallocated array (rows bottom first)."""
+    once; a frame is clear, draw, (resolve), read into a preallocated array (rows bottom first).
+    `edit_fragment(source)`, if given, rewrites the expanded fragment shader (one change measured)."""
 
     def __init__(self, prepared, backend=None, defines=None, uniform_frame=None, force_resolve: bool = False,
-                 samples: int = 1):
+                 samples: int = 1, edit_fragment=None):
         from renderer.context import create_context
         from renderer.shaders import expand
 
@@ -32,8 +33,9 @@ class ShaderHarness:
         self.draws = []
         for draw in prepared.draws:
             variant = defines(prepared, draw) if defines else prepared.defines(draw)
+            fragment = expand("mesh.frag", variant)[0]
             program = ctx.program(vertex_shader=expand("mesh.vert", variant)[0],
-                                  fragment_shader=expand("mesh.frag", variant)[0])
+                                  fragment_shader=edit_fragment(fragment) if edit_fragment else fragment)
             upload_uniforms(program, uniform_frame or prepared, draw)
             vbo = ctx.buffer(np.hstack([draw.mesh.positions, draw.mesh.normals]).astype("f4").tobytes())
             ibo = ctx.buffer(draw.mesh.indices.tobytes())

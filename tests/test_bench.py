@@ -21,7 +21,8 @@ import pytest
 
 from benchmarks import heap, run
 from benchmarks.floor import Floor
-from benchmarks.frames import image_difference
+from benchmarks.frames import builtin_normalize, image_difference
+from benchmarks.harness import ShaderHarness
 from benchmarks.recursive import tessellate_recursive
 from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, orbit_eyes, teapot_scene, with_eye
 from benchmarks.tessellation import screen_error
@@ -67,6 +68,16 @@ def _rounded(cell: str) -> tuple[float, float]:
     text = cell.replace("*", "").replace(",", "").split()[0]
     decimals = len(text.split(".")[1]) if "." in text else 0
     return float(text), 0.5 * 10.0 ** -decimals
+
+
+def _table_with(markdown: str, section: str, column: str) -> tuple[list[str], list[list[str]]]:
+    """(header, body rows) of the table in `section` whose header has `column`."""
+    rows = _tables(markdown)[section]
+    start = next(i for i, row in enumerate(rows) if column in row)
+    header = rows[start]
+    end = next((i for i in range(start + 1, len(rows)) if len(rows[i]) != len(header) or rows[i][0] == header[0]),
+               len(rows))
+    return header, rows[start + 1:end]
 
 
 def _git_status() -> str | None:
@@ -199,9 +210,7 @@ def test_the_read_back_table_compares_the_same_image(smoke_run):
     section = text.split("## Warm frames against the floor")[1].split("\n## ")[0]
     if "The read-back alone: not measured" in section:
         pytest.skip("this driver has no GL_MESA_pack_invert")
-    rows = _tables(text)["Warm frames against the floor"]
-    start = next(i for i, row in enumerate(rows) if row[0] == "size")
-    header, body = rows[start], rows[start + 1:]
+    header, body = _table_with(text, "Warm frames against the floor", "floor's read us")
     assert [row[0] for row in body] == ["96x72"]
     for row in body:
         cell = dict(zip(header, row))
@@ -209,6 +218,23 @@ def test_the_read_back_table_compares_the_same_image(smoke_run):
         bottom, top = _number(cell["floor's read us"]), _number(cell["top first, new array us"])
         assert bottom > 0 and top > 0
         assert abs(_number(cell["difference us"]) - (top - bottom)) <= 1
+        assert int(cell["rounds"]) >= 1
+
+
+@pytest.mark.slow
+def test_the_unit_vector_table_times_both_shaders(smoke_run):
+    """The unit vectors alone: one row per warm size, both shaders timed, the difference their
+    printed times' (to rounding), the image difference that of one-level roundings."""
+    _, text, _, _ = smoke_run
+    header, body = _table_with(text, "Warm frames against the floor", "with normalize() ms")
+    assert [row[0] for row in body] == ["96x72"]
+    for row in body:
+        cell = dict(zip(header, row))
+        (exact, d_exact), (builtin, d_builtin) = (_rounded(cell[c]) for c in ("as it is ms", "with normalize() ms"))
+        assert exact > 0 and builtin > 0
+        assert abs(_number(cell["difference us"]) - 1e3 * (exact - builtin)) <= 1e3 * (d_exact + d_builtin) + 0.5
+        largest, pixels = (int(x) for x in cell["max diff / pixels differing"].split(" / "))
+        assert 0 <= largest <= 1 and 0 <= pixels <= 96 * 72 and (largest == 0) == (pixels == 0)
         assert int(cell["rounds"]) >= 1
 
 
@@ -349,6 +375,32 @@ def test_the_floor_refuses_scenes_it_cannot_draw():
         floor_spec(two_lights, prepare_frame(two_lights, 8, 8))
     blinn = dataclasses.replace(scene, lighting="blinn")
     assert floor_spec(blinn, prepare_frame(blinn, 8, 8)).blinn
+
+
+def test_builtin_normalize_puts_normalize_in_the_three_places(egl, tmp_path):
+    """The unit-vector measurement's shader: the renderer's own with GLSL's normalize() for its
+    normal, view and light vector, drawing the same coverage up to one level; a shader without
+    one of those texts is an error, not an unchanged measurement."""
+    from renderer.prepare import prepare_frame
+    from renderer.shaders import expand
+
+    path, _ = icosphere_file(tmp_path, 3)
+    prepared = prepare_frame(mesh_scene(path), 64, 48)
+    source = expand("mesh.frag", prepared.defines(prepared.draws[0]))[0]
+    edited = builtin_normalize(source)
+    assert edited.count("normalize(") == source.count("normalize(") + 3
+    exact = ShaderHarness(prepared, "egl")
+    builtin = ShaderHarness(prepared, "egl", edit_fragment=builtin_normalize)
+    try:
+        ours, theirs = exact.frame(), builtin.frame()
+        background = np.all(ours == ours[0, 0], axis=-1)
+        assert background.any() and not background.all()
+        np.testing.assert_array_equal(background, np.all(theirs == ours[0, 0], axis=-1))
+        assert image_difference(ours[::-1], theirs)[0] <= 1
+    finally:
+        exact.close(), builtin.close()
+    with pytest.raises(ValueError, match="has no 'len > MIN_LENGTH"):
+        builtin_normalize(source.replace("v / len", "v * (1.0 / len)"))
 
 
 # --- culling as an option ---------------------------------------------------------------------------
