@@ -434,12 +434,16 @@ the renderer's shaders take {np.median(shaders):.2f} times the floor's time (har
 {_unit_vector_text(units, results, cheapest[0])}"""
 
 
+def _floor_ms(results: list[dict], case: str, size: str) -> float:
+    """The floor's frame of `case` at `size` without MSAA, the measure of a cost timed alone."""
+    return next(r["floor_ms"] for r in results if r["case"] == case and r["size"] == size and r["samples"] == 1)
+
+
 def _unit_vector_text(units: list[dict], results: list[dict], case: str) -> str:
     """The unit-vector table: what the renderer's exact unit vectors cost over normalize()."""
     rows = []
     for unit in units:
-        floor_ms = next(r["floor_ms"] for r in results
-                        if r["case"] == case and r["size"] == unit["size"] and r["samples"] == 1)
+        floor_ms = _floor_ms(results, case, unit["size"])
         extra = 1e3 * (unit["exact_ms"] - unit["builtin_ms"])
         rows.append([unit["size"], f(unit["exact_ms"]), f(unit["builtin_ms"]), f"{extra:.0f}",
                      f"{100 * extra / (1e3 * floor_ms):.1f}%", f"{unit['max_diff']} / {unit['diff_pixels']}",
@@ -462,8 +466,7 @@ def _read_back_text(reads: list[dict], results: list[dict], case: str) -> str:
         return "The read-back alone: not measured (the driver has no GL_MESA_pack_invert)."
     rows = []
     for read in reads:
-        floor_ms = next(r["floor_ms"] for r in results
-                        if r["case"] == case and r["size"] == read["size"] and r["samples"] == 1)
+        floor_ms = _floor_ms(results, case, read["size"])
         extra = read["top_us"] - read["bottom_us"]
         rows.append([read["size"], f"{read['bottom_us']:.0f}", f"{read['top_us']:.0f}", f"{extra:.0f}",
                      f"{100 * extra / (1e3 * floor_ms):.1f}%", "yes" if read["same"] else "**no**", read["rounds"]])
