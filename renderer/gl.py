@@ -668,13 +668,30 @@ def uniform_values(prepared: PreparedFrame, draw, wanted=None, camera_only: bool
         values.append(("u_object_id", np.int32(draw.object_index + 1).tobytes()))
     # The colours in one float32 conversion, then each uniform's slice (the same bytes as one each).
     colours = np.concatenate([prepared.global_ambient, material.ambient, material.diffuse, material.specular,
-                              material.emissive, (material.shininess, material.alpha)]).astype("f4").tobytes()
-    values += [(name, colours[4 * start:4 * stop]) for name, start, stop in _COLOUR_SLICES
+                              material.emissive, (material.shininess, material.alpha)]).astype("f4")
+    data = colours.tobytes()
+    values += [(name, data[4 * start:4 * stop]) for name, start, stop in _COLOUR_SLICES
                if wanted is None or name in wanted]
     if material.texture is not None:
         values.append(("u_texture", np.int32(0).tobytes()))
     values += light_uniforms(prepared.lights, wanted)
+    if wanted is None or not wanted.isdisjoint(_PRODUCTS):
+        values += [(name, data) for name, data in colour_products(colours, prepared.lights)
+                   if wanted is None or name in wanted]
     return values
+
+
+def colour_products(colours: np.ndarray, lights) -> list[tuple[str, bytes]]:
+    """The products lighting.glsl takes ready-made, from uniform_values' float32 colours
+    (Ga, ka, kd, ks, ke, ...): ke + ka Ga, and per light kd Ld and ks Ls, each a float32
+    operation on float32 operands (NumPy fuses none), as the shader would round it."""
+    ambient, ka, kd, ks, ke = (colours[start:start + 3] for start in range(0, 15, 3))
+    products = [("u_ambient_emissive", (ke + ka * ambient).tobytes())]
+    if lights:
+        diffuse = np.array([light.diffuse for light in lights], dtype="f4")
+        specular = np.array([light.specular for light in lights], dtype="f4")
+        products += [("u_diffuse_product", (kd * diffuse).tobytes()), ("u_specular_product", (ks * specular).tobytes())]
+    return products
 
 
 # (uniform, DrawItem field) of the matrices; u_world_normal_matrix serves the normal output.
@@ -706,5 +723,6 @@ def _memo_key(prepared: PreparedFrame, draw, output_defines: dict) -> tuple | No
 
 
 # Where each colour uniform lies in uniform_values' float32 array.
-_COLOUR_SLICES = (("u_global_ambient", 0, 3), ("u_ka", 3, 6), ("u_kd", 6, 9), ("u_ks", 9, 12), ("u_ke", 12, 15),
+_COLOUR_SLICES = (("u_global_ambient", 0, 3), ("u_ka", 3, 6), ("u_kd", 6, 9), ("u_ke", 12, 15),
                   ("u_shininess", 15, 16), ("u_alpha", 16, 17))
+_PRODUCTS = frozenset(("u_ambient_emissive", "u_diffuse_product", "u_specular_product"))

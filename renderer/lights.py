@@ -148,7 +148,6 @@ LIGHT_UNIFORMS = (
     ("u_light_position", "f4", "position"),
     ("u_light_ambient", "f4", "ambient"),
     ("u_light_diffuse", "f4", "diffuse"),
-    ("u_light_specular", "f4", "specular"),
     ("u_light_attenuation", "f4", "attenuation"),
     ("u_light_axis", "f4", "axis"),
     ("u_light_cos_cutoff", "f4", "cos_cutoff"),

@@ -13,7 +13,6 @@ uniform int u_light_kind[NUM_LIGHTS];
 uniform vec3 u_light_position[NUM_LIGHTS];    // eye space; directional: unit vector towards the light
 uniform vec3 u_light_ambient[NUM_LIGHTS];
 uniform vec3 u_light_diffuse[NUM_LIGHTS];
-uniform vec3 u_light_specular[NUM_LIGHTS];
 #ifdef HAS_ATTENUATION
 uniform vec3 u_light_attenuation[NUM_LIGHTS]; // a, b, c; validation guarantees a > 0, b, c >= 0
 #endif
@@ -27,10 +26,26 @@ uniform float u_light_exponent[NUM_LIGHTS];
 uniform vec3 u_global_ambient;
 uniform vec3 u_ka;
 uniform vec3 u_kd;
-uniform vec3 u_ks;
 uniform vec3 u_ke;
 uniform float u_shininess;
 uniform float u_alpha;
+
+// Products of uniforms, formed once per draw on the CPU in float32 (renderer/gl.py
+// colour_products), as the seed's DiffuseProduct and SpecularProduct: the bits the shader's own
+// operations give (tests/test_colour_products.py), without them per fragment. ks Ls serves every
+// draw; ke + ka Ga and kd Ld only where the base colour is constant (BASE_IS_ONE: no vertex
+// colours, no texture), as ka and kd are multiplied by it first. ka La stays in the shader: formed
+// apart it changed the last bit of some sums it enters (a compiler may fuse a product into an addition).
+#if !defined(HAS_VERTEX_COLOR) && !defined(HAS_TEXTURE)
+#define BASE_IS_ONE
+uniform vec3 u_ambient_emissive;              // ke + ka Ga
+#endif
+#if NUM_LIGHTS > 0
+#ifdef BASE_IS_ONE
+uniform vec3 u_diffuse_product[NUM_LIGHTS];   // kd Ld
+#endif
+uniform vec3 u_specular_product[NUM_LIGHTS];  // ks Ls
+#endif
 
 // |v| without overflow or underflow in the square: dot(v, v) is inf in float32 once
 // |v| > 1.8e19 (a far light), which made normalize give 0 and the attenuation NaN. Where the
@@ -121,16 +136,24 @@ vec4 shade(vec3 position, vec3 normal, vec3 view, vec4 base) {
     float position_length = safe_length(position);
     vec3 v = unit_view(view, position_length);
     vec3 ka = u_ka * base.rgb;
+#ifdef BASE_IS_ONE
+    vec3 rgb = u_ambient_emissive;
+#else
     vec3 kd = u_kd * base.rgb;
     vec3 rgb = u_ke + ka * u_global_ambient;
+#endif
 #if NUM_LIGHTS > 0
     for (int i = 0; i < NUM_LIGHTS; ++i) {
         float f;
         vec3 l = light_vector(i, position, position_length, f);
         float l_dot_n = dot(l, n);
+#ifdef BASE_IS_ONE
+        vec3 lit = u_diffuse_product[i] * max(l_dot_n, 0.0);
+#else
         vec3 lit = kd * u_light_diffuse[i] * max(l_dot_n, 0.0);
+#endif
 #ifdef HAS_SPECULAR
-        lit += u_ks * u_light_specular[i] * specular_factor(n, l, v, l_dot_n);
+        lit += u_specular_product[i] * specular_factor(n, l, v, l_dot_n);
 #endif
         rgb += ka * u_light_ambient[i] + f * lit;
     }
@@ -158,7 +181,7 @@ vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 adde
         float l_dot_n = dot(l, n);
         modulated += ka * u_light_ambient[i] + f * (kd * u_light_diffuse[i] * max(l_dot_n, 0.0));
 #ifdef HAS_SPECULAR
-        added += f * (u_ks * u_light_specular[i] * specular_factor(n, l, v, l_dot_n));
+        added += f * (u_specular_product[i] * specular_factor(n, l, v, l_dot_n));
 #endif
     }
 #endif

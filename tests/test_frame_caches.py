@@ -131,11 +131,27 @@ def plain_uniforms(prepared, draw) -> list[tuple[str, bytes]]:
     return ([("u_mvp", plain(draw.mvp)), ("u_model_view", plain(draw.model_view)),
              ("u_normal_matrix", plain(draw.normal_matrix)), ("u_world_normal_matrix", plain(draw.world_normal_matrix)),
              ("u_object_id", np.int32(draw.object_index + 1).tobytes()), ("u_global_ambient", f32(prepared.global_ambient)),
-             ("u_ka", f32(m.ambient)), ("u_kd", f32(m.diffuse)), ("u_ks", f32(m.specular)), ("u_ke", f32(m.emissive)),
+             ("u_ka", f32(m.ambient)), ("u_kd", f32(m.diffuse)), ("u_ke", f32(m.emissive)),
              ("u_shininess", f32([m.shininess])), ("u_alpha", f32([m.alpha]))]
             + ([("u_texture", np.int32(0).tobytes())] if m.texture is not None else [])
             + ([(name, np.asarray([getattr(light, field) for light in prepared.lights], dtype=dtype).tobytes())
-                for name, dtype, field in LIGHT_UNIFORMS] if prepared.lights else []))
+                for name, dtype, field in LIGHT_UNIFORMS] if prepared.lights else [])
+            + [("u_ambient_emissive", f32([float32_sum(e, float32_product(a, g)) for e, a, g
+                                           in zip(m.emissive, m.ambient, prepared.global_ambient)]))]
+            + ([(name, f32([float32_product(k, x) for light in prepared.lights for k, x in zip(k3, getattr(light, field))]))
+                for name, k3, field in (("u_diffuse_product", m.diffuse, "diffuse"),
+                                        ("u_specular_product", m.specular, "specular"))] if prepared.lights else []))
+
+
+def float32_product(a: float, b: float) -> float:
+    """The float32 product of a and b rounded to float32 first: their float64 product is exact
+    (24 + 24 significant bits), so one rounding to float32 is the correctly rounded product."""
+    return float(np.float32(float(np.float32(a)) * float(np.float32(b))))
+
+
+def float32_sum(a: float, b: float) -> float:
+    """The float32 sum of a and b rounded to float32 first."""
+    return float(np.float32(a) + np.float32(b))
 
 
 def test_uniform_bytes_equal_one_conversion_each():

@@ -1,0 +1,147 @@
+"""The colour products lighting.glsl takes ready-made (ke + ka Ga, kd Ld, ks Ls: uniform_values
+forms them once per draw on the CPU) against the same shaders forming them per vertex or
+fragment themselves: the float32 colours of every pixel, before 8-bit rounding, bit for bit."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import renderer
+from renderer.gl import uniform_values
+from renderer.prepare import prepare_frame
+from renderer.scene import Scene
+from renderer.shaders import expand
+
+SIZE = 96
+# Each product's uniform as the shaders use it, and the expression it stands for.
+IN_SHADER = (("= u_ambient_emissive;", "= u_ke + u_ka * u_global_ambient;"),
+             ("u_diffuse_product[i]", "(u_kd * u_light_diffuse[i])"),
+             ("u_specular_product[i]", "(u_ks * u_light_specular[i])"))
+# The uniforms the expressions read that the shaders no longer declare.
+DECLARATIONS = ("uniform float u_alpha;",
+                "uniform float u_alpha;\nuniform vec3 u_ks;\n"
+                "#if NUM_LIGHTS > 0\nuniform vec3 u_light_specular[NUM_LIGHTS];\n#endif")
+
+SPOT = {"type": "spot", "position": [0.3, 3.0, 0.2], "direction": [0.1, -1.0, 0.05], "cutoff": 25.0,
+        "exponent": 8.0, "diffuse": [1.0, 0.7, 0.3], "specular": [0.9, 1.0, 0.8], "ambient": [0.05, 0.04, 0.03],
+        "attenuation": [1.0, 0.05, 0.02]}
+DIRECTIONAL = {"type": "directional", "direction": [-0.3, -1.0, -0.2], "diffuse": [0.3, 0.4, 0.9],
+               "specular": [0.7, 0.6, 0.5], "ambient": [0.01, 0.02, 0.03]}
+POINT = {"type": "point", "position": [-1.5, 1.2, 0.8], "ambient": [0.1, 0.1, 0.2], "diffuse": [1.0, 0.9, 0.8],
+         "specular": [0.3, 1.0, 0.6], "attenuation": [0.2, 0.2, 0.25]}
+
+
+def eight_points():
+    rng = np.random.default_rng(1)
+    return [{"type": "point", "position": (rng.uniform(-3, 3, 3) + [0, 3, 0]).tolist(),
+             "ambient": rng.uniform(0, 0.1, 3).tolist(), "diffuse": rng.uniform(0, 1, 3).tolist(),
+             "specular": rng.uniform(0, 1, 3).tolist()} for _ in range(8)]
+
+
+def lit_scene(mesh="sphere", shading="phong", lighting="phong", lights=(POINT,), material=None) -> Scene:
+    material = material or {"ambient": [0.1, 0.05, 0.05], "diffuse": [0.7, 0.5, 0.3], "specular": [0.9, 0.8, 0.9],
+                            "emissive": [0.02, 0.0, 0.03], "shininess": 40.0}
+    return Scene.from_dict({
+        "background": [0, 0, 0, 0], "ambient": [0.05, 0.08, 0.05], "lighting": lighting,
+        "camera": {"eye": [0.8, 1.6, 2.2], "target": [0, 0, 0], "up": [0, 1, 0], "fovy": 60.0, "near": 0.5, "far": 20.0},
+        "lights": list(lights), "materials": {"m": material},
+        "objects": [{"mesh": mesh, "material": "m", "shading": shading}]})
+
+
+def textured_plane(shading: str) -> Scene:
+    """A plane with a texture and per-vertex colours: a base colour that varies, so that only
+    ks Ls is taken ready-made."""
+    rgba = np.random.default_rng(2).integers(0, 256, (8, 8, 4), dtype=np.uint8)
+    rgba[..., 3] = 255
+    colours = np.array([[255, 200, 100, 255], [90, 255, 30, 255], [255, 255, 255, 255], [10, 120, 250, 255]], np.uint8)
+    mesh = renderer.Mesh([[-1, 0, 1], [1, 0, 1], [1, 0, -1], [-1, 0, -1]], [[0, 1, 2], [0, 2, 3]],
+                         normals=np.tile([0, 1, 0], (4, 1)), uvs=[[0, 0], [1, 0], [1, 1], [0, 1]], colors=colours)
+    return lit_scene(mesh, shading, lights=[POINT, SPOT, DIRECTIONAL], material={
+        "ambient": [0.1, 0.05, 0.05], "diffuse": [0.7, 0.5, 0.3], "specular": [0.9, 0.8, 0.9],
+        "emissive": [0.02, 0.0, 0.03], "shininess": 40.0, "texture": rgba, "texture_filter": "nearest"})
+
+
+def scenes() -> dict:
+    """Name -> a function making the scene (made in the test, not at collection)."""
+    from renderer.resources import default_scene_path
+    from renderer.scene import as_scene
+
+    made = {"teapot": lambda: as_scene(default_scene_path())}
+    for shading in ("phong", "gouraud", "flat"):
+        for lighting in ("phong", "blinn"):
+            made[f"sphere {shading} {lighting}"] = lambda s=shading, l=lighting: lit_scene(shading=s, lighting=l)
+            made[f"sphere {shading} {lighting}, spot + directional + point"] = (
+                lambda s=shading, l=lighting: lit_scene(shading=s, lighting=l, lights=[SPOT, DIRECTIONAL, POINT]))
+        made[f"sphere {shading}, eight lights"] = lambda s=shading: lit_scene(shading=s, lights=eight_points())
+        made[f"textured plane {shading}"] = lambda s=shading: textured_plane(s)
+    return made
+
+
+SCENES = scenes()
+
+
+def in_shader(source: str) -> tuple[str, int]:
+    """The source with each product formed where it is used, and how many uses were replaced."""
+    assert source.count(DECLARATIONS[0]) == 1
+    source = source.replace(*DECLARATIONS)
+    uses = 0
+    for ready_made, expression in IN_SHADER:
+        uses += source.count(ready_made)
+        source = source.replace(ready_made, expression)
+    return source, uses
+
+
+def float_colours(ctx, prepared, in_shader_products: bool) -> tuple[np.ndarray, int]:
+    """Every draw of `prepared` into an RGBA32F attachment (the shaders' colours unrounded).
+    Nothing is released: the context is the test's own."""
+    fbo = ctx.framebuffer([ctx.renderbuffer((SIZE, SIZE), 4, dtype="f4")], ctx.depth_renderbuffer((SIZE, SIZE)))
+    fbo.use()
+    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+    ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
+    uses = 0
+    for draw in prepared.draws:
+        sources = [expand(name, prepared.defines(draw))[0] for name in ("mesh.vert", "mesh.frag")]
+        if in_shader_products:
+            (vertex, n_vertex), (fragment, n_fragment) = (in_shader(source) for source in sources)
+            sources, uses = [vertex, fragment], uses + n_vertex + n_fragment
+        program = ctx.program(vertex_shader=sources[0], fragment_shader=sources[1])
+        values = uniform_values(prepared, draw)
+        if in_shader_products:
+            values += [("u_ks", np.asarray(draw.material.specular, "f4").tobytes()),
+                       ("u_light_specular", np.asarray([light.specular for light in prepared.lights], "f4").tobytes())]
+        for name, data in values:
+            if program.get(name, None) is not None:
+                program[name].write(data)
+        mesh = draw.mesh
+        columns = [mesh.positions, mesh.normals] + [a for a in (mesh.colors, mesh.uvs) if a is not None]
+        names = ["in_position", "in_normal"] + (["in_color"] if mesh.colors is not None else []) \
+            + (["in_uv"] if mesh.uvs is not None else [])
+        formats = " ".join(f"{a.shape[1]}f" if program.get(n, None) is not None else f"{a.shape[1]}x4"
+                           for a, n in zip(columns, names))
+        vbo = ctx.buffer(np.hstack(columns).astype("f4").tobytes())
+        ibo = ctx.buffer(mesh.indices.astype("u4").tobytes())
+        vao = ctx.vertex_array(program, [(vbo, formats, *[n for n in names if program.get(n, None) is not None])],
+                               index_buffer=ibo, index_element_size=4)
+        if draw.material.texture is not None:
+            rgba = draw.material.texture.rgba
+            texture = ctx.texture((rgba.shape[1], rgba.shape[0]), 4, np.ascontiguousarray(rgba).tobytes(), alignment=1)
+            texture.filter = (ctx.NEAREST, ctx.NEAREST)
+            texture.use(0)
+        ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if draw.cull_back else 0))
+        vao.render()
+    colours = np.empty((SIZE, SIZE, 4), np.float32)
+    fbo.read_into(colours, components=4, dtype="f4", alignment=1)
+    return colours, uses
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_ready_made_products_give_the_shaders_own_bits(backend, gl_factory, name):
+    ctx = gl_factory.context(backend).ctx
+    prepared = prepare_frame(SCENES[name](), SIZE, SIZE)
+    ready_made, _ = float_colours(ctx, prepared, in_shader_products=False)
+    formed_in_shader, uses = float_colours(ctx, prepared, in_shader_products=True)
+    assert uses >= 1, "no product replaced: the shaders' text has changed under this test"
+    drawn = ready_made[..., 3] > 0
+    assert drawn.mean() > 0.2 and np.ptp(ready_made[drawn][:, :3]) > 0.3, "too little drawn, or flat"
+    differing = (ready_made.view(np.uint32) != formed_in_shader.view(np.uint32)).any(axis=-1)
+    assert not differing.any(), f"{int(differing.sum())} pixels differ; first at {np.argwhere(differing)[0]}"
