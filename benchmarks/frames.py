@@ -338,29 +338,56 @@ def builtin_normalize(source: str) -> str:
     return source
 
 
-def _normalize_cost(bench, scene, width: int, height: int) -> dict:
-    """The renderer's shaders in the bare harness as they are against the same with normalize()
-    (builtin_normalize), alternating, in config.warm_sets sets of fresh pairs (as the warm rows);
-    medians over all the sets' rounds and the image difference."""
+# The products the renderer takes ready-made (shaders/lighting.glsl, renderer.gl.colour_products),
+# each formed where it is used instead, as the floor forms them; and the declarations of the
+# operands that only those forms read.
+_PRODUCTS_IN_SHADER = (
+    ("= u_ambient_emissive;", "= u_ke + u_ka * u_global_ambient;"),
+    ("u_diffuse_product[i]", "(u_kd * u_light_diffuse[i])"),
+    ("u_specular_product[i]", "(u_ks * u_light_specular[i])"),
+)
+_PRODUCT_OPERANDS = ("uniform float u_alpha;", "uniform float u_alpha;\nuniform vec3 u_ks;\n"
+                     "#if NUM_LIGHTS > 0\nuniform vec3 u_light_specular[NUM_LIGHTS];\n#endif")
+
+
+def products_in_shader(source: str) -> str:
+    """A vertex or fragment shader `source` with the colour products formed where they are used."""
+    for ready_made, formed in (_PRODUCT_OPERANDS, *_PRODUCTS_IN_SHADER):
+        if ready_made not in source:
+            raise ValueError(f"products_in_shader: the shader has no {ready_made!r}")
+        source = source.replace(ready_made, formed)
+    return source
+
+
+def product_operands(prepared, draw) -> list[tuple[str, bytes]]:
+    """The float32 uniforms products_in_shader's forms read besides the renderer's: ks and each Ls."""
+    return [("u_ks", np.asarray(draw.material.specular, "f4").tobytes()),
+            ("u_light_specular", np.asarray([light.specular for light in prepared.lights], "f4").tobytes())]
+
+
+def _edit_cost(bench, scene, width: int, height: int, edit, extra_uniforms=None) -> dict:
+    """The renderer's shaders in the bare harness as they are against the same with its fragment
+    shader edited by `edit` (reading `extra_uniforms` too), alternating, in config.warm_sets sets of
+    fresh pairs (as the warm rows); medians over all the sets' rounds and the image difference."""
     from renderer.prepare import prepare_frame
 
     config = bench.config
     prepared = prepare_frame(scene, width, height)
     rounds = max(config.warm_set_rounds, -(-config.warm_rounds // config.warm_sets))
-    times: dict = {"exact": [], "builtin": []}
+    times: dict = {"as_is": [], "edited": []}
     difference = (0, 0)
     for _ in range(config.warm_sets):
-        exact = ShaderHarness(prepared, bench.backend)
-        builtin = ShaderHarness(prepared, bench.backend, edit_fragment=builtin_normalize)
+        as_is = ShaderHarness(prepared, bench.backend)
+        edited = ShaderHarness(prepared, bench.backend, edit_fragment=edit, extra_uniforms=extra_uniforms)
         try:
-            difference = max(difference, image_difference(exact.frame()[::-1], builtin.frame()))
-            for run, seconds in alternate({"exact": exact.frame, "builtin": builtin.frame}, rounds).items():
+            difference = max(difference, image_difference(as_is.frame()[::-1], edited.frame()))
+            for run, seconds in alternate({"as_is": as_is.frame, "edited": edited.frame}, rounds).items():
                 times[run] += seconds
         finally:
-            exact.close(), builtin.close()
-    return {"size": f"{width}x{height}", "exact_ms": median_ms(times["exact"]),
-            "builtin_ms": median_ms(times["builtin"]), "max_diff": difference[0], "diff_pixels": difference[1],
-            "rounds": len(times["exact"])}
+            as_is.close(), edited.close()
+    return {"size": f"{width}x{height}", "as_is_ms": median_ms(times["as_is"]),
+            "edited_ms": median_ms(times["edited"]), "max_diff": difference[0], "diff_pixels": difference[1],
+            "rounds": len(times["as_is"])}
 
 
 def warm_frames(bench) -> str:
@@ -389,8 +416,11 @@ def warm_frames(bench) -> str:
     cheapest = cases[1]                          # the smaller icosphere: where the read weighs most
     reads = [r for r in (_read_backs(bench, cheapest[1], w, h) for w, h in config.warm_sizes) if r is not None]
     bench.results["read_backs"] = reads
-    units = [_normalize_cost(bench, cheapest[1], w, h) for w, h in config.warm_sizes]
+    units = [_edit_cost(bench, cheapest[1], w, h, builtin_normalize) for w, h in config.warm_sizes]
     bench.results["unit_vectors"] = units
+    products = [_edit_cost(bench, cheapest[1], w, h, products_in_shader, product_operands)
+                for w, h in config.warm_sizes]
+    bench.results["products"] = products
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["harness_ms"]),
              f(r["floor_ms"]), f"**{r['ratio']:.3f}**", _spread(r["set_ratios"]), f"{r['overhead_us']:.0f}",
              f"{1e3 * (r['ours_ms'] - r['harness_ms']):.0f}", f(r["twin_ms"]), f"{r['twin_ms'] / r['floor_ms']:.3f}",
@@ -431,7 +461,9 @@ the renderer's shaders take {np.median(shaders):.2f} times the floor's time (har
 
 {_read_back_text(reads, results, cheapest[0])}
 
-{_unit_vector_text(units, results, cheapest[0])}"""
+{_unit_vector_text(units, results, cheapest[0])}
+
+{_products_text(products, results, cheapest[0])}"""
 
 
 def _floor_ms(results: list[dict], case: str, size: str) -> float:
@@ -439,15 +471,21 @@ def _floor_ms(results: list[dict], case: str, size: str) -> float:
     return next(r["floor_ms"] for r in results if r["case"] == case and r["size"] == size and r["samples"] == 1)
 
 
+def _edit_rows(edits: list[dict], results: list[dict], case: str) -> list[list]:
+    """One row per size of an _edit_cost measurement: the times, their difference (as it is minus
+    edited) and its share of the floor's frame, the image difference and the rounds."""
+    rows = []
+    for edit in edits:
+        floor_ms = _floor_ms(results, case, edit["size"])
+        extra = 1e3 * (edit["as_is_ms"] - edit["edited_ms"])
+        rows.append([edit["size"], f(edit["as_is_ms"]), f(edit["edited_ms"]), f"{extra:.0f}",
+                     f"{100 * extra / (1e3 * floor_ms):.1f}%", f"{edit['max_diff']} / {edit['diff_pixels']}",
+                     edit["rounds"]])
+    return rows
+
+
 def _unit_vector_text(units: list[dict], results: list[dict], case: str) -> str:
     """The unit-vector table: what the renderer's exact unit vectors cost over normalize()."""
-    rows = []
-    for unit in units:
-        floor_ms = _floor_ms(results, case, unit["size"])
-        extra = 1e3 * (unit["exact_ms"] - unit["builtin_ms"])
-        rows.append([unit["size"], f(unit["exact_ms"]), f(unit["builtin_ms"]), f"{extra:.0f}",
-                     f"{100 * extra / (1e3 * floor_ms):.1f}%", f"{unit['max_diff']} / {unit['diff_pixels']}",
-                     unit["rounds"]])
     return f"""The renderer's unit vectors alone: its fragment shader in the bare harness ({case}, MSAA 1)
 as it is and with its three unit vectors (the normal, the view and the light vector) taken by GLSL's
 normalize() instead, as the floor takes them (builtin_normalize in benchmarks/frames.py), alternating
@@ -457,7 +495,22 @@ to the driver. The difference is what the renderer's way costs on this driver; t
 one counts the pixels it changes.
 
 {table(["size", "as it is ms", "with normalize() ms", "difference us",
-        f"difference / floor's frame ({case}, MSAA 1)", "max diff / pixels differing", "rounds"], rows)}"""
+        f"difference / floor's frame ({case}, MSAA 1)", "max diff / pixels differing", "rounds"],
+       _edit_rows(units, results, case))}"""
+
+
+def _products_text(products: list[dict], results: list[dict], case: str) -> str:
+    """The products table: what forming the colour products per fragment would cost."""
+    return f"""The renderer's ready-made colour products alone: its fragment shader in the bare harness ({case},
+MSAA 1) as it is and with ke + ka Ga, kd Ld and ks Ls formed per fragment instead, as the floor forms
+them (products_in_shader in benchmarks/frames.py; the renderer forms them once per draw on the CPU,
+docs/lighting.md), alternating in sets of fresh pairs as in the rows above; medians over all the
+sets' rounds. A negative difference is time the renderer's shader saves; the last column but one
+counts the pixels it changes.
+
+{table(["size", "as it is ms", "products per fragment ms", "difference us",
+        f"difference / floor's frame ({case}, MSAA 1)", "max diff / pixels differing", "rounds"],
+       _edit_rows(products, results, case))}"""
 
 
 def _read_back_text(reads: list[dict], results: list[dict], case: str) -> str:

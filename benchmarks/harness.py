@@ -21,10 +21,11 @@ def upload_uniforms(program, prepared, draw) -> None:
 class ShaderHarness:
     """The renderer's shader variant of each draw (or `defines(prepared, draw)`), uniforms set
     once; a frame is clear, draw, (resolve), read into a preallocated array (rows bottom first).
-    `edit_fragment(source)`, if given, rewrites the expanded fragment shader (one change measured)."""
+    `edit_fragment(source)`, if given, rewrites the expanded fragment shader (one change measured);
+    `extra_uniforms(prepared, draw)`, (name, bytes) pairs, sets uniforms only the edit reads."""
 
     def __init__(self, prepared, backend=None, defines=None, uniform_frame=None, force_resolve: bool = False,
-                 samples: int = 1, edit_fragment=None):
+                 samples: int = 1, edit_fragment=None, extra_uniforms=None):
         from renderer.context import create_context
         from renderer.shaders import expand
 
@@ -37,6 +38,9 @@ class ShaderHarness:
             program = ctx.program(vertex_shader=expand("mesh.vert", variant)[0],
                                   fragment_shader=edit_fragment(fragment) if edit_fragment else fragment)
             upload_uniforms(program, uniform_frame or prepared, draw)
+            for name, data in extra_uniforms(prepared, draw) if extra_uniforms else ():
+                if program.get(name, None) is not None:
+                    program[name].write(data)
             vbo = ctx.buffer(np.hstack([draw.mesh.positions, draw.mesh.normals]).astype("f4").tobytes())
             ibo = ctx.buffer(draw.mesh.indices.tobytes())
             layout = ((vbo, "3f 3f", "in_position", "in_normal") if program.get("in_normal", None) is not None

@@ -222,19 +222,21 @@ def test_the_read_back_table_compares_the_same_image(smoke_run):
 
 
 @pytest.mark.slow
-def test_the_unit_vector_table_times_both_shaders(smoke_run):
-    """The unit vectors alone: one row per warm size, both shaders timed, the difference their
-    printed times' (to rounding), the image difference that of one-level roundings."""
+@pytest.mark.parametrize("edited,most", [("with normalize() ms", 1), ("products per fragment ms", 0)])
+def test_the_shader_edit_tables_time_both_shaders(smoke_run, edited, most):
+    """The unit vectors and the colour products alone: one row per warm size, both shaders timed,
+    the difference their printed times' (to rounding); normalize() may round a level apart, the
+    products formed per fragment give the same pixels."""
     _, text, _, _ = smoke_run
-    header, body = _table_with(text, "Warm frames against the floor", "with normalize() ms")
+    header, body = _table_with(text, "Warm frames against the floor", edited)
     assert [row[0] for row in body] == ["96x72"]
     for row in body:
         cell = dict(zip(header, row))
-        (exact, d_exact), (builtin, d_builtin) = (_rounded(cell[c]) for c in ("as it is ms", "with normalize() ms"))
-        assert exact > 0 and builtin > 0
-        assert abs(_number(cell["difference us"]) - 1e3 * (exact - builtin)) <= 1e3 * (d_exact + d_builtin) + 0.5
+        (as_is, d_as_is), (other, d_other) = (_rounded(cell[c]) for c in ("as it is ms", edited))
+        assert as_is > 0 and other > 0
+        assert abs(_number(cell["difference us"]) - 1e3 * (as_is - other)) <= 1e3 * (d_as_is + d_other) + 0.5
         largest, pixels = (int(x) for x in cell["max diff / pixels differing"].split(" / "))
-        assert 0 <= largest <= 1 and 0 <= pixels <= 96 * 72 and (largest == 0) == (pixels == 0)
+        assert 0 <= largest <= most and 0 <= pixels <= 96 * 72 and (largest == 0) == (pixels == 0)
         assert int(cell["rounds"]) >= 1
 
 

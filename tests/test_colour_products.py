@@ -7,20 +7,13 @@ import numpy as np
 import pytest
 
 import renderer
+from benchmarks.frames import product_operands, products_in_shader
 from renderer.gl import uniform_values
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene
 from renderer.shaders import expand
 
 SIZE = 96
-# Each product's uniform as the shaders use it, and the expression it stands for.
-IN_SHADER = (("= u_ambient_emissive;", "= u_ke + u_ka * u_global_ambient;"),
-             ("u_diffuse_product[i]", "(u_kd * u_light_diffuse[i])"),
-             ("u_specular_product[i]", "(u_ks * u_light_specular[i])"))
-# The uniforms the expressions read that the shaders no longer declare.
-DECLARATIONS = ("uniform float u_alpha;",
-                "uniform float u_alpha;\nuniform vec3 u_ks;\n"
-                "#if NUM_LIGHTS > 0\nuniform vec3 u_light_specular[NUM_LIGHTS];\n#endif")
 
 SPOT = {"type": "spot", "position": [0.3, 3.0, 0.2], "direction": [0.1, -1.0, 0.05], "cutoff": 25.0,
         "exponent": 8.0, "diffuse": [1.0, 0.7, 0.3], "specular": [0.9, 1.0, 0.8], "ambient": [0.05, 0.04, 0.03],
@@ -80,35 +73,20 @@ def scenes() -> dict:
 SCENES = scenes()
 
 
-def in_shader(source: str) -> tuple[str, int]:
-    """The source with each product formed where it is used, and how many uses were replaced."""
-    assert source.count(DECLARATIONS[0]) == 1
-    source = source.replace(*DECLARATIONS)
-    uses = 0
-    for ready_made, expression in IN_SHADER:
-        uses += source.count(ready_made)
-        source = source.replace(ready_made, expression)
-    return source, uses
-
-
-def float_colours(ctx, prepared, in_shader_products: bool) -> tuple[np.ndarray, int]:
+def float_colours(ctx, prepared, in_shader_products: bool) -> np.ndarray:
     """Every draw of `prepared` into an RGBA32F attachment (the shaders' colours unrounded).
     Nothing is released: the context is the test's own."""
     fbo = ctx.framebuffer([ctx.renderbuffer((SIZE, SIZE), 4, dtype="f4")], ctx.depth_renderbuffer((SIZE, SIZE)))
     fbo.use()
     fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
     ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
-    uses = 0
     for draw in prepared.draws:
         sources = [expand(name, prepared.defines(draw))[0] for name in ("mesh.vert", "mesh.frag")]
-        if in_shader_products:
-            (vertex, n_vertex), (fragment, n_fragment) = (in_shader(source) for source in sources)
-            sources, uses = [vertex, fragment], uses + n_vertex + n_fragment
-        program = ctx.program(vertex_shader=sources[0], fragment_shader=sources[1])
         values = uniform_values(prepared, draw)
-        if in_shader_products:
-            values += [("u_ks", np.asarray(draw.material.specular, "f4").tobytes()),
-                       ("u_light_specular", np.asarray([light.specular for light in prepared.lights], "f4").tobytes())]
+        if in_shader_products:          # both stages: Gouraud and flat shade per vertex
+            sources = [products_in_shader(source) for source in sources]
+            values += product_operands(prepared, draw)
+        program = ctx.program(vertex_shader=sources[0], fragment_shader=sources[1])
         for name, data in values:
             if program.get(name, None) is not None:
                 program[name].write(data)
@@ -131,17 +109,24 @@ def float_colours(ctx, prepared, in_shader_products: bool) -> tuple[np.ndarray, 
         vao.render()
     colours = np.empty((SIZE, SIZE, 4), np.float32)
     fbo.read_into(colours, components=4, dtype="f4", alignment=1)
-    return colours, uses
+    return colours
 
 
 @pytest.mark.parametrize("name", SCENES)
 def test_ready_made_products_give_the_shaders_own_bits(backend, gl_factory, name):
     ctx = gl_factory.context(backend).ctx
     prepared = prepare_frame(SCENES[name](), SIZE, SIZE)
-    ready_made, _ = float_colours(ctx, prepared, in_shader_products=False)
-    formed_in_shader, uses = float_colours(ctx, prepared, in_shader_products=True)
-    assert uses >= 1, "no product replaced: the shaders' text has changed under this test"
+    ready_made = float_colours(ctx, prepared, in_shader_products=False)
+    formed_in_shader = float_colours(ctx, prepared, in_shader_products=True)
     drawn = ready_made[..., 3] > 0
     assert drawn.mean() > 0.2 and np.ptp(ready_made[drawn][:, :3]) > 0.3, "too little drawn, or flat"
     differing = (ready_made.view(np.uint32) != formed_in_shader.view(np.uint32)).any(axis=-1)
     assert not differing.any(), f"{int(differing.sum())} pixels differ; first at {np.argwhere(differing)[0]}"
+
+
+def test_a_shader_without_a_product_is_an_error_not_an_unchanged_measurement():
+    prepared = prepare_frame(lit_scene(), 8, 8)
+    source = expand("mesh.frag", prepared.defines(prepared.draws[0]))[0]
+    assert products_in_shader(source).count("u_ks * u_light_specular[i]") == 2     # shade and shade_parts
+    with pytest.raises(ValueError, match="has no 'u_diffuse_product"):
+        products_in_shader(source.replace("u_diffuse_product[i]", "u_kd"))
