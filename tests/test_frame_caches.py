@@ -380,7 +380,7 @@ def test_the_last_lens_is_kept_by_its_values_and_the_signs_of_its_zeros():
 
 def memo_variants() -> list[tuple[Scene, tuple]]:
     """(scene, outputs): two objects and two lights seen from three cameras, and from one of them
-    with a light's colour, a material's colour, the ambient, the lighting model, the object order
+    with a light's colours, a material's colours, the ambient, the lighting model, the object order
     or the outputs changed: each may be drawn from a memo made by another (a GLBackend keeps a
     draw's program and camera-free uniforms by what the draw is drawn with)."""
     lights = (Light(type="point", position=(2.0, 3.0, 4.0), specular=(1.0, 1.0, 1.0)),
@@ -395,9 +395,13 @@ def memo_variants() -> list[tuple[Scene, tuple]]:
     color = ("color",)
     variants = [(scene, color) for scene in orbit(base, 3, 20.0)]
     brighter = (dataclasses.replace(lights[0], diffuse=(1.0, 0.9, 0.5)), lights[1])
+    shinier = (dataclasses.replace(lights[0], specular=(0.4, 1.0, 0.2)), lights[1])
+    glowing = Material(diffuse=(0.8, 0.2, 0.1), specular=(0.9, 0.1, 0.5), emissive=(0.1, 0.0, 0.2))
     variants += [
         (dataclasses.replace(base, lights=brighter), color),
+        (dataclasses.replace(base, lights=shinier), color),        # ks Ls, formed on the CPU (colour_products)
         (dataclasses.replace(base, materials={**materials, "red": Material(diffuse=(0.2, 0.8, 0.1))}), color),
+        (dataclasses.replace(base, materials={**materials, "red": glowing}), color),   # ke + ka Ga and ks Ls
         (dataclasses.replace(base, ambient=(0.3, 0.1, 0.1)), color),
         (dataclasses.replace(base, lighting="blinn"), color),
         (dataclasses.replace(base, objects=objects[::-1]), ("color", "object_id")),
