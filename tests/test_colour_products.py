@@ -91,15 +91,14 @@ def float_colours(ctx, prepared, in_shader_products: bool) -> np.ndarray:
             if program.get(name, None) is not None:
                 program[name].write(data)
         mesh = draw.mesh
-        columns = [mesh.positions, mesh.normals] + [a for a in (mesh.colors, mesh.uvs) if a is not None]
-        names = ["in_position", "in_normal"] + (["in_color"] if mesh.colors is not None else []) \
-            + (["in_uv"] if mesh.uvs is not None else [])
-        formats = " ".join(f"{a.shape[1]}f" if program.get(n, None) is not None else f"{a.shape[1]}x4"
-                           for a, n in zip(columns, names))
-        vbo = ctx.buffer(np.hstack(columns).astype("f4").tobytes())
+        attributes = [(name, array) for name, array in (("in_position", mesh.positions), ("in_normal", mesh.normals),
+                                                        ("in_color", mesh.colors), ("in_uv", mesh.uvs))
+                      if array is not None]
+        used = [name for name, _ in attributes if program.get(name, None) is not None]
+        formats = " ".join(f"{a.shape[1]}f" if name in used else f"{a.shape[1]}x4" for name, a in attributes)
+        vbo = ctx.buffer(np.hstack([a for _, a in attributes]).astype("f4").tobytes())
         ibo = ctx.buffer(mesh.indices.astype("u4").tobytes())
-        vao = ctx.vertex_array(program, [(vbo, formats, *[n for n in names if program.get(n, None) is not None])],
-                               index_buffer=ibo, index_element_size=4)
+        vao = ctx.vertex_array(program, [(vbo, formats, *used)], index_buffer=ibo, index_element_size=4)
         if draw.material.texture is not None:
             rgba = draw.material.texture.rgba
             texture = ctx.texture((rgba.shape[1], rgba.shape[0]), 4, np.ascontiguousarray(rgba).tobytes(), alignment=1)
