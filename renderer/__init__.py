@@ -1,6 +1,7 @@
 """renderer: a headless GLSL renderer on ModernGL, checked pixel by pixel by a float64 NumPy reference.
 
-Public API: Renderer, render, Scene, load_scene, Frame, Mesh (geometry from Python), orbit, batch.
+Public API: Renderer, render, Scene, load_scene, Frame, Mesh (geometry from Python), orbit, batch,
+RendererWarning.
 Heavy modules (moderngl, trimesh) are imported only when a render needs them.
 """
 from __future__ import annotations
@@ -9,12 +10,13 @@ from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-__all__ = ["Frame", "Mesh", "Renderer", "Scene", "batch", "load_scene", "orbit", "render", "__version__"]
+__all__ = ["Frame", "Mesh", "Renderer", "RendererWarning", "Scene", "batch", "load_scene", "orbit", "render",
+           "__version__"]
 
 # Where each public name lives; imported on first use so that `import renderer` stays cheap
 # (the pytest plugin and the command line import it).
 _LAZY = {"Renderer": "pipeline", "render": "pool", "Scene": "scene", "load_scene": "scene", "Frame": "frame",
-         "Mesh": "geometry", "orbit": "views", "batch": "batch"}
+         "Mesh": "geometry", "orbit": "views", "batch": "batch", "RendererWarning": "errors"}
 
 if TYPE_CHECKING:                      # editors and type checkers see the real objects
     from .frame import Frame
@@ -24,6 +26,7 @@ if TYPE_CHECKING:                      # editors and type checkers see the real 
     from .scene import Scene, load_scene
     from .views import orbit
     from .batch import batch
+    from .errors import RendererWarning
 
 
 def __getattr__(name: str):

@@ -1,4 +1,8 @@
-"""The project's own error types: what the command reports as bad input (exit 2)."""
+"""The project's own error and warning types: what the command reports as bad input (exit 2),
+and the one-line warnings for inputs that are imperfect but usable (errors under `strict`)."""
+from __future__ import annotations
+
+import warnings
 
 
 class RendererError(Exception):
@@ -19,3 +23,17 @@ class ContextError(RendererError):
 
 class OutputError(RendererError, ValueError):
     """An output path that cannot be written as asked (not a regular file, unknown format ...)."""
+
+
+class RendererWarning(UserWarning):
+    """An input the renderer could use but not as given (a mesh file's missing material library
+    or texture, a scene that nothing lights): one line naming the field and the file or value.
+    `strict=True` in the API (`--strict` on the command) raises it as an error instead."""
+
+
+def warn(message: str, strict: bool = False, error: type[RendererError] = SceneError,
+         stacklevel: int = 2) -> None:
+    """A RendererWarning with `message`, or, where `strict`, `error(message)` raised instead."""
+    if strict:
+        raise error(message)
+    warnings.warn(message, RendererWarning, stacklevel=stacklevel + 1)
