@@ -11,12 +11,13 @@ from typing import TYPE_CHECKING
 __version__ = "0.1.0"
 
 __all__ = ["Frame", "Mesh", "Renderer", "RendererWarning", "Scene", "batch", "load_scene", "orbit", "render",
-           "__version__"]
+           "scene_path", "__version__"]
 
 # Where each public name lives; imported on first use so that `import renderer` stays cheap
 # (the pytest plugin and the command line import it).
 _LAZY = {"Renderer": "pipeline", "render": "pool", "Scene": "scene", "load_scene": "scene", "Frame": "frame",
-         "Mesh": "geometry", "orbit": "views", "batch": "batch", "RendererWarning": "errors"}
+         "Mesh": "geometry", "orbit": "views", "batch": "batch", "RendererWarning": "errors",
+         "scene_path": "resources"}
 
 if TYPE_CHECKING:                      # editors and type checkers see the real objects
     from .frame import Frame
@@ -27,6 +28,7 @@ if TYPE_CHECKING:                      # editors and type checkers see the real 
     from .views import orbit
     from .batch import batch
     from .errors import RendererWarning
+    from .resources import scene_path
 
 
 def __getattr__(name: str):

@@ -383,11 +383,10 @@ def _named_scenes(scenes) -> list[tuple[str, Any]]:
 def _scene_of(source, width: int, height: int) -> Scene:
     """A Scene, dict or .toml path as renderer.render takes it; a mesh file framed as
     `renderer render model.obj` frames it (renderer.framing)."""
-    if isinstance(source, (str, os.PathLike)) and Path(source).suffix.lower() in MESH_EXTENSIONS:
-        from .framing import mesh_file_scene
+    from .framing import scene_of
+    from .prepare import complete_scene
 
-        return mesh_file_scene(Path(source), width, height)
-    return as_scene(source)
+    return complete_scene(scene_of(source), width, height)
 
 
 def _shown(scene) -> str:

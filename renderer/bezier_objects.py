@@ -77,6 +77,13 @@ def _read_only(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def control_corners(obj, field: str, cache) -> np.ndarray:
+    """(8, 3) corners of the box of a Bezier object's control points (object space): every point
+    of the surface lies in their convex hull, so in this box (framing a scene without a camera)."""
+    patches, digest = _patches(obj, field, cache)
+    return cache.get(("patch box", digest), lambda: _box_of(patches))[0]
+
+
 def ladder_tolerance(tolerance: np.ndarray) -> np.ndarray:
     """Each tolerance (N,) > 0 rounded down to the ladder 2^(k / RUNGS_PER_OCTAVE), k integer.
 

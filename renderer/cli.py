@@ -72,8 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     render = commands.add_parser("render", help="render a scene file to an image")
-    render.add_argument("scene", nargs="?", help="scene .toml, or a mesh file (.obj .stl .ply .off .glb .gltf) "
-                                                 "framed and lit by default (default: the Utah teapot shipped in scenes/)")
+    render.add_argument("scene", nargs="?", help="scene .toml, a shipped scene's name (teapot, teapots), or a mesh "
+                                                 "file (.obj .stl .ply .off .glb .gltf) framed and lit by default "
+                                                 "(default: teapot, the Utah teapot)")
     render.add_argument("-o", "--output", required=True,
                         help="image to write; the extension picks the format (.png, .jpg/.jpeg, "
                              ".webp, .tif/.tiff); - writes PNG to standard output")
@@ -91,6 +92,7 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--object-id", metavar="ID.png|ID.npy",
                         help="also write object IDs (k + 1 for objects[k], 0 background): .png 16-bit, .npy int32")
     render.add_argument("--require-gpu", action="store_true", help="fail instead of rendering in software")
+    _strict_option(render)
     render.add_argument("--turntable", type=_positive_int, metavar="N",
                         help="render N frames orbiting the target about the up axis into an animation "
                              "(-o .gif, .webp, .png as APNG, or .mp4 with renderer[video]); frame 0 is the still")
@@ -114,12 +116,13 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
     check = commands.add_parser("check", help="render on the GPU and with the NumPy reference, compare")
-    check.add_argument("scene", nargs="?", help="scene .toml or a mesh file (default: the teapot)")
+    check.add_argument("scene", nargs="?", help="scene .toml, a shipped scene's name or a mesh file (default: teapot)")
     _size_options(check, width=320, height=240)
     _camera_arguments(check)
     check.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None, help="the GPU side's backend")
     check.add_argument("--shading", choices=SHADINGS)
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
+    _strict_option(check)
 
     batch = commands.add_parser("batch", help="render many views of scenes into a dataset folder")
     batch.add_argument("scenes", nargs="+", metavar="SCENE", help="scene .toml files")
@@ -142,15 +145,17 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _strict_option(parser) -> None:
+    parser.add_argument("--strict", action="store_true",
+                        help="treat warnings (a mesh file's missing material library or texture, a scene "
+                             "nothing lights) as errors: exit 2, nothing written (for CI)")
+
+
 def _size_options(parser, width: int = 640, height: int = 480) -> None:
     parser.add_argument("--width", type=_positive_int, default=width, help="pixels (default: %(default)s)")
     parser.add_argument("--height", type=_positive_int, default=height, help="pixels (default: %(default)s)")
 
 
-def _scene_path(arg: str | None) -> Path:
-    from .resources import default_scene_path
-
-    return Path(arg) if arg else default_scene_path()
 
 
 def _outputs(stack: contextlib.ExitStack, *named: tuple[str, str | None]) -> list:
@@ -211,7 +216,8 @@ def _cmd_render(args) -> int:
         scene = _render_scene(args)                    # the scene file, before a context exists
         # The size is checked against the GPU's maxima first, then mesh and patch files are read.
         with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
-            frame = renderer.render(scene, shading=args.shading, outputs=("color", *encoders))
+            scene = _camera_options(args, renderer, scene)
+            frame = renderer.render(scene, shading=args.shading, outputs=("color", *encoders), strict=args.strict)
         for (_, _, name), claim in zip(given, claimed):
             array = getattr(frame, name)
             claim.commit(lambda handle, encode=encoders[name], array=array: encode(array, handle))
@@ -239,9 +245,11 @@ def _render_turntable(args) -> int:
     with contextlib.ExitStack() as stack:
         output, = _outputs(stack, ("--output", args.output))
         scene = _render_scene(args)                      # the scene file, before a context exists
-        cameras = orbit(scene, args.turntable)
         with _open_renderer(args, samples=args.samples, require_gpu=args.require_gpu) as renderer:
-            frames = [frame.color for frame in renderer.render_views(scene, cameras, shading=args.shading)]
+            scene = _camera_options(args, renderer, scene, complete=True)
+            cameras = orbit(scene, args.turntable)
+            frames = [frame.color for frame in renderer.render_views(scene, cameras, shading=args.shading,
+                                                                     strict=args.strict)]
             name = renderer.backend.renderer_name
         output.commit(lambda handle: write_animation(frames, handle, suffix, fps))
     print(f"wrote {args.output} ({args.turntable} frames, {args.width}x{args.height}, {fps:g} fps, {name})")
@@ -282,25 +290,24 @@ def _camera_arguments(parser) -> None:
 
 
 def _render_scene(args):
-    """The scene to render: a .toml file, or a mesh file framed by renderer.framing; --eye,
-    --target and --fovy replace the camera's values either way (errors name the option)."""
-    from dataclasses import replace
+    """The scene to render (framing.scene_of): a shipped scene's name, a .toml file or a mesh
+    file (framed and lit by default when rendered); the teapot without one."""
+    from .framing import scene_of
 
+    return scene_of(args.scene or "teapot")
+
+
+def _camera_options(args, renderer, scene, complete: bool = False):
+    """The scene with --eye, --target and --fovy applied to the camera it is rendered with
+    (Renderer.framed: a framed scene's new eye looks at its objects); complete: also where none
+    is given (a turntable orbits the camera). Errors about the camera name the option."""
     from .errors import SceneError
-    from .scene import MESH_EXTENSIONS, as_scene
 
-    path = _scene_path(args.scene)
     given = {name: getattr(args, name) for name in _CAMERA_OPTIONS if getattr(args, name) is not None}
+    if not given and not complete:
+        return scene
     try:
-        if path.suffix.lower() in MESH_EXTENSIONS:
-            from .framing import mesh_file_scene
-
-            return mesh_file_scene(path, args.width, args.height, **given)
-        scene = as_scene(path)
-        if not given:
-            return scene
-        return replace(scene, camera=replace(scene.camera, **{k: tuple(v) if k != "fovy" else v
-                                                              for k, v in given.items()}))
+        return renderer.framed(scene, shading=args.shading, **given)
     except SceneError as error:
         message = str(error)
         for name in _CAMERA_OPTIONS:
@@ -346,7 +353,8 @@ def _cmd_check(args) -> int:
         (diff_output,) = _outputs(stack, ("--diff", args.diff))
         scene = _render_scene(args)                    # the scene or mesh file, before a context exists
         with _open_renderer(args) as renderer:
-            prepared = renderer.prepare(scene, shading=args.shading)
+            prepared = renderer.prepare(_camera_options(args, renderer, scene), shading=args.shading,
+                                        strict=args.strict)
             gpu = renderer.render_prepared(prepared)
         with open_backend("reference", args.width, args.height) as numpy_reference:
             expected = numpy_reference.render_prepared(prepared)
@@ -364,6 +372,17 @@ def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
     """Whitespace (newlines included) collapsed to single spaces, cut to `limit` characters."""
     text = " ".join(str(text).split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _as_given(args, message: str) -> str:
+    """A bare mesh file is the scene's one object: its errors name the SCENE argument, as given."""
+    from .framing import is_mesh_file
+
+    if is_mesh_file(getattr(args, "scene", None)):
+        for field in ("objects[0].mesh: ", "objects[0]: ", "camera: "):
+            if message.startswith(field):
+                return "scene: " + message[len(field):]
+    return message
 
 
 def _describe(error: BaseException) -> str:
@@ -391,16 +410,38 @@ def _terminate_cleanly():
             signal.signal(signum, handler)
 
 
+@contextlib.contextmanager
+def _warnings_as_lines(prefix: str):
+    """RendererWarnings printed as one line each on standard error, every time (the command's
+    process is its own); other warnings as Python shows them."""
+    import warnings
+
+    from .errors import RendererWarning
+
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, RendererWarning):
+            print(prefix + one_line(str(message), MESSAGE_LIMIT - len(prefix)), file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", RendererWarning)
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check,
                "batch": _cmd_batch}[args.command]
     prefix = f"renderer {args.command}: error: "
     try:
-        with _terminate_cleanly():
+        with _terminate_cleanly(), _warnings_as_lines(f"renderer {args.command}: warning: "):
             return handler(args)
     except (RendererError, OSError) as error:
-        print(prefix + one_line(_describe(error), MESSAGE_LIMIT - len(prefix)), file=sys.stderr)
+        print(prefix + one_line(_as_given(args, _describe(error)), MESSAGE_LIMIT - len(prefix)), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"renderer {args.command}: interrupted", file=sys.stderr)

@@ -1,5 +1,6 @@
-"""A scene for a bare mesh file (`renderer render model.obj`): the mesh, default lights and a
-camera that frames its bounding box from a three-quarter view above.
+"""Scenes from what users give (a shipped scene's name, a .toml file, a bare mesh file) and the
+defaults of a scene that sets no camera or lights: a camera that frames the objects' bounding box
+from a three-quarter view above, and a light rig that moves with the camera.
 
 The projected box is centred and its larger side fills FILL of the image's shorter side
 (docs/scene-format.md, "Mesh files as scenes"); overrides of eye, target and fovy keep it lit.
@@ -7,13 +8,15 @@ The projected box is centred and its larger side fills FILL of the image's short
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 from . import transforms
-from .mesh import bounds_of, load_geometry
-from .scene import Camera, Light, Material, Scene, SceneObject
+from .resources import shipped_scenes
+from .scene import MESH_EXTENSIONS, Camera, Light, Material, Scene, SceneObject, as_scene, load_scene
 
 FILL = 0.75                      # the projected box's larger side / the image's shorter side
 # From the target towards the eye: 45 degrees around from the front (+z) towards +x, 30 above.
@@ -94,19 +97,45 @@ def framing_camera(bounds, width: int, height: int, fovy: float = DEFAULT_FOVY) 
     return camera
 
 
-def mesh_file_scene(path, width: int, height: int, *, eye=None, target=None, fovy=None) -> Scene:
+def mesh_file_scene(path) -> Scene:
     """The scene `renderer render model.obj` draws: the file's mesh with its own materials and
-    vertex colours (MATERIAL where it has none) under LIGHTS, framed by framing_camera; eye, target and fovy override the view
-    (near and far follow the eye; a given eye without a target looks at the box's centre)."""
-    source = load_geometry(path, "scene")
-    bounds = bounds_of(source.positions)
-    camera = framing_camera(bounds, width, height, DEFAULT_FOVY if fovy is None else fovy)
-    if eye is not None or target is not None:
-        # A new eye without a target looks at the box's centre.
-        default_target = tuple(bounds.mean(axis=0)) if eye is not None else camera.target
-        camera = replace(camera, eye=tuple(eye) if eye is not None else camera.eye,
-                         target=tuple(target) if target is not None else default_target)
-        radius = float(np.linalg.norm(bounds[1] - bounds[0])) / 2 or 1.0
-        camera = _clip_planes(camera, bounds.mean(axis=0), radius)
-    return Scene(background=BACKGROUND, ambient=AMBIENT, camera=camera, lights=LIGHTS,
-                 materials={"default": MATERIAL}, objects=(SceneObject(mesh=source),))
+    vertex colours (MATERIAL where it has none) on BACKGROUND under AMBIENT, with no camera and
+    no lights of its own, so it is framed (framing_camera) and lit (LIGHTS) when rendered."""
+    return Scene(background=BACKGROUND, ambient=AMBIENT, materials={"default": MATERIAL},
+                 objects=(SceneObject(mesh=os.fspath(path)),))
+
+
+def is_mesh_file(source) -> bool:
+    """A str or path whose extension is one of the mesh formats (scene.MESH_EXTENSIONS)."""
+    return isinstance(source, (str, os.PathLike)) and Path(source).suffix.lower() in MESH_EXTENSIONS
+
+
+def scene_of(source) -> Scene:
+    """What every entry point renders, from what a user gives: a Scene; a dict (Scene.from_dict);
+    the name of a shipped scene ("teapot", "teapots": resources.shipped_scenes); a .toml file;
+    or a mesh file (mesh_file_scene: framed and lit by default)."""
+    if isinstance(source, str) and source in shipped_scenes():
+        return load_scene(shipped_scenes()[source])
+    if is_mesh_file(source):
+        return mesh_file_scene(source)
+    return as_scene(source)
+
+
+def moved_camera(camera: Camera, corners: np.ndarray, *, eye=None, target=None, fovy=None) -> Camera:
+    """A camera with eye, target and fovy replaced where given. For a framed camera (corners: the
+    world corners of what it frames) a new eye without a target looks at the box's centre, and
+    near and far follow the eye around the box's bounding sphere."""
+    changes = {name: tuple(value) for name, value in (("eye", eye), ("target", target)) if value is not None}
+    if fovy is not None:
+        changes["fovy"] = fovy
+    if corners is None or not len(corners):
+        return replace(camera, **changes)
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    centre = (low + high) / 2
+    if eye is not None and target is None:
+        changes["target"] = tuple(centre.tolist())
+    camera = replace(camera, **changes)
+    if eye is None:
+        return camera
+    radius = float(np.linalg.norm(high - low)) / 2 or 1.0
+    return _clip_planes(camera, centre, radius)

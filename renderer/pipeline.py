@@ -13,10 +13,12 @@ from typing import Iterator
 
 from .backends import open_backend
 from .context import ThreadGuard, forked_after_gl
+from .errors import warn
 from .frame import Frame
+from .framing import moved_camera, scene_of
 from .outputs import resolve as outputs_of
-from .prepare import MeshCache, PreparedFrame, prepare_frame, scene_plan
-from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene, as_scene
+from .prepare import MeshCache, PreparedFrame, complete_scene, prepare_frame, scene_plan, world_corners
+from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene
 from .views import cameras_of, with_camera
 
 
@@ -45,20 +47,40 @@ class Renderer:
         """The GL context's ContextInfo (gl backend), or None for the reference."""
         return getattr(self.backend, "info", None)
 
-    def prepare(self, scene, *, shading: str | None = None) -> PreparedFrame:
+    def prepare(self, scene, *, shading: str | None = None, strict: bool = False) -> PreparedFrame:
         """The PreparedFrame of `scene` at this size. The last one is reused when the scene is
         equal to it (same materials, same mesh and patch files on disk) and shading is the same,
-        so a repeated frame costs no Python geometry work."""
+        so a repeated frame costs no Python geometry work. Its warnings are issued here
+        (RendererWarning; SceneError where strict)."""
         with self._guard.use("prepare"):
-            return self._prepare(as_scene(scene), shading)
+            return _warned(self._prepare(scene_of(scene), shading), strict)
 
-    def render(self, scene, *, shading: str | None = None, outputs=None) -> Frame:
-        """Render a Scene, dict or .toml path to a Frame holding `outputs` (default: colour)."""
+    def framed(self, scene, *, shading: str | None = None, eye=None, target=None, fovy=None) -> Scene:
+        """The scene with the camera and lights it is rendered with at this size (a scene that
+        sets none is framed and lit by default: prepare.complete_scene), with eye, target and fovy
+        replaced where given: a framed camera given only an eye looks at the objects' box centre,
+        near and far following the eye (as `renderer render model.obj --eye ...`)."""
+        scene = scene_of(scene)
+        with self._guard.use("framed"):
+            complete = complete_scene(scene, self.width, self.height, self.mesh_cache, shading=shading)
+            if eye is None and target is None and fovy is None:
+                return complete
+            corners = None
+            if scene.camera is None:             # framed: overrides keep the box in view
+                corners = world_corners(scene, scene_plan(scene, shading, self.mesh_cache), self.mesh_cache)
+            from dataclasses import replace
+
+            return replace(complete, camera=moved_camera(complete.camera, corners, eye=eye, target=target, fovy=fovy))
+
+    def render(self, scene, *, shading: str | None = None, outputs=None, strict: bool = False) -> Frame:
+        """Render a Scene, dict, shipped scene name, .toml or mesh file to a Frame holding
+        `outputs` (default: colour). What could be drawn but not as given (a mesh file's missing
+        texture, a scene nothing lights) is a RendererWarning, or where `strict` a SceneError."""
         names = outputs_of(outputs)
         guard = self._guard
         guard.acquire("render")
         try:
-            scene = as_scene(scene)
+            scene = scene_of(scene)
             last = self._last
             if (last is not None and last[1][:2] == (shading, tuple(scene.materials.items()))
                     and (last[0] is scene or last[0].objects == scene.objects)):
@@ -69,6 +91,7 @@ class Renderer:
                 same = last[0] is scene or last[0] == scene
                 prepared = last[2] if same else prepare_frame(scene, self.width, self.height, shading=shading,
                                                               cache=self.mesh_cache, plan=last[3])
+                _warned(prepared, strict)
                 stamps = []
                 frame = self.backend.render_prepared(prepared, names,
                                                      meanwhile=lambda: stamps.append(stamps_of(last[4])))
@@ -76,11 +99,12 @@ class Renderer:
                     if not same:
                         self._last = (scene, last[1], prepared, last[3], last[4])
                     return frame
-            return self.backend.render_prepared(self._prepare(scene, shading), names)
+            return self.backend.render_prepared(_warned(self._prepare(scene, shading), strict), names)
         finally:
             guard.release()
 
-    def render_views(self, scene, cameras, *, shading: str | None = None, outputs=None) -> Iterator[Frame]:
+    def render_views(self, scene, cameras, *, shading: str | None = None, outputs=None,
+                     strict: bool = False) -> Iterator[Frame]:
         """One Frame per camera (renderer.orbit makes them), lazily, in order; each equals
         render() of the scene with that camera, byte for byte. The scene is read and checked
         once; each view prepares only what depends on the camera (matrices, eye-space lights,
@@ -88,7 +112,7 @@ class Renderer:
         A view is prepared while the one before it rasterizes (one camera ahead); an error of
         view k + 1 is raised after view k has been yielded."""
         names = outputs_of(outputs)
-        scene = as_scene(scene)
+        scene = scene_of(scene)
         views = enumerate(cameras_of(cameras))
         ahead: list = []                         # [prepared frame] or [exception] of the next view
 
@@ -107,6 +131,7 @@ class Renderer:
             prepared = ahead.pop()
             if isinstance(prepared, Exception):
                 raise prepared
+            _warned(prepared, strict)
             # The guard is held per view, not across the yield: between views the caller may
             # use this Renderer for something else on the same thread.
             with self._guard.use("render_views"):
@@ -152,6 +177,13 @@ class Renderer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _warned(prepared: PreparedFrame, strict: bool) -> PreparedFrame:
+    """The prepared frame, its warnings issued (errors where strict)."""
+    for message in prepared.warnings:
+        warn(message, strict, stacklevel=3)
+    return prepared
 
 
 _BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)

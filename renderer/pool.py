@@ -59,7 +59,7 @@ class RendererPool:
         return len(self._entries)
 
     def render(self, scene, width: int = 640, height: int = 480, *, backend: str | None = None,
-               samples: int = 1, shading: str | None = None, outputs=None):
+               samples: int = 1, shading: str | None = None, outputs=None, strict: bool = False):
         """A Frame of `scene` from the pooled Renderer for this setup (created on first use)."""
         check_not_forked("renderer.render")
         key = (width, height, backend or os.environ.get(ENV_VAR, "auto"), samples)
@@ -70,7 +70,7 @@ class RendererPool:
                 if renderer is None:           # dropped by another thread since checkout: retry
                     continue
                 try:
-                    return renderer.render(scene, shading=shading, outputs=outputs)
+                    return renderer.render(scene, shading=shading, outputs=outputs, strict=strict)
                 except (RendererError, ValueError, TypeError):   # bad input: the Renderer is fine
                     raise
                 except BaseException:          # anything else may have left it broken: drop it
@@ -131,8 +131,9 @@ os.register_at_fork(after_in_child=default_pool._reset_after_fork)
 
 
 def render(scene, width: int = 640, height: int = 480, *, backend: str | None = None, samples: int = 1,
-           shading: str | None = None, outputs=None):
-    """One-call rendering: a Scene, dict or .toml path to a Frame, safe from any thread.
-    Renderers come from `default_pool` (at most POOL_SIZE of them)."""
+           shading: str | None = None, outputs=None, strict: bool = False):
+    """One-call rendering, safe from any thread: a Scene, dict, shipped scene name ("teapot"), .toml
+    or mesh file to a Frame (Renderer.render). Renderers come from `default_pool` (at most
+    POOL_SIZE of them)."""
     return default_pool.render(scene, width, height, backend=backend, samples=samples,
-                               shading=shading, outputs=outputs)
+                               shading=shading, outputs=outputs, strict=strict)

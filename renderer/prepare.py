@@ -20,11 +20,11 @@ import numpy as np
 
 from . import geometry, limits
 from . import mesh as meshes
-from .bezier_objects import bezier_mesh
-from . import transforms
+from .bezier_objects import bezier_mesh, control_corners
+from . import framing, transforms
 from .culling import box_corners, box_outside_clip
 from .errors import SceneError
-from .lights import LIGHT_DIRECTIONAL, EyeLight, eye_light, light_defines
+from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light, light_defines
 from .scene import SHADINGS, Camera
 from .shading import PLAIN_LENGTH_RANGE, EyeMaterial
 
@@ -73,6 +73,9 @@ class PreparedFrame:
     viewer_at_infinity: bool    # ortho camera: the view vector is +z everywhere
     reverse_z: bool
     draws: tuple[DrawItem, ...] # opaque objects first, then transparent ones, each in scene order
+    # One line each: what could be drawn but not as given (a scene that nothing lights, a mesh
+    # file's missing texture); whoever renders the frame warns with them (errors where strict).
+    warnings: tuple[str, ...] = ()
 
     def defines(self, draw: DrawItem) -> dict[str, object]:
         """The shader variant this draw needs: only the features the scene uses are compiled in."""
@@ -340,7 +343,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     cache = cache if cache is not None else MeshCache()
     if plan is None:
         plan = scene_plan(scene, shading, cache)
-    camera = scene.camera
+    camera = scene.camera if scene.camera is not None else framed_camera(scene, plan, width, height, cache)
     try:
         view = transforms.look_at_finite(camera.eye, camera.target, camera.up)   # a validated Camera
         projection = _projection(camera, width, height)
@@ -348,7 +351,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         raise                             # the projection's float32 check names its field itself
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
-    lights = tuple([eye_light(light, view) for light in scene.lights])
+    lights = tuple([eye_light(light, view) for light in scene_lights(scene)])
     positions = [light.position.tolist() for light in lights]
     if not all(_within_float32(position) for position in positions):
         for index, light in enumerate(lights):
@@ -423,12 +426,103 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                             # normal is the shaded normal rotated back (look_at's rotation is orthonormal)
                             world_normal_matrix=view[:3, :3].T @ normal_matrix, plain_lengths=plain)
             (transparent if draw.transparent else opaque).append(draw)
+    draws = tuple(opaque + transparent)
+    global_ambient = np.asarray(scene.ambient, float)
+    warnings = () if lit(draws, lights, global_ambient) else (unlit_message(scene, draws),)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),
-        projection=projection, view=view, lights=lights, global_ambient=np.asarray(scene.ambient, float),
+        projection=projection, view=view, lights=lights, global_ambient=global_ambient,
         blinn=scene.lighting == "blinn", viewer_at_infinity=camera.projection == "ortho",
-        reverse_z=bool(camera.reverse_z), draws=tuple(opaque + transparent),
+        reverse_z=bool(camera.reverse_z), draws=draws, warnings=warnings,
     )
+
+
+# --- what a scene leaves out: its camera and its lights -----------------------------------------
+
+def scene_lights(scene) -> tuple:
+    """The scene's lights; framing.LIGHTS (the default rig) where it sets none (lights None)."""
+    return framing.LIGHTS if scene.lights is None else scene.lights
+
+
+def world_corners(scene, plan: tuple[ObjectPlan, ...], cache: MeshCache) -> np.ndarray:
+    """(8 K, 3) world-space corners of every object's box (its mesh's, or its control points'
+    for a Bezier object, under its model matrix): each object lies inside its corners' hull."""
+    corners = []
+    for index, (obj, planned) in enumerate(zip(scene.objects, plan)):
+        local = planned.corners if planned.mesh is not None else control_corners(obj, f"objects[{index}]", cache)
+        if local is not None and len(local):
+            corners.append(local @ planned.model[:3, :3].T + planned.model[:3, 3])
+    return np.concatenate(corners) if corners else np.zeros((0, 3))
+
+
+def framed_camera(scene, plan: tuple[ObjectPlan, ...], width: int, height: int, cache: MeshCache) -> Camera:
+    """The camera of a scene that sets none: framing.framing_camera of every object's world box,
+    as a bare mesh file is framed (a scene without objects: the default Camera)."""
+    corners = world_corners(scene, plan, cache)
+    if not len(corners):
+        return Camera()
+    largest = float(np.abs(corners).max())
+    if not largest <= _FLOAT32_MAX / 1e3:         # the camera stands a few box sizes away
+        raise SceneError(f"camera: the scene sets none, and its objects are too large to frame (a world-space "
+                         f"coordinate of {largest:.3g} beyond +-{_FLOAT32_MAX / 1e3:.3g}); give a camera, or "
+                         f"check scale and translate")
+    bounds = np.stack([corners.min(axis=0), corners.max(axis=0)])
+    return framing.framing_camera(bounds, width, height)
+
+
+def complete_scene(scene, width: int, height: int, cache: MeshCache | None = None, *, shading: str | None = None):
+    """The scene with the camera and lights it is rendered with at this size filled in where it
+    sets none (framed_camera, scene_lights): what `orbit` and camera overrides start from."""
+    if scene.camera is not None and scene.lights is not None:
+        return scene
+    from dataclasses import replace
+
+    cache = cache if cache is not None else MeshCache()
+    camera = scene.camera
+    if camera is None:
+        camera = framed_camera(scene, scene_plan(scene, shading, cache), *limits.check_size(width, height), cache)
+    return replace(scene, camera=camera, lights=scene_lights(scene))
+
+
+def lit(draws: tuple[DrawItem, ...], lights: tuple[EyeLight, ...], global_ambient: np.ndarray) -> bool:
+    """Whether something could light a draw of the frame (or there is none): emission, ambient
+    (global or a light's, times ka), or a light whose diffuse or specular product is not zero and
+    whose spot cone (if any) meets the draw's bounding sphere. Vertex colours and textures are
+    taken as non-zero: this judges the scene's lights and materials, not the images."""
+    for draw in draws:
+        material = draw.material
+        if material.emissive.any() or (global_ambient * material.ambient).any():
+            return True
+        for light in lights:
+            if (light.ambient * material.ambient).any():
+                return True
+            if not ((light.diffuse * material.diffuse).any() or (light.specular * material.specular).any()):
+                continue
+            if light.kind != LIGHT_SPOT or _cone_meets(light, draw):
+                return True
+    return not draws
+
+
+def _cone_meets(light: EyeLight, draw: DrawItem) -> bool:
+    """Whether a spot light's cone meets the eye-space bounding sphere of the draw's mesh box."""
+    corners = box_corners(draw.mesh.bounds) @ draw.model_view[:3, :3].T + draw.model_view[:3, 3]
+    centre = corners.mean(axis=0)
+    radius = float(np.linalg.norm(corners - centre, axis=1).max())
+    offset = centre - light.position
+    distance = float(np.linalg.norm(offset))
+    if distance <= radius:
+        return True
+    angle = math.acos(min(1.0, max(-1.0, float(offset @ light.axis) / distance)))
+    return angle - math.asin(radius / distance) <= math.acos(max(-1.0, min(1.0, light.cos_cutoff)))
+
+
+def unlit_message(scene, draws) -> str:
+    count = len({draw.object_index for draw in draws})
+    what = "the scene has no lights (lights = [])" if scene.lights == () else \
+        "no light reaches them (zero colours, or spot cones that miss them)"
+    return (f"lights: nothing lights the {count} object{'s' if count > 1 else ''} in view: {what}, and ambient "
+            f"and emissive are zero; the image is black where they are (a scene without a lights key "
+            f"gets the default rig)")
 
 
 def plain_lengths(eye_corners: np.ndarray, eye_largest: float, light_reach: list[float],

@@ -28,6 +28,20 @@ def scenes_dir() -> Path:
     return _shipped("scenes", "teapot.toml")
 
 
+def shipped_scenes() -> dict[str, Path]:
+    """The scenes shipped with the package by name ("teapot", "teapots", ...): scenes/<name>.toml."""
+    return {path.stem: path for path in sorted(scenes_dir().glob("*.toml"))}
+
+
+def scene_path(name: str) -> Path:
+    """The file of the shipped scene `name` (renderer.scene_path("teapots")); RendererError
+    listing the names for any other."""
+    found = shipped_scenes().get(name) if isinstance(name, str) else None
+    if found is None:
+        raise RendererError(f"scene: no shipped scene named {str(name)[:40]!r} (shipped: {', '.join(shipped_scenes())})")
+    return found
+
+
 def default_scene_path() -> Path:
     """The scene `renderer render` draws when given none: the Utah teapot."""
     return scenes_dir() / "teapot.toml"

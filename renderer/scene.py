@@ -703,13 +703,16 @@ class Scene:
     the lighting model, camera, up to MAX_LIGHTS lights, named materials and objects.
 
     ``materials`` always holds "default" (Material() unless the scene defines it).
+    ``camera`` None (not given) frames the objects when the scene is rendered, as a bare mesh
+    file is framed (renderer.framing); ``lights`` None (not given) lights it with the default
+    rig (framing.LIGHTS), while ``lights=()`` (``lights = []``) means no lights.
     ``source`` is the file the scene came from; it does not take part in ==.
     """
     background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
     lighting: str = "phong"
-    camera: Camera = field(default_factory=Camera)
-    lights: tuple[Light, ...] = ()
+    camera: Camera | None = None
+    lights: tuple[Light, ...] | None = None
     materials: dict[str, Material] = field(default_factory=_default_materials)
     objects: tuple[SceneObject, ...] = ()
     source: Path | None = field(default=None, compare=False)
@@ -718,14 +721,15 @@ class Scene:
         _set(self, "background", _colour(self.background, 4, "background", upper=1.0))
         _set(self, "ambient", _colour(self.ambient, 3, "ambient"))
         _set(self, "lighting", _choice(self.lighting, LIGHTING_MODELS, "lighting"))
-        if not isinstance(self.camera, Camera):
-            raise _err("camera", f"expected a Camera, got {_show(self.camera)}")
+        if self.camera is not None and not isinstance(self.camera, Camera):
+            raise _err("camera", f"expected a Camera (or None: framed when rendered), got {_show(self.camera)}")
 
-        lights = self._sequence(self.lights, "lights", Light)
-        if len(lights) > MAX_LIGHTS:
-            raise _err("lights", f"at most {MAX_LIGHTS} lights are supported (the shader's "
-                                 f"limit), got {len(lights)}")
-        _set(self, "lights", lights)
+        if self.lights is not None:
+            lights = self._sequence(self.lights, "lights", Light)
+            if len(lights) > MAX_LIGHTS:
+                raise _err("lights", f"at most {MAX_LIGHTS} lights are supported (the shader's "
+                                     f"limit), got {len(lights)}")
+            _set(self, "lights", lights)
 
         if not isinstance(self.materials, Mapping):
             raise _err("materials", f"expected a table of materials, got {_show(self.materials)}")
@@ -769,15 +773,15 @@ class Scene:
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped dict; ``Scene.from_dict(s.to_dict()) == s``."""
-        return {
-            "background": list(self.background),
-            "ambient": list(self.ambient),
-            "lighting": self.lighting,
-            "camera": self.camera.to_dict(),
-            "lights": [light.to_dict() for light in self.lights],
-            "materials": {name: m.to_dict() for name, m in self.materials.items()},
-            "objects": [obj.to_dict() for obj in self.objects],
-        }
+        d: dict[str, Any] = {"background": list(self.background), "ambient": list(self.ambient),
+                             "lighting": self.lighting}
+        if self.camera is not None:             # absent: framed when rendered
+            d["camera"] = self.camera.to_dict()
+        if self.lights is not None:             # absent: the default rig; [] is no lights
+            d["lights"] = [light.to_dict() for light in self.lights]
+        d["materials"] = {name: m.to_dict() for name, m in self.materials.items()}
+        d["objects"] = [obj.to_dict() for obj in self.objects]
+        return d
 
 
 # --------------------------------------------------------------------------- dict parsing

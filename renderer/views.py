@@ -16,7 +16,8 @@ import numpy as np
 from . import limits, transforms
 from .errors import SceneError
 from .prepare import projection_matrix
-from .scene import Camera, Scene, as_scene
+from .framing import scene_of
+from .scene import Camera, Scene
 
 __all__ = ["orbit", "with_camera", "cameras_of", "camera_record", "check_views"]
 
@@ -54,7 +55,10 @@ def orbit(scene: Scene | Camera | Any, n: int, elevation: float | None = None,
     target, > 0 (None: the camera's own). With either given, view 0 is the scene's camera moved
     to that elevation or radius at its own azimuth.
     """
-    camera = scene if isinstance(scene, Camera) else as_scene(scene).camera
+    camera = scene if isinstance(scene, Camera) else scene_of(scene).camera
+    if camera is None:
+        raise SceneError("camera: the scene sets no camera (it is framed when rendered, at the image's size); "
+                         "orbit needs one: Renderer(w, h).framed(scene) gives the scene as it is rendered")
     n = check_views(n, "n")
     target = np.array(camera.target)
     offset = np.array(camera.eye) - target

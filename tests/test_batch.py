@@ -148,7 +148,9 @@ def test_a_failing_scene_is_reported_and_the_rest_go_on(tmp_path, default_backen
 def test_a_scene_that_fails_while_rendering_stops_alone(tmp_path, default_backend):
     mesh = tmp_path / "gone.obj"
     mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-    vanishing = Scene.from_dict({"objects": [{"mesh": str(mesh)}]})
+    # A camera of its own: nothing reads the mesh before its views are rendered (a scene without
+    # one is framed, which reads it).
+    vanishing = Scene.from_dict({"camera": {}, "objects": [{"mesh": str(mesh)}]})
     mesh.unlink()                                  # valid when loaded, missing when rendered
     good = as_scene(SCENES / "teapot.toml")
     log = io.StringIO()

@@ -10,6 +10,7 @@ import trimesh
 from renderer import framing
 from renderer.cli import main
 from renderer.frame import load_png
+from renderer.prepare import complete_scene
 from renderer.resources import default_scene_path
 from renderer.scene import load_scene
 
@@ -35,7 +36,7 @@ def model(tmp_path, kind: str):
 @pytest.mark.parametrize("kind", ["ball", "rod", "plate", "tower"])
 def test_mesh_files_are_framed_centred_filling_the_shorter_side(tmp_path, backend, kind, size):
     path, bounds = model(tmp_path, kind)
-    scene = framing.mesh_file_scene(path, *size)
+    scene = complete_scene(framing.mesh_file_scene(path), *size)
     fill, (dx, dy) = framing.projected_fill(bounds, scene.camera, *size)
     assert 0.5 <= fill <= 0.9 and abs(dx) < 0.01 and abs(dy) < 0.01
     eye = np.array(scene.camera.eye) - bounds.mean(0)

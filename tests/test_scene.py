@@ -246,9 +246,12 @@ def test_defaults() -> None:
     assert scene.background == (0.0, 0.0, 0.0, 1.0)
     assert scene.ambient == (0.0, 0.0, 0.0)
     assert scene.lighting == "phong"
-    assert scene.lights == () and scene.objects == ()
+    assert scene.objects == ()
+    # No camera and no lights given: framed and lit by the default rig when rendered.
+    assert scene.camera is None and scene.lights is None
+    assert Scene.from_dict({"lights": []}).lights == ()
     assert scene.materials == {"default": Material()}
-    cam = scene.camera
+    cam = Camera()
     assert (cam.eye, cam.target, cam.up) == ((0.0, 0.0, 5.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0))
     assert (cam.projection, cam.fovy, cam.aspect, cam.near, cam.far) == \
            ("perspective", 45.0, None, 0.1, 100.0)

@@ -145,7 +145,7 @@ class _Fake:
     def __init__(self, width, height, backend, samples):
         self.key, self.closed, self.frames = (width, height), False, 0
 
-    def render(self, scene, shading=None, outputs=None):
+    def render(self, scene, shading=None, outputs=None, strict=False):
         assert not self.closed
         self.frames += 1
         return self.key
@@ -188,7 +188,7 @@ def test_pool_drops_a_renderer_that_failed_but_keeps_it_for_bad_input():
     made = []
 
     class Broken(_Fake):
-        def render(self, scene, shading=None, outputs=None):
+        def render(self, scene, shading=None, outputs=None, strict=False):
             if scene == "bad input":
                 raise RendererError("objects: bad")
             raise MemoryError("the GPU ran out")
