@@ -8,7 +8,7 @@ import trimesh
 
 import renderer
 from renderer.cli import main as command
-from renderer.frame import save_png
+from renderer.files import save_png
 from renderer.scene import Scene
 from renderer.resources import scenes_dir
 

@@ -16,11 +16,12 @@ from typing import Iterable
 import numpy as np
 
 from .errors import RendererError
-from .frame import atomic_write
+from .files import atomic_write
+from .formats import ANIMATION_FORMATS
 
 __all__ = ["FORMATS", "check_animation_path", "check_fps", "save_animation", "write_animation"]
 
-FORMATS = (".gif", ".png", ".webp", ".mp4")
+FORMATS = tuple(ANIMATION_FORMATS)
 VIDEO_EXTRA = "pip install 'renderer[video]' (imageio-ffmpeg)"
 MAX_FPS = 1000.0            # WebP counts in milliseconds: beyond 1000 fps a frame would last 0 ms
 

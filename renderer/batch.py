@@ -21,7 +21,7 @@ import numpy as np
 
 from . import limits
 from .errors import RendererError
-from .frame import atomic_write
+from .files import atomic_write
 from .heap import keep_freed_memory
 from .outputs import resolve as outputs_of
 from .backends import BACKENDS

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from .backends import BACKENDS, GL_CONTEXTS
 from .errors import RendererError
+from .formats import ANIMATION_FORMATS, IMAGE_FORMATS, MESH_EXTENSIONS, listed
 from .gl import SAMPLE_COUNTS
 from .scene import SHADINGS
 
@@ -72,12 +73,12 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
 
     render = commands.add_parser("render", help="render a scene file to an image")
-    render.add_argument("scene", nargs="?", help="scene .toml, a shipped scene's name (teapot, teapots), or a mesh "
-                                                 "file (.obj .stl .ply .off .glb .gltf) framed and lit by default "
-                                                 "(default: teapot, the Utah teapot)")
+    render.add_argument("scene", nargs="?", help=f"scene .toml, a shipped scene's name (teapot, teapots), or a mesh "
+                                                 f"file ({listed(MESH_EXTENSIONS)}) framed and lit by default "
+                                                 f"(default: teapot, the Utah teapot)")
     render.add_argument("-o", "--output", required=True,
-                        help="image to write; the extension picks the format (.png, .jpg/.jpeg, "
-                             ".webp, .tif/.tiff); - writes PNG to standard output")
+                        help=f"image to write; the extension picks the format ({listed(IMAGE_FORMATS)}); "
+                             f"- writes PNG to standard output")
     _size_options(render)
     render.add_argument("--samples", type=int, choices=SAMPLE_COUNTS, default=1,
                         help="MSAA samples (default: %(default)s)")
@@ -94,8 +95,9 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--require-gpu", action="store_true", help="fail instead of rendering in software")
     _strict_option(render)
     render.add_argument("--turntable", type=_positive_int, metavar="N",
-                        help="render N frames orbiting the target about the up axis into an animation "
-                             "(-o .gif, .webp, .png as APNG, or .mp4 with renderer[video]); frame 0 is the still")
+                        help=f"render N frames orbiting the target about the up axis into an animation (-o "
+                             f"{', '.join(f'{e} ({kind})' for e, kind in ANIMATION_FORMATS.items())}; MP4 with "
+                             f"renderer[video]); frame 0 is the still")
     render.add_argument("--fps", type=float, default=None, help="turntable frames per second (default 25: GIF counts in hundredths of a second)")
     _camera_arguments(render)
 
@@ -161,7 +163,7 @@ def _size_options(parser, width: int = 640, height: int = 480) -> None:
 def _outputs(stack: contextlib.ExitStack, *named: tuple[str, str | None]) -> list:
     """Claim every output (OutputFile) before any work: each checked, none the same file."""
     from .errors import OutputError
-    from .frame import STDOUT, claim
+    from .files import STDOUT, claim
 
     claimed, seen = [], {}
     for field, path in named:
@@ -201,7 +203,7 @@ _OUTPUT_OPTIONS = (("--depth", "depth", "depth"), ("--linear-depth", "linear_dep
 
 
 def _cmd_render(args) -> int:
-    from .frame import encode_image, image_format, output_encoder
+    from .files import encode_image, image_format, output_encoder
 
     if args.turntable is not None:
         return _render_turntable(args)
@@ -342,7 +344,7 @@ def _cmd_check(args) -> int:
     from . import limits
     from .backends import open_backend
     from .compare import compare, diff_image
-    from .frame import encode_image, image_format
+    from .files import encode_image, image_format
 
     try:
         limits.check_reference_size(args.width, args.height)    # before rendering on the GPU
@@ -376,7 +378,7 @@ def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
 
 def _as_given(args, message: str) -> str:
     """A bare mesh file is the scene's one object: its errors name the SCENE argument, as given."""
-    from .framing import is_mesh_file
+    from .formats import is_mesh_file
 
     if is_mesh_file(getattr(args, "scene", None)):
         for field in ("objects[0].mesh: ", "objects[0]: ", "camera: "):
@@ -395,9 +397,9 @@ def _describe(error: BaseException) -> str:
 @contextlib.contextmanager
 def _terminate_cleanly():
     """SIGTERM and SIGINT raise SystemExit(143) / KeyboardInterrupt while a command runs, but
-    never while an output is being claimed (frame.on_signal), so claimed outputs are removed
+    never while an output is being claimed (files.on_signal), so claimed outputs are removed
     on the way out. Main thread only: signal handlers cannot be set from another thread."""
-    from .frame import on_signal
+    from .files import on_signal
 
     if threading.current_thread() is not threading.main_thread():
         yield

@@ -378,7 +378,7 @@ def run_compare_command(a_path, b_path, max_abs=DEFAULT_MAX_ABS, flip=None, diff
     found before the report is printed.
     """
     from renderer.errors import RendererError
-    from renderer.frame import claim, encode_image, image_format
+    from renderer.files import claim, encode_image, image_format
 
     if isinstance(max_abs, bool) or not isinstance(max_abs, Real) or not max_abs >= 0:
         raise RendererError(f"--max-abs: must be a number >= 0, got {max_abs!r}")

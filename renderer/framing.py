@@ -16,7 +16,8 @@ import numpy as np
 
 from . import transforms
 from .resources import shipped_scenes
-from .scene import MESH_EXTENSIONS, Camera, Light, Material, Scene, SceneObject, as_scene, load_scene
+from .formats import is_mesh_file
+from .scene import Camera, Light, Material, Scene, SceneObject, as_scene, load_scene
 
 FILL = 0.75                      # the projected box's larger side / the image's shorter side
 # From the target towards the eye: 45 degrees around from the front (+z) towards +x, 30 above.
@@ -103,11 +104,6 @@ def mesh_file_scene(path) -> Scene:
     no lights of its own, so it is framed (framing_camera) and lit (LIGHTS) when rendered."""
     return Scene(background=BACKGROUND, ambient=AMBIENT, materials={"default": MATERIAL},
                  objects=(SceneObject(mesh=os.fspath(path)),))
-
-
-def is_mesh_file(source) -> bool:
-    """A str or path whose extension is one of the mesh formats (scene.MESH_EXTENSIONS)."""
-    return isinstance(source, (str, os.PathLike)) and Path(source).suffix.lower() in MESH_EXTENSIONS
 
 
 def scene_of(source) -> Scene:

@@ -23,6 +23,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10 needs the backport
 
 from renderer import geometry, limits
 from renderer.errors import SceneError
+from renderer.formats import BEZIER_EXTENSIONS, MESH_EXTENSIONS
 from renderer.inputs import check_regular, read_regular, show_path
 from renderer.lights import KIND_FIELDS, LIGHT_KINDS, MAX_LIGHTS, NO_ATTENUATION
 from renderer.ranges import (ATTENUATION_MIN_A, COLOUR_MAX, EXPONENT_MAX, FLOAT32_MAX, SCALE_RATIO_MAX,
@@ -45,8 +46,6 @@ __all__ = [
 
 BUILTIN_MESHES = ("sphere", "cube", "plane")
 BUILTIN_BEZIERS = ("teapot",)
-MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what trimesh loads for us
-BEZIER_EXTENSIONS = (".bpt",)
 PROJECTIONS = ("perspective", "frustum", "ortho", "intrinsics")
 LIGHT_TYPES = tuple(LIGHT_KINDS)
 LIGHT_SPACES = ("world", "camera")

@@ -107,7 +107,7 @@ class ImageBaseline:
         """
         __tracebackhide__ = True
         from renderer.compare import as_rgba, compare, diff_image
-        from renderer.frame import load_png, save_png
+        from renderer.files import load_png, save_png
 
         stem = self._stem(name)
         if stem in self._used:
@@ -161,7 +161,7 @@ class ImageBaseline:
 
     @staticmethod
     def _write_artifacts(results: Path, actual, expected, diff) -> None:
-        from renderer.frame import save_png
+        from renderer.files import save_png
 
         results.mkdir(parents=True, exist_ok=True)
         save_png(actual, results / "actual.png")

@@ -154,7 +154,7 @@ def test_scene_with_a_byte_order_mark_is_accepted(tmp_path, capsys, backend):
     scene.write_bytes(b"\xef\xbb\xbfbackground = [0.5, 0, 0, 1]\n")
     out = tmp_path / "bom.png"
     assert main(["render", str(scene), "-o", str(out), *SIZE, "--backend", backend]) == 0, capsys.readouterr()
-    from renderer.frame import load_png
+    from renderer.files import load_png
 
     assert tuple(load_png(out)[0, 0]) == (128, 0, 0, 255)
 

@@ -17,7 +17,7 @@ import renderer
 import renderer.errors
 import renderer.outputs
 from renderer.cli import main
-from renderer.frame import load_png
+from renderer.files import load_png
 from renderer.resources import default_scene_path
 from renderer.scene import Scene, as_scene
 from renderer.views import orbit, with_camera

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from renderer.cli import main
-from renderer.frame import load_png
+from renderer.files import load_png
 
 DATA = Path(__file__).parent / "data" / "scenes"
 BAD = sorted(DATA.glob("bad_*.toml"))
@@ -114,7 +114,7 @@ def test_check_bad_scene_exits_2(capsys):
 # --------------------------------------------------------------------------- compare, --version, --help
 
 def _pngs(tmp_path, a_shape=(12, 16), b_shape=(12, 16)):
-    from renderer.frame import save_png
+    from renderer.files import save_png
 
     a, b = tmp_path / "a.png", tmp_path / "b.png"
     save_png(np.full(a_shape + (4,), 200, np.uint8), a)

@@ -14,7 +14,8 @@ import pytest
 from renderer import compare as cmp
 from renderer.compare import compare, diff_image, run_compare_command
 from renderer.errors import RendererError
-from renderer.frame import Frame, load_png, save_png
+from renderer.frame import Frame
+from renderer.files import load_png, save_png
 
 BG = (10, 20, 30, 255)
 

@@ -17,7 +17,7 @@ from PIL import Image
 
 from renderer.cli import main
 from renderer.errors import SceneError
-from renderer.frame import load_png
+from renderer.files import load_png
 
 DATA = Path(__file__).parent / "data" / "scenes"
 MINIMAL = DATA / "minimal.toml"
@@ -127,12 +127,12 @@ def test_output_symlink_loop_and_missing_directory(tmp_path, capsys, no_renderin
 
 
 def test_unwritable_directory_names_the_option(tmp_path, capsys, no_rendering, monkeypatch):
-    from renderer import frame
+    from renderer import files
 
     def denied(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(frame, "new_file_beside", denied)
+    monkeypatch.setattr(files, "new_file_beside", denied)
     assert main(["render", str(MINIMAL), "-o", str(tmp_path / "x.png"), *SIZE]) == 2
     assert error_line(capsys) == f"--output: cannot write in {tmp_path}: Permission denied"
 
@@ -140,25 +140,25 @@ def test_unwritable_directory_names_the_option(tmp_path, capsys, no_rendering, m
 def test_new_file_beside_is_a_new_private_file_and_never_an_existing_one(tmp_path, monkeypatch):
     """The temporary file of an output: created (O_EXCL) as tempfile.mkstemp creates it, mode
     0600, a name taken is drawn again, and it never writes through a symlink of that name."""
-    from renderer import frame
+    from renderer import files
 
-    fd, path = frame.new_file_beside(tmp_path, ".out.png.", ".tmp.png")
+    fd, path = files.new_file_beside(tmp_path, ".out.png.", ".tmp.png")
     os.close(fd)
     name = Path(path).name
     assert Path(path).parent == tmp_path and name.startswith(".out.png.") and name.endswith(".tmp.png")
     assert len(name) == len(".out.png.") + 12 + len(".tmp.png")
     assert os.stat(path).st_mode & 0o777 == 0o600 and os.path.getsize(path) == 0
     draws = iter([b"\x00" * 6, b"\x00" * 6, b"\x01" * 6])        # the first name twice, then another
-    monkeypatch.setattr(frame.os, "urandom", lambda n: next(draws))
+    monkeypatch.setattr(files.os, "urandom", lambda n: next(draws))
     taken = tmp_path / "x000000000000.tmp"
     taken.symlink_to(tmp_path / "elsewhere")                           # a dangling link of that name
-    fd, path = frame.new_file_beside(tmp_path, "x", ".tmp")
+    fd, path = files.new_file_beside(tmp_path, "x", ".tmp")
     os.close(fd)
     assert Path(path).name == "x010101010101.tmp"
     assert taken.is_symlink() and not (tmp_path / "elsewhere").exists()
-    monkeypatch.setattr(frame.os, "urandom", lambda n: b"\x00" * n)   # every name taken
+    monkeypatch.setattr(files.os, "urandom", lambda n: b"\x00" * n)   # every name taken
     with pytest.raises(FileExistsError, match="no unused temporary name"):
-        frame.new_file_beside(tmp_path, "x", ".tmp")
+        files.new_file_beside(tmp_path, "x", ".tmp")
 
 
 def test_output_and_depth_may_not_be_one_file(tmp_path, capsys, no_rendering):
@@ -306,7 +306,7 @@ def test_fifo_swapped_in_after_the_check_is_caught_on_the_descriptor(tmp_path, m
 
 @pytest.mark.parametrize("which", ["A", "B"])
 def test_compare_input_that_is_a_fifo(tmp_path, capsys, which):
-    from renderer.frame import save_png
+    from renderer.files import save_png
 
     good = tmp_path / "good.png"
     save_png(np.zeros((4, 4, 4), np.uint8), good)
@@ -326,7 +326,7 @@ def test_depth_must_be_npy(tmp_path, capsys, no_rendering, name):
 
 
 def test_compare_input_that_is_not_an_image(tmp_path, capsys):
-    from renderer.frame import save_png
+    from renderer.files import save_png
 
     save_png(np.zeros((4, 4, 4), np.uint8), tmp_path / "good.png")
     (tmp_path / "text.png").write_text("hunter2 is not an image\n")
@@ -336,16 +336,16 @@ def test_compare_input_that_is_not_an_image(tmp_path, capsys):
 
 
 def test_a_signal_during_a_claim_waits_until_the_claim_is_registered(tmp_path):
-    from renderer import frame
+    from renderer import files
 
     stack = contextlib.ExitStack()
     with pytest.raises(SystemExit) as exit_info:
         with stack:
-            with frame.signals_deferred():
-                output = frame.OutputFile(tmp_path / "x.png", "--output")
-                frame.on_signal(signal.SIGTERM, None)             # arrives mid-claim: held
+            with files.signals_deferred():
+                output = files.OutputFile(tmp_path / "x.png", "--output")
+                files.on_signal(signal.SIGTERM, None)             # arrives mid-claim: held
                 stack.enter_context(output)                        # still reached
     assert exit_info.value.code == 143
     assert list(tmp_path.iterdir()) == []                          # the stack removed the temporary
     with pytest.raises(KeyboardInterrupt):
-        frame.on_signal(signal.SIGINT, None)                       # outside a claim: at once
+        files.on_signal(signal.SIGINT, None)                       # outside a claim: at once

@@ -14,7 +14,8 @@ from PIL import Image
 from renderer import outputs, reference, transforms
 from renderer.cli import main
 from renderer.errors import OutputError
-from renderer.frame import Frame, linear_depth_from, load_png, normal_image, save_output
+from renderer.frame import Frame, linear_depth_from
+from renderer.files import load_png, normal_image, save_output
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene
 from renderer.transforms import clip_to_window

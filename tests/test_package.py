@@ -44,7 +44,7 @@ def test_installed_wheel_renders_the_default_scene(wheel, tmp_path, default_back
                                  **({"RENDERER_GL_BACKEND": v} if (v := __import__("os").environ.get(
                                      "RENDERER_GL_BACKEND")) else {})})
     assert result.returncode == 0, result.stderr
-    from renderer.frame import load_png
+    from renderer.files import load_png
 
     image = load_png(out)
     assert image.shape == (48, 64, 4) and len({tuple(p) for p in image.reshape(-1, 4)}) > 10
@@ -74,13 +74,16 @@ def test_a_render_starts_no_subprocess(tmp_path, default_backend):
 def test_a_render_imports_no_process_or_temporary_file_modules(tmp_path):
     """`renderer render` on EGL imports neither subprocess, tempfile nor shutil (with ctypes.util,
     bz2, lzma and random: milliseconds of every cold start): the EGL loader is made without
-    find_library, the output's temporary file without tempfile, argparse's help width without shutil."""
+    find_library, the output's temporary file without tempfile, argparse's help width without shutil.
+    Nor does it import mesh-file, comparison, reference or test code, or hashlib's OpenSSL bindings
+    (the content keys take blake2b from _blake2)."""
     require_backend("egl")
     code = ("import sys\n"
             "from renderer.cli import main\n"
             f"code = main(['render', '-o', {str(tmp_path / 'out.png')!r}, '--width', '64', '--height', '48'])\n"
-            "print('imported', sorted(m for m in ('subprocess', 'tempfile', 'shutil', 'ctypes.util', 'random')"
-            " if m in sys.modules))\n"
+            "print('imported', sorted(m for m in ('subprocess', 'tempfile', 'shutil', 'ctypes.util', 'random',"
+            " 'trimesh', 'scipy', 'flip_evaluator', 'renderer.compare', 'renderer.reference', 'matplotlib',"
+            " 'pyrr', 'hypothesis', 'glm', 'benchmarks', '_hashlib') if m in sys.modules))\n"
             "sys.exit(code)\n")
     env = {**os.environ, "RENDERER_GL_BACKEND": "egl"}
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from renderer.frame import load_png, save_png
+from renderer.files import load_png, save_png
 
 pytest_plugins = ["pytester"]
 

@@ -9,7 +9,7 @@ import trimesh
 
 from renderer import framing
 from renderer.cli import main
-from renderer.frame import load_png
+from renderer.files import load_png
 from renderer.prepare import complete_scene
 from renderer.resources import default_scene_path
 from renderer.scene import load_scene

@@ -13,7 +13,7 @@ import renderer
 from renderer import framing
 from renderer.cli import main
 from renderer.errors import RendererWarning, SceneError
-from renderer.frame import load_png
+from renderer.files import load_png
 from renderer.prepare import complete_scene, prepare_frame
 
 SPHERE_ONLY = {"objects": [{"mesh": "sphere"}]}

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from renderer.cli import main
-from renderer.frame import load_png
+from renderer.files import load_png
 from renderer.resources import default_scene_path
 from renderer.scene import as_scene
 from renderer.views import orbit, with_camera
