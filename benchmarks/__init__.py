@@ -2,5 +2,5 @@
 
 `python benchmarks/run.py [--quick] --output FILE` measures this machine and writes
 docs/benchmarks.md's tables where it is told; the floor (floor.py) shares no code with the
-renderer. precision.py holds the numerical studies behind docs/stability.md.
+renderer.
 """

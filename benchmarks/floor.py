@@ -63,23 +63,10 @@ class FloorSpec:
     indices: np.ndarray          # (T, 3) uint32
     cull_back: bool
     model: np.ndarray            # (4, 4) float64 object -> world
-    eye: tuple
-    target: tuple
-    up: tuple
-    fovy: float
-    near: float
-    far: float
+    camera: tuple                # eye, target, up, fovy, near, far
     background: tuple            # RGBA
-    global_ambient: tuple
     light_position: tuple        # world space
-    light_ambient: tuple
-    light_diffuse: tuple
-    light_specular: tuple
-    ka: tuple
-    kd: tuple
-    ks: tuple
-    ke: tuple
-    shininess: float
+    constants: dict              # the fragment shader's other uniforms: name -> value (colours, u_shininess)
     blinn: bool
 
 
@@ -119,10 +106,8 @@ class Floor:
         defines = "#define BLINN\n" if spec.blinn else ""
         self.program = program = ctx.program(vertex_shader=VERTEX,
                                              fragment_shader=FRAGMENT.replace("\n", "\n" + defines, 1))
-        for name in ("light_ambient", "light_diffuse", "light_specular", "global_ambient",
-                     "ka", "kd", "ks", "ke"):
-            program[f"u_{name}"].write(np.asarray(getattr(spec, name), dtype="f4").tobytes())
-        program["u_shininess"].value = spec.shininess
+        for name, value in spec.constants.items():
+            program[name].write(np.asarray(value, dtype="f4").tobytes())
         vertices = np.hstack([spec.positions, spec.normals]).astype("f4")
         self.vao = ctx.vertex_array(program, [(ctx.buffer(vertices.tobytes()), "3f 3f", "in_position", "in_normal")],
                                     index_buffer=ctx.buffer(spec.indices.astype("u4").tobytes()),
@@ -130,14 +115,14 @@ class Floor:
         size, s = (width, height), (samples if samples > 1 else 0)
         self.fbo = ctx.framebuffer([ctx.renderbuffer(size, 4, samples=s)], ctx.depth_renderbuffer(size, samples=s))
         self.resolve = ctx.framebuffer([ctx.renderbuffer(size, 4)]) if s else None
-        self.projection = perspective(spec.fovy, width / height, spec.near, spec.far)
+        self.projection = perspective(spec.camera[3], width / height, *spec.camera[4:])
         self.out = np.empty((height, width, 4), np.uint8)
-        self.camera(spec.eye)
+        self.camera(spec.camera[0])
 
     def camera(self, eye) -> None:
         """Build and upload the matrices and the eye-space light for a camera at `eye`."""
         spec = self.spec
-        view = look_at(eye, spec.target, spec.up)
+        view = look_at(eye, *spec.camera[1:3])
         model_view = view @ spec.model
         self.program["u_mvp"].write(_gl(self.projection @ model_view))
         self.program["u_model_view"].write(_gl(model_view))

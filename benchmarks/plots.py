@@ -43,11 +43,7 @@ def plot(results: dict, directory: Path) -> list[Path]:
         labels = [f"{x['case']}\n{x['size']}" + (f" x{x['samples']}" if x.get("samples", 1) > 1 else "")
                   for x in frames]
         ax.bar(range(len(frames)), [x["ratio"] for x in frames], label="renderer")
-        twins = [(i, x["twin_ms"] / x["floor_ms"]) for i, x in enumerate(frames) if "twin_ms" in x]
-        if twins:
-            ax.plot(*zip(*twins), "kx", label="the floor's twin (A/A control)")
         ax.axhline(1.0, color="black", linewidth=0.5)
-        ax.legend(fontsize=7, loc="lower right")
         ax.set_xticks(range(len(frames)), labels, fontsize=5, rotation=70)
         ax.set_ylabel("renderer / floor (median frame time)")
         ax.set_title("Frame time relative to the plain ModernGL floor")

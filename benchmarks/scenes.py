@@ -86,13 +86,11 @@ def floor_spec(scene, prepared) -> FloorSpec:
             or camera.projection != "perspective" or camera.reverse_z or camera.aspect is not None):
         raise ValueError("the floor draws a Phong-shaded opaque object, one world point light "
                          "without attenuation, a plain perspective camera")
-    return FloorSpec(
-        positions=draw.mesh.positions, normals=draw.mesh.normals, indices=draw.mesh.indices,
-        cull_back=draw.cull_back, model=model_matrix(obj),
-        eye=tuple(camera.eye), target=tuple(camera.target), up=tuple(camera.up), fovy=camera.fovy,
-        near=camera.near, far=camera.far, background=tuple(float(c) for c in scene.background),
-        global_ambient=tuple(scene.ambient), light_position=tuple(light.position),
-        light_ambient=tuple(light.ambient), light_diffuse=tuple(light.diffuse),
-        light_specular=tuple(light.specular), ka=tuple(material.ambient), kd=tuple(material.diffuse),
-        ks=tuple(material.specular), ke=tuple(material.emissive), shininess=float(material.shininess),
-        blinn=scene.lighting == "blinn")
+    constants = {"u_global_ambient": scene.ambient, "u_light_ambient": light.ambient, "u_light_diffuse": light.diffuse,
+                 "u_light_specular": light.specular, "u_ka": material.ambient, "u_kd": material.diffuse,
+                 "u_ks": material.specular, "u_ke": material.emissive, "u_shininess": material.shininess}
+    return FloorSpec(positions=draw.mesh.positions, normals=draw.mesh.normals, indices=draw.mesh.indices,
+                     cull_back=draw.cull_back, model=model_matrix(obj),
+                     camera=(camera.eye, camera.target, camera.up, camera.fovy, camera.near, camera.far),
+                     background=tuple(float(c) for c in scene.background), light_position=tuple(light.position),
+                     constants=constants, blinn=scene.lighting == "blinn")

@@ -42,11 +42,6 @@ def rounds_for(function, least: int, most: int, seconds: float) -> int:
     return int(min(most, max(least, seconds / once)))
 
 
-def timed(function, repeats: int, warmup: int = 1) -> float:
-    """Median milliseconds of `repeats` calls after `warmup` untimed ones."""
-    return median_ms(alternate({"f": function}, repeats, warmup)["f"])
-
-
 def table(headers: list[str], rows: list[list]) -> str:
     """A Markdown table; cells are formatted by the caller (strings pass through)."""
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]

@@ -48,4 +48,4 @@ def open_backend(name: str | None, width: int, height: int, *, samples: int = 1,
         return ReferenceBackend(width, height)
     from .gl import GLBackend
 
-    return GLBackend(width, height, backend=name, samples=samples, device=device, require_gpu=require_gpu)
+    return GLBackend(width, height, context=name, samples=samples, device=device, require_gpu=require_gpu)

@@ -1,7 +1,7 @@
-"""Bezier scene objects: patch data by name or .bpt file, tessellated into cached Meshes.
+"""Bezier scene objects: patch data by name or .bpt file, tessellated into cached MeshArrays.
 
 The grid comes from `subdivisions`, an object-space `tolerance`, or `tolerance_px` (pixels
-for this camera and image size; the default, 0.5 px). Meshes are cached by (patch data,
+for this camera and image size; the default, 0.5 px). MeshArrays are cached by (patch data,
 grid). A pixel tolerance is rounded down onto a fixed ladder first, so the grid is a function
 of the current camera alone and nearby cameras share it (no history, no new mesh).
 """
@@ -14,7 +14,7 @@ import numpy as np
 from . import bezier, geometry, limits, tessellate
 from .culling import box_corners, box_inside_clip, visible_patches
 from .errors import SceneError
-from .mesh import Mesh
+from .mesh import MeshArrays
 
 DEFAULT_TOLERANCE_PX = 0.5
 # Rungs of the tolerance ladder per octave: tolerances are rounded down to 2^(k / RUNGS_PER_OCTAVE).
@@ -48,12 +48,12 @@ def _patches(obj, field: str, cache) -> tuple[np.ndarray, str]:
     return cache.get(key, with_digest)
 
 
-def _subset(mesh: Mesh, tessellated, visible: np.ndarray) -> Mesh:
+def _subset(mesh: MeshArrays, tessellated, visible: np.ndarray) -> MeshArrays:
     """The triangles of the visible patches only, vertices compacted. Grids, seam welding and seam
     normals come from the whole object, so the visible pixels are exactly those of the full mesh."""
     triangles = mesh.indices[visible[tessellated.triangle_patch]]
     used, compact = np.unique(triangles, return_inverse=True)
-    return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3).astype(np.uint32))
+    return MeshArrays(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3).astype(np.uint32))
 
 
 def _box_of(patches: np.ndarray) -> tuple[np.ndarray, list[float], np.ndarray]:
@@ -99,8 +99,8 @@ def ladder_tolerance(tolerance: np.ndarray) -> np.ndarray:
 
 
 def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, height: int,
-                reverse_z: bool = False, cull: bool = True) -> Mesh | None:
-    """The tessellated Mesh of a Bezier object's visible patches (float32 positions, analytic
+                reverse_z: bool = False, cull: bool = True) -> MeshArrays | None:
+    """The tessellated MeshArrays of a Bezier object's visible patches (float32 positions, analytic
     normals), or None when no patch is in view; cull=False keeps every patch."""
     patches, digest = _patches(obj, field, cache)
     corners, extent, points_t = cache.get(("patch box", digest), lambda: _box_of(patches))
@@ -142,7 +142,7 @@ def bezier_mesh(obj, field: str, cache, model_view, projection, width: int, heig
         # Its content is a function of the patches and the matched grid: they key the GPU
         # buffers, and its arrays need no hashing.
         content = geometry.blake2b(b"bezier" + digest.encode() + matched.astype(np.int64).tobytes(), digest_size=16)
-        return tessellated, Mesh(tessellated.positions, tessellated.normals, tessellated.indices,
+        return tessellated, MeshArrays(tessellated.positions, tessellated.normals, tessellated.indices,
                                  key=f"bezier-{content.hexdigest()}")
 
     key = ("bezier", digest, grid.tobytes())

@@ -1,32 +1,42 @@
-"""The GPU backend, the only module that draws with ModernGL: context, framebuffers, buffers, programs.
+"""The GPU backend, the only module that draws with ModernGL.
 
-A GLBackend owns one context for its lifetime, receives PreparedFrames only (it knows no scene
-format), and caches GPU buffers by mesh content, programs by shader variant and the uniform
-values each program holds, so a second frame re-uploads only what changed. close() releases
-everything and is idempotent.
+A GLBackend owns one context for its lifetime and receives PreparedFrames only. It compiles a
+prepared frame and its outputs once into a CompiledFrame: passes of immutable draw commands
+(vertex array and program, texture, raster state, the offset of the draw's uniform block) and one
+uniform buffer holding the std140 blocks of shaders/blocks.glsl (renderer/uniforms.py). A new
+camera rewrites the blocks' camera parts; the same frame again re-issues the commands. Which
+shader variant a draw needs is decided here, from the prepared frame's data. GPU objects are
+kept by content key, least recently used released beyond a bound (docs/architecture.md, "Caches").
+close() releases everything and is idempotent.
 """
 from __future__ import annotations
 
 import ctypes
 from collections import OrderedDict
 from contextlib import nullcontext
-from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
-from . import limits, outputs, transforms
+from . import limits, outputs, uniforms
 from .context import ThreadGuard, create_context, forked_after_gl
 from .errors import ContextError
 from .frame import Frame, linear_depth_from
-from .lights import light_uniforms
-from .prepare import PreparedFrame
+from .lights import LIGHT_KINDS, NO_ATTENUATION
 from .outputs import resolve as outputs_of
 from .shaders import build_program
 
 SAMPLE_COUNTS = (1, 2, 4)
-GPU_MESH_CAPACITY = 32      # meshes kept on the GPU; the least recently drawn beyond it are released
+# How many of each GPU object a GLBackend keeps (the least recently used beyond are released; a
+# frame that needs more keeps what it uses until another frame is compiled).
+GPU_MESH_CAPACITY = 32       # meshes: vertex and index buffers, with their vertex arrays
+GPU_TEXTURE_CAPACITY = 16
+PROGRAM_CAPACITY = 64        # shader variants
+FRAMEBUFFER_CAPACITY = 8     # (depth mode, output attachments): at most 2 x 4 exist
+COMPILED_FRAME_CAPACITY = 16
+FRAME_BINDING, DRAW_BINDING = 0, 1   # the uniform blocks' binding points
 
-# GL enums for the two calls ModernGL does not wrap.
+# GL enums for the calls ModernGL does not wrap.
 _GL_RENDERBUFFER = 0x8D41
 _GL_DEPTH_COMPONENT32F = 0x8CAC
 _GL_LOWER_LEFT = 0x8CA1
@@ -37,13 +47,11 @@ _GL_TEXTURE_2D = 0x0DE1
 _GL_TEXTURE_WRAP_S = 0x2802
 _GL_TEXTURE_WRAP_T = 0x2803
 _GL_MIRRORED_REPEAT = 0x8370
-GPU_TEXTURE_CAPACITY = 16   # textures kept on the GPU; the least recently drawn beyond it are released
-DRAW_MEMO_CAPACITY = 256    # draws whose program and camera-free uniforms are kept (_payload)
 _GL_COLOR = 0x1800
 
 
 class _RawGL:
-    """glClipControl and float depth storage, resolved from the context's own loader."""
+    """The GL calls ModernGL does not wrap, resolved from the context's own loader."""
 
     def __init__(self, gl_context):
         def function(name, *argtypes):
@@ -78,9 +86,124 @@ class _RawGL:
         self.bind_renderbuffer(_GL_RENDERBUFFER, 0)
 
 
+# --- what the GPU is asked to do ----------------------------------------------------------------
+
+def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, object]:
+    """The #defines of the program a draw needs: only the features it uses are compiled in
+    (shaders/lighting.glsl lists them), plus the outputs' (outputs.shader_defines)."""
+    lights = prepared.lights
+    defines: dict[str, object] = {f"SHADING_{draw.shading.upper()}": True, "NUM_LIGHTS": len(lights)}
+    kinds = {light.kind for light in lights}
+    defines.update((kind.define, True) for kind in LIGHT_KINDS.values() if kind.define and kind.number in kinds)
+    material = draw.material
+    switches = {"HAS_ATTENUATION": any(tuple(light.attenuation) != NO_ATTENUATION for light in lights),
+                "BLINN": prepared.blinn,
+                "HAS_SPECULAR": bool((material.specular > 0).any()) and any((light.specular > 0).any()
+                                                                             for light in lights),
+                "TWO_SIDED": draw.two_sided, "HAS_VERTEX_COLOR": draw.mesh.colors is not None,
+                "HAS_TEXTURE": material.texture is not None, "VIEWER_AT_INFINITY": prepared.viewer_at_infinity,
+                "PLAIN_LENGTHS": draw.plain_lengths}
+    defines.update((name, True) for name, on in switches.items() if on)
+    return {**defines, **output_defines}
+
+
+class RasterState(NamedTuple):
+    """The context state a draw needs; a draw sets what differs from the state in force."""
+    reverse_z: bool = False      # depth GREATER and glClipControl's [0, 1] range; else LESS in [-1, 1]
+    depth_test: bool = True
+    depth_write: bool = True     # ModernGL keeps the depth mask per framebuffer: True between draws
+    blend: bool = False          # SRC_ALPHA, ONE_MINUS_SRC_ALPHA (translucent draws, after the opaque)
+    clockwise: bool = False      # front faces wind clockwise on screen (a mirroring model)
+    cull_back: bool = False
+
+
+class DrawCommand(NamedTuple):
+    """One draw call: its vertex array (with its program), texture for unit 0 or None, raster
+    state, and its Draw block: (the frame's uniform buffer, offset, size), or None where it reads none."""
+    vertex_array: object
+    texture: object
+    state: RasterState
+    block: tuple | None
+    vertices: int = -1           # -1: every index of the vertex array's index buffer
+
+
+class Pass(NamedTuple):
+    """Draw commands into one framebuffer, after clearing what `clear` names: (colour, depth,
+    the output attachments to clear to their own values), or None."""
+    framebuffer: object
+    clear: tuple | None
+    commands: tuple[DrawCommand, ...]
+
+
+class CompiledFrame:
+    """A prepared frame's passes, its output plan and framebuffers, and its uniform buffer: the
+    Frame block at 0, one Draw block per draw after it, each on the driver's offset alignment.
+    The camera-free parts (`rests`: the frame's, then each draw's, padded to the next block) are
+    packed once; only `camera` changes after compiling: the PreparedFrame whose camera the buffer
+    holds."""
+    __slots__ = ("passes", "plan", "target", "buffer", "frame_block", "layouts", "rests", "camera")
+
+    def write_camera(self, prepared) -> None:
+        """Rewrite the camera parts of every block: the frame's, then each draw's matrices."""
+        frame_camera, draw_camera = self.layouts
+        parts = [uniforms.frame_camera(prepared, frame_camera), self.rests[0]]
+        for draw, rest in zip(prepared.draws, self.rests[1:]):
+            parts += [uniforms.draw_camera(draw, draw_camera), rest]
+        self.buffer.write(b"".join(parts))
+        self.camera = prepared
+
+
+def frame_key(prepared, names: tuple[str, ...]) -> tuple:
+    """What a compiled frame depends on besides the camera, by content: the outputs, the depth
+    mode, the frame's switches and colours, the lights' camera-free numbers, and each draw's mesh,
+    material, shading state and object. Two prepared frames with one key differ in the camera's
+    values alone (the matrices, the lights' eye-space positions and axes)."""
+    return (names, prepared.reverse_z, prepared.blinn, prepared.viewer_at_infinity, prepared.background.tobytes(),
+            prepared.global_ambient.tobytes(), tuple(light.key for light in prepared.lights),
+            tuple((draw.mesh.key, draw.material.key, draw.shading, draw.two_sided, draw.cull_back, draw.mirrored,
+                   draw.plain_lengths, draw.object_index) for draw in prepared.draws))
+
+
+class _Kept:
+    """GPU objects by content key, least recently used first; `trim` releases those beyond the
+    capacity that the frame in hand does not use."""
+
+    def __init__(self, capacity: int, release=lambda obj: obj.release()):
+        self.capacity, self.release = capacity, release
+        self.objects: OrderedDict = OrderedDict()
+
+    def get(self, key, build, used: set):
+        found = self.objects.get(key)
+        if found is None:
+            found = self.objects[key] = build()
+        else:
+            self.objects.move_to_end(key)
+        used.add(key)
+        return found
+
+    def trim(self, used: set) -> list:
+        """Release the least recently used objects beyond the capacity, but none in `used`; the keys released."""
+        released = []
+        for key in list(self.objects):
+            if len(self.objects) <= self.capacity:
+                break
+            if key not in used:
+                self.release(self.objects.pop(key))
+                released.append(key)
+        return released
+
+    def drop(self, keys) -> None:
+        for key in keys:
+            self.release(self.objects.pop(key))
+
+    def clear(self) -> None:
+        while self.objects:
+            self.release(self.objects.popitem()[1])
+
+
 class GLBackend:
     """The "gl" backend: `with GLBackend(640, 480) as gpu: frame = gpu.render_prepared(prepared)`.
-    `backend` picks the context: "auto" (EGL, then OSMesa), "egl" or "osmesa".
+    `context` picks the GL context: "auto" (EGL, then OSMesa), "egl" or "osmesa".
 
     Threads: a GLBackend serves one thread at a time, any thread. Its context is released from
     the calling thread after every frame, so threads may take turns; a call made while another
@@ -92,7 +215,7 @@ class GLBackend:
 
     name = "gl"                                  # the backend protocol (renderer.backends)
 
-    def __init__(self, width: int = 640, height: int = 480, backend: str | None = None, samples: int = 1,
+    def __init__(self, width: int = 640, height: int = 480, context: str | None = None, samples: int = 1,
                  device: int | None = None, require_gpu: bool = False):
         width, height = limits.check_size(width, height)
         if samples not in SAMPLE_COUNTS:
@@ -101,7 +224,7 @@ class GLBackend:
         limits.check_image_size(self.width, self.height, self.samples)   # before any allocation
         self._guard = ThreadGuard("GLBackend")   # one thread at a time (see the class docstring)
         self._closed = True                      # until the context is fully set up
-        self._gl = create_context(backend, device=device, require_gpu=require_gpu)
+        self._gl = create_context(context, device=device, require_gpu=require_gpu)
         try:
             self._setup()
         except BaseException:
@@ -118,31 +241,34 @@ class GLBackend:
         if self.samples > ctx.max_samples:
             raise ContextError(f"samples: {self.samples} requested, {self.info.renderer} supports {ctx.max_samples}")
         self._raw = _RawGL(self._gl)
-        self._buffers: OrderedDict[str, tuple] = OrderedDict()   # mesh key -> (vbo, ibo), LRU
-        self._textures: OrderedDict[tuple, object] = OrderedDict()  # (texture key, filter, wrap) -> Texture, LRU
-        self._programs: dict[tuple, object] = {}  # sorted defines -> Program
-        self._arrays: dict[tuple, object] = {}    # (mesh key, program key) -> VertexArray
-        self._targets: dict[tuple, _Target] = {}  # (reverse_z, output attachments) -> framebuffers
-        self._resolvers: dict[bool, tuple] = {}   # integer? -> (program, vertex array): MSAA sample-0 resolve
-        # program key -> {uniform name: [Uniform, bytes last written]}: unchanged values are not re-sent
-        self._uniform_slots: dict[tuple, dict[str, list]] = {}
-        self._uniform_names: dict[tuple, frozenset] = {}   # program key -> the uniforms it has
-        # (PreparedFrame, output defines, {draw index: (defines, uniform bytes)}) of the last frame
-        self._payloads: tuple = (None, None, {})
-        # What a new camera leaves as it was, by what a draw is drawn with (_memo_key): program
-        # key, the camera-free (slot, bytes) pairs, the camera uniforms' names, vertex array. LRU.
-        self._draw_memos: OrderedDict[tuple, tuple] = OrderedDict()
-        # The context state the draws set (blend, winding, culling, depth test and function, clip
-        # mode, provoking vertex), as last set: the context is this backend's alone, so what it
-        # set is still in force, and a draw sets only what differs.
-        self._context_state: dict[str, object] = {}
-        # The frame drawn last (prepared, names, plan, target, payloads, background), and its
-        # _Replay once it was drawn again without set-up (_Replay.of says when it may be).
-        self._last_frame: tuple | None = None
-        self._replay: _Replay | None = None
-        self._clear_colours: dict[bytes, tuple] = {}   # background bits -> the clear colour
+        self._alignment = int(ctx.info["GL_UNIFORM_BUFFER_OFFSET_ALIGNMENT"])
+        # The caches (docs/architecture.md): content key -> GPU object.
+        self._meshes = _Kept(GPU_MESH_CAPACITY, lambda buffers: [b.release() for b in buffers])  # (vbo, ibo)
+        self._arrays = _Kept(GPU_MESH_CAPACITY * 4)   # (mesh key, program key) -> VertexArray
+        self._textures = _Kept(GPU_TEXTURE_CAPACITY)  # (image key, filter, wrap) -> Texture
+        self._programs = _Kept(PROGRAM_CAPACITY)      # (vertex, fragment, sorted defines) -> Program
+        self._targets = _Kept(FRAMEBUFFER_CAPACITY, lambda target: target.release())
+        self._frames = _Kept(COMPILED_FRAME_CAPACITY, lambda frame: frame.buffer.release())   # frame_key -> CompiledFrame
+        # The context is this backend's alone, so the state it set stays in force between frames:
+        # set once here, then per draw only what differs (_use_state).
+        ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
+        ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
+        ctx.cull_face = "back"
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.BLEND | ctx.CULL_FACE)
+        ctx.front_face = "ccw"
+        ctx.depth_func = "<"
+        if self._raw.clip_control is not None:
+            self._raw.clip_control(_GL_LOWER_LEFT, _GL_NEGATIVE_ONE_TO_ONE)
+        self._state = RasterState()
+        self._blocks: dict[int, tuple] = {}      # binding point -> the (buffer, offset, size) bound there
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
+        if self._pack_invert:
+            self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
+
+    def _caches(self) -> tuple[_Kept, ...]:
+        return self._frames, self._arrays, self._meshes, self._textures, self._programs, self._targets
 
     # --- lifetime -------------------------------------------------------------------------------
     def close(self) -> None:
@@ -154,34 +280,13 @@ class GLBackend:
             try:
                 if not forked_after_gl():        # in a fork child the GL objects are the parent's
                     self._gl.make_current()
-                    self._release_objects()
+                    for cache in self._caches():
+                        cache.clear()
             finally:
-                self._arrays.clear(), self._buffers.clear(), self._programs.clear(), self._targets.clear()
-                self._textures.clear()
-                self._resolvers.clear()
-                self._uniform_slots.clear()
-                self._uniform_names.clear()
-                self._draw_memos.clear()
-                self._last_frame = self._replay = None
-                self._payloads = (None, None, {})
+                for cache in self._caches():
+                    cache.objects.clear()
+                self._blocks.clear()
                 self._gl.release()
-
-    def _release_objects(self) -> None:
-        for vao in self._arrays.values():
-            vao.release()
-        for vbo, ibo in self._buffers.values():
-            vbo.release()
-            ibo.release()
-        for program in self._programs.values():
-            program.release()
-        for texture in self._textures.values():
-            texture.release()
-        for target in self._targets.values():
-            for obj in target.objects:
-                obj.release()
-        for program, vao in self._resolvers.values():
-            vao.release()
-            program.release()
 
     def __enter__(self) -> "GLBackend":
         return self
@@ -189,8 +294,14 @@ class GLBackend:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    def live_object_count(self) -> int:
+        """GPU objects this backend holds (buffers, vertex arrays, textures, programs, framebuffers)."""
+        return (2 * len(self._meshes.objects) + len(self._arrays.objects) + len(self._textures.objects)
+                + len(self._programs.objects) + len(self._frames.objects)
+                + sum(len(target.objects) for target in self._targets.objects.values()))
+
     # --- rendering ------------------------------------------------------------------------------
-    def render_prepared(self, prepared: PreparedFrame, outputs=None, meanwhile=None) -> Frame:
+    def render_prepared(self, prepared, outputs=None, meanwhile=None) -> Frame:
         """Draw a PreparedFrame of this backend's size; the Frame holds the named `outputs`
         (renderer.outputs; default: colour only). `meanwhile()`, if given, runs after the draws
         are sent and before the read-back waits for them: CPU work (the next view's prepare)
@@ -199,103 +310,89 @@ class GLBackend:
         guard = self._guard
         guard.acquire("render_prepared")
         try:
-            self._check_open()
+            if self._closed:
+                raise RuntimeError("GLBackend: render after close()")
             if prepared.width != self.width or prepared.height != self.height:
                 raise ValueError(f"prepared frame is {prepared.width}x{prepared.height}, "
                                  f"renderer is {self.width}x{self.height}")
-            return self._draw_frame(prepared, names, meanwhile)
+            self._gl.make_current()
+            try:
+                return self._render(prepared, names, meanwhile)
+            finally:
+                self._gl.release_current()       # so the next frame may come from another thread
         finally:
             guard.release()
 
-    def _check_open(self) -> None:
-        if self._closed:
-            raise RuntimeError("GLBackend: render after close()")
+    def _render(self, prepared, names: tuple[str, ...], meanwhile) -> Frame:
+        key = frame_key(prepared, names)
+        compiled = self._frames.objects.get(key)
+        if compiled is None:
+            compiled = self._compile(prepared, names, key)
+        else:
+            self._frames.objects.move_to_end(key)
+        if compiled.camera is not prepared:
+            compiled.write_camera(prepared)
+        self._issue(compiled)
+        return self._finish(prepared, names, compiled, meanwhile)
 
-    def _draw_frame(self, prepared: PreparedFrame, names: tuple[str, ...], meanwhile=None) -> Frame:
-        self._gl.make_current()
-        try:
-            return self._draw_current(prepared, names, meanwhile)
-        finally:
-            self._gl.release_current()           # so the next frame may come from another thread
+    def _issue(self, compiled: CompiledFrame) -> None:
+        """Every pass of a compiled frame: clear, then each command with its state and blocks
+        (each set where it differs from what is in force)."""
+        blocks, triangles = self._blocks, self.ctx.TRIANGLES
+        if blocks.get(FRAME_BINDING) != compiled.frame_block:
+            self._bind(FRAME_BINDING, compiled.frame_block)
+        for step in compiled.passes:
+            framebuffer = step.framebuffer
+            framebuffer.use()                    # also sets the viewport, and its depth mask (True)
+            self._state = self._state._replace(depth_write=True)
+            if step.clear is not None:
+                colour, depth, attachments = step.clear
+                framebuffer.clear(*colour, depth=depth)
+                for index, output in attachments:
+                    self._raw.clear_attachment(index, output)
+            for command in step.commands:
+                if command.state != self._state:
+                    self._use_state(command.state, framebuffer)
+                if command.block is not None and blocks.get(DRAW_BINDING) != command.block:
+                    self._bind(DRAW_BINDING, command.block)
+                if command.texture is not None:
+                    command.texture.use(0)       # unit 0: every sampler's default
+                command.vertex_array.render(triangles, vertices=command.vertices)
+            if not self._state.depth_write:      # the framebuffer's own mask stays True between passes
+                self._use_state(self._state._replace(depth_write=True), framebuffer)
+        if compiled.target.resolve is not None:  # MSAA: colour (and depth where read) by a blit
+            self.ctx.copy_framebuffer(compiled.target.resolve if compiled.plan.needs_depth
+                                      else compiled.target.resolve_color, compiled.target.blit_source)
 
-    def _draw_current(self, prepared: PreparedFrame, names: tuple[str, ...], meanwhile=None) -> Frame:
-        last = self._last_frame
-        if last is not None and last[0] is prepared and last[1] == names:
-            replay = self._replay or _Replay.of(self, *last)   # worked out when first asked for
-            if replay is not None:
-                self._replay = replay
-                return self._replay_frame(replay, meanwhile)
-        self._last_frame = self._replay = None   # this frame changes what the context holds
-        ctx = self.ctx
-        if prepared.reverse_z and self._raw.clip_control is None:
-            raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
-                               f"{self.info.renderer}; without it reverse-Z gains little")
-        clip_mode = _GL_ZERO_TO_ONE if prepared.reverse_z else _GL_NEGATIVE_ONE_TO_ONE
-        if self._raw.clip_control is not None and self._changes("clip_mode", clip_mode):
+    def _bind(self, binding: int, block: tuple) -> None:
+        buffer, offset, size = block
+        buffer.bind_to_uniform_block(binding, offset, size)
+        self._blocks[binding] = block
+
+    def _use_state(self, state: RasterState, framebuffer) -> None:
+        """Set what differs between `state` and the state in force."""
+        ctx, now = self.ctx, self._state
+        if state.reverse_z != now.reverse_z:
             # Reverse-Z uses the [0, 1] clip range so that depth = n / z keeps float32's precision.
-            self._raw.clip_control(_GL_LOWER_LEFT, clip_mode)
-        plan = _output_plan(names)
-        extras = plan.extras
-        target = self._framebuffers(prepared.reverse_z, plan)
-        draw_fbo = target.draw
-        # Also sets the viewport, and the depth mask to the framebuffer's own: True between frames.
-        draw_fbo.use()
-        if self._changes("provoking_vertex", True):
-            ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
-        if self._changes("depth_test", True):
-            ctx.enable(ctx.DEPTH_TEST)
-        depth_func = ">" if prepared.reverse_z else "<"
-        if self._changes("depth_func", depth_func):
-            ctx.depth_func = depth_func
-        payloads = self._draw_payloads(prepared, plan.defines)
-        bits = prepared.background.tobytes()    # a new camera's frame brings its own array
-        background = self._clear_colours.get(bits)
-        if background is None:                   # clamped to [0, 1] as floats (scene validation keeps them so)
-            if len(self._clear_colours) >= 64:
-                self._clear_colours.clear()
-            background = self._clear_colours[bits] = tuple(min(max(c, 0.0), 1.0)
-                                                           for c in prepared.background.tolist())
-        draw_fbo.clear(*background, depth=0.0 if prepared.reverse_z else 1.0)
-        for index, output in enumerate(extras, start=1):
-            self._raw.clear_attachment(index, output)
-        depth_write = True                       # draw_fbo's depth mask (ModernGL keeps it per framebuffer)
-        for index, draw in enumerate(prepared.draws):
-            depth_write = self._draw(prepared, draw, index, payloads, draw_fbo, depth_write)
-        if not depth_write:
-            draw_fbo.depth_mask = True           # the next frame's clear writes depth
-        frame = self._finish(prepared, names, plan, target, meanwhile)
-        self._last_frame = (prepared, names, plan, target, payloads, background)
-        return frame
+            self._raw.clip_control(_GL_LOWER_LEFT, _GL_ZERO_TO_ONE if state.reverse_z else _GL_NEGATIVE_ONE_TO_ONE)
+            ctx.depth_func = ">" if state.reverse_z else "<"
+        for flag, on, was in ((ctx.DEPTH_TEST, state.depth_test, now.depth_test), (ctx.BLEND, state.blend, now.blend),
+                              (ctx.CULL_FACE, state.cull_back, now.cull_back)):
+            if on != was:
+                (ctx.enable if on else ctx.disable)(flag)
+        if state.depth_write != now.depth_write:
+            framebuffer.depth_mask = state.depth_write
+        if state.clockwise != now.clockwise:
+            ctx.front_face = "cw" if state.clockwise else "ccw"
+        self._state = state
 
-    def _replay_frame(self, replay: "_Replay", meanwhile) -> Frame:
-        """The frame drawn last, again, with nothing drawn in between: every program holds its
-        draw's uniforms, and the context the state the draws set (_Replay.of says when), so a
-        frame is the clear, the draw calls and the read-back of the full path."""
-        draw_fbo = replay.target.draw
-        draw_fbo.use()
-        draw_fbo.clear(*replay.background, depth=replay.clear_depth)
-        for index, output in enumerate(replay.plan.extras, start=1):
-            self._raw.clear_attachment(index, output)
-        triangles = self.ctx.TRIANGLES
-        for vao, texture in replay.draws:
-            if texture is not None:
-                texture.use(0)
-            vao.render(triangles)
-        return self._finish(replay.prepared, replay.names, replay.plan, replay.target, meanwhile)
-
-    def _finish(self, prepared: PreparedFrame, names: tuple[str, ...], plan: "_OutputPlan", target: "_Target",
-                meanwhile) -> Frame:
-        """After the draws: the MSAA resolve, `meanwhile`, the read-back and the Frame."""
-        if target.resolve is not None:           # MSAA only: resolve into single-sample storage
-            # Depth only where an output reads it: resolving it costs more than the colour.
-            self.ctx.copy_framebuffer(target.resolve if plan.needs_depth else target.resolve_color,
-                                      target.blit_source)
-            self._resolve_unblended(target, plan.extras)
+    def _finish(self, prepared, names: tuple[str, ...], compiled: CompiledFrame, meanwhile) -> Frame:
+        """After the draws: `meanwhile`, the read-back and the Frame."""
         if meanwhile is not None:
             if self._raw.flush is not None:
                 self._raw.flush()                # start rasterizing now, not at the read-back
             meanwhile()
-        arrays = self._read(target, plan)
+        arrays = self._read(compiled.target, compiled.plan)
         if "linear_depth" in names:
             arrays["linear_depth"] = linear_depth_from(arrays["depth"], prepared.projection, prepared.reverse_z)
         if "depth" not in names:
@@ -303,108 +400,129 @@ class GLBackend:
         return Frame(**arrays, gl_renderer=self.info.renderer, projection=prepared.projection,
                      reverse_z=prepared.reverse_z)
 
-    # --- internals ------------------------------------------------------------------------------
     def _read(self, target: "_Target", plan: "_OutputPlan") -> dict[str, np.ndarray]:
         """Each output the GPU holds that the frame reads (plan.read) as a new array, row 0 at
         the top. GL's row 0 is the bottom: with GL_MESA_pack_invert the driver writes the rows
         top first straight into the result; elsewhere a flipped copy of the read."""
-        if not self._pack_invert:
-            return {output.name: self._read_output(target, output)[::-1].copy() for output in plan.read}
-        if self._changes("pack_invert", True):  # every read of this context is top first
-            self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
-        return {output.name: self._read_output(target, output) for output in plan.read}
+        arrays = {}
+        for output in plan.read:
+            shape = (self.height, self.width) + ((output.components,) if output.components > 1 else ())
+            image = np.empty(shape, dtype=output.dtype)
+            source, attachment = target.source_of(output)
+            source.read_into(image, components=output.components, attachment=attachment,
+                             dtype=output.read_dtype, alignment=1)
+            arrays[output.name] = image if self._pack_invert else image[::-1].copy()
+        return arrays
 
-    def _read_output(self, target: "_Target", output: outputs.Output) -> np.ndarray:
-        """glReadPixels of the output's attachment into an (H, W[, C]) array of its dtype."""
-        shape = (self.height, self.width) + ((output.components,) if output.components > 1 else ())
-        image = np.empty(shape, dtype=output.dtype)
-        source, attachment = target.source_of(output)
-        source.read_into(image, components=output.components, attachment=attachment,
-                         dtype=output.read_dtype, alignment=1)
-        return image
+    # --- compiling --------------------------------------------------------------------------------
+    def _compile(self, prepared, names: tuple[str, ...], key: tuple) -> CompiledFrame:
+        """The passes and uniform buffer of a prepared frame and its outputs; then every cache
+        trimmed to its bound (a compiled frame that read a released object is dropped)."""
+        if prepared.reverse_z and self._raw.clip_control is None:
+            raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
+                               f"{self.info.renderer}; without it reverse-Z gains little")
+        used = {cache: set() for cache in self._caches()}
+        plan = _OutputPlan(names)
+        target = self._targets.get((prepared.reverse_z, plan.attachment_names), lambda: _Target(
+            self.ctx, self._raw, self.width, self.height, self.samples, prepared.reverse_z, plan.extras),
+            used[self._targets])
+        lights = len(prepared.lights)
+        compiled = CompiledFrame()
+        compiled.layouts = (uniforms.layout(uniforms.FRAME_CAMERA, lights), uniforms.layout(uniforms.DRAW_CAMERA, lights))
+        frame_rest, draw_rest = uniforms.layout(uniforms.FRAME_REST, lights), uniforms.layout(uniforms.DRAW_REST, lights)
+        frame_size = compiled.layouts[0].struct.size + frame_rest.struct.size
+        draw_size = compiled.layouts[1].struct.size + draw_rest.struct.size
+        frame_stride, draw_stride = (-(-size // self._alignment) * self._alignment for size in (frame_size, draw_size))
+        buffer = compiled.buffer = self.ctx.buffer(reserve=frame_stride + draw_stride * len(prepared.draws))
+        compiled.frame_block = (buffer, 0, frame_size)
+        compiled.rests = ((uniforms.frame_rest(prepared, frame_rest) + bytes(frame_stride - frame_size),)
+                          + tuple(uniforms.draw_rest(prepared, draw, draw_rest) + bytes(draw_stride - draw_size)
+                                  for draw in prepared.draws))
+        offsets = range(frame_stride, frame_stride + draw_stride * len(prepared.draws), draw_stride)
+        commands = []
+        for draw, offset in zip(prepared.draws, offsets):
+            program_key, program = self._program("mesh.vert", "mesh.frag",
+                                                 shader_variant(prepared, draw, plan.defines), used)
+            material = draw.material
+            texture = None if material.texture is None else self._texture(material, used)
+            transparent = draw.transparent
+            state = RasterState(prepared.reverse_z, True, not transparent, transparent, draw.mirrored, draw.cull_back)
+            commands.append(DrawCommand(self._vertex_array(draw.mesh, program_key, program, used), texture,
+                                        state, (buffer, offset, draw_size)))
+        background = tuple(min(max(c, 0.0), 1.0) for c in prepared.background.tolist())  # scene validation keeps them so
+        clear = (background, 0.0 if prepared.reverse_z else 1.0, tuple(enumerate(plan.extras, start=1)))
+        compiled.passes = (Pass(target.draw, clear, tuple(commands)),) + self._resolve_passes(
+            target, plan, prepared.reverse_z, used)
+        compiled.plan, compiled.target, compiled.camera = plan, target, None
+        self._frames.objects[key] = compiled
+        used[self._frames].add(key)
+        self._trim(used)
+        return compiled
 
-    def _draw_payloads(self, prepared: PreparedFrame, output_defines: dict) -> dict:
-        """What a frame's draws need, built once per PreparedFrame and set of outputs (a repeated
-        frame reuses it): by draw index the (uniform slot, bytes) pairs and the vertex array."""
-        if self._payloads[0] is not prepared or self._payloads[1] != output_defines:
-            self._payloads = (prepared, output_defines, {})
-        return self._payloads[2]
-
-    def _framebuffers(self, reverse_z: bool, plan: "_OutputPlan") -> "_Target":
-        key = (reverse_z, plan.attachment_names)
-        target = self._targets.get(key)
-        if target is None:
-            target = self._targets[key] = _Target(self.ctx, self._raw, self.width, self.height,
-                                                  self.samples, reverse_z, plan.extras)
-        return target
-
-    def _resolve_unblended(self, target: "_Target", extras: tuple[outputs.Output, ...]) -> None:
-        """MSAA: copy sample 0 of each output attachment into its single-sample storage. A blit
+    def _resolve_passes(self, target: "_Target", plan: "_OutputPlan", reverse_z: bool, used) -> tuple[Pass, ...]:
+        """MSAA: sample 0 of each output attachment copied into its single-sample storage. A blit
         would average float samples (a normal half of one surface, half of another) and leaves
         the sample of integer ones to the driver; texelFetch of sample 0 does neither."""
-        ctx = self.ctx
-        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE | ctx.BLEND)
-        self._context_state.update(cull=False, blend=False)
-        for index, output in enumerate(extras, start=1):
-            program, vao = self._resolver(output.integer)
-            target.resolved[output.name].use()
-            target.samples_of[output.name].use(location=0)
-            program["u_source"].value = 0
-            vao.render(ctx.TRIANGLES, vertices=3)
-        ctx.enable(ctx.DEPTH_TEST)
+        if target.resolve is None:
+            return ()
+        state = RasterState(reverse_z, depth_test=False)
+        passes = []
+        for output in plan.extras:
+            defines = {"RESOLVE_INTEGER": True} if output.integer else {}
+            program_key, program = self._program("resolve.vert", "resolve.frag", defines, used)
+            vertex_array = self._arrays.get((None, program_key), lambda: self.ctx.vertex_array(program, []),
+                                            used[self._arrays])
+            passes.append(Pass(target.resolved[output.name], None,
+                               (DrawCommand(vertex_array, target.samples_of[output.name], state, None, 3),)))
+        return tuple(passes)
 
-    def _resolver(self, integer: bool):
-        found = self._resolvers.get(integer)
-        if found is None:
-            program = build_program(self.ctx, "resolve.vert", "resolve.frag",
-                                    {"RESOLVE_INTEGER": True} if integer else {})
-            found = self._resolvers[integer] = (program, self.ctx.vertex_array(program, []))
-        return found
+    def _trim(self, used: dict) -> None:
+        """Each cache back to its bound. A vertex array goes with its mesh or program; a compiled
+        frame that read anything released is dropped (all but the one in hand: they are rare)."""
+        released_meshes = self._meshes.trim(used[self._meshes])
+        released_programs = self._programs.trim(used[self._programs])
+        self._arrays.drop([key for key in self._arrays.objects
+                           if key[0] in released_meshes or key[1] in released_programs])
+        released = [released_meshes, released_programs, self._arrays.trim(used[self._arrays]),
+                    self._textures.trim(used[self._textures]), self._targets.trim(used[self._targets])]
+        if any(released):
+            self._frames.drop([key for key in self._frames.objects if key not in used[self._frames]])
+        else:
+            self._frames.trim(used[self._frames])
 
-    def _program(self, defines: dict):
-        key = tuple(sorted(defines.items()))
-        program = self._programs.get(key)
-        if program is None:
-            program = self._programs[key] = build_program(self.ctx, "mesh.vert", "mesh.frag", defines)
-        return key, program
+    def _program(self, vertex: str, fragment: str, defines: dict, used: dict):
+        key = (vertex, fragment, tuple(sorted(defines.items())))
 
-    def _vertex_array(self, mesh, program_key, program):
-        buffers = self._buffers.get(mesh.key)
-        if buffers is None:
-            # Interleaved per vertex: position (3 floats), normal (3), then the RGBA colour (4) if any.
-            # then the texture coordinates (2) if any.
+        def build():
+            program = build_program(self.ctx, vertex, fragment, defines)
+            for name, binding in (("Frame", FRAME_BINDING), ("Draw", DRAW_BINDING)):
+                if program.get(name, None) is not None:
+                    program[name].binding = binding
+            return program
+        return key, self._programs.get(key, build, used[self._programs])
+
+    def _vertex_array(self, mesh, program_key, program, used: dict):
+        def buffers():
+            # Interleaved per vertex: position (3 floats), normal (3), then the RGBA colour (4) and
+            # the texture coordinates (2) if any.
             columns = [mesh.positions, mesh.normals] + [a for a in (mesh.colors, mesh.uvs) if a is not None]
             interleaved = np.hstack(columns).astype("f4", copy=False)   # float32 already: no second copy
-            buffers = self._buffers[mesh.key] = (self.ctx.buffer(interleaved.tobytes()),
-                                                 self.ctx.buffer(mesh.indices.tobytes()))
-            while len(self._buffers) > GPU_MESH_CAPACITY:
-                self._evict(next(iter(self._buffers)))
-        else:
-            self._buffers.move_to_end(mesh.key)
-        vao = self._arrays.get((mesh.key, program_key))
-        if vao is None:
-            vbo, ibo = buffers
+            return self.ctx.buffer(interleaved.tobytes()), self.ctx.buffer(mesh.indices.tobytes())
+        vbo, ibo = self._meshes.get(mesh.key, buffers, used[self._meshes])
+
+        def vertex_array():
             # An attribute the variant compiled out (in_normal without lights) is skipped, not bound.
             attributes = [("in_position", 3), ("in_normal", 3)] + ([("in_color", 4)] if mesh.colors is not None else []) \
                 + ([("in_uv", 2)] if mesh.uvs is not None else [])
-            formats, names = [], []
-            for name, size in attributes:
-                if program.get(name, None) is None:
-                    formats.append(f"{size}x4")
-                else:
-                    formats.append(f"{size}f")
-                    names.append(name)
-            layout = (vbo, " ".join(formats), *names)
-            vao = self._arrays[(mesh.key, program_key)] = self.ctx.vertex_array(
-                program, [layout], index_buffer=ibo, index_element_size=4)
-        return vao
+            bound = [name for name, _ in attributes if program.get(name, None) is not None]
+            formats = " ".join(f"{size}f" if name in bound else f"{size}x4" for name, size in attributes)
+            return self.ctx.vertex_array(program, [(vbo, formats, *bound)], index_buffer=ibo, index_element_size=4)
+        return self._arrays.get((mesh.key, program_key), vertex_array, used[self._arrays])
 
-    def _texture(self, material):
+    def _texture(self, material, used: dict):
         """The material's texture on the GPU, uploaded once per (content, filter, wrap). Row 0 of
         the image is its top; GL's first row is t = 0, the bottom, so the rows go up reversed."""
-        key = _texture_key(material)
-        texture = self._textures.get(key)
-        if texture is None:
+        def upload():
             rgba = material.texture.rgba
             texture = self.ctx.texture((rgba.shape[1], rgba.shape[0]), 4, np.ascontiguousarray(rgba[::-1]).tobytes(),
                                        alignment=1)
@@ -420,185 +538,26 @@ class GLBackend:
                 texture.use(0)
                 for axis in (_GL_TEXTURE_WRAP_S, _GL_TEXTURE_WRAP_T):
                     self._raw.tex_parameter(_GL_TEXTURE_2D, axis, _GL_MIRRORED_REPEAT)
-            self._textures[key] = texture
-            while len(self._textures) > GPU_TEXTURE_CAPACITY:
-                self._textures.popitem(last=False)[1].release()
-        else:
-            self._textures.move_to_end(key)
-        return texture
-
-    def _evict(self, mesh_key: str) -> None:
-        """Release one mesh's buffers and every vertex array that reads them."""
-        # The payloads may hold one of those vertex arrays: the next frame builds them anew (this
-        # frame's output defines stay, its draws still being made).
-        self._payloads = (None, self._payloads[1], {})
-        for key in [k for k in self._draw_memos if k[0] == mesh_key]:
-            del self._draw_memos[key]            # they hold its vertex arrays
-        vbo, ibo = self._buffers.pop(mesh_key)
-        for key in [k for k in self._arrays if k[0] == mesh_key]:
-            self._arrays.pop(key).release()
-        vbo.release()
-        ibo.release()
-
-    def _changes(self, name: str, value) -> bool:
-        """Whether the context's `name` state is not `value` yet; records it as `value` (the
-        caller sets it now)."""
-        state = self._context_state
-        if name in state and state[name] == value:
-            return False
-        state[name] = value
-        return True
-
-    def _draw(self, prepared: PreparedFrame, draw, index: int, payloads: dict, fbo, depth_write: bool) -> bool:
-        """One draw; returns the framebuffer's depth mask after it."""
-        ctx = self.ctx
-        cached = payloads.get(index)
-        if cached is None:
-            cached = payloads[index] = self._payload(prepared, draw)
-        else:
-            self._buffers.move_to_end(draw.mesh.key)   # drawn again: the most recently used
-        pairs, vao = cached
-        for slot, data in pairs:
-            # Unchanged values are not re-sent (the program keeps them): identity first, then memcmp.
-            if slot[1] is not data and slot[1] != data:
-                slot[0].write(data)
-                slot[1] = data
-        transparent = draw.transparent
-        if self._changes("blend", transparent):
-            if transparent:
-                ctx.enable(ctx.BLEND)
-                if self._changes("blend_func", True):
-                    ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
-            else:
-                ctx.disable(ctx.BLEND)
-        if depth_write == transparent:           # transparent draws test depth but do not write it
-            depth_write = fbo.depth_mask = not transparent
-        if self._changes("front_face", draw.mirrored):
-            ctx.front_face = "cw" if draw.mirrored else "ccw"
-        if self._changes("cull", draw.cull_back):
-            if draw.cull_back:
-                ctx.enable(ctx.CULL_FACE)
-                if self._changes("cull_face", True):
-                    ctx.cull_face = "back"
-            else:
-                ctx.disable(ctx.CULL_FACE)
-        if draw.material.texture is not None:
-            self._texture(draw.material).use(0)    # unit 0: u_texture's value (uniform_values)
-        vao.render(ctx.TRIANGLES)
-        return depth_write
-
-    def _payload(self, prepared: PreparedFrame, draw) -> tuple:
-        """(uniform (slot, bytes) pairs, vertex array) of a draw of a new PreparedFrame. A draw
-        with the same mesh, material, lights' colours and shader variant as one before (a new
-        camera) takes its program, vertex array and camera-free bytes from the memo, and
-        computes only the matrices and the lights' eye-space positions and axes."""
-        key = _memo_key(prepared, draw, self._payloads[1])
-        memo = self._draw_memos.get(key)
-        if memo is not None:
-            self._draw_memos.move_to_end(key)
-            program_key, constant_pairs, camera_slots, vao = memo[:4]
-            camera_values = uniform_values(prepared, draw, camera_slots.keys(), camera_only=True)
-            return constant_pairs + [(camera_slots[name], data) for name, data in camera_values], vao
-        # the scene's variant plus this frame's output defines (held with the payloads)
-        program_key, program = self._program({**prepared.defines(draw), **self._payloads[1]})
-        slots = self._uniform_slots.get(program_key)
-        if slots is None:
-            slots = self._uniform_slots[program_key] = {}
-        # After a program's first draw only the uniforms it has are computed.
-        wanted = self._uniform_names.get(program_key)
-        pairs, constant_pairs, camera_slots = [], [], {}
-        for name, data in uniform_values(prepared, draw, wanted):
-            slot = slots.get(name)
-            if slot is None:
-                # A uniform the variant compiled out (or the GLSL compiler removed) is simply absent.
-                slot = slots[name] = [program.get(name, None), None]
-            if slot[0] is not None:
-                pairs.append((slot, data))
-                if name in CAMERA_UNIFORMS:
-                    camera_slots[name] = slot
-                else:
-                    constant_pairs.append((slot, data))
-        if wanted is None:
-            self._uniform_names[program_key] = frozenset(n for n, slot in slots.items() if slot[0] is not None)
-        vao = self._vertex_array(draw.mesh, program_key, program)
-        if key is not None:
-            # The arrays ride along, so the ids in the key stay theirs.
-            self._draw_memos[key] = (program_key, constant_pairs, camera_slots, vao, draw.material,
-                                     prepared.lights)
-            while len(self._draw_memos) > DRAW_MEMO_CAPACITY:
-                self._draw_memos.popitem(last=False)
-        return pairs, vao
-
-    def live_object_count(self) -> int:
-        """GPU objects this renderer holds (buffers, arrays, programs, framebuffers)."""
-        return (2 * len(self._buffers) + len(self._arrays) + len(self._programs) + 2 * len(self._resolvers)
-                + len(self._textures)
-                + sum(len(target.objects) for target in self._targets.values()))
-
-
-class _Replay:
-    """A frame that may be drawn again as it was (GLBackend._replay_frame): its prepared frame,
-    outputs, framebuffers, clear values and (vertex array, texture or None) per draw."""
-    __slots__ = ("prepared", "names", "plan", "target", "background", "clear_depth", "draws")
-
-    @classmethod
-    def of(cls, backend: GLBackend, prepared: PreparedFrame, names, plan: "_OutputPlan", target: "_Target",
-           payloads: dict, background: tuple) -> "_Replay | None":
-        """The frame drawn last as a _Replay (asked for before anything else is drawn), or None
-        where drawing it again needs more than its draw calls: a transparent draw (the depth mask
-        changes within the frame), draws with different winding or culling (state set between
-        draws), two draws of one program (its uniforms are rewritten between them), MSAA (its
-        resolve sets other state), or GPU objects of the frame released while it was drawn (more
-        meshes or textures than kept)."""
-        draws = prepared.draws
-        if (target.resolve is not None or backend._payloads[2] is not payloads
-                or any(draw.transparent for draw in draws)
-                or len({(draw.mirrored, draw.cull_back) for draw in draws}) > 1):
-            return None
-        arrays = [payloads[index][1] for index in range(len(draws))]
-        if len({id(vao.program) for vao in arrays}) < len(arrays):
-            return None
-        textures = []
-        for draw in draws:
-            material = draw.material
-            texture = None
-            if material.texture is not None:
-                texture = backend._textures.get(_texture_key(material))
-                if texture is None:
-                    return None
-            textures.append(texture)
-        replay = cls()
-        replay.prepared, replay.names, replay.plan, replay.target = prepared, names, plan, target
-        replay.background, replay.clear_depth = background, 0.0 if prepared.reverse_z else 1.0
-        replay.draws = tuple(zip(arrays, textures))
-        return replay
-
-
-def _texture_key(material) -> tuple:
-    """What a GPU texture is kept by: the image's content, its filter and its wrap."""
-    return material.texture.key, material.texture_filter, material.texture_wrap
+            return texture
+        key = (material.texture.key, material.texture_filter, material.texture_wrap)
+        return self._textures.get(key, upload, used[self._textures])
 
 
 class _OutputPlan:
-    """What a set of resolved output names asks of a frame, worked out once per set: the
-    outputs with attachments of their own, their shader defines, whether depth is resolved,
-    and the outputs read back (depth too where a derived output needs it)."""
+    """What a set of resolved output names asks of a frame: the outputs with attachments of
+    their own, their shader defines, whether depth is resolved, and the outputs read back
+    (depth too where a derived output needs it)."""
     __slots__ = ("extras", "attachment_names", "defines", "needs_depth", "read")
 
     def __init__(self, names: tuple[str, ...]):
         self.extras = outputs.attachments(names)
         self.attachment_names = tuple(output.name for output in self.extras)
-        self.defines = outputs.shader_defines(names)   # shared by the frames: never changed
+        self.defines = outputs.shader_defines(names)
         self.needs_depth = outputs.needs_depth(names)
         read = [outputs.OUTPUTS[name] for name in names if outputs.OUTPUTS[name].source != "derived"]
         if self.needs_depth and "depth" not in names:
             read.append(outputs.OUTPUTS["depth"])
         self.read = tuple(read)
-
-
-@lru_cache(maxsize=64)
-def _output_plan(names: tuple[str, ...]) -> _OutputPlan:
-    return _OutputPlan(names)
 
 
 class _Target:
@@ -645,6 +604,10 @@ class _Target:
         self.objects.append(obj)
         return obj
 
+    def release(self) -> None:
+        for obj in self.objects:
+            obj.release()
+
     def source_of(self, output: outputs.Output) -> tuple[object, int]:
         """(framebuffer, attachment index for ModernGL's read: -1 the depth attachment) of `output`."""
         if output.source == "attachment":
@@ -652,77 +615,3 @@ class _Target:
                 return self.resolved[output.name], 0
             return self.draw, self.attachment[output.name]
         return (self.resolve if self.resolve is not None else self.draw), (-1 if output.source == "depth" else 0)
-
-
-def uniform_values(prepared: PreparedFrame, draw, wanted=None, camera_only: bool = False) -> list[tuple[str, bytes]]:
-    """(uniform name, bytes) for one draw: matrices through transforms.to_gl (the one
-    float64 -> float32 place), colours and light arrays as float32, light kinds as int32.
-    wanted: the names a program has (None: every name); no other value is computed.
-    camera_only: only those of CAMERA_UNIFORMS (what a new camera changes)."""
-    material = draw.material
-    fields = [(name, field) for name, field in _MATRICES if wanted is None or name in wanted]
-    values = list(zip([name for name, _ in fields], transforms.to_gl_each([getattr(draw, f) for _, f in fields])))
-    if camera_only:
-        return values + light_uniforms(prepared.lights, [n for n in _LIGHT_CAMERA_UNIFORMS if n in wanted])
-    if wanted is None or "u_object_id" in wanted:                                # the object_id output
-        values.append(("u_object_id", np.int32(draw.object_index + 1).tobytes()))
-    # The colours in one float32 conversion, then each uniform's slice (the same bytes as one each).
-    colours = np.concatenate([prepared.global_ambient, material.ambient, material.diffuse, material.specular,
-                              material.emissive, (material.shininess, material.alpha)]).astype("f4")
-    data = colours.tobytes()
-    values += [(name, data[4 * start:4 * stop]) for name, start, stop in _COLOUR_SLICES
-               if wanted is None or name in wanted]
-    if material.texture is not None:
-        values.append(("u_texture", np.int32(0).tobytes()))
-    values += light_uniforms(prepared.lights, wanted)
-    if wanted is None or not wanted.isdisjoint(_PRODUCTS):
-        values += [(name, data) for name, data in colour_products(colours, prepared.lights)
-                   if wanted is None or name in wanted]
-    return values
-
-
-def colour_products(colours: np.ndarray, lights) -> list[tuple[str, bytes]]:
-    """The products lighting.glsl takes ready-made, from uniform_values' float32 colours
-    (Ga, ka, kd, ks, ke, ...): ke + ka Ga, and per light kd Ld and ks Ls, each a float32
-    operation on float32 operands (NumPy fuses none), as the shader would round it."""
-    ambient, ka, kd, ks, ke = (colours[start:start + 3] for start in range(0, 15, 3))
-    products = [("u_ambient_emissive", (ke + ka * ambient).tobytes())]
-    if lights:
-        diffuse = np.array([light.diffuse for light in lights], dtype="f4")
-        specular = np.array([light.specular for light in lights], dtype="f4")
-        products += [("u_diffuse_product", (kd * diffuse).tobytes()), ("u_specular_product", (ks * specular).tobytes())]
-    return products
-
-
-# (uniform, DrawItem field) of the matrices; u_world_normal_matrix serves the normal output.
-_MATRICES = (("u_mvp", "mvp"), ("u_model_view", "model_view"), ("u_normal_matrix", "normal_matrix"),
-             ("u_world_normal_matrix", "world_normal_matrix"))
-_LIGHT_CAMERA_UNIFORMS = ("u_light_position", "u_light_axis")     # eye space: they move with the camera
-# What a new camera changes; every other uniform of a draw depends on its material, lights' colours,
-# object index and the scene's ambient only (_memo_key).
-CAMERA_UNIFORMS = frozenset(name for name, _ in _MATRICES) | frozenset(_LIGHT_CAMERA_UNIFORMS)
-
-
-def _memo_key(prepared: PreparedFrame, draw, output_defines: dict) -> tuple | None:
-    """What a draw's program, vertex array and camera-free uniforms depend on: the mesh (by
-    content), the material's and each light's numbers (by the identity of their arrays, which
-    prepare makes once per set of numbers, read-only), the draw's and the frame's shader
-    switches and the scene's ambient. None where an array may change (writable: made by hand)
-    or is made anew every frame (a textured material)."""
-    material = draw.material
-    arrays = [material.ambient, material.diffuse, material.specular, material.emissive]
-    for light in prepared.lights:
-        arrays += (light.ambient, light.diffuse, light.specular, light.attenuation)
-    if material.texture is not None or any(array.flags.writeable for array in arrays):
-        return None
-    return (draw.mesh.key, draw.shading, draw.two_sided, draw.plain_lengths, draw.object_index,
-            material.shininess, material.alpha, prepared.blinn, prepared.viewer_at_infinity,
-            tuple(output_defines.items()), prepared.global_ambient.tobytes(),
-            tuple((light.kind, light.cos_cutoff, light.exponent) for light in prepared.lights),
-            tuple(map(id, arrays)))
-
-
-# Where each colour uniform lies in uniform_values' float32 array.
-_COLOUR_SLICES = (("u_global_ambient", 0, 3), ("u_ka", 3, 6), ("u_kd", 6, 9), ("u_ke", 12, 15),
-                  ("u_shininess", 15, 16), ("u_alpha", 16, 17))
-_PRODUCTS = frozenset(("u_ambient_emissive", "u_diffuse_product", "u_specular_product"))

@@ -4,7 +4,7 @@ By default glibc serves requests above a dynamic threshold (128 KiB at first) wi
 the free memory at the top of its heaps back to the OS whenever it exceeds a trim threshold (128
 KiB, or twice the largest mmap'd block freed so far). llvmpipe's draw of a large mesh mallocs and
 frees megabytes per frame, so in some heap states every frame hands them back and faults them in
-again: thousands of page faults per frame of the default teapot (docs/benchmarks.md, "The heap").
+again: thousands of page faults per frame of the default teapot (docs/architecture.md, "The heap").
 Fixing both thresholds keeps that memory for the next frame.
 
 The setting is process-wide, so the library never makes it on its own: the `renderer` command and

@@ -1,16 +1,14 @@
 """Each light kind once: its number in the shaders, the fields it takes, how it moves into eye
-space, the shader feature it needs and the uniforms it fills. Scene validation (scene.py), the
-prepared frame (prepare.py), the shader defines and the uniform upload (gl.py) all read this table.
+space and the shader feature it needs. Scene validation (scene.py), the prepared frame
+(prepare.py) and the shader variants (gl.py) all read this table.
 """
 from __future__ import annotations
 
-import struct
-from dataclasses import dataclass
-from functools import lru_cache
+from dataclasses import dataclass, field
 
 import numpy as np
 
-MAX_LIGHTS = 8          # the shaders' uniform arrays hold this many lights
+MAX_LIGHTS = 8          # the shaders' light arrays hold at most this many
 
 
 @dataclass(frozen=True)
@@ -36,9 +34,9 @@ LIGHT_POINT, LIGHT_DIRECTIONAL, LIGHT_SPOT = (LIGHT_KINDS[k].number for k in ("p
 NO_ATTENUATION = (1.0, 0.0, 0.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class EyeLight:
-    """One light as uploaded: eye-space position/axis, colours, attenuation, spot terms."""
+    """One light as the shaders take it: eye-space position/axis, colours, attenuation, spot terms."""
     kind: int                  # LightKind.number
     position: np.ndarray       # (3,) eye space; for directional: unit vector *towards* the light
     axis: np.ndarray           # (3,) eye space unit spot axis (the way the light points); zeros otherwise
@@ -48,6 +46,12 @@ class EyeLight:
     attenuation: np.ndarray    # (3,) a, b, c of 1 / (a + b d + c d^2); (1, 0, 0) for directional
     cos_cutoff: float          # cos of the spot half-angle; -1 for non-spot lights
     exponent: float            # spot falloff exponent; 0 for non-spot lights
+    key: tuple = field(init=False, repr=False)   # the exact bits of all but position and axis
+
+    def __post_init__(self):
+        numbers = np.concatenate([self.ambient, self.diffuse, self.specular, self.attenuation,
+                                  (self.cos_cutoff, self.exponent)]).tobytes()
+        object.__setattr__(self, "key", (self.kind, numbers))
 
 
 def unit_direction(direction, to_eye: np.ndarray) -> np.ndarray:
@@ -77,99 +81,17 @@ def eye_light(light, view: np.ndarray) -> EyeLight:
             position = -travel          # the shaders want the way towards the light
         else:
             axis = travel
-    ambient, diffuse, specular, attenuation, cos_cutoff, exponent = _camera_free_part(light, kind)
-    return EyeLight(kind=kind.number, position=position, axis=axis, ambient=ambient, diffuse=diffuse,
-                    specular=specular, attenuation=attenuation, cos_cutoff=cos_cutoff, exponent=exponent)
-
-
-def _camera_free_part(light, kind: LightKind) -> tuple:
-    """(ambient, diffuse, specular, attenuation, cos_cutoff, exponent) of a scene light, the
-    arrays read-only and the same objects for the same numbers (their bits: -0.0 is not 0.0),
-    so that a new camera builds none of them and the GPU backend knows them again."""
-    found = _FREE_PARTS.get(id(light))
-    if found is not None and found[0] is light:  # the scene's own Light again (frozen: the same numbers)
-        return found[1]
     attenuation = light.attenuation if "attenuation" in kind.fields else NO_ATTENUATION
-    cutoff = (light.cutoff,) if "cutoff" in kind.fields else ()
-    exponent = (light.exponent,) if "exponent" in kind.fields else ()
-    numbers = (*light.ambient, *light.diffuse, *light.specular, *attenuation, *cutoff, *exponent)
-    part = _camera_free_of(_Numbers(kind.number, struct.pack(f"{len(numbers)}d", *numbers), numbers))
-    if len(_FREE_PARTS) >= 64:
-        _FREE_PARTS.clear()
-    _FREE_PARTS[id(light)] = (light, part)      # the entry holds the Light, so its id stays its own
-    return part
+    spot = kind.number == LIGHT_SPOT
+    numbers = (*light.ambient, *light.diffuse, *light.specular, *attenuation,
+               *((light.cutoff, light.exponent) if spot else ()))
+    ambient, diffuse, specular, attenuation = (_read_only(np.array(numbers[k:k + 3], float)) for k in (0, 3, 6, 9))
+    return EyeLight(kind=kind.number, position=position, axis=axis, ambient=ambient, diffuse=diffuse,
+                    specular=specular, attenuation=attenuation,
+                    cos_cutoff=float(np.cos(np.radians(light.cutoff))) if spot else -1.0,
+                    exponent=float(light.exponent) if spot else 0.0)
 
 
-# id(Light) -> (the Light, its _camera_free_part): a new camera over the same scene's lights.
-_FREE_PARTS: dict[int, tuple] = {}
-
-
-class _Numbers:
-    """A cache argument: a light kind and its numbers, compared by their exact bits."""
-    __slots__ = ("kind", "bits", "values")
-
-    def __init__(self, kind: int, bits: bytes, values: tuple):
-        self.kind, self.bits, self.values = kind, bits, values
-
-    def __hash__(self) -> int:
-        return hash((self.kind, self.bits))
-
-    def __eq__(self, other) -> bool:
-        return self.kind == other.kind and self.bits == other.bits
-
-
-@lru_cache(maxsize=256)
-def _camera_free_of(numbers: _Numbers) -> tuple:
-    values = numbers.values
-    arrays = [np.asarray(values[start:start + 3], float) for start in (0, 3, 6, 9)]
-    for array in arrays:
-        array.flags.writeable = False
-    spot = numbers.kind == LIGHT_SPOT
-    cos_cutoff = float(np.cos(np.radians(values[12]))) if spot else -1.0
-    exponent = float(values[13]) if spot else 0.0
-    return (*arrays, cos_cutoff, exponent)
-
-
-def light_defines(lights: tuple[EyeLight, ...]) -> dict[str, object]:
-    """The shader features these lights need: NUM_LIGHTS, each kind's define, HAS_ATTENUATION."""
-    defines: dict[str, object] = {"NUM_LIGHTS": len(lights)}
-    numbers = {light.kind for light in lights}
-    for kind in LIGHT_KINDS.values():
-        if kind.define and kind.number in numbers:
-            defines[kind.define] = True
-    if any(tuple(light.attenuation) != NO_ATTENUATION for light in lights):
-        defines["HAS_ATTENUATION"] = True
-    return defines
-
-
-# The per-light uniform arrays: (GLSL name, dtype, EyeLight field).
-LIGHT_UNIFORMS = (
-    ("u_light_kind", "i4", "kind"),
-    ("u_light_position", "f4", "position"),
-    ("u_light_ambient", "f4", "ambient"),
-    ("u_light_diffuse", "f4", "diffuse"),
-    ("u_light_attenuation", "f4", "attenuation"),
-    ("u_light_axis", "f4", "axis"),
-    ("u_light_cos_cutoff", "f4", "cos_cutoff"),
-    ("u_light_exponent", "f4", "exponent"),
-)
-
-
-def light_uniforms(lights: tuple[EyeLight, ...], wanted: frozenset | None = None) -> list[tuple[str, bytes]]:
-    """(uniform name, bytes) of every per-light array, float32 or int32, in light order; only
-    the names in `wanted` when given (those a program has). Packed by struct from Python
-    numbers: the same bytes as NumPy's float32 and int32 arrays, without a NumPy call per array
-    (a new camera's frame converts the eye-space positions and axes)."""
-    if not lights:
-        return []
-    uniforms = []
-    for name, dtype, field in LIGHT_UNIFORMS:
-        if wanted is None or name in wanted:
-            values = [getattr(light, field) for light in lights]
-            if isinstance(values[0], np.ndarray):              # the (3,) arrays; else numbers
-                values = [x for array in values for x in array.tolist()]
-            uniforms.append((name, struct.pack(f"{len(values)}{_STRUCT_CODES[dtype]}", *values)))
-    return uniforms
-
-
-_STRUCT_CODES = {"f4": "f", "i4": "i"}
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array

@@ -1,8 +1,9 @@
-"""Mesh arrays: built-in primitives, mesh files through trimesh, welding, crease-aware normals.
+"""MeshArrays (the GPU-ready triangles of a mesh), built-in primitives, mesh files through
+trimesh, welding, crease-aware normals.
 
-A Mesh holds exactly what the GPU uploads (float32 positions, normals and optional RGBA vertex
+MeshArrays hold exactly what the GPU uploads (float32 positions, normals and optional RGBA vertex
 colours, uint32 triangle indices, counter-clockwise front faces); the reference reads the same.
-Geometry from users (files, renderer.Mesh, trimesh objects) becomes one through `build_mesh`.
+Geometry from users (files, renderer.Mesh, trimesh objects) becomes MeshArrays through `build_mesh`.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ DEFAULT_CREASE_ANGLE = 30.0   # degrees: docs/scene-format.md, `crease_angle`
 
 
 @dataclass(frozen=True, eq=False)
-class Mesh:
+class MeshArrays:
     """GPU-ready triangles: float32 positions and unit normals, uint32 indices, optional colours
     and texture coordinates, the bounding box and a content key (the GPU buffer cache's)."""
     positions: np.ndarray   # (V, 3) float32, object space
@@ -105,24 +106,24 @@ def vertex_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
     return np.where(length > 0, accumulated / np.where(length > 0, length, 1.0), fallback)
 
 
-def flat_mesh(mesh: Mesh) -> Mesh:
+def flat_mesh(mesh: MeshArrays) -> MeshArrays:
     """Unwelded copy: three vertices per triangle, each carrying the triangle's face normal."""
     positions = mesh.positions[mesh.indices].reshape(-1, 3)
     normals = np.repeat(face_normals(mesh.positions, mesh.indices), 3, axis=0)
     indices = np.arange(len(positions), dtype=np.uint32).reshape(-1, 3)
     colors = None if mesh.colors is None else mesh.colors[mesh.indices].reshape(-1, 4)
     uvs = None if mesh.uvs is None else mesh.uvs[mesh.indices].reshape(-1, 2)
-    return Mesh(positions, normals, indices, closed=mesh.closed, colors=colors, uvs=uvs)
+    return MeshArrays(positions, normals, indices, closed=mesh.closed, colors=colors, uvs=uvs)
 
 
-def plane() -> Mesh:
+def plane() -> MeshArrays:
     """The square [-1, 1] x [-1, 1] in the xz-plane at y = 0, normal +y, two triangles."""
     positions = np.array([[-1, 0, -1], [1, 0, -1], [1, 0, 1], [-1, 0, 1]], dtype=np.float64)
     normals = np.tile([0.0, 1.0, 0.0], (4, 1))
-    return Mesh(positions, normals, np.array([[3, 2, 1], [3, 1, 0]]))
+    return MeshArrays(positions, normals, np.array([[3, 2, 1], [3, 1, 0]]))
 
 
-def cube() -> Mesh:
+def cube() -> MeshArrays:
     """[-1, 1]^3 with face normals: 24 vertices, 12 triangles, closed."""
     positions, normals, indices = [], [], []
     for axis in range(3):
@@ -137,10 +138,10 @@ def cube() -> Mesh:
                 positions.append(normal + a * t1 + b * t2)
                 normals.append(normal)
             indices += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    return Mesh(np.array(positions), np.array(normals), np.array(indices), closed=True)
+    return MeshArrays(np.array(positions), np.array(normals), np.array(indices), closed=True)
 
 
-def sphere(segments: int = 32) -> Mesh:
+def sphere(segments: int = 32) -> MeshArrays:
     """Unit sphere, `segments` around the equator and segments // 2 rings, analytic normals n = p."""
     if segments < 3:
         raise ValueError(f"segments: must be >= 3, got {segments}")
@@ -159,7 +160,7 @@ def sphere(segments: int = 32) -> Mesh:
     middle = np.concatenate([np.stack([a[1:-1], c[1:-1], d[1:-1]], -1).reshape(-1, 3),
                              np.stack([a[1:-1], d[1:-1], b[1:-1]], -1).reshape(-1, 3)])
     indices = np.concatenate([top, middle, bottom])
-    return Mesh(positions, positions.copy(), indices, closed=True)
+    return MeshArrays(positions, positions.copy(), indices, closed=True)
 
 
 # --------------------------------------------------------------------------- user geometry
@@ -305,8 +306,8 @@ def is_closed(positions: np.ndarray, indices: np.ndarray, pairs=None) -> bool:
     return 2 * len(h1) == 3 * count and not same_way.any()
 
 
-def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_winding: bool = False) -> Mesh:
-    """The GPU-ready Mesh of user geometry (a file's or a renderer.Mesh, alike).
+def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_winding: bool = False) -> MeshArrays:
+    """The MeshArrays of user geometry (a file's or a renderer.Mesh, alike).
 
     Normals the source carries are kept unless crease_angle is given; otherwise (or then)
     they are crease normals (default DEFAULT_CREASE_ANGLE degrees), with vertices welded by
@@ -320,7 +321,7 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     if source.normals is not None and crease_angle is None:
         length = np.linalg.norm(source.normals, axis=1, keepdims=True)
         if np.isfinite(source.normals).all() and (length > 0).all():
-            return Mesh(positions, source.normals / length, indices, closed=closed, colors=colors, uvs=uvs)
+            return MeshArrays(positions, source.normals / length, indices, closed=closed, colors=colors, uvs=uvs)
     angle = DEFAULT_CREASE_ANGLE if crease_angle is None else crease_angle
     group, normals = crease_normals(positions, indices, angle, pairs)
     corner_vertex = np.asarray(indices, dtype=np.int64).reshape(-1)
@@ -329,17 +330,17 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     key = group if colors is None and uvs is None else group * len(positions) + corner_vertex
     _, first, new_index = np.unique(key, return_index=True, return_inverse=True)
     source_vertex = corner_vertex[first]
-    return Mesh(positions[source_vertex], normals[group[first]], new_index.reshape(-1, 3), closed=closed,
+    return MeshArrays(positions[source_vertex], normals[group[first]], new_index.reshape(-1, 3), closed=closed,
                 colors=None if colors is None else colors[source_vertex],
                 uvs=None if uvs is None else uvs[source_vertex])
 
 
-def select_faces(mesh: Mesh, chosen: np.ndarray) -> Mesh:
-    """The triangles `chosen` (a boolean mask) of a Mesh with only the vertices they use."""
+def select_faces(mesh: MeshArrays, chosen: np.ndarray) -> MeshArrays:
+    """The triangles `chosen` (a boolean mask) of MeshArrays with only the vertices they use."""
     indices = mesh.indices[chosen].astype(np.int64)
     used, compact = np.unique(indices, return_inverse=True)
     pick = lambda a: None if a is None else a[used]   # noqa: E731
-    return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3),
+    return MeshArrays(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3),
                 closed=is_closed(mesh.positions[used], compact.reshape(-1, 3)),
                 colors=pick(mesh.colors), uvs=pick(mesh.uvs))
 
@@ -437,6 +438,6 @@ def load_geometry(path: str | Path, field_path: str = "mesh") -> geometry.Mesh:
 
 
 def load_mesh_file(path: str | Path, field_path: str = "mesh", crease_angle: float | None = None,
-                   fix_winding: bool = False) -> Mesh:
-    """A mesh file's GPU-ready Mesh: load_geometry, then build_mesh (the same path as arrays)."""
+                   fix_winding: bool = False) -> MeshArrays:
+    """A mesh file's MeshArrays: load_geometry, then build_mesh (the same path as arrays)."""
     return build_mesh(load_geometry(path, field_path), crease_angle, fix_winding)

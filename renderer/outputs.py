@@ -53,22 +53,10 @@ def resolve(outputs: Iterable[str] | str | None) -> tuple[str, ...]:
     if outputs is None:
         return DEFAULT_OUTPUTS
     names = (outputs,) if isinstance(outputs, str) else tuple(outputs)
-    try:
-        found = _RESOLVED.get(names)             # every frame names its outputs again
-    except TypeError:                            # an unhashable name: reported below
-        found = None
-    if found is not None:
-        return found
     for name in names:
         if not isinstance(name, str) or name not in OUTPUTS:
             raise ValueError(f"outputs: unknown output {name!r} (known: {', '.join(OUTPUTS)})")
-    resolved = tuple(name for name in OUTPUTS if name in names or name == "color")
-    if len(_RESOLVED) < 64:                      # repeated names could make the ways to ask endless
-        _RESOLVED[names] = resolved
-    return resolved
-
-
-_RESOLVED: dict[tuple, tuple[str, ...]] = {}     # names as asked -> resolve(names)
+    return tuple(name for name in OUTPUTS if name in names or name == "color")
 
 
 def attachments(names: Iterable[str]) -> tuple[Output, ...]:

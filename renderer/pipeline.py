@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from contextlib import nullcontext
-from typing import Iterator
+from typing import Iterator, NamedTuple
 
 from .backends import open_backend
 from .context import ThreadGuard, forked_after_gl
@@ -17,9 +17,19 @@ from .errors import warn
 from .frame import Frame
 from .framing import moved_camera, scene_of
 from .outputs import resolve as outputs_of
-from .prepare import MeshCache, PreparedFrame, complete_scene, prepare_frame, scene_plan, world_corners
+from .prepare import MeshCache, ObjectPlan, PreparedFrame, complete_scene, prepare_frame, scene_plan, world_corners
 from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene
 from .views import cameras_of, with_camera
+
+
+class LastFrame(NamedTuple):
+    """What a Renderer keeps of its last frame: the scene, the key its files and options gave,
+    the prepared frame, the scene plan and the files the scene reads."""
+    scene: Scene
+    key: tuple                 # (shading, materials, file stamps)
+    prepared: PreparedFrame
+    plan: tuple[ObjectPlan, ...]
+    sources: list[str]         # file_sources(scene)
 
 
 class Renderer:
@@ -38,7 +48,7 @@ class Renderer:
                                     require_gpu=require_gpu)
         self.width, self.height, self.samples = self.backend.width, self.backend.height, self.backend.samples
         self.mesh_cache = MeshCache()
-        self._last: tuple | None = None   # (scene, key, PreparedFrame, scene plan, file sources) of the last frame
+        self._last: LastFrame | None = None
         self._guard = ThreadGuard("Renderer")
         self.closed = False
 
@@ -82,22 +92,22 @@ class Renderer:
         try:
             scene = scene_of(scene)
             last = self._last
-            if (last is not None and last[1][:2] == (shading, tuple(scene.materials.items()))
-                    and (last[0] is scene or last[0].objects == scene.objects)):
+            if (last is not None and last.key[:2] == (shading, tuple(scene.materials.items()))
+                    and (last.scene is scene or last.scene.objects == scene.objects)):
                 # The last frame's objects and materials again (the same Scene, or only the camera
                 # or the lights moved): the files are taken to be the last frame's, their stamps
                 # are taken while this frame rasterizes, and the frame is kept only if they are
                 # the last frame's; else it is drawn anew from a fresh prepare.
-                same = last[0] is scene or last[0] == scene
-                prepared = last[2] if same else prepare_frame(scene, self.width, self.height, shading=shading,
-                                                              cache=self.mesh_cache, plan=last[3])
+                same = last.scene is scene or last.scene == scene
+                prepared = last.prepared if same else prepare_frame(scene, self.width, self.height, shading=shading,
+                                                                    cache=self.mesh_cache, plan=last.plan)
                 _warned(prepared, strict)
                 stamps = []
                 frame = self.backend.render_prepared(prepared, names,
-                                                     meanwhile=lambda: stamps.append(stamps_of(last[4])))
-                if stamps and stamps[0] is not None and stamps[0] == last[1][2]:
+                                                     meanwhile=lambda: stamps.append(stamps_of(last.sources)))
+                if stamps and stamps[0] is not None and stamps[0] == last.key[2]:
                     if not same:
-                        self._last = (scene, last[1], prepared, last[3], last[4])
+                        self._last = last._replace(scene=scene, prepared=prepared)
                     return frame
             return self.backend.render_prepared(_warned(self._prepare(scene, shading), strict), names)
         finally:
@@ -148,20 +158,20 @@ class Renderer:
         last = self._last
         # The scene of the last frame again: the files it reads are the same, so only their
         # stamps are taken again (every frame: a changed file makes the scene a new one).
-        same_sources = last is not None and last[0] is scene and last[1][:2] == (shading, materials)
-        sources = last[4] if same_sources else file_sources(scene)
+        same_sources = last is not None and last.scene is scene and last.key[:2] == (shading, materials)
+        sources = last.sources if same_sources else file_sources(scene)
         stamps = stamps_of(sources)
         key = (shading, materials, stamps)
         # The key holds a copy of the materials: the one mutable part of a frozen Scene.
-        same_files = stamps is not None and last is not None and last[1] == key
-        if same_files and (same_sources or last[0] == scene):
-            return last[2]
+        same_files = stamps is not None and last is not None and last.key == key
+        if same_files and (same_sources or last.scene == scene):
+            return last.prepared
         # Only the camera or the lights differ (an orbit, a batch): the objects' camera-free
         # part (prepare.scene_plan) is the last frame's.
-        plan = last[3] if same_files and last[0].objects == scene.objects else \
+        plan = last.plan if same_files and last.scene.objects == scene.objects else \
             scene_plan(scene, shading, self.mesh_cache)
         prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache, plan=plan)
-        self._last = (scene, key, prepared, plan, sources) if stamps is not None else None
+        self._last = LastFrame(scene, key, prepared, plan, sources) if stamps is not None else None
         return prepared
 
     def close(self) -> None:

@@ -7,14 +7,13 @@ reference (reference.py) can never disagree because they were fed different inpu
 from __future__ import annotations
 
 import math
-import operator
 import os
-import struct
 from collections import OrderedDict
-from dataclasses import dataclass, fields
-from functools import cached_property, lru_cache
+from dataclasses import dataclass
+from functools import cached_property
 from itertools import chain
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -24,7 +23,7 @@ from .bezier_objects import bezier_mesh, control_corners
 from . import framing, transforms
 from .culling import box_corners, box_outside_clip
 from .errors import SceneError
-from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light, light_defines
+from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light
 from .scene import SHADINGS, Camera
 from .shading import PLAIN_LENGTH_RANGE, EyeMaterial
 
@@ -33,7 +32,7 @@ from .shading import PLAIN_LENGTH_RANGE, EyeMaterial
 @dataclass(frozen=True, eq=False)
 class DrawItem:
     """One object ready to draw: its mesh, matrices (float64) and shading state."""
-    mesh: meshes.Mesh          # flat shading: already unwelded with face normals
+    mesh: meshes.MeshArrays          # flat shading: already unwelded with face normals
     shading: str               # "flat" | "gouraud" | "phong"
     two_sided: bool
     cull_back: bool            # closed and one-sided: back faces can never be seen
@@ -76,25 +75,6 @@ class PreparedFrame:
     # One line each: what could be drawn but not as given (a scene that nothing lights, a mesh
     # file's missing texture); whoever renders the frame warns with them (errors where strict).
     warnings: tuple[str, ...] = ()
-
-    def defines(self, draw: DrawItem) -> dict[str, object]:
-        """The shader variant this draw needs: only the features the scene uses are compiled in."""
-        defines: dict[str, object] = {f"SHADING_{draw.shading.upper()}": True, **light_defines(self.lights)}
-        if self.blinn:
-            defines["BLINN"] = True
-        if (draw.material.specular > 0).any() and any((light.specular > 0).any() for light in self.lights):
-            defines["HAS_SPECULAR"] = True
-        if draw.two_sided:
-            defines["TWO_SIDED"] = True
-        if draw.mesh.colors is not None:
-            defines["HAS_VERTEX_COLOR"] = True
-        if draw.material.texture is not None:
-            defines["HAS_TEXTURE"] = True
-        if self.viewer_at_infinity:
-            defines["VIEWER_AT_INFINITY"] = True
-        if draw.plain_lengths:
-            defines["PLAIN_LENGTHS"] = True
-        return defines
 
 
 def projection_matrix(camera, width: int, height: int) -> np.ndarray:
@@ -196,23 +176,8 @@ def object_source(obj, index: int, cache: MeshCache):
                      lambda: meshes.load_geometry(Path(obj.mesh), f"objects[{index}].mesh"))
 
 
-def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]:
-    """(mesh, material, name) for each piece the object draws: one per material of its file
-    when the object names no material, else the whole mesh with the named (or default) one."""
-    source = object_source(obj, index, cache) if obj.material is None else None
-    if source is None or not source.materials:
-        name = obj.material or "default"
-        return [(mesh, scene.materials[name], name)]
-    pieces = []
-    for group, material in enumerate(source.materials):
-        chosen = source.groups == group
-        piece = cache.get(("piece", mesh.key, group), lambda: meshes.select_faces(mesh, chosen))
-        pieces.append((piece, material, f"file material {group}"))
-    return pieces
-
-
 def object_mesh(obj, index: int, cache: MeshCache, model_view=None, projection=None, width: int = 0,
-                height: int = 0, reverse_z: bool = False, cull: bool = True) -> meshes.Mesh | None:
+                height: int = 0, reverse_z: bool = False, cull: bool = True) -> meshes.MeshArrays | None:
     """The object's triangle mesh (built-in, file or tessellated Bezier patches), from the cache;
     None for a Bezier object whose every patch lies outside the view (only when cull). Only a
     Bezier object needs the camera arguments."""
@@ -255,16 +220,20 @@ def _check_float32_scale(field: str, what: str, block, hint: str) -> None:
                          f"{largest:.3g} < {_FLOAT32_TINY:.3g}); {hint}")
 
 
+class Piece(NamedTuple):
+    """A part of an object drawn with one material."""
+    mesh: meshes.MeshArrays
+    material: EyeMaterial
+
+
 @dataclass(frozen=True, eq=False)
 class ObjectPlan:
     """What a new camera does not change of one scene object (scene_plan)."""
-    model: np.ndarray          # (4, 4) model matrix, read-only
-    regular: bool              # its 3x3 is well inside the accepted range (_model)
-    mirrored: bool             # det(model) < 0
+    model: Model
     shading: str
-    mesh: meshes.Mesh | None   # None: a Bezier object, tessellated for each camera
+    mesh: meshes.MeshArrays | None   # None: a Bezier object, tessellated for each camera
     corners: np.ndarray | None # (8, 3) box corners of mesh
-    pieces: tuple | None       # ((piece mesh, EyeMaterial), ...) it draws; None with mesh None
+    pieces: tuple[Piece, ...] | None   # what it draws; None with mesh None
     material: EyeMaterial | None = None   # a Bezier object's: its one piece is its mesh of the frame
 
 
@@ -275,7 +244,6 @@ def scene_plan(scene, shading: str | None, cache: MeshCache) -> tuple[ObjectPlan
     otherwise. Objects outside the view are planned too: an error does not hang on the camera."""
     plans = []
     for index, obj in enumerate(scene.objects):
-        model, regular, mirrored = _model(obj.translate, obj.rotate, obj.scale)
         object_shading = shading or obj.shading
         mesh = corners = pieces = material = None
         if obj.bezier is None:
@@ -284,7 +252,7 @@ def scene_plan(scene, shading: str | None, cache: MeshCache) -> tuple[ObjectPlan
             pieces = _pieces(obj, index, mesh, scene, cache, object_shading)
         else:
             material = _bezier_material(obj, index, scene, cache)
-        plans.append(ObjectPlan(model, regular, mirrored, object_shading, mesh, corners, pieces, material))
+        plans.append(ObjectPlan(model_of(obj), object_shading, mesh, corners, pieces, material))
     return tuple(plans)
 
 
@@ -302,25 +270,34 @@ def _piece_material(index: int, name: str, material, has_uvs: bool, cache: MeshC
     if texture is not None and not has_uvs:
         raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
                          f"has no texture coordinates (uvs)")
-    return _eye_material(material, texture)
+    return eye_material(material, texture)
 
 
-def _flat(mesh: meshes.Mesh, cache: MeshCache) -> meshes.Mesh:
+def _flat(mesh: meshes.MeshArrays, cache: MeshCache) -> meshes.MeshArrays:
     """The mesh unwelded with face normals (flat shading), from the cache."""
     return cache.get(("flat", mesh.key), lambda: meshes.flat_mesh(mesh))
 
 
-def _corners(mesh: meshes.Mesh, cache: MeshCache) -> np.ndarray:
+def _corners(mesh: meshes.MeshArrays, cache: MeshCache) -> np.ndarray:
     return cache.get(("corners", mesh.key), lambda: _read_only(box_corners(mesh.bounds)))
 
 
-def _pieces(obj, index: int, mesh: meshes.Mesh, scene, cache: MeshCache, object_shading: str) -> tuple:
-    """((piece mesh, EyeMaterial), ...) of the object: flat pieces unwelded, textures loaded."""
+def _pieces(obj, index: int, mesh: meshes.MeshArrays, scene, cache: MeshCache, object_shading: str) -> tuple[Piece, ...]:
+    """The pieces the object draws: one per material of its file when the object names no
+    material, else the whole mesh with the named (or default) one; flat pieces unwelded,
+    textures loaded."""
+    source = object_source(obj, index, cache) if obj.material is None else None
+    if source is None or not source.materials:
+        name = obj.material or "default"
+        parts = [(mesh, scene.materials[name], name)]
+    else:
+        parts = [(cache.get(("piece", mesh.key, group), lambda: meshes.select_faces(mesh, source.groups == group)),
+                  material, f"file material {group}") for group, material in enumerate(source.materials)]
     pieces = []
-    for piece, material, name in object_pieces(obj, index, mesh, scene, cache):
+    for piece, material, name in parts:
         if object_shading == "flat":
             piece = _flat(piece, cache)
-        pieces.append((piece, _piece_material(index, name, material, piece.uvs is not None, cache)))
+        pieces.append(Piece(piece, _piece_material(index, name, material, piece.uvs is not None, cache)))
     return tuple(pieces)
 
 
@@ -333,9 +310,9 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     cull=False draws every object and every Bezier patch, even those wholly outside the view
     (the image is the same; the benchmark measures what culling saves).
     What depends on the camera is computed per frame; what does not (model matrices, materials,
-    projections, box corners) comes from caches keyed by content, so a new camera costs little.
-    plan: scene_plan(scene, shading, cache) made before (the caller vouches that it is this
-    scene's: same objects, materials, files and shading).
+    box corners: the scene plan) is given by `plan`, scene_plan(scene, shading, cache) made
+    before (the caller vouches that it is this scene's: same objects, materials, files and
+    shading), or made here; meshes come from `cache` by content.
     """
     if shading is not None and shading not in SHADINGS:
         raise SceneError(f"shading: expected one of {', '.join(SHADINGS)}, got {shading!r}")
@@ -346,7 +323,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     camera = scene.camera if scene.camera is not None else framed_camera(scene, plan, width, height, cache)
     try:
         view = transforms.look_at_finite(camera.eye, camera.target, camera.up)   # a validated Camera
-        projection = _projection(camera, width, height)
+        projection = checked_projection(camera, width, height)
     except SceneError:
         raise                             # the projection's float32 check names its field itself
     except ValueError as error:
@@ -362,16 +339,17 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, (obj, planned) in enumerate(zip(scene.objects, plan, strict=True)):
         field = f"objects[{index}]"
-        model_view = view @ planned.model
+        model = planned.model
+        model_view = view @ model.matrix
         # The checks of a new camera's matrices read Python floats: each kind of NumPy call costs
         # tens of us the first time after a frame's wait, a float comparison does not.
         mv = model_view.ravel().tolist()
-        if planned.regular and all(map(math.isfinite, mv)):
+        if model.regular and all(map(math.isfinite, mv)):
             # The view's rotation keeps the singular values and the sign of the determinant, so
-            # the model's own (cached) stand for the product's: no SVD or det per frame.
+            # the model's own (planned) stand for the product's: no SVD or det per frame.
             inverse = transforms.inverse_regular(model_view[:3, :3])
             normal_matrix = _power_of_two_scaled(inverse.T, max(map(abs, chain.from_iterable(inverse.tolist()))))
-            mirrored = planned.mirrored
+            mirrored = model.mirrored
         else:
             try:
                 normal_matrix = unit_normal_matrix(model_view)
@@ -415,7 +393,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                               max(camera.near, 0.0) / 2 if object_shading == "phong" else 0.0)
         pieces = planned.pieces
         if pieces is None:                # Bezier: this frame's mesh with the planned material
-            pieces = ((_flat(mesh, cache) if object_shading == "flat" else mesh, planned.material),)
+            pieces = (Piece(_flat(mesh, cache) if object_shading == "flat" else mesh, planned.material),)
         for piece, material in pieces:
             draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided,
                             cull_back=piece.closed and not obj.two_sided,
@@ -451,7 +429,8 @@ def world_corners(scene, plan: tuple[ObjectPlan, ...], cache: MeshCache) -> np.n
     for index, (obj, planned) in enumerate(zip(scene.objects, plan)):
         local = planned.corners if planned.mesh is not None else control_corners(obj, f"objects[{index}]", cache)
         if local is not None and len(local):
-            corners.append(local @ planned.model[:3, :3].T + planned.model[:3, 3])
+            model = planned.model.matrix
+            corners.append(local @ model[:3, :3].T + model[:3, 3])
     return np.concatenate(corners) if corners else np.zeros((0, 3))
 
 
@@ -546,47 +525,16 @@ def plain_lengths(eye_corners: np.ndarray, eye_largest: float, light_reach: list
     return math.hypot(*center) - radius >= low
 
 
-# --- caches of what a new camera does not change -----------------------------------------------
-# Keyed by the exact values (the bits of the floats as well, so that -0.0 and 0.0 stay apart);
-# the arrays they hold are read-only, so no frame can change another's. lru_cache is thread-safe.
+# --- what a new camera does not change of an object: its model matrix and whether it is regular ---
 
 def _read_only(array: np.ndarray) -> np.ndarray:
     array.flags.writeable = False
     return array
 
 
-def _bits(values) -> bytes:
-    """The exact bits of a tuple of floats (None as a NaN, which no scene value is)."""
-    if None in values:
-        values = tuple(math.nan if v is None else v for v in values)
-    return struct.pack(f"{len(values)}d", *values)
-
-
 def _within_float32(values) -> bool:
     """Every |value| at most float32's largest (False for a NaN): floats, compared in C."""
     return all(map(_FLOAT32_MAX.__ge__, map(abs, values)))
-
-
-class _Keyed:
-    """A cache argument compared by `key` alone, carrying the object the value is built from."""
-    __slots__ = ("key", "source")
-
-    def __init__(self, key, source):
-        self.key, self.source = key, source
-
-    def __hash__(self) -> int:
-        return hash(self.key)
-
-    def __eq__(self, other) -> bool:
-        return self.key == other.key
-
-
-@dataclass(frozen=True)
-class _Pose:
-    """An object's translate, rotate and scale: the key of its model matrix."""
-    translate: tuple
-    rotate: tuple
-    scale: tuple
 
 
 # The model's 3x3 counts as regular when its singular values lie far inside the range
@@ -597,73 +545,24 @@ _REGULAR_RATIO = 100.0 * transforms._SINGULAR_RTOL
 _REGULAR_RANGE = (1e-100, 1e100)
 
 
-@lru_cache(maxsize=256)
-def _model_matrix_of(pose: _Keyed) -> tuple[np.ndarray, bool, bool]:
-    matrix = _read_only(model_matrix(pose.source))
+class Model(NamedTuple):
+    """An object's model matrix and what a new camera needs to know of it."""
+    matrix: np.ndarray         # (4, 4) float64, read-only
+    regular: bool              # its 3x3 is well inside the range normal_matrix accepts (above)
+    mirrored: bool             # det < 0
+
+
+def model_of(obj) -> Model:
+    """The object's Model: its model_matrix, whether it is regular (one SVD) and whether it mirrors."""
+    matrix = _read_only(model_matrix(obj))
     singular = np.linalg.svd(matrix[:3, :3], compute_uv=False)
-    regular = bool(_REGULAR_RANGE[0] < singular[0] < _REGULAR_RANGE[1]
-                   and singular[-1] >= _REGULAR_RATIO * singular[0])
-    return matrix, regular, bool(np.linalg.det(matrix[:3, :3]) < 0.0)
+    regular = bool(_REGULAR_RANGE[0] < singular[0] < _REGULAR_RANGE[1] and singular[-1] >= _REGULAR_RATIO * singular[0])
+    return Model(matrix, regular, bool(np.linalg.det(matrix[:3, :3]) < 0.0))
 
 
-def _model(translate, rotate, scale) -> tuple[np.ndarray, bool, bool]:
-    """(model_matrix of a pose, whether its 3x3 is regular (above), whether it mirrors), cached
-    by the pose's exact numbers."""
-    return _model_matrix_of(_Keyed(_bits(translate + rotate + scale), _Pose(translate, rotate, scale)))
-
-
-def _model_matrix(translate, rotate, scale) -> np.ndarray:
-    """model_matrix of a pose, cached by its exact numbers."""
-    return _model(translate, rotate, scale)[0]
-
-
-# Every Camera field but where it stands and looks: what projection_matrix may read.
-_LENS_FIELDS = tuple(f.name for f in fields(Camera) if f.name not in ("eye", "target", "up"))
-_lens_values = operator.attrgetter(*_LENS_FIELDS)
-
-
-@lru_cache(maxsize=64)
-def _projection_of(lens: _Keyed, width: int, height: int) -> np.ndarray:
-    projection = projection_matrix(lens.source, width, height)
-    _check_float32("camera", "the projection matrix", projection,       # raised anew: not cached
+def checked_projection(camera, width: int, height: int) -> np.ndarray:
+    """projection_matrix of the camera at this size, read-only, its entries within float32's range."""
+    projection = projection_matrix(camera, width, height)
+    _check_float32("camera", "the projection matrix", projection,
                    "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)")
     return _read_only(projection)
-
-
-def _projection(camera, width: int, height: int) -> np.ndarray:
-    """projection_matrix of the camera at this size, cached by the exact values of its lens fields
-    (a new eye keeps the projection; an error is raised anew each time, lru_cache keeps results only)."""
-    global _last_lens
-    values = _lens_values(camera)
-    last = _last_lens                    # one tuple, replaced whole: safe between threads
-    # The last lens again (an orbit): equal values, the zeros of the same sign (-0.0 == 0.0).
-    if last[0] == values and last[1] == (width, height) and all(
-            math.copysign(1.0, values[i]) == sign for i, sign in last[2]):
-        return last[3]
-    key = tuple((v, math.copysign(1.0, v)) if type(v) is float else v for v in values)
-    projection = _projection_of(_Keyed(key, camera), width, height)
-    _last_lens = (values, (width, height), tuple((i, math.copysign(1.0, v)) for i, v in enumerate(values)
-                                                 if isinstance(v, (int, float)) and v == 0), projection)
-    return projection
-
-
-# (lens values, size, ((index, sign) of each zero), projection) of the last _projection.
-_last_lens: tuple = (None, None, (), None)
-
-
-@lru_cache(maxsize=256)
-def _eye_material_of(material: _Keyed) -> EyeMaterial:
-    eye = eye_material(material.source)
-    for array in (eye.ambient, eye.diffuse, eye.specular, eye.emissive):
-        _read_only(array)
-    return eye
-
-
-def _eye_material(material, texture=None) -> EyeMaterial:
-    """eye_material, cached by the untextured material's exact numbers and texture options (a
-    textured one is made each frame: its texture is cached by content elsewhere)."""
-    if texture is not None or material.texture is not None:
-        return eye_material(material, texture)
-    key = (_bits(material.ambient + material.diffuse + material.specular + material.emissive
-                 + (material.shininess, material.alpha)), material.texture_filter, material.texture_wrap)
-    return _eye_material_of(_Keyed(key, material))

@@ -2,12 +2,12 @@
 
 Reads .vert/.frag files, expands `#include "file"`, puts `#define` lines (the variant's and
 shading.GLSL_CONSTANTS) right after `#version` followed by `#line`, so compiler messages point at the right file and line,
-and wraps compile errors in ShaderError with file, stage and log.
+and wraps compile errors in ShaderError with file, stage and log. The files are read for each
+program built (a GLBackend keeps its programs).
 """
 from __future__ import annotations
 
 import re
-from functools import lru_cache
 
 from .errors import ShaderError
 from .resources import shaders_dir
@@ -16,7 +16,6 @@ from .shading import GLSL_CONSTANTS
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')
 
 
-@lru_cache(maxsize=None)
 def _read(name: str) -> str:
     path = shaders_dir() / name
     if not path.is_file():

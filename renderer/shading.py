@@ -5,7 +5,7 @@ shade with these, the GPU with the GLSL. docs/lighting.md states the formula.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -32,9 +32,10 @@ GLSL_CONSTANTS = {**{f"LIGHT_{kind.name.upper()}": kind.number for kind in LIGHT
                   "MIN_LENGTH": MIN_LENGTH, "POSITION_REL_EPS": POSITION_REL_EPS}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class EyeMaterial:
-    """A material's numbers as the shaders and their NumPy twins take them (read-only arrays)."""
+    """A material's numbers as the shaders and their NumPy twins take them (read-only arrays);
+    `key` stands for all of them (the exact bits, the texture's content and options)."""
     ambient: np.ndarray        # (3,) ka
     diffuse: np.ndarray        # (3,) kd
     specular: np.ndarray       # (3,) ks
@@ -44,6 +45,17 @@ class EyeMaterial:
     texture: object = None          # geometry.Texture (RGBA8, row 0 at the top) or None
     texture_filter: str = "mipmap"  # "mipmap" | "linear" | "nearest"
     texture_wrap: str = "repeat"    # "repeat" | "clamp" | "mirror"
+    key: tuple = field(init=False, repr=False)
+
+    def __post_init__(self):
+        for name in ("ambient", "diffuse", "specular", "emissive"):    # copies, read-only: the key stays true
+            array = np.array(getattr(self, name), dtype=np.float64)
+            array.flags.writeable = False
+            object.__setattr__(self, name, array)
+        numbers = np.concatenate([self.ambient, self.diffuse, self.specular, self.emissive,
+                                  (self.shininess, self.alpha)]).tobytes()
+        texture = None if self.texture is None else (self.texture.key, self.texture_filter, self.texture_wrap)
+        object.__setattr__(self, "key", (numbers, texture))
 
 
 def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

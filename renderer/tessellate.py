@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -179,7 +178,7 @@ def patch_tolerances_from_pixels(patches, model_view, projection, width: int, he
     if not (math.isfinite(tolerance_px) and tolerance_px > 0.0):
         raise ValueError(f"tolerance_px: must be finite and > 0, got {tolerance_px!r}")
     row3 = pr[3, :3]
-    gx, gy, near_w = _projection_terms(pr.tobytes())
+    gx, gy, near_w = _projection_terms(pr)
     flat = P.reshape(-1, 3)
     eye = flat @ mv[:3, :3].T + mv[:3, 3]
     w = (eye @ row3 + pr[3, 3]).reshape(P.shape[0], 16).min(axis=1)
@@ -207,7 +206,7 @@ def smallest_tolerance_from_pixels(patches: np.ndarray, model_view: np.ndarray, 
     and w from them as there, since the dot with row 3 is BLAS's and its bits depend on the layout.
     points_t: the control points as rows (3, M), contiguous, when kept (camera-free)."""
     pr = projection
-    gx, gy, near_w = _projection_terms(pr.tobytes())
+    gx, gy, near_w = _projection_terms(pr)
     mv = model_view
     if points_t is None:
         points_t = np.ascontiguousarray(patches.reshape(-1, 3).T)
@@ -224,12 +223,9 @@ def smallest_tolerance_from_pixels(patches: np.ndarray, model_view: np.ndarray, 
     return tolerance_px * pixel / sigma
 
 
-@lru_cache(maxsize=64)
-def _projection_terms(projection: bytes) -> tuple[float, float, float | None]:
-    """(gx, gy, near w or None for an orthographic projection) of a projection matrix given by
-    its bytes: the per-projection part of patch_tolerances_from_pixels, computed once per lens.
-    An error is raised again each time (lru_cache keeps results only)."""
-    pr = np.frombuffer(projection, dtype=np.float64).reshape(4, 4)
+def _projection_terms(pr: np.ndarray) -> tuple[float, float, float | None]:
+    """(gx, gy, near w or None for an orthographic projection) of a (4, 4) projection matrix:
+    the per-projection part of patch_tolerances_from_pixels."""
     row3 = pr[3, :3]
     gx = np.linalg.norm(pr[0, :3]) + np.linalg.norm(row3)
     gy = np.linalg.norm(pr[1, :3]) + np.linalg.norm(row3)

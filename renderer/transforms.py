@@ -205,7 +205,7 @@ def _look_at(e: list[float], t: list[float], up_v: list[float]) -> np.ndarray:
             f"look_at: eye and target must differ, got eye={_fmt_vec(np.array(e))}, "
             f"target={_fmt_vec(np.array(t))}"
         )
-    up_hat, up_len = _unit_up(up_v)
+    up_hat, up_len = _unit3(up_v)
     if up_len == 0.0:
         raise ValueError(f"look_at: up must be nonzero, got up={_fmt_vec(np.array(up_v))}")
     u_raw = _cross3(up_hat, n)
@@ -219,21 +219,6 @@ def _look_at(e: list[float], t: list[float], up_v: list[float]) -> np.ndarray:
     # The rotation times the eye in NumPy (its bits), negated in floats, and one array built.
     x, y, z = (np.array([u, v, n]) @ np.array(e)).tolist()
     return np.array([[*u, -x], [*v, -y], [*n, -z], [0.0, 0.0, 0.0, 1.0]])
-
-
-_UP_UNITS: dict[bytes, tuple] = {}       # up's bits -> _unit3(up): an orbit keeps its up
-
-
-def _unit_up(up: list[float]) -> tuple:
-    """_unit3 of a camera's up vector, kept by its exact bits (-0.0 is not 0.0)."""
-    key = struct.pack("3d", *up)
-    found = _UP_UNITS.get(key)
-    if found is None:
-        if len(_UP_UNITS) >= 64:
-            _UP_UNITS.clear()
-        hat, length = _unit3(up)
-        found = _UP_UNITS[key] = (tuple(hat), length)
-    return found
 
 
 def _dot3(w: list[float]) -> float:

@@ -8,43 +8,14 @@
 // LIGHT_SPOT, MIN_LENGTH (shorter vectors count as zero) and POSITION_REL_EPS (a light nearer
 // to the point than this fraction of their distance from the eye is AT the point).
 
-#if NUM_LIGHTS > 0
-uniform int u_light_kind[NUM_LIGHTS];
-uniform vec3 u_light_position[NUM_LIGHTS];    // eye space; directional: unit vector towards the light
-uniform vec3 u_light_ambient[NUM_LIGHTS];
-uniform vec3 u_light_diffuse[NUM_LIGHTS];
-#ifdef HAS_ATTENUATION
-uniform vec3 u_light_attenuation[NUM_LIGHTS]; // a, b, c; validation guarantees a > 0, b, c >= 0
-#endif
-#ifdef HAS_SPOT
-uniform vec3 u_light_axis[NUM_LIGHTS];        // eye space unit spot axis
-uniform float u_light_cos_cutoff[NUM_LIGHTS];
-uniform float u_light_exponent[NUM_LIGHTS];
-#endif
-#endif
-
-uniform vec3 u_global_ambient;
-uniform vec3 u_ka;
-uniform vec3 u_kd;
-uniform vec3 u_ke;
-uniform float u_shininess;
-uniform float u_alpha;
-
-// Products of uniforms, formed once per draw on the CPU in float32 (renderer/gl.py
-// colour_products), as the seed's DiffuseProduct and SpecularProduct: the bits the shader's own
-// operations give (tests/test_colour_products.py), without them per fragment. ks Ls serves every
-// draw; ke + ka Ga and kd Ld only where the base colour is constant (BASE_IS_ONE: no vertex
-// colours, no texture), as ka and kd are multiplied by it first. ka La stays in the shader: formed
-// apart it changed the last bit of some sums it enters (a compiler may fuse a product into an addition).
+// The uniforms are the blocks of blocks.glsl, which every stage includes first. The colour
+// products (renderer/uniforms.py) give the bits the shader's own operations would
+// (tests/test_colour_products.py), without them per fragment. ks Ls serves every draw; ke + ka Ga
+// and kd Ld only where the base colour is constant (BASE_IS_ONE: no vertex colours, no texture),
+// as ka and kd are multiplied by it first. ka La stays in the shader: formed apart it changed the
+// last bit of some sums it enters (a compiler may fuse a product into an addition).
 #if !defined(HAS_VERTEX_COLOR) && !defined(HAS_TEXTURE)
 #define BASE_IS_ONE
-uniform vec3 u_ambient_emissive;              // ke + ka Ga
-#endif
-#if NUM_LIGHTS > 0
-#ifdef BASE_IS_ONE
-uniform vec3 u_diffuse_product[NUM_LIGHTS];   // kd Ld
-#endif
-uniform vec3 u_specular_product[NUM_LIGHTS];  // ks Ls
 #endif
 
 // |v| without overflow or underflow in the square: dot(v, v) is inf in float32 once

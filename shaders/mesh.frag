@@ -3,6 +3,7 @@
 // (renormalized) normal; Gouraud and flat pick the front or back vertex colour.
 // HAS_TEXTURE: t = texture(u_texture, v_uv) multiplies ka, kd and alpha (Phong: in shade();
 // Gouraud and flat: the modulated terms of the vertex stage, plus the added ones, clamped).
+#include "blocks.glsl"
 #include "lighting.glsl"
 
 #ifdef HAS_TEXTURE
@@ -55,7 +56,6 @@ in vec3 v_world_normal;
 layout(location = OUT_NORMAL) out vec4 f_normal;
 #endif
 #ifdef OUT_OBJECT_ID
-uniform int u_object_id;       // k + 1 for scene.objects[k]
 layout(location = OUT_OBJECT_ID) out int f_object_id;
 #endif
 
@@ -79,6 +79,13 @@ void main() {
     f_color = gl_FrontFacing ? v_color_front : v_color_back;
 #else
     f_color = v_color_front;
+#endif
+#ifndef HAS_VERTEX_COLOR
+    // Without vertex colours the alpha is the material's, the same at every vertex: taken here,
+    // as interpolating it can come out an ulp off (0.49999997 for 0.5). Mesa's varying linker did
+    // this while u_alpha was a plain uniform (it replaces a varying that is a direct uniform load,
+    // not a uniform block's).
+    f_color.a = u_alpha;
 #endif
 #ifdef HAS_TEXTURE
 #ifdef TWO_SIDED

@@ -4,6 +4,7 @@
 // HAS_VERTEX_COLOR: each vertex carries an RGBA colour c (Gouraud and flat light with it here,
 // Phong interpolates it for the fragment stage). HAS_TEXTURE: texture coordinates go on to the
 // fragment stage; Gouraud and flat then pass the modulated and the added terms apart (shade_parts).
+#include "blocks.glsl"
 #include "lighting.glsl"
 
 in vec3 in_position;
@@ -16,13 +17,8 @@ in vec2 in_uv;
 out vec2 v_uv;
 #endif
 
-uniform mat4 u_mvp;            // P @ V @ M, built in float64, uploaded once as float32
-uniform mat4 u_model_view;     // V @ M (camera-relative: the eye is subtracted in float64)
-uniform mat3 u_normal_matrix;  // inverse transpose of the model-view's upper 3x3
-
 #ifdef OUT_NORMAL
 // The normal output: world space, the shaded normal rotated back by the inverse view rotation.
-uniform mat3 u_world_normal_matrix;
 #ifdef SHADING_FLAT
 flat out vec3 v_world_normal;  // the provoking vertex's face normal, as flat shading lights with
 #else

@@ -1,14 +1,19 @@
 """Helpers shared by test modules (tests import them from here, never from each other).
 
-Hand-made PreparedFrames in GL window coordinates for the reference and GPU tests, and the
-depth-pair frames with their closed-form winners (D24 rounding, reverse-Z float32).
+Hand-made PreparedFrames in GL window coordinates for the reference and GPU tests, the
+depth-pair frames with their closed-form winners (D24 rounding, reverse-Z float32), and a
+counter of the GL calls a GLBackend makes.
 """
 from __future__ import annotations
 
+import contextlib
+from collections import Counter
+
 import numpy as np
+import pytest
 
 from renderer import transforms
-from renderer.mesh import Mesh
+from renderer.mesh import MeshArrays
 from renderer.prepare import DrawItem, PreparedFrame
 from renderer.shading import LIGHT_DIRECTIONAL, EyeLight, EyeMaterial
 
@@ -40,7 +45,7 @@ def item(positions, indices, *, mat=None, normals=None, shading="gouraud", mvp=N
     if normals is None:
         normals = np.tile([0.0, 0.0, 1.0], (len(positions), 1))
     model_view = np.eye(4) if model_view is None else model_view
-    return DrawItem(mesh=Mesh(positions, normals, np.asarray(indices).reshape(-1, 3)), shading=shading,
+    return DrawItem(mesh=MeshArrays(positions, normals, np.asarray(indices).reshape(-1, 3)), shading=shading,
                     two_sided=two_sided, cull_back=cull_back, mirrored=mirrored,
                     material=mat or material(emissive=(1.0, 1.0, 1.0)), model_view=model_view,
                     mvp=window_mvp(*size) if mvp is None else mvp,
@@ -164,3 +169,64 @@ def assert_matches_reference(gpu, prepared):
     report = compare(gpu.color, ref.color, exclude=ref.edge_mask, background=background)
     assert report.passed, str(report)
     return ref
+
+
+# --- scenes ----------------------------------------------------------------------------------------
+def icosphere_scene(directory, subdivisions: int = 4):
+    """(Scene, triangles): a Phong-lit unit icosphere (a binary PLY file written in `directory`)
+    filling most of a 64x64 view, as the benchmark's small viewports draw it."""
+    import trimesh
+
+    from renderer.scene import Scene
+
+    path = directory / f"icosphere{subdivisions}.ply"
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    sphere.export(path)
+    return Scene.from_dict({
+        "background": [0.08, 0.09, 0.11, 1.0], "ambient": [0.06, 0.06, 0.07],
+        "camera": {"eye": [0.0, 0.6, 3.2], "target": [0, 0, 0], "fovy": 45.0, "near": 0.5, "far": 20.0},
+        "lights": [{"type": "point", "position": [3.0, 4.0, 5.0], "specular": [1, 1, 1]}],
+        "materials": {"m": {"ambient": [0.3, 0.1, 0.1], "diffuse": [0.8, 0.25, 0.2], "specular": [0.6, 0.6, 0.6],
+                            "shininess": 40.0}},
+        "objects": [{"mesh": str(path), "material": "m", "shading": "phong"}]}), len(sphere.faces)
+
+
+# --- GL calls ---------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def counted_gl_calls(backend):
+    """A Counter of the GL work `backend` (a GLBackend) asks for inside the block, by name: every
+    call of a ModernGL object's method and every property it sets ("Buffer.write",
+    "Context.enable", "Framebuffer.depth_mask = ", ...), and each call of the raw GL functions
+    the backend resolved itself ("raw GL clip_control", ...). ModernGL's own bookkeeping (Program.get,
+    object creation's argument checks) is not GL work and is not counted."""
+    import _moderngl
+    import moderngl
+
+    counts: Counter = Counter()
+    patches = pytest.MonkeyPatch()
+
+    def counting(name, function):
+        def wrapper(*args, **kwargs):
+            counts[name] += 1
+            return function(*args, **kwargs)
+        return wrapper
+
+    for cls in (moderngl.Context, moderngl.Buffer, moderngl.Framebuffer, moderngl.VertexArray, moderngl.Texture,
+                moderngl.Program, moderngl.Renderbuffer, _moderngl.Uniform, _moderngl.UniformBlock):
+        for name, attribute in list(vars(cls).items()):
+            if name.startswith("_") or name == "get":
+                continue
+            if isinstance(attribute, property) and attribute.fset is not None:
+                patches.setattr(cls, name, property(attribute.fget, counting(f"{cls.__name__}.{name} = ",
+                                                                           attribute.fset)))
+            elif callable(attribute) and not isinstance(attribute, (type, property)):
+                patches.setattr(cls, name, counting(f"{cls.__name__}.{name}", attribute))
+    raw = backend._raw
+    for name, function in list(vars(raw).items()):
+        if function is not None and not name.startswith("_"):
+            patches.setattr(raw, name, counting(f"raw GL {name}", function))
+    try:
+        yield counts
+    finally:
+        patches.undo()
+

@@ -44,3 +44,13 @@ def test_the_checker_sees_function_level_imports(tmp_path):
     source = tmp_path / "x.py"
     source.write_text("def f():\n    from .prepare import prepare_frame\n    import renderer.gl\n")
     assert imported_modules(source, {"prepare", "gl", "scene"}) == {"prepare", "gl"}
+
+
+def test_no_test_imports_benchmark_code():
+    """The benchmark is a command the tests run (tests/test_bench.py), never a library they import."""
+    importing = [path.name for path in (ROOT / "tests").rglob("*.py")
+                 if any(isinstance(node, (ast.Import, ast.ImportFrom))
+                        and any(name.split(".")[0] == "benchmarks" for name in
+                                ([node.module or ""] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]))
+                        for node in ast.walk(ast.parse(path.read_text())))]
+    assert importing == []

@@ -1,14 +1,14 @@
-"""The colour products lighting.glsl takes ready-made (ke + ka Ga, kd Ld, ks Ls: uniform_values
-forms them once per draw on the CPU) against the same shaders forming them per vertex or
-fragment themselves: the float32 colours of every pixel, before 8-bit rounding, bit for bit."""
+"""The colour products lighting.glsl takes ready-made (ke + ka Ga, kd Ld, ks Ls: renderer.uniforms
+forms them once per draw on the CPU, in the Draw block) against the same shaders forming them per
+vertex or fragment themselves: the float32 colours of every pixel, before 8-bit rounding, bit for bit."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 import renderer
-from benchmarks.frames import product_operands, products_in_shader
-from renderer.gl import uniform_values
+from renderer import uniforms
+from renderer.gl import shader_variant
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene
 from renderer.shaders import expand
@@ -73,23 +73,47 @@ def scenes() -> dict:
 SCENES = scenes()
 
 
+# The products as the shaders form them, where they are used, and the operands only those forms read.
+_PRODUCTS_IN_SHADER = (("= u_ambient_emissive;", "= u_ke + u_ka * u_global_ambient;"),
+                       ("u_diffuse_product[i]", "(u_kd * u_light_diffuse[i])"),
+                       ("u_specular_product[i]", "(u_ks * u_light_specular[i])"))
+_PRODUCT_OPERANDS = ("layout(std140) uniform Draw {", "uniform vec3 u_ks;\n#if NUM_LIGHTS > 0\n"
+                     "uniform vec3 u_light_specular[NUM_LIGHTS];\n#endif\nlayout(std140) uniform Draw {")
+
+
+def products_in_shader(source: str) -> str:
+    """A vertex or fragment shader `source` with the colour products formed where they are used."""
+    for ready_made, formed in (_PRODUCT_OPERANDS, *_PRODUCTS_IN_SHADER):
+        if ready_made not in source:
+            raise ValueError(f"products_in_shader: the shader has no {ready_made!r}")
+        source = source.replace(ready_made, formed)
+    return source
+
+
 def float_colours(ctx, prepared, in_shader_products: bool) -> np.ndarray:
-    """Every draw of `prepared` into an RGBA32F attachment (the shaders' colours unrounded).
-    Nothing is released: the context is the test's own."""
+    """Every draw of `prepared` into an RGBA32F attachment (the shaders' colours unrounded), its
+    blocks packed as a GLBackend packs them. Nothing is released: the context is the test's own."""
     fbo = ctx.framebuffer([ctx.renderbuffer((SIZE, SIZE), 4, dtype="f4")], ctx.depth_renderbuffer((SIZE, SIZE)))
     fbo.use()
     fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
     ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
+    count = len(prepared.lights)
+    frame_camera, frame_rest, draw_camera, draw_rest = (uniforms.layout(part, count) for part in (
+        uniforms.FRAME_CAMERA, uniforms.FRAME_REST, uniforms.DRAW_CAMERA, uniforms.DRAW_REST))
+    ctx.buffer(uniforms.frame_camera(prepared, frame_camera) + uniforms.frame_rest(prepared, frame_rest)) \
+        .bind_to_uniform_block(0)
     for draw in prepared.draws:
-        sources = [expand(name, prepared.defines(draw))[0] for name in ("mesh.vert", "mesh.frag")]
-        values = uniform_values(prepared, draw)
+        sources = [expand(name, shader_variant(prepared, draw, {}))[0] for name in ("mesh.vert", "mesh.frag")]
         if in_shader_products:          # both stages: Gouraud and flat shade per vertex
             sources = [products_in_shader(source) for source in sources]
-            values += product_operands(prepared, draw)
         program = ctx.program(vertex_shader=sources[0], fragment_shader=sources[1])
-        for name, data in values:
+        program["Frame"].binding, program["Draw"].binding = 0, 1
+        ctx.buffer(uniforms.draw_camera(draw, draw_camera) + uniforms.draw_rest(prepared, draw, draw_rest)) \
+            .bind_to_uniform_block(1)
+        operands = [("u_ks", draw.material.specular), ("u_light_specular", [light.specular for light in prepared.lights])]
+        for name, value in operands if in_shader_products else ():
             if program.get(name, None) is not None:
-                program[name].write(data)
+                program[name].write(np.asarray(value, "f4").tobytes())
         mesh = draw.mesh
         attributes = [(name, array) for name, array in (("in_position", mesh.positions), ("in_normal", mesh.normals),
                                                         ("in_color", mesh.colors), ("in_uv", mesh.uvs))
@@ -123,9 +147,9 @@ def test_ready_made_products_give_the_shaders_own_bits(backend, gl_factory, name
     assert not differing.any(), f"{int(differing.sum())} pixels differ; first at {np.argwhere(differing)[0]}"
 
 
-def test_a_shader_without_a_product_is_an_error_not_an_unchanged_measurement():
+def test_a_shader_without_a_product_is_an_error_not_an_unchanged_comparison():
     prepared = prepare_frame(lit_scene(), 8, 8)
-    source = expand("mesh.frag", prepared.defines(prepared.draws[0]))[0]
+    source = expand("mesh.frag", shader_variant(prepared, prepared.draws[0], {}))[0]
     assert products_in_shader(source).count("u_ks * u_light_specular[i]") == 2     # shade and shade_parts
     with pytest.raises(ValueError, match="has no 'u_diffuse_product"):
         products_in_shader(source.replace("u_diffuse_product[i]", "u_kd"))

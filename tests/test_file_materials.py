@@ -9,6 +9,7 @@ import trimesh
 from PIL import Image
 
 from renderer import reference
+from renderer.gl import shader_variant
 from renderer.compare import compare
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene
@@ -78,7 +79,7 @@ def test_obj_mtl_fields_become_one_piece_each(tmp_path):
     assert red.alpha == 0.5 and tex.alpha == 0.75                    # d, and 1 - Tr
     assert tex.texture.rgba.shape == (4, 4, 4)
     assert all(d.transparent for d in prepared.draws)
-    defines = [prepared.defines(d) for d in prepared.draws]
+    defines = [shader_variant(prepared, d, {}) for d in prepared.draws]
     assert sum("HAS_TEXTURE" in d for d in defines) == 1             # each piece its own variant
 
 

@@ -1,8 +1,10 @@
 """The GL backend sets a context state (blend, depth writes, winding, culling, depth function,
-clip mode) only when a draw needs it changed: scenes that flip each of them, in shuffled order
-on one Renderer, equal fresh Renderers byte for byte (colour and depth)."""
+clip mode: one RasterState record) only when a draw needs it changed: scenes that flip each of
+them, in shuffled order on one Renderer, equal fresh Renderers byte for byte (colour and depth);
+and the GL calls of a new camera's frame, counted."""
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import random
 
@@ -55,3 +57,30 @@ def test_state_changes_in_any_order_match_fresh_renders(gl_factory, backend):
         views = list(shared.render_views(scenes[5], [s.camera for s in scenes[::-1]], outputs=("color", "depth")))
     assert differing == [], f"frames that differ from a fresh render: scenes {sorted(set(differing))}"
     assert len(views) == len(scenes)
+
+
+def test_a_new_camera_frame_of_one_object_makes_six_gl_calls(renderer_for):
+    """A one-object frame whose camera is new (its compiled frame made by the camera before):
+    the framebuffer's use and clear, one write of the uniform buffer (the Frame block's and the
+    draw's camera parts; both blocks are bound already), one draw call, the flush that starts it
+    before the Renderer checks the scene's files, and the read-back. No state is set (the one in
+    force is the draw's), no uniform is written on its own. The same frame again: no write."""
+    from helpers import counted_gl_calls
+    from renderer.views import orbit
+
+    renderer = renderer_for(64, 64)
+    scene = Scene(camera=Camera(eye=(0.0, 0.6, 3.2)), lights=load_scene(scenes_dir() / "teapot.toml").lights,
+                  materials={"m": Material(diffuse=(0.8, 0.25, 0.2), specular=(0.6, 0.6, 0.6), shininess=40.0)},
+                  objects=(SceneObject(mesh="sphere", material="m"),))
+    views = [dataclasses.replace(scene, camera=camera) for camera in orbit(scene, 8)]
+    for view in views[:2]:
+        renderer.render(view)
+    calls_of = {}
+    for name, view in (("new camera", views[2]), ("same Scene", views[2])):
+        with counted_gl_calls(renderer.backend) as calls:
+            frame = renderer.render(view)
+        calls_of[name] = dict(calls)
+        assert frame.color[..., :3].max() > 0
+    each = {"Framebuffer.use": 1, "Framebuffer.clear": 1, "VertexArray.render": 1, "raw GL flush": 1,
+            "Framebuffer.read_into": 1}
+    assert calls_of == {"new camera": {**each, "Buffer.write": 1}, "same Scene": each}

@@ -20,6 +20,25 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 needs_glibc = pytest.mark.skipif(not is_glibc(), reason="the C library is not glibc")
+# A process of its own: the default teapot at 160x120, three frames, then the page faults per frame
+# of four more and a digest of the last one's pixels (JSON). argv[1]: "default" or "kept".
+FRAMES = """import hashlib, json, resource, sys
+from renderer.heap import keep_freed_memory
+from renderer.pipeline import Renderer
+from renderer.resources import default_scene_path
+from renderer.scene import as_scene
+if sys.argv[1] == "kept":
+    assert keep_freed_memory()
+scene = as_scene(default_scene_path())
+with Renderer(160, 120) as renderer:
+    for _ in range(3):
+        renderer.render(scene)
+    start = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(4):
+        color = renderer.render(scene).color
+    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - start) / 4
+print(json.dumps({"faults": faults, "digest": hashlib.blake2b(color.tobytes()).hexdigest()}))
+"""
 
 
 @needs_glibc
@@ -52,12 +71,10 @@ def test_kept_memory_leaves_frames_without_page_faults_and_the_same_pixels(backe
     """The default teapot at 160x120, the same Scene every frame, in two fresh processes: with
     glibc's defaults llvmpipe's per-draw buffers may be returned and faulted in each frame; kept,
     a frame faults next to nothing. The image is the same bytes either way."""
-    runs = {}
-    for setting in ("default", "kept"):
-        out = subprocess.run([sys.executable, "-m", "benchmarks.heap", "renderer", setting, "160", "120", "4"],
-                             cwd=REPO, check=True, capture_output=True, text=True,
-                             env={**os.environ, "RENDERER_GL_BACKEND": backend}).stdout
-        runs[setting] = json.loads(out.splitlines()[-1])
+    runs = {setting: json.loads(subprocess.run([sys.executable, "-c", FRAMES, setting], cwd=REPO, check=True,
+                                               capture_output=True, text=True,
+                                               env={**os.environ, "RENDERER_GL_BACKEND": backend}).stdout)
+            for setting in ("default", "kept")}
     assert runs["kept"]["faults"] < 20, runs           # the odd Python object, not a draw's buffers
     assert runs["kept"]["digest"] == runs["default"]["digest"]
 

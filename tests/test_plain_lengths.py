@@ -11,6 +11,7 @@ import pytest
 from helpers import assert_matches_reference
 from renderer import prepare as prepare_module
 from renderer.culling import box_corners
+from renderer.gl import shader_variant
 from renderer.prepare import plain_lengths, prepare_frame
 from renderer.scene import Scene
 from renderer.shading import PLAIN_LENGTH_RANGE
@@ -61,13 +62,13 @@ POINT = [{"type": "point", "position": [2.0, 3.0, 4.0]}]
 def test_an_ordinary_scene_is_plain(shading):
     prepared = prepare_frame(_sphere_scene(POINT, shading), 64, 48)
     assert [draw.plain_lengths for draw in prepared.draws] == [True]
-    assert prepared.defines(prepared.draws[0])["PLAIN_LENGTHS"] is True
+    assert shader_variant(prepared, prepared.draws[0], {})["PLAIN_LENGTHS"] is True
 
 
 def test_a_far_light_is_not_plain():
     prepared = prepare_frame(_sphere_scene([{"type": "point", "position": [0.0, 0.0, 1e20]}]), 64, 48)
     assert not prepared.draws[0].plain_lengths
-    assert "PLAIN_LENGTHS" not in prepared.defines(prepared.draws[0])
+    assert "PLAIN_LENGTHS" not in shader_variant(prepared, prepared.draws[0], {})
 
 
 def test_a_headlight_inside_a_vertex_lit_object_is_not_plain():

@@ -161,8 +161,9 @@ def test_gpu_mesh_cache_is_bounded(backend, gl_factory):
             d = scene_dict()
             d["objects"] = [{"mesh": "sphere", "material": "red", "segments": segments}]
             renderer.render(Scene.from_dict(d))
-        assert len(renderer.backend._buffers) == GPU_MESH_CAPACITY
-        assert all(key[0] in renderer.backend._buffers for key in renderer.backend._arrays)
+        meshes = renderer.backend._meshes.objects
+        assert len(meshes) == GPU_MESH_CAPACITY
+        assert all(key[0] in meshes for key in renderer.backend._arrays.objects)
         renderer.backend._gl.make_current()      # a Renderer releases its context after every frame
         assert renderer.backend.ctx.error == "GL_NO_ERROR"
 
@@ -240,9 +241,9 @@ def test_an_object_with_no_triangles_draws_nothing(renderer_for, monkeypatch):
     """A mesh that ends up with no triangles (every visible patch collapsed, say) is skipped: an
     empty GPU buffer cannot be made ("the buffer cannot be empty"), and there is nothing to draw."""
     from renderer import prepare
-    from renderer.mesh import Mesh
+    from renderer.mesh import MeshArrays
 
-    empty = Mesh(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3), dtype=np.uint32))
+    empty = MeshArrays(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3), dtype=np.uint32))
     monkeypatch.setattr(prepare, "object_mesh", lambda *args, **kwargs: empty)
     scene = Scene.from_dict(scene_dict())
     prepared = prepare.prepare_frame(scene, 32, 24)

@@ -11,11 +11,9 @@ from renderer.shading import GLSL_CONSTANTS
 
 @pytest.fixture
 def shader_files(tmp_path, monkeypatch):
-    """A private shaders/ folder (the lru_cache of file reads is cleared around the test)."""
+    """A private shaders/ folder."""
     monkeypatch.setattr(shaders, "shaders_dir", lambda: tmp_path)
-    shaders._read.cache_clear()
-    yield tmp_path
-    shaders._read.cache_clear()
+    return tmp_path
 
 
 def test_defines_follow_version_and_lines_point_at_files(shader_files):

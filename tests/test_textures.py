@@ -26,7 +26,7 @@ def textured(rgba, size, *, uv=((0, 0), (1, 0), (1, 1), (0, 1)), filter="nearest
     so that colour = t exactly (ka = 1, ambient light 1)."""
     w, h = size
     positions = np.array([(0, 0, 0), (w, 0, 0), (w, h, 0), (0, h, 0)], float)
-    mesh = meshes.Mesh(positions, np.tile([0.0, 0.0, 1.0], (4, 1)), np.array([[0, 1, 2], [0, 2, 3]]),
+    mesh = meshes.MeshArrays(positions, np.tile([0.0, 0.0, 1.0], (4, 1)), np.array([[0, 1, 2], [0, 2, 3]]),
                        colors=colors, uvs=np.array(uv, float))
     if shading == "flat":
         mesh = meshes.flat_mesh(mesh)

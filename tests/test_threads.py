@@ -86,14 +86,14 @@ def test_concurrent_use_of_one_renderer_raises(renderer_for, monkeypatch):
     r = renderer_for(40, 30)
     expected = r.render(SPHERE).color
     inside, go_on = threading.Event(), threading.Event()
-    draw = r.backend._draw_current
+    draw = r.backend._render
 
     def slow_draw(prepared, names, *rest):
         inside.set()
         go_on.wait(30)
         return draw(prepared, names, *rest)
 
-    monkeypatch.setattr(r.backend, "_draw_current", slow_draw)
+    monkeypatch.setattr(r.backend, "_render", slow_draw)
     result = {}
     first = threading.Thread(target=lambda: result.setdefault("color", r.render(SPHERE).color))
     first.start()

@@ -144,11 +144,11 @@ def test_equal_arrays_share_gpu_buffers_and_changed_arrays_are_not_stale(gl_fact
     first = r.render(scene_of(renderer.Mesh(positions, faces))).color
     again = r.render(scene_of(renderer.Mesh(positions.copy(), faces.copy()))).color
     np.testing.assert_array_equal(first, again)
-    assert len(r.backend._buffers) == 1                        # one upload for equal content
+    assert len(r.backend._meshes.objects) == 1                        # one upload for equal content
     positions *= 0.5                                           # the caller's array, in place
     smaller = r.render(scene_of(renderer.Mesh(positions, faces))).color
     assert covered(smaller) < 0.5 * covered(first)
-    assert len(r.backend._buffers) == 2
+    assert len(r.backend._meshes.objects) == 2
     tm.vertices *= 0.5                                         # a Trimesh changed in place
     np.testing.assert_array_equal(r.render(scene_of(tm)).color, smaller)
 

@@ -21,7 +21,7 @@ SIZE = (64, 48)
 def coloured_item(colors, shading, size=(24, 24), mat=None):
     positions = np.array([(1.5, 1.5, 0), (22.5, 1.5, 0), (1.5, 22.5, 0), (22.5, 22.5, 0)], float)
     normals = np.tile([0.0, 0.0, 1.0], (4, 1))
-    mesh = meshes.Mesh(positions, normals, np.array([[0, 1, 2], [2, 1, 3]]), colors=colors)
+    mesh = meshes.MeshArrays(positions, normals, np.array([[0, 1, 2], [2, 1, 3]]), colors=colors)
     if shading == "flat":
         mesh = meshes.flat_mesh(mesh)
     return DrawItem(mesh=mesh, shading=shading, two_sided=False, cull_back=False, mirrored=False,

@@ -79,10 +79,9 @@ def test_bad_cameras_are_named(renderer_for):
 def test_many_small_views_equal_single_renders(backend, gl_factory, tmp_path):
     """The benchmark's case: 256 views at 64x64 of a 5,120-triangle icosphere, each the same bytes
     as render() of the scene with that camera on a fresh Renderer."""
-    from benchmarks.scenes import icosphere_file, mesh_scene
+    from helpers import icosphere_scene
 
-    path, faces = icosphere_file(tmp_path, 4)
-    scene = mesh_scene(path)
+    scene, faces = icosphere_scene(tmp_path, 4)
     cameras = orbit(scene, 256)
     views = list(gl_factory.new_renderer(backend, 64, 64).render_views(scene, cameras, outputs=("color", "depth")))
     fresh = gl_factory.new_renderer(backend, 64, 64)

@@ -226,7 +226,7 @@ Two camera-facing squares at eye distances d and d + gap (near = 0.01), each cov
 whole 32 x 32 view, the farther drawn first so the nearer one must win a strict depth test.
 Each cell is the smallest relative gap (gap / d, ladder 10^0, 10^-0.5, ..., 10^-8) from which on
 the nearer plane wins on every pixel at all five distances d * (1, 8/7, 9/7, 10/7, 11/7);
-"not separated" means it loses even at gap = d. Rendered by `depth_separation_table` (benchmarks/precision.py)
+"not separated" means it loses even at gap = d. Rendered by `depth_separation_table` (tests/stability/precision.py)
 on the GPU path (not a model):
 
 {depth_table}
@@ -242,7 +242,7 @@ translation (~1e-7) over the whole range.
 
 A unit sphere (32 segments) and the camera both moved by an offset (the camera 5 units in
 front, fovy 45, 1024 x 1024 image); the largest vertex displacement on screen against the
-exact float64 position of the same float32 object vertices (`vertex_displacement` in benchmarks/precision.py):
+exact float64 position of the same float32 object vertices (`vertex_displacement` in tests/stability/precision.py):
 
 {displacement}
 

@@ -1,6 +1,6 @@
 """Depth precision: where each depth mapping stops separating two parallel planes.
 
-Renders the study of benchmarks/precision.py (two camera-facing planes a relative gap apart at
+Renders the study of tests/stability/precision.py (two camera-facing planes a relative gap apart at
 distances 1e-1 .. 1e6, near = 0.01) on the GPU path, records the table for docs/stability.md
 and checks it against what the formats predict: reverse-Z with float32 depth separates a
 fixed relative gap at every distance, the standard mappings only over the first few decades.
@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from benchmarks import precision
+import precision
 
 DEPTH = ("color", "depth")   # the outputs of a frame with depth
 

@@ -113,7 +113,7 @@ def test_zero_normals_in_a_mesh_file(stress, stability_case, tmp_path):
 def _with_normals(prepared, normals):
     """The prepared frame with its first draw's vertex normals replaced (render_prepared input)."""
     draw = prepared.draws[0]
-    mesh = meshes.Mesh(draw.mesh.positions, normals, draw.mesh.indices)
+    mesh = meshes.MeshArrays(draw.mesh.positions, normals, draw.mesh.indices)
     return dataclasses.replace(prepared, draws=(dataclasses.replace(draw, mesh=mesh),))
 
 

@@ -2,14 +2,14 @@
 
 prepare_frame builds V @ M in float64, so the offset cancels before the float32 upload
 (camera-relative rendering). The before/after figure is the NumPy simulation of
-vertex_displacement in benchmarks/precision.py (a naive float32 world-space pipeline against ours).
+vertex_displacement in tests/stability/precision.py (a naive float32 world-space pipeline against ours).
 """
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from benchmarks import precision
+import precision
 from renderer.compare import compare
 
 

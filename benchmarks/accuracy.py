@@ -1,0 +1,82 @@
+"""Run time against error: the teapot's tessellations (uniform and error-bounded grids: measured
+error, CPU time, frame time) and its shading (Gouraud and Phong over uniform grids: frame time
+against the error from a fine Phong frame).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.scenes import teapot_scene
+from benchmarks.timing import alternate, f, g, median_ms, table
+
+
+def tessellation(bench) -> str:
+    from renderer import bezier, tessellate
+    from renderer.prepare import prepare_frame
+
+    config = bench.config
+    patches = bezier.teapot_patches()
+    repeats = config.tess_repeats
+    width, height = config.tess_size
+    specs = [("uniform", f"n = {n}", {"subdivisions": n}) for n in config.n_values]
+    specs += [("tolerance", f"tol = {t:g}", {"tolerance": t}) for t in config.tolerances]
+    rows, results = [], []
+    with bench.renderer(width, height) as r:
+        # All settings alternate in one loop, so a burst of load elsewhere hits them alike.
+        cpu = alternate({label: (lambda o: lambda: tessellate.tessellate(patches, **o))(option)
+                         for _, label, option in specs}, repeats)
+        frames = {label: prepare_frame(teapot_scene(**option), width, height, cache=r.mesh_cache)
+                  for _, label, option in specs}
+        gpu = alternate({label: (lambda p: lambda: r.render_prepared(p))(frames[label])
+                         for _, label, _ in specs}, repeats)
+    for kind, label, option in specs:
+        mesh = tessellate.tessellate(patches, **option)
+        error = tessellate.max_error(mesh, patches)
+        cpu_ms, gpu_ms = median_ms(cpu[label]), median_ms(gpu[label])
+        results.append({"kind": kind, "label": label, "triangles": mesh.triangle_count, "error": error,
+                        "cpu_ms": cpu_ms, "gpu_ms": gpu_ms})
+        rows.append([kind, label, f"{mesh.triangle_count:,}", g(error),
+                     g(option["tolerance"]) if kind == "tolerance" else "", f(cpu_ms), f(gpu_ms)])
+    bench.results["tessellation"] = results
+    return f"""The 32 Utah teapot patches. Measured error = `tessellate.max_error` (largest distance between
+mesh and surface at the same (u, v), sampled both ways), object units; the teapot is about 6
+units wide. CPU = `tessellate.tessellate` (welded, crack-free mesh with analytic normals), median
+of {repeats}. Frame = `render_prepared` of the default scene with that tessellation at {width}x{height}
+(draw and read-back; buffers cached), median of {repeats}. Each column's runs alternate over all
+the settings.
+
+{table(["grid", "setting", "triangles", "measured error", "requested tolerance", "CPU ms", f"frame ms ({width}x{height})"], rows)}"""
+
+
+def shading(bench) -> str:
+    from renderer.compare import compare
+    from renderer.prepare import prepare_frame
+
+    config = bench.config
+    width, height = config.shading_size
+    repeats = config.tess_repeats
+    rows, results = [], []
+    with bench.renderer(width, height) as r:
+        reference = r.render(teapot_scene(subdivisions=config.reference_n), shading="phong").color
+        frames = {(n, s): prepare_frame(teapot_scene(subdivisions=n), width, height, shading=s, cache=r.mesh_cache)
+                  for n in config.n_values for s in ("gouraud", "phong")}
+        times = alternate({key: (lambda p: lambda: r.render_prepared(p))(frame) for key, frame in frames.items()},
+                          repeats)
+        images = {key: r.render_prepared(frame).color for key, frame in frames.items()}
+    for (n, kind), image in images.items():
+        ms = median_ms(times[(n, kind)])
+        report = compare(image, reference)
+        mean = float(np.mean(report.mean_abs_error[:3]))
+        worst = max(report.max_abs_error[:3])
+        results.append({"n": n, "shading": kind, "ms": ms, "mean_error": mean, "max_error": worst,
+                        "psnr": report.psnr, "flip": report.flip_mean})
+        rows.append([n, kind, f(ms), f(mean, 3), worst, "inf" if np.isinf(report.psnr) else f(report.psnr, 1),
+                     "n/a" if report.flip_mean is None else f(report.flip_mean, 4)])
+    bench.results["shading"] = results
+    return f"""Each uniform teapot tessellation drawn with per-vertex (Gouraud) and per-fragment (Phong)
+lighting at {width}x{height}, against Phong on n = {config.reference_n} (the same GPU path). Errors in
+8-bit levels over pixels covered in both images (mean of R, G, B; max over R, G, B), PSNR over the
+whole image, FLIP mean (`renderer.compare.compare`; n/a without flip-evaluator). Frame ms =
+`render_prepared` (draw and read-back), median of {repeats}, all rows alternating.
+
+{table(["n", "shading", "frame ms", "mean abs error", "max abs error", "PSNR dB", "FLIP"], rows)}"""

@@ -1,0 +1,71 @@
+"""One benchmark run: the sizes and repeats of each kind of run (Config) and what its sections
+share (Bench: the configuration, the GL context kind, a scratch directory, the machine detected
+and the results the plots draw).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from benchmarks import machine
+
+
+@dataclass(frozen=True)
+class Config:
+    """Sizes and repeats of one kind of run."""
+    name: str
+    repeats: int                          # rounds of most alternating comparisons
+    frame_seconds: float                  # about this much floor time per frame comparison...
+    small_rounds: int                     # ...but at most this many rounds at 64x64
+    warm_rounds: int                      # ...and this many at the larger sizes
+    small_size: int = 64
+    small_sphere: int = 4                 # icosphere subdivisions: 5,120 triangles
+    small_views: int = 256                # Renderer.render_views of this many views at small_size
+    small_processes: int = 5              # the small viewports are measured in this many fresh processes
+    warm_sizes: tuple = ((640, 480), (1920, 1080))
+    warm_spheres: tuple = (5, 7)          # 20,480 and 327,680 triangles
+    warm_samples: tuple = (1, 4)
+    warm_sets: int = 5                    # the warm frames: sets of fresh contexts per row...
+    warm_set_rounds: int = 7              # ...of at least this many rounds each
+    cold_repeats: int = 15
+    tess_repeats: int = 9
+    tess_size: tuple = (1920, 1080)
+    n_values: tuple = (2, 4, 8, 16, 32, 64)
+    tolerances: tuple = (0.1, 0.03, 0.01, 0.003, 0.001)   # object units; the teapot is about 6 x 3 x 4
+    shading_size: tuple = (1920, 1080)
+    reference_n: int = 64
+    skip_size: tuple = (1920, 1080)
+    cache_rounds: int = 7
+    row_spheres: int = 100
+    backface_sphere: int = 7
+
+
+CONFIGS = {
+    "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
+    "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
+                    warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, small_processes=1, cold_repeats=3,
+                    tess_repeats=3, tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003),
+                    shading_size=(640, 480), skip_size=(640, 480), cache_rounds=3, backface_sphere=5),
+    # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
+    "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
+                    warm_sizes=((96, 72),), warm_spheres=(2,), warm_sets=2, warm_set_rounds=1, cold_repeats=1,
+                    tess_repeats=1, tess_size=(96, 72), n_values=(2, 4), tolerances=(0.03,), shading_size=(96, 72),
+                    reference_n=8, skip_size=(96, 72), cache_rounds=1, row_spheres=8, backface_sphere=2,
+                    small_views=8, small_processes=2),
+}
+
+
+class Bench:
+    """One run: its configuration, GL context kind (None: the renderer's default), scratch
+    directory, detected machine and results (for the plots)."""
+
+    def __init__(self, config: Config, context: str | None, tmp: Path, kept_memory: bool = False):
+        self.config, self.context, self.tmp, self.kept_memory = config, context, tmp, kept_memory
+        self.results: dict[str, object] = {}
+        with self.renderer(8, 8) as r:
+            self.machine = machine.detect(r.info)
+
+    def renderer(self, width: int, height: int, samples: int = 1):
+        from renderer.pipeline import Renderer
+
+        return Renderer(width, height, backend=self.context, samples=samples)
