@@ -4,6 +4,7 @@ space and the shader feature it needs. Scene validation (scene.py), the prepared
 """
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,12 +47,15 @@ class EyeLight:
     attenuation: np.ndarray    # (3,) a, b, c of 1 / (a + b d + c d^2); (1, 0, 0) for directional
     cos_cutoff: float          # cos of the spot half-angle; -1 for non-spot lights
     exponent: float            # spot falloff exponent; 0 for non-spot lights
-    key: tuple = field(init=False, repr=False)   # the exact bits of all but position and axis
+    # What stands for all but the position and axis, by their exact bits: eye_light's, or one made
+    # here from the arrays.
+    key: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self):
-        numbers = np.concatenate([self.ambient, self.diffuse, self.specular, self.attenuation,
-                                  (self.cos_cutoff, self.exponent)]).tobytes()
-        object.__setattr__(self, "key", (self.kind, numbers))
+        if self.key is None:
+            numbers = np.concatenate([self.ambient, self.diffuse, self.specular, self.attenuation,
+                                      (self.cos_cutoff, self.exponent)]).tobytes()
+            object.__setattr__(self, "key", (self.kind, numbers))
 
 
 def unit_direction(direction, to_eye: np.ndarray) -> np.ndarray:
@@ -85,11 +89,12 @@ def eye_light(light, view: np.ndarray) -> EyeLight:
     spot = kind.number == LIGHT_SPOT
     numbers = (*light.ambient, *light.diffuse, *light.specular, *attenuation,
                *((light.cutoff, light.exponent) if spot else ()))
-    ambient, diffuse, specular, attenuation = (_read_only(np.array(numbers[k:k + 3], float)) for k in (0, 3, 6, 9))
+    ambient, diffuse, specular, attenuation = _read_only(np.array(numbers[:12], float).reshape(4, 3))
     return EyeLight(kind=kind.number, position=position, axis=axis, ambient=ambient, diffuse=diffuse,
                     specular=specular, attenuation=attenuation,
                     cos_cutoff=float(np.cos(np.radians(light.cutoff))) if spot else -1.0,
-                    exponent=float(light.exponent) if spot else 0.0)
+                    exponent=float(light.exponent) if spot else 0.0,
+                    key=(kind.number, struct.pack(f"{len(numbers)}d", *numbers)))   # the scene light's numbers
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
