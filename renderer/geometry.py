@@ -121,6 +121,12 @@ class Mesh(_ContentKeyed):
         set_(self, "materials", materials)
         set_(self, "key", digest.hexdigest())
 
+    def __reduce__(self):
+        # pickle would restore the slots through __setattr__, which refuses: the copy is built
+        # through the constructor instead (validated, frozen, the same key).
+        return _rebuilt_mesh, (self.positions, self.faces, self.normals, self.colors, self.uvs, self.groups,
+                               self.materials)
+
     def __repr__(self):
         extras = [n for n in ("normals", "colors", "uvs") if getattr(self, n) is not None]
         return (f"Mesh({len(self.positions)} positions, {len(self.faces)} faces"
@@ -129,6 +135,11 @@ class Mesh(_ContentKeyed):
     @property
     def triangle_count(self) -> int:
         return int(len(self.faces))
+
+
+def _rebuilt_mesh(positions, faces, normals, colors, uvs, groups, materials) -> Mesh:
+    """Mesh.__reduce__'s constructor call (groups and materials are keyword-only)."""
+    return Mesh(positions, faces, normals, colors, uvs, groups=groups, materials=materials)
 
 
 def _colors(value, n: int) -> np.ndarray:
@@ -300,6 +311,9 @@ class Texture(_ContentKeyed):
         digest = blake2b(str(array.shape).encode() + array.tobytes(), digest_size=16)
         object.__setattr__(self, "key", digest.hexdigest())
 
+    def __reduce__(self):
+        return Texture, (self.rgba,)          # as Mesh.__reduce__: through the constructor
+
     def __repr__(self):
         return f"Texture({self.rgba.shape[1]} x {self.rgba.shape[0]})"
 
@@ -339,6 +353,11 @@ class FileMaterial(_ContentKeyed):
         object.__setattr__(self, "texture", texture)
         text = repr(sorted(values.items())) + (texture.key if texture is not None else "")
         object.__setattr__(self, "key", blake2b(text.encode(), digest_size=16).hexdigest())
+
+    def __reduce__(self):
+        # as Mesh.__reduce__: through the constructor (its clamping leaves stored values as they are)
+        return FileMaterial, (self.ambient, self.diffuse, self.specular, self.emissive, self.shininess,
+                              self.alpha, self.texture)
 
     def __repr__(self):
         return f"FileMaterial(diffuse={self.diffuse}, texture={self.texture!r})"
