@@ -1,7 +1,7 @@
 """renderer: a headless GLSL renderer on ModernGL, checked pixel by pixel by a float64 NumPy reference.
 
-Public API: Renderer, render, Scene, load_scene, Frame, Mesh (geometry from Python), orbit, batch,
-RendererWarning.
+Public API: Renderer, render, Scene, load_scene, Frame, Mesh (geometry from Python), orbit, batch
+(datasets of many views; its result a BatchResult), RendererWarning.
 Heavy modules (moderngl, trimesh) are imported only when a render needs them.
 """
 from __future__ import annotations
@@ -10,13 +10,13 @@ from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
 
-__all__ = ["Frame", "Mesh", "Renderer", "RendererWarning", "Scene", "batch", "load_scene", "orbit", "render",
-           "__version__"]
+__all__ = ["BatchResult", "Frame", "Mesh", "Renderer", "RendererWarning", "Scene", "batch", "load_scene", "orbit",
+           "render", "__version__"]
 
 # Where each public name lives; imported on first use so that `import renderer` stays cheap
 # (the pytest plugin and the command line import it).
 _LAZY = {"Renderer": "pipeline", "render": "pool", "Scene": "scene", "load_scene": "scene", "Frame": "frame",
-         "Mesh": "geometry", "orbit": "views", "batch": "batch", "RendererWarning": "errors"}
+         "Mesh": "geometry", "orbit": "views", "batch": "dataset", "BatchResult": "dataset", "RendererWarning": "errors"}
 
 if TYPE_CHECKING:                      # editors and type checkers see the real objects
     from .frame import Frame
@@ -25,7 +25,7 @@ if TYPE_CHECKING:                      # editors and type checkers see the real 
     from .pool import render
     from .scene import Scene, load_scene
     from .views import orbit
-    from .batch import batch
+    from .dataset import BatchResult, batch
     from .errors import RendererWarning
 
 

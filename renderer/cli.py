@@ -122,12 +122,17 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
 
     batch = commands.add_parser("batch", help="render many views of scenes into a dataset folder")
-    batch.add_argument("scenes", nargs="+", metavar="SCENE", help="scene .toml files")
-    batch.add_argument("--views", type=_positive_int, required=True, metavar="N",
-                       help="views per scene on an orbit about the up axis (view 0: the scene's camera)")
+    batch.add_argument("scenes", nargs="+", metavar="SCENE", help="scene .toml or mesh files (the folder: the file's stem)")
+    source = batch.add_mutually_exclusive_group(required=True)
+    source.add_argument("--views", type=_positive_int, metavar="N",
+                        help="views per scene on an orbit about the up axis (view 0: the scene's camera)")
+    source.add_argument("--cameras", metavar="FILE",
+                        help="render the cameras of a cameras.json (the format batch writes: K, world_to_camera): "
+                             "an entry with \"scene\" for the scene of that name, one without for every scene")
     batch.add_argument("--out", required=True, metavar="DIR",
                        help="writes DIR/<scene>/<view>.png, .npz for the other outputs, DIR/cameras.json")
-    _size_options(batch, width=256, height=256)
+    batch.add_argument("--width", type=_positive_int, default=None, help="pixels (default: 256, or the --cameras file's)")
+    batch.add_argument("--height", type=_positive_int, default=None, help="pixels (default: 256, or the --cameras file's)")
     batch.add_argument("--outputs", default="color", metavar="NAMES",
                        help="comma-separated outputs (renderer.outputs), e.g. color,depth (default: color)")
     parallel = batch.add_mutually_exclusive_group()
@@ -135,7 +140,10 @@ def _parser() -> argparse.ArgumentParser:
                           help="render in K local processes (spawned), each with its own Renderer")
     parallel.add_argument("--ray", nargs="?", const=True, default=None, metavar="ADDRESS",
                           help="render on Ray actors (renderer[ray]): a local cluster, or the one at ADDRESS")
-    batch.add_argument("--resume", action="store_true", help="skip views whose files are already complete")
+    existing = batch.add_mutually_exclusive_group()
+    existing.add_argument("--resume", action="store_true",
+                          help="in a non-empty DIR: keep views whose files decode completely, render the rest")
+    existing.add_argument("--overwrite", action="store_true", help="in a non-empty DIR: render every view again")
     batch.add_argument("--backend", choices=BACKENDS, default=None, help="as for render")
     batch.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
 
@@ -249,18 +257,21 @@ def _render_turntable(args) -> int:
 
 
 def _cmd_batch(args) -> int:
-    from .batch import batch
+    from .dataset import batch
 
-    outputs = tuple(name.strip() for name in args.outputs.split(",") if name.strip())
+    outputs = tuple(name.strip() for name in args.outputs.split(","))
+    if "" in outputs:
+        raise RendererError(f"--outputs: expected comma-separated output names (renderer.outputs), "
+                            f"got {args.outputs[:100]!r}")
     try:
-        result = batch(args.scenes, args.views, args.out, width=args.width, height=args.height, outputs=outputs,
-                       workers=args.workers, ray=args.ray, resume=args.resume, backend=args.backend,
-                       shading=args.shading)
+        result = batch(args.scenes, args.views, args.out, cameras=args.cameras, width=args.width,
+                       height=args.height, outputs=outputs, workers=args.workers, ray=args.ray, resume=args.resume,
+                       overwrite=args.overwrite, backend=args.backend, shading=args.shading)
     except RendererError as error:
+        options = r"\b(views|cameras|outputs|workers|out|ray|width|height|resume|overwrite)\b"
         field, sep, rest = str(error).partition(": ")
-        if sep and set(field.split()) <= {"views", "outputs", "workers", "out", "ray", "width", "height", "x"}:
-            raise type(error)(re.sub(r"\b(views|outputs|workers|out|ray|width|height)\b", r"--\1", field)
-                              + sep + rest) from None
+        if sep and re.fullmatch(rf"({options}|x| )+", field):
+            raise type(error)(re.sub(options, r"--\1", field) + sep + rest) from None
         raise
     if not result.ok:
         print(f"renderer batch: {len(result.failed)} of {len(args.scenes)} scenes failed; {result.summary()}",

@@ -12,7 +12,7 @@ from .errors import RendererError, SceneError
 __all__ = [
     "MAX_BPT_FILE_BYTES", "MAX_IMAGE_SAMPLES", "MAX_MESH_FILE_BYTES", "MAX_OBJECTS",
     "MAX_PATCH_SEGMENTS", "MAX_TEXTURE_SIDE", "MAX_REFERENCE_PIXELS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
-    "MAX_VIEWS", "MAX_ANIMATION_BYTES",
+    "MAX_VIEWS", "MAX_ANIMATION_BYTES", "MAX_INDEX_FILE_BYTES",
     "check_animation", "check_at_most", "check_file_size", "check_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
 ]
 
@@ -66,6 +66,11 @@ MAX_REFERENCE_PIXELS = 2 ** 23
 # Camera of a few hundred bytes and, in a batch, an entry of about 1.5 KB in cameras.json, so
 # 100,000 views make a 150 MB index; a larger dataset is better split into several batches.
 MAX_VIEWS = 100_000
+
+# A dataset's cameras.json (read back to merge a batch's scenes into it) and a `batch --cameras`
+# file: MAX_VIEWS entries of about 1.5 KB are the 150 MB one batch writes; 256 MiB admits about
+# 170,000 views over several batches, which json.loads parses into a few GB of Python objects.
+MAX_INDEX_FILE_BYTES = 256 * 2 ** 20
 
 # frames x width x height x 4 bytes of an animation (render --turntable): GIF, APNG and WebP are
 # encoded by Pillow from every frame held in memory at once, and the encoders take about as much

@@ -164,3 +164,38 @@ def assert_matches_reference(gpu, prepared):
     report = compare(gpu.color, ref.color, exclude=ref.edge_mask, background=background)
     assert report.passed, str(report)
     return ref
+
+
+# --- files for dataset batches --------------------------------------------------------------------
+TETRA_OBJ = """mtllib tetra.mtl
+v 0 0 0
+v 1 0 0
+v 0 1 0
+v 0 0 1
+vt 0 0
+vt 1 0
+vt 0 1
+usemtl painted
+f 1/1 3/3 2/2
+f 1/1 2/2 4/3
+f 1/1 4/3 3/2
+f 2/1 3/2 4/3
+"""
+TETRA_MTL = "newmtl painted\nKa 0.4 0.3 0.2\nKd 0.9 0.6 0.3\nmap_Kd stripes.png\n"
+
+
+def write_tetra(directory) -> "Path":
+    """tetra.obj: a tetrahedron whose .mtl material carries a striped texture (in the file's
+    folder), so that its scene holds a Mesh, a FileMaterial and a Texture."""
+    from pathlib import Path
+
+    from PIL import Image
+
+    directory = Path(directory)
+    (directory / "tetra.obj").write_text(TETRA_OBJ)
+    (directory / "tetra.mtl").write_text(TETRA_MTL)
+    stripes = np.zeros((8, 8, 3), np.uint8)
+    stripes[::2] = (250, 40, 40)
+    stripes[1::2] = (40, 200, 250)
+    Image.fromarray(stripes).save(directory / "stripes.png")
+    return directory / "tetra.obj"

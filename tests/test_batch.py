@@ -1,13 +1,20 @@
 """renderer.batch and `renderer batch`: the files of every view (PNG, .npz of the other outputs,
-cameras.json), the same bytes in one process, in spawned workers and on Ray, failures reported
-while the rest goes on, --resume, progress, and one-line errors for bad requests."""
+cameras.json), the same bytes in one process, in spawned workers and on Ray (scenes of mesh files
+and renderer.Mesh included), failures reported while the rest goes on, --resume, progress, workers
+that end with a killed batch, and one-line errors for bad requests. (The dataset's files under
+faults: test_batch_files.py.)"""
 from __future__ import annotations
 
 import io
 import json
+import os
 import re
 import shutil
+import signal
+import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +23,7 @@ import pytest
 import renderer
 import renderer.errors
 import renderer.outputs
+from helpers import write_tetra
 from renderer.cli import main
 from renderer.frame import load_png
 from renderer.resources import default_scene_path
@@ -81,16 +89,33 @@ def test_batch_writes_each_view_its_arrays_and_cameras(tmp_path, default_backend
 ALL_OUTPUTS = tuple(renderer.outputs.OUTPUTS)
 
 
+def mixed_scenes(tmp_path) -> dict:
+    """A scene file, a mesh file (its Mesh, FileMaterial and Texture go to the workers pickled)
+    and a Scene of a renderer.Mesh with vertex colours under a texture given as an array."""
+    mesh = renderer.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.5]], [[0, 1, 2], [1, 3, 2]],
+                         colors=[[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], uvs=[[0, 0], [1, 0], [0, 1], [1, 1]])
+    checker = (np.indices((4, 4)).sum(0) % 2 * 200 + 55).astype(np.uint8)[..., None].repeat(3, axis=2)
+    arrays = Scene.from_dict({"camera": {"eye": [0.5, 0.5, 2.5], "target": [0.5, 0.5, 0]},
+                              "lights": [{"type": "directional", "direction": [0, 0, -1], "space": "camera"}],
+                              "materials": {"checked": {"ambient": [0.3, 0.3, 0.3], "texture": checker}},
+                              "objects": [{"mesh": mesh, "material": "checked", "two_sided": True}]})
+    return {"teapots": scene_files(tmp_path)[1], "tetra": write_tetra(tmp_path), "arrays": arrays}
+
+
 def test_every_mode_writes_the_same_bytes(tmp_path, default_backend):
-    scenes = scene_files(tmp_path)
+    scenes = mixed_scenes(tmp_path)
     here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs=ALL_OUTPUTS, progress=None)
     spawned = renderer.batch(scenes, VIEWS, tmp_path / "spawned", width=W, height=H, outputs=ALL_OUTPUTS,
                              workers=2, progress=None)
-    assert here.ok and spawned.ok and spawned.rendered == 2 * VIEWS
+    assert here.ok and spawned.ok and spawned.rendered == 3 * VIEWS, spawned.failed
     assert tree(tmp_path / "here") == tree(tmp_path / "spawned")
     with np.load(tmp_path / "here" / "teapots" / "0001.npz") as arrays:
         assert sorted(arrays) == sorted(set(ALL_OUTPUTS) - {"color"})
         assert set(np.unique(arrays["object_id"])) == set(range(7))     # the background and six teapots
+    for name in ("tetra", "arrays"):                                     # textures seen, not black
+        for view in range(VIEWS):
+            image = load_png(tmp_path / "here" / name / f"{view:04d}.png")
+            assert len({tuple(p) for p in image[..., :3].reshape(-1, 3)}) > 20, (name, view)
 
 
 def test_the_command_passes_outputs_by_name(tmp_path, default_backend, capsys):
@@ -105,7 +130,7 @@ def test_the_command_passes_outputs_by_name(tmp_path, default_backend, capsys):
 @pytest.mark.slow
 def test_ray_on_a_local_two_cpu_cluster_writes_the_same_bytes(tmp_path, default_backend):
     ray = pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
-    scenes = scene_files(tmp_path)
+    scenes = mixed_scenes(tmp_path)
     here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs=ALL_OUTPUTS, progress=None)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
@@ -114,18 +139,18 @@ def test_ray_on_a_local_two_cpu_cluster_writes_the_same_bytes(tmp_path, default_
         assert ray.is_initialized()                # a session the caller started is left running
     finally:
         ray.shutdown()
-    assert here.ok and on_ray.ok and on_ray.rendered == 2 * VIEWS
+    assert here.ok and on_ray.ok and on_ray.rendered == 3 * VIEWS, on_ray.failed
     assert tree(tmp_path / "here") == tree(tmp_path / "ray")
 
 
 @pytest.mark.slow
 def test_the_command_starts_and_stops_a_local_ray_cluster(tmp_path, default_backend, capsys):
     ray = pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
-    scenes = scene_files(tmp_path)
+    scenes = [*scene_files(tmp_path), write_tetra(tmp_path)]          # a mesh file: its Mesh goes to the actors
     options = ["--views", VIEWS, "--width", W, "--height", H, "--outputs", "color,depth"]
     assert run(["batch", *scenes, "--out", tmp_path / "here", *options], capsys)[0] == 0
     code, out, _ = run(["batch", *scenes, "--out", tmp_path / "ray", "--ray", *options], capsys)
-    assert code == 0 and f"{2 * VIEWS} views rendered" in out
+    assert code == 0 and f"{3 * VIEWS} views rendered" in out
     assert not ray.is_initialized()                # the cluster it started is gone again
     assert tree(tmp_path / "here") == tree(tmp_path / "ray")
 
@@ -200,6 +225,14 @@ def test_progress_plain_lines_and_a_bar_on_a_terminal(tmp_path, default_backend)
     (["--views", "0"], "argument --views: expected a positive integer"),
     (["--views", "2", "--workers", "2", "--ray"], "argument --ray: not allowed with argument --workers"),
     (["--views", "2", "--width", "9000", "--height", "9000"], "--width x --height: 9000 x 9000"),
+    (["--views", "2", "--outputs", ","], "--outputs: expected comma-separated output names (renderer.outputs), got ','"),
+    (["--views", "2", "--outputs", "color,,depth"], "--outputs: expected comma-separated output names"),
+    (["--views", "2", "--outputs", "depth,color,depth"], "--outputs: 'depth' is named twice"),
+    (["--views", "2", "--resume", "--overwrite"], "argument --overwrite: not allowed with argument --resume"),
+    (["--views", "2", "--cameras", "cameras.json"], "argument --cameras: not allowed with argument --views"),
+    ([], "one of the arguments --views --cameras is required"),
+    (["--views", "2", "--ray", ""], "--ray: expected True or a cluster address, got ''"),
+    (["--views", "2", "--out", ""], "--out: expected a folder, got ''"),
 ])
 def test_bad_batches_are_one_line_errors(tmp_path, capsys, argv, message):
     code, out, err = run(["batch", str(SCENES / "teapot.toml"), "--out", str(tmp_path / "out")] + argv, capsys)
@@ -213,10 +246,20 @@ def test_bad_python_arguments_are_refused_before_any_work(tmp_path):
              (dict(shading="toon"), "shading: expected one of flat, gouraud, phong, got 'toon'"),
              (dict(workers=0), "workers: expected a positive integer, got 0"),
              (dict(ray=3), "ray: expected True or a cluster address, got 3"),
-             (dict(outputs=("color", "bogus")), "outputs: unknown output 'bogus'")]
+             (dict(outputs=("color", "bogus")), "outputs: unknown output 'bogus'"),
+             (dict(outputs=()), "outputs: expected at least one output name, got none"),
+             (dict(outputs=["depth", "depth"]), "outputs: 'depth' is named twice"),
+             (dict(ray=""), "ray: expected True or a cluster address, got ''"),
+             (dict(resume=True, overwrite=True), "resume: not with overwrite"),
+             (dict(cameras={"images": []}), "views: give either views (an orbit of N views) or cameras (a camera "
+                                            "file), not both"),
+             (dict(views=None), "views: give either views (an orbit of N views) or cameras (a camera file), "
+                                "not neither")]
     for options, message in cases:
         with pytest.raises(renderer.errors.RendererError, match=re.escape(message)):
-            renderer.batch([SCENES / "teapot.toml"], 2, tmp_path / "out", **options)
+            renderer.batch([SCENES / "teapot.toml"], options.pop("views", 2), tmp_path / "out", **options)
+    with pytest.raises(renderer.errors.RendererError, match=re.escape("out: expected a folder, got None")):
+        renderer.batch([SCENES / "teapot.toml"], 2)
     with pytest.raises(renderer.errors.RendererError, match=r"scenes\[0\]: a scene without a file"):
         renderer.batch([Scene()], 2, tmp_path / "out")
     assert not (tmp_path / "out").exists()
@@ -268,3 +311,135 @@ def test_a_mesh_file_is_a_scene_framed_as_render_frames_it(tmp_path, default_bac
     assert run(["batch", mesh, "--views", "2", "--out", tmp_path / "out", "--width", W, "--height", H], capsys)[0] == 0
     first = load_png(tmp_path / "out" / "tetra" / "0000.png")
     assert np.array_equal(first, load_png(tmp_path / "still.png")) and np.mean(first[..., :3].sum(-1) > 30) > 0.02
+
+
+def test_the_function_and_its_module_have_different_names():
+    import renderer.dataset
+    from renderer.dataset import BatchResult
+
+    assert callable(renderer.batch) and renderer.batch is renderer.dataset.batch
+    assert renderer.BatchResult is BatchResult and "BatchResult" in renderer.__all__
+    code = ("import renderer.dataset, renderer; from renderer.dataset import BatchResult; "
+            "print(callable(renderer.batch), renderer.batch.__module__, renderer.BatchResult is BatchResult)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.stdout.split() == ["True", "renderer.dataset", "True"], result.stderr
+
+
+def test_a_non_empty_folder_needs_resume_or_overwrite(tmp_path, default_backend, capsys):
+    scene = scene_files(tmp_path)[0]
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    options = ["batch", scene, "--views", 2, "--out", out, "--width", W, "--height", H]
+    code, _, err = run(options, capsys)
+    assert code == 2 and err.startswith(f"renderer batch: error: --out: the folder {out} is not empty: pass "
+                                        f"--resume") and "\n" not in err.strip(), err
+    assert tree(out) == {"notes.txt": b"mine"}
+    with pytest.raises(renderer.errors.RendererError, match="out: the folder .* is not empty"):
+        renderer.batch([scene], 2, out, width=W, height=H, progress=None)
+
+    assert run(options + ["--overwrite"], capsys)[0] == 0
+    first = tree(out)
+    inodes = {name: (out / name).stat().st_ino for name in first}
+    code, printed, _ = run(options + ["--overwrite"], capsys)
+    assert code == 0 and "2 views rendered" in printed
+    assert tree(out) == first and first["notes.txt"] == b"mine"
+    assert all((out / name).stat().st_ino != inodes[name] for name in ("teapot/0000.png", "teapot/0001.png"))
+    result = renderer.batch([scene], 2, out, width=W, height=H, overwrite=True, progress=None)
+    assert (result.rendered, result.skipped) == (2, 0) and tree(out) == first
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is `pid` (from /proc)."""
+    found = set()
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                fields = Path(f"/proc/{entry}/stat").read_text().rpartition(")")[2].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                found.add(int(entry))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    """Whether `pid` runs (a zombie that no one has reaped yet does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the workers in /proc")
+def test_workers_end_when_the_batch_is_killed(tmp_path, default_backend):
+    mesh = write_tetra(tmp_path)                   # and `renderer batch MESH --workers 2` renders
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "renderer", "batch", str(mesh), "--views", "5000", "--width", "16",
+               "--height", "16", "--workers", "2", "--out", str(out)]
+    batch = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=tmp_path)
+    workers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 60
+        while not list((out / "tetra").glob("*.png")):
+            assert batch.poll() is None, batch.stderr.read().decode()
+            assert time.monotonic() < deadline, "no view written in 60 s"
+            time.sleep(0.05)
+        workers = _children(batch.pid)             # two workers and multiprocessing's resource tracker
+        assert len(workers) == 3, workers
+        batch.kill()
+        batch.wait()
+        # Standard error ends (as a `| tee` needs) once no process holds it any more.
+        reader = threading.Thread(target=batch.stderr.read, daemon=True)
+        reader.start()
+        reader.join(timeout=10)
+        assert not reader.is_alive(), f"standard error still held by {[p for p in workers if _alive(p)]}"
+        deadline = time.monotonic() + 5
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not [pid for pid in workers if _alive(pid)]
+    finally:
+        if batch.poll() is None:
+            batch.kill()
+        for pid in workers:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)        # leave nothing behind when the test fails
+        batch.stderr.close()
+
+
+@pytest.mark.slow
+def test_ray_actors_end_when_the_batch_is_killed(tmp_path, default_backend):
+    pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
+    mesh = write_tetra(tmp_path)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "renderer", "batch", str(mesh), "--views", "20000", "--width", "16",
+               "--height", "16", "--ray", "--workers", "2", "--out", str(out)]
+    batch = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+    actors: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / "tetra").glob("*.png")):
+            assert batch.poll() is None and time.monotonic() < deadline, "no view written"
+            time.sleep(0.1)
+        actors = [int(p) for p in os.listdir("/proc") if p.isdigit() and _command_line(int(p)).startswith(
+            "ray::_RayWorker")]
+        assert len(actors) == 2, actors
+        batch.kill()
+        batch.wait()
+        deadline = time.monotonic() + 10
+        while any(_alive(pid) for pid in actors) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [pid for pid in actors if _alive(pid)]
+    finally:
+        if batch.poll() is None:
+            batch.kill()
+        for pid in actors:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _command_line(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""

@@ -1,53 +1,43 @@
-"""Batches of views for datasets: each scene seen by `views` cameras on renderer.orbit, written as
-OUT/<scene stem>/<view:04d>.png (the colour), OUT/<scene stem>/<view:04d>.npz (the other outputs)
-and OUT/cameras.json (each image's K and camera matrices), rendered in this process, in K spawned
-worker processes or on Ray actors (each owning one Renderer). Every mode writes the same bytes.
+"""Datasets of many views (renderer.batch): each scene seen by the cameras of renderer.orbit or of
+a camera file, written as OUT/<scene>/<view:04d>.png (the colour), OUT/<scene>/<view:04d>.npz (the
+other outputs) and OUT/cameras.json (each image's K and camera matrices; renderer.datafiles),
+rendered in this process, in K spawned worker processes or on Ray actors (each owning one
+Renderer). Every mode writes the same bytes; workers end when the process that started them dies.
 """
 from __future__ import annotations
 
-import io
-import json
 import math
 import numbers
 import os
 import sys
+import threading
 import time
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-import numpy as np
-
 from . import limits
+from .backends import BACKENDS
+from .datafiles import (CAMERAS_FILE, MISSING, CameraEntry, check_view_files, index_conflict, merge_index,
+                        npz_bytes, png_bytes, read_camera_file, read_index, view_problem)
 from .errors import RendererError
 from .frame import atomic_write
 from .heap import keep_freed_memory
+from .inputs import show_path
+from .outputs import OUTPUTS
 from .outputs import resolve as outputs_of
-from .backends import BACKENDS
 from .scene import MESH_EXTENSIONS, SHADINGS, Camera, Scene, as_scene
-from .views import camera_record, check_views, orbit
+from .views import camera_from_record, camera_record, check_views, orbit
 
-__all__ = ["batch", "BatchResult", "CAMERAS_FILE", "CONVENTION"]
+__all__ = ["batch", "BatchResult"]
 
-CAMERAS_FILE = "cameras.json"
 RAY_EXTRA = "pip install 'renderer[ray]'"
 # Views one task renders: a worker renders them with render_views (meshes from its caches) and
 # sends their files back together; small enough that the progress moves and K workers share
 # the tail of the batch evenly.
 CHUNK = 8
-# The zip date of every .npz member: np.savez stamps the time of writing, which would make two
-# runs of the same batch differ.
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-
-CONVENTION = (
-    "Matrices act on column vectors (p_camera = world_to_camera @ p_world, homogeneous). The camera "
-    "frame is OpenGL's: x right, y up, the camera looking down -z. K is OpenCV's intrinsics of the "
-    "image (pixels, pixel centres at integer coordinates, x right, y down; null for an orthographic "
-    "camera); OpenCV's camera frame is diag(1, -1, -1, 1) @ world_to_camera. projection is the "
-    "OpenGL clip matrix (NDC z in [-1, 1], or [0, 1] with reverse_z). Images are PNG RGBA, row 0 at "
-    "the top; the .npz beside an image holds its other outputs as float32/int32 arrays of the same "
-    "height and width.")
+# How often a worker looks whether the process that started it is still there (seconds).
+PARENT_POLL = 0.2
 
 
 @dataclass(frozen=True)
@@ -71,11 +61,13 @@ class _Task:
 
 @dataclass
 class BatchResult:
-    """What a batch did: views rendered now, views found complete (resume), failed scenes."""
+    """What a batch did: views rendered now (redone among them: views whose files were there but
+    not complete, by reason), views found complete (resume), failed scenes."""
     out: Path
     rendered: int = 0
     skipped: int = 0
     failed: dict[str, str] = field(default_factory=dict)     # scene name -> its error, one line
+    redone: dict[str, int] = field(default_factory=dict)     # why a view's files were not complete -> views
     seconds: float = 0.0
 
     @property
@@ -88,6 +80,9 @@ class BatchResult:
 
     def summary(self) -> str:
         text = f"{self.rendered} views rendered"
+        if self.redone:
+            reasons = ", ".join(f"{count} {reason}" for reason, count in sorted(self.redone.items()))
+            text += f" ({sum(self.redone.values())} redone: {reasons})"
         if self.skipped:
             text += f", {self.skipped} already complete"
         text += f" in {self.seconds:.1f} s ({self.views_per_second:.1f} views/s)"
@@ -97,38 +92,6 @@ class BatchResult:
 
 
 # --------------------------------------------------------------------------- what a worker does
-
-# zlib level of the batch's PNGs: at 256 x 256 the teapot took 2.7 ms and 20.6 KB at level 3
-# against 5.9 ms and 17.3 KB at Pillow's default 6, which cost as much as rendering the view.
-PNG_LEVEL = 3
-
-
-def png_bytes(color: np.ndarray) -> bytes:
-    """The view's colour as an RGBA PNG (the same pixels as `renderer render -o x.png`)."""
-    from PIL import Image
-
-    buffer = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(color), "RGBA").save(buffer, format="PNG", compress_level=PNG_LEVEL)
-    return buffer.getvalue()
-
-
-# zlib level of the .npz members: a 256 x 256 depth took 2.1 ms and 51.0 KB at level 1 against
-# 8.2 ms and 49.7 KB at zlib's default 6.
-NPZ_LEVEL = 1
-
-
-def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
-    """np.savez_compressed's format (np.load reads it) without the time of writing in it."""
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", allowZip64=True) as archive:
-        for name, array in arrays.items():
-            member = io.BytesIO()
-            np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.external_attr = 0o644 << 16
-            archive.writestr(info, member.getvalue(), compress_type=zipfile.ZIP_DEFLATED, compresslevel=NPZ_LEVEL)
-    return buffer.getvalue()
-
 
 def _files_of(job: _Job, task: _Task, renderer) -> list[tuple[str, bytes]]:
     """Render the task's views; the (relative path, bytes) of every file they make."""
@@ -163,6 +126,37 @@ def _open_renderer(job: _Job, device: int | None = None):
     return Renderer(job.width, job.height, backend=job.backend, device=device)
 
 
+def _exit_with(alive, every: float = PARENT_POLL) -> None:
+    """End this process (os._exit) soon after alive() turns false, from a daemon thread: a batch
+    killed with SIGKILL would otherwise leave its workers (each with a GL context, its standard
+    error, the resource tracker's pipe) alive for good."""
+    def watch() -> None:
+        while alive():
+            time.sleep(every)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="renderer-batch-parent", daemon=True).start()
+
+
+def _running(pid: int) -> bool:
+    """Whether a process `pid` exists (one of another user's counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
+
+
+def _start_worker(parent: int) -> None:
+    """A spawned worker's first step: ended with its parent (the batch's process: a change of
+    os.getppid() says that it died and the orphan went to init or a subreaper); freed memory
+    kept (renderer.heap), the process rendering only."""
+    _exit_with(lambda: os.getppid() == parent)
+    keep_freed_memory()
+
+
 # One Renderer per worker process, made by its first task (a process that cannot start GL
 # reports the ContextError for each task it gets, like a bad scene).
 _worker_renderer = None
@@ -182,11 +176,15 @@ class _RayWorker:
     """A Ray actor's state: one Renderer for every task it is given, made by the first (a node
     that cannot start GL reports the ContextError for each task, like a bad scene). An actor
     given a GPU renders on it: Ray's GPU id is taken as the EGL device index (on NVIDIA machines
-    EGL lists the GPUs in CUDA's order)."""
+    EGL lists the GPUs in CUDA's order). driver: the batch's process id where the batch started
+    the cluster itself (its nodes are processes of this machine): the actor ends with it, as a
+    pool's workers do, whatever Ray does about a dead driver."""
 
-    def __init__(self, job: _Job):
+    def __init__(self, job: _Job, driver: int | None = None):
         self.job = job
         self.renderer = None
+        if driver is not None:
+            _exit_with(lambda: _running(driver))
 
     def run(self, task: _Task):
         if self.renderer is None:
@@ -220,9 +218,8 @@ def _run_processes(job: _Job, tasks: list[_Task], failed: dict, workers: int):
     # spawn: a fork child of a process that used GL could not render (context.forked_after_gl).
     context = multiprocessing.get_context("spawn")
     queue = list(reversed(tasks))
-    # The workers are processes of their own, rendering only: freed memory stays in them (renderer.heap).
     pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=context,
-                               initializer=keep_freed_memory)
+                               initializer=_start_worker, initargs=(os.getpid(),))
     try:
         pending = set()
         while queue or pending:
@@ -269,6 +266,7 @@ def _run_ray(job: _Job, tasks: list[_Task], failed: dict, address: str | None, a
     if not tasks:
         return
     started = not ray.is_initialized()
+    driver = os.getpid() if started and address is None else None
     if started:
         try:
             ray.init(address=address) if address else ray.init()
@@ -282,7 +280,7 @@ def _run_ray(job: _Job, tasks: list[_Task], failed: dict, address: str | None, a
         # One GPU per actor where the cluster has GPUs: each actor's Renderer gets its own device.
         options = {"num_gpus": 1} if gpus else {"num_cpus": 1}
         remote = ray.remote(**options)(_RayWorker)
-        workers = [remote.remote(job) for _ in range(min(count, len(tasks)))]
+        workers = [remote.remote(job, driver) for _ in range(min(count, len(tasks)))]
         queue = list(reversed(tasks))
         in_flight = {}
 
@@ -394,56 +392,134 @@ def _shown(scene) -> str:
     return str(scene)[:80] if isinstance(scene, (str, os.PathLike)) else "a Scene"
 
 
-def _complete(directory: Path, view: int, width: int, height: int, extra: list[str]) -> bool:
-    """The view's files are there and are of this batch (--resume): a PNG of this size and, for
-    other outputs, an .npz holding each of them. Files are written atomically, so an existing
-    file is never half written."""
-    from PIL import Image
-
-    try:
-        with Image.open(directory / f"{view:04d}.png") as image:
-            if image.size != (width, height):
-                return False
-        if extra:
-            with zipfile.ZipFile(directory / f"{view:04d}.npz") as archive:
-                if not {f"{name}.npy" for name in extra} <= set(archive.namelist()):
-                    return False
-    except (OSError, zipfile.BadZipFile, ValueError):
-        return False
-    return True
-
-
 def _positive(value, field: str) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise RendererError(f"{field}: expected a positive integer, got {value!r}")
     return int(value)
 
 
-def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, height: int = 256,
-          outputs: Iterable[str] | str | None = None, workers: int | None = None,
-          ray: bool | str | None = None, resume: bool = False, backend: str | None = None,
-          shading: str | None = None, progress=True) -> BatchResult:
-    """Render `views` views of every scene on renderer.orbit (view 0: the scene's own camera).
+def _output_names(outputs) -> tuple[str, ...]:
+    """The outputs asked for (renderer.outputs.resolve), with an empty list and a name given
+    twice refused rather than read as the default."""
+    if outputs is not None and not isinstance(outputs, str):
+        outputs = tuple(outputs)
+        if not outputs:
+            raise RendererError("outputs: expected at least one output name, got none")
+        twice = next((name for i, name in enumerate(outputs) if name in outputs[:i]), None)
+        if twice is not None:
+            raise RendererError(f"outputs: {twice!r} is named twice")
+    try:
+        return outputs_of(outputs)
+    except ValueError as error:             # "outputs: unknown output ..."
+        raise RendererError(str(error)) from None
+
+
+def _batch_size(width, height, entries: list[CameraEntry] | None) -> tuple[int, int]:
+    """width and height as given, else the size the camera file's entries give (all alike),
+    else 256 x 256; a given size the entries contradict is refused (K is in pixels of its image)."""
+    given = {"width": width, "height": height}
+    for key in ("width", "height"):
+        sizes = {getattr(entry, key) for entry in entries or () if getattr(entry, key) is not None}
+        if given[key] is None and len(sizes) == 1:
+            given[key] = sizes.pop()
+        if given[key] is None:
+            given[key] = 256
+        wrong = next((entry for entry in entries or () if getattr(entry, key) not in (None, given[key])), None)
+        if wrong is not None:
+            raise RendererError(f"{wrong.field}.{key}: {getattr(wrong, key)}, but the batch renders "
+                                f"{given['width'] if key == 'width' else given['height']} pixels "
+                                f"(K is in pixels of its own image; give the file's size)")
+    width, height = limits.check_size(given["width"], given["height"])
+    limits.check_image_size(width, height)
+    return width, height
+
+
+def _file_cameras(entries: list[CameraEntry], name: str, scene: Scene, width: int,
+                  height: int) -> list[tuple[int, Camera]]:
+    """(view, camera) of the camera file's entries for this scene: those naming it, and those
+    naming no scene; view numbers are the entries' own "view", else their place among them."""
+    mine = [entry for entry in entries if entry.scene in (None, name)]
+    if not mine:
+        listed = sorted({entry.scene for entry in entries if entry.scene is not None})
+        raise RendererError(f"cameras: no camera for scene {name!r} (entries name {', '.join(listed)[:100]}; "
+                            f"an entry without \"scene\" is for every scene)")
+    views: dict[int, CameraEntry] = {}
+    cameras = []
+    for place, entry in enumerate(mine):
+        view = entry.view if entry.view is not None else place
+        if view in views:
+            raise RendererError(f"{entry.field}.view: view {view} of scene {name!r} is also {views[view].field}'s")
+        views[view] = entry
+        try:
+            cameras.append((view, camera_from_record(entry.record, width, height, scene.camera, entry.field)))
+        except ValueError as error:          # SceneError, naming the entry and its key
+            raise RendererError(str(error)) from None
+    return sorted(cameras, key=lambda pair: pair[0])
+
+
+@dataclass
+class _Plan:
+    """One scene of the batch: its cameras by view, its index entries, the views to render."""
+    name: str
+    scene: Scene
+    cameras: list[tuple[int, Camera]]
+    records: list[dict]
+    todo: list[int] = field(default_factory=list)
+
+
+def _check_out(out: Path, resume: bool, overwrite: bool) -> None:
+    """The folder may be written: a new or empty folder, or a non-empty one with resume or
+    overwrite (else the batch would mix its files with what is there)."""
+    if not os.path.lexists(out):
+        return
+    if not out.is_dir():
+        raise RendererError(f"out: cannot make the folder {show_path(out)}: something else is there")
+    if resume or overwrite:
+        return
+    try:
+        with os.scandir(out) as found:
+            empty = next(found, None) is None
+    except OSError as error:
+        raise RendererError(f"out: cannot read the folder {show_path(out)}: {error.strerror or error}") from None
+    if not empty:
+        raise RendererError(f"out: the folder {show_path(out)} is not empty: pass --resume to complete the "
+                            f"dataset there, --overwrite to render its views again, or give another folder")
+
+
+def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None, *, cameras=None,
+          width: int | None = None, height: int | None = None, outputs: Iterable[str] | str | None = None,
+          workers: int | None = None, ray: bool | str | None = None, resume: bool = False,
+          overwrite: bool = False, backend: str | None = None, shading: str | None = None,
+          progress=True) -> BatchResult:
+    """Render every scene seen by `views` cameras on renderer.orbit (view 0: the scene's own
+    camera), or by the cameras of a camera file.
 
     scenes: .toml or mesh file paths (a mesh framed as `renderer render model.obj` frames it),
     Scenes with a source file, or a mapping {name: scene}; each writes
     out/<name>/<view:04d>.png and, when outputs other than "color" are asked for (renderer.outputs),
     out/<name>/<view:04d>.npz with those arrays; out/cameras.json lists every image with its K and
-    matrices (see CONVENTION). workers=K renders in K spawned processes; ray=True (or an address)
-    on Ray actors, `workers` of them (default: one per GPU of the cluster, else one per CPU).
-    resume skips views whose files are complete. A scene that fails is reported in the result
-    (and on `progress`) and the others go on; progress: True for standard error, a stream, or
-    None for none.
+    matrices (see datafiles.CONVENTION), merged with the scenes it listed before.
+    cameras: instead of views, a camera file in the format batch writes (a path or its parsed
+    JSON): each entry's K and world_to_camera; an entry with "scene" is for the scene of that
+    name, one without for every scene; its "view" numbers the files. width and height default to
+    the size the file's entries give, else 256.
+    A non-empty `out` needs resume (views whose files decode completely are kept, the others are
+    rendered again) or overwrite (every view rendered again).
+    workers=K renders in K spawned processes; ray=True (or an address) on Ray actors, `workers`
+    of them (default: one per GPU of the cluster, else one per CPU). A scene that fails is
+    reported in the result (and on `progress`) and the others go on; progress: True for
+    standard error, a stream, or None for none.
     """
     started = time.monotonic()
     progress = sys.stderr if progress is True else progress or None
-    views = check_views(views, "views")
-    width, height = limits.check_size(width, height)
-    limits.check_image_size(width, height)
-    try:
-        names = outputs_of(outputs)
-    except ValueError as error:             # "outputs: unknown output ..."
-        raise RendererError(str(error)) from None
+    if (views is None) == (cameras is None):
+        raise RendererError("views: give either views (an orbit of N views) or cameras (a camera file), "
+                            "not " + ("both" if views is not None else "neither"))
+    if views is not None:
+        views = check_views(views, "views")
+    if out is None or os.fspath(out) in ("", b""):
+        raise RendererError(f"out: expected a folder, got {out!r}")
+    names = _output_names(outputs)
     extra = [name for name in names if name != "color"]
     if backend is not None and backend not in BACKENDS:
         raise RendererError(f"backend: unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
@@ -451,8 +527,12 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
         raise RendererError(f"shading: expected one of {', '.join(SHADINGS)}, got {shading!r}")
     if workers is not None:
         workers = _positive(workers, "workers")
-    if ray is not None and not isinstance(ray, (bool, str)):
+    if ray is not None and not isinstance(ray, (bool, str)) or ray == "":
         raise RendererError(f"ray: expected True or a cluster address, got {ray!r}")
+    if resume and overwrite:
+        raise RendererError("resume: not with overwrite (resume keeps complete views, overwrite renders them again)")
+    entries = read_camera_file(cameras) if cameras is not None else None
+    width, height = _batch_size(width, height, entries)
     if ray:
         _import_ray()                       # before anything is written: is the extra installed?
         if isinstance(ray, str):
@@ -461,28 +541,58 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
     out = Path(out)
     result = BatchResult(out=out)
     pairs = _named_scenes(scenes)
+    _check_out(out, resume, overwrite)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise RendererError(f"out: cannot make the folder {str(out)[:100]}: {error.strerror or error}") from None
-
-    records: dict[str, list[dict]] = {}
-    tasks: list[_Task] = []
+        index = read_index(out) if out.is_dir() else None
+    except RendererError:
+        if not overwrite:
+            raise
+        index = None                          # --overwrite replaces a file that is not an index
+    # Everything is planned (scenes read, cameras made, files checked) before anything is written.
+    plans: list[_Plan] = []
     for name, source in pairs:
+        if (out / name).exists() and not (out / name).is_dir():
+            raise RendererError(f"out: {show_path(out / name)} is there and is not a folder (scene {name!r} "
+                                f"writes its views into it)")
         try:
             scene = _scene_of(source, width, height)
-            cameras = orbit(scene, views)
-            records[name] = [camera_record(camera, width, height) for camera in cameras]
+            chosen = list(enumerate(orbit(scene, views))) if entries is None else None
         except (RendererError, ValueError, OSError) as error:
             _report(result, name, _one_line(error), progress)
             continue
-        directory = out / name
-        directory.mkdir(exist_ok=True)
-        todo = [view for view in range(views) if not (resume and _complete(directory, view, width, height, extra))]
-        result.skipped += views - len(todo)
-        for start in range(0, len(todo), CHUNK):
-            chunk = tuple(todo[start:start + CHUNK])
-            tasks.append(_Task(name, scene, chunk, tuple(cameras[view] for view in chunk)))
+        if chosen is None:                   # the camera file's mistakes stop the batch (bad input)
+            chosen = _file_cameras(entries, name, scene, width, height)
+        records = [_entry(name, view, camera_record(camera, width, height), width, height, extra)
+                   for view, camera in chosen]
+        plan = _Plan(name, scene, chosen, records)
+        for view, _ in chosen:
+            if resume:
+                problem = view_problem(out, name, view, width, height, extra)
+                if problem is None:
+                    result.skipped += 1
+                    continue
+                if problem != MISSING:
+                    result.redone[problem] = result.redone.get(problem, 0) + 1
+            else:
+                check_view_files(out, name, view, extra)     # a FIFO there could not be replaced
+            plan.todo.append(view)
+        plans.append(plan)
+    conflict = index_conflict(index, names, {plan.name for plan in plans})
+    if conflict is not None:
+        raise RendererError(conflict)
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for plan in plans:
+            (out / plan.name).mkdir(exist_ok=True)
+    except OSError as error:
+        raise RendererError(f"out: cannot make the folder {show_path(out)}: {error.strerror or error}") from None
+    tasks: list[_Task] = []
+    for plan in plans:
+        camera_of = dict(plan.cameras)
+        for start in range(0, len(plan.todo), CHUNK):
+            chunk = tuple(plan.todo[start:start + CHUNK])
+            tasks.append(_Task(plan.name, plan.scene, chunk, tuple(camera_of[view] for view in chunk)))
 
     if ray:
         runs = _run_ray(job, tasks, result.failed, ray if isinstance(ray, str) else None, workers)
@@ -491,6 +601,7 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
     else:
         runs = _run_here(job, tasks, result.failed)
     meter = _Progress(sum(len(task.views) for task in tasks), progress)
+    written: set[str] = set()                 # scenes some file of which this batch wrote
     try:
         for name, files, error in runs:
             if error is not None:
@@ -499,6 +610,7 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
                 continue
             if name in result.failed:           # rendered before another part of it failed
                 continue
+            written.add(name)
             for relative, data in files:
                 atomic_write(out / relative, lambda handle, data=data: handle.write(data), "out")
             count = sum(1 for relative, _ in files if relative.endswith(".png"))
@@ -507,33 +619,24 @@ def batch(scenes, views: int, out: str | os.PathLike, *, width: int = 256, heigh
     finally:
         meter.close()
 
-    _write_cameras(out, [(name, records[name]) for name, _ in pairs if name in records and name not in result.failed],
-                   width, height, names)
+    # A failed scene keeps the entries an earlier batch listed for it, unless this one wrote
+    # some of its files (then they no longer are what those entries describe).
+    merge_index(out, {plan.name: plan.records for plan in plans if plan.name not in result.failed},
+                {name for name in result.failed if name in written}, names, replace_invalid=overwrite)
     result.seconds = time.monotonic() - started
     return result
+
+
+def _entry(name: str, view: int, record: dict, width: int, height: int, extra: list[str]) -> dict:
+    """The view's entry in cameras.json: its files, scene, view, size and camera_record."""
+    entry = {"file": f"{name}/{view:04d}.png", "scene": name, "view": view, "width": width, "height": height}
+    if extra:
+        entry["arrays"] = f"{name}/{view:04d}.npz"
+    entry.update(record)
+    return entry
 
 
 def _report(result: BatchResult, name: str, error: str, progress) -> None:
     result.failed[name] = error
     if progress is not None:
         print(f"batch: scene {name!r} failed: {error}", file=progress, flush=True)
-
-
-def _write_cameras(out: Path, scenes: list[tuple[str, list[dict]]], width: int, height: int,
-                   outputs: tuple[str, ...]) -> None:
-    """out/cameras.json: every image of the scenes that did not fail, in scene and view order."""
-    extra = [name for name in outputs if name != "color"]
-    images = []
-    for name, records in scenes:
-        for view, record in enumerate(records):
-            entry = {"file": f"{name}/{view:04d}.png", "scene": name, "view": view,
-                     "width": width, "height": height}
-            if extra:
-                entry["arrays"] = f"{name}/{view:04d}.npz"
-            entry.update(record)
-            images.append(entry)
-    # One image a line: a dataset of thousands of views stays readable and diffable.
-    head = json.dumps({"convention": CONVENTION, "outputs": list(outputs)})[:-1]
-    lines = ",\n".join(" " + json.dumps(entry) for entry in images)
-    text = f'{head}, "images": [\n{lines}\n]}}\n' if images else f'{head}, "images": []}}\n'
-    atomic_write(out / CAMERAS_FILE, lambda handle: handle.write(text.encode()), "out")
