@@ -83,7 +83,7 @@ def view_files(scene: str, view: int, extra: Iterable[str]) -> list[str]:
     return [stem + ".png"] + ([stem + ".npz"] if list(extra) else [])
 
 
-def _existing(path: Path) -> os.stat_result | None:
+def _existing(path: Path, what: str = "the file of a view") -> os.stat_result | None:
     """The file's stat, or None if nothing is there; RendererError for anything but a regular
     file (a FIFO would block --resume's read and the write that replaces it)."""
     try:
@@ -94,7 +94,7 @@ def _existing(path: Path) -> os.stat_result | None:
         raise RendererError(f"out: cannot read {show_path(path)}: {error.strerror or error}") from None
     if not stat.S_ISREG(info.st_mode):
         raise RendererError(f"out: {show_path(path)} is {kind_of(info.st_mode)}, not a regular file "
-                            f"(the file of a view: remove it)")
+                            f"({what}: remove it)")
     return info
 
 
@@ -188,13 +188,19 @@ def _read_json(path: Path, field: str, what: str) -> Any:
         raise RendererError(f"{field}: {show_path(path)} is not JSON ({error})") from None
 
 
-def read_index(out: Path) -> dict | None:
+def read_index(out: Path, replace_invalid: bool = False) -> dict | None:
     """out/cameras.json as batch writes it ({"convention", "outputs", "images"}), None if there
-    is none; RendererError for a file that is not such an index."""
+    is none; RendererError for a file that is not such an index (None where replace_invalid:
+    --overwrite replaces it), and for a path that is not a regular file in any case."""
     path = out / CAMERAS_FILE
-    if _existing(path) is None:
+    if _existing(path, "the dataset's index") is None:
         return None
-    document = _read_json(path, "out", "index")
+    try:
+        document = _read_json(path, "out", "index")
+    except RendererError:
+        if replace_invalid:
+            return None
+        raise
     problem = None
     if not isinstance(document, dict) or not isinstance(document.get("images"), list):
         problem = "no list of images"
@@ -205,10 +211,10 @@ def read_index(out: Path) -> dict | None:
                     if not isinstance(e, dict) or not isinstance(e.get("scene"), str)), None)
         if bad is not None:
             problem = f"images[{bad}] names no scene"
-    if problem is not None:
-        raise RendererError(f"out: {show_path(path)} is not an index batch writes ({problem}): move it away, "
-                            f"or pass --overwrite to replace it")
-    return document
+    if problem is None or replace_invalid:
+        return None if problem else document
+    raise RendererError(f"out: {show_path(path)} is not an index batch writes ({problem}): move it away, "
+                        f"or pass --overwrite to replace it")
 
 
 def index_conflict(index: dict | None, outputs: tuple[str, ...], replaced: set[str]) -> str | None:
@@ -253,12 +259,7 @@ def merge_index(out: Path, scenes: Mapping[str, list[dict]], dropped: set[str], 
     replaced (--overwrite) rather than refused."""
     replaced = set(scenes) | set(dropped)
     with _locked(out):
-        try:
-            index = read_index(out)
-        except RendererError:
-            if not replace_invalid:
-                raise
-            index = None
+        index = read_index(out, replace_invalid)
         conflict = index_conflict(index, outputs, replaced)
         if conflict is not None:
             raise RendererError(conflict + " (another batch wrote it meanwhile)")
@@ -278,9 +279,10 @@ def merge_index(out: Path, scenes: Mapping[str, list[dict]], dropped: set[str], 
 @dataclass(frozen=True)
 class CameraEntry:
     """One entry of a camera file, its fields checked for type: `field` names it in messages
-    ("cameras: images[3]"), scene is None where it names none (every scene), view None where
+    ("cameras: images[3]"), index is its place in the list, scene is None where it names none (every scene), view None where
     it gives no number."""
     field: str
+    index: int
     scene: str | None
     view: int | None
     width: int | None
@@ -321,7 +323,7 @@ def read_camera_file(source, field: str = "cameras") -> list[CameraEntry]:
                 bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
                 raise RendererError(f"{where}.{key}: expected an integer {bound}, got {_shown(value)}")
             numbers[key] = value
-        entries.append(CameraEntry(where, scene, numbers["view"], numbers["width"], numbers["height"], dict(entry)))
+        entries.append(CameraEntry(where, index, scene, numbers["view"], numbers["width"], numbers["height"], dict(entry)))
     return entries
 
 

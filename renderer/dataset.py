@@ -448,7 +448,8 @@ def _file_cameras(entries: list[CameraEntry], name: str, scene: Scene, width: in
     for place, entry in enumerate(mine):
         view = entry.view if entry.view is not None else place
         if view in views:
-            raise RendererError(f"{entry.field}.view: view {view} of scene {name!r} is also {views[view].field}'s")
+            raise RendererError(f"{entry.field}.view: view {view} of scene {name!r} is also "
+                                f"images[{views[view].index}]'s")
         views[view] = entry
         try:
             cameras.append((view, camera_from_record(entry.record, width, height, scene.camera, entry.field)))
@@ -542,12 +543,7 @@ def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None
     result = BatchResult(out=out)
     pairs = _named_scenes(scenes)
     _check_out(out, resume, overwrite)
-    try:
-        index = read_index(out) if out.is_dir() else None
-    except RendererError:
-        if not overwrite:
-            raise
-        index = None                          # --overwrite replaces a file that is not an index
+    index = read_index(out, replace_invalid=overwrite) if out.is_dir() else None
     # Everything is planned (scenes read, cameras made, files checked) before anything is written.
     plans: list[_Plan] = []
     for name, source in pairs:

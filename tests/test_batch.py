@@ -409,21 +409,24 @@ def test_workers_end_when_the_batch_is_killed(tmp_path, default_backend):
 
 @pytest.mark.slow
 def test_ray_actors_end_when_the_batch_is_killed(tmp_path, default_backend):
+    """The actors of the cluster the command started end with it. (Ray's own dashboard and
+    runtime-env agents outlive a killed driver by about a minute; they are ended here.)"""
     pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
     mesh = write_tetra(tmp_path)
     out = tmp_path / "out"
     command = [sys.executable, "-m", "renderer", "batch", str(mesh), "--views", "20000", "--width", "16",
-               "--height", "16", "--ray", "--workers", "2", "--out", str(out)]
-    batch = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
-    actors: list[int] = []
+               "--height", "16", "--ray", "--out", str(out)]          # an actor per CPU
+    batch = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=tmp_path)
+    started: set[int] = set()
     try:
         deadline = time.monotonic() + 120
         while not list((out / "tetra").glob("*.png")):
-            assert batch.poll() is None and time.monotonic() < deadline, "no view written"
+            assert batch.poll() is None, batch.stderr.read().decode()
+            assert time.monotonic() < deadline, "no view written in 120 s"
             time.sleep(0.1)
-        actors = [int(p) for p in os.listdir("/proc") if p.isdigit() and _command_line(int(p)).startswith(
-            "ray::_RayWorker")]
-        assert len(actors) == 2, actors
+        started = _descendants(batch.pid)
+        actors = [pid for pid in started if _command_line(pid).startswith("ray::_RayWorker")]
+        assert actors, "no Ray actor found"
         batch.kill()
         batch.wait()
         deadline = time.monotonic() + 10
@@ -433,9 +436,19 @@ def test_ray_actors_end_when_the_batch_is_killed(tmp_path, default_backend):
     finally:
         if batch.poll() is None:
             batch.kill()
-        for pid in actors:
+        for pid in started:
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
+        batch.stderr.close()
+
+
+def _descendants(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        children = _children(todo.pop())
+        todo.extend(children - found)
+        found |= children
+    return found
 
 
 def _command_line(pid: int) -> str:
