@@ -37,7 +37,9 @@ REQUIRED_GL = 330  # ModernGL version code: OpenGL 3.3
 # Substrings of GL_RENDERER (lower-cased) that mean the CPU rasterizes.
 _SOFTWARE_MARKERS = ("llvmpipe", "softpipe", "swrast", "lavapipe", "software rasterizer")
 
-# What to install when a backend is missing (Debian/Ubuntu package names).
+# What to install when a backend is missing (Debian/Ubuntu package names): the short form leads
+# the error (a message cut to one line of 300 characters still names it), the long one its line.
+_SHORT_PACKAGES = {"egl": "libegl1 libegl-mesa0", "osmesa": "libosmesa6"}
 _PACKAGES = {
     "egl": "Debian packages libegl1 and libegl-mesa0 (Mesa), or the NVIDIA driver",
     "osmesa": "Debian package libosmesa6 (Mesa 25.1 and later no longer ship OSMesa)",
@@ -297,9 +299,84 @@ def _osmesa_library() -> ctypes.CDLL:
         lib.OSMesaGetCurrentContext.argtypes = []
         lib.OSMesaDestroyContext.restype = None
         lib.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
+        _declare_osmesa_queries(lib)
         _osmesa_lib = lib
         return lib
     raise OSError("could not load libOSMesa: " + "; ".join(failures or ["no library name found"]))
+
+
+def _declare_osmesa_queries(lib: ctypes.CDLL) -> None:
+    """The two calls that read what is current: the context, and the buffer it draws into."""
+    lib.OSMesaGetCurrentContext.restype = ctypes.c_void_p
+    lib.OSMesaGetCurrentContext.argtypes = []
+    lib.OSMesaGetColorBuffer.restype = ctypes.c_ubyte
+    lib.OSMesaGetColorBuffer.argtypes = [ctypes.c_void_p] + [ctypes.POINTER(ctypes.c_int)] * 3 + [
+        ctypes.POINTER(ctypes.c_void_p)]
+    lib.OSMesaMakeCurrent.restype = ctypes.c_ubyte
+    lib.OSMesaMakeCurrent.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_int]
+
+
+_osmesa_loaded: ctypes.CDLL | None = None      # libOSMesa as some code of the process loaded it
+
+
+class _PhdrInfo(ctypes.Structure):
+    """The head of glibc's struct dl_phdr_info, up to dlpi_adds (the count of loads so far)."""
+    _fields_ = [("addr", ctypes.c_void_p), ("name", ctypes.c_char_p), ("phdr", ctypes.c_void_p),
+                ("phnum", ctypes.c_uint16), ("adds", ctypes.c_ulonglong)]
+
+
+_PHDR_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(_PhdrInfo), ctypes.c_size_t, ctypes.c_void_p)
+_loads = [-1, None, None]       # [dlpi_adds when libOSMesa was last found missing, callback, libc]
+
+
+def _load_count() -> int:
+    """How many objects the dynamic linker has loaded so far (glibc's dlpi_adds; -2 where it is not
+    available): it changes whenever a library is loaded, so a probe need not be repeated until then."""
+    if _loads[1] is None:
+        found = [-2]
+
+        def first(info, size, data):
+            if size >= ctypes.sizeof(_PhdrInfo):
+                found[0] = info.contents.adds
+            return 1                                  # the first object is enough: stop
+
+        libc = ctypes.CDLL(None)
+        if not hasattr(libc, "dl_iterate_phdr"):
+            _loads[1:] = [lambda: -2, None]
+        else:
+            libc.dl_iterate_phdr.argtypes = [_PHDR_CALLBACK, ctypes.c_void_p]
+            callback = _PHDR_CALLBACK(first)
+
+            def count() -> int:
+                libc.dl_iterate_phdr(callback, None)
+                return found[0]
+            _loads[1:] = [count, callback]
+    return _loads[1]()
+
+
+def _loaded_osmesa() -> ctypes.CDLL | None:
+    """libOSMesa if the process has loaded it (ours, or a caller's such as PyOpenGL's), without
+    loading it: only then can an OSMesa context be current. Asked before every frame, so the
+    costly probe (dlopen with RTLD_NOLOAD searches the library path) runs again only after the
+    dynamic linker has loaded something since it last found nothing."""
+    global _osmesa_loaded
+    if _osmesa_lib is not None:
+        return _osmesa_lib
+    if _osmesa_loaded is None:
+        count = _load_count()
+        if count == _loads[0] and count != -2:
+            return None
+        for name in _OSMESA_SONAMES:
+            try:
+                lib = ctypes.CDLL(name, mode=os.RTLD_NOLOAD)
+            except OSError:
+                continue
+            if hasattr(lib, "OSMesaGetColorBuffer"):
+                _declare_osmesa_queries(lib)
+                _osmesa_loaded = lib
+                return lib
+        _loads[0] = count
+    return _osmesa_loaded
 
 
 def _osmesa_candidates():
@@ -380,6 +457,58 @@ def _create_osmesa() -> tuple[moderngl.Context, _OSMesaLoader]:
     return ctx, loader
 
 
+# ------------------------------------------------------- the caller's context
+# Whatever context the calling thread had current before a renderer call (the caller's own
+# ModernGL context, inside its `with ctx:` block or not) is current again after it, as
+# ModernGL's own `with ctx:` leaves it: the renderer binds its context for a call and rebinds
+# the caller's when it lets go.
+
+@dataclass(frozen=True)
+class _Binding:
+    """A context current on a thread: EGL's (display, draw, read, context) or OSMesa's (context,
+    colour buffer, width, height); `restore()` makes it current again."""
+    api: str                  # "egl" | "osmesa"
+    handles: tuple
+
+    def restore(self) -> None:
+        if self.api == "egl":
+            lib = _egl_library()
+            if lib is not None:
+                lib.eglMakeCurrent(*self.handles)
+            return
+        lib = _loaded_osmesa()
+        if lib is not None:
+            handle, buffer, width, height = self.handles
+            lib.OSMesaMakeCurrent(handle, buffer, _GL_UNSIGNED_BYTE, width, height)
+
+
+# The native handles of every live GLContext: a context of ours current on the thread is not
+# the caller's (its owner makes it current when it needs it, and may release it at any time).
+_live_handles: set[int] = set()
+
+
+def _current_binding() -> _Binding | None:
+    """The caller's context current on this thread (none, or one of ours: None)."""
+    lib = _egl_library()
+    if lib is not None:
+        context = lib.eglGetCurrentContext()
+        if context:
+            if context in _live_handles:
+                return None
+            return _Binding("egl", (lib.eglGetCurrentDisplay(), lib.eglGetCurrentSurface(_EGL_DRAW),
+                                    lib.eglGetCurrentSurface(_EGL_READ), context))
+    osmesa = _loaded_osmesa()
+    if osmesa is not None:
+        handle = osmesa.OSMesaGetCurrentContext()
+        if handle and handle not in _live_handles:
+            width, height, depth = ctypes.c_int(), ctypes.c_int(), ctypes.c_int()
+            buffer = ctypes.c_void_p()
+            if osmesa.OSMesaGetColorBuffer(handle, ctypes.byref(width), ctypes.byref(height), ctypes.byref(depth),
+                                           ctypes.byref(buffer)):
+                return _Binding("osmesa", (handle, buffer.value, width.value, height.value))
+    return None
+
+
 # ----------------------------------------------------------------------- public
 
 
@@ -410,16 +539,25 @@ class GLContext:
             self._egl_binding = (lib, lib.eglGetCurrentDisplay(), lib.eglGetCurrentSurface(_EGL_DRAW),
                                  lib.eglGetCurrentSurface(_EGL_READ), self._egl_handle)
         self._released = False
+        # The caller's context that was current when this one was made current: made current
+        # again by release_current() and release().
+        self._restore_to: _Binding | None = None
+        self._handles = {h for h in (self._egl_handle, osmesa._handle if osmesa is not None else None) if h}
+        _live_handles.update(self._handles)
 
     @property
     def released(self) -> bool:
         return self._released
 
     def make_current(self) -> None:
-        """Make this context current on the calling thread (unbinding any other first)."""
+        """Make this context current on the calling thread (unbinding any other first); the
+        context current before is remembered, and made current again by release_current()."""
         if self._released:
             raise ContextError(f"make_current: the {self.info.backend} context was released")
         check_not_forked("make_current")
+        previous = _current_binding()
+        if previous is not None:
+            self._restore_to = previous
         if self._egl_binding is None:
             self.ctx.__enter__()                 # OSMesa (its own enter unbinds EGL)
             return
@@ -448,6 +586,13 @@ class GLContext:
                 raise ContextError("eglMakeCurrent(EGL_NO_CONTEXT) failed while releasing the context")
         if self._osmesa is not None:
             self._osmesa.release_current()
+        self._restore()
+
+    def _restore(self) -> None:
+        """Make the caller's context current again, if one was current before this one."""
+        previous, self._restore_to = self._restore_to, None
+        if previous is not None:
+            previous.restore()
 
     def proc_address(self, name: str) -> int:
         """Address of GL entry point `name` in this context (0 if absent), for the few calls
@@ -473,6 +618,7 @@ class GLContext:
         if _forked_after_gl:
             return     # the native context belongs to the parent; touching it here would hang
         egl_was_current = self._egl_handle is not None and _current_egl_context() == self._egl_handle
+        _live_handles.difference_update(self._handles)
         try:
             self.ctx.release()  # calls the glcontext/OSMesa loader's release()
         finally:
@@ -480,6 +626,7 @@ class GLContext:
                 self._osmesa.release()  # no-op when ModernGL already called it
             if egl_was_current:
                 _release_current_egl()
+            self._restore()
 
     def __enter__(self) -> GLContext:
         return self
@@ -581,7 +728,8 @@ def _create_one(backend: str, device: int | None, require_gpu: bool) -> GLContex
 def create_context(
     backend: str | None = None, device: int | None = None, require_gpu: bool = False
 ) -> GLContext:
-    """Create a headless OpenGL >= 3.3 core context and make it current.
+    """Create a headless OpenGL >= 3.3 core context and make it current (the context current
+    before, if any, is made current again by the new one's release_current() or release()).
 
     backend: "auto" (EGL, then OSMesa), "egl" or "osmesa"; None reads the environment
         variable RENDERER_GL_BACKEND and defaults to "auto".
@@ -599,20 +747,27 @@ def create_context(
         raise ValueError(f"device: OSMesa has no devices (device applies to backend 'egl'), got {device}")
     candidates = BACKENDS if name == "auto" else (name,)
     failures: list[str] = []
+    previous = _current_binding()         # the caller's: current again when the new one lets go
     for candidate in candidates:
         if candidate == "osmesa" and device is not None:
             failures.append(f"osmesa: not tried, device={device} asks for an EGL device")
             continue
         try:
-            return _create_one(candidate, device, require_gpu)
+            gl = _create_one(candidate, device, require_gpu)
         except ContextError as exc:
             failures.append(f"{candidate}: {exc}")
         except Exception as exc:  # whatever the native layers raise; reported, not swallowed
             message = str(exc).strip() or type(exc).__name__
-            failures.append(f"{candidate}: {message} [{_PACKAGES[candidate]}]")
+            failures.append(f"{candidate}: [{_PACKAGES[candidate]}] {message}")
+        else:
+            gl._restore_to = previous
+            return gl
+    if previous is not None:
+        previous.restore()
     what = "an OpenGL 3.3 core context on a GPU" if require_gpu else "an OpenGL 3.3 core context"
+    fix = " or ".join(_SHORT_PACKAGES[c] for c in candidates if not (c == "osmesa" and device is not None))
     raise ContextError(
-        f"could not create {what} (backend={name!r}); tried:\n  " + "\n  ".join(failures)
+        f"could not create {what} (backend={name!r}; Debian packages: {fix}); tried:\n  " + "\n  ".join(failures)
     )
 
 
