@@ -38,6 +38,18 @@ D24_MAX = (1 << D24_BITS) - 1          # the UNORM value of depth 1.0, the stand
 # reference, and the GPU's depth is within one step of the reference's.
 DEPTH_TIE_STEPS = 2
 
+# Coverage ties: a pixel centre this close (in pixels) to an edge across which the shading jumps
+# (flat shading, vertices split at creases and seams) may be covered by either triangle on the
+# GPU. Both sides snap vertices to 1/SUBPIXEL of a pixel, but the GPU's float32 window position
+# can round to the neighbouring step, which moves the edge by up to sqrt(2) / (2 SUBPIXEL)
+# (0.0028 px) near that vertex; two steps leave a margin.
+COVERAGE_TIE_PX = 2.0 / SUBPIXEL
+
+# Nearest-filter ties: a texel coordinate u * size within this many float32 ulps of the texture's
+# largest |u| (times size) of an integer may fall in either texel on the GPU, which interpolates
+# uv in float32 (the reference in float64).
+TEXEL_TIE_ULPS = 16
+
 # Pixels tested per vectorized rasterization chunk (bounds the temporary arrays).
 _CHUNK_PIXELS = 1 << 20
 
@@ -207,6 +219,42 @@ def _draw_geometry(draw: DrawItem, prepared: PreparedFrame) -> _DrawGeometry:
     return _DrawGeometry(clip=clip, X=X, Y=Y, parent=parent, front=front)
 
 
+def discontinuous_edges(indices: np.ndarray) -> np.ndarray:
+    """(T, 3) bool: edge k of triangle t (vertex k to k + 1) is shared, by vertex index, with no
+    or more than one other triangle, so the interpolated attributes may jump across it (flat
+    meshes, vertices split at creases and seams) or it is a boundary."""
+    indices = np.asarray(indices, dtype=np.int64)
+    low = np.minimum(indices, np.roll(indices, -1, axis=1)).reshape(-1)
+    high = np.maximum(indices, np.roll(indices, -1, axis=1)).reshape(-1)
+    _, inverse, counts = np.unique(low * (int(indices.max(initial=0)) + 1) + high, return_inverse=True,
+                                   return_counts=True)
+    return (counts[inverse.reshape(-1)] != 2).reshape(-1, 3)
+
+
+def coverage_ties(clip: np.ndarray, indices: np.ndarray, jumps: np.ndarray, tri: np.ndarray, x: np.ndarray,
+                  y: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(F,) bool: the pixel centre of each fragment lies within COVERAGE_TIE_PX of an edge of its
+    triangle across which the shading jumps (`jumps`, from discontinuous_edges), measured to the
+    unsnapped window-space edge. Triangles with a vertex at or behind the eye plane (w <= 0)
+    have no window-space edges and are left out."""
+    near = np.zeros(len(tri), dtype=bool)
+    corners = clip[indices[tri]]                           # (F, 3, 4)
+    ahead = (corners[..., 3] > 0.0).all(axis=1) & jumps[tri].any(axis=1)
+    if not ahead.any():
+        return near
+    f = np.flatnonzero(ahead)
+    window = clip_to_window(corners[f], width, height)     # (n, 3, 2) GL window coordinates
+    centre = np.stack([x[f] + 0.5, y[f] + 0.5], axis=1)[:, None, :]
+    start, edge = window, np.roll(window, -1, axis=1) - window
+    to_centre = centre - start
+    length = np.linalg.norm(edge, axis=2)
+    distance = np.abs(edge[..., 0] * to_centre[..., 1] - edge[..., 1] * to_centre[..., 0]) / np.where(
+        length > 0, length, 1.0)
+    distance = np.where(jumps[tri[f]] & (length > 0), distance, np.inf)
+    near[f] = distance.min(axis=1) <= COVERAGE_TIE_PX
+    return near
+
+
 def _barycentrics(clip: np.ndarray, indices: np.ndarray, tri: np.ndarray, x: np.ndarray, y: np.ndarray,
                   width: int, height: int) -> np.ndarray:
     """(F, 3) perspective-correct barycentrics of pixel centres in their (unclipped) triangles.
@@ -283,6 +331,7 @@ class _DrawShader:
         self._colors: dict[tuple, np.ndarray] = {}
         material = draw.material
         self.texture = material.texture
+        self.ties: list[np.ndarray] = []     # pixels whose nearest texel is a float32 tie (texels)
         if self.texture is not None:
             self.uvs = draw.mesh.uvs.astype(np.float64)
             self.clip = clip_coordinates(draw)
@@ -307,8 +356,20 @@ class _DrawShader:
             d_x, d_y = self._uv(tri, x + 1, y) - origin, self._uv(tri, x, y + 1) - origin
             size = np.array(self.texture.rgba.shape[1::-1], dtype=np.float64)   # (W, H)
             rho2 = np.maximum(((d_x * size) ** 2).sum(axis=1), ((d_y * size) ** 2).sum(axis=1))
+        if material.texture_filter == "nearest":
+            self.ties.append(pixel[self._texel_ties(uv)])
         return sampling.sample(self.texture.rgba, uv, material.texture_filter, material.texture_wrap,
                                rho2, self.chain)
+
+    def _texel_ties(self, uv: np.ndarray) -> np.ndarray:
+        """(F,) bool: u * width or v * height within TEXEL_TIE_ULPS float32 ulps (of the mesh's
+        largest |u| or |v| times the size) of a texel boundary: nearest filtering may pick either
+        texel there on the GPU."""
+        size = np.array(self.texture.rgba.shape[1::-1], dtype=np.float64)        # (W, H)
+        texel = uv * size
+        largest = np.abs(self.uvs).max(axis=0) * size if len(self.uvs) else size
+        slack = TEXEL_TIE_ULPS * np.spacing(np.maximum(largest, 1.0).astype(np.float32)).astype(np.float64)
+        return (np.abs(texel - np.rint(texel)) <= slack).any(axis=1)
 
     def _shade(self, position, normal, base=None, parts: bool = False):
         prepared = self.prepared
@@ -390,9 +451,9 @@ def blend_unorm8(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 # --- edge mask ------------------------------------------------------------------------------------
 def _gather(fragments, draws: list[int]):
     """The fragments of the given draws as flat arrays: draw id, parent triangle, pixel,
-    barycentrics, stored depth, front-facing."""
+    barycentrics, stored depth, front-facing, coverage tie."""
     draw_id = np.concatenate([np.full(len(fragments[d][0]), d) for d in draws])
-    return (draw_id,) + tuple(np.concatenate([fragments[d][k] for d in draws]) for k in range(5))
+    return (draw_id,) + tuple(np.concatenate([fragments[d][k] for d in draws]) for k in range(6))
 
 
 def _depth_ties(order: np.ndarray, first: np.ndarray, pixel: np.ndarray, z: np.ndarray,
@@ -540,7 +601,8 @@ def _rasterize_draws(prepared: PreparedFrame):
         b = _barycentrics(geometry.clip, indices, parent, x, y, width, height)
         z = stored_depth(_window_depth(geometry.clip, indices, parent, b, prepared.reverse_z),
                          prepared.reverse_z)
-        fragments.append((parent, y * width + x, b, z, geometry.front[tri]))
+        near = coverage_ties(geometry.clip, indices, discontinuous_edges(indices), parent, x, y, width, height)
+        fragments.append((parent, y * width + x, b, z, geometry.front[tri], near))
     return fragments, geometries
 
 
@@ -549,14 +611,14 @@ def _resolve_opaque(target: _Target, fragments, shaders, opaque: list[int], reve
     among those of least stored depth (LESS; GREATER for reverse-Z), so resolve all at once and
     shade each pixel once (deferred), which gives the same image as drawing in order. Stored
     depth, not float64 depth: fragments that round to one D24 (or float32) value tie."""
-    draw_id, parent, pixel, b, z, front = _gather(fragments, opaque)
+    draw_id, parent, pixel, b, z, front, near = _gather(fragments, opaque)
     passes = z > target.depth[pixel] if reverse_z else z < target.depth[pixel]
-    draw_id, parent, pixel, b, z, front = (a[passes] for a in (draw_id, parent, pixel, b, z, front))
+    draw_id, parent, pixel, b, z, front, near = (a[passes] for a in (draw_id, parent, pixel, b, z, front, near))
     order = np.lexsort((parent, draw_id, -z if reverse_z else z, pixel))
     first = np.ones(len(order), dtype=bool)
     first[1:] = pixel[order][1:] != pixel[order][:-1]
     win = order[first]
-    target.tied = _depth_ties(order, first, pixel, z, reverse_z)
+    target.tied = np.concatenate([_depth_ties(order, first, pixel, z, reverse_z), pixel[win[near[win]]]])
     target.depth[pixel[win]] = z[win]
     target.opaque_label[pixel[win]] = draw_id[win]
     if target.surface is not None:
@@ -571,10 +633,11 @@ def _blend_transparent(target: _Target, fragments, shaders, transparent: list[in
     """Depth test against the opaque depth, no depth write, blending (SRC_ALPHA,
     ONE_MINUS_SRC_ALPHA) onto the 8-bit target in draw and triangle order (`blend_unorm8`),
     one layer of fragments per pixel at a time."""
-    draw_id, parent, pixel, b, z, front = _gather(fragments, transparent)
+    draw_id, parent, pixel, b, z, front, near = _gather(fragments, transparent)
     stored = target.depth[pixel]
     passes = z > stored if reverse_z else z < stored
-    draw_id, parent, pixel, b, front = (a[passes] for a in (draw_id, parent, pixel, b, front))
+    draw_id, parent, pixel, b, front, near = (a[passes] for a in (draw_id, parent, pixel, b, front, near))
+    target.tied = np.concatenate([target.tied, pixel[near]])
     src = np.empty((len(pixel), 4))
     for d in transparent:
         sel = draw_id == d
@@ -668,7 +731,10 @@ def render_prepared(prepared: PreparedFrame, outputs=None) -> Frame:
     when (a) its 3x3 neighbourhood holds a different visible opaque object (or background) or
     a different topmost transparent object, (b) it is within one pixel (3x3) of a pixel
     crossed by a silhouette edge of any draw (`silhouette_edges`, clipped to the view
-    volume), or (c) its nearest two opaque fragments are a depth tie (`DEPTH_TIE_STEPS`).
+    volume), (c) its nearest two opaque fragments are a depth tie (`DEPTH_TIE_STEPS`), (d) its
+    visible fragment's centre is a coverage tie, within `COVERAGE_TIE_PX` of an edge across which
+    the shading jumps (`coverage_ties`), or (e) its nearest-filtered texel is a tie, a texel
+    coordinate within `TEXEL_TIE_ULPS` float32 ulps of a texel boundary.
     """
     if not isinstance(prepared, PreparedFrame):
         raise TypeError(f"prepared: expected a PreparedFrame, got {type(prepared).__name__}")
@@ -683,6 +749,7 @@ def render_prepared(prepared: PreparedFrame, outputs=None) -> Frame:
         _resolve_opaque(target, fragments, shaders, opaque, prepared.reverse_z)
     if transparent:
         _blend_transparent(target, fragments, shaders, transparent, prepared.reverse_z)
+    target.tied = np.concatenate([target.tied, *[tie for shader in shaders for tie in shader.ties]])
     edges = _exclusion_mask(prepared, geometries, target)
     arrays = {name: _PRODUCERS[name](prepared, target) for name in names}
     return Frame(**arrays, gl_renderer=GL_RENDERER, projection=prepared.projection,
