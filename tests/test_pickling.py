@@ -38,7 +38,7 @@ def public_objects(directory: Path) -> dict[str, object]:
         "the default scene": as_scene(default_scene_path()),
         "a scene of a renderer.Mesh": Scene(materials={"m": Material(texture=texture)},
                                             objects=(SceneObject(mesh=mesh, material="m"),)),
-        "a mesh file's scene": mesh_file_scene(write_tetra(directory), 32, 24),
+        "a mesh file's scene": mesh_file_scene(write_tetra(directory)),
         "Mesh": mesh, "Texture": texture, "FileMaterial": material, "FileMaterial()": FileMaterial(),
         "Camera": Camera(projection="intrinsics", fx=30.0, fy=30.0, cx=15.5, cy=11.5, far=float("inf")),
         "Light": Light(type="spot", position=(1.0, 2.0, 3.0), direction=(0.0, -1.0, 0.0), cutoff=30.0),
