@@ -125,7 +125,8 @@ def _parser() -> argparse.ArgumentParser:
     _strict_option(check)
 
     batch = commands.add_parser("batch", help="render many views of scenes into a dataset folder")
-    batch.add_argument("scenes", nargs="+", metavar="SCENE", help="scene .toml or mesh files (the folder: the file's stem)")
+    batch.add_argument("scenes", nargs="+", metavar="SCENE",
+                       help="scene .toml or mesh files, or shipped scenes' names (each writes DIR/<its stem>/)")
     source = batch.add_mutually_exclusive_group(required=True)
     source.add_argument("--views", type=_positive_int, metavar="N",
                         help="views per scene on an orbit about the up axis (view 0: the scene's camera)")
@@ -134,8 +135,10 @@ def _parser() -> argparse.ArgumentParser:
                              "an entry with \"scene\" for the scene of that name, one without for every scene")
     batch.add_argument("--out", required=True, metavar="DIR",
                        help="writes DIR/<scene>/<view>.png, .npz for the other outputs, DIR/cameras.json")
-    batch.add_argument("--width", type=_positive_int, default=None, help="pixels (default: 256, or the --cameras file's)")
-    batch.add_argument("--height", type=_positive_int, default=None, help="pixels (default: 256, or the --cameras file's)")
+    batch.add_argument("--width", type=_positive_int, default=None,
+                       help="pixels (default: the --cameras file's, else 256)")
+    batch.add_argument("--height", type=_positive_int, default=None,
+                       help="pixels (default: the --cameras file's, else 256)")
     batch.add_argument("--outputs", default="color", metavar="NAMES",
                        help="comma-separated outputs (renderer.outputs), e.g. color,depth (default: color)")
     parallel = batch.add_mutually_exclusive_group()
@@ -149,6 +152,9 @@ def _parser() -> argparse.ArgumentParser:
     existing.add_argument("--overwrite", action="store_true", help="in a non-empty DIR: render every view again")
     batch.add_argument("--backend", choices=BACKENDS, default=None, help="as for render")
     batch.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
+    batch.add_argument("--strict", action="store_true",
+                       help="a warning (a mesh file's missing material library or texture, a scene nothing lights) "
+                            "fails its scene as an error does (exit 1)")
 
     return parser
 
@@ -274,7 +280,7 @@ def _cmd_batch(args) -> int:
     try:
         result = batch(args.scenes, args.views, args.out, cameras=args.cameras, width=args.width,
                        height=args.height, outputs=outputs, workers=args.workers, ray=args.ray, resume=args.resume,
-                       overwrite=args.overwrite, backend=args.backend, shading=args.shading)
+                       overwrite=args.overwrite, backend=args.backend, shading=args.shading, strict=args.strict)
     except RendererError as error:
         options = r"\b(views|cameras|outputs|workers|out|ray|width|height|resume|overwrite)\b"
         field, sep, rest = str(error).partition(": ")

@@ -279,8 +279,8 @@ def merge_index(out: Path, scenes: Mapping[str, list[dict]], dropped: set[str], 
 @dataclass(frozen=True)
 class CameraEntry:
     """One entry of a camera file, its fields checked for type: `field` names it in messages
-    ("cameras: images[3]"), index is its place in the list, scene is None where it names none (every scene), view None where
-    it gives no number."""
+    ("cameras: images[3]"), index is its place in the list, scene is None where it names none
+    (every scene), view None where it gives no number."""
     field: str
     index: int
     scene: str | None
@@ -323,7 +323,8 @@ def read_camera_file(source, field: str = "cameras") -> list[CameraEntry]:
                 bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
                 raise RendererError(f"{where}.{key}: expected an integer {bound}, got {_shown(value)}")
             numbers[key] = value
-        entries.append(CameraEntry(where, index, scene, numbers["view"], numbers["width"], numbers["height"], dict(entry)))
+        entries.append(CameraEntry(where, index, scene, numbers["view"], numbers["width"], numbers["height"],
+                                   dict(entry)))
     return entries
 
 

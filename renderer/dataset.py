@@ -12,6 +12,7 @@ import os
 import sys
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -20,7 +21,7 @@ from . import limits
 from .backends import BACKENDS
 from .datafiles import (CAMERAS_FILE, MISSING, CameraEntry, check_view_files, index_conflict, merge_index,
                         npz_bytes, png_bytes, read_camera_file, read_index, view_problem)
-from .errors import RendererError
+from .errors import RendererError, RendererWarning, warn
 from .frame import atomic_write
 from .heap import keep_freed_memory
 from .inputs import show_path
@@ -48,6 +49,7 @@ class _Job:
     backend: str | None
     outputs: tuple[str, ...]
     shading: str | None
+    strict: bool = False
 
 
 @dataclass(frozen=True)
@@ -93,26 +95,39 @@ class BatchResult:
 
 # --------------------------------------------------------------------------- what a worker does
 
-def _files_of(job: _Job, task: _Task, renderer) -> list[tuple[str, bytes]]:
-    """Render the task's views; the (relative path, bytes) of every file they make."""
+def _files_of(job: _Job, task: _Task, renderer) -> tuple[list[tuple[str, bytes]], tuple[str, ...]]:
+    """Render the task's views: the (relative path, bytes) of every file they make, and the
+    RendererWarnings they gave (each once; the batch's process issues them, whichever process
+    rendered). Other warnings are shown as they came."""
     extra = [name for name in job.outputs if name != "color"]
     files = []
-    frames = renderer.render_views(task.scene, task.cameras, shading=job.shading, outputs=job.outputs)
-    for view, frame in zip(task.views, frames, strict=True):
-        stem = f"{task.scene_name}/{view:04d}"
-        files.append((stem + ".png", png_bytes(frame.color)))
-        if extra:
-            files.append((stem + ".npz", npz_bytes({name: getattr(frame, name) for name in extra})))
-    return files
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RendererWarning)
+        frames = renderer.render_views(task.scene, task.cameras, shading=job.shading, outputs=job.outputs,
+                                       strict=job.strict)
+        for view, frame in zip(task.views, frames, strict=True):
+            stem = f"{task.scene_name}/{view:04d}"
+            files.append((stem + ".png", png_bytes(frame.color)))
+            if extra:
+                files.append((stem + ".npz", npz_bytes({name: getattr(frame, name) for name in extra})))
+    for other in caught:
+        if not issubclass(other.category, RendererWarning):
+            warnings.warn_explicit(other.message, other.category, other.filename, other.lineno)
+    return files, tuple(dict.fromkeys(str(w.message) for w in caught if issubclass(w.category, RendererWarning)))
 
 
-def _run_task(job: _Job, task: _Task, renderer) -> tuple[str, list | None, str | None]:
-    """(scene name, files, None), or (scene name, None, the error) for bad input: the batch
-    reports it and goes on with the other scenes."""
+def _run_task(job: _Job, task: _Task, renderer) -> tuple:
+    """(scene name, files, None, warnings), or (scene name, None, the error, ()) for bad input:
+    the batch reports it and goes on with the other scenes."""
     try:
-        return task.scene_name, _files_of(job, task, renderer), None
+        files, warned = _files_of(job, task, renderer)
     except (RendererError, ValueError, OSError) as error:
-        return task.scene_name, None, _one_line(error)
+        return _failed(task, error)
+    return task.scene_name, files, None, warned
+
+
+def _failed(task: _Task, error: BaseException) -> tuple:
+    return task.scene_name, None, _one_line(error), ()
 
 
 def _one_line(error: BaseException) -> str:
@@ -168,7 +183,7 @@ def _process_task(job: _Job, task: _Task):
         if _worker_renderer is None:
             _worker_renderer = _open_renderer(job)
     except RendererError as error:
-        return task.scene_name, None, _one_line(error)
+        return _failed(task, error)
     return _run_task(job, task, _worker_renderer)
 
 
@@ -194,7 +209,7 @@ class _RayWorker:
             try:
                 self.renderer = _open_renderer(self.job, device=int(gpus[0]) if gpus else None)
             except RendererError as error:
-                return task.scene_name, None, _one_line(error)
+                return _failed(task, error)
         return _run_task(self.job, task, self.renderer)
 
 
@@ -490,7 +505,7 @@ def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None
           width: int | None = None, height: int | None = None, outputs: Iterable[str] | str | None = None,
           workers: int | None = None, ray: bool | str | None = None, resume: bool = False,
           overwrite: bool = False, backend: str | None = None, shading: str | None = None,
-          progress=True) -> BatchResult:
+          strict: bool = False, progress=True) -> BatchResult:
     """Render every scene seen by `views` cameras on renderer.orbit (view 0: the scene's own
     camera), or by the cameras of a camera file.
 
@@ -507,8 +522,10 @@ def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None
     rendered again) or overwrite (every view rendered again).
     workers=K renders in K spawned processes; ray=True (or an address) on Ray actors, `workers`
     of them (default: one per GPU of the cluster, else one per CPU). A scene that fails is
-    reported in the result (and on `progress`) and the others go on; progress: True for
-    standard error, a stream, or None for none.
+    reported in the result (and on `progress`) and the others go on; a RendererWarning of a
+    scene (its mesh file's missing texture ...) is issued once for it, from this process, or
+    with strict=True fails the scene as an error does. progress: True for standard error, a
+    stream, or None for none.
     """
     started = time.monotonic()
     progress = sys.stderr if progress is True else progress or None
@@ -537,7 +554,7 @@ def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None
         _import_ray()                       # before anything is written: is the extra installed?
         if isinstance(ray, str):
             _check_reachable(ray)
-    job = _Job(width, height, backend, names, shading)
+    job = _Job(width, height, backend, names, shading, bool(strict))
     out = Path(out)
     result = BatchResult(out=out)
     pairs = _named_scenes(scenes)
@@ -597,8 +614,13 @@ def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None
         runs = _run_here(job, tasks, result.failed)
     meter = _Progress(sum(len(task.views) for task in tasks), progress)
     written: set[str] = set()                 # scenes some file of which this batch wrote
+    shown: set[tuple[str, str]] = set()       # (scene, warning) issued
     try:
-        for name, files, error in runs:
+        for name, files, error, warned in runs:
+            for message in warned:
+                if (name, message) not in shown:    # once a scene, not once a task
+                    shown.add((name, message))
+                    warn(f"scene {name!r}: {message}", stacklevel=2)
             if error is not None:
                 if name not in result.failed:
                     _report(result, name, error, progress)

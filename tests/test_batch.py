@@ -89,9 +89,13 @@ def test_batch_writes_each_view_its_arrays_and_cameras(tmp_path, default_backend
 ALL_OUTPUTS = tuple(renderer.outputs.OUTPUTS)
 
 
+DARK = {"camera": {"eye": [2, 2, 3]}, "lights": [], "objects": [{"mesh": "cube"}]}     # a RendererWarning
+
+
 def mixed_scenes(tmp_path) -> dict:
-    """A scene file, a mesh file (its Mesh, FileMaterial and Texture go to the workers pickled)
-    and a Scene of a renderer.Mesh with vertex colours under a texture given as an array."""
+    """A scene file, a mesh file (its Mesh, FileMaterial and Texture go to the workers pickled),
+    a Scene of a renderer.Mesh with vertex colours under a texture given as an array, and a scene
+    that nothing lights (a warning)."""
     mesh = renderer.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.5]], [[0, 1, 2], [1, 3, 2]],
                          colors=[[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], uvs=[[0, 0], [1, 0], [0, 1], [1, 1]])
     checker = (np.indices((4, 4)).sum(0) % 2 * 200 + 55).astype(np.uint8)[..., None].repeat(3, axis=2)
@@ -99,15 +103,20 @@ def mixed_scenes(tmp_path) -> dict:
                               "lights": [{"type": "directional", "direction": [0, 0, -1], "space": "camera"}],
                               "materials": {"checked": {"ambient": [0.3, 0.3, 0.3], "texture": checker}},
                               "objects": [{"mesh": mesh, "material": "checked", "two_sided": True}]})
-    return {"teapots": scene_files(tmp_path)[1], "tetra": write_tetra(tmp_path), "arrays": arrays}
+    return {"teapots": scene_files(tmp_path)[1], "tetra": write_tetra(tmp_path), "arrays": arrays, "dark": DARK}
 
 
 def test_every_mode_writes_the_same_bytes(tmp_path, default_backend):
     scenes = mixed_scenes(tmp_path)
-    here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs=ALL_OUTPUTS, progress=None)
-    spawned = renderer.batch(scenes, VIEWS, tmp_path / "spawned", width=W, height=H, outputs=ALL_OUTPUTS,
-                             workers=2, progress=None)
-    assert here.ok and spawned.ok and spawned.rendered == 3 * VIEWS, spawned.failed
+    runs = {}
+    for name, mode in (("here", {}), ("spawned", {"workers": 2})):
+        # A warning of a worker's is issued by the batch, once for its scene.
+        with pytest.warns(renderer.RendererWarning) as warned:
+            runs[name] = renderer.batch(scenes, VIEWS, tmp_path / name, width=W, height=H, outputs=ALL_OUTPUTS,
+                                        progress=None, **mode)
+        assert [str(w.message)[:40] for w in warned] == ["scene 'dark': lights: nothing lights the"], name
+    here, spawned = runs["here"], runs["spawned"]
+    assert here.ok and spawned.ok and spawned.rendered == 4 * VIEWS, spawned.failed
     assert tree(tmp_path / "here") == tree(tmp_path / "spawned")
     with np.load(tmp_path / "here" / "teapots" / "0001.npz") as arrays:
         assert sorted(arrays) == sorted(set(ALL_OUTPUTS) - {"color"})
@@ -139,7 +148,7 @@ def test_ray_on_a_local_two_cpu_cluster_writes_the_same_bytes(tmp_path, default_
         assert ray.is_initialized()                # a session the caller started is left running
     finally:
         ray.shutdown()
-    assert here.ok and on_ray.ok and on_ray.rendered == 3 * VIEWS, on_ray.failed
+    assert here.ok and on_ray.ok and on_ray.rendered == 4 * VIEWS, on_ray.failed
     assert tree(tmp_path / "here") == tree(tmp_path / "ray")
 
 
@@ -168,6 +177,18 @@ def test_a_failing_scene_is_reported_and_the_rest_go_on(tmp_path, default_backen
     assert sorted(tree(tmp_path / "out")) == ["cameras.json", "teapot/0000.png", "teapot/0001.png"]
     listed = json.loads((tmp_path / "out" / "cameras.json").read_text())["images"]
     assert [entry["scene"] for entry in listed] == ["teapot", "teapot"]
+
+
+def test_strict_fails_a_scene_with_a_warning_and_the_rest_go_on(tmp_path, default_backend, capsys):
+    good = scene_files(tmp_path)[0]
+    dark = tmp_path / "dark.toml"
+    dark.write_text('lights = []\n[camera]\neye = [2, 2, 3]\n[[objects]]\nmesh = "cube"\n')
+    options = ["batch", dark, good, "--views", 2, "--width", W, "--height", H]
+    code, _, err = run(options + ["--out", tmp_path / "lenient"], capsys)
+    assert code == 0 and err.count("renderer batch: warning: scene 'dark': lights: nothing lights the") == 1, err
+    code, _, err = run(options + ["--out", tmp_path / "strict", "--strict"], capsys)
+    assert code == 1 and "batch: scene 'dark' failed: lights: nothing lights the" in err and "warning" not in err
+    assert sorted(tree(tmp_path / "strict")) == ["cameras.json", "teapot/0000.png", "teapot/0001.png"]
 
 
 def test_a_scene_that_fails_while_rendering_stops_alone(tmp_path, default_backend):
