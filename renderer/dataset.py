@@ -25,9 +25,8 @@ from .errors import RendererError, RendererWarning, warn
 from .frame import atomic_write
 from .heap import keep_freed_memory
 from .inputs import show_path
-from .outputs import OUTPUTS
 from .outputs import resolve as outputs_of
-from .scene import MESH_EXTENSIONS, SHADINGS, Camera, Scene, as_scene
+from .scene import SHADINGS, Camera, Scene
 from .views import camera_from_record, camera_record, check_views, orbit
 
 __all__ = ["batch", "BatchResult"]
@@ -481,6 +480,47 @@ class _Plan:
     records: list[dict]
     todo: list[int] = field(default_factory=list)
 
+    def tasks(self) -> list[_Task]:
+        """The views to render in tasks of CHUNK views."""
+        camera_of = dict(self.cameras)
+        chunks = [tuple(self.todo[start:start + CHUNK]) for start in range(0, len(self.todo), CHUNK)]
+        return [_Task(self.name, self.scene, chunk, tuple(camera_of[view] for view in chunk)) for chunk in chunks]
+
+
+def _plan(name: str, source, views: int | None, entries: list[CameraEntry] | None, job: _Job, out: Path,
+          resume: bool, result: BatchResult, progress) -> _Plan | None:
+    """The scene read, its cameras made (an orbit of `views`, or the camera file's `entries`) and
+    its files checked: the views to render are those missing, or with resume those whose files
+    are not complete (counted in result.redone by reason). None for a scene that failed
+    (reported in result); a RendererError for the folder's or the camera file's mistakes."""
+    extra = [output for output in job.outputs if output != "color"]
+    if (out / name).exists() and not (out / name).is_dir():
+        raise RendererError(f"out: {show_path(out / name)} is there and is not a folder (scene {name!r} "
+                            f"writes its views into it)")
+    try:
+        scene = _scene_of(source, job.width, job.height)
+        chosen = list(enumerate(orbit(scene, views))) if entries is None else None
+    except (RendererError, ValueError, OSError) as error:
+        _report(result, name, _one_line(error), progress)
+        return None
+    if chosen is None:                       # the camera file's mistakes stop the batch (bad input)
+        chosen = _file_cameras(entries, name, scene, job.width, job.height)
+    records = [_entry(name, view, camera_record(camera, job.width, job.height), job.width, job.height, extra)
+               for view, camera in chosen]
+    plan = _Plan(name, scene, chosen, records)
+    for view, _ in chosen:
+        if resume:
+            problem = view_problem(out, name, view, job.width, job.height, extra)
+            if problem is None:
+                result.skipped += 1
+                continue
+            if problem != MISSING:
+                result.redone[problem] = result.redone.get(problem, 0) + 1
+        else:
+            check_view_files(out, name, view, extra)      # a FIFO there could not be replaced
+        plan.todo.append(view)
+    return plan
+
 
 def _check_out(out: Path, resume: bool, overwrite: bool) -> None:
     """The folder may be written: a new or empty folder, or a non-empty one with resume or
@@ -537,7 +577,6 @@ def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None
     if out is None or os.fspath(out) in ("", b""):
         raise RendererError(f"out: expected a folder, got {out!r}")
     names = _output_names(outputs)
-    extra = [name for name in names if name != "color"]
     if backend is not None and backend not in BACKENDS:
         raise RendererError(f"backend: unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
     if shading is not None and shading not in SHADINGS:
@@ -561,50 +600,18 @@ def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None
     _check_out(out, resume, overwrite)
     index = read_index(out, replace_invalid=overwrite) if out.is_dir() else None
     # Everything is planned (scenes read, cameras made, files checked) before anything is written.
-    plans: list[_Plan] = []
-    for name, source in pairs:
-        if (out / name).exists() and not (out / name).is_dir():
-            raise RendererError(f"out: {show_path(out / name)} is there and is not a folder (scene {name!r} "
-                                f"writes its views into it)")
-        try:
-            scene = _scene_of(source, width, height)
-            chosen = list(enumerate(orbit(scene, views))) if entries is None else None
-        except (RendererError, ValueError, OSError) as error:
-            _report(result, name, _one_line(error), progress)
-            continue
-        if chosen is None:                   # the camera file's mistakes stop the batch (bad input)
-            chosen = _file_cameras(entries, name, scene, width, height)
-        records = [_entry(name, view, camera_record(camera, width, height), width, height, extra)
-                   for view, camera in chosen]
-        plan = _Plan(name, scene, chosen, records)
-        for view, _ in chosen:
-            if resume:
-                problem = view_problem(out, name, view, width, height, extra)
-                if problem is None:
-                    result.skipped += 1
-                    continue
-                if problem != MISSING:
-                    result.redone[problem] = result.redone.get(problem, 0) + 1
-            else:
-                check_view_files(out, name, view, extra)     # a FIFO there could not be replaced
-            plan.todo.append(view)
-        plans.append(plan)
+    plans = [plan for name, source in pairs
+             if (plan := _plan(name, source, views, entries, job, out, resume, result, progress)) is not None]
     conflict = index_conflict(index, names, {plan.name for plan in plans})
     if conflict is not None:
         raise RendererError(conflict)
-
     try:
         out.mkdir(parents=True, exist_ok=True)
         for plan in plans:
             (out / plan.name).mkdir(exist_ok=True)
     except OSError as error:
         raise RendererError(f"out: cannot make the folder {show_path(out)}: {error.strerror or error}") from None
-    tasks: list[_Task] = []
-    for plan in plans:
-        camera_of = dict(plan.cameras)
-        for start in range(0, len(plan.todo), CHUNK):
-            chunk = tuple(plan.todo[start:start + CHUNK])
-            tasks.append(_Task(plan.name, plan.scene, chunk, tuple(camera_of[view] for view in chunk)))
+    tasks = [task for plan in plans for task in plan.tasks()]
 
     if ray:
         runs = _run_ray(job, tasks, result.failed, ray if isinstance(ray, str) else None, workers)

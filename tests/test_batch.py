@@ -140,11 +140,15 @@ def test_the_command_passes_outputs_by_name(tmp_path, default_backend, capsys):
 def test_ray_on_a_local_two_cpu_cluster_writes_the_same_bytes(tmp_path, default_backend):
     ray = pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
     scenes = mixed_scenes(tmp_path)
-    here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs=ALL_OUTPUTS, progress=None)
+    with pytest.warns(renderer.RendererWarning, match="scene 'dark': lights: nothing lights"):
+        here = renderer.batch(scenes, VIEWS, tmp_path / "here", width=W, height=H, outputs=ALL_OUTPUTS,
+                              progress=None)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        on_ray = renderer.batch(scenes, VIEWS, tmp_path / "ray", width=W, height=H, outputs=ALL_OUTPUTS,
-                                ray=True, progress=None)
+        with pytest.warns(renderer.RendererWarning) as warned:    # the actors' warning, issued here once
+            on_ray = renderer.batch(scenes, VIEWS, tmp_path / "ray", width=W, height=H, outputs=ALL_OUTPUTS,
+                                    ray=True, progress=None)
+        assert [str(w.message)[:40] for w in warned] == ["scene 'dark': lights: nothing lights the"]
         assert ray.is_initialized()                # a session the caller started is left running
     finally:
         ray.shutdown()
@@ -337,15 +341,15 @@ def test_a_mesh_file_is_a_scene_framed_as_render_frames_it(tmp_path, default_bac
 
 
 def test_the_function_and_its_module_have_different_names():
+    import importlib.util
+
     import renderer.dataset
     from renderer.dataset import BatchResult
 
+    # No module renderer.batch: importing one would set the package's attribute `batch` to it.
+    assert importlib.util.find_spec("renderer.batch") is None
     assert callable(renderer.batch) and renderer.batch is renderer.dataset.batch
-    assert renderer.BatchResult is BatchResult and "BatchResult" in renderer.__all__
-    code = ("import renderer.dataset, renderer; from renderer.dataset import BatchResult; "
-            "print(callable(renderer.batch), renderer.batch.__module__, renderer.BatchResult is BatchResult)")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert result.stdout.split() == ["True", "renderer.dataset", "True"], result.stderr
+    assert renderer.BatchResult is BatchResult and {"BatchResult", "batch"} <= set(renderer.__all__)
 
 
 def test_a_non_empty_folder_needs_resume_or_overwrite(tmp_path, default_backend, capsys):
@@ -398,7 +402,7 @@ def _alive(pid: int) -> bool:
 def test_workers_end_when_the_batch_is_killed(tmp_path, default_backend):
     mesh = write_tetra(tmp_path)                   # and `renderer batch MESH --workers 2` renders
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "renderer", "batch", str(mesh), "--views", "5000", "--width", "16",
+    command = [sys.executable, "-m", "renderer", "batch", str(mesh), "--views", "2000", "--width", "16",
                "--height", "16", "--workers", "2", "--out", str(out)]
     batch = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=tmp_path)
     workers: set[int] = set()
