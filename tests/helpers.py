@@ -184,7 +184,36 @@ f 2/1 3/2 4/3
 TETRA_MTL = "newmtl painted\nKa 0.4 0.3 0.2\nKd 0.9 0.6 0.3\nmap_Kd stripes.png\n"
 
 
-def write_tetra(directory) -> "Path":
+def copied_scenes(directory) -> list:
+    """teapot.toml and teapots.toml, the shipped scenes, copied into `directory` (their stems
+    name a batch's folders)."""
+    import shutil
+    from pathlib import Path
+
+    from renderer.resources import default_scene_path
+
+    shipped = default_scene_path().parent
+    return [Path(shutil.copy(shipped / name, Path(directory) / name)) for name in ("teapot.toml", "teapots.toml")]
+
+
+def tree(directory) -> dict:
+    """{path relative to directory: bytes} of every regular file below it."""
+    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def run_command(argv, capsys) -> tuple:
+    """(exit code, standard output, standard error) of renderer.cli.main(argv), argparse's exits too."""
+    from renderer.cli import main
+
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exit:
+        code = exit.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def write_tetra(directory):
     """tetra.obj: a tetrahedron whose .mtl material carries a striped texture (in the file's
     folder), so that its scene holds a Mesh, a FileMaterial and a Texture."""
     from pathlib import Path

@@ -23,8 +23,7 @@ import pytest
 import renderer
 import renderer.errors
 import renderer.outputs
-from helpers import write_tetra
-from renderer.cli import main
+from helpers import copied_scenes, run_command as run, tree, write_tetra
 from renderer.frame import load_png
 from renderer.resources import default_scene_path
 from renderer.scene import Scene, as_scene
@@ -34,27 +33,9 @@ W, H, VIEWS = 64, 48, 3
 SCENES = default_scene_path().parent
 
 
-def scene_files(tmp_path) -> list[Path]:
-    """Two shipped scenes, copied so that their stems name the folders."""
-    return [Path(shutil.copy(SCENES / name, tmp_path / name)) for name in ("teapot.toml", "teapots.toml")]
-
-
-def tree(directory: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
-
-
-def run(argv, capsys) -> tuple[int, str, str]:
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exit:                   # argparse's own errors
-        code = exit.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
-
-
 def test_batch_writes_each_view_its_arrays_and_cameras(tmp_path, default_backend, gl_factory):
     out = tmp_path / "out"
-    result = renderer.batch(scene_files(tmp_path), VIEWS, out, width=W, height=H, outputs=("color", "depth"),
+    result = renderer.batch(copied_scenes(tmp_path), VIEWS, out, width=W, height=H, outputs=("color", "depth"),
                             progress=None)
     assert result.ok and (result.rendered, result.skipped) == (2 * VIEWS, 0)
     assert sorted(tree(out)) == ["cameras.json"] + [f"{s}/{v:04d}.{e}" for s in ("teapot", "teapots")
@@ -103,7 +84,7 @@ def mixed_scenes(tmp_path) -> dict:
                               "lights": [{"type": "directional", "direction": [0, 0, -1], "space": "camera"}],
                               "materials": {"checked": {"ambient": [0.3, 0.3, 0.3], "texture": checker}},
                               "objects": [{"mesh": mesh, "material": "checked", "two_sided": True}]})
-    return {"teapots": scene_files(tmp_path)[1], "tetra": write_tetra(tmp_path), "arrays": arrays, "dark": DARK}
+    return {"teapots": copied_scenes(tmp_path)[1], "tetra": write_tetra(tmp_path), "arrays": arrays, "dark": DARK}
 
 
 def test_every_mode_writes_the_same_bytes(tmp_path, default_backend):
@@ -159,7 +140,7 @@ def test_ray_on_a_local_two_cpu_cluster_writes_the_same_bytes(tmp_path, default_
 @pytest.mark.slow
 def test_the_command_starts_and_stops_a_local_ray_cluster(tmp_path, default_backend, capsys):
     ray = pytest.importorskip("ray", reason="the ray extra: pip install -e '.[ray]'")
-    scenes = [*scene_files(tmp_path), write_tetra(tmp_path)]          # a mesh file: its Mesh goes to the actors
+    scenes = [*copied_scenes(tmp_path), write_tetra(tmp_path)]          # a mesh file: its Mesh goes to the actors
     options = ["--views", VIEWS, "--width", W, "--height", H, "--outputs", "color,depth"]
     assert run(["batch", *scenes, "--out", tmp_path / "here", *options], capsys)[0] == 0
     code, out, _ = run(["batch", *scenes, "--out", tmp_path / "ray", "--ray", *options], capsys)
@@ -169,7 +150,7 @@ def test_the_command_starts_and_stops_a_local_ray_cluster(tmp_path, default_back
 
 
 def test_a_failing_scene_is_reported_and_the_rest_go_on(tmp_path, default_backend, capsys):
-    good, _ = scene_files(tmp_path)
+    good, _ = copied_scenes(tmp_path)
     broken = tmp_path / "broken.toml"
     broken.write_text("[camera]\nfovy = 400\n")
     code, out, err = run(["batch", str(broken), str(good), "--views", "2", "--out", str(tmp_path / "out"),
@@ -184,7 +165,7 @@ def test_a_failing_scene_is_reported_and_the_rest_go_on(tmp_path, default_backen
 
 
 def test_strict_fails_a_scene_with_a_warning_and_the_rest_go_on(tmp_path, default_backend, capsys):
-    good = scene_files(tmp_path)[0]
+    good = copied_scenes(tmp_path)[0]
     dark = tmp_path / "dark.toml"
     dark.write_text('lights = []\n[camera]\neye = [2, 2, 3]\n[[objects]]\nmesh = "cube"\n')
     options = ["batch", dark, good, "--views", 2, "--width", W, "--height", H]
@@ -212,7 +193,7 @@ def test_a_scene_that_fails_while_rendering_stops_alone(tmp_path, default_backen
 
 
 def test_resume_renders_only_what_is_missing(tmp_path, default_backend):
-    scenes = scene_files(tmp_path)[:1]
+    scenes = copied_scenes(tmp_path)[:1]
     out = tmp_path / "out"
     renderer.batch(scenes, 4, out, width=W, height=H, outputs=("color", "depth"), progress=None)
     before = tree(out)
@@ -236,7 +217,7 @@ class _Terminal(io.StringIO):
 
 
 def test_progress_plain_lines_and_a_bar_on_a_terminal(tmp_path, default_backend):
-    scenes = scene_files(tmp_path)[:1]
+    scenes = copied_scenes(tmp_path)[:1]
     log = io.StringIO()
     renderer.batch(scenes, 2, tmp_path / "a", width=W, height=H, progress=log)
     assert log.getvalue().startswith("batch: 2/2 views, ") and "s left" in log.getvalue()
@@ -353,7 +334,7 @@ def test_the_function_and_its_module_have_different_names():
 
 
 def test_a_non_empty_folder_needs_resume_or_overwrite(tmp_path, default_backend, capsys):
-    scene = scene_files(tmp_path)[0]
+    scene = copied_scenes(tmp_path)[0]
     out = tmp_path / "out"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
@@ -407,11 +388,7 @@ def test_workers_end_when_the_batch_is_killed(tmp_path, default_backend):
     batch = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=tmp_path)
     workers: set[int] = set()
     try:
-        deadline = time.monotonic() + 60
-        while not list((out / "tetra").glob("*.png")):
-            assert batch.poll() is None, batch.stderr.read().decode()
-            assert time.monotonic() < deadline, "no view written in 60 s"
-            time.sleep(0.05)
+        _first_view(batch, out / "tetra", seconds=60)
         workers = _children(batch.pid)             # two workers and multiprocessing's resource tracker
         assert len(workers) == 3, workers
         batch.kill()
@@ -421,10 +398,7 @@ def test_workers_end_when_the_batch_is_killed(tmp_path, default_backend):
         reader.start()
         reader.join(timeout=10)
         assert not reader.is_alive(), f"standard error still held by {[p for p in workers if _alive(p)]}"
-        deadline = time.monotonic() + 5
-        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert not [pid for pid in workers if _alive(pid)]
+        assert _gone(workers, seconds=5) == []
     finally:
         if batch.poll() is None:
             batch.kill()
@@ -446,20 +420,13 @@ def test_ray_actors_end_when_the_batch_is_killed(tmp_path, default_backend):
     batch = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=tmp_path)
     started: set[int] = set()
     try:
-        deadline = time.monotonic() + 120
-        while not list((out / "tetra").glob("*.png")):
-            assert batch.poll() is None, batch.stderr.read().decode()
-            assert time.monotonic() < deadline, "no view written in 120 s"
-            time.sleep(0.1)
+        _first_view(batch, out / "tetra", seconds=120)
         started = _descendants(batch.pid)
         actors = [pid for pid in started if _command_line(pid).startswith("ray::_RayWorker")]
         assert actors, "no Ray actor found"
         batch.kill()
         batch.wait()
-        deadline = time.monotonic() + 10
-        while any(_alive(pid) for pid in actors) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not [pid for pid in actors if _alive(pid)]
+        assert _gone(actors, seconds=10) == []
     finally:
         if batch.poll() is None:
             batch.kill()
@@ -467,6 +434,23 @@ def test_ray_actors_end_when_the_batch_is_killed(tmp_path, default_backend):
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
         batch.stderr.close()
+
+
+def _first_view(batch: subprocess.Popen, folder: Path, seconds: float) -> None:
+    """Wait until the running batch has written a view into `folder` (its workers are up)."""
+    deadline = time.monotonic() + seconds
+    while not list(folder.glob("*.png")):
+        assert batch.poll() is None, batch.stderr.read().decode()
+        assert time.monotonic() < deadline, f"no view written in {seconds} s"
+        time.sleep(0.05)
+
+
+def _gone(pids, seconds: float) -> list[int]:
+    """The processes of `pids` still running after up to `seconds`."""
+    deadline = time.monotonic() + seconds
+    while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return [pid for pid in pids if _alive(pid)]
 
 
 def _descendants(pid: int) -> set[int]:

@@ -25,7 +25,7 @@ import pytest
 from PIL import Image
 
 import renderer
-from renderer.cli import main
+from helpers import copied_scenes, run_command as run, tree
 from renderer.datafiles import npz_bytes
 from renderer.resources import default_scene_path
 from renderer.scene import Camera
@@ -33,24 +33,6 @@ from renderer.views import camera_from_record, camera_record
 
 W, H = 32, 24
 SCENES = default_scene_path().parent
-
-
-def scene_files(tmp_path) -> list[Path]:
-    """teapot.toml and teapots.toml, copied so that their stems name the folders."""
-    return [Path(shutil.copy(SCENES / name, tmp_path / name)) for name in ("teapot.toml", "teapots.toml")]
-
-
-def tree(directory: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
-
-
-def run(argv, capsys) -> tuple[int, str, str]:
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exit:                   # argparse's own errors
-        code = exit.code
-    captured = capsys.readouterr()
-    return code, captured.out, captured.err
 
 
 def one_line_error(code, out, err, message) -> None:
@@ -126,7 +108,8 @@ DAMAGE = {
         "its .npz holds an array of another shape or dtype"),
     9: (lambda png, npz: (png, npz_bytes({"depth": DEPTH, "normal": np.zeros((H, W, 3), np.float32)})),
         "its .npz holds other outputs"),
-    10: (lambda png, npz: (png_of(np.zeros((H // 2, W, 4), np.uint8), "RGBA"), npz), "its PNG is of another size or mode"),
+    10: (lambda png, npz: (png_of(np.zeros((H // 2, W, 4), np.uint8), "RGBA"), npz),
+         "its PNG is of another size or mode"),
     11: (lambda png, npz: (png_of(np.zeros((H, W, 3), np.uint8), "RGB"), npz), "its PNG is of another size or mode"),
     12: (lambda png, npz: (None, npz), "its PNG is missing"),
     13: (lambda png, npz: (png, None), "its .npz is missing"),
@@ -135,7 +118,7 @@ DAMAGE = {
 
 
 def test_resume_renders_again_every_view_whose_files_do_not_decode(tmp_path, default_backend, capsys):
-    scene = scene_files(tmp_path)[0]
+    scene = copied_scenes(tmp_path)[0]
     out = tmp_path / "out"
     options = ["batch", scene, "--views", len(DAMAGE) + 1, "--out", out, "--width", W, "--height", H,
                "--outputs", "color,depth"]
@@ -168,7 +151,7 @@ def test_resume_renders_again_every_view_whose_files_do_not_decode(tmp_path, def
                                          ("teapot/0001.png", "--overwrite"), ("cameras.json", "--resume"),
                                          ("cameras.json", "--overwrite")])
 def test_a_fifo_in_the_folder_is_refused_without_a_hang(tmp_path, default_backend, capsys, fifo, flag):
-    scene = scene_files(tmp_path)[0]
+    scene = copied_scenes(tmp_path)[0]
     out = tmp_path / "out"
     options = ["batch", scene, "--views", 3, "--out", out, "--width", W, "--height", H, "--outputs", "color,depth"]
     assert run(options, capsys)[0] == 0
@@ -182,13 +165,14 @@ def test_a_fifo_in_the_folder_is_refused_without_a_hang(tmp_path, default_backen
 
 
 def test_a_folder_where_a_view_file_goes_is_refused(tmp_path, default_backend, capsys):
-    scene = scene_files(tmp_path)[0]
+    scene = copied_scenes(tmp_path)[0]
     out = tmp_path / "out"
     options = ["batch", scene, "--views", 2, "--out", out, "--width", W, "--height", H]
     assert run(options, capsys)[0] == 0
     (out / "teapot/0001.png").unlink()
     (out / "teapot/0001.png").mkdir()
-    one_line_error(*run(options + ["--resume"], capsys), f"--out: {out}/teapot/0001.png is a directory, not a regular file")
+    one_line_error(*run(options + ["--resume"], capsys),
+                   f"--out: {out}/teapot/0001.png is a directory, not a regular file")
     shutil.rmtree(out / "teapot")
     (out / "teapot").write_text("")
     one_line_error(*run(options + ["--overwrite"], capsys), f"--out: {out}/teapot is there and is not a folder")
@@ -201,7 +185,7 @@ def listed(out: Path) -> list[tuple[str, int]]:
 
 
 def test_a_second_batch_into_the_folder_keeps_the_first_ones_scenes(tmp_path, default_backend, capsys):
-    teapot, teapots = scene_files(tmp_path)
+    teapot, teapots = copied_scenes(tmp_path)
     out = tmp_path / "out"
     size = ["--width", W, "--height", H, "--out", out]
     assert run(["batch", teapot, "--views", 2, *size], capsys)[0] == 0
@@ -224,7 +208,7 @@ def test_a_second_batch_into_the_folder_keeps_the_first_ones_scenes(tmp_path, de
 
 
 def test_an_index_of_other_outputs_or_no_index_is_refused(tmp_path, default_backend, capsys):
-    teapot, teapots = scene_files(tmp_path)
+    teapot, teapots = copied_scenes(tmp_path)
     out = tmp_path / "out"
     size = ["--width", W, "--height", H, "--out", out]
     assert run(["batch", teapot, teapots, "--views", 1, *size], capsys)[0] == 0
@@ -246,7 +230,7 @@ def test_an_index_of_other_outputs_or_no_index_is_refused(tmp_path, default_back
 
 
 def test_a_batch_waits_for_the_folder_lock_and_merges_what_the_holder_wrote(tmp_path, default_backend):
-    teapot, teapots = scene_files(tmp_path)
+    teapot, teapots = copied_scenes(tmp_path)
     out, other = tmp_path / "out", tmp_path / "other"
     renderer.batch([teapot], 2, other, width=W, height=H, progress=None)
     out.mkdir()
@@ -307,7 +291,7 @@ def test_k_without_a_projection_takes_near_and_far_from_the_scene():
 
 
 def test_a_dataset_renders_again_from_its_cameras_with_other_outputs(tmp_path, default_backend, capsys):
-    scenes = scene_files(tmp_path)
+    scenes = copied_scenes(tmp_path)
     first, again = tmp_path / "first", tmp_path / "again"
     assert run(["batch", *scenes, "--views", 3, "--out", first, "--width", 40, "--height", 30,
                 "--outputs", "color,depth"], capsys)[0] == 0
@@ -331,7 +315,7 @@ def test_a_dataset_renders_again_from_its_cameras_with_other_outputs(tmp_path, d
 
 
 def test_cameras_without_a_scene_are_every_scenes_and_views_name_the_files(tmp_path, default_backend):
-    scenes = scene_files(tmp_path)
+    scenes = copied_scenes(tmp_path)
     records = [camera_record(camera, W, H) for camera in CAMERAS[:2]]
     document = {"images": [{**records[0], "view": 7}, {**records[1], "view": 2}]}
     result = renderer.batch(scenes, cameras=document, out=tmp_path / "out", width=W, height=H, progress=None)
@@ -369,18 +353,23 @@ def _scaled(matrix, factor):
 BAD_ENTRIES = [
     (_edit(["K"], None), "--cameras: images[1].K: missing (every entry needs K and world_to_camera)"),
     (_edit(["world_to_camera"], None), "--cameras: images[1].world_to_camera: missing"),
-    (_edit(["K"], [[1, 2], [3, 4]]), "--cameras: images[1].K: expected a 3x3 matrix of finite numbers, got [[1, 2], [3, 4]]"),
+    (_edit(["K"], [[1, 2], [3, 4]]),
+     "--cameras: images[1].K: expected a 3x3 matrix of finite numbers, got [[1, 2], [3, 4]]"),
     (_edit(["K", 0, 1], 0.5), "--cameras: images[1].K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0"),
     (_edit(["K", 1, 1], -3.0), "--cameras: images[1].K: expected [[fx, 0, cx]"),
     (_edit(["K", 0, 2], "a"), "--cameras: images[1].K: expected a 3x3 matrix of finite numbers"),
-    (_edit(["world_to_camera", 0, 3], math.nan), "--cameras: images[1].world_to_camera: expected a 4x4 matrix of finite numbers"),
-    (_edit(["world_to_camera"], lambda m: _scaled(m, 2.0)), "--cameras: images[1].world_to_camera: not a rigid transform"),
+    (_edit(["world_to_camera", 0, 3], math.nan),
+     "--cameras: images[1].world_to_camera: expected a 4x4 matrix of finite numbers"),
+    (_edit(["world_to_camera"], lambda m: _scaled(m, 2.0)),
+     "--cameras: images[1].world_to_camera: not a rigid transform"),
     (_edit(["world_to_camera", 3, 0], 1.0), "--cameras: images[1].world_to_camera: not a rigid transform"),
     (_edit(["world_to_camera"], "identity"), "--cameras: images[1].world_to_camera: expected a 4x4 matrix"),
     (_edit(["camera_to_world", 0, 3], 9.0), "--cameras: images[1].camera_to_world: not the inverse of world_to_camera"),
     (_edit(["projection", 0, 0], lambda x: x * 1.1), "--cameras: images[1].projection: does not match K"),
-    (_edit(["projection", 3, 2], 0.0), "--cameras: images[1].projection: K is a perspective camera's, the projection is not"),
-    (_edit(["K"], lambda k: None), "--cameras: images[1].K: null (an orthographic camera) needs an orthographic projection"),
+    (_edit(["projection", 3, 2], 0.0),
+     "--cameras: images[1].projection: K is a perspective camera's, the projection is not"),
+    (_edit(["K"], lambda k: None),
+     "--cameras: images[1].K: null (an orthographic camera) needs an orthographic projection"),
     (_edit(["view"], -1), "--cameras: images[1].view: expected an integer in [0, 99999], got -1"),
     (_edit(["view"], 1.5), "--cameras: images[1].view: expected an integer in [0, 99999], got 1.5"),
     (_edit(["view"], True), "--cameras: images[1].view: expected an integer in [0, 99999], got True"),
@@ -396,7 +385,7 @@ BAD_ENTRIES = [
 
 
 def test_bad_camera_entries_are_one_line_errors_naming_the_index_and_the_key(tmp_path, capsys):
-    scene = scene_files(tmp_path)[0]
+    scene = copied_scenes(tmp_path)[0]
     records = [camera_record(camera, W, H) for camera in CAMERAS[:2]]
     valid = {"images": [{"scene": "teapot", "view": v, "width": W, "height": H, **r} for v, r in enumerate(records)]}
     path, out = tmp_path / "cameras.json", tmp_path / "out"

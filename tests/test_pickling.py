@@ -26,7 +26,8 @@ def public_objects(directory: Path) -> dict[str, object]:
     texture = Texture(np.arange(4 * 3 * 3, dtype=np.uint8).reshape(4, 3, 3))
     material = FileMaterial(ambient=0.3, diffuse=(0.9, 0.5, 0.1), shininess=2e6, alpha=0.5, texture=texture)
     mesh = renderer.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 1]], [[0, 1, 2], [1, 3, 2]],
-                         normals=[[0, 0, 1]] * 4, colors=np.full((4, 3), 200, np.uint8), uvs=[[0, 0], [1, 0], [0, 1], [1, 1]],
+                         normals=[[0, 0, 1]] * 4, colors=np.full((4, 3), 200, np.uint8),
+                         uvs=[[0, 0], [1, 0], [0, 1], [1, 1]],
                          groups=[0, 0], materials=(material,))
     size = (6, 4)
     frame = renderer.Frame(color=np.full((*size, 4), 7, np.uint8), depth=np.full(size, 0.5, np.float32),
