@@ -13,11 +13,10 @@ from renderer.scene import Scene
 from renderer.resources import scenes_dir
 
 OUT = Path(__file__).parent / "images"
-ROOT = Path(__file__).parent.parent
 
-# The README's outputs example, exactly as shown there (run from the checkout's root).
-OUTPUTS_COMMAND = ("render scenes/teapots.toml -o docs/images/teapots_small.png --normal docs/images/teapots_normal.png "
-                   "--object-id docs/images/teapots_id.png --width 480 --height 270")
+# The README's outputs example, exactly as shown there (run in docs/images/).
+OUTPUTS_COMMAND = ("render teapots -o teapots_small.png --normal teapots_normal.png --object-id teapots_id.png "
+                   "--width 480 --height 270")
 # One colour per object ID for viewing the 16-bit ID image (its values 1..6 look black as they are).
 ID_COLORS = np.array([[24, 24, 28], [230, 159, 0], [86, 180, 233], [0, 158, 115], [240, 228, 66],
                       [0, 114, 178], [213, 94, 0], [204, 121, 167], [150, 150, 150]], dtype=np.uint8)
@@ -90,7 +89,7 @@ def main() -> None:
 def outputs_example() -> None:
     """The normal and ID images of the teapots scene, by the command; the IDs also in colour."""
     here = os.getcwd()
-    os.chdir(ROOT)
+    os.chdir(OUT)
     try:
         if command(OUTPUTS_COMMAND.split()) != 0:
             raise SystemExit(f"renderer {OUTPUTS_COMMAND} failed")

@@ -86,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
     render.add_argument("--depth", metavar="D.npy", help="also write window depth (H, W) float32")
     render.add_argument("--linear-depth", metavar="L.npy",
-                        help="also write the eye-space distance along the view axis (H, W) float32, inf on background")
+                        help="also write the distance along the view axis (eye-space -z), (H, W) float32, inf on background")
     render.add_argument("--normal", metavar="N.png|N.npy",
                         help="also write world-space normals: .png as n * 0.5 + 0.5 (8 bits), .npy (H, W, 3) float32")
     render.add_argument("--object-id", metavar="ID.png|ID.npy",

@@ -28,12 +28,12 @@ class Frame:
     with row 0 at the top; `save(path)` writes the colour image."""
     color: np.ndarray                      # (H, W, 4) uint8, row 0 = top
     depth: np.ndarray | None = None        # (H, W) float32 window depth, or None
-    linear_depth: np.ndarray | None = None # (H, W) float32 eye-space distance (inf on background), or None
+    linear_depth: np.ndarray | None = None # (H, W) float32 distance along the view axis, -z_eye (inf on background), or None
     normal: np.ndarray | None = None       # (H, W, 3) float32 world-space unit normals (0 on background), or None
     object_id: np.ndarray | None = None    # (H, W) int32: k + 1 where scene.objects[k] is seen, 0 on background
     gl_renderer: str = ""                  # GL_RENDERER of the context that made it
     projection: np.ndarray = field(default_factory=lambda: np.eye(4))  # (4, 4) float64
-    reverse_z: bool = False                # depth holds n/z (cleared to 0) instead of [0,1] GL depth
+    reverse_z: bool = False                # depth is 1 at near, 0 at far (cleared to 0) instead of GL's [0, 1]
     edge_mask: np.ndarray | None = None    # (H, W) bool, reference only: pixels within 1 px of a silhouette
 
     @property
@@ -56,7 +56,7 @@ class Frame:
 
 
 def linear_depth_from(depth: np.ndarray, projection: np.ndarray, reverse_z: bool) -> np.ndarray:
-    """Eye-space distance along the view axis, (H, W) float32, from read-back window depth;
+    """Distance along the view axis (eye-space -z), (H, W) float32, from read-back window depth;
     inf where nothing was drawn (the cleared depth). The "linear_depth" output, on every backend.
 
     Inverts the projection's depth rows, so it holds for perspective, frustum and ortho alike:

@@ -232,7 +232,8 @@ class GLBackend:
                                f"{self.info.renderer}; without it reverse-Z gains little")
         clip_mode = _GL_ZERO_TO_ONE if prepared.reverse_z else _GL_NEGATIVE_ONE_TO_ONE
         if self._raw.clip_control is not None and self._changes("clip_mode", clip_mode):
-            # Reverse-Z uses the [0, 1] clip range so that depth = n / z keeps float32's precision.
+            # Reverse-Z uses the [0, 1] clip range so that depth = n (f - z) / ((f - n) z) (n / z for
+            # an infinite far plane) keeps float32's precision.
             self._raw.clip_control(_GL_LOWER_LEFT, clip_mode)
         plan = _output_plan(names)
         extras = plan.extras

@@ -33,9 +33,10 @@ class Output:
 OUTPUTS: dict[str, Output] = {output.name: output for output in (
     Output("color", "uint8", 4, "color", "f1", "RGBA, 8 bits a channel, row 0 at the top"),
     Output("depth", "float32", 1, "depth", "f4",
-           "window depth in [0, 1] (n/z for reverse-Z), as the GPU reads it back"),
+           "window depth in [0, 1] as the GPU reads it back (reverse-Z: 1 at near, 0 at far; perspective "
+           "n (f - z) / ((f - n) z) at distance z along the view axis, n / z for an infinite far plane)"),
     Output("linear_depth", "float32", 1, "derived", "f4",
-           "eye-space distance along the view axis, from the depth buffer and the projection; inf on background"),
+           "distance along the view axis (eye-space -z), from the depth buffer and the projection; inf on background"),
     Output("normal", "float32", 3, "attachment", "f4",
            "world-space unit normal of the visible surface as shaded; 0 on background",
            storage=("f4", 4), define="OUT_NORMAL"),

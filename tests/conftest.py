@@ -40,3 +40,15 @@ def renderer_for(backend, gl_factory):
 
 def pytest_sessionfinish(session, exitstatus):
     close_shared_renderers()
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Skipped tests, one line per reason with its count (pyproject's -r leaves skips out): a
+    missing GL backend skips a hundred tests for one reason, and says so once."""
+    reasons: dict[str, int] = {}
+    for report in terminalreporter.stats.get("skipped", []):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        reason = reason.removeprefix("Skipped: ")
+        reasons[reason] = reasons.get(reason, 0) + 1
+    for reason, count in reasons.items():
+        terminalreporter.write_line(f"SKIPPED {count} test{'s' if count > 1 else ''}: {reason}")

@@ -34,10 +34,11 @@ def _name(backend: str | None) -> str:
 
 
 def _unavailable(backend: str | None, error: ContextError) -> None:
-    """skip_or_fail with the install hint and the ContextError on one line."""
+    """skip_or_fail with the install hint and the start of the ContextError, on one short line."""
     name = _name(backend)
     package = PACKAGES.get(name, PACKAGES["default"])
     detail = " ".join(str(error).split())
+    detail = detail if len(detail) <= 120 else detail[:117] + "..."
     skip_or_fail(f"GL backend {name!r} cannot start here (install the Debian package {package}): {detail}")
 
 

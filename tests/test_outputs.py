@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import io
+import math
 
 import numpy as np
 import pytest
@@ -402,10 +403,23 @@ def test_readme_shows_the_command_that_makes_its_output_images():
     spec.loader.exec_module(make_images)
     assert f"renderer {make_images.OUTPUTS_COMMAND}\n" in (root / "README.md").read_text()
     readme = (root / "README.md").read_text()
-    written = [word for word in make_images.OUTPUTS_COMMAND.split() if word.startswith("docs/images/")]
+    # make_images runs it in docs/images/, where the README's pictures are.
+    written = ["docs/images/" + word for word in make_images.OUTPUTS_COMMAND.split() if word.endswith(".png")]
     shown = [path.replace("_id.png", "_id_colors.png") for path in written]   # the 16-bit IDs in colour
     assert len(written) == 3
     for path in written + shown:
         assert (root / path).is_file(), path
     for path in shown:
         assert f"]({path})" in readme, path
+
+
+@pytest.mark.parametrize("far", [10.0, math.inf])
+def test_reverse_z_depth_is_the_documented_closed_form(renderer_for, far):
+    """docs/outputs.md: reverse-Z window depth at distance z along the view axis is
+    n (f - z) / ((f - n) z) for a perspective camera, n / z for an infinite far plane."""
+    near, z = 1.0, 3.0
+    scene = {"camera": {"eye": [0, 0, z], "near": near, "far": far, "reverse_z": True},
+             "objects": [{"mesh": "plane", "rotate": [90, 1, 0, 0], "scale": [5, 5, 5]}]}
+    frame = renderer_for(8, 8).render(scene, outputs=("color", "depth"))
+    expected = near / z if math.isinf(far) else near * (far - z) / ((far - near) * z)
+    assert np.allclose(frame.depth, expected, rtol=1e-6)

@@ -195,9 +195,10 @@ DOC_TEMPLATE = """\
 # Numerical stability
 
 What the renderer does at the edges of every parameter, measured by the stress suite in
-`tests/stability/` (issue 6). This file is generated: the tables below are written by
+`tests/stability/`. This file is generated: the tables below are written by, in a checkout,
 
-```
+<!-- snippet: checkout -->
+```sh
 {command}
 ```
 
