@@ -23,6 +23,9 @@ __all__ = ["FORMATS", "check_animation_path", "check_fps", "save_animation", "wr
 FORMATS = (".gif", ".png", ".webp", ".mp4")
 VIDEO_EXTRA = "pip install 'renderer[video]' (imageio-ffmpeg)"
 MAX_FPS = 1000.0            # WebP counts in milliseconds: beyond 1000 fps a frame would last 0 ms
+# APNG stores a frame's delay as 16-bit milliseconds (at most 65.5 s), GIF as 16-bit hundredths;
+# a frame a minute is within both (and within WebP's and H.264's).
+MIN_FPS = 1.0 / 60.0
 
 
 def check_animation_path(path: str | os.PathLike, field: str = "--output") -> str:
@@ -40,9 +43,12 @@ def check_animation_path(path: str | os.PathLike, field: str = "--output") -> st
 
 
 def check_fps(fps, field: str = "--fps") -> float:
+    """fps as a float in [MIN_FPS, MAX_FPS] (a frame a minute to a frame a millisecond), else
+    RendererError naming `field`: every format can store such a frame's duration."""
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or \
-            not 0.0 < fps <= MAX_FPS:
-        raise RendererError(f"{field}: must be a number in (0, {MAX_FPS:g}], got {fps!r}")
+            not MIN_FPS <= fps <= MAX_FPS:
+        raise RendererError(f"{field}: must be a number in [1/60, {MAX_FPS:g}] (a frame a minute to a frame "
+                            f"a millisecond), got {fps!r}")
     return float(fps)
 
 

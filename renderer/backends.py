@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Protocol
 
 from .context import BACKENDS as GL_CONTEXTS
-from .errors import ContextError
+from .errors import ContextError, OptionError
 
 if TYPE_CHECKING:
     from .frame import Frame
@@ -42,7 +42,7 @@ def open_backend(name: str | None, width: int, height: int, *, samples: int = 1,
         if require_gpu:
             raise ContextError("require_gpu: the reference backend renders with NumPy on the CPU")
         if samples != 1:
-            raise ValueError(f"samples: the reference backend renders one sample a pixel, got {samples!r}")
+            raise OptionError(f"samples: the reference backend renders one sample a pixel, got {samples!r}")
         from .reference import ReferenceBackend
 
         return ReferenceBackend(width, height)

@@ -412,24 +412,29 @@ def _terminate_cleanly():
 
 @contextlib.contextmanager
 def _warnings_as_lines(prefix: str):
-    """RendererWarnings printed as one line each on standard error, every time (the command's
-    process is its own); other warnings as Python shows them."""
+    """Warnings as one line each on standard error: RendererWarnings at once, every time (the
+    command's process is its own), others (Pillow's, NumPy's ...) once each after the command
+    succeeds; when it fails, its error line is the message and they are dropped."""
     import warnings
 
     from .errors import RendererWarning
 
-    shown = warnings.showwarning
+    others: list[str] = []
 
     def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, RendererWarning):
             print(prefix + one_line(str(message), MESSAGE_LIMIT - len(prefix)), file=sys.stderr)
         else:
-            shown(message, category, filename, lineno, file, line)
+            text = one_line(f"{category.__name__}: {message}", MESSAGE_LIMIT - len(prefix))
+            if text not in others:
+                others.append(text)
 
     with warnings.catch_warnings():
         warnings.simplefilter("always", RendererWarning)
         warnings.showwarning = show
         yield
+    for text in others:                  # reached only when the command did not raise
+        print(prefix + text, file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:

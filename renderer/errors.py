@@ -21,6 +21,10 @@ class ContextError(RendererError):
     """No OpenGL context could be created (or none that satisfies the request)."""
 
 
+class OptionError(RendererError, ValueError):
+    """An option that cannot be used with the others given (samples with the reference backend ...)."""
+
+
 class OutputError(RendererError, ValueError):
     """An output path that cannot be written as asked (not a regular file, unknown format ...)."""
 

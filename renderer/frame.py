@@ -120,6 +120,23 @@ def new_file_beside(directory, prefix: str, suffix: str) -> tuple[int, str]:
     raise FileExistsError(errno.EEXIST, f"no unused temporary name in {directory}")
 
 
+def _stdout_open(stream) -> bool:
+    """Whether standard output can be written: Python makes it None when descriptor 1 was closed
+    at start; a stream on a descriptor closed since fails fstat (a stream without one, such as a
+    test's capture, is written through its buffer)."""
+    if stream is None:
+        return False
+    try:
+        descriptor = stream.fileno()
+    except (AttributeError, ValueError, OSError):
+        return True
+    try:
+        os.fstat(descriptor)
+    except OSError:
+        return False
+    return True
+
+
 class OutputFile:
     """One output, claimed before the work that fills it and written atomically after.
 
@@ -140,6 +157,10 @@ class OutputFile:
         self.tmp: str | None = None
         self.stdout = os.fspath(path) == STDOUT
         if self.stdout:
+            import sys
+
+            if not _stdout_open(sys.stdout):   # `>&-`: found before the work, not at the write
+                raise OutputError(f"{field}: standard output is closed; give a file name instead of -")
             self.path = Path(STDOUT)
             return
         name = os.fspath(path)

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import transforms
+from .errors import SceneError
 from .resources import shipped_scenes
 from .scene import MESH_EXTENSIONS, Camera, Light, Material, Scene, SceneObject, as_scene, load_scene
 
@@ -127,6 +128,9 @@ def moved_camera(camera: Camera, corners: np.ndarray, *, eye=None, target=None, 
     near and far follow the eye around the box's bounding sphere."""
     changes = {name: tuple(value) for name, value in (("eye", eye), ("target", target)) if value is not None}
     if fovy is not None:
+        if camera.projection != "perspective":
+            raise SceneError(f"camera.fovy: only for the perspective projection (the camera's is "
+                             f"{camera.projection}), got {fovy!r}")
         changes["fovy"] = fovy
     if corners is None or not len(corners):
         return replace(camera, **changes)

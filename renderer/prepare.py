@@ -625,8 +625,15 @@ _lens_values = operator.attrgetter(*_LENS_FIELDS)
 @lru_cache(maxsize=64)
 def _projection_of(lens: _Keyed, width: int, height: int) -> np.ndarray:
     projection = projection_matrix(lens.source, width, height)
-    _check_float32("camera", "the projection matrix", projection,       # raised anew: not cached
-                   "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)")
+    hint = "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)"
+    _check_float32("camera", "the projection matrix", projection, hint)      # raised anew: not cached
+    # Its scale factors (x, y and depth: the entries the determinant is made of) must stay
+    # float32 normals: one that rounds to 0 or a subnormal maps the view onto a line (a blank frame).
+    depth = projection[2, 3] if projection[3, 2] != 0.0 else projection[2, 2]
+    for entry in (projection[0, 0], projection[1, 1], depth):
+        if entry != 0.0 and abs(entry) < _FLOAT32_TINY:
+            raise SceneError(f"camera: the projection matrix is singular in float32 (a scale factor of {entry:.3g}, "
+                             f"below {_FLOAT32_TINY:.3g}, would be 0 on the GPU); {hint}")
     return _read_only(projection)
 
 

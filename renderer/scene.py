@@ -553,6 +553,10 @@ class Material:
                 _set(self, "texture", _image_file(self.texture, "texture"))
         _set(self, "texture_filter", _choice(self.texture_filter, TEXTURE_FILTERS, "texture_filter"))
         _set(self, "texture_wrap", _choice(self.texture_wrap, TEXTURE_WRAPS, "texture_wrap"))
+        if self.texture is None:
+            for name, default in (("texture_filter", "mipmap"), ("texture_wrap", "repeat")):
+                if getattr(self, name) != default:
+                    raise _err(name, f"only with a texture (the material has none), got {_show(getattr(self, name))}")
 
     def to_dict(self) -> dict[str, Any]:
         d = {"ambient": list(self.ambient), "diffuse": list(self.diffuse),
@@ -887,6 +891,9 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
                 table = {**table, "texture": _resolve(table["texture"], (), base)}
             with _within(path):
                 materials[name] = Material(**table)
+            for key in ("texture_filter", "texture_wrap"):   # given, even as the default, without a texture
+                if key in table and "texture" not in table:
+                    raise _err(f"{path}.{key}", f"only with a texture (the material has none), got {_show(table[key])}")
         kwargs["materials"] = materials
     if "objects" in top:
         objects = []

@@ -95,8 +95,8 @@ def test_mp4_without_the_video_extra_names_it(tmp_path, capsys, monkeypatch):
 
 @pytest.mark.parametrize("argv, message", [
     (["--turntable", "4", "-o", "{tmp}/spin.avi"], "--output: an animation is .gif, .png, .webp, .mp4"),
-    (["--turntable", "4", "--fps", "0", "-o", "{tmp}/spin.gif"], "--fps: must be a number in (0, 1000]"),
-    (["--turntable", "4", "--fps", "nan", "-o", "{tmp}/spin.gif"], "--fps: must be a number in (0, 1000]"),
+    (["--turntable", "4", "--fps", "0", "-o", "{tmp}/spin.gif"], "--fps: must be a number in [1/60, 1000]"),
+    (["--turntable", "4", "--fps", "nan", "-o", "{tmp}/spin.gif"], "--fps: must be a number in [1/60, 1000]"),
     (["--fps", "12", "-o", "{tmp}/spin.png"], "--fps: only with --turntable"),
     (["--turntable", "4", "--depth", "{tmp}/d.npy", "-o", "{tmp}/spin.gif"], "--depth: not with --turntable"),
     (["--turntable", "4", "--normal", "{tmp}/n.png", "-o", "{tmp}/spin.gif"],
