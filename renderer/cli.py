@@ -379,6 +379,11 @@ def _as_given(args, message: str) -> str:
     from .framing import is_mesh_file
 
     if is_mesh_file(getattr(args, "scene", None)):
+        framing = "camera: the scene sets none, and its objects"  # the framing of the file's mesh
+        if message.startswith(framing):
+            rest = message[len(framing):]
+            return "scene: the mesh" + (rest.replace("' box", "'s box", 1) if rest.startswith("'") else
+                                        rest.replace(" are ", " is ", 1))
         for field in ("objects[0].mesh: ", "objects[0]: ", "camera: "):
             if message.startswith(field):
                 return "scene: " + message[len(field):]

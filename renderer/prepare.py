@@ -467,7 +467,17 @@ def framed_camera(scene, plan: tuple[ObjectPlan, ...], width: int, height: int, 
                          f"coordinate of {largest:.3g} beyond +-{_FLOAT32_MAX / 1e3:.3g}); give a camera, or "
                          f"check scale and translate")
     bounds = np.stack([corners.min(axis=0), corners.max(axis=0)])
+    size = float(np.linalg.norm(bounds[1] - bounds[0]))
+    if size < _FRAMED_SIZE_MIN:                   # the near plane is about the box's size
+        what = "a single point" if size == 0.0 else f"{size:.3g} across"
+        raise SceneError(f"camera: the scene sets none, and its objects' box is {what}: too small to frame "
+                         f"(at least {_FRAMED_SIZE_MIN:g}); give a camera, or check scale")
     return framing.framing_camera(bounds, width, height)
+
+
+# The smallest box framed_camera frames: its near plane, about a third of the box's size, must be
+# at least SIZE_MIN (1e-15, the float32 depth's limit), with a margin.
+_FRAMED_SIZE_MIN = 1e-12
 
 
 def complete_scene(scene, width: int, height: int, cache: MeshCache | None = None, *, shading: str | None = None):

@@ -81,3 +81,17 @@ def test_other_warnings_are_one_line_after_success_and_dropped_on_an_error(monke
         "renderer render: warning: RuntimeWarning: a library's warning over two lines"]
     assert main(["render", "-o", str(tmp_path / "no" / "dir.png"), "--width", "8", "--height", "8"]) == 2
     one_error_line(capsys)                        # the error line alone
+
+
+@pytest.mark.parametrize("size, expect", [
+    (1e-20, "scene: the mesh's box is 1.73e-20 across: too small to frame"),
+    (0.0, "scene: the mesh's box is a single point: too small to frame"),
+    (1e37, "scene: the mesh is too large to frame"),
+])
+def test_a_mesh_file_that_cannot_be_framed_names_the_scene_not_the_camera(tmp_path, capsys, size, expect,
+                                                                        default_backend):
+    path = tmp_path / "odd.obj"
+    path.write_text(f"v 0 0 0\nv {size} 0 0\nv 0 {size} 0\nv 0 0 {size}\nf 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n")
+    assert main(["render", str(path), "-o", str(tmp_path / "out.png"), "--width", "16", "--height", "12"]) == 2
+    assert one_error_line(capsys).startswith(expect)
+    assert not (tmp_path / "out.png").exists()
