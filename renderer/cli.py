@@ -86,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
     render.add_argument("--depth", metavar="D.npy", help="also write window depth (H, W) float32")
     render.add_argument("--linear-depth", metavar="L.npy",
-                        help="also write the eye-space distance along the view axis (H, W) float32, inf on background")
+                        help="also write the distance along the view axis (eye-space -z), (H, W) float32, inf on background")
     render.add_argument("--normal", metavar="N.png|N.npy",
                         help="also write world-space normals: .png as n * 0.5 + 0.5 (8 bits), .npy (H, W, 3) float32")
     render.add_argument("--object-id", metavar="ID.png|ID.npy",
@@ -396,6 +396,11 @@ def _as_given(args, message: str) -> str:
     from .framing import is_mesh_file
 
     if is_mesh_file(getattr(args, "scene", None)):
+        framing = "camera: the scene sets none, and its objects"  # the framing of the file's mesh
+        if message.startswith(framing):
+            rest = message[len(framing):]
+            return "scene: the mesh" + (rest.replace("' box", "'s box", 1) if rest.startswith("'") else
+                                        rest.replace(" are ", " is ", 1))
         for field in ("objects[0].mesh: ", "objects[0]: ", "camera: "):
             if message.startswith(field):
                 return "scene: " + message[len(field):]
@@ -429,24 +434,29 @@ def _terminate_cleanly():
 
 @contextlib.contextmanager
 def _warnings_as_lines(prefix: str):
-    """RendererWarnings printed as one line each on standard error, every time (the command's
-    process is its own); other warnings as Python shows them."""
+    """Warnings as one line each on standard error: RendererWarnings at once, every time (the
+    command's process is its own), others (Pillow's, NumPy's ...) once each after the command
+    succeeds; when it fails, its error line is the message and they are dropped."""
     import warnings
 
     from .errors import RendererWarning
 
-    shown = warnings.showwarning
+    others: list[str] = []
 
     def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, RendererWarning):
             print(prefix + one_line(str(message), MESSAGE_LIMIT - len(prefix)), file=sys.stderr)
         else:
-            shown(message, category, filename, lineno, file, line)
+            text = one_line(f"{category.__name__}: {message}", MESSAGE_LIMIT - len(prefix))
+            if text not in others:
+                others.append(text)
 
     with warnings.catch_warnings():
         warnings.simplefilter("always", RendererWarning)
         warnings.showwarning = show
         yield
+    for text in others:                  # reached only when the command did not raise
+        print(prefix + text, file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
