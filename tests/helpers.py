@@ -164,3 +164,67 @@ def assert_matches_reference(gpu, prepared):
     report = compare(gpu.color, ref.color, exclude=ref.edge_mask, background=background)
     assert report.passed, str(report)
     return ref
+
+
+# --- files for dataset batches --------------------------------------------------------------------
+TETRA_OBJ = """mtllib tetra.mtl
+v 0 0 0
+v 1 0 0
+v 0 1 0
+v 0 0 1
+vt 0 0
+vt 1 0
+vt 0 1
+usemtl painted
+f 1/1 3/3 2/2
+f 1/1 2/2 4/3
+f 1/1 4/3 3/2
+f 2/1 3/2 4/3
+"""
+TETRA_MTL = "newmtl painted\nKa 0.4 0.3 0.2\nKd 0.9 0.6 0.3\nmap_Kd stripes.png\n"
+
+
+def copied_scenes(directory) -> list:
+    """teapot.toml and teapots.toml, the shipped scenes, copied into `directory` (their stems
+    name a batch's folders)."""
+    import shutil
+    from pathlib import Path
+
+    from renderer.resources import default_scene_path
+
+    shipped = default_scene_path().parent
+    return [Path(shutil.copy(shipped / name, Path(directory) / name)) for name in ("teapot.toml", "teapots.toml")]
+
+
+def tree(directory) -> dict:
+    """{path relative to directory: bytes} of every regular file below it."""
+    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def run_command(argv, capsys) -> tuple:
+    """(exit code, standard output, standard error) of renderer.cli.main(argv), argparse's exits too."""
+    from renderer.cli import main
+
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exit:
+        code = exit.code
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def write_tetra(directory):
+    """tetra.obj: a tetrahedron whose .mtl material carries a striped texture (in the file's
+    folder), so that its scene holds a Mesh, a FileMaterial and a Texture."""
+    from pathlib import Path
+
+    from PIL import Image
+
+    directory = Path(directory)
+    (directory / "tetra.obj").write_text(TETRA_OBJ)
+    (directory / "tetra.mtl").write_text(TETRA_MTL)
+    stripes = np.zeros((8, 8, 3), np.uint8)
+    stripes[::2] = (250, 40, 40)
+    stripes[1::2] = (40, 200, 250)
+    Image.fromarray(stripes).save(directory / "stripes.png")
+    return directory / "tetra.obj"
