@@ -114,6 +114,12 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--flip", type=float, default=None,
                          help="max FLIP mean error (needs flip-evaluator: pip install 'renderer[flip]')")
     compare.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
+    compare.add_argument("--min-ssim", type=float, default=None,
+                         help="min SSIM of R, G, B (scikit-image's definition), -1 to 1 (default: not checked)")
+    compare.add_argument("--html", metavar="OUT.html",
+                         help="write the report page, its images beside it (OUT-expected.png, OUT-actual.png, OUT-diff.png)")
+    compare.add_argument("--json", action="store_true",
+                         help="print the metrics as one JSON object (max_abs, coverage, psnr, ssim, flip) instead of the table")
 
     check = commands.add_parser("check", help="render on the GPU and with the NumPy reference, compare")
     check.add_argument("scene", nargs="?", help="scene .toml, a shipped scene's name or a mesh file (default: teapot)")
@@ -349,16 +355,16 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import DEFAULT_MAX_ABS, run_compare_command
+    from .report import run_compare_command
 
-    max_abs = DEFAULT_MAX_ABS if args.max_abs is None else args.max_abs
-    return run_compare_command(args.actual, args.expected, max_abs, args.flip, args.diff)
+    return run_compare_command(args.actual, args.expected, args.max_abs, args.flip, args.diff,
+                               min_ssim=args.min_ssim, html_path=args.html, json_output=args.json)
 
 
 def _cmd_check(args) -> int:
     from . import limits
     from .backends import open_backend
-    from .compare import compare, diff_image
+    from .compare import compare_with_reference, diff_image
     from .frame import encode_image, image_format
 
     try:
@@ -375,7 +381,7 @@ def _cmd_check(args) -> int:
             gpu = renderer.render_prepared(prepared)
         with open_backend("reference", args.width, args.height) as numpy_reference:
             expected = numpy_reference.render_prepared(prepared)
-        report = compare(gpu, expected, exclude=expected.edge_mask, background=None)
+        report = compare_with_reference(gpu, expected, prepared)      # the tolerances of its draws' features
         if diff_output is not None:
             image = diff_image(gpu.color, expected.color, report)
             diff_output.commit(lambda handle: encode_image(image, handle, diff_type))

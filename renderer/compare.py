@@ -1,16 +1,13 @@
-"""Image comparison: coverage, per-channel error, PSNR and FLIP between two renders.
+"""Image comparison: coverage, per-channel error, PSNR, SSIM and FLIP between two renders.
 
 Owns `compare` (a Report with tolerances and pass/fail), `diff_image` (a heat map of
-the error with coverage differences marked) and the body of `renderer compare`.
+the error with coverage differences marked), SSIM, and the tolerances of a GPU frame
+against the NumPy reference (`reference_tolerances`, `compare_with_reference`).
 Only NumPy is imported at module level; Pillow and flip-evaluator load on first use.
 """
 from __future__ import annotations
 
-import contextlib
-import io
 import math
-import os
-import sys
 from dataclasses import dataclass, field
 from numbers import Real
 
@@ -25,6 +22,28 @@ CHANNELS = ("R", "G", "B", "A")
 # covers 1; one more for rounding ties), and coverage differences on 0.1 % of the pixels.
 DEFAULT_MAX_ABS = 2
 DEFAULT_MAX_COVERAGE_FRACTION = 0.001
+# Pixels allowed over max_abs, as a fraction of the compared pixels: none unless a tolerance says so.
+DEFAULT_MAX_OUTLIER_FRACTION = 0.0
+
+# The GPU against the NumPy reference, per texture filter of a frame's draws: (max_abs, fraction
+# of the compared pixels allowed over it), as docs/lighting.md and tests/test_textures.py hold
+# llvmpipe to them. mipmap: 3/255 at the 99.9th percentile (llvmpipe's level selection is
+# matched, its rounding inside the blend of two levels is not). nearest: a texture coordinate
+# within float32 rounding of a texel boundary may take the neighbouring texel, on at most 0.2 %
+# of the pixels. linear: within the untextured tolerance everywhere.
+TEXTURE_TOLERANCES = {"mipmap": (3, 0.001), "nearest": (DEFAULT_MAX_ABS, 0.002),
+                      "linear": (DEFAULT_MAX_ABS, 0.0)}
+
+# What the coverage figure counts, in one sentence (the table, the report page, docs/ci.md).
+COVERAGE_SENTENCE = ("coverage: the fraction of pixels that show the background colour in one image "
+                     "but not in the other (a silhouette moved, a hole, a missing or extra object); "
+                     "those within one pixel of the expected image's silhouette may differ up to the "
+                     "limit, any other fails.")
+
+# SSIM as scikit-image's structural_similarity computes it by default (Wang et al. 2004 with a
+# 7 x 7 uniform window, sample covariance, K1 = 0.01, K2 = 0.03, data range 255).
+SSIM_WINDOW = 7
+SSIM_K1, SSIM_K2 = 0.01, 0.03
 
 # diff_image colours (RGB); chosen to stand apart from the black-red-yellow heat ramp.
 EDGE_COVERAGE_COLOR = (255, 0, 255)      # magenta: coverage differs on a silhouette
@@ -62,20 +81,50 @@ class Report:
     failures: list[str]
     coverage_diff: np.ndarray = field(repr=False)   # (H, W) bool
     on_edge: np.ndarray = field(repr=False)         # (H, W) bool: expected's edge band or excluded
+    n_over_max_abs: int = 0                      # compared pixels with a channel over its max_abs
+    max_outlier_fraction: float = DEFAULT_MAX_OUTLIER_FRACTION   # of n_compared, allowed over max_abs
+    ssim: float | None = None                    # mean SSIM of R, G, B; None below a 7 x 7 image
+    ssim_channels: tuple[float, float, float, float] | None = None   # SSIM of R, G, B, A
+    min_ssim: float | None = None                # SSIM tolerance, None = not checked
 
     @property
     def coverage_diff_fraction(self) -> float:
         return self.n_coverage_diff / self.n_pixels if self.n_pixels else 0.0
+
+    def metrics(self) -> dict:
+        """The figures as JSON values: max_abs (largest channel error, levels of 255), coverage
+        (coverage_diff_fraction), psnr (dB; None for identical images, whose PSNR is infinite),
+        ssim (None below 7 x 7 pixels) and, where flip-evaluator is installed, flip (mean)."""
+        metrics = {"max_abs": max(self.max_abs_error), "coverage": self.coverage_diff_fraction,
+                   "psnr": None if math.isinf(self.psnr) else self.psnr, "ssim": self.ssim}
+        if self.flip_mean is not None:
+            metrics["flip"] = self.flip_mean
+        return metrics
+
+    def checks(self) -> dict:
+        """Per tolerance whether it held: max_abs, coverage, ssim and flip (None: not checked)."""
+        return {
+            "max_abs": self.n_over_max_abs <= self.max_outlier_fraction * self.n_compared,
+            "coverage": (self.n_coverage_diff_off_edge == 0
+                         and self.n_coverage_diff <= self.max_coverage_fraction * self.n_pixels),
+            "ssim": None if self.min_ssim is None else self.ssim is not None and self.ssim >= self.min_ssim,
+            "flip": None if self.flip is None else self.flip_mean is not None and self.flip_mean <= self.flip,
+        }
+
+    def tolerances(self) -> dict:
+        """The limits it was judged against, as JSON values (None: not checked)."""
+        return {"max_abs": list(self.max_abs), "max_outlier_fraction": self.max_outlier_fraction,
+                "max_coverage_fraction": self.max_coverage_fraction, "min_ssim": self.min_ssim,
+                "flip": self.flip}
 
     def __bool__(self) -> bool:
         return self.passed
 
     def __str__(self) -> str:
         h, w = self.shape
-        over_abs = any(e > lim for e, lim in zip(self.max_abs_error, self.max_abs))
-        cov_fail = (self.n_coverage_diff_off_edge > 0
-                    or self.n_coverage_diff > self.max_coverage_fraction * self.n_pixels)
-        flip_fail = self.flip is not None and (self.flip_mean is None or self.flip_mean > self.flip)
+        checks = self.checks()
+        over_abs, cov_fail = not checks["max_abs"], not checks["coverage"]
+        ssim_fail, flip_fail = checks["ssim"] is False, checks["flip"] is False
 
         def row(name, value, limit="", failed=None):
             mark = "" if failed is None else ("FAIL" if failed else "ok")
@@ -92,14 +141,21 @@ class Report:
             f"{self.n_compared} of {self.n_pixels} pixels compared",
             row("", "".join(f"{c:>9}" for c in CHANNELS), "limit"),
             row("max abs error", "".join(f"{v:>9d}" for v in self.max_abs_error),
-                f"<= {limit}", over_abs),
+                f"<= {limit}", over_abs if not self.max_outlier_fraction else None),
             row("mean abs error", "".join(f"{v:>9.3f}" for v in self.mean_abs_error)),
             row("99.9th pct abs error", "".join(f"{v:>9.3f}" for v in self.p999_abs_error)),
+            *([row("  pixels over max abs", f"{self.n_over_max_abs} ({100.0 * self.n_over_max_abs / max(self.n_compared, 1):.3f} %)",
+                   f"<= {100.0 * self.max_outlier_fraction:.3f} %", over_abs)] if self.max_outlier_fraction else []),
             row("coverage diffs", f"{self.n_coverage_diff} ({100.0 * self.coverage_diff_fraction:.3f} %)",
                 f"<= {100.0 * self.max_coverage_fraction:.3f} %", cov_fail),
             row("  on / off edges", f"{self.n_coverage_diff_on_edge} / {self.n_coverage_diff_off_edge}",
                 "off edges = 0"),
             row("PSNR", f"{psnr} dB"),
+            row("SSIM", "unavailable (under 7 x 7 pixels)" if self.ssim_channels is None else
+                "".join(f"{v:>9.4f}" for v in self.ssim_channels)),
+            *([row("  mean of R, G, B", f"{self.ssim:.4f}",
+                   "not checked" if self.min_ssim is None else f">= {self.min_ssim:g}",
+                   ssim_fail if self.min_ssim is not None else None)] if self.ssim is not None else []),
             row("FLIP mean", flip_value, "not checked" if self.flip is None else f"<= {self.flip:g}",
                 flip_fail if self.flip is not None else None),
             f"result: {'PASS' if self.passed else 'FAIL'}",
@@ -147,7 +203,16 @@ def border_background(image: np.ndarray) -> tuple[int, int, int, int]:
     return ((best >> 24) & 255, (best >> 16) & 255, (best >> 8) & 255, best & 255)
 
 
-def _check_tolerances(max_abs, max_coverage_fraction, flip) -> tuple[tuple[float, ...], float, float | None]:
+def _fraction(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise TypeError(f"{name}: expected a number, got {value!r}")
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name}: must be in [0, 1], got {value!r}")
+    return float(value)
+
+
+def _check_tolerances(max_abs, max_coverage_fraction, max_outlier_fraction, flip, min_ssim):
+    """(limits per channel, coverage fraction, outlier fraction, flip or None, min_ssim or None)."""
     if isinstance(max_abs, Real) and not isinstance(max_abs, bool):
         limits = (float(max_abs),) * 4
     else:
@@ -159,17 +224,86 @@ def _check_tolerances(max_abs, max_coverage_fraction, flip) -> tuple[tuple[float
             raise ValueError(f"max_abs: expected a number or 4 numbers (RGBA), got {max_abs!r}")
     if any(not (v >= 0.0) for v in limits):
         raise ValueError(f"max_abs: must be >= 0, got {max_abs!r}")
-    if isinstance(max_coverage_fraction, bool) or not isinstance(max_coverage_fraction, Real):
-        raise TypeError(f"max_coverage_fraction: expected a number, got {max_coverage_fraction!r}")
-    if not 0.0 <= max_coverage_fraction <= 1.0:
-        raise ValueError(f"max_coverage_fraction: must be in [0, 1], got {max_coverage_fraction!r}")
+    max_coverage_fraction = _fraction(max_coverage_fraction, "max_coverage_fraction")
+    max_outlier_fraction = _fraction(max_outlier_fraction, "max_outlier_fraction")
     if flip is not None:
         if isinstance(flip, bool) or not isinstance(flip, Real):
             raise TypeError(f"flip: expected a number or None, got {flip!r}")
         if not flip >= 0.0:
             raise ValueError(f"flip: must be >= 0, got {flip!r}")
         flip = float(flip)
-    return limits, float(max_coverage_fraction), flip
+    if min_ssim is not None:
+        if isinstance(min_ssim, bool) or not isinstance(min_ssim, Real):
+            raise TypeError(f"min_ssim: expected a number or None, got {min_ssim!r}")
+        if not -1.0 <= min_ssim <= 1.0:
+            raise ValueError(f"min_ssim: must be in [-1, 1] (SSIM's range), got {min_ssim!r}")
+        min_ssim = float(min_ssim)
+    return limits, max_coverage_fraction, max_outlier_fraction, flip, min_ssim
+
+
+def _window_sums(values: np.ndarray, k: int) -> np.ndarray:
+    """Sums over every k x k window lying inside an (H, W, C) integer array: (H-k+1, W-k+1, C)."""
+    h, w = values.shape[:2]
+    rows = values[: h - k + 1].copy()
+    for i in range(1, k):
+        rows += values[i: h - k + 1 + i]
+    sums = rows[:, : w - k + 1].copy()
+    for j in range(1, k):
+        sums += rows[:, j: w - k + 1 + j]
+    return sums
+
+
+def ssim(actual, expected) -> tuple[float, ...] | None:
+    """SSIM of each channel of two (H, W, C) uint8 images, or None when H or W is below 7.
+
+    scikit-image's `structural_similarity(a, b, channel_axis=-1, data_range=255)` with its
+    defaults, channel by channel: a 7 x 7 uniform window, sample (co)variances (n / (n - 1)),
+    C1 = (0.01 * 255)^2, C2 = (0.03 * 255)^2, the mean over the windows that lie inside the
+    image. The window sums are exact integers (int64), so only the final formula rounds.
+    """
+    h, w = expected.shape[:2]
+    k = SSIM_WINDOW
+    if h < k or w < k:
+        return None
+    x = actual.astype(np.int64)
+    y = expected.astype(np.int64)
+    n = k * k
+    sums = [_window_sums(q, k) for q in (x, y, x * x, y * y, x * y)]
+    ux, uy, uxx, uyy, uxy = (total / n for total in sums)
+    norm = n / (n - 1)
+    vx, vy, vxy = norm * (uxx - ux * ux), norm * (uyy - uy * uy), norm * (uxy - ux * uy)
+    c1, c2 = (SSIM_K1 * 255.0) ** 2, (SSIM_K2 * 255.0) ** 2
+    s = (2 * ux * uy + c1) * (2 * vxy + c2) / ((ux * ux + uy * uy + c1) * (vx + vy + c2))
+    return tuple(float(v) for v in s.mean(axis=(0, 1), dtype=np.float64))
+
+
+def reference_tolerances(prepared) -> dict:
+    """compare()'s tolerances for a GPU frame against the NumPy reference of `prepared`.
+
+    `prepared` is a PreparedFrame (read for its draws' materials only). Untextured draws:
+    max_abs = DEFAULT_MAX_ABS on every compared pixel; a textured draw brings its filter's row
+    of TEXTURE_TOLERANCES. The frame takes the loosest rule of its draws. Returns keyword
+    arguments of `compare`: max_abs and max_outlier_fraction.
+    """
+    max_abs, outliers = DEFAULT_MAX_ABS, DEFAULT_MAX_OUTLIER_FRACTION
+    for draw in prepared.draws:
+        if draw.material.texture is not None:
+            limit, fraction = TEXTURE_TOLERANCES[draw.material.texture_filter]
+            max_abs, outliers = max(max_abs, limit), max(outliers, fraction)
+    return {"max_abs": max_abs, "max_outlier_fraction": outliers}
+
+
+def compare_with_reference(gpu, reference_frame, prepared, **tolerances) -> Report:
+    """A GPU Frame against the reference's Frame of the same `prepared`, as `renderer check` and
+    the `image_reference` fixture judge it: the reference's exclusion mask (`edge_mask`), the
+    prepared background colour, `reference_tolerances(prepared)`; `tolerances` (compare's
+    keywords) override those, None meaning the rule's value."""
+    from .shading import to_unorm8
+
+    options = reference_tolerances(prepared)
+    options.update({key: value for key, value in tolerances.items() if value is not None})
+    background = tuple(int(v) for v in to_unorm8(prepared.background))
+    return compare(gpu, reference_frame, exclude=reference_frame.edge_mask, background=background, **options)
 
 
 def flip_mean_error(actual: np.ndarray, expected: np.ndarray) -> tuple[float | None, str]:
@@ -187,7 +321,8 @@ def flip_mean_error(actual: np.ndarray, expected: np.ndarray) -> tuple[float | N
     return float(mean), ""
 
 
-def compare(actual, expected, *, max_abs=DEFAULT_MAX_ABS, max_coverage_fraction=DEFAULT_MAX_COVERAGE_FRACTION, flip=None,
+def compare(actual, expected, *, max_abs=DEFAULT_MAX_ABS, max_coverage_fraction=DEFAULT_MAX_COVERAGE_FRACTION,
+            max_outlier_fraction=DEFAULT_MAX_OUTLIER_FRACTION, min_ssim=None, flip=None,
             exclude=None, background=None) -> Report:
     """Compare two (H, W, 4) uint8 images (or Frames) and judge them against tolerances.
 
@@ -201,10 +336,12 @@ def compare(actual, expected, *, max_abs=DEFAULT_MAX_ABS, max_coverage_fraction=
     not count, so such differences are off edges and fail.
 
     Passes when
-      - every channel's max abs error (8-bit levels) on pixels covered on both sides
-        and outside `exclude` is <= `max_abs` (a number, or 4 numbers for R, G, B, A);
+      - on pixels covered on both sides and outside `exclude`, every channel's abs error
+        (8-bit levels) is <= `max_abs` (a number, or 4 numbers for R, G, B, A), except on
+        at most `max_outlier_fraction` of those pixels (default 0: none);
       - no coverage difference lies off an edge, and the coverage differences are at
         most `max_coverage_fraction` of all pixels;
+      - the mean SSIM of R, G, B (`ssim`, over the whole image) is >= `min_ssim`, when given;
       - the FLIP mean error is <= `flip`, when `flip` is given (FLIP is computed on RGB
         whenever flip-evaluator is installed; a missing package fails only a FLIP limit).
     `exclude`: optional (H, W) bool mask, e.g. the reference renderer's silhouette pixels.
@@ -213,7 +350,8 @@ def compare(actual, expected, *, max_abs=DEFAULT_MAX_ABS, max_coverage_fraction=
     expected = as_rgba(expected, "expected")
     if actual.shape != expected.shape:
         raise ValueError(f"actual: shape {actual.shape} differs from expected {expected.shape}")
-    limits, max_coverage_fraction, flip = _check_tolerances(max_abs, max_coverage_fraction, flip)
+    limits, max_coverage_fraction, max_outlier_fraction, flip, min_ssim = _check_tolerances(
+        max_abs, max_coverage_fraction, max_outlier_fraction, flip, min_ssim)
     h, w = expected.shape[:2]
     exclude = _exclude_mask(exclude, h, w)
     bg = border_background(expected) if background is None else _background(background)
@@ -230,20 +368,27 @@ def compare(actual, expected, *, max_abs=DEFAULT_MAX_ABS, max_coverage_fraction=
 
     compared = covered_a & covered_e & ~exclude
     error = np.abs(actual.astype(np.int16) - expected.astype(np.int16))
-    max_err, mean_err, p999 = _error_statistics(error[compared])
+    compared_error = error[compared]
+    n_over = int(np.any(compared_error > np.asarray(limits), axis=1).sum())
+    max_err, mean_err, p999 = _error_statistics(compared_error)
     psnr, flip_mean, flip_note = _image_metrics(actual, expected, error)
-    failures = _failures(max_err, limits, n_diff, n_on_edge, max_coverage_fraction, h * w,
-                         flip, flip_mean, flip_note)
-    return Report(
+    identical = math.isinf(psnr) and min(h, w) >= SSIM_WINDOW     # SSIM 1 by its formula, not computed
+    channels = (1.0,) * 4 if identical else ssim(actual, expected)
+    mean_ssim = None if channels is None else sum(channels[:3]) / 3.0
+    report = Report(
         shape=(h, w), background=bg, n_pixels=h * w, n_compared=int(compared.sum()),
         n_coverage_diff=n_diff, n_coverage_diff_on_edge=n_on_edge,
         n_coverage_diff_off_edge=n_diff - n_on_edge,
         max_abs_error=max_err, mean_abs_error=mean_err, p999_abs_error=p999,
         psnr=psnr, flip_mean=flip_mean, flip_note=flip_note,
         max_abs=limits, max_coverage_fraction=max_coverage_fraction, flip=flip,
-        passed=not failures, failures=failures,
-        coverage_diff=coverage_diff, on_edge=on_edge,
+        passed=False, failures=[], coverage_diff=coverage_diff, on_edge=on_edge,
+        n_over_max_abs=n_over, max_outlier_fraction=max_outlier_fraction,
+        ssim=mean_ssim, ssim_channels=channels, min_ssim=min_ssim,
     )
+    report.failures = _failures(report, border_background(actual))
+    report.passed = not report.failures
+    return report
 
 
 def _exclude_mask(exclude, h: int, w: int) -> np.ndarray:
@@ -282,23 +427,42 @@ def _image_metrics(actual: np.ndarray, expected: np.ndarray, error: np.ndarray):
     return (psnr, *flip_mean_error(actual, expected))
 
 
-def _failures(max_err, limits, n_diff: int, n_on_edge: int, max_coverage_fraction: float, n_pixels: int,
-              flip, flip_mean, flip_note) -> list[str]:
+def _failures(report: Report, actual_border: tuple[int, int, int, int]) -> list[str]:
     """One line per tolerance the comparison exceeds."""
+    r = report
     failures = []
-    over = [f"{c} {e} > {lim:g}" for c, e, lim in zip(CHANNELS, max_err, limits) if e > lim]
-    if over:
-        failures.append("max abs error over tolerance: " + ", ".join(over))
-    if n_diff - n_on_edge:
-        failures.append(f"{n_diff - n_on_edge} coverage differences off edges")
-    if n_diff > max_coverage_fraction * n_pixels:
-        failures.append(f"coverage differences {n_diff} / {n_pixels} pixels "
-                        f"({100.0 * n_diff / n_pixels:.3f} %) > {100.0 * max_coverage_fraction:.3f} %")
-    if flip is not None:
-        if flip_mean is None:
-            failures.append(f"FLIP limit {flip:g} given but FLIP is {flip_note}")
-        elif flip_mean > flip:
-            failures.append(f"FLIP mean {flip_mean:.5f} > {flip:g}")
+    over = [f"{c} {e} > {lim:g}" for c, e, lim in zip(CHANNELS, r.max_abs_error, r.max_abs) if e > lim]
+    if r.n_over_max_abs > r.max_outlier_fraction * r.n_compared:
+        if r.max_outlier_fraction:
+            failures.append(f"{r.n_over_max_abs} of {r.n_compared} compared pixels "
+                            f"({100.0 * r.n_over_max_abs / r.n_compared:.3f} %) over max abs error, more than "
+                            f"the {100.0 * r.max_outlier_fraction:.3f} % allowed: " + ", ".join(over))
+        else:
+            failures.append("max abs error over tolerance: " + ", ".join(over))
+    n_diff = r.n_coverage_diff
+    coverage = []
+    if r.n_coverage_diff_off_edge:
+        coverage.append(f"{r.n_coverage_diff_off_edge} coverage differences off edges "
+                        f"(pixels that show the background RGBA {r.background} in one image only)")
+    if n_diff > r.max_coverage_fraction * r.n_pixels:
+        coverage.append(f"coverage differences {n_diff} / {r.n_pixels} pixels "
+                        f"({100.0 * n_diff / r.n_pixels:.3f} %) > {100.0 * r.max_coverage_fraction:.3f} %")
+    if coverage and actual_border != r.background:
+        # The case that reads worst without it: a changed background makes every background
+        # pixel "covered" in one image only, whatever max_abs allows.
+        coverage.append(f"the background differs: the actual image's border is mostly RGBA {actual_border}, "
+                        f"the expected's RGBA {r.background}")
+    failures += coverage
+    if r.min_ssim is not None:
+        if r.ssim is None:
+            failures.append(f"SSIM limit {r.min_ssim:g} given but SSIM needs at least 7 x 7 pixels")
+        elif r.ssim < r.min_ssim:
+            failures.append(f"SSIM {r.ssim:.4f} < {r.min_ssim:g}")
+    if r.flip is not None:
+        if r.flip_mean is None:
+            failures.append(f"FLIP limit {r.flip:g} given but FLIP is {r.flip_note}")
+        elif r.flip_mean > r.flip:
+            failures.append(f"FLIP mean {r.flip_mean:.5f} > {r.flip:g}")
     return failures
 
 
@@ -341,24 +505,6 @@ def diff_image(actual, expected, report_or_none: Report | None = None,
     return out
 
 
-def _load(path, role: str) -> np.ndarray:
-    from PIL import Image, UnidentifiedImageError
-
-    from renderer.errors import RendererError
-    from renderer.inputs import read_regular, show_path
-
-    field = f"{role} image {show_path(path)}"
-    data = read_regular(path, field, error=RendererError, named=True)   # no FIFO can block the read
-    try:
-        with Image.open(io.BytesIO(data)) as img:
-            return np.asarray(img.convert("RGBA")).copy()
-    except UnidentifiedImageError:
-        raise RendererError(f"{field}: cannot read as PNG (not an image format Pillow knows)") from None
-    except (OSError, ValueError, Image.DecompressionBombError) as exc:
-        reason = " ".join(str(exc).split())[:80]
-        raise RendererError(f"{field}: cannot read as PNG ({reason})") from None
-
-
 def flip_available() -> bool:
     """Whether flip-evaluator can be imported (the `renderer[flip]` extra)."""
     try:
@@ -366,43 +512,3 @@ def flip_available() -> bool:
     except ImportError:
         return False
     return True
-
-
-def run_compare_command(a_path, b_path, max_abs=DEFAULT_MAX_ABS, flip=None, diff_path=None) -> int:
-    """`renderer compare A.png B.png`: A is the image under test, B the expected one.
-
-    Prints the Report, writes the diff image to `diff_path` (atomically) when given,
-    and returns 0 on pass, 1 on fail (images of different sizes fail). Raises
-    RendererError (one line) for a missing or unreadable file, a bad tolerance, a FLIP
-    limit without flip-evaluator installed, or an unwritable diff path; all of these are
-    found before the report is printed.
-    """
-    from renderer.errors import RendererError
-    from renderer.frame import claim, encode_image, image_format
-
-    if isinstance(max_abs, bool) or not isinstance(max_abs, Real) or not max_abs >= 0:
-        raise RendererError(f"--max-abs: must be a number >= 0, got {max_abs!r}")
-    if flip is not None and (isinstance(flip, bool) or not isinstance(flip, Real) or not flip >= 0):
-        raise RendererError(f"--flip: must be a number >= 0, got {flip!r}")
-    if flip is not None and not flip_available():
-        raise RendererError("--flip: FLIP needs the flip-evaluator package: "
-                            "pip install 'renderer[flip]'")
-    diff_type = image_format(diff_path, "--diff") if diff_path is not None else None
-    with contextlib.ExitStack() as stack:
-        diff = claim(stack, diff_path, "--diff") if diff_path is not None else None
-        actual = _load(a_path, "A")
-        expected = _load(b_path, "B")
-        out = sys.stderr if diff is not None and diff.stdout else sys.stdout
-        if actual.shape != expected.shape:
-            print(f"image compare: size mismatch: A {os.fspath(a_path)} is "
-                  f"{actual.shape[1]}x{actual.shape[0]}, B {os.fspath(b_path)} is "
-                  f"{expected.shape[1]}x{expected.shape[0]}\nresult: FAIL\n  - sizes differ"
-                  + ("; no diff image written" if diff is not None else ""), file=out)
-            return 1
-        report = compare(actual, expected, max_abs=max_abs, flip=flip)
-        print(report, file=out)
-        if diff is not None:
-            image = diff_image(actual, expected, report)
-            diff.commit(lambda handle: encode_image(image, handle, diff_type))
-            print(f"diff image written to {os.fspath(diff_path)}", file=out)
-    return 0 if report.passed else 1

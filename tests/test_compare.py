@@ -1,7 +1,9 @@
 """Tests for renderer.compare: metrics against closed forms, coverage classification,
-diff image colours and the `renderer compare` command body."""
+diff image colours, SSIM against closed forms and scikit-image, the reference rule, and the
+`renderer compare` command body (its table, --json and --html)."""
 from __future__ import annotations
 
+import json
 import math
 import re
 import subprocess
@@ -12,7 +14,8 @@ import numpy as np
 import pytest
 
 from renderer import compare as cmp
-from renderer.compare import compare, diff_image, run_compare_command
+from renderer.compare import compare, diff_image
+from renderer.report import run_compare_command
 from renderer.errors import RendererError
 from renderer.frame import Frame, load_png, save_png
 
@@ -412,3 +415,250 @@ def test_compare_imports_only_numpy():
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
                          env={"PYTHONPATH": str(root), "PATH": ""}, check=True)
     assert out.stdout.strip() == ""
+
+
+# --- SSIM -------------------------------------------------------------------------
+
+C1, C2 = (0.01 * 255) ** 2, (0.03 * 255) ** 2
+
+
+def test_ssim_of_constant_images_is_the_closed_form():
+    # Constant windows: variances and covariance 0, so SSIM = (2ab + C1) / (a^2 + b^2 + C1).
+    a, b = canvas(9, 11, bg=(100, 50, 0, 255)), canvas(9, 11, bg=(110, 50, 255, 255))
+    values = cmp.ssim(a, b)
+    for mine, x, y in zip(values, (100, 50, 0, 255), (110, 50, 255, 255)):
+        assert mine == pytest.approx((2 * x * y + C1) / (x * x + y * y + C1), abs=1e-12)
+    report = compare(a, b, max_abs=255, max_coverage_fraction=1.0)
+    assert report.ssim_channels == values and report.ssim == pytest.approx(sum(values[:3]) / 3, abs=1e-15)
+
+
+def test_ssim_of_one_window_is_wang_bovik_by_hand():
+    # A 7 x 7 image is one window: means, sample variances and covariance by hand.
+    rng = np.random.default_rng(3)
+    x = rng.integers(0, 256, (7, 7)).astype(float)
+    y = np.clip(x + rng.integers(-40, 41, (7, 7)), 0, 255)
+    mx, my = x.mean(), y.mean()
+    vx, vy = x.var(ddof=1), y.var(ddof=1)
+    cxy = ((x - mx) * (y - my)).sum() / 48
+    expected = (2 * mx * my + C1) * (2 * cxy + C2) / ((mx ** 2 + my ** 2 + C1) * (vx + vy + C2))
+    a = np.repeat(x.astype(np.uint8)[..., None], 4, axis=2)
+    b = np.repeat(y.astype(np.uint8)[..., None], 4, axis=2)
+    assert cmp.ssim(a, b)[0] == pytest.approx(expected, abs=1e-12)
+
+
+def rendered_pair():
+    """A teapot-like picture and the same with a shift, noise and a changed block (RGB)."""
+    image = textured_scene(seed=5)
+    other = image.copy()
+    other[8:40, 8:56, :3] = np.clip(other[8:40, 8:56, :3].astype(int)
+                                    + np.random.default_rng(9).integers(-12, 13, (32, 48, 3)), 0, 255)
+    other[20:30, 30:50, 1] //= 2
+    return other, image
+
+
+@pytest.mark.parametrize("size", [(7, 7), (48, 64), (31, 9)])
+def test_ssim_equals_scikit_image(size):
+    skimage_metrics = pytest.importorskip("skimage.metrics")     # the test extra installs it
+    rng = np.random.default_rng(size[0])
+    a = rng.integers(0, 256, size + (4,), dtype=np.uint8)
+    b = np.clip(a.astype(int) + rng.integers(-30, 31, a.shape), 0, 255).astype(np.uint8)
+    b[..., 3] = 255 - b[..., 3] // 3
+    for x, y in ((a, b), rendered_pair()):
+        report = compare(x, y, max_abs=255, max_coverage_fraction=1.0)
+        theirs = skimage_metrics.structural_similarity(x[..., :3], y[..., :3], channel_axis=-1, data_range=255)
+        assert abs(report.ssim - theirs) <= 1e-4 and abs(report.ssim - theirs) <= 1e-12
+        for channel in range(4):
+            one = skimage_metrics.structural_similarity(x[..., channel], y[..., channel], data_range=255)
+            assert report.ssim_channels[channel] == pytest.approx(one, abs=1e-12)
+        every = skimage_metrics.structural_similarity(x, y, channel_axis=-1, data_range=255)
+        assert sum(report.ssim_channels) / 4 == pytest.approx(every, abs=1e-12)
+
+
+def test_min_ssim_tolerance_and_small_images():
+    actual, expected = rendered_pair()
+    report = compare(actual, expected, max_abs=255, min_ssim=0.5)
+    assert report.passed and 0.5 < report.ssim < 0.99 and "SSIM" in str(report)
+    failing = compare(actual, expected, max_abs=255, min_ssim=0.99)
+    assert not failing.passed and failing.checks()["ssim"] is False
+    assert any(reason.startswith("SSIM ") and "< 0.99" in reason for reason in failing.failures)
+    assert compare(expected, expected, min_ssim=1.0).ssim == 1.0
+    tiny = canvas(6, 40)
+    small = compare(tiny, tiny)
+    assert small.ssim is None and small.ssim_channels is None and small.passed
+    assert not compare(tiny, tiny, min_ssim=0.5).passed
+    with pytest.raises(ValueError, match="min_ssim"):
+        compare(tiny, tiny, min_ssim=1.5)
+
+
+# --- pixels over max_abs, the background, the JSON figures ---------------------------
+
+def test_outlier_fraction_counts_pixels_over_max_abs():
+    expected = square_scene(h=40, w=50, rect=(0, 40, 0, 50), color=(100, 100, 100, 255))   # 2000 covered
+    actual = expected.copy()
+    actual[5, 5, 0] = 200                      # one pixel over in two channels counts once
+    actual[5, 5, 2] = 0
+    actual[6, 6, 1] = 103
+    report = compare(actual, expected, background=(0, 0, 0, 0))
+    assert report.n_over_max_abs == 2 and not report.passed and report.checks()["max_abs"] is False
+    allowed = compare(actual, expected, background=(0, 0, 0, 0), max_outlier_fraction=0.001)   # 2 of 2000
+    assert allowed.passed and "pixels over max abs" in str(allowed)
+    too_few = compare(actual, expected, background=(0, 0, 0, 0), max_outlier_fraction=0.0009)
+    assert not too_few.passed and any("more than the 0.090 % allowed" in r for r in too_few.failures)
+
+
+def test_a_changed_background_is_named_as_such():
+    # A one-level change of the background is a coverage change of every background pixel.
+    expected = square_scene()
+    actual = expected.copy()
+    actual[np.all(actual == BG, axis=2)] = (11, 20, 30, 255)
+    report = compare(actual, expected)
+    assert not report.passed and report.max_abs_error == (0, 0, 0, 0)
+    assert report.failures[-1] == ("the background differs: the actual image's border is mostly RGBA "
+                                   "(11, 20, 30, 255), the expected's RGBA (10, 20, 30, 255)")
+    # A silhouette moved within the limit is no background change.
+    grown = square_scene(rect=(10, 20, 12, 31))
+    assert not any("background differs" in r for r in compare(grown, expected).failures)
+
+
+def test_metrics_are_json_values():
+    actual, expected = rendered_pair()
+    report = compare(actual, expected, max_abs=255)
+    metrics = report.metrics()
+    keys = {"max_abs", "coverage", "psnr", "ssim"} | ({"flip"} if cmp.flip_available() else set())
+    assert set(metrics) == keys
+    assert metrics["max_abs"] == max(report.max_abs_error) and metrics["ssim"] == report.ssim
+    assert metrics["psnr"] == report.psnr and metrics["coverage"] == report.coverage_diff_fraction
+    assert compare(expected, expected).metrics()["psnr"] is None          # infinite: no JSON number
+    json.dumps(report.tolerances(), allow_nan=False)
+
+
+# --- the reference rule -------------------------------------------------------------
+
+def textured_draw(filter):
+    from helpers import item, material
+    from renderer.geometry import Texture
+    from renderer.shading import EyeMaterial
+
+    base = material(emissive=(1.0, 1.0, 1.0))
+    textured = EyeMaterial(**{**base.__dict__, "texture": Texture(np.zeros((2, 2, 3), np.uint8)),
+                              "texture_filter": filter})
+    return item([(0, 0, 0), (8, 0, 0), (8, 8, 0)], [0, 1, 2], mat=textured)
+
+
+@pytest.mark.parametrize("filters, expected", [
+    ((), (2, 0.0)),
+    ((None,), (2, 0.0)),
+    (("linear",), (2, 0.0)),
+    (("nearest",), (2, 0.002)),
+    (("mipmap",), (3, 0.001)),
+    ((None, "nearest", "mipmap"), (3, 0.002)),        # the loosest rule of the frame's draws
+])
+def test_reference_tolerances_follow_the_draws(filters, expected):
+    from helpers import frame, item
+
+    draws = [item([(0, 0, 0), (8, 0, 0), (8, 8, 0)], [0, 1, 2]) if f is None else textured_draw(f) for f in filters]
+    assert cmp.reference_tolerances(frame(draws)) == {"max_abs": expected[0], "max_outlier_fraction": expected[1]}
+    assert cmp.TEXTURE_TOLERANCES["mipmap"] == (3, 0.001)      # docs/lighting.md: 3/255 at the 99.9th percentile
+
+
+def test_compare_with_reference_uses_the_prepared_background_and_mask():
+    from helpers import frame
+
+    prepared = frame([], size=(20, 10), background=(0.0, 0.0, 1.0, 1.0))
+    picture = canvas(10, 20, bg=(0, 0, 255, 255))
+    picture[:, :12] = (255, 0, 0, 255)              # covers most of the border: the border rule would fail
+    gpu = Frame(color=picture.copy())
+    gpu.color[5, 5, 1] = 50                         # a difference inside the mask only
+    mask = np.zeros((10, 20), bool)
+    mask[5, 5] = True
+    report = cmp.compare_with_reference(gpu, Frame(color=picture, edge_mask=mask), prepared)
+    assert report.background == (0, 0, 255, 255) and report.passed and report.n_compared == 10 * 12 - 1
+    assert not cmp.compare_with_reference(gpu, Frame(color=picture, edge_mask=~mask & mask), prepared).passed
+    assert cmp.compare_with_reference(gpu, Frame(color=picture, edge_mask=~mask & mask), prepared, max_abs=50).passed
+
+
+FLOOR_OBJ = """v -4 0 -12
+v 4 0 -12
+v 4 0 2
+v -4 0 2
+vt 0 6
+vt 4 6
+vt 4 0
+vt 0 0
+vn 0 1 0
+f 4/4/1 3/3/1 2/2/1
+f 4/4/1 2/2/1 1/1/1
+"""
+
+
+@pytest.mark.parametrize("filter", ["nearest", "mipmap"])
+def test_check_holds_a_textured_floor_to_its_filters_rule(tmp_path, default_backend, capsys, filter):
+    # A receding floor of 8 x 8-texel squares (tests/test_textures.py's): with nearest, llvmpipe takes
+    # the neighbouring texel on a few pixels whose texture coordinate lies on a texel boundary.
+    from PIL import Image
+
+    from renderer.cli import main
+
+    squares = np.kron(np.random.default_rng(7).integers(0, 256, (16, 16, 3)), np.ones((8, 8, 1))).astype(np.uint8)
+    Image.fromarray(squares).save(tmp_path / "squares.png")
+    (tmp_path / "floor.obj").write_text(FLOOR_OBJ)
+    (tmp_path / "floor.toml").write_text(f"""
+camera = {{ eye = [0, 1.2, 2.5], target = [0, 0, -4], fovy = 50 }}
+lights = [{{ type = "directional", direction = [0.2, -1, -0.3], ambient = [0.3, 0.3, 0.3] }}]
+materials.m = {{ ambient = [1, 1, 1], diffuse = [0.7, 0.7, 0.7], texture = "squares.png", texture_filter = "{filter}" }}
+objects = [{{ mesh = "floor.obj", material = "m" }}]
+""")
+    code = main(["check", str(tmp_path / "floor.toml"), "--width", "320", "--height", "240"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    limit, fraction = cmp.TEXTURE_TOLERANCES[filter]
+    assert re.search(rf"max abs error .*<= {limit}\b", out)
+    assert f"<= {100 * fraction:.3f} %" in out and "result: PASS" in out
+
+
+# --- the command's --json, --min-ssim and --html ----------------------------------------
+
+def test_command_json_prints_one_object(png_pair, capsys):
+    a, b, expected = png_pair
+    actual, _ = rendered_pair()
+    save_png(actual, a)
+    save_png(rendered_pair()[1], b)
+    assert run_compare_command(a, b, max_abs=255, json_output=True) == 0
+    out = capsys.readouterr()
+    result = json.loads(out.out)
+    report = compare(actual, rendered_pair()[1], max_abs=255)
+    assert result == {**report.metrics(), "passed": True, "failures": []}
+    assert run_compare_command(a, b, max_abs=255, min_ssim=0.99, json_output=True) == 1
+    result = json.loads(capsys.readouterr().out)
+    assert result["passed"] is False and result["failures"][0].startswith("SSIM")
+    save_png(expected[:, :-3], a)
+    assert run_compare_command(a, b, json_output=True) == 1
+    result = json.loads(capsys.readouterr().out)
+    assert result["max_abs"] is None and "size mismatch" in result["failures"][0]
+
+
+def test_cli_compare_min_ssim_html_and_bad_values(png_pair, tmp_path, capsys):
+    from renderer.cli import main
+
+    a, b, expected = png_pair
+    actual, _ = rendered_pair()
+    save_png(actual, a)
+    save_png(rendered_pair()[1], b)
+    page = tmp_path / "page.html"
+    assert main(["compare", str(a), str(b), "--max-abs", "255", "--min-ssim", "0.5", "--html", str(page)]) == 0
+    assert "report page written to" in capsys.readouterr().out
+    written = sorted(p.name for p in tmp_path.iterdir())
+    assert written == ["a.png", "b.png", "page-actual.png", "page-diff.png", "page-expected.png", "page.html"]
+    text = page.read_text()
+    for name in ("page-actual.png", "page-expected.png", "page-diff.png"):
+        assert f'src="{name}"' in text
+    assert "http:" not in text and "https:" not in text and "<link rel=\"stylesheet\"" not in text
+    assert np.array_equal(load_png(tmp_path / "page-actual.png"), actual)
+    assert main(["compare", str(a), str(b), "--min-ssim", "1.5"]) == 2
+    assert "--min-ssim: must be a number in [-1, 1]" in capsys.readouterr().err
+    assert main(["compare", str(a), str(b), "--html", "-"]) == 2
+    assert main(["compare", str(a), str(b), "--html", str(tmp_path / "no" / "p.html")]) == 2
+    assert "--html: directory does not exist" in capsys.readouterr().err
+    assert main(["compare", str(a), str(b), "--diff", str(tmp_path / "x-diff.png"), "--html", str(tmp_path / "x.html")]) == 2
+    assert "the same file as --diff" in capsys.readouterr().err
+    assert not list(tmp_path.glob("x*")) and not list(tmp_path.glob(".x*"))   # nothing written, no temporaries
