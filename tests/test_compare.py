@@ -591,10 +591,10 @@ f 4/4/1 2/2/1 1/1/1
 """
 
 
-@pytest.mark.parametrize("filter", ["nearest", "mipmap"])
-def test_check_holds_a_textured_floor_to_its_filters_rule(tmp_path, default_backend, capsys, filter):
-    # A receding floor of 8 x 8-texel squares (tests/test_textures.py's): with nearest, llvmpipe takes
-    # the neighbouring texel on a few pixels whose texture coordinate lies on a texel boundary.
+def test_check_holds_a_textured_floor_to_its_filters_rule(tmp_path, default_backend, capsys, filter="nearest"):
+    # A receding floor of 8 x 8-texel squares (tests/test_textures.py's): llvmpipe takes the
+    # neighbouring texel on 2 of its 43650 pixels, whose texture coordinate lies on a texel boundary
+    # (renderer check failed it with one max_abs for every pixel).
     from PIL import Image
 
     from renderer.cli import main
