@@ -28,11 +28,10 @@ DEFAULT_MAX_OUTLIER_FRACTION = 0.0
 # The GPU against the NumPy reference, per texture filter of a frame's draws: (max_abs, fraction
 # of the compared pixels allowed over it), as docs/lighting.md and tests/test_textures.py hold
 # llvmpipe to them. mipmap: 3/255 at the 99.9th percentile (llvmpipe's level selection is
-# matched, its rounding inside the blend of two levels is not). nearest: a texture coordinate
-# within float32 rounding of a texel boundary may take the neighbouring texel, on at most 0.2 %
-# of the pixels. linear: within the untextured tolerance everywhere.
-TEXTURE_TOLERANCES = {"mipmap": (3, 0.001), "nearest": (DEFAULT_MAX_ABS, 0.002),
-                      "linear": (DEFAULT_MAX_ABS, 0.0)}
+# matched, its rounding inside the blend of two levels is not). nearest and linear: within the
+# untextured tolerance everywhere (a nearest texel coordinate within float32 rounding of a texel
+# boundary, where the GPU may take the neighbouring texel, is in the reference's exclusion mask).
+TEXTURE_TOLERANCES = {"mipmap": (3, 0.001), "nearest": (DEFAULT_MAX_ABS, 0.0), "linear": (DEFAULT_MAX_ABS, 0.0)}
 
 # What the coverage figure counts, in one sentence (the table, the report page, docs/ci.md).
 COVERAGE_SENTENCE = ("coverage: the fraction of pixels that show the background colour in one image "

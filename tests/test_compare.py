@@ -549,9 +549,9 @@ def textured_draw(filter):
     ((), (2, 0.0)),
     ((None,), (2, 0.0)),
     (("linear",), (2, 0.0)),
-    (("nearest",), (2, 0.002)),
+    (("nearest",), (2, 0.0)),
     (("mipmap",), (3, 0.001)),
-    ((None, "nearest", "mipmap"), (3, 0.002)),        # the loosest rule of the frame's draws
+    ((None, "nearest", "mipmap", "linear"), (3, 0.001)),        # the loosest rule of the frame's draws
 ])
 def test_reference_tolerances_follow_the_draws(filters, expected):
     from helpers import frame, item
@@ -591,10 +591,9 @@ f 4/4/1 2/2/1 1/1/1
 """
 
 
-def test_check_holds_a_textured_floor_to_its_filters_rule(tmp_path, default_backend, capsys, filter="nearest"):
-    # A receding floor of 8 x 8-texel squares (tests/test_textures.py's): llvmpipe takes the
-    # neighbouring texel on 2 of its 43650 pixels, whose texture coordinate lies on a texel boundary
-    # (renderer check failed it with one max_abs for every pixel).
+def test_check_holds_a_mipmapped_floor_to_its_filters_rule(tmp_path, default_backend, capsys, filter="mipmap"):
+    # A receding floor of 8 x 8-texel squares (tests/test_textures.py's): every mipmap level and
+    # blend weight, under the mipmap rule (3/255 on all but 0.1 % of the pixels).
     from PIL import Image
 
     from renderer.cli import main
@@ -612,8 +611,8 @@ objects = [{{ mesh = "floor.obj", material = "m" }}]
     out = capsys.readouterr().out
     assert code == 0, out
     limit, fraction = cmp.TEXTURE_TOLERANCES[filter]
-    assert re.search(rf"max abs error .*<= {limit}\b", out)
-    assert f"<= {100 * fraction:.3f} %" in out and "result: PASS" in out
+    assert re.search(rf"max abs error .*<= {limit}\b", out) and "result: PASS" in out
+    assert f"pixels over max abs 0 (0.000 %)" in out and f"<= {100 * fraction:.3f} %" in out
 
 
 # --- the command's --json, --min-ssim and --html ----------------------------------------
