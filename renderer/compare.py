@@ -47,6 +47,7 @@ SSIM_K1, SSIM_K2 = 0.01, 0.03
 # diff_image colours (RGB); chosen to stand apart from the black-red-yellow heat ramp.
 EDGE_COVERAGE_COLOR = (255, 0, 255)      # magenta: coverage differs on a silhouette
 OFF_EDGE_COVERAGE_COLOR = (0, 255, 255)  # cyan: coverage differs away from any edge
+EXCLUDED_COLOR = (40, 80, 255)           # blue: differs inside `exclude` (not judged)
 # A non-zero error is drawn at least this bright (of 255), so a 1-level error stays
 # visible even when the scale is large.
 MIN_VISIBLE_LEVEL = 64
@@ -85,6 +86,7 @@ class Report:
     ssim: float | None = None                    # mean SSIM of R, G, B; None below a 7 x 7 image
     ssim_channels: tuple[float, float, float, float] | None = None   # SSIM of R, G, B, A
     min_ssim: float | None = None                # SSIM tolerance, None = not checked
+    excluded: np.ndarray | None = field(default=None, repr=False)   # (H, W) bool: `exclude`
 
     @property
     def coverage_diff_fraction(self) -> float:
@@ -381,7 +383,7 @@ def compare(actual, expected, *, max_abs=DEFAULT_MAX_ABS, max_coverage_fraction=
         max_abs_error=max_err, mean_abs_error=mean_err, p999_abs_error=p999,
         psnr=psnr, flip_mean=flip_mean, flip_note=flip_note,
         max_abs=limits, max_coverage_fraction=max_coverage_fraction, flip=flip,
-        passed=False, failures=[], coverage_diff=coverage_diff, on_edge=on_edge,
+        passed=False, failures=[], coverage_diff=coverage_diff, on_edge=on_edge, excluded=exclude,
         n_over_max_abs=n_over, max_outlier_fraction=max_outlier_fraction,
         ssim=mean_ssim, ssim_channels=channels, min_ssim=min_ssim,
     )
@@ -473,8 +475,9 @@ def diff_image(actual, expected, report_or_none: Report | None = None,
     (e = scale / 2) to yellow (e >= scale); any non-zero error is at least
     MIN_VISIBLE_LEVEL red. `scale` defaults to twice the report's largest max_abs
     tolerance (4 without a report: twice the default tolerance of 2), so the tolerance
-    itself is pure red and anything yellowish is over it. Pixels whose coverage differs
-    are drawn magenta when on an edge and cyan when off every edge. Without a report,
+    itself is pure red and anything yellowish is over it. Pixels that differ inside the
+    report's `exclude` mask (not judged) are blue; pixels whose coverage differs are drawn
+    magenta when on an edge and cyan when off every edge. Without a report,
     `compare` with default settings decides coverage.
     """
     actual = as_rgba(actual, "actual")
@@ -499,6 +502,8 @@ def diff_image(actual, expected, report_or_none: Report | None = None,
     out[..., 3] = 255
     edge = report.coverage_diff & report.on_edge
     off_edge = report.coverage_diff & ~report.on_edge
+    if report.excluded is not None:
+        out[report.excluded & (error > 0), :3] = EXCLUDED_COLOR
     out[edge, :3] = EDGE_COVERAGE_COLOR
     out[off_edge, :3] = OFF_EDGE_COVERAGE_COLOR
     return out

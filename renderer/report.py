@@ -268,7 +268,8 @@ def _images(entry: dict, index: int) -> str:
                  f'</figcaption></figure>')
     controls.append('<span class="readout"></span>')
     legend = ('<p class="legend">diff: black where equal, red up to the max abs tolerance, then orange to '
-              'yellow (twice the tolerance and more); magenta: coverage differs on an edge, cyan: off every edge.</p>' if paths.get("diff") else "")
+              'yellow (twice the tolerance and more); blue: differs inside the reference\'s exclusion mask (not judged); '
+              'magenta: coverage differs on an edge, cyan: off every edge.</p>' if paths.get("diff") else "")
     return (f'<div class="controls">{"".join(controls)}</div>'
             f'<div class="row">{stack}{"".join(figures)}</div>{legend}')
 

@@ -299,9 +299,11 @@ class _RunState:
         self.used: dict[str, set[str]] = {}                    # baseline folder -> stems checked
         self.unused: list[Path] = []
         if self.is_worker:
-            self.report_dir = Path(workerinput["renderer_report"]) if workerinput.get("renderer_report") else None
-            self._claims = Path(workerinput["renderer_claims"])
-            self._own_claims = False
+            report = workerinput.get("renderer_report")
+            self.report_dir = None if report is None else Path(report)
+            claims = workerinput.get("renderer_claims")      # None: a controller without this plugin's hook
+            self._claims = None if claims is None else Path(claims)
+            self._own_claims = claims is None
         else:
             report = config.getoption("renderer_report")
             self.report_dir = None if report is None else _resolve(config, report, Path())

@@ -303,6 +303,14 @@ def test_diff_image_colours_at_known_pixels():
     assert tuple(wide[20, 24]) == (cmp.MIN_VISIBLE_LEVEL, 0, 0, 255)
     # Without a report the default comparison decides coverage: same picture.
     assert np.array_equal(diff_image(actual, expected), diff)
+    # A difference inside the exclude mask is not judged, and drawn blue (a coverage difference
+    # there is on an edge: magenta).
+    exclude = np.zeros((60, 60), bool)
+    exclude[20, 20] = exclude[25, 25] = exclude[30, 30] = True
+    masked = diff_image(actual, expected, compare(actual, expected, exclude=exclude))
+    assert tuple(masked[20, 20]) == (*cmp.EXCLUDED_COLOR, 255)
+    assert tuple(masked[25, 25]) == (*cmp.EDGE_COVERAGE_COLOR, 255)
+    assert tuple(masked[30, 30]) == (0, 0, 0, 255) and tuple(masked[20, 22]) == (255, 0, 0, 255)
 
 
 # --- the command ------------------------------------------------------------------
@@ -612,7 +620,7 @@ objects = [{{ mesh = "floor.obj", material = "m" }}]
     assert code == 0, out
     limit, fraction = cmp.TEXTURE_TOLERANCES[filter]
     assert re.search(rf"max abs error .*<= {limit}\b", out) and "result: PASS" in out
-    assert f"pixels over max abs 0 (0.000 %)" in out and f"<= {100 * fraction:.3f} %" in out
+    assert "pixels over max abs 0 (0.000 %)" in out and f"<= {100 * fraction:.3f} %" in out
 
 
 # --- the command's --json, --min-ssim and --html ----------------------------------------
