@@ -251,7 +251,7 @@ def _images(entry: dict, index: int) -> str:
                            f'src="{_e(paths[role])}"></div><figcaption>{_e(captions[role])}</figcaption></figure>')
     size = (entry["details"] or {}).get("size") or [64, 64]
     fit = max([z for z in ZOOMS if z * max(size) <= 320] or [1])      # about 320 px to start with
-    controls = [f'<label>zoom <select class="zoom">'
+    controls = ['<label>zoom <select class="zoom">'
                 + "".join(f'<option value="{z}"{" selected" if z == fit else ""}>{z}x</option>' for z in ZOOMS)
                 + "</select></label>"]
     stack = ""

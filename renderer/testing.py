@@ -504,6 +504,17 @@ class _Check:
         return report
 
 
+def _mismatch(expected, actual) -> str | None:
+    """Why a baseline image cannot be compared with `actual` (another size or channel count), or None."""
+    if expected.shape[:2] != actual.shape[:2]:
+        return (f"is {expected.shape[1]}x{expected.shape[0]} but the image is "
+                f"{actual.shape[1]}x{actual.shape[0]}")
+    if expected.shape[2] != actual.shape[2]:
+        kinds = {3: "RGB", 4: "RGBA"}
+        return f"is {kinds[expected.shape[2]]} but the image is {kinds[actual.shape[2]]}"
+    return None
+
+
 def _tolerances(**given) -> dict:
     # None: compare's defaults (or the reference rule's), the one source.
     return {key: value for key, value in given.items() if value is not None}
@@ -570,24 +581,16 @@ class ImageBaseline(_Check):
         entry.update(compared_with=which, baseline=show(chosen))
         try:
             expected, baseline_env = read_baseline(chosen)
-            problem = None
+            problem = _mismatch(expected, actual)
         except _BadBaseline as error:
-            expected, baseline_env, problem = None, None, f"baseline {show(chosen)} {error}"
+            expected, baseline_env, problem = None, None, str(error)
         entry["baseline_environment"] = baseline_env
-        if problem is not None:
-            pass                                         # failed below, outside the except block
-        elif expected.shape[:2] != actual.shape[:2]:
-            problem = (f"baseline {show(chosen)} is {expected.shape[1]}x{expected.shape[0]} but the image is "
-                       f"{actual.shape[1]}x{actual.shape[0]}")
-        elif expected.shape[2] != actual.shape[2]:
-            kinds = {3: "RGB", 4: "RGBA"}
-            problem = (f"baseline {show(chosen)} is {kinds[expected.shape[2]]} but the image is "
-                       f"{kinds[actual.shape[2]]}")
-        if problem is not None:
+        if problem is not None:                          # outside the except block: no chained traceback
             if mode == "failed":
                 return self._write(entry, name, [chosen], actual, env, chosen)
             self._images(entry, name, True, actual=actual, expected=expected)
-            self._fail_one_line(entry, "error", f"{problem}: rewrite it with pytest {update_hint}")
+            self._fail_one_line(entry, "error", f"baseline {show(chosen)} {problem}: rewrite it with "
+                                                f"pytest {update_hint}")
 
         report = compare(actual, expected, exclude=exclude, **_tolerances(
             max_abs=max_abs, max_coverage_fraction=max_coverage_fraction,

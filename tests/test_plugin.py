@@ -293,6 +293,10 @@ def test_an_environment_uses_its_own_baseline_else_the_generic_one(inner, monkey
     assert generic.read_bytes() == generic_bytes
     image, env = read_baseline(own)
     assert np.array_equal(image, make_image(delta=30)) and env == environment(tag="mesa-a")
+    from PIL import Image
+
+    with Image.open(own) as png:                    # the environment, in the PNG's own text chunk
+        assert json.loads(png.text[PNG_ENVIRONMENT_KEY]) == env
     result = run(inner, "--renderer-report", "report")
     result.assert_outcomes(passed=1)
     (entry,) = entries(inner.path / "report")
