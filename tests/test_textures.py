@@ -1,6 +1,6 @@
 """Textures: hand-made images whose expected pixels are known (checkerboards, a gradient, one
 bright texel), wrap modes, mipmaps, the three shadings, from files and arrays; the GPU against
-the reference: nearest and linear within 1/255, mipmap within 3/255 at the 99.9th percentile."""
+the reference: nearest and linear within 1/255 off the exclusion mask, mipmap within 3/255 at the 99.9th percentile."""
 from __future__ import annotations
 
 import numpy as np
@@ -145,10 +145,8 @@ def test_a_receding_textured_floor_matches_the_reference(renderer_for, filter, s
         if filter == "mipmap":
             assert np.percentile(diff, 99.9) <= 3, np.percentile(diff, [50, 99, 99.9, 100])
         else:
-            # nearest: a pixel whose texture coordinate lies within float32 rounding of a texel
-            # boundary may pick the neighbour; anything else within 1/255
-            bad = diff > 1
-            assert bad.mean() <= (0.002 if filter == "nearest" else 0.0), np.percentile(diff, [50, 99, 99.9, 100])
+            # Within 1/255 everywhere off the mask (which holds the nearest filter's texel ties).
+            assert diff.max() <= 1, np.percentile(diff, [50, 99, 99.9, 100])
 
 
 def test_texture_from_files_arrays_and_pil_alike(renderer_for, tmp_path):
