@@ -14,7 +14,6 @@ import re
 import signal
 import sys
 import threading
-from pathlib import Path
 
 from .backends import BACKENDS, GL_CONTEXTS
 from .errors import RendererError
