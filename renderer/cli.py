@@ -14,7 +14,6 @@ import re
 import signal
 import sys
 import threading
-from pathlib import Path
 
 from .backends import BACKENDS, GL_CONTEXTS
 from .errors import RendererError
@@ -87,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
     render.add_argument("--depth", metavar="D.npy", help="also write window depth (H, W) float32")
     render.add_argument("--linear-depth", metavar="L.npy",
-                        help="also write the eye-space distance along the view axis (H, W) float32, inf on background")
+                        help="also write the distance along the view axis (eye-space -z), (H, W) float32, inf on background")
     render.add_argument("--normal", metavar="N.png|N.npy",
                         help="also write world-space normals: .png as n * 0.5 + 0.5 (8 bits), .npy (H, W, 3) float32")
     render.add_argument("--object-id", metavar="ID.png|ID.npy",
@@ -116,6 +115,12 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--flip", type=float, default=None,
                          help="max FLIP mean error (needs flip-evaluator: pip install 'renderer[flip]')")
     compare.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
+    compare.add_argument("--min-ssim", type=float, default=None,
+                         help="min SSIM of R, G, B (scikit-image's definition), -1 to 1 (default: not checked)")
+    compare.add_argument("--html", metavar="OUT.html",
+                         help="write the report page, its images beside it (OUT-expected.png, OUT-actual.png, OUT-diff.png)")
+    compare.add_argument("--json", action="store_true",
+                         help="print the metrics as one JSON object (max_abs, coverage, psnr, ssim, flip) instead of the table")
 
     check = commands.add_parser("check", help="render on the GPU and with the NumPy reference, compare")
     check.add_argument("scene", nargs="?", help="scene .toml, a shipped scene's name or a mesh file (default: teapot)")
@@ -127,12 +132,20 @@ def _parser() -> argparse.ArgumentParser:
     _strict_option(check)
 
     batch = commands.add_parser("batch", help="render many views of scenes into a dataset folder")
-    batch.add_argument("scenes", nargs="+", metavar="SCENE", help="scene .toml files")
-    batch.add_argument("--views", type=_positive_int, required=True, metavar="N",
-                       help="views per scene on an orbit about the up axis (view 0: the scene's camera)")
+    batch.add_argument("scenes", nargs="+", metavar="SCENE",
+                       help="scene .toml or mesh files, or shipped scenes' names (each writes DIR/<its stem>/)")
+    source = batch.add_mutually_exclusive_group(required=True)
+    source.add_argument("--views", type=_positive_int, metavar="N",
+                        help="views per scene on an orbit about the up axis (view 0: the scene's camera)")
+    source.add_argument("--cameras", metavar="FILE",
+                        help="render the cameras of a cameras.json (the format batch writes: K, world_to_camera): "
+                             "an entry with \"scene\" for the scene of that name, one without for every scene")
     batch.add_argument("--out", required=True, metavar="DIR",
                        help="writes DIR/<scene>/<view>.png, .npz for the other outputs, DIR/cameras.json")
-    _size_options(batch, width=256, height=256)
+    batch.add_argument("--width", type=_positive_int, default=None,
+                       help="pixels (default: the --cameras file's, else 256)")
+    batch.add_argument("--height", type=_positive_int, default=None,
+                       help="pixels (default: the --cameras file's, else 256)")
     batch.add_argument("--outputs", default="color", metavar="NAMES",
                        help="comma-separated outputs (renderer.outputs), e.g. color,depth (default: color)")
     parallel = batch.add_mutually_exclusive_group()
@@ -140,9 +153,15 @@ def _parser() -> argparse.ArgumentParser:
                           help="render in K local processes (spawned), each with its own Renderer")
     parallel.add_argument("--ray", nargs="?", const=True, default=None, metavar="ADDRESS",
                           help="render on Ray actors (renderer[ray]): a local cluster, or the one at ADDRESS")
-    batch.add_argument("--resume", action="store_true", help="skip views whose files are already complete")
+    existing = batch.add_mutually_exclusive_group()
+    existing.add_argument("--resume", action="store_true",
+                          help="in a non-empty DIR: keep views whose files decode completely, render the rest")
+    existing.add_argument("--overwrite", action="store_true", help="in a non-empty DIR: render every view again")
     batch.add_argument("--backend", choices=BACKENDS, default=None, help="as for render")
     batch.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
+    batch.add_argument("--strict", action="store_true",
+                       help="a warning (a mesh file's missing material library or texture, a scene nothing lights) "
+                            "fails its scene as an error does (exit 1)")
 
     return parser
 
@@ -259,18 +278,21 @@ def _render_turntable(args) -> int:
 
 
 def _cmd_batch(args) -> int:
-    from .batch import batch
+    from .dataset import batch
 
-    outputs = tuple(name.strip() for name in args.outputs.split(",") if name.strip())
+    outputs = tuple(name.strip() for name in args.outputs.split(","))
+    if "" in outputs:
+        raise RendererError(f"--outputs: expected comma-separated output names (renderer.outputs), "
+                            f"got {args.outputs[:100]!r}")
     try:
-        result = batch(args.scenes, args.views, args.out, width=args.width, height=args.height, outputs=outputs,
-                       workers=args.workers, ray=args.ray, resume=args.resume, backend=args.backend,
-                       shading=args.shading)
+        result = batch(args.scenes, args.views, args.out, cameras=args.cameras, width=args.width,
+                       height=args.height, outputs=outputs, workers=args.workers, ray=args.ray, resume=args.resume,
+                       overwrite=args.overwrite, backend=args.backend, shading=args.shading, strict=args.strict)
     except RendererError as error:
+        options = r"\b(views|cameras|outputs|workers|out|ray|width|height|resume|overwrite)\b"
         field, sep, rest = str(error).partition(": ")
-        if sep and set(field.split()) <= {"views", "outputs", "workers", "out", "ray", "width", "height", "x"}:
-            raise type(error)(re.sub(r"\b(views|outputs|workers|out|ray|width|height)\b", r"--\1", field)
-                              + sep + rest) from None
+        if sep and re.fullmatch(rf"({options}|x| )+", field):
+            raise type(error)(re.sub(options, r"--\1", field) + sep + rest) from None
         raise
     if not result.ok:
         print(f"renderer batch: {len(result.failed)} of {len(args.scenes)} scenes failed; {result.summary()}",
@@ -334,16 +356,16 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import DEFAULT_MAX_ABS, run_compare_command
+    from .report import run_compare_command
 
-    max_abs = DEFAULT_MAX_ABS if args.max_abs is None else args.max_abs
-    return run_compare_command(args.actual, args.expected, max_abs, args.flip, args.diff)
+    return run_compare_command(args.actual, args.expected, args.max_abs, args.flip, args.diff,
+                               min_ssim=args.min_ssim, html_path=args.html, json_output=args.json)
 
 
 def _cmd_check(args) -> int:
     from . import limits
     from .backends import open_backend
-    from .compare import compare, diff_image
+    from .compare import compare_with_reference, diff_image
     from .files import encode_image, image_format
 
     try:
@@ -360,7 +382,7 @@ def _cmd_check(args) -> int:
             gpu = renderer.render_prepared(prepared)
         with open_backend("reference", args.width, args.height) as numpy_reference:
             expected = numpy_reference.render_prepared(prepared)
-        report = compare(gpu, expected, exclude=expected.edge_mask, background=None)
+        report = compare_with_reference(gpu, expected, prepared)      # the tolerances of its draws' features
         if diff_output is not None:
             image = diff_image(gpu.color, expected.color, report)
             diff_output.commit(lambda handle: encode_image(image, handle, diff_type))
@@ -381,6 +403,11 @@ def _as_given(args, message: str) -> str:
     from .formats import is_mesh_file
 
     if is_mesh_file(getattr(args, "scene", None)):
+        framing = "camera: the scene sets none, and its objects"  # the framing of the file's mesh
+        if message.startswith(framing):
+            rest = message[len(framing):]
+            return "scene: the mesh" + (rest.replace("' box", "'s box", 1) if rest.startswith("'") else
+                                        rest.replace(" are ", " is ", 1))
         for field in ("objects[0].mesh: ", "objects[0]: ", "camera: "):
             if message.startswith(field):
                 return "scene: " + message[len(field):]
@@ -414,24 +441,29 @@ def _terminate_cleanly():
 
 @contextlib.contextmanager
 def _warnings_as_lines(prefix: str):
-    """RendererWarnings printed as one line each on standard error, every time (the command's
-    process is its own); other warnings as Python shows them."""
+    """Warnings as one line each on standard error: RendererWarnings at once, every time (the
+    command's process is its own), others (Pillow's, NumPy's ...) once each after the command
+    succeeds; when it fails, its error line is the message and they are dropped."""
     import warnings
 
     from .errors import RendererWarning
 
-    shown = warnings.showwarning
+    others: list[str] = []
 
     def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, RendererWarning):
             print(prefix + one_line(str(message), MESSAGE_LIMIT - len(prefix)), file=sys.stderr)
         else:
-            shown(message, category, filename, lineno, file, line)
+            text = one_line(f"{category.__name__}: {message}", MESSAGE_LIMIT - len(prefix))
+            if text not in others:
+                others.append(text)
 
     with warnings.catch_warnings():
         warnings.simplefilter("always", RendererWarning)
         warnings.showwarning = show
         yield
+    for text in others:                  # reached only when the command did not raise
+        print(prefix + text, file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -373,7 +373,8 @@ class GLBackend:
         """Set what differs between `state` and the state in force."""
         ctx, now = self.ctx, self._state
         if state.reverse_z != now.reverse_z:
-            # Reverse-Z uses the [0, 1] clip range so that depth = n / z keeps float32's precision.
+            # Reverse-Z uses the [0, 1] clip range so that depth = n (f - z) / ((f - n) z) (n / z for
+            # an infinite far plane) keeps float32's precision.
             self._raw.clip_control(_GL_LOWER_LEFT, _GL_ZERO_TO_ONE if state.reverse_z else _GL_NEGATIVE_ONE_TO_ONE)
             ctx.depth_func = ">" if state.reverse_z else "<"
         for flag, on, was in ((ctx.DEPTH_TEST, state.depth_test, now.depth_test), (ctx.BLEND, state.blend, now.blend),
