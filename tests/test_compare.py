@@ -3,6 +3,7 @@ diff image colours, SSIM against closed forms and scikit-image, the reference ru
 `renderer compare` command body (its table, --json and --html)."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -546,11 +547,9 @@ def test_metrics_are_json_values():
 def textured_draw(filter):
     from helpers import item, material
     from renderer.geometry import Texture
-    from renderer.shading import EyeMaterial
 
-    base = material(emissive=(1.0, 1.0, 1.0))
-    textured = EyeMaterial(**{**base.__dict__, "texture": Texture(np.zeros((2, 2, 3), np.uint8)),
-                              "texture_filter": filter})
+    textured = dataclasses.replace(material(emissive=(1.0, 1.0, 1.0)), texture=Texture(np.zeros((2, 2, 3), np.uint8)),
+                                   texture_filter=filter)
     return item([(0, 0, 0), (8, 0, 0), (8, 8, 0)], [0, 1, 2], mat=textured)
 
 
