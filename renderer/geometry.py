@@ -17,7 +17,7 @@ except ImportError:                              # a Python built without it: ha
 
 from . import limits
 from .errors import SceneError
-from .ranges import COORD_MAX, largest_magnitude
+from .ranges import COLOUR_MAX, COORD_MAX, EXPONENT_MAX, FLOAT32_MAX, largest_magnitude
 
 __all__ = ["Mesh", "as_mesh", "from_trimesh", "is_mesh_input"]
 
@@ -49,6 +49,16 @@ def _floats(value, name: str, columns: tuple[int, ...], rows: int | None = None)
     if not np.isfinite(array).all():
         bad = int(np.flatnonzero(~np.isfinite(array).all(axis=1))[0])
         raise SceneError(f"{name}: row {bad} is not finite: {array[bad].tolist()}")
+    return array
+
+
+def _within_float32(array: np.ndarray, name: str) -> np.ndarray:
+    """The array, if every |component| fits float32 (the GPU's copy); else a SceneError: 1e39
+    would become inf there, and a normal of 1e300 a zero vector once normalised."""
+    largest = largest_magnitude(array)
+    if largest > FLOAT32_MAX:
+        raise SceneError(f"{name}: components must be within +-{FLOAT32_MAX:.3g} (the float32 range the GPU "
+                         f"carries), got {largest:.3g}")
     return array
 
 
@@ -93,13 +103,13 @@ class Mesh(_ContentKeyed):
             raise SceneError(f"faces: index {int(bad)} out of range for {n} positions")
         faces = faces.astype(np.int64)
         if normals is not None:
-            normals = _floats(normals, "normals", (3,), n)
+            normals = _within_float32(_floats(normals, "normals", (3,), n), "normals")
         if colors is not None:
             colors = _colors(colors, n)
         if uvs is not None:
-            uvs = _floats(uvs, "uvs", (2,), n)
+            uvs = _within_float32(_floats(uvs, "uvs", (2,), n), "uvs")
         # A file's materials: piece g is the faces with groups == g, drawn with materials[g]
-        # (a FileMaterial) unless the object names a material of its own.
+        # (a FileMaterial, or None: the scene's "default") unless the object names a material.
         materials = tuple(materials)
         if groups is not None:
             groups = np.asarray(groups, dtype=np.int64).reshape(-1)
@@ -110,7 +120,7 @@ class Mesh(_ContentKeyed):
             if array is not None:
                 digest.update(name.encode() + str(array.shape).encode() + array.tobytes())
         for material in materials:
-            digest.update(material.key.encode())
+            digest.update(b"default" if material is None else material.key.encode())
         set_ = object.__setattr__
         set_(self, "positions", _frozen(positions))
         set_(self, "faces", _frozen(faces))
@@ -222,16 +232,25 @@ def _one(loaded) -> Mesh:
 
 def from_trimesh(loaded) -> Mesh:
     """A renderer.Mesh from a trimesh.Trimesh, or from a trimesh.Scene with each node's transform
-    applied (its geometry concatenated in node order). The file path renders through this too,
-    so a mesh given this way and the same file render alike."""
+    applied (its geometry concatenated in node order). Nodes (MAX_MESH_PARTS) and the triangles
+    they draw (MAX_TRIANGLES) are counted from the scene graph before any is transformed; each
+    geometry is converted once, however many nodes draw it."""
     import trimesh
 
     if isinstance(loaded, trimesh.Scene):
-        parts = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
-        if not parts:
+        nodes = loaded.graph.nodes_geometry
+        limits.check_at_most("the trimesh.Scene's nodes", len(nodes), limits.MAX_MESH_PARTS, "MAX_MESH_PARTS",
+                             "nodes with geometry")
+        instances = [loaded.graph[node] for node in nodes]          # (transform, geometry name)
+        shapes = {name: g for name, g in loaded.geometry.items() if isinstance(g, trimesh.Trimesh) and len(g.faces)}
+        instances = [(transform, name) for transform, name in instances if name in shapes]
+        if not instances:
             raise SceneError("the trimesh.Scene has no triangle meshes")
-        pieces = [_one(part) for part in parts]
-        if len(pieces) == 1:
+        limits.check_triangles("the trimesh.Scene", sum(len(shapes[name].faces) for _, name in instances),
+                               "triangles (drawn by its nodes)")
+        converted = {name: _one(shapes[name]) for name in dict.fromkeys(name for _, name in instances)}
+        pieces = [_moved(converted[name], np.asarray(transform, dtype=np.float64)) for transform, name in instances]
+        if len(pieces) == 1 and pieces[0] is converted[instances[0][1]]:
             return pieces[0]
         return _concatenate(pieces)
     if not isinstance(loaded, trimesh.Trimesh):
@@ -239,9 +258,26 @@ def from_trimesh(loaded) -> Mesh:
     return _one(loaded)
 
 
-def _concatenate(pieces: list[Mesh]) -> Mesh:
+def _moved(mesh: Mesh, transform: np.ndarray):
+    """The mesh under a node's (4, 4) transform: itself for the identity, else a namespace of its
+    arrays moved (normals by the inverse transpose, faces turned where the transform mirrors)."""
+    if np.array_equal(transform, np.eye(4)):
+        return mesh
+    from types import SimpleNamespace
+
+    linear = transform[:3, :3]
+    faces = mesh.faces[:, ::-1] if np.linalg.det(linear) < 0 else mesh.faces
+    normals = None
+    if mesh.normals is not None and abs(np.linalg.det(linear)) > 0:
+        normals = mesh.normals @ np.linalg.inv(linear)
+    return SimpleNamespace(positions=mesh.positions @ linear.T + transform[:3, 3], faces=faces, normals=normals,
+                           colors=mesh.colors, uvs=mesh.uvs, materials=mesh.materials)
+
+
+def _concatenate(pieces: list) -> Mesh:
     """One Mesh of several: normals only if every piece has them (else all are computed),
-    colours white and texture coordinates zero where a piece has none, one group per material."""
+    colours white and texture coordinates zero where a piece has none, one group per material
+    (None, the scene's default material, for the faces of a piece without one)."""
     offsets = np.cumsum([0] + [len(p.positions) for p in pieces[:-1]])
     faces = np.concatenate([p.faces + o for p, o in zip(pieces, offsets)])
     positions = np.concatenate([p.positions for p in pieces])
@@ -254,15 +290,16 @@ def _concatenate(pieces: list[Mesh]) -> Mesh:
     uvs = None
     if any(p.uvs is not None for p in pieces):   # zeros where a piece has none (it samples no texture)
         uvs = np.concatenate([p.uvs if p.uvs is not None else np.zeros((len(p.positions), 2)) for p in pieces])
-    # One piece per distinct material; a piece without one gets the renderer's default material.
+    if not any(p.materials for p in pieces):
+        return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs)
     materials, groups = [], []
     for p in pieces:
-        material = p.materials[0] if p.materials else FileMaterial()
+        material = p.materials[0] if p.materials else None
         if material not in materials:
             materials.append(material)
         groups.append(np.full(len(p.faces), materials.index(material)))
-    if not any(p.materials for p in pieces):
-        return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs)
+    limits.check_at_most("the trimesh.Scene's materials", len(materials), limits.MAX_MESH_MATERIALS,
+                         "MAX_MESH_MATERIALS")
     return Mesh(positions, faces, normals=normals, colors=colors, uvs=uvs, groups=np.concatenate(groups),
                 materials=materials)
 
@@ -315,7 +352,10 @@ def is_image_input(value) -> bool:
 
 class FileMaterial(_ContentKeyed):
     """A material a mesh file (or a trimesh object) carries, in the renderer's terms: the fields
-    of scene.Material (defaults where the file is silent) and an optional Texture. Keyed by content."""
+    of scene.Material (defaults where the file is silent) and an optional Texture. Keyed by content.
+    The numbers must lie in the ranges of a scene's materials (ranges.py): colours in
+    [0, COLOUR_MAX], shininess in [0, EXPONENT_MAX], alpha in [0, 1]; else a SceneError naming
+    the field (a mesh reader then draws the faces with the default material, with a warning)."""
 
     __slots__ = ("ambient", "diffuse", "specular", "emissive", "shininess", "alpha", "texture", "key")
     texture_filter = "mipmap"         # as scene.Material's defaults
@@ -324,16 +364,20 @@ class FileMaterial(_ContentKeyed):
     def __init__(self, ambient=(0.2, 0.2, 0.2), diffuse=(0.8, 0.8, 0.8), specular=(0.0, 0.0, 0.0),
                  emissive=(0.0, 0.0, 0.0), shininess=32.0, alpha=1.0, texture=None):
         values = {}
-        for name, value, size in (("ambient", ambient, 3), ("diffuse", diffuse, 3), ("specular", specular, 3),
-                                  ("emissive", emissive, 3), ("shininess", shininess, 1), ("alpha", alpha, 1)):
-            array = np.asarray(value, dtype=np.float64).reshape(-1)
+        for name, value, size, upper in (("ambient", ambient, 3, COLOUR_MAX), ("diffuse", diffuse, 3, COLOUR_MAX),
+                                         ("specular", specular, 3, COLOUR_MAX), ("emissive", emissive, 3, COLOUR_MAX),
+                                         ("shininess", shininess, 1, EXPONENT_MAX), ("alpha", alpha, 1, 1.0)):
+            try:
+                array = np.asarray(value, dtype=np.float64).reshape(-1)
+            except (TypeError, ValueError):
+                array = np.zeros(0)
             if array.size == 1 and size == 3:
                 array = np.repeat(array, 3)          # MTL allows one number for a grey
-            if array.size != size or not np.isfinite(array).all() or (array < 0).any():
-                raise SceneError(f"material {name}: expected {size} finite numbers >= 0, got {value!r}")
+            if array.size != size:
+                raise SceneError(f"{name}: expected {size} numbers, got {_shown_numbers(value)}")
+            if not (np.isfinite(array).all() and (array >= 0).all() and (array <= upper).all()):
+                raise SceneError(f"{name}: must be in [0, {upper:g}], got {_shown_numbers(value)}")
             values[name] = tuple(float(x) for x in array) if size == 3 else float(array[0])
-        values["shininess"] = min(values["shininess"], 1e6)
-        values["alpha"] = min(values["alpha"], 1.0)
         for name, value in values.items():
             object.__setattr__(self, name, value)
         object.__setattr__(self, "texture", texture)
@@ -342,6 +386,15 @@ class FileMaterial(_ContentKeyed):
 
     def __repr__(self):
         return f"FileMaterial(diffuse={self.diffuse}, texture={self.texture!r})"
+
+
+def _shown_numbers(value) -> str:
+    """A few numbers for a message (%.3g each; at most 40 characters)."""
+    try:
+        text = ", ".join(f"{float(x):.3g}" for x in np.asarray(value, dtype=np.float64).reshape(-1)[:4])
+    except (TypeError, ValueError):
+        text = type(value).__name__
+    return text[:40]
 
 
 def _mtl_numbers(kwargs: dict, key: str):
@@ -354,20 +407,31 @@ def _mtl_numbers(kwargs: dict, key: str):
         return None
 
 
+def _invented(material) -> bool:
+    """Whether a trimesh SimpleMaterial is the one trimesh makes up for texture coordinates without
+    a material (trimesh.visual.material.empty_material: a 2 x 2 image of (100, 100, 100, 255) and
+    no name): drawn as a texture it would darken the model, so it is no material."""
+    image = material.image
+    if getattr(material, "name", None) is not None or getattr(image, "size", None) != (2, 2):
+        return False
+    return bool((np.asarray(image.convert("RGBA")) == (100, 100, 100, 255)).all())
+
+
 def file_material(material) -> FileMaterial | None:
     """A trimesh material as a FileMaterial, or None for none (or trimesh's invented default).
 
     OBJ/MTL (trimesh's SimpleMaterial keeps the MTL's own numbers in .kwargs): Ka, Kd, Ks, Ns,
     Ke, alpha from d or 1 - Tr, map_Kd. glTF (PBRMaterial): baseColorFactor and baseColorTexture
     into ambient and diffuse (and alpha), emissiveFactor, and metallic-roughness as
-    ks = 0.04 (1 - metallic) + baseColor metallic, shininess = 2 / roughness^4 - 2 (at most 1e6)."""
+    ks = 0.04 (1 - metallic) + baseColor metallic, shininess = 2 / roughness^4 - 2 (at most 1e6).
+    Numbers out of range are a SceneError naming the field (FileMaterial)."""
     if material is None:
         return None
     kind = type(material).__name__
     if kind == "SimpleMaterial":
         kwargs = getattr(material, "kwargs", {}) or {}
         image = getattr(material, "image", None)
-        if not kwargs and image is None:
+        if not kwargs and (image is None or _invented(material)):
             return None                   # trimesh's default material: the file named none
         fields = {}
         for key, name in (("ka", "ambient"), ("kd", "diffuse"), ("ks", "specular"), ("ke", "emissive")):
@@ -395,6 +459,7 @@ def file_material(material) -> FileMaterial | None:
         shininess = 2.0 / max(roughness, 1e-3) ** 4 - 2.0
         image = material.baseColorTexture
         return FileMaterial(ambient=base[:3], diffuse=base[:3], specular=specular, emissive=emissive,
-                            shininess=max(shininess, 0.0), alpha=float(base[3]) if len(base) > 3 else 1.0,
+                            shininess=min(max(shininess, 0.0), EXPONENT_MAX),
+                            alpha=float(base[3]) if len(base) > 3 else 1.0,
                             texture=Texture(image) if image is not None else None)
     return None

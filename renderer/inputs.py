@@ -1,8 +1,8 @@
 """Reading the files a scene names: regular files only, checked on the open descriptor.
 
 A FIFO, device, socket or directory is refused before any byte is read, so no input can
-make the renderer hang on a read. Also owns the trimesh resolver that keeps a mesh's
-material libraries and textures inside the mesh file's own directory tree.
+make the renderer hang on a read; and whether a file a mesh file names lies inside the mesh
+file's own folder tree (`inside`).
 """
 from __future__ import annotations
 
@@ -64,86 +64,95 @@ def check_regular(path, field: str, error=SceneError, named: bool = False) -> Pa
     return Path(path)
 
 
-def read_regular(path, field: str, error=SceneError, named: bool = False, limit: tuple | None = None) -> bytes:
-    """All bytes of a regular file. Opened non-blocking and checked with fstat before reading,
-    so a FIFO swapped in after a check cannot block the open or the read. limit, when given, is
-    (max bytes, kind, limit name) for limits.check_file_size, checked before reading."""
-    check_regular(path, field, error, named)
+class FileProblem(Exception):
+    """Why a file cannot be read, in a few words without its path ("file not found", "a FIFO,
+    not a regular file"): read_file's error, worded into a message by its caller."""
+
+
+class MeshFileError(Exception):
+    """A fault of a mesh file or of a file it needs: one line that follows the file's name, without
+    the field ("line 12: index 0 ...", "refers to 'a.bin': file not found", "has 5 faces, more ...");
+    mesh_files words it into the SceneError naming the field."""
+
+
+class NoTriangles(MeshFileError):
+    """A file with nothing to draw (or nothing its reader could take for triangles)."""
+
+
+class FileTooLarge(FileProblem):
+    """A file beyond its size limit (the message names the limit, not the path); size: its bytes."""
+
+    def __init__(self, message: str, size: int):
+        super().__init__(message)
+        self.size = size
+
+
+def _stamp(info: os.stat_result) -> tuple[int, int, int, int]:
+    return (info.st_mtime_ns, info.st_size, info.st_ino, stat.S_IFMT(info.st_mode))
+
+
+def file_stamp(path) -> tuple[int, int, int, int] | None:
+    """(mtime_ns, size, inode, file type) of what `path` names now (symlinks followed), None if
+    nothing: equal stamps mean an unchanged file to the caches."""
+    try:
+        return _stamp(os.stat(path))
+    except (OSError, ValueError):
+        return None
+
+
+def read_file(path, limit: tuple | None = None) -> tuple[bytes, tuple]:
+    """(all bytes, file_stamp as read) of a regular file, or FileProblem. Opened non-blocking and
+    checked with fstat before reading, so a FIFO swapped in after a check cannot block the open
+    or the read. limit, when given, is (max bytes, kind, limit name), checked before reading."""
     flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOCTTY", 0)
     try:
         fd = os.open(path, flags)
+    except ValueError:                      # an embedded NUL byte
+        raise FileProblem("the path contains a NUL byte") from None
     except OSError as exc:
-        raise error(_where(field, _os_problem(exc), path, named)) from None
+        raise FileProblem(_os_problem(exc)) from None
     try:
-        mode = os.fstat(fd).st_mode
-        if not stat.S_ISREG(mode):
-            raise error(_where(field, f"{kind_of(mode)}, not a regular file", path, named))
-        if limit is not None:
-            max_bytes, kind, name = limit
-            limits.check_file_size(field, os.fstat(fd).st_size, max_bytes, kind, name)
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise FileProblem(f"{kind_of(info.st_mode)}, not a regular file")
+        if limit is not None and info.st_size > limit[0]:
+            raise FileTooLarge(limits.file_size_problem(info.st_size, *limit), info.st_size)
         os.set_blocking(fd, True)
         with os.fdopen(fd, "rb", closefd=False) as handle:
-            return handle.read()
+            return handle.read(), _stamp(info)
     except OSError as exc:
-        raise error(_where(field, f"cannot read ({exc.strerror or exc})", path, named)) from None
+        raise FileProblem(f"cannot read ({exc.strerror or exc})") from None
     finally:
         os.close(fd)
 
 
-def inside(root: Path, name: str) -> Path | None:
-    """root / name if it stays inside root both as written and with symlinks resolved, else None."""
-    if "\x00" in name or os.path.isabs(name):
-        return None
-    lexical = Path(os.path.normpath(root / name))
-    real_root = root.resolve()
+def read_regular(path, field: str, error=SceneError, named: bool = False, limit: tuple | None = None) -> bytes:
+    """All bytes of a regular file (read_file), or `error` naming field (and the path unless
+    named: the field already names it). limit: as read_file's."""
+    return read_stamped(path, field, error, named, limit)[0]
+
+
+def read_stamped(path, field: str, error=SceneError, named: bool = False, limit: tuple | None = None):
+    """(bytes, file_stamp as read) of a regular file: read_regular with the stamp."""
+    check_regular(path, field, error, named)
     try:
-        real = lexical.resolve()
+        return read_file(path, limit)
+    except FileProblem as problem:
+        raise error(_where(field, str(problem), path, named or isinstance(problem, FileTooLarge))) from None
+
+
+def inside(root: Path, name: str, base: Path | None = None) -> Path | None:
+    """The path `name` names, written in a file in the folder `base` (default root), if it lies
+    inside root's folder tree both as written (normalised: `../tex.png` from a subfolder is
+    inside) and with symbolic links resolved; an absolute name too if it lies inside. Else None."""
+    if "\x00" in name:
+        return None
+    lexical = Path(os.path.normpath((root if base is None else base) / name))
+    top = Path(os.path.normpath(os.path.abspath(root)))
+    if not Path(os.path.abspath(lexical)).is_relative_to(top):
+        return None
+    try:
+        real, real_root = lexical.resolve(), top.resolve()
     except (OSError, RuntimeError):         # a symlink loop
         return None
-    if not (lexical.is_relative_to(root) and real.is_relative_to(real_root)):
-        return None
-    return lexical
-
-
-def restricted_resolver(root: Path, field: str):
-    """A trimesh Resolver serving only regular files inside `root` (the mesh file's directory).
-
-    trimesh asks its resolver for every file an OBJ names (`mtllib`, `map_Kd` textures) and
-    a glTF's buffers and images; anything outside root, or not a regular file, is reported
-    to trimesh as missing and recorded in `refused` (name, why): trimesh would load the geometry
-    without it, so the caller makes it an error naming the file.
-    """
-    from trimesh.resolvers import Resolver
-
-    refused: list[tuple[str, str]] = []       # shared by the namespaced resolvers
-
-    class _Restricted(Resolver):
-        def __init__(self, directory: Path):
-            self.parent = Path(directory)
-            self.refused = refused
-
-        def get(self, name):
-            path = inside(self.parent, str(name).strip())
-            if path is None:
-                refused.append((str(name)[:100], "outside the mesh file's directory"))
-                raise FileNotFoundError(f"{name!r} is outside {self.parent}")
-            try:
-                return read_regular(path, field)
-            except SceneError as exc:
-                refused.append((str(name)[:100], str(exc).split(": ", 1)[-1]))
-                raise FileNotFoundError(str(exc)) from None
-
-        def write(self, name, data):
-            raise PermissionError("the renderer never writes through a mesh resolver")
-
-        def namespaced(self, namespace):
-            path = inside(self.parent, str(namespace))
-            if path is None:
-                refused.append((str(namespace)[:100], "outside the mesh file's directory"))
-                raise FileNotFoundError(f"{namespace!r} is outside {self.parent}")
-            return _Restricted(path)
-
-        def keys(self):
-            return iter(())             # no directory listing: only names the file gives
-
-    return _Restricted(Path(root))
+    return lexical if real.is_relative_to(real_root) else None

@@ -10,10 +10,12 @@ from __future__ import annotations
 from .errors import RendererError, SceneError
 
 __all__ = [
-    "MAX_BPT_FILE_BYTES", "MAX_IMAGE_SAMPLES", "MAX_MESH_FILE_BYTES", "MAX_OBJECTS",
+    "MAX_BPT_FILE_BYTES", "MAX_GLTF_JSON_VALUES", "MAX_IMAGE_SAMPLES", "MAX_MATERIAL_FILE_BYTES", "MAX_MESH_FILE_BYTES",
+    "MAX_MESH_MATERIALS", "MAX_MESH_PARTS", "MAX_MESH_TEXELS", "MAX_MESH_VERTICES", "MAX_OBJECTS",
+    "MAX_TEXT_LINES", "MAX_TEXT_LINE_BYTES",
     "MAX_PATCH_SEGMENTS", "MAX_TEXTURE_SIDE", "MAX_REFERENCE_PIXELS", "MAX_SCENE_FILE_BYTES", "MAX_SPHERE_SEGMENTS", "MAX_TRIANGLES",
     "MAX_VIEWS", "MAX_ANIMATION_BYTES",
-    "check_animation", "check_at_most", "check_file_size", "check_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
+    "check_animation", "check_at_most", "file_size_problem", "check_size", "check_gpu_image_size", "check_image_size", "check_reference_size", "check_triangles",
 ]
 
 # Triangles drawn in one frame. 2**22 = 4,194,304 is the teapot's 32 patches at
@@ -39,10 +41,46 @@ MAX_OBJECTS = 10_000
 # for long tables; Python's TOML parser took 11.7 s for 16 MiB, about 3 s for this much.
 MAX_SCENE_FILE_BYTES = 4 * 2 ** 20
 
-# Mesh files, checked before trimesh reads them: MAX_TRIANGLES triangles take 200 MiB as binary
-# STL (50 bytes a triangle; loading one took 26 s and 2.7 GB) and about 160 MiB as OBJ text, so
-# 256 MiB admits any mesh a frame can draw; larger files are refused unread.
+# Mesh files, checked before they are read: MAX_TRIANGLES triangles take 200 MiB as binary STL
+# (50 bytes a triangle) and about 160 MiB as OBJ text, so 256 MiB admits any mesh a frame can
+# draw; larger files are refused unread. The bound holds for a mesh file and the glTF buffers it
+# names together, and again for the images it names together.
 MAX_MESH_FILE_BYTES = 256 * 2 ** 20
+
+# Vertices (and texture coordinates and normals, each) of one mesh file: three per triangle at
+# MAX_TRIANGLES, an unwelded soup's count. Counted from the file's lines or header before any
+# array is made (a 256 MiB OBJ could otherwise hold 33 million `v` lines).
+MAX_MESH_VERTICES = 3 * MAX_TRIANGLES
+
+# Lines of a text mesh file (OBJ, OFF, ASCII PLY and STL), counted before they are split: an OBJ
+# at MAX_TRIANGLES with texture coordinates and normals has about 10.5 million; each line costs
+# 16 bytes of offsets while the file is read. One line is at most MAX_TEXT_LINE_BYTES (a polygon
+# of some 40,000 corners), so no line's numbers can take more than a few MiB at once.
+MAX_TEXT_LINES = 2 ** 24
+MAX_TEXT_LINE_BYTES = 2 ** 20
+
+# Material libraries (.mtl) of one mesh file, together, checked before they are read: a material
+# takes some 100 to 300 bytes, so MAX_MESH_MATERIALS of them fit many times over; reading one
+# line costs about a microsecond, so 16 MiB is well under a second (a 2 GiB MTL took 4.2 GB).
+MAX_MATERIAL_FILE_BYTES = 16 * 2 ** 20
+
+# Materials of one mesh file that its faces use: each is a piece of the object, drawn with its own
+# shader variant and draw call and cut out of the mesh once (an OBJ of 20,000 materials took 62 s).
+MAX_MESH_MATERIALS = 1024
+
+# Parts joined into one mesh: the instanced primitives of a glTF scene (a node's mesh, once per
+# node that draws it), the geometry nodes of a trimesh.Scene, the `usemtl` runs of an OBJ. Each
+# is a transform and a copy in Python; a trimesh.Scene of 100,000 nodes took minutes.
+MAX_MESH_PARTS = 10_000
+
+# Values in a glTF file's JSON (counted as its commas before it is parsed): each becomes a Python
+# object of some 30 to 60 bytes, so 2**22 is at most a few hundred MB; a scene of MAX_MESH_PARTS
+# nodes with matrices and names has about 300,000. Embedded data URIs are single values.
+MAX_GLTF_JSON_VALUES = 2 ** 22
+
+# Texels of the textures one mesh file names, together, read from the image headers before any
+# is decoded: 2**27 is 512 MiB as RGBA8 (two 8192 x 8192 textures, or eight 4096 x 4096).
+MAX_MESH_TEXELS = 2 ** 27
 
 # Texels along either side of a texture: every GL 3.3 driver here allows 16384
 # (GL_MAX_TEXTURE_SIZE), and 8192 x 8192 RGBA is 256 MiB before its mipmaps (a third more).
@@ -93,12 +131,11 @@ def check_triangles(field: str, count: int, what: str = "triangles") -> None:
                          f"triangles per frame (MAX_TRIANGLES)")
 
 
-def check_file_size(field: str, size: int, limit: int, kind: str, name: str) -> None:
-    """SceneError if a file of `size` bytes is larger than `limit` (checked before reading it:
-    inputs.read_regular calls this with the size fstat gives)."""
-    if size > limit:
-        raise SceneError(f"{field}: the {kind} file is {size} bytes, more than the limit of "
-                         f"{limit} bytes ({limit / 2 ** 20:g} MiB, {name})")
+def file_size_problem(size: int, limit: int, kind: str, name: str) -> str:
+    """What is wrong with a `kind` file of `size` bytes beyond `limit` (the constant `name`):
+    inputs.read_file checks the size fstat gives before reading."""
+    return (f"the {kind} file is {size} bytes, more than the limit of {limit} bytes "
+            f"({limit / 2 ** 20:g} MiB, {name})")
 
 
 def check_size(width, height) -> tuple[int, int]:

@@ -1,18 +1,17 @@
-"""Mesh arrays: built-in primitives, mesh files through trimesh, welding, crease-aware normals.
+"""Mesh arrays: built-in primitives, welding, crease-aware normals.
 
 A Mesh holds exactly what the GPU uploads (float32 positions, normals and optional RGBA vertex
 colours, uint32 triangle indices, counter-clockwise front faces); the reference reads the same.
-Geometry from users (files, renderer.Mesh, trimesh objects) becomes one through `build_mesh`.
+Geometry from users (files, read by mesh_files; renderer.Mesh, trimesh objects) becomes one
+through `build_mesh`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from . import geometry, limits
-from .errors import SceneError
+from . import geometry
 
 DEFAULT_CREASE_ANGLE = 30.0   # degrees: docs/scene-format.md, `crease_angle`
 
@@ -342,101 +341,3 @@ def select_faces(mesh: Mesh, chosen: np.ndarray) -> Mesh:
     return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3),
                 closed=is_closed(mesh.positions[used], compact.reshape(-1, 3)),
                 colors=pick(mesh.colors), uvs=pick(mesh.uvs))
-
-
-def load_texture(path: str | Path, field_path: str = "texture") -> geometry.Texture:
-    """An image file (any format Pillow reads) as a Texture; a regular file of at most
-    MAX_MESH_FILE_BYTES, its size checked from the header before the pixels are decoded."""
-    import io
-
-    from PIL import Image
-
-    from .inputs import read_regular, show_path
-
-    data = read_regular(path, field_path, limit=(limits.MAX_MESH_FILE_BYTES, "texture", "MAX_MESH_FILE_BYTES"))
-    try:
-        with Image.open(io.BytesIO(data)) as image:
-            width, height = image.size
-            if not (1 <= width <= geometry.MAX_TEXTURE_SIDE and 1 <= height <= geometry.MAX_TEXTURE_SIDE):
-                raise SceneError(f"{field_path}: {width} x {height} texels in {show_path(path)!r}; each side "
-                                 f"must be in [1, {geometry.MAX_TEXTURE_SIDE}] (MAX_TEXTURE_SIDE)")
-            rgba = np.asarray(image.convert("RGBA"))
-    except SceneError:
-        raise
-    except Exception as error:   # Pillow raises several types for files it cannot read
-        raise SceneError(f"{field_path}: cannot read the image {show_path(path)!r} "
-                         f"(Pillow raised {type(error).__name__})") from None
-    return geometry.Texture(rgba, field_path)
-
-
-# Text formats whose bytes we decode ourselves: trimesh would guess other encodings with
-# charset_normalizer, an optional package, and report its absence instead of the file's fault.
-_TEXT_FORMATS = (".obj", ".off")
-
-
-def load_geometry(path: str | Path, field_path: str = "mesh") -> geometry.Mesh:
-    """A mesh file through trimesh (imported only here) as a renderer.Mesh: positions, faces,
-    the file's normals and vertex colours when it has them, every node of a scene file
-    with its transform. The file must be a regular file; the files it names (an OBJ's mtllib
-    and textures, a glTF's buffers) are read only from inside its own directory tree
-    (inputs.restricted_resolver). Vertices must lie within +-ranges.COORD_MAX."""
-    import io
-
-    import trimesh
-
-    from .inputs import read_regular, restricted_resolver, show_path
-    from .ranges import COORD_MAX, largest_magnitude
-
-    path = Path(path)
-    shown = show_path(path)
-    data = read_regular(path, field_path, limit=(limits.MAX_MESH_FILE_BYTES, "mesh", "MAX_MESH_FILE_BYTES"))
-    suffix = path.suffix.lower()
-    if suffix in _TEXT_FORMATS:
-        # Undecodable bytes become U+FFFD: harmless in a comment, a parse error in a number.
-        data = data.decode("utf-8", errors="replace").encode("utf-8")
-    resolver = restricted_resolver(path.parent, field_path)
-    try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=suffix.lstrip("."), process=False, resolver=resolver)
-        if isinstance(loaded, trimesh.Scene):       # glTF/GLB and multi-object files: count before dump()
-            limits.check_triangles(field_path, sum(len(g.faces) for g in loaded.geometry.values()
-                                                   if isinstance(g, trimesh.Trimesh)))
-            if not any(isinstance(g, trimesh.Trimesh) and len(g.faces) for g in loaded.geometry.values()):
-                loaded = None
-    except SceneError:
-        raise
-    except ModuleNotFoundError as error:
-        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: trimesh needs the optional "
-                         f"package {error.name!r} for this file") from None
-    except RecursionError:
-        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: nested too deeply") from None
-    except Exception as error:   # trimesh raises many types for unreadable files; report them all the same way
-        # Only the exception's type: trimesh's messages can quote the file, which may be any file.
-        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: not a readable {suffix} file "
-                         f"(trimesh raised {type(error).__name__})") from None
-    if resolver.refused:                  # trimesh loaded on without a file the mesh file names
-        name, why = resolver.refused[0]
-        raise SceneError(f"{field_path}: {shown!r} refers to {name!r}: {why}")
-    if isinstance(loaded, trimesh.Trimesh) and len(loaded.faces):
-        limits.check_triangles(field_path, len(loaded.faces))    # before the normals, the costly part
-    elif not isinstance(loaded, trimesh.Scene):
-        raise SceneError(f"{field_path}: no triangles in mesh file {shown!r}")
-    parts = [g for g in (loaded.geometry.values() if isinstance(loaded, trimesh.Scene) else [loaded])
-             if isinstance(g, trimesh.Trimesh)]
-    for positions in [np.asarray(g.vertices, dtype=np.float64) for g in parts]:
-        if not np.isfinite(positions).all():
-            raise SceneError(f"{field_path}: non-finite vertex positions in {shown!r}")
-        largest = largest_magnitude(positions)
-        if largest > COORD_MAX:
-            raise SceneError(f"{field_path}: vertex coordinates must be within +-{COORD_MAX:g} (the "
-                             f"float32 range the GPU carries), got {largest:.3g} in {shown!r}")
-    try:
-        source = geometry.from_trimesh(loaded)     # a scene's nodes with their transforms applied
-    except SceneError as error:
-        raise SceneError(f"{field_path}: in mesh file {shown!r}: {error}") from None
-    return source
-
-
-def load_mesh_file(path: str | Path, field_path: str = "mesh", crease_angle: float | None = None,
-                   fix_winding: bool = False) -> Mesh:
-    """A mesh file's GPU-ready Mesh: load_geometry, then build_mesh (the same path as arrays)."""
-    return build_mesh(load_geometry(path, field_path), crease_angle, fix_winding)

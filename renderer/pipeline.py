@@ -15,7 +15,8 @@ from .backends import open_backend
 from .context import ThreadGuard, forked_after_gl
 from .errors import warn
 from .frame import Frame
-from .framing import moved_camera, scene_of
+from .framing import is_mesh_file, moved_camera, scene_of
+from .inputs import file_stamp
 from .outputs import resolve as outputs_of
 from .prepare import MeshCache, PreparedFrame, complete_scene, prepare_frame, scene_plan, world_corners
 from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene
@@ -94,7 +95,8 @@ class Renderer:
                 _warned(prepared, strict)
                 stamps = []
                 frame = self.backend.render_prepared(prepared, names,
-                                                     meanwhile=lambda: stamps.append(stamps_of(last[4])))
+                                                     meanwhile=lambda: stamps.append(
+                                                         stamps_of(last[4], self.mesh_cache.named)))
                 if stamps and stamps[0] is not None and stamps[0] == last[1][2]:
                     if not same:
                         self._last = (scene, last[1], prepared, last[3], last[4])
@@ -150,7 +152,7 @@ class Renderer:
         # stamps are taken again (every frame: a changed file makes the scene a new one).
         same_sources = last is not None and last[0] is scene and last[1][:2] == (shading, materials)
         sources = last[4] if same_sources else file_sources(scene)
-        stamps = stamps_of(sources)
+        stamps = stamps_of(sources, self.mesh_cache.named)
         key = (shading, materials, stamps)
         # The key holds a copy of the materials: the one mutable part of a frozen Scene.
         same_files = stamps is not None and last is not None and last[1] == key
@@ -161,6 +163,8 @@ class Renderer:
         plan = last[3] if same_files and last[0].objects == scene.objects else \
             scene_plan(scene, shading, self.mesh_cache)
         prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache, plan=plan)
+        if stamps is not None:                   # the files its mesh files named, as they were read
+            key = (shading, materials, as_read(stamps, self.mesh_cache.named))
         self._last = (scene, key, prepared, plan, sources) if stamps is not None else None
         return prepared
 
@@ -197,14 +201,28 @@ def file_sources(scene: Scene) -> list[str]:
             if isinstance(source, str) and source not in _BUILTIN_SOURCES]
 
 
-def stamps_of(sources: list[str]) -> tuple | None:
+def stamps_of(sources: list[str], named=None) -> tuple | None:
     """(path, mtime_ns, size) of each file; None if one is missing (prepare_frame then reports
-    it). A changed file makes the scene a new one."""
+    it). A changed file makes the scene a new one. For a mesh file, given named (MeshCache.named),
+    the stamps now of the files it named when read (a material library, a texture, a buffer), or
+    a marker equal to nothing where it has not been read at this stamp."""
     stamps = []
     for source in sources:
         try:
             stat = os.stat(source)
         except OSError:
             return None
-        stamps.append((source, stat.st_mtime_ns, stat.st_size))
+        stamp = (source, stat.st_mtime_ns, stat.st_size)
+        if named is not None and is_mesh_file(source):
+            files = named.get(stamp)
+            stamp += (object(),) if files is None else (tuple(file_stamp(path) for path, _ in files),)
+        stamps.append(stamp)
     return tuple(stamps)
+
+
+def as_read(stamps: tuple, named) -> tuple:
+    """The stamps with each mesh file's marker of not yet read replaced by the stamps, as read, of
+    the files it named (after a prepare read it): the next frame's stamps_of equals them only if
+    none of those files changed since."""
+    return tuple(s[:3] + (tuple(stamp for _, stamp in named[s[:3]]),)
+                 if len(s) == 4 and type(s[3]) is object and s[:3] in named else s for s in stamps)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import geometry, limits
+from . import geometry, limits, mesh_files
 from . import mesh as meshes
 from .bezier_objects import bezier_mesh, control_corners
 from . import framing, transforms
@@ -155,7 +155,7 @@ def material_texture(material, name: str, cache: "MeshCache"):
     except OSError as error:
         raise SceneError(f"{field}: file not found: {texture}") from error
     return cache.get(("texture", texture, stat.st_mtime_ns, stat.st_size),
-                     lambda: meshes.load_texture(texture, field))
+                     lambda: mesh_files.load_texture(texture, field))
 
 
 class MeshCache:
@@ -166,9 +166,16 @@ class MeshCache:
     def __init__(self, capacity: int = 64):
         self.capacity = capacity
         self._meshes: OrderedDict[tuple, object] = OrderedDict()
+        # (path, mtime_ns, size) of a mesh file read -> the files it named, as read (MeshFile.files):
+        # the stamps of a scene's files take them in (pipeline.stamps_of); bounded, not evicted with meshes.
+        self.named: OrderedDict[tuple, tuple] = OrderedDict()
 
-    def get(self, key: tuple, build):
+    def get(self, key: tuple, build, current=None):
+        """The entry of `key`, built if missing (or if current(entry) says it is out of date)."""
         found = self._meshes.get(key)
+        if found is not None and current is not None and not current(found):
+            del self._meshes[key]
+            found = None
         if found is None:
             found = self._meshes[key] = build()
             while len(self._meshes) > self.capacity:
@@ -182,8 +189,9 @@ class MeshCache:
 
 
 def object_source(obj, index: int, cache: MeshCache):
-    """The geometry.Mesh of a mesh file (read once per path, modification time and size) or
-    from Python; None for built-ins and Bezier objects."""
+    """The geometry.Mesh of a mesh file (a mesh_files.MeshFile, read once per path, modification
+    time and size, and again when a file it names changed) or from Python; None for built-ins and
+    Bezier objects."""
     if isinstance(obj.mesh, geometry.Mesh):
         return obj.mesh
     if obj.mesh is None or obj.mesh in ("plane", "cube", "sphere"):
@@ -192,8 +200,14 @@ def object_source(obj, index: int, cache: MeshCache):
         stat = os.stat(obj.mesh)                 # every frame: a changed file is a new mesh
     except OSError as error:
         raise SceneError(f"objects[{index}].mesh: file not found: {Path(obj.mesh)}") from error
-    return cache.get(("file", obj.mesh, stat.st_mtime_ns, stat.st_size),
-                     lambda: meshes.load_geometry(Path(obj.mesh), f"objects[{index}].mesh"))
+    key = (obj.mesh, stat.st_mtime_ns, stat.st_size)
+    loaded = cache.get(("file",) + key, lambda: mesh_files.load_geometry(Path(obj.mesh), f"objects[{index}].mesh"),
+                       current=mesh_files.unchanged)
+    cache.named[key] = loaded.files[1:]
+    cache.named.move_to_end(key)
+    if len(cache.named) > 4 * cache.capacity:
+        cache.named.popitem(last=False)
+    return loaded
 
 
 def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]:
@@ -207,7 +221,10 @@ def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]
     for group, material in enumerate(source.materials):
         chosen = source.groups == group
         piece = cache.get(("piece", mesh.key, group), lambda: meshes.select_faces(mesh, chosen))
-        pieces.append((piece, material, f"file material {group}"))
+        if material is None:                 # faces the file gives no (usable) material
+            pieces.append((piece, scene.materials["default"], "default"))
+        else:
+            pieces.append((piece, material, f"file material {group}"))
     return pieces
 
 
@@ -266,6 +283,7 @@ class ObjectPlan:
     corners: np.ndarray | None # (8, 3) box corners of mesh
     pieces: tuple | None       # ((piece mesh, EyeMaterial), ...) it draws; None with mesh None
     material: EyeMaterial | None = None   # a Bezier object's: its one piece is its mesh of the frame
+    warnings: tuple[str, ...] = ()        # what its mesh file could not give as it is (PreparedFrame.warnings)
 
 
 def scene_plan(scene, shading: str | None, cache: MeshCache) -> tuple[ObjectPlan, ...]:
@@ -278,13 +296,16 @@ def scene_plan(scene, shading: str | None, cache: MeshCache) -> tuple[ObjectPlan
         model, regular, mirrored = _model(obj.translate, obj.rotate, obj.scale)
         object_shading = shading or obj.shading
         mesh = corners = pieces = material = None
+        warnings = ()
         if obj.bezier is None:
             mesh = object_mesh(obj, index, cache)
             corners = _corners(mesh, cache)
             pieces = _pieces(obj, index, mesh, scene, cache, object_shading)
+            warnings = tuple(f"objects[{index}].mesh: {line}"
+                             for line in getattr(object_source(obj, index, cache), "warnings", ()))
         else:
             material = _bezier_material(obj, index, scene, cache)
-        plans.append(ObjectPlan(model, regular, mirrored, object_shading, mesh, corners, pieces, material))
+        plans.append(ObjectPlan(model, regular, mirrored, object_shading, mesh, corners, pieces, material, warnings))
     return tuple(plans)
 
 
@@ -428,7 +449,9 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             (transparent if draw.transparent else opaque).append(draw)
     draws = tuple(opaque + transparent)
     global_ambient = np.asarray(scene.ambient, float)
-    warnings = () if lit(draws, lights, global_ambient) else (unlit_message(scene, draws),)
+    warnings = tuple(line for planned in plan for line in planned.warnings)
+    if not lit(draws, lights, global_ambient):
+        warnings += (unlit_message(scene, draws),)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),
         projection=projection, view=view, lights=lights, global_ambient=global_ambient,

@@ -234,12 +234,14 @@ def test_tiny_up_and_rotation_axis_give_the_unit_frame():
     np.testing.assert_array_equal(tiny.lights[0].position, unit.lights[0].position)
 
 
-@pytest.mark.parametrize("suffix", [".ply", ".stl", ".off", ".gltf"])
-def test_unreadable_mesh_file_is_not_quoted(tmp_path, capsys, suffix):
+@pytest.mark.parametrize("suffix, problem", [(".ply", "is not a PLY file"), (".stl", "is neither a binary STL"),
+                                             (".off", "is not an OFF file"), (".gltf", "is not a glTF file"),
+                                             (".glb", "is not a GLB file"), (".obj", "no triangles")])
+def test_unreadable_mesh_file_is_not_quoted(tmp_path, capsys, suffix, problem):
     (tmp_path / f"x{suffix}").write_text("ply\nformat hunter2 secret text of some other file\n")
     scene = write_scene(tmp_path, f'[[objects]]\nmesh = "x{suffix}"\n')
     message = render_bad([str(scene)], tmp_path, capsys, "objects[0].mesh: ")
-    assert "hunter2" not in message and ("cannot load mesh" in message or "no triangles" in message)
+    assert "hunter2" not in message and problem in message and f"x{suffix}" in message
 
 
 @pytest.mark.parametrize("argv, expect", [

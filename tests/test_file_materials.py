@@ -134,18 +134,30 @@ def test_glb_with_two_materials_and_a_texture(renderer_for, tmp_path):
 
 
 @pytest.mark.parametrize("texture", ["missing.png", "../outside.png"])
-def test_a_texture_the_file_names_must_be_there(tmp_path, texture):
-    """A missing texture (or one outside the mesh's directory tree) is an error naming the object
-    and the file: trimesh would load the mesh without it and draw it untextured."""
-    from renderer.errors import SceneError
+def test_a_texture_the_file_names_that_is_not_there_is_a_warning(tmp_path, texture):
+    """A missing texture (or one outside the mesh's directory tree, never opened) is a warning
+    naming the object, the mesh file and the texture; the material is drawn without it (its own
+    colours kept); strict makes it the error."""
+    import warnings
+
+    from renderer.errors import RendererWarning, SceneError
+    from renderer.pipeline import _warned
 
     directory = tmp_path / "model"
     directory.mkdir()
     (tmp_path / "outside.png").write_bytes(b"")
     path = write_obj(directory)
     (directory / "two.mtl").write_text(MTL.replace("map_Kd check.png", f"map_Kd {texture}"))
-    with pytest.raises(SceneError) as caught:
-        prepare_frame(front_view(str(path)), 32, 16)
-    message = str(caught.value)
+    prepared = prepare_frame(front_view(str(path)), 32, 16)
+    assert len(prepared.draws) == 2 and all(d.material.texture is None for d in prepared.draws)
+    assert sorted(d.material.alpha for d in prepared.draws) == [0.5, 0.75]     # both MTL materials kept
+    message, = prepared.warnings
     assert message.startswith("objects[0].mesh: ") and f"refers to {texture!r}" in message
-    assert "two.obj" in message and "\n" not in message
+    assert "two.mtl" not in message and "two.obj" in message and "untextured" in message
+    assert "\n" not in message and len(message) <= 300
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _warned(prepared, strict=False)
+    assert [str(w.message) for w in caught] == [message] and caught[0].category is RendererWarning
+    with pytest.raises(SceneError, match=f"refers to {texture!r}"):
+        _warned(prepared, strict=True)

@@ -232,65 +232,89 @@ def test_signal_removes_the_temporary_file(tmp_path, signum, code):
 # ------------------------------------------------------------------ inputs
 
 def test_mesh_references_stay_inside_the_mesh_directory(tmp_path, monkeypatch):
-    from renderer import inputs
-    from renderer.mesh import load_mesh_file
+    """A file the mesh names outside its folder tree (as written, or through a symlink) or missing
+    is never opened: a warning names it and the faces get the default material; strict makes it
+    the error. Inside the tree any spelling is read, `sub/../` and absolute paths included."""
+    from renderer import named_files
+    from renderer.mesh_files import load_geometry, load_mesh_file
 
     mesh_dir = tmp_path / "a" / "b"
     mesh_dir.mkdir(parents=True)
     (tmp_path / "outside.mtl").write_text("newmtl m\nKd 1 0 0\n")
     (mesh_dir / "escape.mtl").symlink_to(tmp_path / "outside.mtl")
     (mesh_dir / "inside.mtl").write_text("newmtl m\nKd 0 1 0\n")
+    (mesh_dir / "sub").mkdir()
     opened = []
-    real_read = inputs.read_regular
+    real_read = named_files.read_file
 
     def spy(path, *args, **kwargs):
         opened.append(Path(path))
         return real_read(path, *args, **kwargs)
 
-    monkeypatch.setattr(inputs, "read_regular", spy)
-    for reference in ("../../outside.mtl", "../../../../../../../../etc/passwd", "/etc/passwd",
-                      "escape.mtl", "inside.mtl", "missing.mtl"):
+    monkeypatch.setattr(named_files, "read_file", spy)
+    refused = ("../../outside.mtl", "../../../../../../../../etc/passwd", "/etc/passwd", "escape.mtl", "missing.mtl")
+    accepted = ("inside.mtl", "sub/../inside.mtl", "./sub/../../b/inside.mtl", str(mesh_dir / "inside.mtl"))
+    for reference in refused + accepted:
         opened.clear()
-        (mesh_dir / "m.obj").write_text(f"mtllib {reference}\n{TRIANGLE}")
-        if reference == "inside.mtl":
-            assert load_mesh_file(mesh_dir / "m.obj").triangle_count == 1
-        else:                       # a file the mesh names and the renderer will not read: an error
+        (mesh_dir / "m.obj").write_text(f"mtllib {reference}\nusemtl m\n{TRIANGLE}")
+        loaded = load_geometry(mesh_dir / "m.obj", "objects[2].mesh")
+        assert loaded.triangle_count == 1
+        # read (or tried, for the missing one) only inside the mesh's directory
+        assert all(p.resolve().is_relative_to(mesh_dir.resolve()) for p in opened), (reference, opened)
+        assert (len(opened) == 1) == (reference in accepted + ("missing.mtl",)), (reference, opened)
+        if reference in accepted:
+            assert loaded.warnings == () and loaded.materials[0].diffuse == (0.0, 1.0, 0.0), reference
+        else:
+            assert loaded.materials == () and len(loaded.warnings) == 2, reference   # the library, the material
+            assert loaded.warnings[0].startswith(f"'{mesh_dir / 'm.obj'}' refers to {reference!r}: ")
             with pytest.raises(SceneError) as caught:
-                load_mesh_file(mesh_dir / "m.obj", "objects[2].mesh")
+                load_mesh_file(mesh_dir / "m.obj", "objects[2].mesh", strict=True)
             message = str(caught.value)
             assert message.startswith("objects[2].mesh: ") and f"refers to {reference!r}: " in message
             assert "\n" not in message and len(message) <= 300
-        assert opened[0] == mesh_dir / "m.obj"
-        assert all(p.resolve().is_relative_to(mesh_dir.resolve()) for p in opened), (reference, opened)
-        # read (or tried, for the missing one) only inside the mesh's directory
-        assert (len(opened) == 2) == (reference in ("inside.mtl", "missing.mtl")), (reference, opened)
 
 
-def test_restricted_resolver_refuses_what_is_outside_or_not_a_file(tmp_path):
-    from renderer.inputs import restricted_resolver
+def test_named_files_refuse_what_is_outside_or_not_a_file(tmp_path):
+    from renderer.inputs import FileProblem
+    from renderer.named_files import NamedFiles
 
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / "ok.mtl").write_bytes(b"newmtl a\n")
     os.mkfifo(tmp_path / "sub" / "pipe.mtl")
-    resolver = restricted_resolver(tmp_path / "sub", "mesh")
-    assert resolver.get("ok.mtl") == b"newmtl a\n"
-    assert resolver.get("./x/../ok.mtl") == b"newmtl a\n"
+    files = NamedFiles(tmp_path / "sub" / "m.obj", 0)
+    assert files.read("ok.mtl", "material library")[1] == b"newmtl a\n"
+    assert files.read("./x/../ok.mtl", "material library")[1] == b"newmtl a\n"
+    assert files.read("..\\sub\\ok.mtl", "material library")[1] == b"newmtl a\n"    # written on Windows
     with fails_after(20):
-        for name in ("../sub/../../etc/passwd", "/etc/passwd", "pipe.mtl", ".", "a\x00b", "missing.mtl"):
-            with pytest.raises(FileNotFoundError):
-                resolver.get(name)
+        for name, why in (("../sub/../../etc/passwd", "outside the mesh file's folder"),
+                          ("/etc/passwd", "outside the mesh file's folder"),
+                          ("pipe.mtl", "a FIFO, not a regular file"), (".", "a directory, not a regular file"),
+                          ("a\x00b", "outside the mesh file's folder"), ("missing.mtl", "file not found")):
+            with pytest.raises(FileProblem, match=why):
+                files.read(name, "material library")
+    # what was tried is recorded for the caches: read ones with their stamp, the others as they are
+    recorded = dict(files.files)
+    assert recorded[str(tmp_path / "sub" / "ok.mtl")] is not None
+    assert recorded[str(tmp_path / "sub" / "missing.mtl")] is None
 
 
 def test_mtllib_fifo_does_not_hang(tmp_path):
     os.mkfifo(tmp_path / "pipe.mtl")
     (tmp_path / "m.obj").write_text(f"mtllib pipe.mtl\n{TRIANGLE}")
     (tmp_path / "s.toml").write_text('[[objects]]\nmesh = "m.obj"\n')
-    result = subprocess.run([sys.executable, "-m", "renderer", "render", str(tmp_path / "s.toml"),
-                             "-o", str(tmp_path / "x.png"), *SIZE], capture_output=True, timeout=120)
-    # never a hang: one line naming the object, the mesh file and the FIFO it names, exit 2
+    command = [sys.executable, "-m", "renderer", "render", str(tmp_path / "s.toml"), "-o", str(tmp_path / "x.png"), *SIZE]
+    # never a hang: one warning line naming the object, the mesh file and the FIFO it names; the
+    # render goes on (exit 0), and --strict makes it the error (exit 2, nothing written)
+    result = subprocess.run(command, capture_output=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    warning = result.stderr.decode().strip()
+    assert "\n" not in warning and warning.startswith("renderer render: warning: objects[0].mesh: ")
+    assert "refers to 'pipe.mtl': a FIFO, not a regular file" in warning
+    (tmp_path / "x.png").unlink()
+    result = subprocess.run(command + ["--strict"], capture_output=True, timeout=120)
     assert result.returncode == 2, result.stderr
     message = result.stderr.decode().strip()
-    assert "\n" not in message and "objects[0].mesh: " in message
+    assert "\n" not in message and message.startswith("renderer render: error: ")
     assert "refers to 'pipe.mtl': a FIFO, not a regular file" in message
     assert not (tmp_path / "x.png").exists()
 

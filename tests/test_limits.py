@@ -13,7 +13,7 @@ from renderer.bezier import load_bpt
 from renderer.cli import main
 from renderer.errors import RendererError, SceneError
 from renderer.pipeline import Renderer
-from renderer.mesh import load_mesh_file
+from renderer.mesh_files import load_mesh_file
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene, SceneObject, load_scene
 
@@ -134,8 +134,16 @@ def test_mesh_file_triangles_are_limited_before_normals(tmp_path, monkeypatch):
     path = tmp_path / "quad.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
     assert load_mesh_file(path).triangle_count == 2
+    quads = tmp_path / "quads.obj"                       # 2 faces, 4 triangles
+    quads.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\nf 4 3 2 1\n")
+    monkeypatch.setattr(limits, "MAX_TRIANGLES", 3)
+    assert load_mesh_file(path).triangle_count == 2
+    with pytest.raises(SceneError, match=r"^objects\[3\]\.mesh: '.*quads.obj' has 4 triangles, more than the "
+                                         r"limit of 3 \(MAX_TRIANGLES\)$"):
+        load_mesh_file(quads, "objects[3].mesh")
     monkeypatch.setattr(limits, "MAX_TRIANGLES", 1)
-    with pytest.raises(SceneError, match=r"^objects\[3\]\.mesh: 2 triangles exceed the limit of 1 "):
+    with pytest.raises(SceneError, match=r"^objects\[3\]\.mesh: '.*quad.obj' has 2 faces, more than the limit "
+                                         r"of 1 \(MAX_TRIANGLES\)$"):
         load_mesh_file(path, "objects[3].mesh")
 
 

@@ -11,6 +11,7 @@ import renderer
 from helpers import assert_matches_reference
 from renderer import limits
 from renderer import mesh as meshes
+from renderer import mesh_files
 from renderer.errors import SceneError
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene, SceneObject
@@ -166,15 +167,15 @@ def test_a_block_keeps_its_edges_sharp_and_180_degrees_smooths_everything(tmp_pa
     box = trimesh.creation.box((2, 2, 2))
     path = tmp_path / "block.stl"
     box.export(path)
-    m = meshes.load_mesh_file(path)
+    m = mesh_files.load_mesh_file(path)
     faces = meshes.face_normals(m.positions, m.indices)
     assert np.allclose(m.normals[m.indices], faces[:, None, :], atol=1e-6)   # each face flat
     assert len(m.positions) == 24 and m.closed
-    smooth = meshes.load_mesh_file(path, crease_angle=180.0)
+    smooth = mesh_files.load_mesh_file(path, crease_angle=180.0)
     assert len(smooth.positions) == 8
     assert np.allclose(np.abs(smooth.normals), 1 / np.sqrt(3), atol=1e-6)
     # crease 0: a flat face split into triangles is still one smooth (flat) group
-    assert len(meshes.load_mesh_file(path, crease_angle=0.0).positions) == 24
+    assert len(mesh_files.load_mesh_file(path, crease_angle=0.0).positions) == 24
 
 
 def test_a_cylinder_splits_at_its_rims_only():
@@ -191,9 +192,9 @@ def test_a_cylinder_splits_at_its_rims_only():
 def test_file_normals_are_kept_unless_a_crease_angle_is_given(tmp_path):
     path = tmp_path / "tri.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0.6 0 0.8\nvn 0 0.6 0.8\nvn 0 0 1\nf 1//1 2//2 3//3\n")
-    kept = meshes.load_mesh_file(path)
+    kept = mesh_files.load_mesh_file(path)
     assert not np.allclose(kept.normals, [0, 0, 1])
-    assert np.allclose(meshes.load_mesh_file(path, crease_angle=30.0).normals, [0, 0, 1])
+    assert np.allclose(mesh_files.load_mesh_file(path, crease_angle=30.0).normals, [0, 0, 1])
 
 
 def test_fix_winding_turns_faces_and_inside_out_meshes_outwards():

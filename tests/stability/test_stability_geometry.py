@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from renderer import mesh as meshes
+from renderer import mesh_files
 from renderer import reference, shading
 from renderer.compare import compare
 from renderer.errors import SceneError
@@ -100,7 +101,7 @@ def test_zero_normals_in_a_mesh_file(stress, stability_case, tmp_path):
                           "only) or are replaced by the Gouraud average")
     path = write_obj(tmp_path / "zero.obj", QUAD, [(0, 1, 2), (0, 2, 3)],
                      normals=[(0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)])
-    loaded = meshes.load_mesh_file(path)
+    loaded = mesh_files.load_mesh_file(path)
     assert np.all(np.isfinite(loaded.normals))
     scene = base_scene([dict(mesh=path)], materials=dict(m=dict(ambient=[0.2, 0.2, 0.2])),
                        ambient=[0.5, 0.5, 0.5])
