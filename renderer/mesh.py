@@ -70,18 +70,31 @@ def bounds_of(points: np.ndarray) -> np.ndarray:
 def face_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """Unit normals (T, 3) float64 of CCW triangles, (p1 - p0) x (p2 - p0); zero for zero-area ones."""
     p = np.asarray(positions, dtype=np.float64)[indices]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    return _unit_normals(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+
+
+def _unit_normals(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    n = np.cross(a, b)
     length = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
-def corner_angles(corners: np.ndarray) -> np.ndarray:
-    """(T, 3) interior angle at each corner of (T, 3, 3) float64 triangle corners, radians."""
+def _edges(corners: np.ndarray) -> list[np.ndarray]:
+    """The three edges e_k = c_(k+1) - c_k of (T, 3, 3) triangle corners, (T, 3) each."""
+    return [corners[:, (k + 1) % 3] - corners[:, k] for k in range(3)]
+
+
+def corner_angles(corners: np.ndarray, edges: list[np.ndarray] | None = None) -> np.ndarray:
+    """(T, 3) interior angle at each corner of (T, 3, 3) float64 triangle corners, radians.
+    The three edges e_k = c_(k+1) - c_k and their lengths are formed once (or given: _edges): the
+    angle at corner k is between e_k and -e_(k-1), whose dot product and lengths are those of the
+    edges negated exactly (the same bits as forming each corner's two vectors anew)."""
     weights = np.empty(corners.shape[:2])
+    edges = _edges(corners) if edges is None else edges
+    lengths = [np.linalg.norm(e, axis=1) for e in edges]
     for k in range(3):
-        a = corners[:, (k + 1) % 3] - corners[:, k]
-        b = corners[:, (k + 2) % 3] - corners[:, k]
-        cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
+        a, b = edges[k], -edges[(k + 2) % 3]
+        cos = np.einsum("ij,ij->i", a, b) / np.maximum(lengths[k] * lengths[(k + 2) % 3], 1e-300)
         weights[:, k] = np.arccos(np.clip(cos, -1.0, 1.0))
     return weights
 
@@ -195,12 +208,14 @@ def _edge_pairs(welded: np.ndarray):
         return empty, empty, np.zeros(0, dtype=bool), following
     low, high = np.minimum(start, end)[real], np.maximum(start, end)[real]
     key = low * (int(start.max()) + 1) + high          # one integer per undirected edge
-    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
-    order = np.argsort(inverse, kind="stable")
-    paired = counts[inverse[order]] == 2
-    first = order[paired][0::2]
-    second = order[paired][1::2]
+    # The half-edges in edge order, one sort; the two of an edge met twice in corner order.
+    order = np.argsort(key)
+    ordered = key[order]
+    run_starts = np.flatnonzero(np.concatenate([[True], ordered[1:] != ordered[:-1]]))
+    counts = np.diff(np.concatenate([run_starts, [len(ordered)]]))
+    twice = run_starts[counts == 2]
+    first = np.minimum(order[twice], order[twice + 1])
+    second = np.maximum(order[twice], order[twice + 1])
     h1, h2 = ids[first], ids[second]
     keep = h1 // 3 != h2 // 3                  # a triangle folded onto itself joins nothing
     h1, h2 = h1[keep], h2[keep]
@@ -230,7 +245,10 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     """
     p = np.asarray(positions, dtype=np.float64)
     indices = np.asarray(indices, dtype=np.int64)
-    faces = face_normals(p, indices)
+    corners = p[indices]
+    edges = _edges(corners)
+    # face_normals' (p1 - p0) x (p2 - p0): p2 - p0 is -e_2 bit for bit (IEEE subtraction is antisymmetric)
+    faces = _unit_normals(edges[0], -edges[2])
     h1, h2, same_way, following = pairs if pairs is not None else _edge_pairs(weld(p)[indices])
     t1, t2 = h1 // 3, h2 // 3
     cosine = np.einsum("ij,ij->i", faces[t1], faces[t2])
@@ -241,11 +259,15 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     a = np.concatenate([h1, following[h1]])
     b = np.concatenate([np.where(same_way, h2, following[h2]), np.where(same_way, following[h2], h2)])
     labels = connected_components(3 * len(indices), a, b)
-    _, group = np.unique(labels, return_inverse=True)
-    group = group.reshape(-1)
-    weights = corner_angles(p[indices]).reshape(-1)
-    accumulated = np.zeros((int(group.max()) + 1 if len(group) else 0, 3))
-    np.add.at(accumulated, group, np.repeat(faces, 3, axis=0) * weights[:, None])
+    # Groups numbered in the order of their labels (np.unique's inverse, without its sort).
+    present = np.zeros(len(labels), dtype=bool)
+    present[labels] = True
+    group = (np.cumsum(present) - 1)[labels]
+    weights = corner_angles(corners, edges).reshape(-1)
+    count = int(group.max()) + 1 if len(group) else 0
+    weighted = np.repeat(faces, 3, axis=0) * weights[:, None]
+    # bincount adds each group's terms in corner order, as np.add.at does: the same sums, faster.
+    accumulated = np.stack([np.bincount(group, weighted[:, k], minlength=count) for k in range(3)], axis=1)
     length = np.linalg.norm(accumulated, axis=1, keepdims=True)
     normals = np.where(length > 0, accumulated / np.where(length > 0, length, 1.0), [0.0, 0.0, 1.0])
     return group, normals
@@ -325,8 +347,14 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     corner_vertex = np.asarray(indices, dtype=np.int64).reshape(-1)
     # One output vertex per smoothing group, or per (group, source vertex) where vertices at
     # one position carry different colours (uvs alike).
-    key = group if colors is None and uvs is None else group * len(positions) + corner_vertex
-    _, first, new_index = np.unique(key, return_index=True, return_inverse=True)
+    if colors is None and uvs is None:
+        # Groups are numbered in the order of their first corners (crease_normals): np.unique's
+        # first occurrences and inverse of them, without its sort.
+        new_index = group
+        first = np.flatnonzero(np.diff(np.maximum.accumulate(group), prepend=-1) > 0)
+    else:
+        _, first, new_index = np.unique(group * len(positions) + corner_vertex, return_index=True,
+                                        return_inverse=True)
     source_vertex = corner_vertex[first]
     return Mesh(positions[source_vertex], normals[group[first]], new_index.reshape(-1, 3), closed=closed,
                 colors=None if colors is None else colors[source_vertex],
