@@ -409,10 +409,10 @@ def _mtl_numbers(kwargs: dict, key: str):
 
 def _invented(material) -> bool:
     """Whether a trimesh SimpleMaterial is the one trimesh makes up for texture coordinates without
-    a material (trimesh.visual.material.empty_material: a 2 x 2 image of (100, 100, 100, 255) and
-    no name): drawn as a texture it would darken the model, so it is no material."""
+    a material (trimesh.visual.material.empty_material: no MTL numbers and a 2 x 2 image of
+    (100, 100, 100, 255)): drawn as a texture it would darken the model, so it is no material."""
     image = material.image
-    if getattr(material, "name", None) is not None or getattr(image, "size", None) != (2, 2):
+    if getattr(image, "size", None) != (2, 2):
         return False
     return bool((np.asarray(image.convert("RGBA")) == (100, 100, 100, 255)).all())
 

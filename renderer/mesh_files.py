@@ -81,6 +81,8 @@ def _checked(arrays: dict) -> dict:
     """The reader's arrays with the checks every format shares (MeshFileError): triangles within
     MAX_TRIANGLES, finite positions within +-COORD_MAX (the float32 range the GPU carries)."""
     arrays = {key: value for key, value in arrays.items() if value is not None}
+    if "materials" in arrays:
+        arrays = _merged_materials(arrays)
     faces = arrays["faces"]
     if not len(faces):
         raise NoTriangles("has no triangles")
@@ -94,6 +96,16 @@ def _checked(arrays: dict) -> dict:
     if largest > COORD_MAX:
         raise MeshFileError(f"has vertex coordinates of {largest:.3g}; they must be within +-{COORD_MAX:g} (the "
                             f"float32 range the GPU carries)")
+    return arrays
+
+
+def _merged_materials(arrays: dict) -> dict:
+    """The faces of equal materials in one group: one piece, one draw."""
+    materials = arrays["materials"]
+    unique: dict = {}
+    slot = np.array([unique.setdefault(m, len(unique)) for m in materials], dtype=np.int64)
+    if len(unique) < len(materials):
+        arrays = {**arrays, "materials": tuple(unique), "groups": slot[arrays["groups"]]}
     return arrays
 
 

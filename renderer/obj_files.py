@@ -25,6 +25,11 @@ def read_obj(data: bytes, files: NamedFiles) -> dict:
         data = data.replace(b"\\\r\n", b" ").replace(b"\\\n", b" ")
     lines = Lines(data, "OBJ")
     kinds = {name: np.flatnonzero(lines.starting(name)) for name in (b"v", b"vt", b"vn", b"f", b"usemtl", b"mtllib")}
+    short = lines.words[kinds[b"f"]] < 4
+    if short.any():          # `f 1 2`: a line, not a face (as trimesh and Blender, not drawn)
+        files.warn(f"{files.mesh} line {int(kinds[b'f'][short][0]) + 1}: a face of fewer than 3 corners "
+                   f"({int(short.sum())} such); they are not drawn")
+        kinds[b"f"] = kinds[b"f"][~short]
     for name in (b"v", b"vt", b"vn"):
         _check_count(len(kinds[name]), limits.MAX_MESH_VERTICES, f"`{name.decode()}` lines", "MAX_MESH_VERTICES")
     _check_count(len(kinds[b"f"]), limits.MAX_TRIANGLES, "faces", "MAX_TRIANGLES")
@@ -101,8 +106,6 @@ def _corners(lines: Lines, face_lines: np.ndarray, where: dict, sizes: tuple,
     each face). A corner is v, v/vt, v//vn or v/vt/vn, an empty place standing for none (`1/2/`,
     `1//`); negative indices count back from the last of their kind before the face."""
     per_face = lines.words[face_lines] - 1
-    if per_face.min() < 3:
-        raise MeshFileError(f"line {_first_line(lines, face_lines, per_face < 3)}: a face needs at least 3 corners")
     count = int(per_face.sum())
     text = lines.text(face_lines, b"f")
     corners = np.zeros((count, 3), dtype=np.int64)
@@ -249,6 +252,8 @@ def _materials(result: dict, lines: Lines, kinds: dict, face_lines: np.ndarray, 
     face_slot = run_slot[run]
     result["groups"] = np.repeat(face_slot, per_face - 2)
     result["materials"] = tuple(materials)
+    if any(m is not None and m.texture is not None for m in materials):
+        result["colors"] = None          # a textured OBJ shows its texture (as trimesh, Blender and MeshLab)
 
 
 def _rest(lines: Lines, index: int, skip: int) -> str:

@@ -228,9 +228,9 @@ def read_ply(data: bytes, files: NamedFiles) -> dict:
         raise NoTriangles("has no faces")
     read = _ply_ascii if fmt == "ascii" else _ply_binary
     tables = read(data, body, elements, "<" if fmt == "binary_little_endian" else ">")
-    vertex, face = tables["vertex"], tables["face"]
+    vertex, face = tables.get("vertex", {}), tables.get("face", {})
     if not counts.get("face"):
-        face = {"vertex_indices": _strips(tables["tristrips"].get("vertex_indices"))}
+        face = {"vertex_indices": _strips(tables.get("tristrips", {}).get("vertex_indices"))}
     for needed in ("x", "y", "z"):
         if needed not in vertex:
             raise MeshFileError(f"has no vertex property {needed!r}")
@@ -275,6 +275,7 @@ def read_ply(data: bytes, files: NamedFiles) -> dict:
         if texture is not None:
             result["materials"] = (geometry.FileMaterial(texture=texture),)
             result["groups"] = np.zeros(len(result["faces"]), dtype=np.int64)
+            result.pop("colors", None)   # a textured PLY shows its texture (as trimesh, Blender and MeshLab)
     return result
 
 
@@ -325,16 +326,30 @@ def _ply_ascii(data: bytes, body: int, elements, order: str) -> dict:
         numbers = lines.numbers(chosen)
         table = ragged(numbers, lines.words[chosen])
         columns = {}
-        for prop, _, list_type in properties:
+        for prop, kind, list_type in properties:
             if list_type is None:
                 if np.any(table.place >= table.counts):
                     raise MeshFileError(f"has a {name} line without its {prop!r}")
-                columns[prop] = table.scalar()
+                columns[prop] = _declared(table.scalar(), kind, name, prop)
             else:
                 lengths, items, _ = table.list_at(None, f"a {name} {prop!r} list", chosen)
                 columns[prop] = (lengths, items)
         tables[name] = columns
     return tables
+
+
+def _declared(values: np.ndarray, kind: str, name: str, prop: str) -> np.ndarray:
+    """ASCII values as the type the header declares (a `float` is a float32, as in a binary file)."""
+    dtype = np.dtype(kind)
+    if dtype.kind == "f":
+        if np.abs(values[np.isfinite(values)]).max(initial=0.0) > np.finfo(dtype).max:
+            raise MeshFileError(f"has a {name} {prop!r} beyond the range of its type {kind}")
+        return values.astype(dtype)
+    info = np.iinfo(dtype)
+    if not (np.isfinite(values).all() and (values == np.round(values)).all()
+            and values.min(initial=0) >= info.min and values.max(initial=0) <= info.max):
+        raise MeshFileError(f"has a {name} {prop!r} that is not an integer of its type {kind}")
+    return values.astype(dtype)
 
 
 def _ply_binary(data: bytes, body: int, elements, order: str) -> dict:
@@ -351,8 +366,6 @@ def _ply_binary(data: bytes, body: int, elements, order: str) -> dict:
             continue
         columns, offset = _binary_lists(data, offset, name, count, properties, order)
         tables[name] = columns
-    for needed in ("vertex", "face", "tristrips"):
-        tables.setdefault(needed, {})
     return tables
 
 
@@ -394,7 +407,7 @@ def _binary_lists_one_by_one(data: bytes, offset: int, name: str, count: int, pr
     found element by element (about a microsecond each), the values then gathered at once."""
     places = {p: [] for p, _, _ in properties}
     lengths = {p: [] for p, _, t in properties if t is not None}
-    heads = [(p, struct.Struct(order + (t or i)), t is not None, np.dtype(i).itemsize) for p, i, t in properties]
+    heads = [(p, struct.Struct(order + np.dtype(t or i).char), t is not None, np.dtype(i).itemsize) for p, i, t in properties]
     view, size = memoryview(data), len(data)
     for _ in range(count):
         for prop, head, is_list, item_size in heads:

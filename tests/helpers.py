@@ -164,3 +164,136 @@ def assert_matches_reference(gpu, prepared):
     report = compare(gpu.color, ref.color, exclude=ref.edge_mask, background=background)
     assert report.passed, str(report)
     return ref
+
+
+# --- mesh files -----------------------------------------------------------------------------------
+def corner_rows(mesh, *names, decimals: int | None = None) -> np.ndarray:
+    """(T, 9 k) float64: each triangle's corners' positions (then the named per-vertex arrays of
+    the renderer.Mesh, normals made unit), each triangle turned to start at its smallest corner
+    (winding kept), rows sorted (by the values rounded to `decimals` where given, so that two
+    readers' roundings apart sort alike): equal for two meshes of the same triangles however
+    their vertices and triangles are ordered."""
+    faces = np.asarray(mesh.faces)
+    corners = np.asarray(mesh.positions, np.float64)[faces]
+    if decimals is not None:
+        corners = np.round(corners, decimals)
+    best = np.zeros(len(faces), dtype=int)
+    for k in (1, 2):
+        a, b = corners[np.arange(len(faces)), best], corners[:, k]
+        less = (b[:, 0] < a[:, 0]) | ((b[:, 0] == a[:, 0]) & ((b[:, 1] < a[:, 1]) |
+                                                             ((b[:, 1] == a[:, 1]) & (b[:, 2] < a[:, 2]))))
+        best = np.where(less, k, best)
+    faces = np.take_along_axis(faces, (best[:, None] + np.arange(3)) % 3, axis=1)
+    arrays = [np.asarray(mesh.positions, np.float64)]
+    for name in names:
+        values = np.asarray(getattr(mesh, name), np.float64)
+        if name == "normals":
+            values = values / np.linalg.norm(values, axis=1, keepdims=True)
+        arrays.append(values)
+    rows = np.hstack([a[faces].reshape(len(faces), -1) for a in arrays])
+    keys = rows if decimals is None else np.round(rows, decimals)
+    return rows[np.lexsort(keys.T[::-1])]
+
+
+class GltfBuilder:
+    """A glTF 2.0 document made in memory: accessors of NumPy arrays in one binary buffer, meshes,
+    nodes (roots of the one scene unless given as children), materials and images; `write` puts
+    it in a .gltf with its .bin beside it (or in a data URI) or in a .glb."""
+
+    COMPONENTS = {np.dtype(np.float32): 5126, np.dtype(np.uint32): 5125, np.dtype(np.uint16): 5123,
+                  np.dtype(np.uint8): 5121, np.dtype(np.int16): 5122, np.dtype(np.int8): 5120}
+    TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4"}
+
+    def __init__(self):
+        self.doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": []}], "nodes": [], "meshes": [],
+                    "accessors": [], "bufferViews": [], "buffers": [{"byteLength": 0}]}
+        self.blob = bytearray()
+
+    def view(self, data: bytes, **extra) -> int:
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        self.doc["bufferViews"].append({"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data), **extra})
+        self.blob += data
+        return len(self.doc["bufferViews"]) - 1
+
+    def accessor(self, array, normalized: bool = False, **extra) -> int:
+        array = np.ascontiguousarray(array)
+        array = array.reshape(len(array), -1)
+        entry = {"bufferView": self.view(array.tobytes()), "componentType": self.COMPONENTS[array.dtype],
+                 "count": len(array), "type": self.TYPES[array.shape[1]], **extra}
+        if normalized:
+            entry["normalized"] = True
+        if array.shape[1] == 3 and array.dtype == np.float32:
+            entry["min"], entry["max"] = array.min(0).tolist(), array.max(0).tolist()
+        self.doc["accessors"].append(entry)
+        return len(self.doc["accessors"]) - 1
+
+    def mesh(self, positions, indices=None, *, normals=None, uvs=None, colors=None, material=None, mode=None,
+             primitives=None) -> int:
+        """A mesh of one primitive (or of several: primitives, a list of such dicts)."""
+        if primitives is None:
+            primitive = {"attributes": {"POSITION": self.accessor(np.asarray(positions, np.float32))}}
+            if indices is not None:
+                primitive["indices"] = self.accessor(np.asarray(indices, np.uint32).reshape(-1))
+            for name, values in (("NORMAL", normals), ("TEXCOORD_0", uvs), ("COLOR_0", colors)):
+                if values is not None:
+                    values = np.asarray(values)
+                    primitive["attributes"][name] = self.accessor(values if values.dtype != np.float64 else
+                                                                  values.astype(np.float32),
+                                                                  normalized=values.dtype.kind in "iu")
+            if material is not None:
+                primitive["material"] = material
+            if mode is not None:
+                primitive["mode"] = mode
+            primitives = [primitive]
+        self.doc["meshes"].append({"primitives": primitives})
+        return len(self.doc["meshes"]) - 1
+
+    def node(self, mesh=None, children=(), root: bool = True, **fields) -> int:
+        node = {**fields}
+        if mesh is not None:
+            node["mesh"] = mesh
+        if children:
+            node["children"] = list(children)
+        self.doc["nodes"].append(node)
+        index = len(self.doc["nodes"]) - 1
+        if root:
+            self.doc["scenes"][0]["nodes"].append(index)
+        return index
+
+    def material(self, **fields) -> int:
+        self.doc.setdefault("materials", []).append(fields)
+        return len(self.doc["materials"]) - 1
+
+    def texture(self, image: dict) -> int:
+        """A texture of an image entry ({"uri": ...} or {"bufferView": ..., "mimeType": ...})."""
+        self.doc.setdefault("images", []).append(image)
+        self.doc.setdefault("textures", []).append({"source": len(self.doc["images"]) - 1})
+        return len(self.doc["textures"]) - 1
+
+    def write(self, path, binary: str = "file"):
+        """path (.gltf or .glb); for .gltf the buffer is a file (path's stem + .bin) or, with
+        binary "data", a data URI."""
+        import base64
+        import json
+        from pathlib import Path
+
+        path = Path(path)
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        doc = json.loads(json.dumps(self.doc))
+        doc["buffers"][0]["byteLength"] = len(self.blob)
+        if path.suffix == ".glb":
+            text = json.dumps(doc).encode()
+            text += b" " * (-len(text) % 4)
+            chunks = (len(text).to_bytes(4, "little") + b"JSON" + text
+                      + len(self.blob).to_bytes(4, "little") + b"BIN\x00" + bytes(self.blob))
+            path.write_bytes(b"glTF" + (2).to_bytes(4, "little") + (12 + len(chunks)).to_bytes(4, "little") + chunks)
+        else:
+            if binary == "data":
+                doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(self.blob).decode()
+            else:
+                doc["buffers"][0]["uri"] = path.stem + ".bin"
+                (path.parent / (path.stem + ".bin")).write_bytes(bytes(self.blob))
+            path.write_text(json.dumps(doc))
+        return path
