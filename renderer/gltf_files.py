@@ -144,8 +144,7 @@ class _Document:
             where = "scene nodes" if parent is None else f"nodes[{parent}].children"
             node = self.item("nodes", index, where)
             if index in parent_of:
-                first = parent_of[index]
-                problem = ("is its own ancestor (a cycle)" if first is not None and _ancestor(index, parent, parent_of)
+                problem = ("is its own ancestor (a cycle)" if _ancestor(index, parent, parent_of)
                            else "has two parents (glTF nodes form trees)")
                 raise MeshFileError(f"nodes[{index}] {problem}")
             parent_of[index] = parent
