@@ -260,3 +260,64 @@ def test_every_limit_is_documented_with_its_value():
         row = next(line for line in section.splitlines() if line.startswith(f"| `{name}` |"))
         shown = {f"{value:,}", str(value), f"{value / 2 ** 20:g} MiB"}
         assert any(re.search(rf"(?<![\d,]){re.escape(s)}(?![\d,])", row) for s in shown), (name, row)
+
+
+# --------------------------------------------------------------------------- mesh files
+
+def test_mesh_file_counts_are_limited_before_anything_is_built(tmp_path, monkeypatch):
+    """Each count that drives the cost of a mesh file is checked from the file (its lines, header
+    or JSON) before arrays are made: one line naming the limit."""
+    import trimesh
+
+    from renderer import gltf_files
+    from helpers import GltfBuilder
+
+    triangle = "v 0 0 0\nv 1 0 0\nv 0 1 0\n"
+    cases = []
+    (tmp_path / "lines.obj").write_text(triangle + "f 1 2 3\n" + "# c\n" * 10)
+    cases.append(("MAX_TEXT_LINES", 12, "lines.obj", "has 14 lines, more than the limit of 12 lines of a text OBJ file"))
+    (tmp_path / "long.obj").write_text(triangle + "f 1 2 3" + " " * 100 + "\n")
+    cases.append(("MAX_TEXT_LINE_BYTES", 50, "long.obj", "line 4: 107 bytes, more than the limit of 50 bytes a line"))
+    (tmp_path / "vertices.obj").write_text(triangle + "v 1 1 0\nf 1 2 3\n")
+    cases.append(("MAX_MESH_VERTICES", 3, "vertices.obj", "has 4 `v` lines, more than the limit of 3"))
+    (tmp_path / "vertices.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 100000000\n"
+                                            b"property float x\nproperty float y\nproperty float z\nelement face 1\n"
+                                            b"property list uchar int vertex_indices\nend_header\n")
+    cases.append(("MAX_MESH_VERTICES", 1000, "vertices.ply", "has 100000000 vertices, more than the limit of 1000"))
+    (tmp_path / "faces.stl").write_bytes(bytes(80) + (10 ** 4).to_bytes(4, "little") + bytes(50 * 10 ** 4))
+    cases.append(("MAX_TRIANGLES", 1000, "faces.stl", "has 10000 triangles, more than the limit of 1000"))
+    (tmp_path / "materials.obj").write_text(triangle + "".join(f"usemtl m{k}\nf 1 2 3\n" for k in range(3)))
+    cases.append(("MAX_MESH_MATERIALS", 2, "materials.obj", "uses 3 materials, more than the limit of 2"))
+    cases.append(("MAX_MESH_PARTS", 2, "materials.obj", "has 3 `usemtl` lines, more than the limit of 2"))
+    gltf = GltfBuilder()
+    mesh = gltf.mesh(np.eye(3, dtype=np.float32), [0, 1, 2])
+    for k in range(5):
+        gltf.node(mesh, translation=[k, 0, 0])
+    gltf.write(tmp_path / "nodes.gltf", binary="data")
+    cases.append(("MAX_MESH_PARTS", 4, "nodes.gltf", "draws meshes at more than 4 nodes"))
+    cases.append(("MAX_GLTF_JSON_VALUES", 20, "nodes.gltf", "JSON values, more than the limit of 20"))
+    for limit, value, name, expect in cases:
+        with monkeypatch.context() as patch:
+            patch.setattr(limits, limit, value)
+            patch.setattr(gltf_files._Document, "strided", lambda *a: pytest.fail("an accessor was read"))
+            with pytest.raises(SceneError) as caught:
+                load_mesh_file(tmp_path / name, "objects[0].mesh")
+        message = one_line(str(caught.value))
+        assert message.startswith(f"objects[0].mesh: '{tmp_path / name}' ") and expect in message, (limit, message)
+        assert message.endswith(f"({limit})") or f"({limit})" in message, message
+    # a trimesh.Scene: its nodes and the triangles they draw counted from the graph, not dump()
+    box = trimesh.creation.box()
+    scene = trimesh.Scene()
+    for k in range(5):
+        scene.add_geometry(box, transform=trimesh.transformations.translation_matrix([3 * k, 0, 0]))
+    monkeypatch.setattr(trimesh.Scene, "dump", lambda *a, **k: pytest.fail("dumped"))
+    monkeypatch.setattr(limits, "MAX_MESH_PARTS", 4)
+    with pytest.raises(SceneError, match=r"^objects\[0\]\.mesh: the trimesh.Scene's nodes: 5 exceeds the limit of 4 "
+                                         r"nodes with geometry \(MAX_MESH_PARTS\)$"):
+        Scene.from_dict({"objects": [{"mesh": scene}]})
+    monkeypatch.setattr(limits, "MAX_MESH_PARTS", 5)
+    monkeypatch.setattr(limits, "MAX_TRIANGLES", 59)
+    with pytest.raises(SceneError, match=r"^objects\[0\]\.mesh: the trimesh.Scene: 60 triangles \(drawn by its nodes\) exceed"):
+        Scene.from_dict({"objects": [{"mesh": scene}]})
+    monkeypatch.setattr(limits, "MAX_TRIANGLES", 60)
+    assert len(Scene.from_dict({"objects": [{"mesh": scene}]}).objects[0].mesh.faces) == 60
