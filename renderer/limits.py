@@ -20,7 +20,9 @@ __all__ = [
 
 # Triangles drawn in one frame. 2**22 = 4,194,304 is the teapot's 32 patches at
 # MAX_PATCH_SEGMENTS (32 x 256 x 256 x 2): rendering that peaked at 1.2 GB of memory and 7.5 s
-# on llvmpipe (the teapot at 600 segments, 23 million triangles, used 6.1 GB).
+# on llvmpipe (the teapot at 600 segments, 23 million triangles, used 6.1 GB). A mesh file of
+# MAX_TRIANGLES triangles (a 2048 x 1024 grid as binary PLY or STL) took 15 s and 2.5 to 2.7 GB
+# for its first image (`renderer render`, its crease normals most of it).
 MAX_TRIANGLES = 2 ** 22
 
 # Segments along each side of one Bezier patch (`subdivisions`, and the bound for the grids a
@@ -53,33 +55,35 @@ MAX_MESH_FILE_BYTES = 256 * 2 ** 20
 MAX_MESH_VERTICES = 3 * MAX_TRIANGLES
 
 # Lines of a text mesh file (OBJ, OFF, ASCII PLY and STL), counted before they are split: an OBJ
-# at MAX_TRIANGLES with texture coordinates and normals has about 10.5 million; each line costs
-# 16 bytes of offsets while the file is read. One line is at most MAX_TEXT_LINE_BYTES (a polygon
-# of some 40,000 corners), so no line's numbers can take more than a few MiB at once.
+# at MAX_TRIANGLES with texture coordinates and normals has about 10.5 million; an OBJ of 2**24
+# lines took 2.1 s and 0.66 GB (its offsets as int32). One line is at most MAX_TEXT_LINE_BYTES (a
+# polygon of some 40,000 corners), so no line's numbers can take more than a few MiB at once.
 MAX_TEXT_LINES = 2 ** 24
 MAX_TEXT_LINE_BYTES = 2 ** 20
 
 # Material libraries (.mtl) of one mesh file, together, checked before they are read: a material
-# takes some 100 to 300 bytes, so MAX_MESH_MATERIALS of them fit many times over; reading one
-# line costs about a microsecond, so 16 MiB is well under a second (a 2 GiB MTL took 4.2 GB).
+# takes some 30 to 300 bytes, so MAX_MESH_MATERIALS of them fit many times over; an MTL of 16 MiB
+# (300,000 materials, one of them used) took 0.8 s and 0.22 GB. Larger ones are not read.
 MAX_MATERIAL_FILE_BYTES = 16 * 2 ** 20
 
 # Materials of one mesh file that its faces use: each is a piece of the object, drawn with its own
-# shader variant and draw call and cut out of the mesh once (an OBJ of 20,000 materials took 62 s).
+# draw call and cut out of the mesh once; an OBJ of 1,024 materials (two triangles each) took 0.6 s.
 MAX_MESH_MATERIALS = 1024
 
 # Parts joined into one mesh: the instanced primitives of a glTF scene (a node's mesh, once per
-# node that draws it), the geometry nodes of a trimesh.Scene, the `usemtl` runs of an OBJ. Each
-# is a transform and a copy in Python; a trimesh.Scene of 100,000 nodes took minutes.
+# node that draws it), the geometry nodes of a trimesh.Scene, the `usemtl` and `mtllib` lines of
+# an OBJ. Each is a transform and a copy in Python: a GLB of 10,000 nodes drawing one 100-triangle
+# mesh took 2.1 s and 0.75 GB; a trimesh.Scene of 10,000 nodes 1.1 s to take in and 2.1 s to render.
 MAX_MESH_PARTS = 10_000
 
 # Values in a glTF file's JSON (counted as its commas before it is parsed): each becomes a Python
-# object of some 30 to 60 bytes, so 2**22 is at most a few hundred MB; a scene of MAX_MESH_PARTS
-# nodes with matrices and names has about 300,000. Embedded data URIs are single values.
+# object of some 30 to 60 bytes; a glTF of 2**22 values (20 MB) took 0.7 s and 0.3 GB. A scene of
+# MAX_MESH_PARTS nodes, each with a name and a matrix, has 180,000. Data URIs are single values.
 MAX_GLTF_JSON_VALUES = 2 ** 22
 
 # Texels of the textures one mesh file names, together, read from the image headers before any
-# is decoded: 2**27 is 512 MiB as RGBA8 (two 8192 x 8192 textures, or eight 4096 x 4096).
+# is decoded: 2**27 is 512 MiB as RGBA8 (two 8192 x 8192 textures, or eight 4096 x 4096); an OBJ
+# with two 8192 x 8192 textures took 6.8 s and 1.6 GB (decoding, mipmaps, upload).
 MAX_MESH_TEXELS = 2 ** 27
 
 # Texels along either side of a texture: every GL 3.3 driver here allows 16384

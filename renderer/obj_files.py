@@ -230,11 +230,11 @@ def _materials(result: dict, lines: Lines, kinds: dict, face_lines: np.ndarray, 
                files: NamedFiles) -> None:
     """groups and materials of the result: faces use the material of the `usemtl` before them."""
     usemtl = kinds[b"usemtl"]
-    library = _libraries(lines, kinds[b"mtllib"], files)      # read (or warned about) even if unused
+    names = [_rest(lines, index, 6) for index in usemtl.tolist()]
+    library = _libraries(lines, kinds[b"mtllib"], files, set(names))   # read (or warned about) even if unused
     if not len(usemtl):
         return
     run = np.searchsorted(usemtl, face_lines) - 1                  # -1: before every usemtl
-    names = [_rest(lines, index, 6) for index in usemtl.tolist()]
     slot_of_name: dict[str, int] = {}
     run_slot = np.full(len(usemtl) + 1, -1, dtype=np.int64)      # the last entry: no usemtl yet
     for number in np.unique(run[run >= 0]).tolist():
@@ -260,9 +260,10 @@ def _rest(lines: Lines, index: int, skip: int) -> str:
     return lines.line(index)[skip:].strip().decode("utf-8", errors="replace")
 
 
-def _libraries(lines: Lines, mtllib: np.ndarray, files: NamedFiles) -> dict:
-    """{material name: (statements, folder of its library)} of every library the file names
-    (the first definition of a name wins); a library that cannot be read is a warning."""
+def _libraries(lines: Lines, mtllib: np.ndarray, files: NamedFiles, wanted: set[str]) -> dict:
+    """{material name: (statements, folder of its library, library name)} of the wanted materials
+    of every library the file names (the first definition of a name wins); a library that cannot
+    be read is a warning."""
     library: dict = {}
     files.libraries = []
     for index in mtllib.tolist():
@@ -274,7 +275,7 @@ def _libraries(lines: Lines, mtllib: np.ndarray, files: NamedFiles) -> dict:
                 files.warn(f"{files.about(name, str(problem))}; its materials are the default one")
                 continue
             files.libraries.append(name)
-            for material, statements in parse_mtl(data).items():
+            for material, statements in parse_mtl(data, wanted).items():
                 library.setdefault(material, (statements, path.parent, name))
     return library
 
@@ -286,9 +287,9 @@ def _library_names(rest: str, files: NamedFiles) -> list[str]:
     return [rest] if len(words) > 1 and files.exists(rest) else words
 
 
-def parse_mtl(data: bytes) -> dict[str, dict[str, list[str]]]:
-    """{material name: {statement (lower case): its words}} of an MTL file; the last statement
-    of a kind in a material counts."""
+def parse_mtl(data: bytes, wanted: set[str] | None = None) -> dict[str, dict[str, list[str]]]:
+    """{material name: {statement (lower case): its words}} of an MTL file (of the wanted
+    materials only, where given); the last statement of a kind in a material counts."""
     materials: dict[str, dict[str, list[str]]] = {}
     current = None
     for line in data.decode("utf-8", errors="replace").splitlines():
@@ -297,7 +298,8 @@ def parse_mtl(data: bytes) -> dict[str, dict[str, list[str]]]:
             continue
         key = words[0].lower()
         if key == "newmtl":
-            current = materials.setdefault(line.strip()[6:].strip(), {})
+            name = line.strip()[6:].strip()
+            current = materials.setdefault(name, {}) if wanted is None or name in wanted else None
         elif current is not None:
             current[key] = words[1:] if key != "map_kd" else [line.strip()[6:].strip()]
     return materials

@@ -29,7 +29,8 @@ class Lines:
                                 f"{kind} file (MAX_TEXT_LINES)")
         self.data = data
         self.bytes = np.frombuffer(data, np.uint8)
-        self.ends = np.flatnonzero(self.bytes == _NEWLINE)
+        # int32 offsets (a text mesh file is at most MAX_MESH_FILE_BYTES): half the memory of 16.7 million lines
+        self.ends = np.flatnonzero(self.bytes == _NEWLINE).astype(np.int32)
         self.starts = np.empty_like(self.ends)
         self.starts[0] = 0
         self.starts[1:] = self.ends[:-1] + 1
@@ -43,7 +44,7 @@ class Lines:
         starts_word[0] = not blank[0]
         np.greater(blank[:-1], blank[1:], out=starts_word[1:])
         # Each line's bytes with its newline: consecutive, never empty segments.
-        self.words = np.add.reduceat(starts_word.view(np.uint8), self.starts, dtype=np.int64)
+        self.words = np.add.reduceat(starts_word.view(np.uint8), self.starts, dtype=np.int32)
         if (self.bytes[self.starts] == _SPACE).any():        # indented lines start at their first word
             first = np.flatnonzero(starts_word)
             at = np.searchsorted(first, self.starts)
