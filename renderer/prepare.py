@@ -490,7 +490,17 @@ def framed_camera(scene, plan: tuple[ObjectPlan, ...], width: int, height: int, 
                          f"coordinate of {largest:.3g} beyond +-{_FLOAT32_MAX / 1e3:.3g}); give a camera, or "
                          f"check scale and translate")
     bounds = np.stack([corners.min(axis=0), corners.max(axis=0)])
+    size = float(np.linalg.norm(bounds[1] - bounds[0]))
+    if size < _FRAMED_SIZE_MIN:                   # the near plane is about the box's size
+        what = "a single point" if size == 0.0 else f"{size:.3g} across"
+        raise SceneError(f"camera: the scene sets none, and its objects' box is {what}: too small to frame "
+                         f"(at least {_FRAMED_SIZE_MIN:g}); give a camera, or check scale")
     return framing.framing_camera(bounds, width, height)
+
+
+# The smallest box framed_camera frames: its near plane, about a third of the box's size, must be
+# at least SIZE_MIN (1e-15, the float32 depth's limit), with a margin.
+_FRAMED_SIZE_MIN = 1e-12
 
 
 def complete_scene(scene, width: int, height: int, cache: MeshCache | None = None, *, shading: str | None = None):
@@ -648,8 +658,15 @@ _lens_values = operator.attrgetter(*_LENS_FIELDS)
 @lru_cache(maxsize=64)
 def _projection_of(lens: _Keyed, width: int, height: int) -> np.ndarray:
     projection = projection_matrix(lens.source, width, height)
-    _check_float32("camera", "the projection matrix", projection,       # raised anew: not cached
-                   "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)")
+    hint = "check fovy, aspect, near, far (or left, right, bottom, top; or fx, fy, cx, cy)"
+    _check_float32("camera", "the projection matrix", projection, hint)      # raised anew: not cached
+    # Its scale factors (x, y and depth: the entries the determinant is made of) must stay
+    # float32 normals: one that rounds to 0 or a subnormal maps the view onto a line (a blank frame).
+    depth = projection[2, 3] if projection[3, 2] != 0.0 else projection[2, 2]
+    for entry in (projection[0, 0], projection[1, 1], depth):
+        if entry != 0.0 and abs(entry) < _FLOAT32_TINY:
+            raise SceneError(f"camera: the projection matrix is singular in float32 (a scale factor of {entry:.3g}, "
+                             f"below {_FLOAT32_TINY:.3g}, would be 0 on the GPU); {hint}")
     return _read_only(projection)
 
 
