@@ -48,9 +48,14 @@ def test_the_checker_sees_function_level_imports(tmp_path):
 
 def test_no_test_imports_benchmark_code():
     """The benchmark is a command the tests run (tests/test_bench.py), never a library they import."""
-    importing = [path.name for path in (ROOT / "tests").rglob("*.py")
-                 if any(isinstance(node, (ast.Import, ast.ImportFrom))
-                        and any(name.split(".")[0] == "benchmarks" for name in
-                                ([node.module or ""] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]))
-                        for node in ast.walk(ast.parse(path.read_text())))]
+    importing = []
+    for path in (ROOT / "tests").rglob("*.py"):
+        text = path.read_text()
+        if "benchmarks" not in text:
+            continue
+        for node in ast.walk(ast.parse(text)):
+            names = ([node.module or ""] if isinstance(node, ast.ImportFrom) else
+                     [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            if any(name.split(".")[0] == "benchmarks" for name in names):
+                importing.append(path.name)
     assert importing == []
