@@ -22,7 +22,6 @@ def tessellation(bench) -> str:
     specs += [("tolerance", f"tol = {t:g}", {"tolerance": t}) for t in config.tolerances]
     rows, results = [], []
     with bench.renderer(width, height) as r:
-        # All settings alternate in one loop, so a burst of load elsewhere hits them alike.
         cpu = alternate({label: (lambda o: lambda: tessellate.tessellate(patches, **o))(option)
                          for _, label, option in specs}, repeats)
         frames = {label: prepare_frame(teapot_scene(**option), width, height, cache=r.mesh_cache)
@@ -60,16 +59,14 @@ def shading(bench) -> str:
         reference = r.render(teapot_scene(subdivisions=config.reference_n), shading="phong").color
         frames = {(n, s): prepare_frame(teapot_scene(subdivisions=n), width, height, shading=s, cache=r.mesh_cache)
                   for n in config.n_values for s in ("gouraud", "phong")}
-        times = alternate({key: (lambda p: lambda: r.render_prepared(p))(frame) for key, frame in frames.items()},
-                          repeats)
+        times = alternate({key: (lambda p: lambda: r.render_prepared(p))(p) for key, p in frames.items()}, repeats)
         images = {key: r.render_prepared(frame).color for key, frame in frames.items()}
     for (n, kind), image in images.items():
         ms = median_ms(times[(n, kind)])
         report = compare(image, reference)
         mean = float(np.mean(report.mean_abs_error[:3]))
         worst = max(report.max_abs_error[:3])
-        results.append({"n": n, "shading": kind, "ms": ms, "mean_error": mean, "max_error": worst,
-                        "psnr": report.psnr, "flip": report.flip_mean})
+        results.append({"n": n, "shading": kind, "ms": ms, "mean_error": mean})
         rows.append([n, kind, f(ms), f(mean, 3), worst, "inf" if np.isinf(report.psnr) else f(report.psnr, 1),
                      "n/a" if report.flip_mean is None else f(report.flip_mean, 4)])
     bench.results["shading"] = results

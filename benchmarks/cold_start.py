@@ -1,7 +1,5 @@
 """Cold start: `renderer render -o out.png` of the default scene against scripts/bare_cold_start.py
-(numpy, moderngl and PIL only: one lit sphere to a PNG), alternating. (tests/test_package.py checks
-that a render imports nothing it does not need.)
-"""
+(numpy, moderngl and PIL only: one lit sphere to a PNG), alternating."""
 from __future__ import annotations
 
 import os
@@ -34,10 +32,8 @@ def cold_start(bench) -> str:
     script = Path(sys.executable).parent / "renderer"
     ours, shown = (([str(script)], "renderer") if script.is_file() and os.access(script, os.X_OK)
                    else ([sys.executable, "-m", "renderer"], "python -m renderer"))
-    commands = {
-        "renderer render": ours + ["render", "-o", str(ours_png)],
-        "bare script": [sys.executable, str(BARE_SCRIPT), str(bare_png)],
-    }
+    commands = {"renderer render": ours + ["render", "-o", str(ours_png)],
+                "bare script": [sys.executable, str(BARE_SCRIPT), str(bare_png)]}
 
     def launcher(argv):
         return lambda: subprocess.run(argv, env=env, cwd=bench.tmp, check=True, stdout=subprocess.DEVNULL)

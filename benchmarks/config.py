@@ -1,7 +1,5 @@
 """One benchmark run: the sizes and repeats of each kind of run (Config) and what its sections
-share (Bench: the configuration, the GL context kind, a scratch directory, the machine detected
-and the results the plots draw).
-"""
+share (Bench: the configuration, GL context kind, scratch directory, machine and results)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -35,7 +33,6 @@ class Config:
     shading_size: tuple = (1920, 1080)
     reference_n: int = 64
     skip_size: tuple = (1920, 1080)
-    cache_rounds: int = 7
     row_spheres: int = 100
     backface_sphere: int = 7
 
@@ -45,12 +42,12 @@ CONFIGS = {
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
                     warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, small_processes=1, cold_repeats=3,
                     tess_repeats=3, tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003),
-                    shading_size=(640, 480), skip_size=(640, 480), cache_rounds=3, backface_sphere=5),
+                    shading_size=(640, 480), skip_size=(640, 480), backface_sphere=5),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
     "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
                     warm_sizes=((96, 72),), warm_spheres=(2,), warm_sets=2, warm_set_rounds=1, cold_repeats=1,
                     tess_repeats=1, tess_size=(96, 72), n_values=(2, 4), tolerances=(0.03,), shading_size=(96, 72),
-                    reference_n=8, skip_size=(96, 72), cache_rounds=1, row_spheres=8, backface_sphere=2,
+                    reference_n=8, skip_size=(96, 72), row_spheres=8, backface_sphere=2,
                     small_views=8, small_processes=2),
 }
 

@@ -65,10 +65,8 @@ def gl_calls(frame) -> int:
 
 def _pair(bench, scene, width: int, height: int, samples: int = 1):
     """A Renderer, its prepared frame of `scene` and a Floor drawing the same triangles."""
-    from renderer.prepare import prepare_frame
-
     renderer = bench.renderer(width, height, samples)
-    prepared = prepare_frame(scene, width, height, cache=renderer.mesh_cache)
+    prepared = renderer.prepare(scene)
     return renderer, prepared, Floor(floor_spec(scene, prepared), width, height, samples)
 
 
@@ -133,19 +131,16 @@ def small_viewport(bench) -> str:
              f"**{r['ratio']:.2f}**", f"{min(r['ratios']):.2f} - {max(r['ratios']):.2f}", f"{r['overhead_us']:.0f}",
              r["ours_calls"], r["floor_calls"], f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
             for r in results + [views]]
-    return f"""The regime where rasterizing is cheap, so a frame costs mostly the renderer's own CPU work.
-"Same Scene": `Renderer.render(scene)` of one Scene object every frame, against the floor drawing the
-same triangles with its uniforms unchanged. "New camera": a new Scene every frame, its camera turned
-{ORBIT_STEP:g} degrees further about the target each time (the Scenes are built before the timing),
-against the floor building and uploading its new matrices every frame. The four runs of a scene
-alternate round by round, {results[0]['runs']} rounds, in each of {config.small_processes} fresh processes; every time is
-the median of the process's rounds, then the median over the processes, with the ratio's range
-over the processes beside it. The last row: `Renderer.render_views(scene, orbit(scene, {views['views']}))`
-of the icosphere (every view drawn and read back) against the floor drawing the same cameras one at a
-time, alternating, {views['runs']} rounds, per view: **{views['ours_per_s']:.0f} views / s against the floor's
-{views['floor_per_s']:.0f}, {views['speed_ratio']:.2f} times its throughput**. Overhead = renderer minus floor. GL
-calls: the ModernGL calls one frame makes (`gl_calls` in benchmarks/frames.py). The floor draws the
-triangles of the renderer's first frame; a moving teapot may be tessellated anew by the renderer.
+    return f"""Where rasterizing is cheap, so a frame costs mostly the renderer's own CPU work. "Same Scene":
+`Renderer.render(scene)` of one Scene object every frame, against the floor drawing the same
+triangles with its uniforms unchanged. "New camera": a new Scene every frame, its camera turned
+{ORBIT_STEP:g} degrees further about the target each time (built before the timing), against the floor
+uploading its new matrices every frame. The four runs of a scene alternate, {results[0]['runs']} rounds, in each of
+{config.small_processes} fresh processes: medians of the rounds, then over the processes (the ratio's range over
+them beside it). The last row, per view: `Renderer.render_views(scene, orbit(scene, {views['views']}))` against the
+floor drawing the same cameras one at a time, {views['runs']} rounds: **{views['ours_per_s']:.0f} views / s against the floor's
+{views['floor_per_s']:.0f}, {views['speed_ratio']:.2f} times its throughput**. GL calls: the ModernGL calls of one frame
+(`gl_calls`). A moving teapot may be tessellated anew; the floor keeps the first frame's mesh.
 
 {table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor",
         "renderer / floor over the processes", "overhead us / frame", "renderer GL calls / frame",
@@ -237,23 +232,19 @@ def floor_note(bench) -> str:
     """The floor, and the context it had in this run."""
     from renderer.prepare import prepare_frame
 
-    scene = teapot_scene()
-    floor = Floor(floor_spec(scene, prepare_frame(scene, 8, 8)), 8, 8)
+    floor = Floor(floor_spec(teapot_scene(), prepare_frame(teapot_scene(), 8, 8)), 8, 8)
     try:
         info = floor.info()
     finally:
         floor.close()
-    return (f"{FLOOR_NOTE}\n\nThe floor's context in this run: GL_RENDERER {info['GL_RENDERER']}, "
-            f"GL_VERSION {info['GL_VERSION']}.")
-
-
-FLOOR_NOTE = """The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its
+    return f"""The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its
 own context (EGL), its own GLSL (per-fragment Phong with one point light), its own view, projection
 and normal matrices built with NumPy, and per frame only make-current, clear, draw (depth test, and
 back-face culling where the renderer culls) and glReadPixels into a preallocated array. It draws the
 renderer's own triangle arrays, taken once before the timing. "max diff / pixels differing" compares
 the two images of the same frame byte by byte (8-bit levels; the floor normalizes vectors with GLSL's
-normalize, the renderer with an overflow-safe one, so a few pixels may round one level apart)."""
+normalize, the renderer with an overflow-safe one, so a few pixels may round one level apart). The
+floor's context in this run: GL_RENDERER {info['GL_RENDERER']}, GL_VERSION {info['GL_VERSION']}."""
 
 
 if __name__ == "__main__":

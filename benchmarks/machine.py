@@ -1,7 +1,5 @@
-"""What the run detects about the machine it runs on: CPU, load, GL context, versions.
-
-The Markdown and the sentence about the machine are built from these values alone.
-"""
+"""What the run detects about the machine it runs on (CPU, load, GL context, versions); the
+Markdown and the sentence about the machine are built from these values alone."""
 from __future__ import annotations
 
 import os

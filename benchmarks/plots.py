@@ -16,52 +16,40 @@ def plot(results: dict, directory: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     written = []
-    tess = results.get("tessellation", [])
-    if tess:
-        fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        for kind, marker in (("uniform", "o-"), ("tolerance", "s-")):
-            pts = [x for x in tess if x["kind"] == kind]
-            ax.loglog([x["cpu_ms"] + x["gpu_ms"] for x in pts], [x["error"] for x in pts], marker,
-                      label="uniform n" if kind == "uniform" else "error-bounded (tolerance)")
-            for x in pts:
-                ax.annotate(x["label"].split("= ")[1], (x["cpu_ms"] + x["gpu_ms"], x["error"]), fontsize=7)
-        _label(ax, "tessellation + frame time (ms)", "measured geometric error (object units)", "Teapot: error vs time")
-        written.append(_save(plt, fig, directory / "tessellation.png"))
-    shade = results.get("shading", [])
-    if shade:
-        fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        for shading, marker in (("gouraud", "o-"), ("phong", "s-")):
-            pts = [x for x in shade if x["shading"] == shading]
-            ax.semilogy([x["ms"] for x in pts], [max(x["mean_error"], 1e-3) for x in pts], marker, label=shading)
-            for x in pts:
-                ax.annotate(f"n={x['n']}", (x["ms"], max(x["mean_error"], 1e-3)), fontsize=7)
-        _label(ax, "frame time (ms)", "mean abs error vs the reference image (8-bit levels)", "Gouraud vs Phong")
-        written.append(_save(plt, fig, directory / "shading.png"))
+
+    def save(fig, ax, name: str, xlabel: str, ylabel: str, title: str) -> None:
+        ax.set_xlabel(xlabel), ax.set_ylabel(ylabel), ax.set_title(title)
+        if name != "frames":
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend()
+        fig.tight_layout()
+        fig.savefig(directory / f"{name}.png", dpi=110)
+        plt.close(fig)
+        written.append(directory / f"{name}.png")
+
+    lines = (("tessellation", "kind", (("uniform", "o-", "uniform n"), ("tolerance", "s-", "error-bounded (tolerance)")),
+              lambda x: x["cpu_ms"] + x["gpu_ms"], lambda x: x["error"], lambda x: x["label"].split("= ")[1], "loglog",
+              ("tessellation + frame time (ms)", "measured geometric error (object units)", "Teapot: error vs time")),
+             ("shading", "shading", (("gouraud", "o-", "gouraud"), ("phong", "s-", "phong")),
+              lambda x: x["ms"], lambda x: max(x["mean_error"], 1e-3), lambda x: f"n={x['n']}", "semilogy",
+              ("frame time (ms)", "mean abs error vs the reference image (8-bit levels)", "Gouraud vs Phong")))
+    for name, field, kinds, xs, ys, notes, scale, labels in lines:
+        points = results.get(name, [])
+        if points:
+            fig, ax = plt.subplots(figsize=(6.4, 4.2))
+            for kind, marker, label in kinds:
+                chosen = [x for x in points if x[field] == kind]
+                getattr(ax, scale)([xs(x) for x in chosen], [ys(x) for x in chosen], marker, label=label)
+                for x in chosen:
+                    ax.annotate(notes(x), (xs(x), ys(x)), fontsize=7)
+            save(fig, ax, name, *labels)
     frames = results.get("small_viewport", []) + results.get("warm_frames", [])
     if frames:
         fig, ax = plt.subplots(figsize=(7.5, 4.4))
-        labels = [f"{x['case']}\n{x['size']}" + (f" x{x['samples']}" if x.get("samples", 1) > 1 else "")
-                  for x in frames]
-        ax.bar(range(len(frames)), [x["ratio"] for x in frames], label="renderer")
+        ax.bar(range(len(frames)), [x["ratio"] for x in frames])
         ax.axhline(1.0, color="black", linewidth=0.5)
-        ax.set_xticks(range(len(frames)), labels, fontsize=5, rotation=70)
-        ax.set_ylabel("renderer / floor (median frame time)")
-        ax.set_title("Frame time relative to the plain ModernGL floor")
-        written.append(_save(plt, fig, directory / "frames.png"))
+        ax.set_xticks(range(len(frames)), [f"{x['case']}\n{x['size']}" + (f" x{x['samples']}" if x.get("samples", 1) > 1
+                                                                           else "") for x in frames],
+                      fontsize=5, rotation=70)
+        save(fig, ax, "frames", "", "renderer / floor (median frame time)", "Frame time relative to the plain ModernGL floor")
     return written
-
-
-def _label(ax, xlabel: str, ylabel: str, title: str) -> None:
-    """Axis labels, title, a log grid and the legend of a line plot."""
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-
-
-def _save(plt, fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

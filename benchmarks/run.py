@@ -18,14 +18,14 @@ from pathlib import Path
 if __package__ in (None, ""):          # run as a script: make the checkout's packages importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import accuracy, cold_start, frames, machine, skipping  # noqa: E402
+from benchmarks import accuracy, cold_start, first_image, frames, machine, skipping  # noqa: E402
 from benchmarks.config import CONFIGS, Bench  # noqa: E402
+from renderer.files import atomic_write  # noqa: E402
 from renderer.heap import keep_freed_memory  # noqa: E402
 
 
 def _on_egl(section):
-    """A section whose plain ModernGL program (the floor, the bare script) takes an EGL context: a
-    note instead where this run's context is another."""
+    """A section comparing with EGL programs (the floor, the bare script), or a note without EGL."""
     def run(bench) -> str:
         if bench.machine["context"] != "egl":
             return f"Not measured: it compares with EGL programs and this run's GL context is {bench.machine['context']}."
@@ -33,19 +33,18 @@ def _on_egl(section):
     return run
 
 
-# (title, section(bench) -> Markdown); a section is one module's function.
 SECTIONS = (
     ("Machine", lambda bench: machine.markdown(bench.machine)),
     ("The floor", _on_egl(frames.floor_note)),
     ("Small viewports against the floor", _on_egl(frames.small_viewport)),
     ("Warm frames against the floor", _on_egl(frames.warm_frames)),
     ("Cold start", _on_egl(cold_start.cold_start)),
+    ("First image of a mesh file", lambda bench: first_image.first_image(runs=bench.config.cold_repeats)),
     ("Tessellation", accuracy.tessellation),
     ("Shading: Gouraud vs Phong", accuracy.shading),
     ("Skip what a scene doesn't need", skipping.skipping),
 )
 
-# The benchmark's process keeps freed memory, as the renderer command does (renderer.heap).
 KEPT_NOTE = ("This process fixes glibc's malloc thresholds first (`renderer.heap.keep_freed_memory()`, as the "
              "`renderer` command does), for the floor and the renderer alike.")
 
@@ -97,13 +96,10 @@ def main(argv: list[str] | None = None) -> int:
         from benchmarks.plots import plot
 
         written = plot(bench.results, Path(args.plot))
-        for path in written:
-            print(f"wrote {path}")
+        print("".join(f"wrote {path}\n" for path in written), end="")
         if written:
             links = [f"![{path.stem}]({os.path.relpath(path, output.parent)})" for path in written]
             text += "\n## Plots\n\n" + "\n\n".join(links) + "\n"
-    from renderer.files import atomic_write
-
     atomic_write(output, lambda handle: handle.write(text.encode()))
     print(f"wrote {output}")
     return 0

@@ -1,8 +1,5 @@
-"""The benchmark's scenes, the cameras of its moving runs, and the floor's arrays taken from them.
-
-`floor_spec` is the one place the floor's inputs come from the renderer: the triangles of a
-prepared frame and the scene's numbers, taken once, before anything is timed.
-"""
+"""The benchmark's scenes, the cameras of its moving runs, and the floor's inputs taken from them
+(`floor_spec`, the one place they come from the renderer, once, before anything is timed)."""
 from __future__ import annotations
 
 import dataclasses
@@ -32,11 +29,10 @@ def mesh_scene(path: str, eye=(0.0, 0.6, 3.2)):
 
     return Scene.from_dict({
         "background": [0.08, 0.09, 0.11, 1.0], "ambient": [0.06, 0.06, 0.07],
-        "camera": {"eye": list(eye), "target": [0, 0, 0], "up": [0, 1, 0], "fovy": 45.0, "near": 0.5,
-                   "far": 20.0},
+        "camera": {"eye": list(eye), "target": [0, 0, 0], "up": [0, 1, 0], "fovy": 45.0, "near": 0.5, "far": 20.0},
         "lights": [{"type": "point", "position": [3.0, 4.0, 5.0], "specular": [1, 1, 1]}],
-        "materials": {"m": {"ambient": [0.3, 0.1, 0.1], "diffuse": [0.8, 0.25, 0.2],
-                            "specular": [0.6, 0.6, 0.6], "shininess": 40.0}},
+        "materials": {"m": {"ambient": [0.3, 0.1, 0.1], "diffuse": [0.8, 0.25, 0.2], "specular": [0.6, 0.6, 0.6],
+                            "shininess": 40.0}},
         "objects": [{"mesh": path, "material": "m", "shading": "phong"}],
     })
 
@@ -55,16 +51,11 @@ def icosphere_file(directory: Path, subdivisions: int) -> tuple[str, int]:
 def orbit_eyes(scene, count: int, step_degrees: float = 0.25) -> list[tuple]:
     """`count` camera positions turned about the target's vertical axis in small steps (a slow
     orbit): every one differs from the one before, none repeats within a run of `count`."""
-    camera = scene.camera
-    target = np.asarray(camera.target, dtype=np.float64)
-    offset = np.asarray(camera.eye, dtype=np.float64) - target
-    eyes = []
-    for k in range(count):
-        a = math.radians(step_degrees * k)
-        c, s = math.cos(a), math.sin(a)
-        x, y, z = offset
-        eyes.append(tuple(target + np.array([c * x + s * z, y, -s * x + c * z])))
-    return eyes
+    target = np.asarray(scene.camera.target, dtype=np.float64)
+    x, y, z = np.asarray(scene.camera.eye, dtype=np.float64) - target
+    angles = [math.radians(step_degrees * k) for k in range(count)]
+    return [tuple(target + np.array([math.cos(a) * x + math.sin(a) * z, y, -math.sin(a) * x + math.cos(a) * z]))
+            for a in angles]
 
 
 def with_eye(scene, eye):

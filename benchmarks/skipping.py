@@ -1,12 +1,8 @@
-"""Skip what a scene doesn't need: each saving measured off and on, alternating, with the
-largest image difference between the two (0: the saving changes no pixel).
-
-One function per saving; each returns its table rows (what, before, ms, after, ms, ratio, note).
-"""
+"""Skip what a scene doesn't need: each saving measured off and on, alternating, with the largest
+image difference between the two (0: it changes no pixel); one function per saving, its table rows."""
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 
@@ -46,22 +42,6 @@ def shader_variant(bench, width, height) -> list:
                        "specialized": lambda: special.render_prepared(prepared)}, bench.config.repeats)
     return [_row("shader variant (teapot, Phong, 1 point light)", "all features: 8 lights, spot, attenuation, "
                  "specular", t["general"], "specialized by #define", t["specialized"], f"max image diff {diff}")]
-
-
-def caches(bench, width, height) -> list:
-    """A new Renderer's first frame against its second, and a camera-only change."""
-    scene = teapot_scene()
-    moved = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, eye=(5.6, 4.4, 8.1)))
-    firsts, seconds, cameras = [], [], []
-    for _ in range(bench.config.cache_rounds):
-        with bench.renderer(width, height) as r:
-            for times, frame_scene in ((firsts, scene), (seconds, scene), (cameras, moved)):
-                start = time.perf_counter()
-                r.render(frame_scene)
-                times.append(time.perf_counter() - start)
-    return [_row("caches (teapot): first frame of a new Renderer vs second", "first (compile, tessellate, "
-                 "upload)", firsts, "second (same scene)", seconds,
-                 f"then a camera-only change: {median_ms(cameras):.2f} ms")]
 
 
 def _culling_row(bench, what, scene, width, height, count) -> list:
@@ -124,8 +104,7 @@ def depth_readback(bench, width, height) -> list:
 
 def skipping(bench) -> str:
     width, height = bench.config.skip_size
-    rows = (shader_variant(bench, width, height) + caches(bench, width, height)
-            + culling(bench, width, height) + backface_culling(bench)
+    rows = (shader_variant(bench, width, height) + culling(bench, width, height) + backface_culling(bench)
             + depth_readback(bench, width, height))
     bench.results["skipping"] = rows
     return f"""Each row: the same frame with the saving off and on, alternating, median ms of {bench.config.repeats}

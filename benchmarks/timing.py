@@ -1,8 +1,5 @@
-"""Timing and table helpers: alternating runs, medians, Markdown tables.
-
-Runs that are compared alternate round by round in one process (the order rotates each
-round), so a burst of load elsewhere on the machine hits them alike; every figure is a median.
-"""
+"""Timing and table helpers: alternating runs (the order rotating each round, so that a burst of
+load elsewhere hits every run alike), medians, Markdown tables."""
 from __future__ import annotations
 
 import time
@@ -32,9 +29,8 @@ def alternate(functions: dict, repeats: int, warmup: int = 1) -> dict[str, list[
 
 
 def rounds_for(function, least: int, most: int, seconds: float) -> int:
-    """How many rounds give about `seconds` of calls to `function` (one call timed), clamped
-    to [least, most]: short frames are the noisiest, so they get more rounds. The call timed is
-    the second: the first may compile shaders or fill caches, and would give too few rounds."""
+    """How many rounds give about `seconds` of calls to `function`, clamped to [least, most] (short
+    frames are the noisiest); the second call is timed (the first may compile shaders)."""
     function()
     start = time.perf_counter()
     function()

@@ -26,7 +26,8 @@ REPO = Path(__file__).resolve().parent.parent
 TEAPOT = teapot_patches()
 # The sections of benchmarks/run.py, in order.
 SECTIONS = ("Machine", "The floor", "Small viewports against the floor", "Warm frames against the floor",
-            "Cold start", "Tessellation", "Shading: Gouraud vs Phong", "Skip what a scene doesn't need")
+            "Cold start", "First image of a mesh file", "Tessellation", "Shading: Gouraud vs Phong",
+            "Skip what a scene doesn't need")
 
 
 def _tables(markdown: str) -> dict[str, list[list[str]]]:
