@@ -12,6 +12,7 @@ close() releases everything and is idempotent.
 from __future__ import annotations
 
 import ctypes
+import weakref
 from collections import OrderedDict
 from contextlib import nullcontext
 from typing import NamedTuple
@@ -139,8 +140,8 @@ class CompiledFrame:
     """A prepared frame's passes, its output plan and framebuffers, and its uniform buffer: the
     Frame block at 0, one Draw block per draw after it, each on the driver's offset alignment.
     The camera-free parts (`rests`: the frame's, then each draw's, padded to the next block) are
-    packed once; only `camera` changes after compiling: the PreparedFrame whose camera the buffer
-    holds."""
+    packed once; only `camera` changes after compiling: a weak reference to the PreparedFrame whose
+    camera the buffer holds (weak: a kept frame does not keep a prepared frame's meshes alive)."""
     __slots__ = ("passes", "plan", "target", "buffer", "frame_block", "layouts", "rests", "camera")
 
     def write_camera(self, prepared) -> None:
@@ -150,7 +151,11 @@ class CompiledFrame:
         for draw, rest in zip(prepared.draws, self.rests[1:]):
             parts += [uniforms.draw_camera(draw, draw_camera), rest]
         self.buffer.write(b"".join(parts))
-        self.camera = prepared
+        self.camera = weakref.ref(prepared)
+
+
+def _NO_CAMERA() -> None:          # a compiled frame's camera before its first write
+    return None
 
 
 def frame_key(prepared, names: tuple[str, ...]) -> tuple:
@@ -330,7 +335,7 @@ class GLBackend:
             compiled = self._compile(prepared, names, key)
         else:
             self._frames.objects.move_to_end(key)
-        if compiled.camera is not prepared:
+        if compiled.camera() is not prepared:
             compiled.write_camera(prepared)
         self._issue(compiled)
         return self._finish(prepared, names, compiled, meanwhile)
@@ -454,7 +459,7 @@ class GLBackend:
         clear = (background, 0.0 if prepared.reverse_z else 1.0, tuple(enumerate(plan.extras, start=1)))
         compiled.passes = (Pass(target.draw, clear, tuple(commands)),) + self._resolve_passes(
             target, plan, prepared.reverse_z, used)
-        compiled.plan, compiled.target, compiled.camera = plan, target, None
+        compiled.plan, compiled.target, compiled.camera = plan, target, _NO_CAMERA
         self._frames.objects[key] = compiled
         used[self._frames].add(key)
         self._trim(used)
