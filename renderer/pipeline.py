@@ -19,7 +19,8 @@ from .formats import is_mesh_file
 from .framing import moved_camera, scene_of
 from .inputs import file_stamp
 from .outputs import resolve as outputs_of
-from .prepare import MeshCache, ObjectPlan, PreparedFrame, complete_scene, prepare_frame, scene_plan, world_corners
+from .prepare import (MeshCache, ObjectPlan, PreparedFrame, complete_scene, lens, prepare_frame, scene_plan,
+                      world_corners)
 from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene
 from .views import cameras_of, with_camera
 
@@ -32,6 +33,14 @@ class LastFrame(NamedTuple):
     prepared: PreparedFrame
     plan: tuple[ObjectPlan, ...]
     sources: list[str]         # file_sources(scene)
+
+    def projection_for(self, scene: Scene):
+        """The last frame's projection where `scene`'s camera has the same lens (an orbit, a
+        batch's views), else None."""
+        camera, last = scene.camera, self.scene.camera
+        if camera is not None and last is not None and (camera is last or lens(camera) == lens(last)):
+            return self.prepared.projection
+        return None
 
 
 class Renderer:
@@ -101,8 +110,9 @@ class Renderer:
                 # are taken while this frame rasterizes, and the frame is kept only if they are
                 # the last frame's; else it is drawn anew from a fresh prepare.
                 same = last.scene is scene or last.scene == scene
-                prepared = last.prepared if same else prepare_frame(scene, self.width, self.height, shading=shading,
-                                                                    cache=self.mesh_cache, plan=last.plan)
+                prepared = last.prepared if same else prepare_frame(
+                    scene, self.width, self.height, shading=shading, cache=self.mesh_cache, plan=last.plan,
+                    projection=last.projection_for(scene))
                 _warned(prepared, strict)
                 stamps = []
                 frame = self.backend.render_prepared(prepared, names,
@@ -173,7 +183,8 @@ class Renderer:
         # part (prepare.scene_plan) is the last frame's.
         plan = last.plan if same_files and last.scene.objects == scene.objects else \
             scene_plan(scene, shading, self.mesh_cache)
-        prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache, plan=plan)
+        prepared = prepare_frame(scene, self.width, self.height, shading=shading, cache=self.mesh_cache, plan=plan,
+                                 projection=last.projection_for(scene) if last is not None else None)
         if stamps is not None:                   # the files its mesh files named, as they were read
             key = (shading, materials, as_read(stamps, self.mesh_cache.named))
         self._last = LastFrame(scene, key, prepared, plan, sources) if stamps is not None else None

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import os
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cached_property
 from itertools import chain
 from pathlib import Path
@@ -322,7 +322,7 @@ def _pieces(obj, index: int, mesh: meshes.MeshArrays, scene, cache: MeshCache, o
 
 def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                   cache: MeshCache | None = None, cull: bool = True,
-                  plan: tuple[ObjectPlan, ...] | None = None) -> PreparedFrame:
+                  plan: tuple[ObjectPlan, ...] | None = None, projection: np.ndarray | None = None) -> PreparedFrame:
     """Everything a frame needs, in float64, from a validated Scene.
 
     shading overrides every object's shading ("flat" | "gouraud" | "phong") when given.
@@ -331,7 +331,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     What depends on the camera is computed per frame; what does not (model matrices, materials,
     box corners: the scene plan) is given by `plan`, scene_plan(scene, shading, cache) made
     before (the caller vouches that it is this scene's: same objects, materials, files and
-    shading), or made here; meshes come from `cache` by content.
+    shading), or made here; meshes come from `cache` by content. projection: checked_projection
+    of this scene's camera at this size, made before (a camera of the same `lens`), or made here.
     """
     if shading is not None and shading not in SHADINGS:
         raise SceneError(f"shading: expected one of {', '.join(SHADINGS)}, got {shading!r}")
@@ -342,7 +343,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     camera = scene.camera if scene.camera is not None else framed_camera(scene, plan, width, height, cache)
     try:
         view = transforms.look_at_finite(camera.eye, camera.target, camera.up)   # a validated Camera
-        projection = checked_projection(camera, width, height)
+        if projection is None:
+            projection = checked_projection(camera, width, height)
     except SceneError:
         raise                             # the projection's float32 check names its field itself
     except ValueError as error:
@@ -589,6 +591,17 @@ def model_of(obj) -> Model:
     singular = np.linalg.svd(matrix[:3, :3], compute_uv=False)
     regular = bool(_REGULAR_RANGE[0] < singular[0] < _REGULAR_RANGE[1] and singular[-1] >= _REGULAR_RATIO * singular[0])
     return Model(matrix, regular, bool(np.linalg.det(matrix[:3, :3]) < 0.0))
+
+
+# Every Camera field but where it stands and looks: what projection_matrix reads.
+_LENS_FIELDS = tuple(f.name for f in fields(Camera) if f.name not in ("eye", "target", "up"))
+
+
+def lens(camera) -> tuple:
+    """What projection_matrix reads of a camera, each float with its sign (-0.0 == 0.0, but a
+    projection made of one may differ in a bit from one made of the other)."""
+    return tuple((v, math.copysign(1.0, v)) if type(v) is float else v
+                 for v in map(camera.__getattribute__, _LENS_FIELDS))
 
 
 def checked_projection(camera, width: int, height: int) -> np.ndarray:

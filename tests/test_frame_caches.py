@@ -277,6 +277,23 @@ def test_a_renderer_keeps_the_scene_plan_while_only_the_camera_changes(renderer_
     assert plan_after(dataclasses.replace(recoloured, objects=recoloured.objects[:2])) is not first
 
 
+def test_the_last_projection_is_kept_for_the_same_lens_and_signs_of_zeros(renderer_for):
+    """A Renderer takes the last frame's projection for a camera of the same lens: cameras that
+    differ in their eye, in a lens value or only in the sign of a zero (near = -0.0 and 0.0 of an
+    ortho camera), in turn, each give the projection computed afresh, bit for bit."""
+    from renderer.prepare import checked_projection
+
+    renderer = renderer_for(WIDTH, HEIGHT)
+    ortho = dict(projection="ortho", left=-2.0, right=2.0, bottom=-1.5, top=1.5, far=10.0)
+    cameras = [Camera(eye=(0.0, 0.0, 4.0)), Camera(eye=(1.0, 0.0, 4.0)), Camera(eye=(1.0, 0.0, 4.0), fovy=50.0),
+               Camera(eye=(0.0, 0.0, 4.0), near=-0.0, **ortho), Camera(eye=(0.0, 0.0, 4.0), near=0.0, **ortho),
+               Camera(eye=(0.0, 1.0, 4.0), near=0.0, **ortho), Camera(eye=(0.0, 0.0, 4.0), near=-0.0, **ortho)]
+    base = Scene(objects=(SceneObject(mesh="sphere"),), lights=load_scene(scenes_dir() / "teapot.toml").lights)
+    for i in [i for i in range(len(cameras)) for _ in range(2)] + [4, 3, 4, 3, 0, 2, 0, 6, 5]:
+        prepared = renderer.prepare(dataclasses.replace(base, camera=cameras[i]))
+        assert prepared.projection.tobytes() == checked_projection(cameras[i], WIDTH, HEIGHT).tobytes(), i
+
+
 def test_a_file_changed_under_the_same_scene_object_is_read_again(renderer_for, gl_factory, backend, tmp_path):
     """The same Scene object rendered again takes its files' stamps again (only their list is
     the last frame's): a mesh or texture file rewritten between two frames shows in the second,
