@@ -399,7 +399,7 @@ class FileMaterial(_ContentKeyed):
         object.__setattr__(self, "key", blake2b(text.encode(), digest_size=16).hexdigest())
 
     def __reduce__(self):
-        # as Mesh.__reduce__: through the constructor (its clamping leaves stored values as they are)
+        # as Mesh.__reduce__: through the constructor (the stored values are within its ranges)
         return FileMaterial, (self.ambient, self.diffuse, self.specular, self.emissive, self.shininess,
                               self.alpha, self.texture)
 

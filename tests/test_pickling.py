@@ -24,7 +24,7 @@ from renderer.scene import Camera, Light, Material, Scene, SceneObject, as_scene
 
 def public_objects(directory: Path) -> dict[str, object]:
     texture = Texture(np.arange(4 * 3 * 3, dtype=np.uint8).reshape(4, 3, 3))
-    material = FileMaterial(ambient=0.3, diffuse=(0.9, 0.5, 0.1), shininess=2e6, alpha=0.5, texture=texture)
+    material = FileMaterial(ambient=0.3, diffuse=(0.9, 0.5, 0.1), shininess=1e6, alpha=0.5, texture=texture)
     mesh = renderer.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 1]], [[0, 1, 2], [1, 3, 2]],
                          normals=[[0, 0, 1]] * 4, colors=np.full((4, 3), 200, np.uint8),
                          uvs=[[0, 0], [1, 0], [0, 1], [1, 1]],
