@@ -277,12 +277,16 @@ def _moved(mesh: Mesh, transform: np.ndarray):
     from types import SimpleNamespace
 
     linear = transform[:3, :3]
-    faces = mesh.faces[:, ::-1] if np.linalg.det(linear) < 0 else mesh.faces
-    normals = None
-    if mesh.normals is not None and abs(np.linalg.det(linear)) > 0:
-        normals = mesh.normals @ np.linalg.inv(linear)
-    return SimpleNamespace(positions=mesh.positions @ linear.T + transform[:3, 3], faces=faces, normals=normals,
-                           colors=mesh.colors, uvs=mesh.uvs, materials=mesh.materials)
+    with np.errstate(all="ignore"):          # inf or NaN positions are refused by Mesh, as not finite
+        determinant = np.linalg.det(linear)
+        faces = mesh.faces[:, ::-1] if determinant < 0 else mesh.faces
+        normals = None
+        if mesh.normals is not None and abs(determinant) > 0:
+            normals = mesh.normals @ np.linalg.inv(linear)
+            normals = normals if np.isfinite(normals).all() else None     # computed instead
+        positions = mesh.positions @ linear.T + transform[:3, 3]
+    return SimpleNamespace(positions=positions, faces=faces, normals=normals, colors=mesh.colors, uvs=mesh.uvs,
+                           materials=mesh.materials)
 
 
 def _concatenate(pieces: list) -> Mesh:

@@ -148,7 +148,8 @@ class _Document:
                            else "has two parents (glTF nodes form trees)")
                 raise MeshFileError(f"nodes[{index}] {problem}")
             parent_of[index] = parent
-            world = above @ _local(node, f"nodes[{index}]")
+            with np.errstate(all="ignore"):         # inf or NaN: the positions are refused later
+                world = above @ _local(node, f"nodes[{index}]")
             if "mesh" in node:
                 found.append((index, node["mesh"], world))
                 if len(found) > limits.MAX_MESH_PARTS:
@@ -300,16 +301,20 @@ class _Document:
             indices = np.arange(count, dtype=np.int64)
         faces = _triangles(indices, primitive.get("mode", _TRIANGLES))
         linear = transform[:3, :3]
-        positions = positions @ linear.T + transform[:3, 3]
-        if np.linalg.det(linear) < 0:
-            faces = faces[:, ::-1]                   # a mirroring node: the front faces stay in front
-        normals = None
-        if "NORMAL" in attributes:
-            normals = self.attribute(attributes, "NORMAL", where, (3,), count)
-            try:
-                normals = normals @ np.linalg.inv(linear)
-            except np.linalg.LinAlgError:
-                normals = None                       # a flattening node: normals computed instead
+        normals = self.attribute(attributes, "NORMAL", where, (3,), count) if "NORMAL" in attributes else None
+        # Transforms beyond float64 give inf and NaN, not warnings: the positions are then refused
+        # as not finite (mesh_files), and normals that are not are computed instead.
+        with np.errstate(all="ignore"):
+            positions = positions @ linear.T + transform[:3, 3]
+            if np.linalg.det(linear) < 0:
+                faces = faces[:, ::-1]               # a mirroring node: the front faces stay in front
+            if normals is not None:
+                try:
+                    normals = normals @ np.linalg.inv(linear)
+                except np.linalg.LinAlgError:
+                    normals = None                   # a flattening node: normals computed instead
+                if normals is not None and not np.isfinite(normals).all():
+                    normals = None
         key = self.material_key(primitive, where)
         uvs = None
         texcoord = f"TEXCOORD_{key[2]}"

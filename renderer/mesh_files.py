@@ -91,7 +91,7 @@ def _checked(arrays: dict) -> dict:
                             f"per frame (MAX_TRIANGLES)")
     positions = arrays["positions"]
     if not np.isfinite(positions).all():
-        raise MeshFileError("has non-finite vertex positions")
+        raise MeshFileError("has vertex positions that are not finite (or its nodes' transforms make them so)")
     largest = largest_magnitude(positions)
     if largest > COORD_MAX:
         raise MeshFileError(f"has vertex coordinates of {largest:.3g}; they must be within +-{COORD_MAX:g} (the "

@@ -364,3 +364,23 @@ def test_a_scene_of_mesh_file_warnings_prepares_with_each_line(tmp_path):
     scene = Scene.from_dict({"objects": [{"mesh": str(path)}, {"mesh": "cube"}, {"mesh": str(path)}]})
     prepared = prepare_frame(scene, 16, 12)
     assert [w.split(":")[0] for w in prepared.warnings] == ["objects[0].mesh", "objects[2].mesh"]
+
+
+@pytest.mark.parametrize("fields, expect", [
+    ({"matrix": [1e308, 0, 0, 0, 0, 1e308, 0, 0, 0, 0, 1e308, 0, 0, 0, 0, 1]}, "vertex positions that are not finite"),
+    ({"scale": [1e200, 1e200, 1e200]}, "has vertex coordinates of 3e+238; they must be within"),
+    ({"scale": [1e-320, 1, 1]}, None), ({"scale": [0, 1, 1]}, None)])
+def test_extreme_node_transforms_are_one_line_errors_or_computed_normals(tmp_path, fields, expect):
+    """A transform beyond float64 or a flattening one: no NumPy warning reaches the user; the
+    positions are refused, or normals that the transform cannot carry are computed instead."""
+    gltf = GltfBuilder()
+    mesh = gltf.mesh(np.eye(3, dtype=np.float32) * 3e38, [0, 1, 2], normals=np.tile([0, 0, 1], (3, 1)).astype(np.float32))
+    gltf.node(children=[gltf.node(mesh, root=False)], **fields)
+    path = gltf.write(tmp_path / "t.gltf", binary="data")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        if expect is None:
+            assert load_geometry(path).normals is None
+        else:
+            with pytest.raises(SceneError, match=expect):
+                load_geometry(path)
