@@ -368,7 +368,7 @@ def test_a_scene_of_mesh_file_warnings_prepares_with_each_line(tmp_path):
 
 @pytest.mark.parametrize("fields, expect", [
     ({"matrix": [1e308, 0, 0, 0, 0, 1e308, 0, 0, 0, 0, 1e308, 0, 0, 0, 0, 1]}, "vertex positions that are not finite"),
-    ({"scale": [1e200, 1e200, 1e200]}, "has vertex coordinates of 3e+238; they must be within"),
+    ({"scale": [1e200, 1e200, 1e200]}, r"has vertex coordinates of 3e\+238; they must be within"),
     ({"scale": [1e-320, 1, 1]}, None), ({"scale": [0, 1, 1]}, None)])
 def test_extreme_node_transforms_are_one_line_errors_or_computed_normals(tmp_path, fields, expect):
     """A transform beyond float64 or a flattening one: no NumPy warning reaches the user; the
