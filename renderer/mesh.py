@@ -227,13 +227,15 @@ def connected_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray
     joined by the pairs (a, b): minimum-label propagation with pointer jumping (no SciPy here)."""
     labels = np.arange(count, dtype=np.int64)
     while True:
-        low = np.minimum(labels[a], labels[b])
-        before = labels.copy()
+        at_a, at_b = labels[a], labels[b]
+        # Every pair agreeing, each component carries one label: an index in it, at most its
+        # smallest member's (labels only fall), so that member; one more pass would change nothing.
+        if np.array_equal(at_a, at_b):
+            return labels
+        low = np.minimum(at_a, at_b)
         np.minimum.at(labels, a, low)
         np.minimum.at(labels, b, low)
         labels = labels[labels]
-        if np.array_equal(labels, before):
-            return labels
 
 
 def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: float, pairs=None):
@@ -245,7 +247,7 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     """
     p = np.asarray(positions, dtype=np.float64)
     indices = np.asarray(indices, dtype=np.int64)
-    corners = p[indices]
+    corners = np.take(p, indices, axis=0)           # p[indices], some three times faster
     edges = _edges(corners)
     # face_normals' (p1 - p0) x (p2 - p0): p2 - p0 is -e_2 bit for bit (IEEE subtraction is antisymmetric)
     faces = _unit_normals(edges[0], -edges[2])
