@@ -14,7 +14,7 @@ from . import geometry, limits
 from .errors import SceneError
 from .inputs import FileProblem, MeshFileError, NoTriangles
 from .named_files import NamedFiles, shown
-from .text_tables import Lines
+from .text_tables import Lines, fans
 
 _SLASH, _SPACE, _NEWLINE = ord("/"), 32, 10
 
@@ -44,7 +44,7 @@ def read_obj(data: bytes, files: NamedFiles) -> dict:
     corners, per_face = _corners(lines, face_lines, {b"v": kinds[b"v"], b"vt": kinds[b"vt"], b"vn": kinds[b"vn"]},
                                  (len(positions), 0 if uvs is None else len(uvs), 0 if normals is None else len(normals)),
                                  files)
-    vertex, faces = _triangles(corners, per_face, lines, face_lines)
+    vertex, faces = _triangles(corners, per_face)
     v, vt, vn = (corners[:, k][vertex] for k in range(3))
     result = {"positions": positions[v], "faces": faces,
               "colors": None if colors is None else colors[v],
@@ -192,11 +192,10 @@ def _line_of_corner(face_lines: np.ndarray, per_face: np.ndarray, corner: int) -
     return int(face_lines[face]) + 1
 
 
-def _triangles(corners: np.ndarray, per_face: np.ndarray, lines: Lines, face_lines: np.ndarray):
+def _triangles(corners: np.ndarray, per_face: np.ndarray):
     """((V,) corner standing for each vertex, (T, 3) int64 faces): one vertex per distinct
     (v, vt, vn) of the corners, polygons as fans from their first corner."""
-    triangles = int((per_face - 2).sum())
-    _check_count(triangles, limits.MAX_TRIANGLES, "triangles", "MAX_TRIANGLES")
+    triangle_corners = fans(per_face)
     v, vt, vn = corners.T
     if (vt < 0).all() and (vn < 0).all():
         key = v
@@ -212,16 +211,7 @@ def _triangles(corners: np.ndarray, per_face: np.ndarray, lines: Lines, face_lin
     index = np.cumsum(used) - 1                           # keys in ascending order, unreferenced ones gone
     representative = np.empty(int(used.sum()), dtype=np.int64)
     representative[index[key]] = np.arange(len(key))
-    vertex_of_corner = index[key]
-    if per_face.max() == 3:
-        faces = vertex_of_corner.reshape(-1, 3)
-    else:
-        offsets = np.cumsum(per_face) - per_face
-        face = np.repeat(np.arange(len(per_face)), per_face - 2)
-        k = np.arange(triangles) - np.repeat(np.cumsum(per_face - 2) - (per_face - 2), per_face - 2)
-        base = offsets[face]
-        faces = vertex_of_corner[np.stack([base, base + k + 1, base + k + 2], axis=1)]
-    return representative, faces
+    return representative, index[key][triangle_corners]
 
 
 # --------------------------------------------------------------------------- materials

@@ -17,27 +17,12 @@ import numpy as np
 from . import geometry, limits
 from .inputs import MeshFileError, NoTriangles
 from .named_files import NamedFiles
-from .text_tables import Lines
+from .text_tables import Lines, fans
 
 
 def _check(count: int, limit: int, what: str, name: str) -> None:
     if count > limit:
         raise MeshFileError(f"has {count} {what}, more than the limit of {limit} ({name})")
-
-
-def fans(counts: np.ndarray) -> np.ndarray:
-    """(T, 3) int64 corner indices of polygons with `counts` corners each (in order, flat), as
-    fans from each one's first corner; MeshFileError beyond MAX_TRIANGLES."""
-    counts = np.asarray(counts, dtype=np.int64)
-    triangles = int((counts - 2).sum())
-    _check(triangles, limits.MAX_TRIANGLES, "triangles", "MAX_TRIANGLES")
-    offsets = np.cumsum(counts) - counts
-    if len(counts) and counts.min() == counts.max() == 3:
-        return np.arange(3 * len(counts), dtype=np.int64).reshape(-1, 3)
-    face = np.repeat(np.arange(len(counts)), counts - 2)
-    k = np.arange(triangles) - np.repeat(np.cumsum(counts - 2) - (counts - 2), counts - 2)
-    base = offsets[face]
-    return np.stack([base, base + k + 1, base + k + 2], axis=1)
 
 
 # --------------------------------------------------------------------------- STL

@@ -45,7 +45,7 @@ __all__ = [
 
 BUILTIN_MESHES = ("sphere", "cube", "plane")
 BUILTIN_BEZIERS = ("teapot",)
-MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what trimesh loads for us
+MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what mesh_files reads
 BEZIER_EXTENSIONS = (".bpt",)
 PROJECTIONS = ("perspective", "frustum", "ortho", "intrinsics")
 LIGHT_TYPES = tuple(LIGHT_KINDS)

@@ -1,6 +1,7 @@
 """The lines of a text mesh file (OBJ, OFF, ASCII PLY and STL) and the numbers on them, read with
 NumPy on the file's bytes: lines are offsets, never one Python object each, and the numbers of
-many lines are converted at once. Counts are checked before anything is split (limits.py).
+many lines are converted at once. Counts are checked before anything is split (limits.py). And
+the polygons of those tables (and of binary PLY) as fans of triangles.
 """
 from __future__ import annotations
 
@@ -148,3 +149,18 @@ def ints(text: bytes) -> np.ndarray | None:
 _DIGIT_VALUE = np.zeros(256, dtype=np.uint8)
 _DIGIT_VALUE[ord("0"):ord("9") + 1] = np.arange(10)
 
+
+def fans(counts: np.ndarray) -> np.ndarray:
+    """(T, 3) int64 corner indices of polygons with `counts` corners each (in order, flat), as
+    fans from each one's first corner; MeshFileError beyond MAX_TRIANGLES."""
+    counts = np.asarray(counts, dtype=np.int64)
+    triangles = int((counts - 2).sum())
+    if triangles > limits.MAX_TRIANGLES:
+        raise MeshFileError(f"has {triangles} triangles, more than the limit of {limits.MAX_TRIANGLES} (MAX_TRIANGLES)")
+    offsets = np.cumsum(counts) - counts
+    if len(counts) and counts.min() == counts.max() == 3:
+        return np.arange(3 * len(counts), dtype=np.int64).reshape(-1, 3)
+    face = np.repeat(np.arange(len(counts)), counts - 2)
+    k = np.arange(triangles) - np.repeat(np.cumsum(counts - 2) - (counts - 2), counts - 2)
+    base = offsets[face]
+    return np.stack([base, base + k + 1, base + k + 2], axis=1)

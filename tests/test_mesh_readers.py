@@ -12,7 +12,6 @@ import pytest
 import trimesh
 from PIL import Image
 
-import renderer
 from helpers import GltfBuilder, corner_rows
 from renderer.errors import SceneError
 from renderer.geometry import from_trimesh
