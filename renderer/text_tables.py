@@ -95,7 +95,7 @@ class Lines:
         if values is not None:
             return values
         try:
-            return np.array(text.split(), dtype=dtype)
+            return _parsed(text, dtype)
         except (ValueError, OverflowError):
             for index in chosen.tolist():
                 try:
@@ -104,6 +104,24 @@ class Lines:
                     kind = "an integer" if dtype == np.int64 else "a number"
                     raise MeshFileError(f"line {index + 1}: a word that is not {kind}") from None
             raise MeshFileError("has a number that cannot be read")
+
+
+_CHUNK = 1 << 18              # bytes of text whose words are split at once
+
+
+def _parsed(text: bytes, dtype) -> np.ndarray:
+    """np.array(text.split(), dtype), a quarter of a MiB of text at a time: the Python object of
+    every word lives only while its piece is converted, so the first frame does not touch (and
+    fault in) tens of MB for the words of a large file."""
+    if len(text) <= _CHUNK:
+        return np.array(text.split(), dtype=dtype)
+    pieces, start = [], 0
+    while start < len(text):
+        end = text.find(b"\n", start + _CHUNK)
+        end = len(text) if end < 0 else end + 1
+        pieces.append(np.array(text[start:end].split(), dtype=dtype))
+        start = end
+    return np.concatenate(pieces)
 
 
 _AS_SPACE = bytes.maketrans(b"\r\t\f\v", b"    ")
