@@ -220,7 +220,8 @@ def object_pieces(obj, index: int, mesh, scene, cache: MeshCache) -> list[tuple]
     pieces = []
     for group, material in enumerate(source.materials):
         chosen = source.groups == group
-        piece = cache.get(("piece", mesh.key, group), lambda: meshes.select_faces(mesh, chosen))
+        # keyed by the source too: its groups (an edited material library can merge or split them)
+        piece = cache.get(("piece", mesh.key, source.key, group), lambda: meshes.select_faces(mesh, chosen))
         if material is None:                 # faces the file gives no (usable) material
             pieces.append((piece, scene.materials["default"], "default"))
         else:

@@ -163,3 +163,22 @@ def test_shuffled_orders_with_edited_named_files_match_fresh_renders(renderer_fo
                 seen.setdefault(tuple(v for n, v in files if n in names), set()).add(color.tobytes())
         assert all(len(colors) == 1 for colors in seen.values()) and len(seen) >= 2
         assert len({colors.pop() for colors in seen.values()}) == len(seen), index
+
+
+def test_a_library_edit_that_merges_materials_draws_every_face(renderer_for, backend, gl_factory, tmp_path):
+    """Two materials made equal by an edit of their library become one piece: the pieces are
+    cached by the mesh's groups too, not by the geometry alone (whose key the edit leaves)."""
+    from renderer.framing import mesh_file_scene
+
+    (tmp_path / "m.obj").write_text("mtllib m.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n"
+                                    "usemtl a\nf 1 2 3\nusemtl b\nf 1 3 4\n")
+    scene = mesh_file_scene(tmp_path / "m.obj")
+    shared = renderer_for(32, 24)
+    frames = []
+    for library in ("newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 0 1\n", "newmtl a\nKd 1 0 0\nnewmtl b\nKd 1 0 0\n",
+                    "newmtl a\nKd 0 1 0\nnewmtl b\nKd 1 0 0\n"):
+        (tmp_path / "m.mtl").write_text(library)
+        frames.append(shared.render(scene).color)
+        with gl_factory.new_renderer(backend, 32, 24) as fresh:
+            assert np.array_equal(frames[-1], fresh.render(scene).color)
+    assert len({f.tobytes() for f in frames}) == 3
