@@ -1,18 +1,17 @@
-"""Mesh arrays: built-in primitives, mesh files through trimesh, welding, crease-aware normals.
+"""Mesh arrays: built-in primitives, welding, crease-aware normals.
 
 A Mesh holds exactly what the GPU uploads (float32 positions, normals and optional RGBA vertex
 colours, uint32 triangle indices, counter-clockwise front faces); the reference reads the same.
-Geometry from users (files, renderer.Mesh, trimesh objects) becomes one through `build_mesh`.
+Geometry from users (files, read by mesh_files; renderer.Mesh, trimesh objects) becomes one
+through `build_mesh`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from . import geometry, limits
-from .errors import SceneError
+from . import geometry
 
 DEFAULT_CREASE_ANGLE = 30.0   # degrees: docs/scene-format.md, `crease_angle`
 
@@ -71,18 +70,31 @@ def bounds_of(points: np.ndarray) -> np.ndarray:
 def face_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """Unit normals (T, 3) float64 of CCW triangles, (p1 - p0) x (p2 - p0); zero for zero-area ones."""
     p = np.asarray(positions, dtype=np.float64)[indices]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    return _unit_normals(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+
+
+def _unit_normals(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    n = np.cross(a, b)
     length = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
-def corner_angles(corners: np.ndarray) -> np.ndarray:
-    """(T, 3) interior angle at each corner of (T, 3, 3) float64 triangle corners, radians."""
+def _edges(corners: np.ndarray) -> list[np.ndarray]:
+    """The three edges e_k = c_(k+1) - c_k of (T, 3, 3) triangle corners, (T, 3) each."""
+    return [corners[:, (k + 1) % 3] - corners[:, k] for k in range(3)]
+
+
+def corner_angles(corners: np.ndarray, edges: list[np.ndarray] | None = None) -> np.ndarray:
+    """(T, 3) interior angle at each corner of (T, 3, 3) float64 triangle corners, radians.
+    The three edges e_k = c_(k+1) - c_k and their lengths are formed once (or given: _edges): the
+    angle at corner k is between e_k and -e_(k-1), whose dot product and lengths are those of the
+    edges negated exactly (the same bits as forming each corner's two vectors anew)."""
     weights = np.empty(corners.shape[:2])
+    edges = _edges(corners) if edges is None else edges
+    lengths = [np.linalg.norm(e, axis=1) for e in edges]
     for k in range(3):
-        a = corners[:, (k + 1) % 3] - corners[:, k]
-        b = corners[:, (k + 2) % 3] - corners[:, k]
-        cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-300)
+        a, b = edges[k], -edges[(k + 2) % 3]
+        cos = np.einsum("ij,ij->i", a, b) / np.maximum(lengths[k] * lengths[(k + 2) % 3], 1e-300)
         weights[:, k] = np.arccos(np.clip(cos, -1.0, 1.0))
     return weights
 
@@ -196,12 +208,14 @@ def _edge_pairs(welded: np.ndarray):
         return empty, empty, np.zeros(0, dtype=bool), following
     low, high = np.minimum(start, end)[real], np.maximum(start, end)[real]
     key = low * (int(start.max()) + 1) + high          # one integer per undirected edge
-    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
-    order = np.argsort(inverse, kind="stable")
-    paired = counts[inverse[order]] == 2
-    first = order[paired][0::2]
-    second = order[paired][1::2]
+    # The half-edges in edge order, one sort; the two of an edge met twice in corner order.
+    order = np.argsort(key)
+    ordered = key[order]
+    run_starts = np.flatnonzero(np.concatenate([[True], ordered[1:] != ordered[:-1]]))
+    counts = np.diff(np.concatenate([run_starts, [len(ordered)]]))
+    twice = run_starts[counts == 2]
+    first = np.minimum(order[twice], order[twice + 1])
+    second = np.maximum(order[twice], order[twice + 1])
     h1, h2 = ids[first], ids[second]
     keep = h1 // 3 != h2 // 3                  # a triangle folded onto itself joins nothing
     h1, h2 = h1[keep], h2[keep]
@@ -213,13 +227,15 @@ def connected_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray
     joined by the pairs (a, b): minimum-label propagation with pointer jumping (no SciPy here)."""
     labels = np.arange(count, dtype=np.int64)
     while True:
-        low = np.minimum(labels[a], labels[b])
-        before = labels.copy()
+        at_a, at_b = labels[a], labels[b]
+        # Every pair agreeing, each component carries one label: an index in it, at most its
+        # smallest member's (labels only fall), so that member; one more pass would change nothing.
+        if np.array_equal(at_a, at_b):
+            return labels
+        low = np.minimum(at_a, at_b)
         np.minimum.at(labels, a, low)
         np.minimum.at(labels, b, low)
         labels = labels[labels]
-        if np.array_equal(labels, before):
-            return labels
 
 
 def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: float, pairs=None):
@@ -231,7 +247,10 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     """
     p = np.asarray(positions, dtype=np.float64)
     indices = np.asarray(indices, dtype=np.int64)
-    faces = face_normals(p, indices)
+    corners = np.take(p, indices, axis=0)           # p[indices], some three times faster
+    edges = _edges(corners)
+    # face_normals' (p1 - p0) x (p2 - p0): p2 - p0 is -e_2 bit for bit (IEEE subtraction is antisymmetric)
+    faces = _unit_normals(edges[0], -edges[2])
     h1, h2, same_way, following = pairs if pairs is not None else _edge_pairs(weld(p)[indices])
     t1, t2 = h1 // 3, h2 // 3
     cosine = np.einsum("ij,ij->i", faces[t1], faces[t2])
@@ -242,11 +261,15 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     a = np.concatenate([h1, following[h1]])
     b = np.concatenate([np.where(same_way, h2, following[h2]), np.where(same_way, following[h2], h2)])
     labels = connected_components(3 * len(indices), a, b)
-    _, group = np.unique(labels, return_inverse=True)
-    group = group.reshape(-1)
-    weights = corner_angles(p[indices]).reshape(-1)
-    accumulated = np.zeros((int(group.max()) + 1 if len(group) else 0, 3))
-    np.add.at(accumulated, group, np.repeat(faces, 3, axis=0) * weights[:, None])
+    # Groups numbered in the order of their labels (np.unique's inverse, without its sort).
+    present = np.zeros(len(labels), dtype=bool)
+    present[labels] = True
+    group = (np.cumsum(present) - 1)[labels]
+    weights = corner_angles(corners, edges).reshape(-1)
+    count = int(group.max()) + 1 if len(group) else 0
+    weighted = np.repeat(faces, 3, axis=0) * weights[:, None]
+    # bincount adds each group's terms in corner order, as np.add.at does: the same sums, faster.
+    accumulated = np.stack([np.bincount(group, weighted[:, k], minlength=count) for k in range(3)], axis=1)
     length = np.linalg.norm(accumulated, axis=1, keepdims=True)
     normals = np.where(length > 0, accumulated / np.where(length > 0, length, 1.0), [0.0, 0.0, 1.0])
     return group, normals
@@ -326,8 +349,14 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     corner_vertex = np.asarray(indices, dtype=np.int64).reshape(-1)
     # One output vertex per smoothing group, or per (group, source vertex) where vertices at
     # one position carry different colours (uvs alike).
-    key = group if colors is None and uvs is None else group * len(positions) + corner_vertex
-    _, first, new_index = np.unique(key, return_index=True, return_inverse=True)
+    if colors is None and uvs is None:
+        # Groups are numbered in the order of their first corners (crease_normals): np.unique's
+        # first occurrences and inverse of them, without its sort.
+        new_index = group
+        first = np.flatnonzero(np.diff(np.maximum.accumulate(group), prepend=-1) > 0)
+    else:
+        _, first, new_index = np.unique(group * len(positions) + corner_vertex, return_index=True,
+                                        return_inverse=True)
     source_vertex = corner_vertex[first]
     return Mesh(positions[source_vertex], normals[group[first]], new_index.reshape(-1, 3), closed=closed,
                 colors=None if colors is None else colors[source_vertex],
@@ -342,101 +371,3 @@ def select_faces(mesh: Mesh, chosen: np.ndarray) -> Mesh:
     return Mesh(mesh.positions[used], mesh.normals[used], compact.reshape(-1, 3),
                 closed=is_closed(mesh.positions[used], compact.reshape(-1, 3)),
                 colors=pick(mesh.colors), uvs=pick(mesh.uvs))
-
-
-def load_texture(path: str | Path, field_path: str = "texture") -> geometry.Texture:
-    """An image file (any format Pillow reads) as a Texture; a regular file of at most
-    MAX_MESH_FILE_BYTES, its size checked from the header before the pixels are decoded."""
-    import io
-
-    from PIL import Image
-
-    from .inputs import read_regular, show_path
-
-    data = read_regular(path, field_path, limit=(limits.MAX_MESH_FILE_BYTES, "texture", "MAX_MESH_FILE_BYTES"))
-    try:
-        with Image.open(io.BytesIO(data)) as image:
-            width, height = image.size
-            if not (1 <= width <= geometry.MAX_TEXTURE_SIDE and 1 <= height <= geometry.MAX_TEXTURE_SIDE):
-                raise SceneError(f"{field_path}: {width} x {height} texels in {show_path(path)!r}; each side "
-                                 f"must be in [1, {geometry.MAX_TEXTURE_SIDE}] (MAX_TEXTURE_SIDE)")
-            rgba = np.asarray(image.convert("RGBA"))
-    except SceneError:
-        raise
-    except Exception as error:   # Pillow raises several types for files it cannot read
-        raise SceneError(f"{field_path}: cannot read the image {show_path(path)!r} "
-                         f"(Pillow raised {type(error).__name__})") from None
-    return geometry.Texture(rgba, field_path)
-
-
-# Text formats whose bytes we decode ourselves: trimesh would guess other encodings with
-# charset_normalizer, an optional package, and report its absence instead of the file's fault.
-_TEXT_FORMATS = (".obj", ".off")
-
-
-def load_geometry(path: str | Path, field_path: str = "mesh") -> geometry.Mesh:
-    """A mesh file through trimesh (imported only here) as a renderer.Mesh: positions, faces,
-    the file's normals and vertex colours when it has them, every node of a scene file
-    with its transform. The file must be a regular file; the files it names (an OBJ's mtllib
-    and textures, a glTF's buffers) are read only from inside its own directory tree
-    (inputs.restricted_resolver). Vertices must lie within +-ranges.COORD_MAX."""
-    import io
-
-    import trimesh
-
-    from .inputs import read_regular, restricted_resolver, show_path
-    from .ranges import COORD_MAX, largest_magnitude
-
-    path = Path(path)
-    shown = show_path(path)
-    data = read_regular(path, field_path, limit=(limits.MAX_MESH_FILE_BYTES, "mesh", "MAX_MESH_FILE_BYTES"))
-    suffix = path.suffix.lower()
-    if suffix in _TEXT_FORMATS:
-        # Undecodable bytes become U+FFFD: harmless in a comment, a parse error in a number.
-        data = data.decode("utf-8", errors="replace").encode("utf-8")
-    resolver = restricted_resolver(path.parent, field_path)
-    try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=suffix.lstrip("."), process=False, resolver=resolver)
-        if isinstance(loaded, trimesh.Scene):       # glTF/GLB and multi-object files: count before dump()
-            limits.check_triangles(field_path, sum(len(g.faces) for g in loaded.geometry.values()
-                                                   if isinstance(g, trimesh.Trimesh)))
-            if not any(isinstance(g, trimesh.Trimesh) and len(g.faces) for g in loaded.geometry.values()):
-                loaded = None
-    except SceneError:
-        raise
-    except ModuleNotFoundError as error:
-        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: trimesh needs the optional "
-                         f"package {error.name!r} for this file") from None
-    except RecursionError:
-        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: nested too deeply") from None
-    except Exception as error:   # trimesh raises many types for unreadable files; report them all the same way
-        # Only the exception's type: trimesh's messages can quote the file, which may be any file.
-        raise SceneError(f"{field_path}: cannot load mesh {shown!r}: not a readable {suffix} file "
-                         f"(trimesh raised {type(error).__name__})") from None
-    if resolver.refused:                  # trimesh loaded on without a file the mesh file names
-        name, why = resolver.refused[0]
-        raise SceneError(f"{field_path}: {shown!r} refers to {name!r}: {why}")
-    if isinstance(loaded, trimesh.Trimesh) and len(loaded.faces):
-        limits.check_triangles(field_path, len(loaded.faces))    # before the normals, the costly part
-    elif not isinstance(loaded, trimesh.Scene):
-        raise SceneError(f"{field_path}: no triangles in mesh file {shown!r}")
-    parts = [g for g in (loaded.geometry.values() if isinstance(loaded, trimesh.Scene) else [loaded])
-             if isinstance(g, trimesh.Trimesh)]
-    for positions in [np.asarray(g.vertices, dtype=np.float64) for g in parts]:
-        if not np.isfinite(positions).all():
-            raise SceneError(f"{field_path}: non-finite vertex positions in {shown!r}")
-        largest = largest_magnitude(positions)
-        if largest > COORD_MAX:
-            raise SceneError(f"{field_path}: vertex coordinates must be within +-{COORD_MAX:g} (the "
-                             f"float32 range the GPU carries), got {largest:.3g} in {shown!r}")
-    try:
-        source = geometry.from_trimesh(loaded)     # a scene's nodes with their transforms applied
-    except SceneError as error:
-        raise SceneError(f"{field_path}: in mesh file {shown!r}: {error}") from None
-    return source
-
-
-def load_mesh_file(path: str | Path, field_path: str = "mesh", crease_angle: float | None = None,
-                   fix_winding: bool = False) -> Mesh:
-    """A mesh file's GPU-ready Mesh: load_geometry, then build_mesh (the same path as arrays)."""
-    return build_mesh(load_geometry(path, field_path), crease_angle, fix_winding)
