@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 
-MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what trimesh loads for us
+MESH_EXTENSIONS = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")   # what mesh_files reads
 BEZIER_EXTENSIONS = (".bpt",)
 # Extension -> Pillow format of a colour image. JPEG has no alpha channel: it is dropped there.
 IMAGE_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".webp": "WEBP", ".tif": "TIFF", ".tiff": "TIFF"}

@@ -309,7 +309,8 @@ def _pieces(obj, index: int, mesh: meshes.MeshArrays, scene, cache: MeshCache, o
         name = obj.material or "default"
         parts = [(mesh, scene.materials[name], name)]
     else:                                  # faces the file gives no (usable) material: the default
-        parts = [(cache.get(("piece", mesh.key, group), lambda: meshes.select_faces(mesh, source.groups == group)),
+        # keyed by the source too: its groups (an edited material library can merge or split them)
+        parts = [(cache.get(("piece", mesh.key, source.key, group), lambda: meshes.select_faces(mesh, source.groups == group)),
                   *((scene.materials["default"], "default") if material is None else (material, f"file material {group}")))
                  for group, material in enumerate(source.materials)]
     pieces = []
