@@ -15,7 +15,7 @@ import numpy as np
 
 import renderer
 from renderer.compare import DEFAULT_MAX_ABS, compare, diff_image, flip_available
-from renderer.frame import save_png
+from renderer.files import save_png
 from renderer.report import run_compare_command
 from renderer.resources import scenes_dir
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import limits
 from .errors import RendererError
-from .frame import atomic_write
+from .files import atomic_write
 from .inputs import kind_of, read_regular, show_path
 from .outputs import OUTPUTS
 

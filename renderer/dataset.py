@@ -22,7 +22,7 @@ from .backends import BACKENDS
 from .datafiles import (CAMERAS_FILE, MISSING, CameraEntry, check_view_files, index_conflict, merge_index,
                         npz_bytes, png_bytes, read_camera_file, read_index, view_problem)
 from .errors import RendererError, RendererWarning, warn
-from .frame import atomic_write
+from .files import atomic_write
 from .heap import keep_freed_memory
 from .inputs import show_path
 from .outputs import resolve as outputs_of

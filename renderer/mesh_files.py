@@ -16,7 +16,7 @@ import numpy as np
 from . import geometry, limits
 from .errors import SceneError, warn
 from .inputs import MeshFileError, NoTriangles, file_stamp, read_stamped, show_path
-from .mesh import Mesh, build_mesh
+from .mesh import MeshArrays, build_mesh
 from .named_files import NamedFiles
 from .ranges import COORD_MAX, largest_magnitude
 
@@ -33,7 +33,7 @@ class MeshFile(geometry.Mesh):
 
 
 def _reader(suffix: str):
-    """The reader of an extension (scene.MESH_EXTENSIONS), its module imported when first used."""
+    """The reader of an extension (formats.MESH_EXTENSIONS), its module imported when first used."""
     if suffix == ".obj":
         from .obj_files import read_obj
 
@@ -110,8 +110,8 @@ def _merged_materials(arrays: dict) -> dict:
 
 
 def load_mesh_file(path: str | Path, field_path: str = "mesh", crease_angle: float | None = None,
-                   fix_winding: bool = False, strict: bool = False) -> Mesh:
-    """A mesh file's GPU-ready Mesh: load_geometry, its warnings issued (RendererWarning, or
+                   fix_winding: bool = False, strict: bool = False) -> MeshArrays:
+    """A mesh file's MeshArrays: load_geometry, its warnings issued (RendererWarning, or
     SceneError where strict), then build_mesh (the same path as arrays)."""
     loaded = load_geometry(path, field_path)
     for message in loaded.warnings:

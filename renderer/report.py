@@ -309,7 +309,7 @@ def page_html(entries, title: str) -> str:
 
 def write_text(path: Path, text: str, field: str) -> None:
     """Write `text` (UTF-8) to `path` atomically."""
-    from .frame import atomic_write
+    from .files import atomic_write
 
     data = text.encode("utf-8")
     atomic_write(path, lambda handle: handle.write(data), field)
@@ -378,7 +378,7 @@ def run_compare_command(a_path, b_path, max_abs=None, flip=None, diff_path=None,
 
     from .compare import DEFAULT_MAX_ABS, compare, diff_image, flip_available
     from .errors import RendererError
-    from .frame import claim, encode_image, image_format
+    from .files import claim, encode_image, image_format
 
     max_abs = DEFAULT_MAX_ABS if max_abs is None else max_abs
     _check_number(max_abs, "--max-abs", 0)

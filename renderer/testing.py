@@ -276,7 +276,7 @@ def write_baseline(path: Path, image, env: dict | None) -> None:
     """Write `image` ((H, W, 3|4) uint8) as an 8-bit PNG with `env` in its metadata, atomically."""
     from PIL import Image, PngImagePlugin
 
-    from .frame import atomic_write
+    from .files import atomic_write
 
     info = PngImagePlugin.PngInfo()
     if env is not None:
@@ -447,7 +447,7 @@ class _Check:
     def _images(self, entry: dict, name: str | None, results: bool, **images) -> None:
         """Write the check's images (role -> array or None) to the results folder (when `results`)
         and to the report folder (when there is one), and name them in the entry."""
-        from .frame import save_png
+        from .files import save_png
 
         if results:
             folder = self._results_dir(name)

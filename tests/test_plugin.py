@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from renderer.frame import load_png, save_png
+from renderer.files import load_png, save_png
 from renderer.testing import PNG_ENVIRONMENT_KEY, environment, environment_of, read_baseline
 
 pytest_plugins = ["pytester"]
