@@ -365,9 +365,9 @@ class GLBackend:
                 command.vertex_array.render(triangles, vertices=command.vertices)
             if not self._state.depth_write:      # the framebuffer's own mask stays True between passes
                 self._use_state(self._state._replace(depth_write=True), framebuffer)
-        if compiled.target.resolve is not None:  # MSAA: colour (and depth where read) by a blit
-            self.ctx.copy_framebuffer(compiled.target.resolve if compiled.plan.needs_depth
-                                      else compiled.target.resolve_color, compiled.target.blit_source)
+        target = compiled.target
+        if target.colour is not target.draw:     # MSAA: the colour resolved by a blit
+            self.ctx.copy_framebuffer(target.colour, target.draw)
 
     def _bind(self, binding: int, block: tuple) -> None:
         buffer, offset, size = block
@@ -445,42 +445,52 @@ class GLBackend:
                           + tuple(uniforms.draw_rest(prepared, draw, draw_rest) + bytes(draw_stride - draw_size)
                                   for draw in prepared.draws))
         offsets = range(frame_stride, frame_stride + draw_stride * len(prepared.draws), draw_stride)
-        commands = []
-        for draw, offset in zip(prepared.draws, offsets):
-            program_key, program = self._program("mesh.vert", "mesh.frag",
-                                                 shader_variant(prepared, draw, plan.defines), used)
-            material = draw.material
-            texture = None if material.texture is None else self._texture(material, used)
-            transparent = draw.transparent
-            state = RasterState(prepared.reverse_z, True, not transparent, transparent, draw.mirrored, draw.cull_back)
-            commands.append(DrawCommand(self._vertex_array(draw.mesh, program_key, program, used), texture,
-                                        state, (buffer, offset, draw_size)))
+        blocks = [(buffer, offset, draw_size) for offset in offsets]
         background = tuple(min(max(c, 0.0), 1.0) for c in prepared.background.tolist())  # scene validation keeps them so
-        clear = (background, 0.0 if prepared.reverse_z else 1.0, tuple(enumerate(plan.extras, start=1)))
-        compiled.passes = (Pass(target.draw, clear, tuple(commands)),) + self._resolve_passes(
-            target, plan, prepared.reverse_z, used)
+        depth = 0.0 if prepared.reverse_z else 1.0
+        clear = (background, depth, tuple(enumerate(plan.extras, start=1)))
+        if target.outputs is target.draw:        # one sample: every output from one pass
+            compiled.passes = (Pass(target.draw, clear, self._commands(prepared, blocks, plan.defines, used)),)
+        else:
+            # MSAA: depth, normals and IDs at each pixel centre, as at one sample, from a pass at one
+            # sample (its colour is overwritten by the resolve), then the colour, multisampled.
+            compiled.passes = ((self._outputs_pass(prepared, blocks, plan, target, clear, used),)
+                               if plan.extras or plan.needs_depth else ())
+            compiled.passes += (Pass(target.draw, (background, depth, ()), self._commands(prepared, blocks, {}, used)),)
         compiled.plan, compiled.target, compiled.camera = plan, target, _NO_CAMERA
         self._frames.objects[key] = compiled
         used[self._frames].add(key)
         self._trim(used)
         return compiled
 
-    def _resolve_passes(self, target: "_Target", plan: "_OutputPlan", reverse_z: bool, used) -> tuple[Pass, ...]:
-        """MSAA: sample 0 of each output attachment copied into its single-sample storage. A blit
-        would average float samples (a normal half of one surface, half of another) and leaves
-        the sample of integer ones to the driver; texelFetch of sample 0 does neither."""
-        if target.resolve is None:
-            return ()
-        state = RasterState(reverse_z, depth_test=False)
-        passes = []
-        for output in plan.extras:
-            defines = {"RESOLVE_INTEGER": True} if output.integer else {}
-            program_key, program = self._program("resolve.vert", "resolve.frag", defines, used)
-            vertex_array = self._arrays.get((None, program_key), lambda: self.ctx.vertex_array(program, []),
-                                            used[self._arrays])
-            passes.append(Pass(target.resolved[output.name], None,
-                               (DrawCommand(vertex_array, target.samples_of[output.name], state, None, 3),)))
-        return tuple(passes)
+    def _commands(self, prepared, blocks: list, output_defines: dict, used: dict) -> tuple[DrawCommand, ...]:
+        """A draw command per draw of the prepared frame, its program the variant it needs."""
+        commands = []
+        for draw, block in zip(prepared.draws, blocks):
+            program_key, program = self._program("mesh.vert", "mesh.frag",
+                                                 shader_variant(prepared, draw, output_defines), used)
+            material = draw.material
+            texture = None if material.texture is None else self._texture(material, used)
+            transparent = draw.transparent
+            state = RasterState(prepared.reverse_z, True, not transparent, transparent, draw.mirrored, draw.cull_back)
+            commands.append(DrawCommand(self._vertex_array(draw.mesh, program_key, program, used), texture,
+                                        state, block))
+        return tuple(commands)
+
+    def _outputs_pass(self, prepared, blocks: list, plan: "_OutputPlan", target: "_Target", clear: tuple,
+                      used: dict) -> Pass:
+        """MSAA: the frame at one sample for its outputs other than colour, so that each is its pixel
+        centre's, as at samples = 1, and all belong to one surface (a multisampled pass would give
+        sample 0's, 0.4 px off the centre on llvmpipe). Depth alone needs only the opaque draws,
+        depth only; normals and IDs need every draw with its outputs' variant."""
+        if plan.extras:
+            return Pass(target.outputs, clear, self._commands(prepared, blocks, plan.defines, used))
+        program_key, program = self._program("depth.vert", "depth.frag", {"NUM_LIGHTS": len(prepared.lights)}, used)
+        commands = tuple(DrawCommand(self._vertex_array(draw.mesh, program_key, program, used), None,
+                                     RasterState(prepared.reverse_z, True, True, False, draw.mirrored, draw.cull_back),
+                                     block)
+                         for draw, block in zip(prepared.draws, blocks) if not draw.transparent)
+        return Pass(target.outputs, clear, commands)
 
     def _trim(self, used: dict) -> None:
         """Each cache back to its bound. A vertex array goes with its mesh or program; a compiled
@@ -567,44 +577,35 @@ class _OutputPlan:
 
 
 class _Target:
-    """The framebuffers of one (depth mode, set of outputs): a draw framebuffer with the RGBA8
-    colour (attachment 0), each output's own colour attachment (1, 2, ...: outputs.attachments)
-    and the depth buffer; with MSAA also the single-sample storage everything is resolved into.
-    Multisampled output attachments are textures, so that the resolve can fetch sample 0."""
+    """The framebuffers of one (depth mode, set of outputs). At one sample, one framebuffer: the
+    RGBA8 colour (attachment 0), each output's own colour attachment (1, 2, ...:
+    outputs.attachments) and the depth buffer. With MSAA, the multisampled colour and depth the
+    colour is drawn into (`draw`), and single-sample storage: the resolved colour (`colour`), and
+    a framebuffer of the same colour storage with the outputs' attachments and a depth buffer
+    (`outputs`) that the frame's pass at one sample draws into before the colour is resolved."""
 
     def __init__(self, ctx, raw: _RawGL, width: int, height: int, samples: int, reverse_z: bool,
                  extras: tuple[outputs.Output, ...]):
-        size, ms = (width, height), (samples if samples > 1 else 0)
+        size = (width, height)
         self.objects: list = []                  # every GL object here, for release and counting
         own = self._own
-        color = own(ctx.renderbuffer(size, components=4, samples=ms))
-        depth = own(ctx.depth_renderbuffer(size, samples=ms))
-        if reverse_z:
-            raw.float_depth(depth, ms, *size)
-        if ms:
-            storage = [own(ctx.texture(size, o.storage[1], dtype=o.storage[0], samples=ms)) for o in extras]
-        else:
-            storage = [own(ctx.renderbuffer(size, o.storage[1], dtype=o.storage[0])) for o in extras]
-        self.draw = own(ctx.framebuffer(color_attachments=[color, *storage], depth_attachment=depth))
-        self.attachment = {o.name: index for index, o in enumerate(extras, start=1)}
-        self.samples_of = {o.name: texture for o, texture in zip(extras, storage)} if ms else {}
-        self.resolve = self.resolve_color = self.blit_source = None
-        self.resolved: dict[str, object] = {}    # MSAA: output name -> its single-sample framebuffer
-        if ms:
-            # The blit resolves colour and depth only (ModernGL blits attachment i to i).
-            self.blit_source = (own(ctx.framebuffer(color_attachments=[color], depth_attachment=depth))
-                                if extras else self.draw)
-            resolve_depth = own(ctx.depth_renderbuffer(size))
+
+        def colour_and_depth(samples: int):
+            depth = own(ctx.depth_renderbuffer(size, samples=samples))
             if reverse_z:
-                raw.float_depth(resolve_depth, 0, *size)
-            resolved_color = own(ctx.renderbuffer(size, components=4))
-            self.resolve = own(ctx.framebuffer(color_attachments=[resolved_color], depth_attachment=resolve_depth))
-            # The same colour storage without the depth: a frame whose outputs read no depth
-            # resolves the colour alone (a blit to a framebuffer with depth resolves depth too).
-            self.resolve_color = own(ctx.framebuffer(color_attachments=[resolved_color]))
-            for o in extras:
-                single = own(ctx.renderbuffer(size, o.storage[1], dtype=o.storage[0]))
-                self.resolved[o.name] = own(ctx.framebuffer(color_attachments=[single]))
+                raw.float_depth(depth, samples, *size)
+            return own(ctx.renderbuffer(size, components=4, samples=samples)), depth
+
+        colour, depth = colour_and_depth(0)
+        storage = [own(ctx.renderbuffer(size, o.storage[1], dtype=o.storage[0])) for o in extras]
+        self.outputs = own(ctx.framebuffer(color_attachments=[colour, *storage], depth_attachment=depth))
+        self.attachment = {o.name: index for index, o in enumerate(extras, start=1)}
+        if samples > 1:
+            many_colour, many_depth = colour_and_depth(samples)
+            self.draw = own(ctx.framebuffer(color_attachments=[many_colour], depth_attachment=many_depth))
+            self.colour = own(ctx.framebuffer(color_attachments=[colour]))
+        else:
+            self.draw = self.colour = self.outputs
 
     def _own(self, obj):
         self.objects.append(obj)
@@ -617,7 +618,5 @@ class _Target:
     def source_of(self, output: outputs.Output) -> tuple[object, int]:
         """(framebuffer, attachment index for ModernGL's read: -1 the depth attachment) of `output`."""
         if output.source == "attachment":
-            if self.resolve is not None:
-                return self.resolved[output.name], 0
-            return self.draw, self.attachment[output.name]
-        return (self.resolve if self.resolve is not None else self.draw), (-1 if output.source == "depth" else 0)
+            return self.outputs, self.attachment[output.name]
+        return (self.outputs, -1) if output.source == "depth" else (self.colour, 0)

@@ -424,3 +424,24 @@ def test_reverse_z_depth_is_the_documented_closed_form(renderer_for, far):
     frame = renderer_for(8, 8).render(scene, outputs=("color", "depth"))
     expected = near / z if math.isinf(far) else near * (far - z) / ((far - near) * z)
     assert np.allclose(frame.depth, expected, rtol=1e-6)
+
+
+@pytest.mark.parametrize("reverse_z", [False, True])
+def test_msaa_depth_is_the_pixel_centres(gl_factory, backend, reverse_z):
+    """With MSAA, depth and linear_depth are each pixel centre's: those of samples = 1, bit for
+    bit (sample 0's, which a blit of the depth buffer gives, lie 0.4 px off the centre: on this
+    tilted plane 0.5 % off in the median)."""
+    scene = {"camera": {"eye": [0.3, 1.5, 3.0], "target": [0, 0, 0], "near": 0.5, "far": 20, "reverse_z": reverse_z},
+             "objects": [{"mesh": "plane", "scale": [3, 3, 3]}, {"mesh": "sphere", "scale": [0.6] * 3,
+                                                               "translate": [0.2, 0.6, 0]},
+                         {"mesh": "cube", "scale": [0.3] * 3, "translate": [-0.9, 0.3, 0.4]}],
+             "materials": {"glass": {"alpha": 0.5}}}
+    names = ("color", "depth", "linear_depth")
+    one = gl_factory.renderer(backend, 64, 48).render(scene, outputs=names)
+    for samples in (2, 4):
+        many = gl_factory.renderer(backend, 64, 48, samples).render(scene, outputs=names)
+        assert np.array_equal(many.depth, one.depth) and np.array_equal(many.linear_depth, one.linear_depth)
+        assert not np.array_equal(many.color, one.color)          # the colour is anti-aliased
+    glass = {**scene, "objects": scene["objects"] + [{"mesh": "cube", "material": "glass", "translate": [0, 0.5, 1]}]}
+    assert np.array_equal(gl_factory.renderer(backend, 64, 48, 4).render(glass, outputs=names).depth,
+                          gl_factory.renderer(backend, 64, 48).render(glass, outputs=names).depth)   # glass writes none
