@@ -602,6 +602,9 @@ def batch(scenes, views: int | None = None, out: str | os.PathLike | None = None
     # Everything is planned (scenes read, cameras made, files checked) before anything is written.
     plans = [plan for name, source in pairs
              if (plan := _plan(name, source, views, entries, job, out, resume, result, progress)) is not None]
+    if not plans:                             # nothing to render: bad input, nothing written
+        name, error = next(iter(result.failed.items()))
+        raise RendererError(f"scenes: no scene can be rendered; {name!r}: {error}")
     conflict = index_conflict(index, names, {plan.name for plan in plans})
     if conflict is not None:
         raise RendererError(conflict)

@@ -467,3 +467,13 @@ def _command_line(pid: int) -> str:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
     except OSError:
         return ""
+
+
+def test_a_batch_of_no_scene_that_can_be_read_is_refused_writing_nothing(tmp_path, capsys):
+    from renderer.cli import main
+
+    out = tmp_path / "data"
+    assert main(["batch", str(tmp_path / "missing.obj"), "--views", "2", "--out", str(out)]) == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert line.startswith("renderer batch: error: scenes: no scene can be rendered; 'missing': ")
+    assert not out.exists()

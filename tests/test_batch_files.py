@@ -200,10 +200,11 @@ def test_a_second_batch_into_the_folder_keeps_the_first_ones_scenes(tmp_path, de
     # --overwrite with fewer views: its scene's entries replaced, the other scene's kept.
     assert run(["batch", teapot, "--views", 1, "--overwrite", *size], capsys)[0] == 0
     assert listed(out) == [("teapot", 0), ("teapots", 0), ("teapots", 1), ("teapots", 2)]
-    # A scene that fails before anything of it is written keeps its entries.
+    # A scene that fails before anything of it is written keeps its entries (alone in its batch,
+    # that is bad input: exit 2, nothing written).
     (tmp_path / "broken").mkdir()
     (tmp_path / "broken" / "teapot.toml").write_text("[camera]\nfovy = 400\n")
-    assert run(["batch", tmp_path / "broken" / "teapot.toml", "--views", 1, "--resume", *size], capsys)[0] == 1
+    assert run(["batch", tmp_path / "broken" / "teapot.toml", "--views", 1, "--resume", *size], capsys)[0] == 2
     assert listed(out) == [("teapot", 0), ("teapots", 0), ("teapots", 1), ("teapots", 2)]
 
 
