@@ -17,6 +17,7 @@ import threading
 
 from .backends import BACKENDS, GL_CONTEXTS
 from .errors import RendererError
+from .tolerances import DEFAULT_MAX_ABS
 from .formats import ANIMATION_FORMATS, IMAGE_FORMATS, MESH_EXTENSIONS, listed
 from .gl import SAMPLE_COUNTS
 from .scene import SHADINGS
@@ -111,7 +112,7 @@ def _parser() -> argparse.ArgumentParser:
     # The default lives in renderer.compare, imported only by the compare command (a render's cold
     # start does without it).
     compare.add_argument("--max-abs", type=int, default=None,
-                         help="max per-channel error on covered pixels, 0-255 (default: compare.DEFAULT_MAX_ABS)")
+                         help=f"max per-channel error on covered pixels, 0-255 (default: {DEFAULT_MAX_ABS})")
     compare.add_argument("--flip", type=float, default=None,
                          help="max FLIP mean error (needs flip-evaluator: pip install 'renderer[flip]')")
     compare.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")

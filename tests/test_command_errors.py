@@ -95,3 +95,17 @@ def test_a_mesh_file_that_cannot_be_framed_names_the_scene_not_the_camera(tmp_pa
     assert main(["render", str(path), "-o", str(tmp_path / "out.png"), "--width", "16", "--height", "12"]) == 2
     assert one_error_line(capsys).startswith(expect)
     assert not (tmp_path / "out.png").exists()
+
+
+@pytest.mark.parametrize("command", ["render", "batch", "info", "compare", "check"])
+def test_help_shows_default_values_not_constant_names(command, capsys):
+    import re
+
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    assert not re.search(r"\b[a-z_]+\.[A-Z][A-Z_]{2,}\b", text), text        # no module.CONSTANT
+    if command == "compare":
+        from renderer.compare import DEFAULT_MAX_ABS
+
+        assert f"(default: {DEFAULT_MAX_ABS})" in " ".join(text.split())
