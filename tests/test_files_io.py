@@ -236,6 +236,8 @@ def test_mesh_references_stay_inside_the_mesh_directory(tmp_path, monkeypatch):
     is never opened: a warning names it and the faces get the default material; strict makes it
     the error. Inside the tree any spelling is read, `sub/../` and absolute paths included."""
     from renderer import named_files
+    from renderer.inputs import show_path
+    from renderer.named_files import shown
     from renderer.mesh_files import load_geometry, load_mesh_file
 
     mesh_dir = tmp_path / "a" / "b"
@@ -266,7 +268,7 @@ def test_mesh_references_stay_inside_the_mesh_directory(tmp_path, monkeypatch):
             assert loaded.warnings == () and loaded.materials[0].diffuse == (0.0, 1.0, 0.0), reference
         else:
             assert loaded.materials == () and len(loaded.warnings) == 2, reference   # the library, the material
-            assert loaded.warnings[0].startswith(f"'{mesh_dir / 'm.obj'}' refers to {reference!r}: ")
+            assert loaded.warnings[0].startswith(f"{shown(show_path(mesh_dir / 'm.obj'), 80)} refers to {reference!r}: ")
             with pytest.raises(SceneError) as caught:
                 load_mesh_file(mesh_dir / "m.obj", "objects[2].mesh", strict=True)
             message = str(caught.value)

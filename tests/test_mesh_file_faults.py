@@ -15,6 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from renderer.inputs import show_path
+from renderer.named_files import shown
 from PIL import Image
 
 import renderer
@@ -109,7 +112,7 @@ def test_a_texture_a_mesh_file_names_that_cannot_be_used_is_a_warning(tmp_path, 
         warnings.simplefilter("error")               # Pillow's DecompressionBombWarning, NumPy's, ...
         loaded = load_geometry(path, "objects[0].mesh")
     message, = loaded.warnings
-    assert one_line(message).startswith(f"'{path}' refers to {name!r}: {reason}"), message
+    assert one_line(message).startswith(f"{shown(show_path(path), 80)} refers to {name!r}: {reason}"), message
     assert message.endswith("material 'skin' is drawn untextured")
     material, = loaded.materials
     assert material.texture is None and material.diffuse == (0.5, 0.5, 0.5)

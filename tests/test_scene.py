@@ -557,7 +557,8 @@ BAD = [
 
 
 @pytest.mark.parametrize("keys, value, field_path, shown", BAD,
-                         ids=[".".join(map(str, b[0])) + f"={b[1]!r}"[:40] for b in BAD])
+                         ids=[".".join(map(str, b[0])) + ("=deleted" if b[1] is _DELETE else f"={b[1]!r}"[:40])
+                              for b in BAD])
 def test_bad_input_names_field_and_value(keys, value, field_path, shown) -> None:
     d = _edit(_valid(), keys, value)
     with pytest.raises(SceneError) as info:

@@ -21,7 +21,8 @@ DEPTH = ("color", "depth")   # the outputs of a frame with depth
 
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "stability.md"
 WRITE_ENV = "RENDERER_WRITE_STABILITY_DOC"
-SUITE_COMMAND = "RENDERER_WRITE_STABILITY_DOC=1 python -m pytest tests/stability -q"
+# One process (-n 0): the figures and cases are collected in this process's STORE.
+SUITE_COMMAND = "RENDERER_WRITE_STABILITY_DOC=1 python -m pytest tests/stability -q -n 0"
 WIDTH, HEIGHT = 64, 48            # the default canvas of the suite (small: 2 shared cores)
 
 # Figures (Markdown) the docs need; the doc is only written when every one was recorded.
@@ -167,6 +168,9 @@ def _write_doc(cases) -> None:
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
     cases = list(STORE.cases)
     if not cases:
+        if os.environ.get(WRITE_ENV) == "1" and getattr(config.option, "numprocesses", None):
+            terminalreporter.write_line(f"{WRITE_ENV}=1 but docs/stability.md NOT written: the cases ran in "
+                                        f"worker processes; run the suite in one (-n 0)")
         return
     tr = terminalreporter
     tr.section("stability cases")
