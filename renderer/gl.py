@@ -104,6 +104,9 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
                 "TWO_SIDED": draw.two_sided, "HAS_VERTEX_COLOR": draw.mesh.colors is not None,
                 "HAS_TEXTURE": material.texture is not None, "VIEWER_AT_INFINITY": prepared.viewer_at_infinity,
                 "PLAIN_LENGTHS": draw.plain_lengths}
+    if material.model == "pbr":       # glTF metallic-roughness: its own switches, none of Phong's colour terms
+        del switches["HAS_SPECULAR"]
+        switches.update(PBR=True, ALPHA_MASK=material.alpha_mode == "mask", ALPHA_BLEND=material.alpha_mode == "blend")
     defines.update((name, True) for name, on in switches.items() if on)
     return {**defines, **output_defines}
 

@@ -53,6 +53,8 @@ class DrawItem:
 
     @cached_property                             # asked by every frame that draws it
     def transparent(self) -> bool:
+        if self.material.model == "pbr":       # glTF: only alpha mode "blend" blends, whatever the alphas
+            return self.material.alpha_mode == "blend"
         texture = self.material.texture
         return self.material.alpha < 1.0 or self.mesh.translucent or (texture is not None and texture.translucent)
 
@@ -117,6 +119,13 @@ def _power_of_two_scaled(matrix: np.ndarray, largest: float | None = None) -> np
 
 def eye_material(material, texture=None) -> EyeMaterial:
     """The material as the shaders take it; texture is the loaded geometry.Texture, if any."""
+    if getattr(material, "model", "phong") == "pbr":
+        alpha = material.base_color[3] if material.alpha_mode == "blend" else 1.0
+        return EyeMaterial(ambient=np.zeros(3), diffuse=np.zeros(3), specular=np.zeros(3),
+                           emissive=np.asarray(material.emissive, float), shininess=0.0, alpha=float(alpha),
+                           model="pbr", base_color=material.base_color, metallic=float(material.metallic),
+                           roughness=float(material.roughness), alpha_mode=material.alpha_mode,
+                           alpha_cutoff=float(material.alpha_cutoff), double_sided=material.double_sided)
     return EyeMaterial(ambient=np.asarray(material.ambient, float), diffuse=np.asarray(material.diffuse, float),
                        specular=np.asarray(material.specular, float), emissive=np.asarray(material.emissive, float),
                        shininess=float(material.shininess), alpha=float(material.alpha), texture=texture,
@@ -269,21 +278,26 @@ def scene_plan(scene, shading: str | None, cache: MeshCache) -> tuple[ObjectPlan
             warnings = tuple(f"objects[{index}].mesh: {line}"
                              for line in getattr(object_source(obj, index, cache), "warnings", ()))
         else:
-            material = _bezier_material(obj, index, scene, cache)
+            material = _bezier_material(obj, index, scene, cache, object_shading)
         plans.append(ObjectPlan(model_of(obj), object_shading, mesh, corners, pieces, material, warnings))
     return tuple(plans)
 
 
-def _bezier_material(obj, index: int, scene, cache: MeshCache) -> EyeMaterial:
+def _bezier_material(obj, index: int, scene, cache: MeshCache, shading: str) -> EyeMaterial:
     """The EyeMaterial a Bezier object draws with: its named or the default material (its
     tessellated meshes have no texture coordinates, so a texture is refused here, whatever the
     camera)."""
     name = obj.material or "default"
-    return _piece_material(index, name, scene.materials[name], False, cache)
+    return _piece_material(index, name, scene.materials[name], False, cache, shading)
 
 
-def _piece_material(index: int, name: str, material, has_uvs: bool, cache: MeshCache) -> EyeMaterial:
-    """The EyeMaterial of a piece, its texture loaded; a texture on a mesh without uvs is refused."""
+def _piece_material(index: int, name: str, material, has_uvs: bool, cache: MeshCache,
+                    shading: str = "phong") -> EyeMaterial:
+    """The EyeMaterial of a piece, its texture loaded; a texture on a mesh without uvs is refused,
+    and so is a PBR material shaded other than per fragment."""
+    if getattr(material, "model", "phong") == "pbr" and shading != "phong":
+        raise SceneError(f"objects[{index}].shading: {shading!r} with the PBR material {name!r}; PBR materials "
+                         f"are shaded per fragment only (shading = 'phong')")
     texture = material_texture(material, name, cache)
     if texture is not None and not has_uvs:
         raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
@@ -317,7 +331,7 @@ def _pieces(obj, index: int, mesh: meshes.MeshArrays, scene, cache: MeshCache, o
     for piece, material, name in parts:
         if object_shading == "flat":
             piece = _flat(piece, cache)
-        pieces.append(Piece(piece, _piece_material(index, name, material, piece.uvs is not None, cache)))
+        pieces.append(Piece(piece, _piece_material(index, name, material, piece.uvs is not None, cache, object_shading)))
     return tuple(pieces)
 
 
@@ -417,8 +431,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         if pieces is None:                # Bezier: this frame's mesh with the planned material
             pieces = (Piece(_flat(mesh, cache) if object_shading == "flat" else mesh, planned.material),)
         for piece, material in pieces:
-            draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided,
-                            cull_back=piece.closed and not obj.two_sided,
+            draw = DrawItem(mesh=piece, shading=object_shading, two_sided=obj.two_sided or material.double_sided,
+                            cull_back=piece.closed and not (obj.two_sided or material.double_sided),
                             mirrored=mirrored,
                             material=material,
                             model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
@@ -504,12 +518,14 @@ def lit(draws: tuple[DrawItem, ...], lights: tuple[EyeLight, ...], global_ambien
     taken as non-zero: this judges the scene's lights and materials, not the images."""
     for draw in draws:
         material = draw.material
-        if material.emissive.any() or (global_ambient * material.ambient).any():
+        pbr = material.model == "pbr"          # lit by global ambient and lights' diffuse colours (any base)
+        ambient, diffuse = (np.ones(3), np.ones(3)) if pbr else (material.ambient, material.diffuse)
+        if material.emissive.any() or (global_ambient * ambient).any():
             return True
         for light in lights:
-            if (light.ambient * material.ambient).any():
+            if not pbr and (light.ambient * ambient).any():
                 return True
-            if not ((light.diffuse * material.diffuse).any() or (light.specular * material.specular).any()):
+            if not ((light.diffuse * diffuse).any() or (not pbr and (light.specular * material.specular).any())):
                 continue
             if light.kind != LIGHT_SPOT or _cone_meets(light, draw):
                 return True

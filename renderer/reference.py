@@ -17,7 +17,7 @@ from .masks import dilate3x3, label_changes
 from .outputs import attachments, resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
 from . import sampling
-from .shading import safe_normalize, shade, shade_parts, to_unorm8, view_vectors
+from .shading import safe_normalize, shade, shade_parts, shade_pbr, to_unorm8, view_vectors
 from .transforms import clip_to_window
 
 GL_RENDERER = "reference (NumPy float64)"
@@ -373,6 +373,9 @@ class _DrawShader:
 
     def _shade(self, position, normal, base=None, parts: bool = False):
         prepared = self.prepared
+        if self.draw.material.model == "pbr":            # per fragment only (prepare refuses the others)
+            return shade_pbr(position, normal, view_vectors(position, prepared.viewer_at_infinity),
+                             self.draw.material, prepared.lights, prepared.global_ambient, base)
         light = shade_parts if parts else shade
         return light(position, normal, view_vectors(position, prepared.viewer_at_infinity),
                      self.draw.material, prepared.lights, prepared.global_ambient, prepared.blinn, base)
@@ -606,6 +609,16 @@ def _rasterize_draws(prepared: PreparedFrame):
     return fragments, geometries
 
 
+def _unmasked(fragments, shader: _DrawShader):
+    """A draw's fragments less those alpha mode "mask" discards (alpha below the cutoff): the
+    GPU's discard, before the depth test."""
+    if shader.draw.material.alpha_mode != "mask" or not len(fragments[0]):
+        return fragments
+    parent, pixel, b, _, front, _ = fragments
+    kept = shader.colors(parent, b, front, pixel)[:, 3] > 0.0
+    return tuple(a[kept] for a in fragments)
+
+
 def _resolve_opaque(target: _Target, fragments, shaders, opaque: list[int], reverse_z: bool) -> None:
     """Depth test and write, no blending. The surviving fragment of a pixel is the first drawn
     among those of least stored depth (LESS; GREATER for reverse-Z), so resolve all at once and
@@ -743,6 +756,7 @@ def render_prepared(prepared: PreparedFrame, outputs=None) -> Frame:
     target = _Target.cleared(prepared, surface=bool(attachments(names)))   # normal, object_id
     fragments, geometries = _rasterize_draws(prepared)
     shaders = [_DrawShader(draw, prepared) for draw in prepared.draws]
+    fragments = [_unmasked(f, shader) for f, shader in zip(fragments, shaders)]
     opaque = [d for d, draw in enumerate(prepared.draws) if not draw.transparent]
     transparent = [d for d, draw in enumerate(prepared.draws) if draw.transparent]
     if opaque:

@@ -53,6 +53,12 @@ SHADINGS = ("flat", "gouraud", "phong")
 TEXTURE_FILTERS = ("mipmap", "linear", "nearest")
 TEXTURE_WRAPS = ("repeat", "clamp", "mirror")
 LIGHTING_MODELS = ("phong", "blinn")
+MATERIAL_MODELS = ("phong", "pbr")
+ALPHA_MODES = ("opaque", "mask", "blend")
+# Each material model's own fields (emissive is both's): a field of the other model, given with
+# a value other than its default, is an error, like a typo.
+PHONG_FIELDS = ("ambient", "diffuse", "specular", "shininess", "alpha", "texture", "texture_filter", "texture_wrap")
+PBR_FIELDS = ("base_color", "metallic", "roughness", "alpha_mode", "alpha_cutoff", "double_sided")
 
 # |up x dir| <= _PARALLEL_TOL * |up| |dir| counts as parallel: look_at would divide by ~0.
 _PARALLEL_TOL = 1e-12
@@ -207,6 +213,20 @@ def _integer(value: Any, name: str, minimum: int) -> int:
     if k < minimum:
         raise _err(name, f"must be >= {minimum}, got {_show(value)}")
     return k
+
+
+def _same(value: Any, default: Any) -> bool:
+    """value is the field's default (a list or array equal to a default tuple counts)."""
+    if isinstance(default, tuple):
+        return isinstance(value, (list, tuple, np.ndarray)) and len(value) == len(default) and \
+            all(_is_number(v) and v == d for v, d in zip(value, default))
+    if default is None:
+        return value is None
+    if isinstance(default, bool):
+        return value is default
+    if isinstance(default, float):
+        return _is_number(value) and value == default
+    return isinstance(value, type(default)) and value == default
 
 
 def _norm(v: tuple[float, ...]) -> float:
@@ -522,6 +542,11 @@ class Material:
     texture: an image file path, or in Python an (H, W, 3|4) uint8 array, a PIL image or a
     geometry.Texture; it multiplies ambient, diffuse and alpha (docs/lighting.md), sampled with
     texture_filter ("mipmap" | "linear" | "nearest") and texture_wrap ("repeat" | "clamp" | "mirror").
+
+    model = "pbr" is glTF's metallic-roughness model instead (docs/materials.md): base_color
+    (linear RGB or RGBA in [0, 1]), metallic and roughness in [0, 1] (glTF's defaults: 1, 1, 1),
+    emissive, alpha_mode ("opaque" | "mask" | "blend"; the alpha is base_color's fourth),
+    alpha_cutoff (mask) and double_sided; the Phong fields are not used there.
     """
     ambient: tuple[float, float, float] = (0.2, 0.2, 0.2)
     diffuse: tuple[float, float, float] = (0.8, 0.8, 0.8)
@@ -532,8 +557,30 @@ class Material:
     texture: Any = None
     texture_filter: str = "mipmap"
     texture_wrap: str = "repeat"
+    model: str = "phong"
+    base_color: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    metallic: float = 1.0
+    roughness: float = 1.0
+    alpha_mode: str = "opaque"
+    alpha_cutoff: float = 0.5
+    double_sided: bool = False
 
     def __post_init__(self) -> None:
+        _set(self, "model", _choice(self.model, MATERIAL_MODELS, "model"))
+        self._check_model_fields()
+        base = self.base_color
+        if not isinstance(base, (list, tuple, np.ndarray)) or np.ndim(base) != 1 or len(base) not in (3, 4):
+            raise _err("base_color", f"expected 3 or 4 numbers (RGB or RGBA), got {_show(base)}")
+        n = len(base)
+        base = _colour(base, n, "base_color", upper=1.0)
+        _set(self, "base_color", base + (1.0,) * (4 - n))
+        for name in ("metallic", "roughness", "alpha_cutoff"):
+            x = _number(getattr(self, name), name)
+            if not 0.0 <= x <= 1.0:
+                raise _err(name, f"must be in [0, 1], got {_show(getattr(self, name))}")
+            _set(self, name, x)
+        _set(self, "alpha_mode", _choice(self.alpha_mode, ALPHA_MODES, "alpha_mode"))
+        _set(self, "double_sided", _flag(self.double_sided, "double_sided"))
         for name in ("ambient", "diffuse", "specular", "emissive"):
             _set(self, name, _colour(getattr(self, name), 3, name))
         shininess = _bounded(self.shininess, "shininess", EXPONENT_MAX)
@@ -557,7 +604,19 @@ class Material:
                 if getattr(self, name) != default:
                     raise _err(name, f"only with a texture (the material has none), got {_show(getattr(self, name))}")
 
+    def _check_model_fields(self) -> None:
+        """The other model's fields keep their defaults (given, they would have no effect)."""
+        unused = PBR_FIELDS if self.model == "phong" else PHONG_FIELDS
+        for f in fields(self):
+            if f.name in unused and not _same(getattr(self, f.name), f.default):
+                raise _err(f.name, f"not used by {self.model} materials (only {'pbr' if self.model == 'phong' else 'phong'}), "
+                                   f"got {_show(getattr(self, f.name))}")
+
     def to_dict(self) -> dict[str, Any]:
+        if self.model == "pbr":
+            return {"model": "pbr", "base_color": list(self.base_color), "metallic": self.metallic,
+                    "roughness": self.roughness, "emissive": list(self.emissive), "alpha_mode": self.alpha_mode,
+                    "alpha_cutoff": self.alpha_cutoff, "double_sided": self.double_sided}
         d = {"ambient": list(self.ambient), "diffuse": list(self.diffuse),
              "specular": list(self.specular), "emissive": list(self.emissive),
              "shininess": self.shininess, "alpha": self.alpha}
@@ -886,6 +945,11 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
             path = f"materials.{_key(name)}"
             table = _table(table, path)
             _check_keys(table, _MATERIAL_KEYS, path)
+            model = table.get("model", "phong")
+            for key in (PBR_FIELDS if model == "phong" else PHONG_FIELDS if model == "pbr" else ()):
+                if key in table:                 # given, even as the default: it would have no effect
+                    raise _err(f"{path}.{key}", f"not used by {model} materials (only "
+                                                f"{'pbr' if model == 'phong' else 'phong'}), got {_show(table[key])}")
             if "texture" in table:           # relative to the scene file, as mesh paths are
                 table = {**table, "texture": _resolve(table["texture"], (), base)}
             with _within(path):

@@ -28,8 +28,15 @@ PLAIN_LENGTH_RANGE = (1e-12, 1e18)
 
 # The constants lighting.glsl uses, injected into every shader as #defines (gl.py), so the GLSL
 # and these NumPy twins cannot drift apart: the light kind numbers and the two guards above.
+# PBR materials: GGX's alpha = roughness^2 is taken at least this (alpha 0 is a Dirac highlight,
+# 0 / 0 at its centre); docs/materials.md.
+PBR_MIN_ALPHA = 1e-3
+# Schlick's Fresnel reflectance at normal incidence of every dielectric (glTF: IOR 1.5).
+PBR_DIELECTRIC_F0 = 0.04
+
 GLSL_CONSTANTS = {**{f"LIGHT_{kind.name.upper()}": kind.number for kind in LIGHT_KINDS.values()},
-                  "MIN_LENGTH": MIN_LENGTH, "POSITION_REL_EPS": POSITION_REL_EPS}
+                  "MIN_LENGTH": MIN_LENGTH, "POSITION_REL_EPS": POSITION_REL_EPS,
+                  "PBR_MIN_ALPHA": PBR_MIN_ALPHA, "PBR_DIELECTRIC_F0": PBR_DIELECTRIC_F0}
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +52,15 @@ class EyeMaterial:
     texture: object = None          # geometry.Texture (RGBA8, row 0 at the top) or None
     texture_filter: str = "mipmap"  # "mipmap" | "linear" | "nearest"
     texture_wrap: str = "repeat"    # "repeat" | "clamp" | "mirror"
+    # model "pbr" (glTF metallic-roughness, shade_pbr): these, emissive and alpha (base_color's
+    # fourth where alpha_mode is "blend", else 1); the Phong numbers above are unused there.
+    model: str = "phong"
+    base_color: tuple = (1.0, 1.0, 1.0, 1.0)
+    metallic: float = 1.0
+    roughness: float = 1.0
+    alpha_mode: str = "opaque"          # "opaque" | "mask" (discard below alpha_cutoff) | "blend"
+    alpha_cutoff: float = 0.5
+    double_sided: bool = False          # lit on both sides, as an object's two_sided
     key: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -55,7 +71,12 @@ class EyeMaterial:
         numbers = np.concatenate([self.ambient, self.diffuse, self.specular, self.emissive,
                                   (self.shininess, self.alpha)]).tobytes()
         texture = None if self.texture is None else (self.texture.key, self.texture_filter, self.texture_wrap)
-        object.__setattr__(self, "key", (numbers, texture))
+        object.__setattr__(self, "base_color", tuple(float(c) for c in self.base_color))
+        if self.model == "pbr":
+            numbers += np.array([*self.base_color, self.metallic, self.roughness, self.alpha_cutoff]).tobytes()
+            object.__setattr__(self, "key", (numbers, texture, self.model, self.alpha_mode, self.double_sided))
+        else:
+            object.__setattr__(self, "key", (numbers, texture))
 
 
 def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -183,6 +204,73 @@ def shade_parts(position, normal, view, material: EyeMaterial, lights, global_am
     rgba[..., :3] = np.clip(modulated, 0.0, 1.0)
     rgba[..., 3] = alpha
     return rgba, np.clip(added, 0.0, 1.0)
+
+
+def fresnel_schlick(f0: np.ndarray, v_dot_h: np.ndarray) -> np.ndarray:
+    """F = f0 + (1 - f0) (1 - v.h)^5, (N, 3) from (3,) f0 and (N,) v.h in [0, 1]."""
+    x = 1.0 - v_dot_h
+    x2 = x * x
+    return f0 + (1.0 - f0) * (x2 * x2 * x)[..., None]
+
+
+def ggx_times_pi(alpha2: float, n_dot_h: np.ndarray, n_cross_h: np.ndarray) -> np.ndarray:
+    """pi D: GGX's alpha^2 / (pi ((n.h)^2 (alpha^2 - 1) + 1)^2) times pi, the denominator written
+    alpha^2 (n.h)^2 + |n x h|^2 (the same number; no cancellation near n.h = 1). 0 where h = 0."""
+    k = alpha2 * n_dot_h * n_dot_h + dot3(n_cross_h, n_cross_h)
+    positive = k > 0.0
+    return np.where(positive, alpha2 / np.where(positive, k * k, 1.0), 0.0)
+
+
+def smith_visibility(alpha2: float, n_dot_l: np.ndarray, n_dot_v: np.ndarray) -> np.ndarray:
+    """The height-correlated Smith-GGX V = G / (4 n.l n.v), 0.5 / (n.l sqrt((n.v)^2 (1 - a2) + a2)
+    + n.v sqrt((n.l)^2 (1 - a2) + a2)); positive where n.l > 0 (a2 > 0)."""
+    ggx_v = n_dot_l * np.sqrt(n_dot_v * n_dot_v * (1.0 - alpha2) + alpha2)
+    ggx_l = n_dot_v * np.sqrt(n_dot_l * n_dot_l * (1.0 - alpha2) + alpha2)
+    total = ggx_v + ggx_l
+    return np.where(total > 0.0, 0.5 / np.where(total > 0.0, total, 1.0), 0.0)
+
+
+def pbr_inputs(material: EyeMaterial, color=None):
+    """(N or 1, 4) base colour (the material's times the vertex colour), c_diff, f0 and GGX's alpha^2."""
+    base = np.asarray(material.base_color, dtype=np.float64)[None, :]
+    if color is not None:
+        base = base * np.asarray(color, dtype=np.float64)
+    metallic = material.metallic
+    c_diff = base[:, :3] * (1.0 - metallic)
+    f0 = PBR_DIELECTRIC_F0 * (1.0 - metallic) + base[:, :3] * metallic        # mix(0.04, base, metallic)
+    alpha = max(material.roughness * material.roughness, PBR_MIN_ALPHA)
+    return base, c_diff, f0, alpha * alpha
+
+
+def shade_pbr(position, normal, view, material: EyeMaterial, lights, global_ambient,
+              color: np.ndarray | None = None, occlusion: np.ndarray | float = 1.0) -> np.ndarray:
+    """glTF 2.0's metallic-roughness BRDF (its Appendix B; docs/materials.md) at (N, 3) eye-space
+    points, per light (f_diffuse + f_specular) pi C max(n.l, 0) f, plus ambient c_diff occlusion and
+    emissive; returns (N, 4) RGBA in [0, 1], the alpha by alpha_mode (mask: 0 below the cutoff,
+    the fragment discarded). color: (N, 4) vertex colours multiplying base_color, or None."""
+    position = np.asarray(position, dtype=np.float64)
+    n, v = safe_normalize(normal), safe_normalize(view)
+    base, c_diff, f0, alpha2 = pbr_inputs(material, color)
+    occlusion = np.asarray(occlusion, dtype=np.float64)
+    rgb = np.broadcast_to(material.emissive + np.asarray(global_ambient) * c_diff
+                          * (occlusion[..., None] if occlusion.ndim else occlusion), position.shape).copy()
+    n_dot_v = np.clip(dot3(n, v), 0.0, 1.0)
+    for light in lights:
+        l, distance = light_vector(light, position)
+        f = attenuation_factor(light, distance) * spot_factor(light, l)
+        n_dot_l = dot3(n, l)
+        lit = n_dot_l > 0.0
+        n_dot_l = np.clip(n_dot_l, 0.0, 1.0)
+        h = safe_normalize(l + v)
+        fresnel = fresnel_schlick(f0, np.clip(dot3(v, h), 0.0, 1.0))
+        specular = ggx_times_pi(alpha2, dot3(n, h), np.cross(n, h)) * smith_visibility(alpha2, n_dot_l, n_dot_v)
+        brdf = (1.0 - fresnel) * c_diff + fresnel * specular[..., None]      # pi (f_diffuse + f_specular)
+        rgb += np.where(lit, f, 0.0)[..., None] * (brdf * light.diffuse * n_dot_l[..., None])
+    rgba = np.empty(position.shape[:-1] + (4,))
+    rgba[..., :3] = np.clip(rgb, 0.0, 1.0)
+    alpha = np.broadcast_to(base[:, 3], position.shape[:-1])
+    rgba[..., 3] = {"blend": alpha, "mask": np.where(alpha >= material.alpha_cutoff, 1.0, 0.0)}.get(material.alpha_mode, 1.0)
+    return rgba
 
 
 def view_vectors(position: np.ndarray, viewer_at_infinity: bool) -> np.ndarray:

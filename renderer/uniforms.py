@@ -19,7 +19,7 @@ from .transforms import to_gl_each
 
 # std140 (GLSL 4.6 spec, 7.6.2.2): per type, its struct code and base alignment. Matrices come as
 # to_gl's column-major bytes; a mat3's three columns are each padded to a vec4.
-_TYPES = {"int": ("i", 4), "float": ("f", 4), "vec3": ("3f", 16), "mat3": ("12s4x12s4x12s4x", 16),
+_TYPES = {"int": ("i", 4), "float": ("f", 4), "vec3": ("3f", 16), "vec4": ("4f", 16), "mat3": ("12s4x12s4x12s4x", 16),
           "mat4": ("64s", 16)}
 
 # (GLSL name, type, array of one element per light?) in block order: the camera part, then the rest.
@@ -32,7 +32,8 @@ DRAW_CAMERA = (("u_mvp", "mat4", False), ("u_model_view", "mat4", False), ("u_no
                ("u_world_normal_matrix", "mat3", False))
 DRAW_REST = (("u_ka", "vec3", False), ("u_shininess", "float", False), ("u_kd", "vec3", False),
              ("u_alpha", "float", False), ("u_ke", "vec3", False), ("u_object_id", "int", False),
-             ("u_ambient_emissive", "vec3", False), ("u_diffuse_product", "vec3", True),
+             ("u_ambient_emissive", "vec3", False), ("u_base_color", "vec4", False), ("u_metallic", "float", False),
+             ("u_roughness", "float", False), ("u_alpha_cutoff", "float", False), ("u_diffuse_product", "vec3", True),
              ("u_specular_product", "vec3", True))
 
 
@@ -103,5 +104,6 @@ def draw_rest(prepared, draw, part: Layout) -> bytes:
     diffuse = np.array([light.diffuse for light in lights], dtype="f4").reshape(-1, 3)
     specular = np.array([light.specular for light in lights], dtype="f4").reshape(-1, 3)
     return part.struct.pack(*ka.tolist(), material.shininess, *kd.tolist(), material.alpha, *ke.tolist(),
-                            draw.object_index + 1, *(ke + ka * ambient).tolist(), *(kd * diffuse).ravel().tolist(),
+                            draw.object_index + 1, *(ke + ka * ambient).tolist(), *material.base_color,
+                            material.metallic, material.roughness, material.alpha_cutoff, *(kd * diffuse).ravel().tolist(),
                             *(ks * specular).ravel().tolist())

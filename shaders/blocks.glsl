@@ -35,6 +35,10 @@ layout(std140) uniform Draw {
     vec3 u_ke;
     int u_object_id;                          // k + 1 for scene.objects[k]
     vec3 u_ambient_emissive;                  // ke + ka Ga
+    vec4 u_base_color;                        // PBR materials (the Phong numbers above unused there)
+    float u_metallic;
+    float u_roughness;
+    float u_alpha_cutoff;
 #if NUM_LIGHTS > 0
     vec3 u_diffuse_product[NUM_LIGHTS];       // kd Ld
     vec3 u_specular_product[NUM_LIGHTS];      // ks Ls

@@ -160,3 +160,60 @@ vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 adde
     return vec4(clamp(modulated, 0.0, 1.0), u_alpha * base.a);
 }
 #endif
+
+#ifdef PBR
+// glTF 2.0's metallic-roughness BRDF (the specification's Appendix B; docs/materials.md), per
+// fragment only; NumPy twins in renderer/shading.py (shade_pbr and the functions before it).
+// F = f0 + (1 - f0) (1 - v.h)^5
+vec3 fresnel_schlick(vec3 f0, float v_dot_h) {
+    float x = 1.0 - v_dot_h;
+    float x2 = x * x;
+    return f0 + (1.0 - f0) * (x2 * x2 * x);
+}
+
+// pi D: GGX's alpha^2 / (pi ((n.h)^2 (alpha^2 - 1) + 1)^2) times pi, the denominator written
+// alpha^2 (n.h)^2 + |n x h|^2 (no cancellation near n.h = 1 in float32); 0 where h = 0.
+float ggx_times_pi(float alpha2, float n_dot_h, vec3 n_cross_h) {
+    float k = alpha2 * n_dot_h * n_dot_h + dot(n_cross_h, n_cross_h);
+    return k > 0.0 ? alpha2 / (k * k) : 0.0;
+}
+
+// The height-correlated Smith-GGX visibility V = G / (4 n.l n.v).
+float smith_visibility(float alpha2, float n_dot_l, float n_dot_v) {
+    float ggx_v = n_dot_l * sqrt(n_dot_v * n_dot_v * (1.0 - alpha2) + alpha2);
+    float ggx_l = n_dot_v * sqrt(n_dot_l * n_dot_l * (1.0 - alpha2) + alpha2);
+    float total = ggx_v + ggx_l;
+    return total > 0.0 ? 0.5 / total : 0.0;
+}
+
+// Per light (f_diffuse + f_specular) pi C max(n.l, 0) f, C the light's diffuse colour and f its
+// attenuation times spot factor; plus Ga c_diff occlusion and the emissive. base is the base
+// colour (the material's times the vertex colour); the alpha is left to the caller (alpha_mode).
+vec3 shade_pbr(vec3 position, vec3 normal, vec3 view, vec3 base, float occlusion) {
+    vec3 n = safe_normalize(normal);
+    float position_length = safe_length(position);
+    vec3 v = unit_view(view, position_length);
+    vec3 c_diff = base * (1.0 - u_metallic);
+    vec3 f0 = PBR_DIELECTRIC_F0 * (1.0 - u_metallic) + base * u_metallic;
+    float alpha = max(u_roughness * u_roughness, PBR_MIN_ALPHA);
+    float alpha2 = alpha * alpha;
+    vec3 rgb = u_ke + u_global_ambient * c_diff * occlusion;
+#if NUM_LIGHTS > 0
+    float n_dot_v = clamp(dot(n, v), 0.0, 1.0);
+    for (int i = 0; i < NUM_LIGHTS; ++i) {
+        float f;
+        vec3 l = light_vector(i, position, position_length, f);
+        float n_dot_l = dot(n, l);
+        if (n_dot_l > 0.0) {
+            n_dot_l = min(n_dot_l, 1.0);
+            vec3 h = safe_normalize(l + v);
+            vec3 fresnel = fresnel_schlick(f0, clamp(dot(v, h), 0.0, 1.0));
+            float specular = ggx_times_pi(alpha2, dot(n, h), cross(n, h)) * smith_visibility(alpha2, n_dot_l, n_dot_v);
+            vec3 brdf = (1.0 - fresnel) * c_diff + fresnel * specular;    // pi (f_diffuse + f_specular)
+            rgb += f * (brdf * u_light_diffuse[i] * n_dot_l);
+        }
+    }
+#endif
+    return clamp(rgb, 0.0, 1.0);
+}
+#endif

@@ -1,6 +1,8 @@
 #version 330 core
 // Fragment stage of every shading variant: Phong lights here with the interpolated
-// (renormalized) normal; Gouraud and flat pick the front or back vertex colour.
+// (renormalized) normal; Gouraud and flat pick the front or back vertex colour. PBR (Phong
+// shading only): glTF's metallic-roughness BRDF instead (shade_pbr), the alpha by ALPHA_MASK
+// (discard below u_alpha_cutoff) or ALPHA_BLEND (the base colour's), else 1.
 // HAS_TEXTURE: t = texture(u_texture, v_uv) multiplies ka, kd and alpha (Phong: in shade();
 // Gouraud and flat: the modulated terms of the vertex stage, plus the added ones, clamped).
 #include "blocks.glsl"
@@ -73,7 +75,20 @@ void main() {
 #ifdef HAS_TEXTURE
     base *= texture(u_texture, v_uv);
 #endif
+#ifdef PBR
+    vec4 color = u_base_color * base;
+    vec3 rgb = shade_pbr(v_position, normal, view_vector(v_position), color.rgb, 1.0);
+#if defined(ALPHA_MASK)
+    if (color.a < u_alpha_cutoff) discard;
+    f_color = vec4(rgb, 1.0);
+#elif defined(ALPHA_BLEND)
+    f_color = vec4(rgb, color.a);
+#else
+    f_color = vec4(rgb, 1.0);
+#endif
+#else
     f_color = shade(v_position, normal, view_vector(v_position), base);
+#endif
 #else
 #ifdef TWO_SIDED
     f_color = gl_FrontFacing ? v_color_front : v_color_back;

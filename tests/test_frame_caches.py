@@ -61,7 +61,8 @@ def varied_scenes() -> list[Scene]:
 def content_variants() -> list[Scene]:
     """Two objects and two lights seen from three cameras, and from one of them with a light's
     colours, a material's colours, the ambient, the lighting model or the object order changed:
-    each shares all but one part of its compiled frame's key with another."""
+    each shares all but one part of its compiled frame's key with another; then the sphere's
+    material a PBR one, and that with its metallic, roughness or base colour and alpha mode changed."""
     lights = (Light(type="point", position=(2.0, 3.0, 4.0), specular=(1.0, 1.0, 1.0)),
               Light(type="spot", position=(0.0, 2.5, 1.5), direction=(0.0, -1.0, -0.5), cutoff=30.0,
                     exponent=4.0, attenuation=(1.0, 0.1, 0.0)))
@@ -84,6 +85,10 @@ def content_variants() -> list[Scene]:
         dataclasses.replace(base, lighting="blinn"),
         dataclasses.replace(base, objects=objects[::-1]),
     ]
+    pbr = Material(model="pbr", base_color=(0.8, 0.2, 0.1), metallic=0.3, roughness=0.4)   # its own switches
+    variants += [dataclasses.replace(base, materials={**materials, "red": replaced})
+                 for replaced in (pbr, dataclasses.replace(pbr, metallic=0.9), dataclasses.replace(pbr, roughness=0.8),
+                                  dataclasses.replace(pbr, base_color=(0.2, 0.8, 0.1, 0.5), alpha_mode="blend"))]
     return variants
 
 

@@ -33,13 +33,14 @@ def test_defines_follow_version_and_lines_point_at_files(shader_files):
 
 
 def test_glsl_constants_come_from_python_only():
-    """The light kind numbers, MIN_LENGTH and POSITION_REL_EPS reach every shader as defines made
+    """The light kind numbers, MIN_LENGTH, POSITION_REL_EPS and the PBR constants reach every shader as defines made
     from the Python values, and no shader file defines them itself: GLSL and NumPy cannot drift."""
     from renderer import lights, shading
 
     assert GLSL_CONSTANTS == {"LIGHT_POINT": lights.LIGHT_POINT, "LIGHT_DIRECTIONAL": lights.LIGHT_DIRECTIONAL,
                               "LIGHT_SPOT": lights.LIGHT_SPOT, "MIN_LENGTH": shading.MIN_LENGTH,
-                              "POSITION_REL_EPS": shading.POSITION_REL_EPS}
+                              "POSITION_REL_EPS": shading.POSITION_REL_EPS, "PBR_MIN_ALPHA": shading.PBR_MIN_ALPHA,
+                              "PBR_DIELECTRIC_F0": shading.PBR_DIELECTRIC_F0}
     for name in ("mesh.vert", "mesh.frag"):
         source, _ = shaders.expand(name, {"NUM_LIGHTS": 1})
         for key, value in GLSL_CONSTANTS.items():

@@ -1,0 +1,176 @@
+"""PBR materials (model = "pbr", glTF's metallic-roughness BRDF; docs/materials.md): the scene
+format, a closed form, the GPU against the float64 reference for every light kind over metallic
+and roughness, alpha modes, and the refusals."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from renderer import Mesh, reference
+from renderer.errors import SceneError
+from renderer.prepare import prepare_frame
+from renderer.scene import Material, Scene
+from renderer.shading import PBR_DIELECTRIC_F0, to_unorm8
+
+METALLIC = (0.0, 0.5, 1.0)
+ROUGHNESS = (0.15, 0.3, 0.5, 0.75, 1.0)
+GRID_SIZE = (160, 104)
+LIGHTS = {
+    "point": [{"type": "point", "position": [4.0, 5.0, 8.0], "diffuse": [1.0, 1.0, 1.0],
+               "attenuation": [1.0, 0.01, 0.001]}],
+    "directional": [{"type": "directional", "direction": [-0.5, -0.4, -1.0], "diffuse": [0.9, 0.85, 0.8]}],
+    "spot": [{"type": "spot", "position": [-3.0, 2.0, 9.0], "direction": [0.3, -0.2, -1.0], "cutoff": 40.0,
+              "exponent": 2.0, "diffuse": [1.0, 0.8, 0.6]}],
+}
+
+
+def grid_scene(lights, base=(0.9, 0.6, 0.3), ambient=(0.02, 0.02, 0.02)) -> dict:
+    """Spheres of metallic (rows, 0 at the top) against roughness (columns), seen head on."""
+    materials, objects = {}, []
+    for i, metallic in enumerate(METALLIC):
+        for j, roughness in enumerate(ROUGHNESS):
+            name = f"m{i}r{j}"
+            materials[name] = {"model": "pbr", "base_color": list(base), "metallic": metallic, "roughness": roughness}
+            objects.append({"mesh": "sphere", "segments": 40, "material": name,
+                            "translate": [2.2 * (j - 2), 2.2 * (1 - i), 0.0]})
+    return {"ambient": list(ambient), "camera": {"eye": [0.0, 0.0, 14.0], "target": [0.0, 0.0, 0.0], "fovy": 40.0},
+            "lights": lights, "materials": materials, "objects": objects}
+
+
+def off_edge_errors(gpu, ref) -> np.ndarray:
+    """Per pixel the largest channel difference in 8-bit levels, off the reference's edge mask."""
+    d = np.abs(gpu.color.astype(int) - ref.color.astype(int))[..., :3].max(axis=-1)
+    return d[~ref.edge_mask]
+
+
+# --- the scene format ------------------------------------------------------------------------------
+def test_a_pbr_material_round_trips_and_takes_glTF_defaults():
+    m = Material(model="pbr", base_color=(0.5, 0.25, 1.0), roughness=0.4)
+    assert m.base_color == (0.5, 0.25, 1.0, 1.0) and m.metallic == 1.0 and m.alpha_mode == "opaque"
+    scene = Scene.from_dict({"materials": {"gold": m.to_dict()}})
+    assert scene.materials["gold"] == m
+    assert Material().to_dict() == Scene.from_dict({"materials": {"p": {}}}).materials["p"].to_dict()
+    assert "model" not in Material().to_dict()              # Phong materials are written as before
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"model": "pbr", "shininess": 32}, "materials.m.shininess: not used by pbr materials (only phong), got 32"),
+    ({"metallic": 0.0}, "materials.m.metallic: not used by phong materials (only pbr), got 0.0"),
+    ({"model": "pbr", "roughness": 1.5}, "materials.m.roughness: must be in [0, 1], got 1.5"),
+    ({"model": "pbr", "base_color": [1, 1]}, "materials.m.base_color: expected 3 or 4 numbers (RGB or RGBA), got [1, 1]"),
+    ({"model": "pbr", "base_color": [1, 1, 2]}, "materials.m.base_color: colour components must be in [0, 1], got [1, 1, 2]"),
+    ({"model": "pbr", "alpha_mode": "clip"}, "materials.m.alpha_mode: unknown value 'clip' (allowed: opaque, mask, blend)"),
+    ({"model": "glossy"}, "materials.m.model: unknown value 'glossy' (allowed: phong, pbr)"),
+])
+def test_bad_pbr_materials_are_refused_naming_the_field(table, message):
+    with pytest.raises(SceneError) as error:
+        Scene.from_dict({"materials": {"m": table}})
+    assert str(error.value) == message
+
+
+@pytest.mark.parametrize("shading", ["flat", "gouraud"])
+def test_a_pbr_material_shaded_per_vertex_is_an_error_naming_the_object(shading):
+    scene = grid_scene(LIGHTS["point"])
+    scene["objects"][3]["shading"] = shading
+    with pytest.raises(SceneError, match=r"^objects\[3\]\.shading: '" + shading + "' with the PBR material 'm0r3'"):
+        prepare_frame(Scene.from_dict(scene), 32, 32)
+    with pytest.raises(SceneError, match=r"^objects\[0\]\.shading"):          # the shading override too
+        prepare_frame(Scene.from_dict(grid_scene(LIGHTS["point"])), 32, 32, shading=shading)
+
+
+# --- a closed form -------------------------------------------------------------------------------
+QUAD = Mesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]],
+            normals=np.tile([0.0, 0.0, 1.0], (4, 1)))
+
+
+@pytest.mark.parametrize("metallic, roughness", [(0.0, 1.0), (1.0, 1.0), (0.0, 0.6), (0.5, 0.7)])
+def test_head_on_the_brdf_is_its_closed_form(renderer_for, metallic, roughness):
+    """n = l = v = h (ortho camera, a directional light from the eye): F = f0, pi D = 1 / alpha^2,
+    V = 1 / 4, so rgb = (1 - f0) c_diff + f0 / (4 alpha^2) + ambient c_diff + emissive (the light
+    convention: pi (f_diffuse + f_specular) C n.l, so the diffuse lobe alone of a white surface
+    facing a light of colour 1 is 1 - F)."""
+    base, ambient, emissive = np.array([0.8, 0.5, 0.2]), 0.1, np.array([0.0, 0.02, 0.0])
+    scene = Scene.from_dict({
+        "ambient": [ambient] * 3,
+        "camera": {"projection": "ortho", "eye": [0, 0, 3], "target": [0, 0, 0], "left": -2, "right": 2,
+                   "bottom": -2, "top": 2},
+        "lights": [{"type": "directional", "direction": [0, 0, -1], "diffuse": [1, 1, 1]}],
+        "materials": {"m": {"model": "pbr", "base_color": base.tolist(), "metallic": metallic,
+                            "roughness": roughness, "emissive": emissive.tolist()}},
+        "objects": [{"mesh": QUAD, "material": "m"}]})
+    c_diff = base * (1 - metallic)
+    f0 = PBR_DIELECTRIC_F0 * (1 - metallic) + base * metallic
+    alpha2 = roughness ** 4
+    expected = (1 - f0) * c_diff + f0 / (4 * alpha2) + ambient * c_diff + emissive
+    assert expected.max() < 1.0
+    frame = renderer_for(16, 16).render(scene)
+    assert frame.color[8, 8, :3].tolist() == to_unorm8(expected).tolist()
+    assert frame.color[8, 8, 3] == 255
+
+
+# --- the GPU against the reference ----------------------------------------------------------------
+@pytest.mark.parametrize("kind", sorted(LIGHTS))
+def test_the_gpu_matches_the_reference_over_metallic_and_roughness(renderer_for, kind):
+    """Scene lights within 2/255 at the 99th percentile off the reference's edge mask, for
+    metallic 0, 0.5, 1 and roughness 0.15 to 1; every sphere lit, none blank."""
+    prepared = prepare_frame(Scene.from_dict(grid_scene(LIGHTS[kind])), *GRID_SIZE)
+    gpu = renderer_for(*GRID_SIZE).render_prepared(prepared)
+    ref = reference.render_prepared(prepared)
+    errors = off_edge_errors(gpu, ref)
+    assert np.percentile(errors, 99) <= 2 and errors.max() <= 8
+    lit = (ref.color[..., :3] > 40).any(axis=-1)
+    assert lit.sum() > 0.15 * lit.size
+    ids = prepare_frame(Scene.from_dict(grid_scene(LIGHTS[kind])), *GRID_SIZE)
+    assert len(ids.draws) == 15
+
+
+def test_metals_take_the_base_colour_into_the_highlight_and_dielectrics_do_not(renderer_for):
+    """The highlight of a metal is the base colour's hue; a dielectric's is white (f0 0.04)."""
+    def sphere(metallic, roughness):
+        return Scene.from_dict({
+            "camera": {"eye": [0, 0, 3.2], "target": [0, 0, 0]}, "lights": LIGHTS["directional"],
+            "materials": {"m": {"model": "pbr", "base_color": [1.0, 0.3, 0.1], "metallic": metallic, "roughness": roughness}},
+            "objects": [{"mesh": "sphere", "segments": 48, "material": "m"}]})
+    # roughness 0.3: a dielectric's highlight saturates white; 0.6: a metal's stays below white
+    dielectric, metal = (renderer_for(64, 64).render(sphere(m, r)).color[..., :3].reshape(-1, 3).astype(int)
+                         for m, r in ((0.0, 0.3), (1.0, 0.6)))
+    peak_d, peak_m = dielectric[dielectric.sum(1).argmax()], metal[metal.sum(1).argmax()]
+    assert peak_d.min() > 200                                     # white highlight
+    assert peak_m[0] > 200 and peak_m[2] < 0.5 * peak_m[0]        # coloured highlight
+    assert metal[:, 0].mean() < 0.7 * dielectric[:, 0].mean()       # metals have no diffuse lobe
+
+
+@pytest.mark.parametrize("mode, alpha, drawn", [("opaque", 0.3, True), ("mask", 0.3, False), ("mask", 0.6, True),
+                                                ("blend", 0.5, True)])
+def test_alpha_modes(renderer_for, mode, alpha, drawn):
+    """opaque ignores the alpha, mask discards below the cutoff (0.5) and draws the rest opaque,
+    blend blends: a red quad in front of a green one, GPU and reference alike."""
+    scene = Scene.from_dict({
+        "ambient": [1, 1, 1], "camera": {"eye": [0, 0, 4], "target": [0, 0, 0]}, "lights": [],
+        "materials": {"front": {"model": "pbr", "base_color": [1, 0, 0, alpha], "metallic": 0.0, "alpha_mode": mode},
+                      "back": {"model": "pbr", "base_color": [0, 1, 0], "metallic": 0.0}},
+        "objects": [{"mesh": QUAD, "material": "front"}, {"mesh": QUAD, "material": "back", "translate": [0, 0, -1],
+                                                           "scale": [2, 2, 2]}]})
+    prepared = prepare_frame(scene, 32, 32)
+    gpu, ref = renderer_for(32, 32).render_prepared(prepared), reference.render_prepared(prepared)
+    centre = gpu.color[16, 16, :3].astype(int)
+    np.testing.assert_array_equal(gpu.color, ref.color)
+    if mode == "blend":
+        assert centre[0] == pytest.approx(255 * alpha, abs=2) and centre[1] == pytest.approx(255 * (1 - alpha), abs=2)
+    else:
+        assert centre.tolist() == ([255, 0, 0] if drawn else [0, 255, 0])
+
+
+def test_double_sided_lights_the_back_face(renderer_for):
+    """A quad seen from behind, the light behind the viewer: lit only when double_sided."""
+    def seen_from_behind(double_sided):
+        return Scene.from_dict({
+            "camera": {"eye": [0, 0, -4], "target": [0, 0, 0]},
+            "lights": [{"type": "directional", "direction": [0, 0, 1], "diffuse": [1, 1, 1]}],
+            "materials": {"m": {"model": "pbr", "base_color": [0.8, 0.8, 0.8], "metallic": 0.0,
+                                "double_sided": double_sided}},
+            "objects": [{"mesh": QUAD, "material": "m"}]})
+    one, two = (renderer_for(16, 16).render(seen_from_behind(flag)).color[8, 8, 0] for flag in (False, True))
+    assert one == 0 and two > 150
