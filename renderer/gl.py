@@ -36,6 +36,8 @@ PROGRAM_CAPACITY = 64        # shader variants
 FRAMEBUFFER_CAPACITY = 8     # (depth mode, output attachments): at most 2 x 4 exist
 COMPILED_FRAME_CAPACITY = 16
 FRAME_BINDING, DRAW_BINDING = 0, 1   # the uniform blocks' binding points
+# A PBR draw's samplers after the base colour's (u_texture, unit 0): units 1, 2, 3.
+PBR_SAMPLERS = ("u_metallic_roughness_texture", "u_occlusion_texture", "u_emissive_texture")
 
 # GL enums for the calls ModernGL does not wrap.
 _GL_RENDERBUFFER = 0x8D41
@@ -106,7 +108,11 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
                 "PLAIN_LENGTHS": draw.plain_lengths}
     if material.model == "pbr":       # glTF metallic-roughness: its own switches, none of Phong's colour terms
         del switches["HAS_SPECULAR"]
-        switches.update(PBR=True, ALPHA_MASK=material.alpha_mode == "mask", ALPHA_BLEND=material.alpha_mode == "blend")
+        _, mr, occlusion, emissive = material.pbr_textures()
+        switches.update(PBR=True, ALPHA_MASK=material.alpha_mode == "mask", ALPHA_BLEND=material.alpha_mode == "blend",
+                        HAS_MR_TEXTURE=mr is not None, HAS_OCCLUSION_TEXTURE=occlusion is not None,
+                        HAS_EMISSIVE_TEXTURE=emissive is not None,
+                        PBR_TEXTURES=any(t is not None for t in material.pbr_textures()))
     defines.update((name, True) for name, on in switches.items() if on)
     return {**defines, **output_defines}
 
@@ -123,12 +129,14 @@ class RasterState(NamedTuple):
 
 class DrawCommand(NamedTuple):
     """One draw call: its vertex array (with its program), texture for unit 0 or None, raster
-    state, and its Draw block: (the frame's uniform buffer, offset, size), or None where it reads none."""
+    state, and its Draw block: (the frame's uniform buffer, offset, size), or None where it reads none;
+    a PBR draw's other textures as (unit, texture) pairs."""
     vertex_array: object
     texture: object
     state: RasterState
     block: tuple | None
     vertices: int = -1           # -1: every index of the vertex array's index buffer
+    more_textures: tuple = ()
 
 
 class Pass(NamedTuple):
@@ -365,6 +373,8 @@ class GLBackend:
                     self._bind(DRAW_BINDING, command.block)
                 if command.texture is not None:
                     command.texture.use(0)       # unit 0: every sampler's default
+                for unit, texture in command.more_textures:
+                    texture.use(unit)
                 command.vertex_array.render(triangles, vertices=command.vertices)
             if not self._state.depth_write:      # the framebuffer's own mask stays True between passes
                 self._use_state(self._state._replace(depth_write=True), framebuffer)
@@ -474,10 +484,13 @@ class GLBackend:
                                                  shader_variant(prepared, draw, output_defines), used)
             material = draw.material
             texture = None if material.texture is None else self._texture(material, used)
+            more = () if material.model != "pbr" else tuple(
+                (unit, self._texture(material, used, image)) for unit, image in enumerate(material.pbr_textures())
+                if unit > 0 and image is not None)
             transparent = draw.transparent
             state = RasterState(prepared.reverse_z, True, not transparent, transparent, draw.mirrored, draw.cull_back)
             commands.append(DrawCommand(self._vertex_array(draw.mesh, program_key, program, used), texture,
-                                        state, block))
+                                        state, block, more_textures=more))
         return tuple(commands)
 
     def _outputs_pass(self, prepared, blocks: list, plan: "_OutputPlan", target: "_Target", clear: tuple,
@@ -517,6 +530,9 @@ class GLBackend:
             for name, binding in (("Frame", FRAME_BINDING), ("Draw", DRAW_BINDING)):
                 if program.get(name, None) is not None:
                     program[name].binding = binding
+            for unit, sampler in enumerate(PBR_SAMPLERS, start=1):
+                if program.get(sampler, None) is not None:
+                    program[sampler].value = unit
             return program
         return key, self._programs.get(key, build, used[self._programs])
 
@@ -538,11 +554,14 @@ class GLBackend:
             return self.ctx.vertex_array(program, [(vbo, formats, *bound)], index_buffer=ibo, index_element_size=4)
         return self._arrays.get((mesh.key, program_key), vertex_array, used[self._arrays])
 
-    def _texture(self, material, used: dict):
-        """The material's texture on the GPU, uploaded once per (content, filter, wrap). Row 0 of
-        the image is its top; GL's first row is t = 0, the bottom, so the rows go up reversed."""
+    def _texture(self, material, used: dict, image=None):
+        """The material's texture (or its `image`, another of its textures) on the GPU, uploaded
+        once per (content, filter, wrap). Row 0 of the image is its top; GL's first row is t = 0,
+        the bottom, so the rows go up reversed."""
+        image = material.texture if image is None else image
+
         def upload():
-            rgba = material.texture.rgba
+            rgba = image.rgba
             texture = self.ctx.texture((rgba.shape[1], rgba.shape[0]), 4, np.ascontiguousarray(rgba[::-1]).tobytes(),
                                        alignment=1)
             if material.texture_filter == "mipmap":
@@ -558,7 +577,7 @@ class GLBackend:
                 for axis in (_GL_TEXTURE_WRAP_S, _GL_TEXTURE_WRAP_T):
                     self._raw.tex_parameter(_GL_TEXTURE_2D, axis, _GL_MIRRORED_REPEAT)
             return texture
-        key = (material.texture.key, material.texture_filter, material.texture_wrap)
+        key = (image.key, material.texture_filter, material.texture_wrap)
         return self._textures.get(key, upload, used[self._textures])
 
 

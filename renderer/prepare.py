@@ -24,7 +24,7 @@ from . import framing, transforms
 from .culling import box_corners, box_outside_clip
 from .errors import SceneError
 from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light
-from .scene import SHADINGS, Camera
+from .scene import PBR_TEXTURES, SHADINGS, Camera
 from .shading import PLAIN_LENGTH_RANGE, EyeMaterial
 
 
@@ -117,28 +117,33 @@ def _power_of_two_scaled(matrix: np.ndarray, largest: float | None = None) -> np
     return matrix * 2.0 ** -exponent if exponent else matrix     # times 1.0 changes no bit
 
 
-def eye_material(material, texture=None) -> EyeMaterial:
-    """The material as the shaders take it; texture is the loaded geometry.Texture, if any."""
+def eye_material(material, texture=None, pbr_textures=(None, None, None)) -> EyeMaterial:
+    """The material as the shaders take it; texture is the loaded geometry.Texture, if any (a PBR
+    material's base colour texture), pbr_textures a PBR material's other three (PBR_TEXTURES)."""
     if getattr(material, "model", "phong") == "pbr":
         alpha = material.base_color[3] if material.alpha_mode == "blend" else 1.0
+        mr, occlusion, emissive = pbr_textures
         return EyeMaterial(ambient=np.zeros(3), diffuse=np.zeros(3), specular=np.zeros(3),
                            emissive=np.asarray(material.emissive, float), shininess=0.0, alpha=float(alpha),
+                           texture=texture, texture_filter=material.texture_filter, texture_wrap=material.texture_wrap,
                            model="pbr", base_color=material.base_color, metallic=float(material.metallic),
                            roughness=float(material.roughness), alpha_mode=material.alpha_mode,
-                           alpha_cutoff=float(material.alpha_cutoff), double_sided=material.double_sided)
+                           alpha_cutoff=float(material.alpha_cutoff), double_sided=material.double_sided,
+                           occlusion_strength=float(material.occlusion_strength), metallic_roughness_texture=mr,
+                           occlusion_texture=occlusion, emissive_texture=emissive)
     return EyeMaterial(ambient=np.asarray(material.ambient, float), diffuse=np.asarray(material.diffuse, float),
                        specular=np.asarray(material.specular, float), emissive=np.asarray(material.emissive, float),
                        shininess=float(material.shininess), alpha=float(material.alpha), texture=texture,
                        texture_filter=material.texture_filter, texture_wrap=material.texture_wrap)
 
 
-def material_texture(material, name: str, cache: "MeshCache"):
-    """The material's Texture: given in Python, or its image file read once (cached by path,
-    modification time and size, as mesh files are)."""
-    texture = material.texture
+def material_texture(material, name: str, cache: "MeshCache", key: str = "texture"):
+    """The material's Texture (`key`: texture or one of PBR_TEXTURES): given in Python, or its
+    image file read once (cached by path, modification time and size, as mesh files are)."""
+    texture = getattr(material, key, None)
     if texture is None or not isinstance(texture, str):
         return texture
-    field = f"materials.{name}.texture"
+    field = f"materials.{name}.{key}"
     try:
         stat = Path(texture).stat()
     except OSError as error:
@@ -298,11 +303,13 @@ def _piece_material(index: int, name: str, material, has_uvs: bool, cache: MeshC
     if getattr(material, "model", "phong") == "pbr" and shading != "phong":
         raise SceneError(f"objects[{index}].shading: {shading!r} with the PBR material {name!r}; PBR materials "
                          f"are shaded per fragment only (shading = 'phong')")
-    texture = material_texture(material, name, cache)
-    if texture is not None and not has_uvs:
+    pbr = getattr(material, "model", "phong") == "pbr"
+    texture = material_texture(material, name, cache, "base_color_texture" if pbr else "texture")
+    more = tuple(material_texture(material, name, cache, key) for key in PBR_TEXTURES[1:]) if pbr else (None,) * 3
+    if (texture is not None or any(t is not None for t in more)) and not has_uvs:
         raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
                          f"has no texture coordinates (uvs)")
-    return eye_material(material, texture)
+    return eye_material(material, texture, more)
 
 
 def _flat(mesh: meshes.MeshArrays, cache: MeshCache) -> meshes.MeshArrays:

@@ -17,7 +17,8 @@ from .masks import dilate3x3, label_changes
 from .outputs import attachments, resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
 from . import sampling
-from .shading import safe_normalize, shade, shade_parts, shade_pbr, to_unorm8, view_vectors
+from .shading import (pbr_alpha, pbr_surface, safe_normalize, shade, shade_parts, shade_pbr, to_unorm8,
+                      view_vectors)
 from .transforms import clip_to_window
 
 GL_RENDERER = "reference (NumPy float64)"
@@ -332,21 +333,24 @@ class _DrawShader:
         material = draw.material
         self.texture = material.texture
         self.ties: list[np.ndarray] = []     # pixels whose nearest texel is a float32 tie (texels)
-        if self.texture is not None:
+        self.pbr_textures = material.pbr_textures() if material.model == "pbr" else (self.texture,)
+        if any(t is not None for t in self.pbr_textures):
             self.uvs = draw.mesh.uvs.astype(np.float64)
             self.clip = clip_coordinates(draw)
-            self.chain = sampling.mipmaps(self.texture.rgba) if material.texture_filter == "mipmap" else None
+        self.chains = {t.key: sampling.mipmaps(t.rgba) for t in self.pbr_textures
+                       if t is not None and material.texture_filter == "mipmap"}
 
     def _uv(self, tri: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         b = _barycentrics(self.clip, self.indices, tri, x, y, self.prepared.width, self.prepared.height)
         return np.einsum("fk,fkc->fc", b, self.uvs[self.indices[tri]])
 
-    def texels(self, tri: np.ndarray, b: np.ndarray, pixel: np.ndarray) -> np.ndarray:
+    def texels(self, tri: np.ndarray, b: np.ndarray, pixel: np.ndarray, texture=None) -> np.ndarray:
         """(F, 4) texture colours t: uv interpolated perspective-correctly; for mipmaps the
         squared footprint rho2 from differences across the fragment's 2 x 2 quad (its lower-left
         pixel to the right and up, as llvmpipe takes one rho per quad), left squared as
         llvmpipe leaves it for its log2 (sampling.level_of_detail)."""
         material = self.draw.material
+        texture = self.texture if texture is None else texture      # the base colour's, or another of its
         uv = np.einsum("fk,fkc->fc", b, self.uvs[self.indices[tri]])
         rho2 = None
         if material.texture_filter == "mipmap":
@@ -354,18 +358,18 @@ class _DrawShader:
             x, y = (pixel % width) & ~1, (pixel // width) & ~1
             origin = self._uv(tri, x, y)
             d_x, d_y = self._uv(tri, x + 1, y) - origin, self._uv(tri, x, y + 1) - origin
-            size = np.array(self.texture.rgba.shape[1::-1], dtype=np.float64)   # (W, H)
+            size = np.array(texture.rgba.shape[1::-1], dtype=np.float64)   # (W, H)
             rho2 = np.maximum(((d_x * size) ** 2).sum(axis=1), ((d_y * size) ** 2).sum(axis=1))
         if material.texture_filter == "nearest":
-            self.ties.append(pixel[self._texel_ties(uv)])
-        return sampling.sample(self.texture.rgba, uv, material.texture_filter, material.texture_wrap,
-                               rho2, self.chain)
+            self.ties.append(pixel[self._texel_ties(uv, texture)])
+        return sampling.sample(texture.rgba, uv, material.texture_filter, material.texture_wrap,
+                               rho2, self.chains.get(texture.key))
 
-    def _texel_ties(self, uv: np.ndarray) -> np.ndarray:
+    def _texel_ties(self, uv: np.ndarray, texture) -> np.ndarray:
         """(F,) bool: u * width or v * height within TEXEL_TIE_ULPS float32 ulps (of the mesh's
         largest |u| or |v| times the size) of a texel boundary: nearest filtering may pick either
         texel there on the GPU."""
-        size = np.array(self.texture.rgba.shape[1::-1], dtype=np.float64)        # (W, H)
+        size = np.array(texture.rgba.shape[1::-1], dtype=np.float64)        # (W, H)
         texel = uv * size
         largest = np.abs(self.uvs).max(axis=0) * size if len(self.uvs) else size
         slack = TEXEL_TIE_ULPS * np.spacing(np.maximum(largest, 1.0).astype(np.float32)).astype(np.float64)
@@ -373,9 +377,6 @@ class _DrawShader:
 
     def _shade(self, position, normal, base=None, parts: bool = False):
         prepared = self.prepared
-        if self.draw.material.model == "pbr":            # per fragment only (prepare refuses the others)
-            return shade_pbr(position, normal, view_vectors(position, prepared.viewer_at_infinity),
-                             self.draw.material, prepared.lights, prepared.global_ambient, base)
         light = shade_parts if parts else shade
         return light(position, normal, view_vectors(position, prepared.viewer_at_infinity),
                      self.draw.material, prepared.lights, prepared.global_ambient, prepared.blinn, base)
@@ -400,6 +401,8 @@ class _DrawShader:
         draw = self.draw
         idx = self.indices[tri]                            # (F, 3)
         back = ~front if draw.two_sided else np.zeros(len(tri), dtype=bool)
+        if draw.material.model == "pbr":                    # per fragment only (prepare refuses the others)
+            return self._pbr_colors(tri, b, back, pixel)
         t = None if self.texture is None else self.texels(tri, b, pixel)
         if draw.shading == "phong":
             position = np.einsum("fk,fki->fi", b, self.eye_position[idx])
@@ -427,6 +430,23 @@ class _DrawShader:
         modulated, added = out[:, :4], out[:, 4:]
         return np.concatenate([np.clip(modulated[:, :3] * t[:, :3] + added, 0.0, 1.0),
                                modulated[:, 3:4] * t[:, 3:4]], axis=1)
+
+
+    def _pbr_colors(self, tri: np.ndarray, b: np.ndarray, back: np.ndarray, pixel: np.ndarray) -> np.ndarray:
+        """(F, 4) a PBR draw's fragments: pbr_fragment of mesh.frag."""
+        idx, prepared, material = self.indices[tri], self.prepared, self.draw.material
+        position = np.einsum("fk,fki->fi", b, self.eye_position[idx])
+        normal = np.einsum("fk,fki->fi", b, self.eye_normal[idx])
+        normal[back] *= -1.0
+        color = None if self.base is None else np.einsum("fk,fkc->fc", b, self.base[idx])
+        texels = tuple(None if t is None else self.texels(tri, b, pixel, t) for t in self.pbr_textures)
+        base, metallic, roughness, occlusion, emissive = pbr_surface(material, len(tri), color, texels)
+        rgba = np.empty((len(tri), 4))
+        rgba[:, :3] = shade_pbr(position, normal, view_vectors(position, prepared.viewer_at_infinity),
+                                prepared.lights, prepared.global_ambient, base, metallic, roughness, occlusion,
+                                emissive)
+        rgba[:, 3] = pbr_alpha(material, base[:, 3])
+        return rgba
 
 
 # --- blending -------------------------------------------------------------------------------------

@@ -57,8 +57,13 @@ MATERIAL_MODELS = ("phong", "pbr")
 ALPHA_MODES = ("opaque", "mask", "blend")
 # Each material model's own fields (emissive is both's): a field of the other model, given with
 # a value other than its default, is an error, like a typo.
-PHONG_FIELDS = ("ambient", "diffuse", "specular", "shininess", "alpha", "texture", "texture_filter", "texture_wrap")
-PBR_FIELDS = ("base_color", "metallic", "roughness", "alpha_mode", "alpha_cutoff", "double_sided")
+# texture_filter and texture_wrap are both's: they sample every texture of the material.
+PHONG_FIELDS = ("ambient", "diffuse", "specular", "shininess", "alpha", "texture")
+# The PBR textures, glTF's: base colour and emissive sRGB-encoded RGB(A), the others linear data
+# (metallic in B, roughness in G; occlusion in R).
+PBR_TEXTURES = ("base_color_texture", "metallic_roughness_texture", "occlusion_texture", "emissive_texture")
+PBR_FIELDS = ("base_color", "metallic", "roughness", "alpha_mode", "alpha_cutoff", "double_sided",
+              "occlusion_strength") + PBR_TEXTURES
 
 # |up x dir| <= _PARALLEL_TOL * |up| |dir| counts as parallel: look_at would divide by ~0.
 _PARALLEL_TOL = 1e-12
@@ -546,7 +551,8 @@ class Material:
     model = "pbr" is glTF's metallic-roughness model instead (docs/materials.md): base_color
     (linear RGB or RGBA in [0, 1]), metallic and roughness in [0, 1] (glTF's defaults: 1, 1, 1),
     emissive, alpha_mode ("opaque" | "mask" | "blend"; the alpha is base_color's fourth),
-    alpha_cutoff (mask) and double_sided; the Phong fields are not used there.
+    alpha_cutoff (mask) and double_sided, and the textures PBR_TEXTURES (image files or images,
+    as texture) with occlusion_strength; the Phong fields are not used there.
     """
     ambient: tuple[float, float, float] = (0.2, 0.2, 0.2)
     diffuse: tuple[float, float, float] = (0.8, 0.8, 0.8)
@@ -564,6 +570,11 @@ class Material:
     alpha_mode: str = "opaque"
     alpha_cutoff: float = 0.5
     double_sided: bool = False
+    occlusion_strength: float = 1.0
+    base_color_texture: Any = None
+    metallic_roughness_texture: Any = None
+    occlusion_texture: Any = None
+    emissive_texture: Any = None
 
     def __post_init__(self) -> None:
         _set(self, "model", _choice(self.model, MATERIAL_MODELS, "model"))
@@ -574,7 +585,7 @@ class Material:
         n = len(base)
         base = _colour(base, n, "base_color", upper=1.0)
         _set(self, "base_color", base + (1.0,) * (4 - n))
-        for name in ("metallic", "roughness", "alpha_cutoff"):
+        for name in ("metallic", "roughness", "alpha_cutoff", "occlusion_strength"):
             x = _number(getattr(self, name), name)
             if not 0.0 <= x <= 1.0:
                 raise _err(name, f"must be in [0, 1], got {_show(getattr(self, name))}")
@@ -591,15 +602,18 @@ class Material:
         if not 0.0 <= alpha <= 1.0:
             raise _err("alpha", f"must be in [0, 1], got {_show(self.alpha)}")
         _set(self, "alpha", alpha)
-        if self.texture is not None:
-            if geometry.is_image_input(self.texture):
-                if not isinstance(self.texture, geometry.Texture):
-                    _set(self, "texture", geometry.Texture(self.texture))
+        for name in ("texture",) + PBR_TEXTURES:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if geometry.is_image_input(value):
+                if not isinstance(value, geometry.Texture):
+                    _set(self, name, geometry.Texture(value, name))
             else:
-                _set(self, "texture", _image_file(self.texture, "texture"))
+                _set(self, name, _image_file(value, name))
         _set(self, "texture_filter", _choice(self.texture_filter, TEXTURE_FILTERS, "texture_filter"))
         _set(self, "texture_wrap", _choice(self.texture_wrap, TEXTURE_WRAPS, "texture_wrap"))
-        if self.texture is None:
+        if all(getattr(self, name) is None for name in ("texture",) + PBR_TEXTURES):
             for name, default in (("texture_filter", "mipmap"), ("texture_wrap", "repeat")):
                 if getattr(self, name) != default:
                     raise _err(name, f"only with a texture (the material has none), got {_show(getattr(self, name))}")
@@ -614,9 +628,14 @@ class Material:
 
     def to_dict(self) -> dict[str, Any]:
         if self.model == "pbr":
-            return {"model": "pbr", "base_color": list(self.base_color), "metallic": self.metallic,
-                    "roughness": self.roughness, "emissive": list(self.emissive), "alpha_mode": self.alpha_mode,
-                    "alpha_cutoff": self.alpha_cutoff, "double_sided": self.double_sided}
+            d = {"model": "pbr", "base_color": list(self.base_color), "metallic": self.metallic,
+                 "roughness": self.roughness, "emissive": list(self.emissive), "alpha_mode": self.alpha_mode,
+                 "alpha_cutoff": self.alpha_cutoff, "double_sided": self.double_sided,
+                 "occlusion_strength": self.occlusion_strength}
+            textures = {name: getattr(self, name) for name in PBR_TEXTURES if getattr(self, name) is not None}
+            if textures:
+                d.update(textures, texture_filter=self.texture_filter, texture_wrap=self.texture_wrap)
+            return d
         d = {"ambient": list(self.ambient), "diffuse": list(self.diffuse),
              "specular": list(self.specular), "emissive": list(self.emissive),
              "shininess": self.shininess, "alpha": self.alpha}
@@ -950,12 +969,13 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
                 if key in table:                 # given, even as the default: it would have no effect
                     raise _err(f"{path}.{key}", f"not used by {model} materials (only "
                                                 f"{'pbr' if model == 'phong' else 'phong'}), got {_show(table[key])}")
-            if "texture" in table:           # relative to the scene file, as mesh paths are
-                table = {**table, "texture": _resolve(table["texture"], (), base)}
+            for key in ("texture",) + PBR_TEXTURES:   # relative to the scene file, as mesh paths are
+                if key in table:
+                    table = {**table, key: _resolve(table[key], (), base)}
             with _within(path):
                 materials[name] = Material(**table)
             for key in ("texture_filter", "texture_wrap"):   # given, even as the default, without a texture
-                if key in table and "texture" not in table:
+                if key in table and not any(name in table for name in ("texture",) + PBR_TEXTURES):
                     raise _err(f"{path}.{key}", f"only with a texture (the material has none), got {_show(table[key])}")
         kwargs["materials"] = materials
     if "objects" in top:

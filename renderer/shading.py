@@ -61,6 +61,12 @@ class EyeMaterial:
     alpha_mode: str = "opaque"          # "opaque" | "mask" (discard below alpha_cutoff) | "blend"
     alpha_cutoff: float = 0.5
     double_sided: bool = False          # lit on both sides, as an object's two_sided
+    occlusion_strength: float = 1.0
+    # geometry.Texture or None each, sampled with texture_filter and texture_wrap; `texture` is the
+    # base colour's. Base colour and emissive are sRGB-encoded (srgb_to_linear), the others data.
+    metallic_roughness_texture: object = None
+    occlusion_texture: object = None
+    emissive_texture: object = None
     key: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -73,10 +79,19 @@ class EyeMaterial:
         texture = None if self.texture is None else (self.texture.key, self.texture_filter, self.texture_wrap)
         object.__setattr__(self, "base_color", tuple(float(c) for c in self.base_color))
         if self.model == "pbr":
-            numbers += np.array([*self.base_color, self.metallic, self.roughness, self.alpha_cutoff]).tobytes()
-            object.__setattr__(self, "key", (numbers, texture, self.model, self.alpha_mode, self.double_sided))
+            numbers += np.array([*self.base_color, self.metallic, self.roughness, self.alpha_cutoff,
+                                 self.occlusion_strength]).tobytes()
+            textures = tuple(None if t is None else t.key for t in self.pbr_textures()[1:])
+            object.__setattr__(self, "key", (numbers, texture, self.model, self.alpha_mode, self.double_sided,
+                                             textures))
         else:
             object.__setattr__(self, "key", (numbers, texture))
+
+
+    def pbr_textures(self) -> tuple:
+        """(base colour, metallic-roughness, occlusion, emissive) textures, None where absent:
+        texture units 0 to 3 on the GPU."""
+        return (self.texture, self.metallic_roughness_texture, self.occlusion_texture, self.emissive_texture)
 
 
 def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -207,13 +222,13 @@ def shade_parts(position, normal, view, material: EyeMaterial, lights, global_am
 
 
 def fresnel_schlick(f0: np.ndarray, v_dot_h: np.ndarray) -> np.ndarray:
-    """F = f0 + (1 - f0) (1 - v.h)^5, (N, 3) from (3,) f0 and (N,) v.h in [0, 1]."""
+    """F = f0 + (1 - f0) (1 - v.h)^5, (N, 3) from (N, 3) f0 and (N,) v.h in [0, 1]."""
     x = 1.0 - v_dot_h
     x2 = x * x
     return f0 + (1.0 - f0) * (x2 * x2 * x)[..., None]
 
 
-def ggx_times_pi(alpha2: float, n_dot_h: np.ndarray, n_cross_h: np.ndarray) -> np.ndarray:
+def ggx_times_pi(alpha2: np.ndarray, n_dot_h: np.ndarray, n_cross_h: np.ndarray) -> np.ndarray:
     """pi D: GGX's alpha^2 / (pi ((n.h)^2 (alpha^2 - 1) + 1)^2) times pi, the denominator written
     alpha^2 (n.h)^2 + |n x h|^2 (the same number; no cancellation near n.h = 1). 0 where h = 0."""
     k = alpha2 * n_dot_h * n_dot_h + dot3(n_cross_h, n_cross_h)
@@ -221,7 +236,7 @@ def ggx_times_pi(alpha2: float, n_dot_h: np.ndarray, n_cross_h: np.ndarray) -> n
     return np.where(positive, alpha2 / np.where(positive, k * k, 1.0), 0.0)
 
 
-def smith_visibility(alpha2: float, n_dot_l: np.ndarray, n_dot_v: np.ndarray) -> np.ndarray:
+def smith_visibility(alpha2: np.ndarray, n_dot_l: np.ndarray, n_dot_v: np.ndarray) -> np.ndarray:
     """The height-correlated Smith-GGX V = G / (4 n.l n.v), 0.5 / (n.l sqrt((n.v)^2 (1 - a2) + a2)
     + n.v sqrt((n.l)^2 (1 - a2) + a2)); positive where n.l > 0 (a2 > 0)."""
     ggx_v = n_dot_l * np.sqrt(n_dot_v * n_dot_v * (1.0 - alpha2) + alpha2)
@@ -230,30 +245,46 @@ def smith_visibility(alpha2: float, n_dot_l: np.ndarray, n_dot_v: np.ndarray) ->
     return np.where(total > 0.0, 0.5 / np.where(total > 0.0, total, 1.0), 0.0)
 
 
-def pbr_inputs(material: EyeMaterial, color=None):
-    """(N or 1, 4) base colour (the material's times the vertex colour), c_diff, f0 and GGX's alpha^2."""
-    base = np.asarray(material.base_color, dtype=np.float64)[None, :]
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function's inverse (IEC 61966-2-1), per channel of values in [0, 1]."""
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, np.power((np.maximum(c, 0.04045) + 0.055) / 1.055, 2.4))
+
+
+def pbr_surface(material: EyeMaterial, count: int, color=None, texels=(None, None, None, None)):
+    """Per point (count of them) the BRDF's inputs: (N, 4) base colour (the material's times the
+    vertex colour `color` and the decoded base colour texel), (N,) metallic, roughness and
+    occlusion, (N, 3) emissive; texels: the (N, 4) samples of pbr_textures(), None where absent."""
+    base = np.broadcast_to(np.asarray(material.base_color, dtype=np.float64), (count, 4)).copy()
+    metallic, roughness = np.full(count, material.metallic), np.full(count, material.roughness)
+    occlusion, emissive = np.ones(count), np.broadcast_to(material.emissive, (count, 3)).copy()
     if color is not None:
-        base = base * np.asarray(color, dtype=np.float64)
-    metallic = material.metallic
-    c_diff = base[:, :3] * (1.0 - metallic)
-    f0 = PBR_DIELECTRIC_F0 * (1.0 - metallic) + base[:, :3] * metallic        # mix(0.04, base, metallic)
-    alpha = max(material.roughness * material.roughness, PBR_MIN_ALPHA)
-    return base, c_diff, f0, alpha * alpha
+        base *= np.asarray(color, dtype=np.float64)
+    base_texel, mr_texel, occlusion_texel, emissive_texel = texels
+    if base_texel is not None:
+        base[:, :3] *= srgb_to_linear(base_texel[:, :3])
+        base[:, 3] *= base_texel[:, 3]
+    if mr_texel is not None:                   # glTF: roughness in G, metallic in B
+        roughness, metallic = roughness * mr_texel[:, 1], metallic * mr_texel[:, 2]
+    if occlusion_texel is not None:            # 1 + strength (R - 1)
+        occlusion = 1.0 + material.occlusion_strength * (occlusion_texel[:, 0] - 1.0)
+    if emissive_texel is not None:
+        emissive *= srgb_to_linear(emissive_texel[:, :3])
+    return base, metallic, roughness, occlusion, emissive
 
 
-def shade_pbr(position, normal, view, material: EyeMaterial, lights, global_ambient,
-              color: np.ndarray | None = None, occlusion: np.ndarray | float = 1.0) -> np.ndarray:
+def shade_pbr(position, normal, view, lights, global_ambient, base, metallic, roughness, occlusion,
+              emissive) -> np.ndarray:
     """glTF 2.0's metallic-roughness BRDF (its Appendix B; docs/materials.md) at (N, 3) eye-space
-    points, per light (f_diffuse + f_specular) pi C max(n.l, 0) f, plus ambient c_diff occlusion and
-    emissive; returns (N, 4) RGBA in [0, 1], the alpha by alpha_mode (mask: 0 below the cutoff,
-    the fragment discarded). color: (N, 4) vertex colours multiplying base_color, or None."""
+    points, per light (f_diffuse + f_specular) pi C max(n.l, 0) f, plus Ga c_diff occlusion and
+    emissive; returns (N, 3) RGB in [0, 1]. The per-point inputs are pbr_surface's."""
     position = np.asarray(position, dtype=np.float64)
     n, v = safe_normalize(normal), safe_normalize(view)
-    base, c_diff, f0, alpha2 = pbr_inputs(material, color)
-    occlusion = np.asarray(occlusion, dtype=np.float64)
-    rgb = np.broadcast_to(material.emissive + np.asarray(global_ambient) * c_diff
-                          * (occlusion[..., None] if occlusion.ndim else occlusion), position.shape).copy()
+    c_diff = base[:, :3] * (1.0 - metallic)[:, None]
+    f0 = PBR_DIELECTRIC_F0 * (1.0 - metallic)[:, None] + base[:, :3] * metallic[:, None]   # mix(0.04, base, m)
+    alpha = np.maximum(roughness * roughness, PBR_MIN_ALPHA)
+    alpha2 = alpha * alpha
+    rgb = emissive + np.asarray(global_ambient) * c_diff * occlusion[:, None]
     n_dot_v = np.clip(dot3(n, v), 0.0, 1.0)
     for light in lights:
         l, distance = light_vector(light, position)
@@ -266,11 +297,17 @@ def shade_pbr(position, normal, view, material: EyeMaterial, lights, global_ambi
         specular = ggx_times_pi(alpha2, dot3(n, h), np.cross(n, h)) * smith_visibility(alpha2, n_dot_l, n_dot_v)
         brdf = (1.0 - fresnel) * c_diff + fresnel * specular[..., None]      # pi (f_diffuse + f_specular)
         rgb += np.where(lit, f, 0.0)[..., None] * (brdf * light.diffuse * n_dot_l[..., None])
-    rgba = np.empty(position.shape[:-1] + (4,))
-    rgba[..., :3] = np.clip(rgb, 0.0, 1.0)
-    alpha = np.broadcast_to(base[:, 3], position.shape[:-1])
-    rgba[..., 3] = {"blend": alpha, "mask": np.where(alpha >= material.alpha_cutoff, 1.0, 0.0)}.get(material.alpha_mode, 1.0)
-    return rgba
+    return np.clip(rgb, 0.0, 1.0)
+
+
+def pbr_alpha(material: EyeMaterial, alpha: np.ndarray) -> np.ndarray:
+    """The fragment alpha by alpha_mode: blend keeps it, opaque 1, mask 1 at or above the cutoff
+    and 0 below (the fragment discarded)."""
+    if material.alpha_mode == "blend":
+        return alpha
+    if material.alpha_mode == "mask":
+        return np.where(alpha >= material.alpha_cutoff, 1.0, 0.0)
+    return np.ones_like(alpha)
 
 
 def view_vectors(position: np.ndarray, viewer_at_infinity: bool) -> np.ndarray:

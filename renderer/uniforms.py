@@ -33,7 +33,8 @@ DRAW_CAMERA = (("u_mvp", "mat4", False), ("u_model_view", "mat4", False), ("u_no
 DRAW_REST = (("u_ka", "vec3", False), ("u_shininess", "float", False), ("u_kd", "vec3", False),
              ("u_alpha", "float", False), ("u_ke", "vec3", False), ("u_object_id", "int", False),
              ("u_ambient_emissive", "vec3", False), ("u_base_color", "vec4", False), ("u_metallic", "float", False),
-             ("u_roughness", "float", False), ("u_alpha_cutoff", "float", False), ("u_diffuse_product", "vec3", True),
+             ("u_roughness", "float", False), ("u_alpha_cutoff", "float", False), ("u_occlusion_strength", "float", False),
+             ("u_diffuse_product", "vec3", True),
              ("u_specular_product", "vec3", True))
 
 
@@ -105,5 +106,5 @@ def draw_rest(prepared, draw, part: Layout) -> bytes:
     specular = np.array([light.specular for light in lights], dtype="f4").reshape(-1, 3)
     return part.struct.pack(*ka.tolist(), material.shininess, *kd.tolist(), material.alpha, *ke.tolist(),
                             draw.object_index + 1, *(ke + ka * ambient).tolist(), *material.base_color,
-                            material.metallic, material.roughness, material.alpha_cutoff, *(kd * diffuse).ravel().tolist(),
+                            material.metallic, material.roughness, material.alpha_cutoff, material.occlusion_strength, *(kd * diffuse).ravel().tolist(),
                             *(ks * specular).ravel().tolist())

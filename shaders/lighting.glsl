@@ -188,16 +188,17 @@ float smith_visibility(float alpha2, float n_dot_l, float n_dot_v) {
 
 // Per light (f_diffuse + f_specular) pi C max(n.l, 0) f, C the light's diffuse colour and f its
 // attenuation times spot factor; plus Ga c_diff occlusion and the emissive. base is the base
-// colour (the material's times the vertex colour); the alpha is left to the caller (alpha_mode).
-vec3 shade_pbr(vec3 position, vec3 normal, vec3 view, vec3 base, float occlusion) {
+// colour (the material's times the vertex colour and texel); the alpha is the caller's (alpha_mode).
+vec3 shade_pbr(vec3 position, vec3 normal, vec3 view, vec3 base, float metallic, float roughness,
+               float occlusion, vec3 emissive) {
     vec3 n = safe_normalize(normal);
     float position_length = safe_length(position);
     vec3 v = unit_view(view, position_length);
-    vec3 c_diff = base * (1.0 - u_metallic);
-    vec3 f0 = PBR_DIELECTRIC_F0 * (1.0 - u_metallic) + base * u_metallic;
-    float alpha = max(u_roughness * u_roughness, PBR_MIN_ALPHA);
+    vec3 c_diff = base * (1.0 - metallic);
+    vec3 f0 = PBR_DIELECTRIC_F0 * (1.0 - metallic) + base * metallic;
+    float alpha = max(roughness * roughness, PBR_MIN_ALPHA);
     float alpha2 = alpha * alpha;
-    vec3 rgb = u_ke + u_global_ambient * c_diff * occlusion;
+    vec3 rgb = emissive + u_global_ambient * c_diff * occlusion;
 #if NUM_LIGHTS > 0
     float n_dot_v = clamp(dot(n, v), 0.0, 1.0);
     for (int i = 0; i < NUM_LIGHTS; ++i) {
@@ -215,5 +216,11 @@ vec3 shade_pbr(vec3 position, vec3 normal, vec3 view, vec3 base, float occlusion
     }
 #endif
     return clamp(rgb, 0.0, 1.0);
+}
+
+// The sRGB transfer function's inverse (IEC 61966-2-1): glTF's base colour and emissive texels.
+vec3 srgb_to_linear(vec3 c) {
+    vec3 high = pow((max(c, vec3(0.04045)) + 0.055) / 1.055, vec3(2.4));
+    return mix(high, c / 12.92, lessThanEqual(c, vec3(0.04045)));
 }
 #endif

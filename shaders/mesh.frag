@@ -8,9 +8,11 @@
 #include "blocks.glsl"
 #include "lighting.glsl"
 
+#if defined(HAS_TEXTURE) || defined(PBR_TEXTURES)
+in vec2 v_uv;
+#endif
 #ifdef HAS_TEXTURE
 uniform sampler2D u_texture;
-in vec2 v_uv;
 #if !defined(SHADING_PHONG)
 #ifdef SHADING_FLAT
 #define ADDED_IN flat in
@@ -61,6 +63,50 @@ layout(location = OUT_NORMAL) out vec4 f_normal;
 layout(location = OUT_OBJECT_ID) out int f_object_id;
 #endif
 
+#ifdef PBR
+#ifdef HAS_MR_TEXTURE
+uniform sampler2D u_metallic_roughness_texture;   // unit 1: roughness in G, metallic in B
+#endif
+#ifdef HAS_OCCLUSION_TEXTURE
+uniform sampler2D u_occlusion_texture;            // unit 2: occlusion in R
+#endif
+#ifdef HAS_EMISSIVE_TEXTURE
+uniform sampler2D u_emissive_texture;             // unit 3: sRGB
+#endif
+// The PBR inputs at this fragment (textures sampled, sRGB ones decoded after filtering), shaded,
+// with the alpha of alpha_mode; base is the vertex colour (1 without).
+vec4 pbr_fragment(vec3 normal, vec4 base) {
+    vec4 color = u_base_color * base;
+    float metallic = u_metallic, roughness = u_roughness, occlusion = 1.0;
+    vec3 emissive = u_ke;
+#ifdef HAS_TEXTURE
+    vec4 t = texture(u_texture, v_uv);
+    color *= vec4(srgb_to_linear(t.rgb), t.a);
+#endif
+#ifdef HAS_MR_TEXTURE
+    vec4 mr = texture(u_metallic_roughness_texture, v_uv);
+    roughness *= mr.g;
+    metallic *= mr.b;
+#endif
+#ifdef HAS_OCCLUSION_TEXTURE
+    occlusion = 1.0 + u_occlusion_strength * (texture(u_occlusion_texture, v_uv).r - 1.0);
+#endif
+#ifdef HAS_EMISSIVE_TEXTURE
+    emissive *= srgb_to_linear(texture(u_emissive_texture, v_uv).rgb);
+#endif
+    vec3 rgb = shade_pbr(v_position, normal, view_vector(v_position), color.rgb, metallic, roughness, occlusion,
+                         emissive);
+#if defined(ALPHA_MASK)
+    if (color.a < u_alpha_cutoff) discard;
+    return vec4(rgb, 1.0);
+#elif defined(ALPHA_BLEND)
+    return vec4(rgb, color.a);
+#else
+    return vec4(rgb, 1.0);
+#endif
+}
+#endif
+
 void main() {
 #if defined(SHADING_PHONG)
     vec3 normal = v_normal;
@@ -72,21 +118,12 @@ void main() {
 #else
     vec4 base = vec4(1.0);
 #endif
+#ifdef PBR
+    f_color = pbr_fragment(normal, base);
+#else
 #ifdef HAS_TEXTURE
     base *= texture(u_texture, v_uv);
 #endif
-#ifdef PBR
-    vec4 color = u_base_color * base;
-    vec3 rgb = shade_pbr(v_position, normal, view_vector(v_position), color.rgb, 1.0);
-#if defined(ALPHA_MASK)
-    if (color.a < u_alpha_cutoff) discard;
-    f_color = vec4(rgb, 1.0);
-#elif defined(ALPHA_BLEND)
-    f_color = vec4(rgb, color.a);
-#else
-    f_color = vec4(rgb, 1.0);
-#endif
-#else
     f_color = shade(v_position, normal, view_vector(v_position), base);
 #endif
 #else

@@ -12,7 +12,7 @@ in vec3 in_normal;
 #ifdef HAS_VERTEX_COLOR
 in vec4 in_color;
 #endif
-#ifdef HAS_TEXTURE
+#if defined(HAS_TEXTURE) || defined(PBR_TEXTURES)
 in vec2 in_uv;
 out vec2 v_uv;
 #endif
@@ -63,7 +63,7 @@ void main() {
 #ifdef OUT_NORMAL
     v_world_normal = u_world_normal_matrix * in_normal;
 #endif
-#ifdef HAS_TEXTURE
+#if defined(HAS_TEXTURE) || defined(PBR_TEXTURES)
     v_uv = in_uv;
 #endif
 #ifdef HAS_VERTEX_COLOR

@@ -174,3 +174,66 @@ def test_double_sided_lights_the_back_face(renderer_for):
             "objects": [{"mesh": QUAD, "material": "m"}]})
     one, two = (renderer_for(16, 16).render(seen_from_behind(flag)).color[8, 8, 0] for flag in (False, True))
     assert one == 0 and two > 150
+
+
+# --- textures ------------------------------------------------------------------------------------
+UV_QUAD = Mesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]],
+               normals=np.tile([0.0, 0.0, 1.0], (4, 1)), uvs=[[0, 0], [1, 0], [1, 1], [0, 1]])
+
+
+def quad_scene(material: dict, lights=(), ambient=(1.0, 1.0, 1.0), eye=(0.0, 0.0, 2.5)) -> Scene:
+    return Scene.from_dict({"ambient": list(ambient), "camera": {"eye": list(eye), "target": [0, 0, 0]},
+                            "lights": list(lights), "materials": {"m": {"model": "pbr", **material}},
+                            "objects": [{"mesh": UV_QUAD, "material": "m"}]})
+
+
+def test_base_colour_and_emissive_texels_are_decoded_from_srgb(renderer_for):
+    """Ambient 1 and no lights: a dielectric's colour is its c_diff = base texel decoded; the
+    emissive texture's likewise (sRGB 188 is linear 0.5029, 128 in 8 bits; stored as is, 188)."""
+    texture = np.full((2, 2, 3), 188, np.uint8)
+    for material, ambient in (({"metallic": 0.0, "base_color_texture": texture, "texture_filter": "nearest"}, 1.0),
+                              ({"metallic": 0.0, "base_color": [0, 0, 0], "emissive": [1, 1, 1],
+                                "emissive_texture": texture, "texture_filter": "nearest"}, 0.0)):
+        frame = renderer_for(16, 16).render(quad_scene(material, ambient=(ambient,) * 3))
+        assert frame.color[8, 8, :3].tolist() == [128, 128, 128]
+
+
+def test_metallic_roughness_and_occlusion_come_from_their_channels(renderer_for):
+    """metallic from B, roughness from G (times the factors), occlusion from R with its strength:
+    a metallic-1 factor times B = 0 is a dielectric; occlusion R = 0 at strength 0.5 halves the ambient."""
+    mr = np.zeros((2, 2, 3), np.uint8)
+    mr[..., 1] = 255                                        # roughness 1, metallic 0
+    occlusion = np.zeros((2, 2, 3), np.uint8)
+    common = {"base_color": [0.6, 0.6, 0.6], "metallic": 1.0, "texture_filter": "nearest"}
+    plain = renderer_for(16, 16).render(quad_scene({"base_color": [0.6, 0.6, 0.6], "metallic": 0.0})).color[8, 8, 0]
+    textured = renderer_for(16, 16).render(quad_scene({**common, "metallic_roughness_texture": mr})).color[8, 8, 0]
+    occluded = renderer_for(16, 16).render(quad_scene({**common, "metallic": 0.0, "occlusion_texture": occlusion,
+                                                       "occlusion_strength": 0.5})).color[8, 8, 0]
+    assert textured == plain == to_unorm8(0.6) and occluded == to_unorm8(0.3)
+
+
+def test_textured_pbr_matches_the_reference(renderer_for):
+    """Every PBR texture at once, mipmapped, on a tilted quad under a point light."""
+    rng = np.random.default_rng(3)
+    images = {name: np.kron(rng.integers(0, 256, (4, 4, 3)), np.ones((8, 8, 1))).astype(np.uint8)
+              for name in ("base_color_texture", "metallic_roughness_texture", "occlusion_texture", "emissive_texture")}
+    scene = quad_scene({**images, "emissive": [0.2, 0.2, 0.2]}, ambient=(0.1, 0.1, 0.1), eye=(0.0, -1.2, 2.2),
+                       lights=[{"type": "point", "position": [0.5, 1.0, 2.0], "diffuse": [1, 1, 1]}])
+    prepared = prepare_frame(scene, 64, 64)
+    gpu, ref = renderer_for(64, 64).render_prepared(prepared), reference.render_prepared(prepared)
+    errors = off_edge_errors(gpu, ref)
+    assert np.percentile(errors, 99) <= 2 and len(np.unique(ref.color[..., 0])) > 20
+
+
+def test_pbr_texture_files_are_relative_to_the_scene_and_missing_ones_are_named(tmp_path):
+    from PIL import Image
+    Image.fromarray(np.full((2, 2, 3), 200, np.uint8)).save(tmp_path / "mr.png")
+    (tmp_path / "s.toml").write_text('[materials.m]\nmodel = "pbr"\nmetallic_roughness_texture = "mr.png"\n'
+                                     '[[objects]]\nmesh = "sphere"\nmaterial = "m"\n')
+    from renderer.scene import load_scene
+    scene = load_scene(tmp_path / "s.toml")
+    assert scene.materials["m"].metallic_roughness_texture == str(tmp_path / "mr.png")
+    with pytest.raises(SceneError, match=r"objects\[0\]\.material: 'm' has a texture, but the object's mesh has no"):
+        prepare_frame(scene, 16, 16)
+    with pytest.raises(SceneError, match=r"^materials\.m\.emissive_texture: "):
+        Scene.from_dict({"materials": {"m": {"model": "pbr", "emissive_texture": str(tmp_path / "none.png")}}})
