@@ -18,7 +18,7 @@ from pathlib import Path
 if __package__ in (None, ""):          # run as a script: make the checkout's packages importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import accuracy, cold_start, first_image, frames, machine, skipping  # noqa: E402
+from benchmarks import accuracy, cold_start, first_image, frames, machine, materials, skipping  # noqa: E402
 from benchmarks.config import CONFIGS, Bench  # noqa: E402
 from renderer.files import atomic_write  # noqa: E402
 from renderer.heap import keep_freed_memory  # noqa: E402
@@ -43,6 +43,7 @@ SECTIONS = (
     ("Tessellation", accuracy.tessellation),
     ("Shading: Gouraud vs Phong", accuracy.shading),
     ("Skip what a scene doesn't need", skipping.skipping),
+    ("Materials: PBR vs Phong", materials.pbr_vs_phong),
 )
 
 KEPT_NOTE = ("This process fixes glibc's malloc thresholds first (`renderer.heap.keep_freed_memory()`, as the "

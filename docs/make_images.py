@@ -74,6 +74,29 @@ def textured_globe() -> dict:
     }
 
 
+def materials_grid() -> None:
+    """docs/materials.md: metallic (rows 0, 0.5, 1, top to bottom) against roughness (columns 0.15,
+    0.3, 0.5, 0.75, 1) on the GPU; prints its error against the float64 reference off the edge mask."""
+    scene = {"ambient": [0.03, 0.03, 0.03], "background": [0.12, 0.12, 0.13, 1.0],
+             "camera": {"eye": [0.0, 0.0, 9.5], "target": [0.0, 0.0, 0.0], "fovy": 45.0},
+             "lights": [{"type": "point", "position": [4.0, 5.0, 8.0], "diffuse": [1.0, 1.0, 1.0]},
+                        {"type": "directional", "direction": [1.0, 0.3, -1.0], "diffuse": [0.5, 0.5, 0.6]}],
+             "materials": {}, "objects": []}
+    for i, metallic in enumerate((0.0, 0.5, 1.0)):
+        for j, roughness in enumerate((0.15, 0.3, 0.5, 0.75, 1.0)):
+            scene["materials"][f"m{i}{j}"] = {"model": "pbr", "base_color": [0.9, 0.6, 0.3], "metallic": metallic,
+                                              "roughness": roughness}
+            scene["objects"].append({"mesh": "sphere", "segments": 64, "material": f"m{i}{j}",
+                                     "translate": [2.2 * (j - 2), 2.2 * (1 - i), 0.0]})
+    gpu = renderer.render(scene, 640, 400)
+    gpu.save(OUT / "materials_grid.png")
+    ref = renderer.render(scene, 640, 400, backend="reference")
+    error = np.abs(gpu.color.astype(int) - ref.color.astype(int))[..., :3].max(axis=-1)[~ref.edge_mask]
+    print(f"materials_grid.png ({gpu.gl_renderer}): against the reference off its edge mask, "
+          f"99th percentile {np.percentile(error, 99):g}/255, max {error.max()}/255, "
+          f"{(error > 0).mean():.2%} of {error.size} pixels differ")
+
+
 def main() -> None:
     OUT.mkdir(exist_ok=True)
     renderer.render(scenes_dir() / "teapot.toml", 640, 480).save(OUT / "teapot.png")
@@ -83,6 +106,7 @@ def main() -> None:
         renderer.render(coarse_teapot(shading), 480, 360).save(OUT / f"teapot_coarse_{shading}.png")
     renderer.render(vertex_coloured_torus(), 480, 320).save(OUT / "vertex_colors.png")
     renderer.render(textured_globe(), 480, 320).save(OUT / "textured.png")
+    materials_grid()
     outputs_example()
 
 

@@ -375,12 +375,13 @@ class FileMaterial(_ContentKeyed):
     [0, COLOUR_MAX], shininess in [0, EXPONENT_MAX], alpha in [0, 1]; else a SceneError naming
     the field (a mesh reader then draws the faces with the default material, with a warning)."""
 
-    __slots__ = ("ambient", "diffuse", "specular", "emissive", "shininess", "alpha", "texture", "key")
+    __slots__ = ("ambient", "diffuse", "specular", "emissive", "shininess", "alpha", "texture", "pbr", "key")
     texture_filter = "mipmap"         # as scene.Material's defaults
     texture_wrap = "repeat"
+    model = "phong"
 
     def __init__(self, ambient=(0.2, 0.2, 0.2), diffuse=(0.8, 0.8, 0.8), specular=(0.0, 0.0, 0.0),
-                 emissive=(0.0, 0.0, 0.0), shininess=32.0, alpha=1.0, texture=None):
+                 emissive=(0.0, 0.0, 0.0), shininess=32.0, alpha=1.0, texture=None, pbr=None):
         values = {}
         for name, value, size, upper in (("ambient", ambient, 3, COLOUR_MAX), ("diffuse", diffuse, 3, COLOUR_MAX),
                                          ("specular", specular, 3, COLOUR_MAX), ("emissive", emissive, 3, COLOUR_MAX),
@@ -399,16 +400,71 @@ class FileMaterial(_ContentKeyed):
         for name, value in values.items():
             object.__setattr__(self, name, value)
         object.__setattr__(self, "texture", texture)
+        object.__setattr__(self, "pbr", pbr)     # the file's metallic-roughness material, if it has one
         text = repr(sorted(values.items())) + (texture.key if texture is not None else "")
+        if pbr is not None:
+            text += "pbr" + pbr.key
         object.__setattr__(self, "key", blake2b(text.encode(), digest_size=16).hexdigest())
 
     def __reduce__(self):
         # as Mesh.__reduce__: through the constructor (the stored values are within its ranges)
         return FileMaterial, (self.ambient, self.diffuse, self.specular, self.emissive, self.shininess,
-                              self.alpha, self.texture)
+                              self.alpha, self.texture, self.pbr)
 
     def __repr__(self):
         return f"FileMaterial(diffuse={self.diffuse}, texture={self.texture!r})"
+
+
+class FilePbrMaterial(_ContentKeyed):
+    """A glTF metallic-roughness material as a mesh file carries it, in scene.Material's terms for
+    model = "pbr" (its fields and defaults; textures as Texture or None); unlit: KHR_materials_unlit,
+    the base colour untouched by light. Keyed by content. Numbers out of range are a SceneError
+    naming the field (the reader then draws the faces with the default material, with a warning)."""
+
+    __slots__ = ("base_color", "metallic", "roughness", "emissive", "alpha_mode", "alpha_cutoff", "double_sided",
+                 "occlusion_strength", "base_color_texture", "metallic_roughness_texture", "occlusion_texture",
+                 "emissive_texture", "unlit", "key")
+    model = "pbr"
+    texture_filter = "mipmap"
+    texture_wrap = "repeat"
+    ALPHA_MODES = ("opaque", "mask", "blend")
+
+    def __init__(self, base_color=(1.0, 1.0, 1.0, 1.0), metallic=1.0, roughness=1.0, emissive=(0.0, 0.0, 0.0),
+                 alpha_mode="opaque", alpha_cutoff=0.5, double_sided=False, occlusion_strength=1.0,
+                 base_color_texture=None, metallic_roughness_texture=None, occlusion_texture=None,
+                 emissive_texture=None, unlit=False):
+        values = {}
+        for name, value, size, upper in (("base_color", base_color, 4, 1.0), ("metallic", metallic, 1, 1.0),
+                                         ("roughness", roughness, 1, 1.0), ("emissive", emissive, 3, COLOUR_MAX),
+                                         ("alpha_cutoff", alpha_cutoff, 1, 1.0),
+                                         ("occlusion_strength", occlusion_strength, 1, 1.0)):
+            try:
+                array = np.asarray(value, dtype=np.float64).reshape(-1)
+            except (TypeError, ValueError):
+                array = np.zeros(0)
+            if array.size != size:
+                raise SceneError(f"{name}: expected {size} numbers, got {_shown_numbers(value)}")
+            if not (np.isfinite(array).all() and (array >= 0).all() and (array <= upper).all()):
+                raise SceneError(f"{name}: must be in [0, {upper:g}], got {_shown_numbers(value)}")
+            values[name] = tuple(float(x) for x in array) if size > 1 else float(array[0])
+        if alpha_mode not in self.ALPHA_MODES:
+            raise SceneError(f"alpha_mode: expected one of {', '.join(self.ALPHA_MODES)}, got {alpha_mode!r}")
+        values.update(alpha_mode=alpha_mode, double_sided=bool(double_sided), unlit=bool(unlit))
+        textures = {"base_color_texture": base_color_texture, "metallic_roughness_texture": metallic_roughness_texture,
+                    "occlusion_texture": occlusion_texture, "emissive_texture": emissive_texture}
+        for name, value in {**values, **textures}.items():
+            object.__setattr__(self, name, value)
+        text = repr(sorted(values.items())) + "".join(t.key if t is not None else "-" for t in textures.values())
+        object.__setattr__(self, "key", blake2b(text.encode(), digest_size=16).hexdigest())
+
+    def __reduce__(self):
+        return FilePbrMaterial, (self.base_color, self.metallic, self.roughness, self.emissive, self.alpha_mode,
+                                 self.alpha_cutoff, self.double_sided, self.occlusion_strength, self.base_color_texture,
+                                 self.metallic_roughness_texture, self.occlusion_texture, self.emissive_texture,
+                                 self.unlit)
+
+    def __repr__(self):
+        return f"FilePbrMaterial(base_color={self.base_color}, metallic={self.metallic}, roughness={self.roughness})"
 
 
 def _shown_numbers(value) -> str:
@@ -481,8 +537,20 @@ def file_material(material) -> FileMaterial | None:
         specular = 0.04 * (1 - metallic) + base[:3] * metallic
         shininess = 2.0 / max(roughness, 1e-3) ** 4 - 2.0
         image = material.baseColorTexture
+        texture = Texture(image) if image is not None else None
+        pbr_textures = {name: Texture(getattr(material, attribute)) if getattr(material, attribute, None) is not None
+                        else None for name, attribute in (("metallic_roughness_texture", "metallicRoughnessTexture"),
+                                                           ("occlusion_texture", "occlusionTexture"),
+                                                           ("emissive_texture", "emissiveTexture"))}
+        alpha_mode = str(getattr(material, "alphaMode", None) or "OPAQUE").lower()
+        cutoff = getattr(material, "alphaCutoff", None)
+        pbr = FilePbrMaterial(base_color=tuple(base[:4]) + (1.0,) * (4 - len(base[:4])), metallic=metallic,
+                              roughness=roughness, emissive=emissive,
+                              alpha_mode=alpha_mode if alpha_mode in FilePbrMaterial.ALPHA_MODES else "opaque",
+                              alpha_cutoff=0.5 if cutoff is None else float(cutoff),
+                              double_sided=bool(getattr(material, "doubleSided", False)),
+                              base_color_texture=texture, **pbr_textures)
         return FileMaterial(ambient=base[:3], diffuse=base[:3], specular=specular, emissive=emissive,
                             shininess=min(max(shininess, 0.0), EXPONENT_MAX),
-                            alpha=float(base[3]) if len(base) > 3 else 1.0,
-                            texture=Texture(image) if image is not None else None)
+                            alpha=float(base[3]) if len(base) > 3 else 1.0, texture=texture, pbr=pbr)
     return None

@@ -111,7 +111,7 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
         _, mr, occlusion, emissive = material.pbr_textures()
         switches.update(PBR=True, ALPHA_MASK=material.alpha_mode == "mask", ALPHA_BLEND=material.alpha_mode == "blend",
                         HAS_MR_TEXTURE=mr is not None, HAS_OCCLUSION_TEXTURE=occlusion is not None,
-                        HAS_EMISSIVE_TEXTURE=emissive is not None,
+                        HAS_EMISSIVE_TEXTURE=emissive is not None, UNLIT=material.unlit,
                         PBR_TEXTURES=any(t is not None for t in material.pbr_textures()))
     defines.update((name, True) for name, on in switches.items() if on)
     return {**defines, **output_defines}

@@ -347,7 +347,7 @@ class _Document:
             self.files.warn(f"{self.files.mesh} {where}.material: {_shown_value(index)} is not one of its "
                             f"{len(materials)} materials; drawn with the default material")
             return (None, False, 0)
-        reference = _texture_reference(materials[index])
+        reference = _coordinates_reference(materials[index])
         if reference is None:
             return (index, False, 0)
         texcoord = reference.get("texCoord", 0)
@@ -387,22 +387,57 @@ class _Document:
         # The Blinn-Phong exponent of the same highlight width; roughness below 0.001 counts as 0.001.
         shininess = min(max(2.0 / max(roughness, 1e-3) ** 4 - 2.0, 0.0), EXPONENT_MAX)
         opaque = item.get("alphaMode", "OPAQUE") == "OPAQUE"
-        texture = self.texture(item, index) if textured else None
+        texture = self.texture(item, index) if textured and _texture_reference(item) is not None else None
+        base_texture = texture
         if texture is not None and opaque and texture.translucent:
             rgba = texture.rgba.copy()
             rgba[..., 3] = 255                      # OPAQUE: the texture's alpha is not used
             texture = geometry.Texture(rgba)
         try:
+            pbr = self.pbr_material(item, index, base, emissive, roughness, base_texture,
+                                    textured, isinstance(gloss, dict) and "pbrMetallicRoughness" not in item)
             return geometry.FileMaterial(ambient=base[:3], diffuse=base[:3], specular=specular, emissive=emissive,
-                                         shininess=shininess, alpha=1.0 if opaque else base[3], texture=texture)
-        except SceneError as error:
+                                         shininess=shininess, alpha=1.0 if opaque else base[3], texture=texture,
+                                         pbr=pbr)
+        except (SceneError, MeshFileError) as error:
             self.files.warn(f"{self.files.mesh} {name} {error}; drawn with the default material")
             return None
 
+    def pbr_material(self, item: dict, index: int, base, emissive, roughness, texture, textured: bool,
+                     gloss: bool) -> geometry.FilePbrMaterial:
+        """The material as glTF defines it (model = "pbr"): its factors, alpha mode, double-sidedness,
+        textures (where the primitive has the coordinates) and KHR_materials_unlit. A specular-
+        glossiness material (KHR_materials_pbrSpecularGlossiness) is taken as a dielectric of its
+        diffuse colour, roughness 1 - glossiness, and no other textures."""
+        name = f"materials[{index}]"
+        pbr = _get(item, "pbrMetallicRoughness", dict, {}, name)
+        metallic = 0.0 if gloss else _numbers(pbr.get("metallicFactor", 1.0), 1, f"{name} metallicFactor")[0]
+        mode = item.get("alphaMode", "OPAQUE")
+        mode = mode.lower() if isinstance(mode, str) and mode.lower() in geometry.FilePbrMaterial.ALPHA_MODES else "opaque"
+        cutoff = _numbers(item.get("alphaCutoff", 0.5), 1, f"{name} alphaCutoff")[0]
+        extensions = _get(item, "extensions", dict, {}, name)
+        textures = {}
+        if textured and not gloss:
+            occlusion = item.get("occlusionTexture")
+            for key, reference in (("metallic_roughness_texture", pbr.get("metallicRoughnessTexture")),
+                                   ("occlusion_texture", occlusion), ("emissive_texture", item.get("emissiveTexture"))):
+                if isinstance(reference, dict):
+                    textures[key] = self.texture_of(reference, index)
+            strength = occlusion.get("strength", 1.0) if isinstance(occlusion, dict) else 1.0
+            textures["occlusion_strength"] = _numbers(strength, 1, f"{name} occlusionTexture.strength")[0]
+        return geometry.FilePbrMaterial(base_color=base, metallic=metallic, roughness=roughness, emissive=emissive,
+                                        alpha_mode=mode, alpha_cutoff=cutoff,
+                                        double_sided=item.get("doubleSided", False) is True,
+                                        base_color_texture=texture, unlit="KHR_materials_unlit" in extensions,
+                                        **textures)
+
     def texture(self, item: dict, index: int):
         """The Texture of a material's base colour (or diffuse) texture, or None with a warning."""
+        return self.texture_of(_texture_reference(item), index)
+
+    def texture_of(self, reference: dict, index: int):
+        """The Texture a material's texture reference names, or None with a warning."""
         what = f"materials[{index}] is drawn untextured"
-        reference = _texture_reference(item)
         textures = self.table("textures")
         number = reference.get("index")
         if not _is_index(number) or number >= len(textures) or not isinstance(textures[number], dict):
@@ -431,6 +466,19 @@ class _Document:
             self.files.warn(f"{self.files.mesh} images[{source}]: {problem}; {what}")
             return None
         return self.files.image(data, f"images[{source}]", what, key=("image", source))
+
+
+def _coordinates_reference(material: dict) -> dict | None:
+    """The base colour's texture reference, else the first of the other PBR textures': the one
+    whose TEXCOORD set all the material's textures are read with."""
+    reference = _texture_reference(material)
+    pbr = material.get("pbrMetallicRoughness")
+    others = [pbr.get("metallicRoughnessTexture") if isinstance(pbr, dict) else None,
+              material.get("occlusionTexture"), material.get("emissiveTexture")]
+    for other in others:
+        if reference is None and isinstance(other, dict):
+            reference = other
+    return reference
 
 
 def _texture_reference(material: dict) -> dict | None:

@@ -123,6 +123,8 @@ def eye_material(material, texture=None, pbr_textures=(None, None, None)) -> Eye
     if getattr(material, "model", "phong") == "pbr":
         alpha = material.base_color[3] if material.alpha_mode == "blend" else 1.0
         mr, occlusion, emissive = pbr_textures
+        if getattr(material, "unlit", False):      # KHR_materials_unlit: the base colour as it is
+            mr = occlusion = emissive = None
         return EyeMaterial(ambient=np.zeros(3), diffuse=np.zeros(3), specular=np.zeros(3),
                            emissive=np.asarray(material.emissive, float), shininess=0.0, alpha=float(alpha),
                            texture=texture, texture_filter=material.texture_filter, texture_wrap=material.texture_wrap,
@@ -130,7 +132,8 @@ def eye_material(material, texture=None, pbr_textures=(None, None, None)) -> Eye
                            roughness=float(material.roughness), alpha_mode=material.alpha_mode,
                            alpha_cutoff=float(material.alpha_cutoff), double_sided=material.double_sided,
                            occlusion_strength=float(material.occlusion_strength), metallic_roughness_texture=mr,
-                           occlusion_texture=occlusion, emissive_texture=emissive)
+                           occlusion_texture=occlusion, emissive_texture=emissive,
+                           unlit=bool(getattr(material, "unlit", False)))
     return EyeMaterial(ambient=np.asarray(material.ambient, float), diffuse=np.asarray(material.diffuse, float),
                        specular=np.asarray(material.specular, float), emissive=np.asarray(material.emissive, float),
                        shininess=float(material.shininess), alpha=float(material.alpha), texture=texture,
@@ -312,6 +315,13 @@ def _piece_material(index: int, name: str, material, has_uvs: bool, cache: MeshC
     return eye_material(material, texture, more)
 
 
+def _file_model(material, materials: str):
+    """A file's material as the object draws it: its metallic-roughness one (FileMaterial.pbr)
+    unless the object asks for the Blinn-Phong mapping (materials = "phong") or it has none."""
+    pbr = getattr(material, "pbr", None)
+    return pbr if pbr is not None and materials == "pbr" else material
+
+
 def _flat(mesh: meshes.MeshArrays, cache: MeshCache) -> meshes.MeshArrays:
     """The mesh unwelded with face normals (flat shading), from the cache."""
     return cache.get(("flat", mesh.key), lambda: meshes.flat_mesh(mesh))
@@ -332,7 +342,8 @@ def _pieces(obj, index: int, mesh: meshes.MeshArrays, scene, cache: MeshCache, o
     else:                                  # faces the file gives no (usable) material: the default
         # keyed by the source too: its groups (an edited material library can merge or split them)
         parts = [(cache.get(("piece", mesh.key, source.key, group), lambda: meshes.select_faces(mesh, source.groups == group)),
-                  *((scene.materials["default"], "default") if material is None else (material, f"file material {group}")))
+                  *((scene.materials["default"], "default") if material is None else
+                    (_file_model(material, obj.materials), f"file material {group}")))
                  for group, material in enumerate(source.materials)]
     pieces = []
     for piece, material, name in parts:
@@ -527,7 +538,7 @@ def lit(draws: tuple[DrawItem, ...], lights: tuple[EyeLight, ...], global_ambien
         material = draw.material
         pbr = material.model == "pbr"          # lit by global ambient and lights' diffuse colours (any base)
         ambient, diffuse = (np.ones(3), np.ones(3)) if pbr else (material.ambient, material.diffuse)
-        if material.emissive.any() or (global_ambient * ambient).any():
+        if material.emissive.any() or (global_ambient * ambient).any() or material.unlit:
             return True
         for light in lights:
             if not pbr and (light.ambient * ambient).any():

@@ -365,10 +365,11 @@ class _DrawShader:
         return sampling.sample(texture.rgba, uv, material.texture_filter, material.texture_wrap,
                                rho2, self.chains.get(texture.key))
 
-    def _texel_ties(self, uv: np.ndarray, texture) -> np.ndarray:
+    def _texel_ties(self, uv: np.ndarray, texture=None) -> np.ndarray:
         """(F,) bool: u * width or v * height within TEXEL_TIE_ULPS float32 ulps (of the mesh's
         largest |u| or |v| times the size) of a texel boundary: nearest filtering may pick either
         texel there on the GPU."""
+        texture = self.texture if texture is None else texture
         size = np.array(texture.rgba.shape[1::-1], dtype=np.float64)        # (W, H)
         texel = uv * size
         largest = np.abs(self.uvs).max(axis=0) * size if len(self.uvs) else size
@@ -442,9 +443,12 @@ class _DrawShader:
         texels = tuple(None if t is None else self.texels(tri, b, pixel, t) for t in self.pbr_textures)
         base, metallic, roughness, occlusion, emissive = pbr_surface(material, len(tri), color, texels)
         rgba = np.empty((len(tri), 4))
-        rgba[:, :3] = shade_pbr(position, normal, view_vectors(position, prepared.viewer_at_infinity),
-                                prepared.lights, prepared.global_ambient, base, metallic, roughness, occlusion,
-                                emissive)
+        if material.unlit:                                 # KHR_materials_unlit: untouched by light
+            rgba[:, :3] = np.clip(base[:, :3], 0.0, 1.0)
+        else:
+            rgba[:, :3] = shade_pbr(position, normal, view_vectors(position, prepared.viewer_at_infinity),
+                                    prepared.lights, prepared.global_ambient, base, metallic, roughness, occlusion,
+                                    emissive)
         rgba[:, 3] = pbr_alpha(material, base[:, 3])
         return rgba
 

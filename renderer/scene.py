@@ -54,6 +54,9 @@ TEXTURE_FILTERS = ("mipmap", "linear", "nearest")
 TEXTURE_WRAPS = ("repeat", "clamp", "mirror")
 LIGHTING_MODELS = ("phong", "blinn")
 MATERIAL_MODELS = ("phong", "pbr")
+# How an object draws its file's metallic-roughness (glTF) materials: as they are, or mapped onto
+# Blinn-Phong (ks = 0.04 (1 - m) + base m, shininess = 2 / r^4 - 2), the mapping before PBR.
+OBJECT_MATERIALS = ("pbr", "phong")
 ALPHA_MODES = ("opaque", "mask", "blend")
 # Each material model's own fields (emissive is both's): a field of the other model, given with
 # a value other than its default, is an error, like a typo.
@@ -658,7 +661,8 @@ class SceneObject:
     crease_angle (degrees, 0..180; None: 30 where the mesh has no normals of its own) and
     fix_winding are for mesh files and meshes from Python. material None (the default) draws
     each piece of a mesh file (or trimesh.Scene) with its own material, and anything else with
-    the scene's "default" material; a name overrides the file's materials.
+    the scene's "default" material; a name overrides the file's materials. materials = "phong"
+    draws a file's metallic-roughness materials mapped onto Blinn-Phong ("pbr", the default: as they are).
     """
     mesh: Any = None
     bezier: str | None = None
@@ -674,6 +678,7 @@ class SceneObject:
     tolerance_px: float | None = None
     crease_angle: float | None = None
     fix_winding: bool = False
+    materials: str = "pbr"
 
     def __post_init__(self) -> None:
         if (self.mesh is None) == (self.bezier is None):
@@ -749,6 +754,10 @@ class SceneObject:
                 raise _err("crease_angle", f"must be in [0, 180] degrees, got {_show(self.crease_angle)}")
             _set(self, "crease_angle", angle)
         _set(self, "fix_winding", _flag(self.fix_winding, "fix_winding"))
+        _set(self, "materials", _choice(self.materials, OBJECT_MATERIALS, "materials"))
+        if self.materials != "pbr" and not user_mesh:
+            raise _err("materials", f"only for mesh files and meshes from Python, got {_show(self.materials)} for "
+                                    f"{self._source_text()}")
         if self.fix_winding and not user_mesh:
             raise _err("fix_winding", f"only for mesh files and meshes from Python, got true for "
                                       f"{self._source_text()}")
@@ -771,6 +780,8 @@ class SceneObject:
                 d[name] = value
         if self.fix_winding:
             d["fix_winding"] = True
+        if self.materials != "pbr":
+            d["materials"] = self.materials
         return d
 
 

@@ -67,6 +67,7 @@ class EyeMaterial:
     metallic_roughness_texture: object = None
     occlusion_texture: object = None
     emissive_texture: object = None
+    unlit: bool = False                 # KHR_materials_unlit: the base colour, untouched by light
     key: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -83,7 +84,7 @@ class EyeMaterial:
                                  self.occlusion_strength]).tobytes()
             textures = tuple(None if t is None else t.key for t in self.pbr_textures()[1:])
             object.__setattr__(self, "key", (numbers, texture, self.model, self.alpha_mode, self.double_sided,
-                                             textures))
+                                             textures, self.unlit))
         else:
             object.__setattr__(self, "key", (numbers, texture))
 

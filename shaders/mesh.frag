@@ -94,8 +94,12 @@ vec4 pbr_fragment(vec3 normal, vec4 base) {
 #ifdef HAS_EMISSIVE_TEXTURE
     emissive *= srgb_to_linear(texture(u_emissive_texture, v_uv).rgb);
 #endif
+#ifdef UNLIT
+    vec3 rgb = clamp(color.rgb, 0.0, 1.0);         // KHR_materials_unlit: untouched by light
+#else
     vec3 rgb = shade_pbr(v_position, normal, view_vector(v_position), color.rgb, metallic, roughness, occlusion,
                          emissive);
+#endif
 #if defined(ALPHA_MASK)
     if (color.a < u_alpha_cutoff) discard;
     return vec4(rgb, 1.0);

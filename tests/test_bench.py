@@ -27,7 +27,7 @@ TEAPOT = teapot_patches()
 # The sections of benchmarks/run.py, in order.
 SECTIONS = ("Machine", "The floor", "Small viewports against the floor", "Warm frames against the floor",
             "Cold start", "First image of a mesh file", "Tessellation", "Shading: Gouraud vs Phong",
-            "Skip what a scene doesn't need")
+            "Skip what a scene doesn't need", "Materials: PBR vs Phong")
 
 
 def _tables(markdown: str) -> dict[str, list[list[str]]]:

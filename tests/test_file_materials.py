@@ -57,9 +57,9 @@ def write_obj(tmp_path):
     return tmp_path / "two.obj"
 
 
-def front_view(mesh, materials=None, **obj):
+def front_view(mesh, scene_materials=None, **obj):
     return Scene.from_dict({
-        "materials": materials or {},
+        "materials": scene_materials or {},
         "background": [0, 0, 0.3, 1],
         "camera": {"projection": "ortho", "eye": [1, 0.5, 3], "target": [1, 0.5, 0], "left": -1.05,
                    "right": 1.05, "bottom": -0.525, "top": 0.525, "near": 0.1, "far": 10},
@@ -118,7 +118,8 @@ def test_glb_with_two_materials_and_a_texture(renderer_for, tmp_path):
         baseColorTexture=image, metallicFactor=0.0, roughnessFactor=1.0))
     path = tmp_path / "two.glb"
     trimesh.Scene([left, right]).export(path)
-    prepared = prepare_frame(front_view(str(path)), *SIZE)
+    # the mapping onto Blinn-Phong, on request (glTF materials draw as PBR ones by default: test_pbr_files.py)
+    prepared = prepare_frame(front_view(str(path), materials="phong"), *SIZE)
     assert len(prepared.draws) == 2
     materials = sorted((d.material for d in prepared.draws), key=lambda m: m.texture is not None)
     assert np.allclose(materials[0].diffuse, [0.2, 0.9, 0.3], atol=1 / 255)
