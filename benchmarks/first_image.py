@@ -45,9 +45,13 @@ def _model_files(model: str | None, folder: Path) -> tuple[dict[str, Path], str,
     return files, shown, len(mesh.faces)
 
 
-def _environment() -> dict:
+def _environment(folder: Path) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    # Byte-compiled modules, as an installed package has them (as in cold_start.py): the untimed
+    # round 0 compiles them into this temporary prefix, whatever the caller's environment says.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = str(folder / "pycache")
     return env
 
 
@@ -61,9 +65,9 @@ def _imports_trimesh(path: Path, out: Path, env: dict) -> bool:
 
 def first_image(model: str | None = None, runs: int = 7, width: int = 640, height: int = 480) -> str:
     """The markdown table (see the module docstring), printed and returned."""
-    env = _environment()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        env = _environment(folder)
         files, shown, triangles = _model_files(model, folder)
         out = folder / "out.png"
         size = ["--width", str(width), "--height", str(height)]
