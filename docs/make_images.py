@@ -94,7 +94,7 @@ def materials_grid() -> None:
     error = np.abs(gpu.color.astype(int) - ref.color.astype(int))[..., :3].max(axis=-1)[~ref.edge_mask]
     print(f"materials_grid.png ({gpu.gl_renderer}): against the reference off its edge mask, "
           f"99th percentile {np.percentile(error, 99):g}/255, max {error.max()}/255, "
-          f"{(error > 0).mean():.2%} of {error.size} pixels differ")
+          f"{int((error > 0).sum())} of {error.size} pixels differ")
 
 
 def main() -> None:

@@ -85,6 +85,8 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--backend", choices=BACKENDS, default=None,
                         help="egl or osmesa (the GPU), or reference (NumPy); default: $RENDERER_GL_BACKEND or auto: EGL, then OSMesa")
     render.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
+    render.add_argument("--srgb", action="store_true",
+                        help="sRGB-encode the colour output (the scene's output_encoding = \"srgb\")")
     render.add_argument("--depth", metavar="D.npy", help="also write window depth (H, W) float32")
     render.add_argument("--linear-depth", metavar="L.npy",
                         help="also write the distance along the view axis (eye-space -z), (H, W) float32, inf on background")
@@ -316,10 +318,15 @@ def _camera_arguments(parser) -> None:
 
 def _render_scene(args):
     """The scene to render (framing.scene_of): a shipped scene's name, a .toml file or a mesh
-    file (framed and lit by default when rendered); the teapot without one."""
+    file (framed and lit by default when rendered); the teapot without one. --srgb encodes it."""
     from .framing import scene_of
 
-    return scene_of(args.scene or "teapot")
+    scene = scene_of(args.scene or "teapot")
+    if getattr(args, "srgb", False):
+        import dataclasses
+
+        scene = dataclasses.replace(scene, output_encoding="srgb")
+    return scene
 
 
 def _camera_options(args, renderer, scene, complete: bool = False):

@@ -290,7 +290,7 @@ def compare_with_reference(gpu, reference_frame, prepared, **tolerances) -> Repo
 
     options = reference_tolerances(prepared)
     options.update({key: value for key, value in tolerances.items() if value is not None})
-    background = tuple(int(v) for v in to_unorm8(prepared.background))
+    background = tuple(int(v) for v in to_unorm8(prepared.output_background()))
     return compare(gpu, reference_frame, exclude=reference_frame.edge_mask, background=background, **options)
 
 

@@ -26,6 +26,7 @@ from .frame import Frame, linear_depth_from
 from .lights import LIGHT_KINDS, NO_ATTENUATION
 from .outputs import resolve as outputs_of
 from .shaders import build_program
+from .shading import OUTPUT_DEFINES
 
 SAMPLE_COUNTS = (1, 2, 4)
 # How many of each GPU object a GLBackend keeps (the least recently used beyond are released; a
@@ -114,6 +115,8 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
                         HAS_EMISSIVE_TEXTURE=emissive is not None, UNLIT=material.unlit,
                         PBR_TEXTURES=any(t is not None for t in material.pbr_textures()))
     defines.update((name, True) for name, on in switches.items() if on)
+    defines.update((OUTPUT_DEFINES[name], True) for name in (prepared.output_encoding, prepared.tonemap)
+                   if name in OUTPUT_DEFINES)
     return {**defines, **output_defines}
 
 
@@ -175,6 +178,7 @@ def frame_key(prepared, names: tuple[str, ...]) -> tuple:
     material, shading state and object. Two prepared frames with one key differ in the camera's
     values alone (the matrices, the lights' eye-space positions and axes)."""
     return (names, prepared.reverse_z, prepared.blinn, prepared.viewer_at_infinity, prepared.background.tobytes(),
+            prepared.output_encoding, prepared.tonemap,
             prepared.global_ambient.tobytes(), tuple(light.key for light in prepared.lights),
             tuple((draw.mesh.key, draw.material.key, draw.shading, draw.two_sided, draw.cull_back, draw.mirrored,
                    draw.plain_lengths, draw.object_index) for draw in prepared.draws))
@@ -459,7 +463,7 @@ class GLBackend:
                                   for draw in prepared.draws))
         offsets = range(frame_stride, frame_stride + draw_stride * len(prepared.draws), draw_stride)
         blocks = [(buffer, offset, draw_size) for offset in offsets]
-        background = tuple(min(max(c, 0.0), 1.0) for c in prepared.background.tolist())  # scene validation keeps them so
+        background = tuple(min(max(c, 0.0), 1.0) for c in prepared.output_background().tolist())  # scene validation keeps them so
         depth = 0.0 if prepared.reverse_z else 1.0
         clear = (background, depth, tuple(enumerate(plan.extras, start=1)))
         if target.outputs is target.draw:        # one sample: every output from one pass

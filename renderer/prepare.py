@@ -25,7 +25,7 @@ from .culling import box_corners, box_outside_clip
 from .errors import SceneError
 from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light
 from .scene import PBR_TEXTURES, SHADINGS, Camera
-from .shading import PLAIN_LENGTH_RANGE, EyeMaterial
+from .shading import PLAIN_LENGTH_RANGE, EyeMaterial, output_color
 
 
 
@@ -77,6 +77,15 @@ class PreparedFrame:
     # One line each: what could be drawn but not as given (a scene that nothing lights, a mesh
     # file's missing texture); whoever renders the frame warns with them (errors where strict).
     warnings: tuple[str, ...] = ()
+    output_encoding: str = "linear"   # the colour output: scene.OUTPUT_ENCODINGS, after the tone map
+    tonemap: str = "none"             # scene.TONEMAPS
+
+    def output_background(self) -> np.ndarray:
+        """(4,) the background colour as the colour output holds it: tone-mapped and encoded."""
+        background = np.array(self.background, dtype=np.float64)
+        if self.output_encoding != "linear" or self.tonemap != "none":
+            background[:3] = output_color(background[None, :3], self.output_encoding, self.tonemap)[0]
+        return background
 
 
 def projection_matrix(camera, width: int, height: int) -> np.ndarray:
@@ -468,6 +477,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         projection=projection, view=view, lights=lights, global_ambient=global_ambient,
         blinn=scene.lighting == "blinn", viewer_at_infinity=camera.projection == "ortho",
         reverse_z=bool(camera.reverse_z), draws=draws, warnings=warnings,
+        output_encoding=getattr(scene, "output_encoding", "linear"), tonemap=getattr(scene, "tonemap", "none"),
     )
 
 

@@ -17,7 +17,7 @@ from .masks import dilate3x3, label_changes
 from .outputs import attachments, resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
 from . import sampling
-from .shading import (pbr_alpha, pbr_surface, safe_normalize, shade, shade_parts, shade_pbr, to_unorm8,
+from .shading import (output_color, pbr_alpha, pbr_surface, safe_normalize, shade, shade_parts, shade_pbr, to_unorm8,
                       view_vectors)
 from .transforms import clip_to_window
 
@@ -397,6 +397,14 @@ class _DrawShader:
         return found
 
     def colors(self, tri: np.ndarray, b: np.ndarray, front: np.ndarray, pixel: np.ndarray) -> np.ndarray:
+        """(F, 4) float RGBA fragment colours as the colour output takes them (output_color)."""
+        rgba = self._colors_of(tri, b, front, pixel)
+        prepared = self.prepared
+        if prepared.output_encoding != "linear" or prepared.tonemap != "none":
+            rgba[:, :3] = output_color(rgba[:, :3], prepared.output_encoding, prepared.tonemap)
+        return rgba
+
+    def _colors_of(self, tri: np.ndarray, b: np.ndarray, front: np.ndarray, pixel: np.ndarray) -> np.ndarray:
         """(F, 4) float RGBA fragment colours for fragments of triangles tri with barycentrics b
         at pixels (flat index in GL rows)."""
         draw = self.draw
@@ -448,7 +456,7 @@ class _DrawShader:
         else:
             rgba[:, :3] = shade_pbr(position, normal, view_vectors(position, prepared.viewer_at_infinity),
                                     prepared.lights, prepared.global_ambient, base, metallic, roughness, occlusion,
-                                    emissive)
+                                    emissive, clamp=prepared.tonemap == "none")
         rgba[:, 3] = pbr_alpha(material, base[:, 3])
         return rgba
 
@@ -587,7 +595,7 @@ class _Target:
         # D32F is cleared to 0 for reverse-Z, D24 to 1.0 (D24_MAX) otherwise.
         n_pixels = prepared.width * prepared.height
         color = np.empty((n_pixels, 4), dtype=np.uint8)
-        color[:] = to_unorm8(np.asarray(prepared.background, dtype=np.float64))
+        color[:] = to_unorm8(prepared.output_background())
         depth = (np.zeros(n_pixels, dtype=np.float32) if prepared.reverse_z
                  else np.full(n_pixels, D24_MAX, dtype=np.int64))
         none = np.full(n_pixels, -1, dtype=np.int64)

@@ -54,6 +54,10 @@ TEXTURE_FILTERS = ("mipmap", "linear", "nearest")
 TEXTURE_WRAPS = ("repeat", "clamp", "mirror")
 LIGHTING_MODELS = ("phong", "blinn")
 MATERIAL_MODELS = ("phong", "pbr")
+# The colour output: linear as shaded (the default), or sRGB-encoded; a tone map first, if any
+# (renderer/shading.py, docs/materials.md).
+OUTPUT_ENCODINGS = ("linear", "srgb")
+TONEMAPS = ("none", "khronos-pbr-neutral", "aces")
 # How an object draws its file's metallic-roughness (glTF) materials: as they are, or mapped onto
 # Blinn-Phong (ks = 0.04 (1 - m) + base m, shininess = 2 / r^4 - 2), the mapping before PBR.
 OBJECT_MATERIALS = ("pbr", "phong")
@@ -798,7 +802,9 @@ class Scene:
     ``camera`` None (not given) frames the objects when the scene is rendered, as a bare mesh
     file is framed (renderer.framing); ``lights`` None (not given) lights it with the default
     rig (framing.LIGHTS), while ``lights=()`` (``lights = []``) means no lights.
-    ``source`` is the file the scene came from; it does not take part in ==.
+    ``source`` is the file the scene came from; it does not take part in ==. output_encoding
+    ("linear" | "srgb") and tonemap ("none" | "khronos-pbr-neutral" | "aces") shape the colour
+    output: the tone map first, then the encoding, per fragment and for the background.
     """
     background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -808,11 +814,15 @@ class Scene:
     materials: dict[str, Material] = field(default_factory=_default_materials)
     objects: tuple[SceneObject, ...] = ()
     source: Path | None = field(default=None, compare=False)
+    output_encoding: str = "linear"
+    tonemap: str = "none"
 
     def __post_init__(self) -> None:
         _set(self, "background", _colour(self.background, 4, "background", upper=1.0))
         _set(self, "ambient", _colour(self.ambient, 3, "ambient"))
         _set(self, "lighting", _choice(self.lighting, LIGHTING_MODELS, "lighting"))
+        _set(self, "output_encoding", _choice(self.output_encoding, OUTPUT_ENCODINGS, "output_encoding"))
+        _set(self, "tonemap", _choice(self.tonemap, TONEMAPS, "tonemap"))
         if self.camera is not None and not isinstance(self.camera, Camera):
             raise _err("camera", f"expected a Camera (or None: framed when rendered), got {_show(self.camera)}")
 
@@ -867,6 +877,10 @@ class Scene:
         """The TOML-shaped dict; ``Scene.from_dict(s.to_dict()) == s``."""
         d: dict[str, Any] = {"background": list(self.background), "ambient": list(self.ambient),
                              "lighting": self.lighting}
+        if self.output_encoding != "linear":
+            d["output_encoding"] = self.output_encoding
+        if self.tonemap != "none":
+            d["tonemap"] = self.tonemap
         if self.camera is not None:             # absent: framed when rendered
             d["camera"] = self.camera.to_dict()
         if self.lights is not None:             # absent: the default rig; [] is no lights
@@ -878,7 +892,8 @@ class Scene:
 
 # --------------------------------------------------------------------------- dict parsing
 
-_SCENE_KEYS = ("background", "ambient", "lighting", "camera", "lights", "materials", "objects")
+_SCENE_KEYS = ("background", "ambient", "lighting", "camera", "lights", "materials", "objects", "output_encoding",
+               "tonemap")
 _CAMERA_KEYS = tuple(f.name for f in fields(Camera))
 _LIGHT_KEYS = tuple(f.name for f in fields(Light))
 _MATERIAL_KEYS = tuple(f.name for f in fields(Material))
@@ -963,7 +978,8 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
     top = _table(d, "scene")
     _check_keys(top, _SCENE_KEYS, "")
 
-    kwargs: dict[str, Any] = {k: top[k] for k in ("background", "ambient", "lighting") if k in top}
+    kwargs: dict[str, Any] = {k: top[k] for k in ("background", "ambient", "lighting", "output_encoding", "tonemap")
+                              if k in top}
     if "camera" in top:
         kwargs["camera"] = _camera_from_dict(top["camera"])
     if "lights" in top:

@@ -275,10 +275,11 @@ def pbr_surface(material: EyeMaterial, count: int, color=None, texels=(None, Non
 
 
 def shade_pbr(position, normal, view, lights, global_ambient, base, metallic, roughness, occlusion,
-              emissive) -> np.ndarray:
+              emissive, clamp: bool = True) -> np.ndarray:
     """glTF 2.0's metallic-roughness BRDF (its Appendix B; docs/materials.md) at (N, 3) eye-space
     points, per light (f_diffuse + f_specular) pi C max(n.l, 0) f, plus Ga c_diff occlusion and
-    emissive; returns (N, 3) RGB in [0, 1]. The per-point inputs are pbr_surface's."""
+    emissive; returns (N, 3) RGB in [0, 1] (unclamped with clamp False: a tone map follows).
+    The per-point inputs are pbr_surface's."""
     position = np.asarray(position, dtype=np.float64)
     n, v = safe_normalize(normal), safe_normalize(view)
     c_diff = base[:, :3] * (1.0 - metallic)[:, None]
@@ -298,7 +299,7 @@ def shade_pbr(position, normal, view, lights, global_ambient, base, metallic, ro
         specular = ggx_times_pi(alpha2, dot3(n, h), np.cross(n, h)) * smith_visibility(alpha2, n_dot_l, n_dot_v)
         brdf = (1.0 - fresnel) * c_diff + fresnel * specular[..., None]      # pi (f_diffuse + f_specular)
         rgb += np.where(lit, f, 0.0)[..., None] * (brdf * light.diffuse * n_dot_l[..., None])
-    return np.clip(rgb, 0.0, 1.0)
+    return np.clip(rgb, 0.0, 1.0) if clamp else rgb      # a tone map takes the unclamped colour
 
 
 def pbr_alpha(material: EyeMaterial, alpha: np.ndarray) -> np.ndarray:
@@ -309,6 +310,55 @@ def pbr_alpha(material: EyeMaterial, alpha: np.ndarray) -> np.ndarray:
     if material.alpha_mode == "mask":
         return np.where(alpha >= material.alpha_cutoff, 1.0, 0.0)
     return np.ones_like(alpha)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function (IEC 61966-2-1) of linear values, clamped to [0, 1] first."""
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(np.maximum(c, 0.0031308), 1.0 / 2.4) - 0.055)
+
+
+def tonemap_pbr_neutral(color: np.ndarray) -> np.ndarray:
+    """Khronos PBR Neutral (the Khronos 3D Commerce tone mapper), (N, 3) linear to (N, 3) in [0, 1]."""
+    color = np.maximum(np.asarray(color, dtype=np.float64), 0.0)
+    start, desaturation = 0.8 - 0.04, 0.15
+    x = color.min(axis=-1)
+    offset = np.where(x < 0.08, x - 6.25 * x * x, 0.04)
+    color = color - offset[..., None]
+    peak = color.max(axis=-1)
+    d = 1.0 - start
+    new_peak = 1.0 - d * d / (peak + d - start)
+    compressed = peak >= start
+    scaled = color * np.where(compressed, new_peak / np.where(compressed, peak, 1.0), 1.0)[..., None]
+    g = 1.0 - 1.0 / (desaturation * (peak - new_peak) + 1.0)
+    mixed = scaled + (new_peak[..., None] - scaled) * g[..., None]
+    return np.where(compressed[..., None], mixed, color)
+
+
+# Stephen Hill's fit of the ACES RRT and ODT (sRGB primaries in and out), as the glTF sample
+# viewer's "ACES Hill": rows of the input and output matrices.
+ACES_INPUT = np.array([[0.59719, 0.35458, 0.04823], [0.07600, 0.90834, 0.01566], [0.02840, 0.13383, 0.83777]])
+ACES_OUTPUT = np.array([[1.60475, -0.53108, -0.07367], [-0.10208, 1.10813, -0.00605], [-0.00327, -0.07276, 1.07602]])
+
+
+def tonemap_aces(color: np.ndarray) -> np.ndarray:
+    """ACES (Hill's fit), (N, 3) linear to (N, 3) in [0, 1]."""
+    color = np.asarray(color, dtype=np.float64) @ ACES_INPUT.T
+    color = (color * (color + 0.0245786) - 0.000090537) / (color * (0.983729 * color + 0.4329510) + 0.238081)
+    return np.clip(color @ ACES_OUTPUT.T, 0.0, 1.0)
+
+
+TONEMAPPERS = {"khronos-pbr-neutral": tonemap_pbr_neutral, "aces": tonemap_aces}
+# The shaders' switch of each: output_color in lighting.glsl.
+OUTPUT_DEFINES = {"srgb": "OUTPUT_SRGB", "khronos-pbr-neutral": "TONEMAP_NEUTRAL", "aces": "TONEMAP_ACES"}
+
+
+def output_color(rgb: np.ndarray, encoding: str, tonemap: str) -> np.ndarray:
+    """(N, 3) fragment (or background) colours as the colour output takes them: the tone map,
+    if any, then the encoding ("linear": as they are)."""
+    if tonemap != "none":
+        rgb = TONEMAPPERS[tonemap](rgb)
+    return linear_to_srgb(rgb) if encoding == "srgb" else rgb
 
 
 def view_vectors(position: np.ndarray, viewer_at_infinity: bool) -> np.ndarray:

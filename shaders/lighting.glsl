@@ -215,12 +215,60 @@ vec3 shade_pbr(vec3 position, vec3 normal, vec3 view, vec3 base, float metallic,
         }
     }
 #endif
+#if defined(TONEMAP_NEUTRAL) || defined(TONEMAP_ACES)
+    return rgb;                                  // the tone map takes the unclamped colour
+#else
     return clamp(rgb, 0.0, 1.0);
+#endif
 }
 
 // The sRGB transfer function's inverse (IEC 61966-2-1): glTF's base colour and emissive texels.
 vec3 srgb_to_linear(vec3 c) {
     vec3 high = pow((max(c, vec3(0.04045)) + 0.055) / 1.055, vec3(2.4));
     return mix(high, c / 12.92, lessThanEqual(c, vec3(0.04045)));
+}
+#endif
+
+#if defined(OUTPUT_SRGB) || defined(TONEMAP_NEUTRAL) || defined(TONEMAP_ACES)
+// The colour output (scene output_encoding and tonemap; NumPy twins in renderer/shading.py,
+// output_color): the tone map, then the sRGB encoding.
+#ifdef TONEMAP_NEUTRAL
+vec3 tonemap(vec3 color) {                       // Khronos PBR Neutral
+    color = max(color, 0.0);
+    const float start = 0.8 - 0.04;
+    const float desaturation = 0.15;
+    float x = min(color.r, min(color.g, color.b));
+    float offset = x < 0.08 ? x - 6.25 * x * x : 0.04;
+    color -= offset;
+    float peak = max(color.r, max(color.g, color.b));
+    if (peak < start) return color;
+    const float d = 1.0 - start;
+    float new_peak = 1.0 - d * d / (peak + d - start);
+    color *= new_peak / peak;
+    float g = 1.0 - 1.0 / (desaturation * (peak - new_peak) + 1.0);
+    return mix(color, vec3(new_peak), g);
+}
+#endif
+#ifdef TONEMAP_ACES
+vec3 tonemap(vec3 color) {                       // ACES, Stephen Hill's fit (columns below)
+    const mat3 aces_input = mat3(0.59719, 0.07600, 0.02840, 0.35458, 0.90834, 0.13383, 0.04823, 0.01566, 0.83777);
+    const mat3 aces_output = mat3(1.60475, -0.10208, -0.00327, -0.53108, 1.10813, -0.07276, -0.07367, -0.00605,
+                                  1.07602);
+    color = aces_input * color;
+    color = (color * (color + 0.0245786) - 0.000090537) / (color * (0.983729 * color + 0.4329510) + 0.238081);
+    return clamp(aces_output * color, 0.0, 1.0);
+}
+#endif
+
+vec3 output_color(vec3 rgb) {
+#if defined(TONEMAP_NEUTRAL) || defined(TONEMAP_ACES)
+    rgb = tonemap(rgb);
+#endif
+#ifdef OUTPUT_SRGB
+    vec3 c = clamp(rgb, 0.0, 1.0);
+    vec3 high = 1.055 * pow(max(c, vec3(0.0031308)), vec3(1.0 / 2.4)) - 0.055;
+    rgb = mix(high, 12.92 * c, lessThanEqual(c, vec3(0.0031308)));
+#endif
+    return rgb;
 }
 #endif

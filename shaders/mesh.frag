@@ -153,6 +153,9 @@ void main() {
     f_color = vec4(clamp(f_color.rgb * t.rgb + added, 0.0, 1.0), f_color.a * t.a);
 #endif
 #endif
+#if defined(OUTPUT_SRGB) || defined(TONEMAP_NEUTRAL) || defined(TONEMAP_ACES)
+    f_color.rgb = output_color(f_color.rgb);
+#endif
 #ifdef OUT_NORMAL
     vec3 world_normal = safe_normalize(v_world_normal);
 #ifdef TWO_SIDED

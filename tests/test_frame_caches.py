@@ -104,7 +104,9 @@ def state_variants() -> list[Scene]:
                  normals=np.tile([0.0, 1.0, 0.0], (4, 1)), uvs=[[0, 0], [2, 0], [2, 2], [0, 2]])
     materials = {"red": Material(diffuse=(0.8, 0.2, 0.1), specular=(0.5, 0.5, 0.5)),
                  "blue": Material(diffuse=(0.1, 0.3, 0.9)), "glass": Material(diffuse=(0.2, 0.5, 0.9), alpha=0.5),
-                 "tiles": Material(texture=checker, diffuse=(1.0, 1.0, 1.0))}
+                 "tiles": Material(texture=checker, diffuse=(1.0, 1.0, 1.0)),
+                 "pbr_tiles": Material(model="pbr", base_color_texture=checker, metallic_roughness_texture=checker[::-1],
+                                       emissive_texture=checker[:, ::-1], emissive=(0.2, 0.2, 0.2), metallic=0.5)}
     sphere = SceneObject(mesh="sphere", material="red", translate=(-0.6, 0.0, 0.0), scale=(0.6, 0.6, 0.6))
     cube = SceneObject(mesh="cube", material="blue", translate=(0.7, 0.0, 0.0), scale=(0.4, 0.4, 0.4),
                        rotate=(30.0, 1.0, 1.0, 0.0), shading="flat")
@@ -115,6 +117,7 @@ def state_variants() -> list[Scene]:
         scene(sphere),
         scene(sphere, cube),
         scene(SceneObject(mesh=floor, material="tiles")),
+        scene(SceneObject(mesh=floor, material="pbr_tiles")),       # textures on units 1 to 3 too
         scene(sphere, cube, camera=Camera(eye=(0.3, 1.0, 4.0), reverse_z=True)),
         scene(sphere, dataclasses.replace(cube, material="glass", shading="phong")),
         scene(sphere, dataclasses.replace(sphere, translate=(0.8, 0.0, 0.0))),

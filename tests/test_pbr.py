@@ -237,3 +237,52 @@ def test_pbr_texture_files_are_relative_to_the_scene_and_missing_ones_are_named(
         prepare_frame(scene, 16, 16)
     with pytest.raises(SceneError, match=r"^materials\.m\.emissive_texture: "):
         Scene.from_dict({"materials": {"m": {"model": "pbr", "emissive_texture": str(tmp_path / "none.png")}}})
+
+
+# --- the colour output: encoding and tone maps -------------------------------------------------
+def test_srgb_output_encodes_fragments_and_background(renderer_for):
+    """A linear 0.5 (c_diff 0.5 under ambient 1) is sRGB 0.7354 (188); the background (0.2, sRGB
+    0.4845: 124) is encoded too; GPU and reference alike."""
+    scene = quad_scene({"base_color": [0.5, 0.5, 0.5], "metallic": 0.0}, eye=(0.0, 0.0, 6.0))
+    encoded = Scene(**{**scene.__dict__, "output_encoding": "srgb", "background": (0.2, 0.2, 0.2, 1.0)})
+    prepared = prepare_frame(encoded, 16, 16)
+    gpu, ref = renderer_for(16, 16).render_prepared(prepared), reference.render_prepared(prepared)
+    np.testing.assert_array_equal(gpu.color, ref.color)
+    assert gpu.color[8, 8, :3].tolist() == [188] * 3 and gpu.color[0, 0, :3].tolist() == [124] * 3
+
+
+@pytest.mark.parametrize("tonemap", ["khronos-pbr-neutral", "aces"])
+def test_tone_maps_match_the_reference_over_bright_lights(renderer_for, tonemap):
+    """Lights of colour 3 (most of the grid above 1 before the tone map), then sRGB."""
+    lights = [{**LIGHTS["point"][0], "diffuse": [3.0, 3.0, 3.0]}]
+    scene = Scene.from_dict({**grid_scene(lights), "tonemap": tonemap, "output_encoding": "srgb"})
+    prepared = prepare_frame(scene, *GRID_SIZE)
+    gpu, ref = renderer_for(*GRID_SIZE).render_prepared(prepared), reference.render_prepared(prepared)
+    errors = off_edge_errors(gpu, ref)
+    assert np.percentile(errors, 99) <= 2 and errors.max() <= 8
+    plain = renderer_for(*GRID_SIZE).render(Scene.from_dict({**grid_scene(lights), "output_encoding": "srgb"}))
+    assert (plain.color[..., :3] == 255).sum() > 3 * (gpu.color[..., :3] == 255).sum()   # fewer clipped
+
+
+def test_the_neutral_tone_map_below_its_knee_only_offsets(renderer_for):
+    """Khronos PBR Neutral leaves colours below 0.76 alone but for the 0.04 offset: 0.5 -> 0.46."""
+    from renderer.shading import tonemap_pbr_neutral
+    assert tonemap_pbr_neutral(np.array([[0.5, 0.5, 0.5]]))[0] == pytest.approx([0.46] * 3)
+    scene = quad_scene({"base_color": [0.5, 0.5, 0.5], "metallic": 0.0})
+    frame = renderer_for(16, 16).render(Scene(**{**scene.__dict__, "tonemap": "khronos-pbr-neutral"}))
+    assert frame.color[8, 8, :3].tolist() == [int(to_unorm8(0.46))] * 3
+
+
+def test_the_command_encodes_with_srgb(tmp_path, capsys):
+    from helpers import run_command
+    from PIL import Image
+    code, _, _ = run_command(["render", "teapot", "-o", str(tmp_path / "a.png"), "--width", "48", "--height", "32",
+                              "--srgb"], capsys)
+    assert code == 0
+    import renderer
+    from renderer.resources import default_scene_path
+    scene = renderer.load_scene(default_scene_path())
+    expected = renderer.render(Scene(**{**scene.__dict__, "output_encoding": "srgb"}), 48, 32).color
+    assert (np.asarray(Image.open(tmp_path / "a.png").convert("RGBA")) == expected).all()
+    with pytest.raises(SceneError, match=r"^output_encoding: unknown value 'gamma' \(allowed: linear, srgb\)"):
+        Scene.from_dict({"output_encoding": "gamma"})

@@ -58,6 +58,27 @@ def cases():
 @pytest.mark.parametrize("name, source, samples", cases(), ids=[job[0] for job in cases()])
 def test_phong_frames_are_the_bytes_they_were(gl_factory, backend, name, source, samples):
     frame = gl_factory.renderer(backend, *SIZE, samples=samples).render(source)
+    check(frame, name)
+
+
+def test_a_glb_drawn_with_the_phong_mapping_is_the_bytes_it_was(gl_factory, backend, tmp_path):
+    """materials = "phong": a glTF's metallic-roughness material mapped onto Blinn-Phong, as every
+    glTF material was drawn before PBR materials came (the default rig and framing of a mesh file)."""
+    import dataclasses
+
+    import trimesh
+    from renderer.framing import mesh_file_scene
+
+    box = trimesh.creation.box((1, 1, 1))
+    box.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(
+        baseColorFactor=[0.8, 0.3, 0.2, 1], metallicFactor=0.5, roughnessFactor=0.4))
+    trimesh.Scene([box]).export(tmp_path / "box.glb")
+    scene = mesh_file_scene(str(tmp_path / "box.glb"))
+    scene = dataclasses.replace(scene, objects=(dataclasses.replace(scene.objects[0], materials="phong"),))
+    check(gl_factory.renderer(backend, *SIZE).render(scene), "glb-phong")
+
+
+def check(frame, name):
     if "llvmpipe (LLVM 15" not in frame.gl_renderer:
         pytest.skip(f"the baseline is llvmpipe's (LLVM 15), not {frame.gl_renderer}'s")
     np.testing.assert_array_equal(frame.color, BASELINE[name])
