@@ -22,6 +22,7 @@ import numpy as np
 from . import geometry, limits
 from .errors import SceneError
 from .inputs import MeshFileError, NoTriangles
+from .lights import MAX_LIGHTS
 from .named_files import NamedFiles, refers, shown
 from .ranges import EXPONENT_MAX
 
@@ -122,7 +123,43 @@ class _Document:
                                 f"(MAX_MESH_MATERIALS)")
         pieces = [self.part(primitive, transform, where, slots) for primitive, transform, where in parts]
         materials = [self.material(key) for key in slots]
-        return _joined(pieces, materials)
+        return {**_joined(pieces, materials), "lights": self.punctual_lights()}
+
+    def punctual_lights(self) -> tuple:
+        """KHR_lights_punctual: (type, position, direction, colour times intensity, outer cone
+        angle in degrees) of each light a node of the scene carries, in the file's world space
+        (glTF lights shine along their node's -z); at most MAX_LIGHTS, a warning for the rest and
+        for a light that cannot be used."""
+        extension = _get(self.doc, "extensions", dict, {}).get("KHR_lights_punctual")
+        table = extension.get("lights") if isinstance(extension, dict) else None
+        table = table if isinstance(table, list) else []
+        found = []
+        for node, number, world in self.light_nodes:
+            where = f"nodes[{node}] KHR_lights_punctual light {_shown_value(number)}"
+            if not _is_index(number) or number >= len(table) or not isinstance(table[number], dict):
+                self.files.warn(f"{self.files.mesh} {where} is not one of its {len(table)} lights; not used")
+                continue
+            light = table[number]
+            try:
+                kind = light.get("type")
+                if kind not in ("point", "directional", "spot"):
+                    shown_kind = repr(kind[:40]) if isinstance(kind, str) else _shown_value(kind)
+                    raise MeshFileError(f"type {shown_kind} is not point, directional or spot")
+                colour = _numbers(light.get("color", [1.0, 1.0, 1.0]), 3, "color")
+                intensity = _numbers(light.get("intensity", 1.0), 1, "intensity")[0]
+                spot = light.get("spot", {}) if kind == "spot" else {}
+                outer = _numbers(spot.get("outerConeAngle", math.pi / 4) if isinstance(spot, dict) else math.pi / 4,
+                                 1, "outerConeAngle")[0]
+            except MeshFileError as problem:
+                self.files.warn(f"{self.files.mesh} {where}: {problem}; not used")
+                continue
+            axis = -world[:3, 2]
+            found.append((kind, tuple(world[:3, 3].tolist()), tuple(axis.tolist()),
+                          tuple(c * intensity for c in colour), math.degrees(outer)))
+        if len(found) > MAX_LIGHTS:
+            self.files.warn(f"{self.files.mesh} has {len(found)} KHR_lights_punctual lights; the first {MAX_LIGHTS} "
+                            f"are used (the shader's limit)")
+        return tuple(found[:MAX_LIGHTS])
 
     def instances(self) -> list[tuple[int, int, np.ndarray]]:
         """(node index, mesh index, (4, 4) world transform) of every node of the default scene that draws a
@@ -138,6 +175,7 @@ class _Document:
                         if _is_index(c)}
             roots = [k for k in range(len(nodes)) if k not in children]
         found, parent_of = [], {}
+        self.light_nodes = []                        # (node, light index, world) for punctual_lights
         stack = [(root, None, np.eye(4)) for root in reversed(roots)]
         while stack:
             index, parent, above = stack.pop()
@@ -150,6 +188,9 @@ class _Document:
             parent_of[index] = parent
             with np.errstate(all="ignore"):         # inf or NaN: the positions are refused later
                 world = above @ _local(node, f"nodes[{index}]")
+            extensions = node.get("extensions")
+            if isinstance(extensions, dict) and isinstance(extensions.get("KHR_lights_punctual"), dict):
+                self.light_nodes.append((index, extensions["KHR_lights_punctual"].get("light"), world))
             if "mesh" in node:
                 found.append((index, node["mesh"], world))
                 if len(found) > limits.MAX_MESH_PARTS:

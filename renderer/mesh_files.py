@@ -27,9 +27,10 @@ class MeshFile(geometry.Mesh):
     """A mesh file's renderer.Mesh, with (neither is part of its content key):
     warnings: one line each of what could not be used as the file gives it, without the field;
     files: (path, inputs.file_stamp) of the mesh file and of every file it named, as they were
-    when read (None: not there)."""
+    when read (None: not there); lights: a glTF's KHR_lights_punctual lights in the file's space
+    (gltf_files._Document.punctual_lights), () for other files."""
 
-    __slots__ = ("warnings", "files")
+    __slots__ = ("warnings", "files", "lights")
 
 
 def _reader(suffix: str):
@@ -68,12 +69,14 @@ def load_geometry(path: str | Path, field_path: str = "mesh") -> MeshFile:
         raise SceneError(f"{field_path}: {shown} {error}") from None
     except RecursionError:
         raise SceneError(f"{field_path}: {shown} is nested too deeply") from None
+    lights = arrays.pop("lights", ())
     try:
         mesh = MeshFile(**arrays)
     except SceneError as error:            # geometry.Mesh's own checks, worded for the file
         raise SceneError(f"{field_path}: in mesh file {shown}: {error}") from None
     object.__setattr__(mesh, "warnings", files.all_warnings())
     object.__setattr__(mesh, "files", ((str(path), stamp), *files.files))
+    object.__setattr__(mesh, "lights", tuple(lights))
     return mesh
 
 

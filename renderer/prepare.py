@@ -24,6 +24,7 @@ from . import framing, transforms
 from .culling import box_corners, box_outside_clip
 from .errors import SceneError
 from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light
+from .ranges import ATTENUATION_MIN_A
 from .scene import PBR_TEXTURES, SHADINGS, Camera
 from .shading import PLAIN_LENGTH_RANGE, EyeMaterial, output_color
 
@@ -391,7 +392,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         raise                             # the projection's float32 check names its field itself
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
-    lights = tuple([eye_light(light, view) for light in scene_lights(scene)])
+    lights = tuple([eye_light(light, view) for light in scene_lights(scene, plan, cache)])
     positions = [light.position.tolist() for light in lights]
     if not all(_within_float32(position) for position in positions):
         for index, light in enumerate(lights):
@@ -483,9 +484,42 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
 
 # --- what a scene leaves out: its camera and its lights -----------------------------------------
 
-def scene_lights(scene) -> tuple:
-    """The scene's lights; framing.LIGHTS (the default rig) where it sets none (lights None)."""
-    return framing.LIGHTS if scene.lights is None else scene.lights
+def scene_lights(scene, plan: tuple[ObjectPlan, ...] | None = None, cache: MeshCache | None = None) -> tuple:
+    """The scene's lights. Where it sets none (lights None): the KHR_lights_punctual lights of its
+    glTF files (with a plan and cache to find them), else framing.LIGHTS (the default rig)."""
+    if scene.lights is not None:
+        return scene.lights
+    found = file_lights(scene, plan, cache) if plan is not None and cache is not None else ()
+    return found if found else framing.LIGHTS
+
+
+def file_lights(scene, plan: tuple[ObjectPlan, ...], cache: MeshCache) -> tuple:
+    """The KHR_lights_punctual lights of the scene's glTF objects as world-space scene Lights
+    (at most MAX_LIGHTS): a light of colour c and intensity I is C = I c / pi (so that it gives
+    the radiance the glTF sample viewer gives it under docs/materials.md's light convention);
+    point and spot lights fall off as 1 / d^2; a spot's cone is its outer cone, with a hard edge."""
+    from .lights import MAX_LIGHTS
+    from .scene import Light
+
+    lights = []
+    for index, (obj, planned) in enumerate(zip(scene.objects, plan)):
+        source = object_source(obj, index, cache) if planned.mesh is not None else None
+        model = planned.model.matrix
+        for kind, position, direction, colour, outer in getattr(source, "lights", ()):
+            world = model[:3, :3] @ np.asarray(position) + model[:3, 3]
+            axis = model[:3, :3] @ np.asarray(direction)
+            fields = {"type": kind, "diffuse": tuple(c / math.pi for c in colour), "specular": (0.0, 0.0, 0.0)}
+            if kind != "directional":
+                fields.update(position=tuple(world.tolist()), attenuation=(ATTENUATION_MIN_A, 0.0, 1.0))
+            if kind != "point":
+                fields["direction"] = tuple(axis.tolist())
+            if kind == "spot":
+                fields.update(cutoff=min(max(outer, 1e-3), 90.0), exponent=0.0)
+            try:
+                lights.append(Light(**fields))
+            except SceneError as error:
+                raise SceneError(f"objects[{index}].mesh: a KHR_lights_punctual light: {error}") from None
+    return tuple(lights[:MAX_LIGHTS])
 
 
 def world_corners(scene, plan: tuple[ObjectPlan, ...], cache: MeshCache) -> np.ndarray:
@@ -527,7 +561,8 @@ _FRAMED_SIZE_MIN = 1e-12
 
 def complete_scene(scene, width: int, height: int, cache: MeshCache | None = None, *, shading: str | None = None):
     """The scene with the camera and lights it is rendered with at this size filled in where it
-    sets none (framed_camera, scene_lights): what `orbit` and camera overrides start from."""
+    sets none (framed_camera, scene_lights; the lights of a scene with glTF objects stay to be
+    found when it is prepared): what `orbit` and camera overrides start from."""
     if scene.camera is not None and scene.lights is not None:
         return scene
     from dataclasses import replace
@@ -536,7 +571,11 @@ def complete_scene(scene, width: int, height: int, cache: MeshCache | None = Non
     camera = scene.camera
     if camera is None:
         camera = framed_camera(scene, scene_plan(scene, shading, cache), *limits.check_size(width, height), cache)
-    return replace(scene, camera=camera, lights=scene_lights(scene))
+    # A glTF object may carry KHR_lights_punctual lights: left to prepare_frame, which reads its
+    # file anyway (here that would read it before its views are rendered).
+    gltf = any(isinstance(obj.mesh, str) and obj.mesh.lower().endswith((".gltf", ".glb")) for obj in scene.objects)
+    lights = scene.lights if scene.lights is not None or gltf else scene_lights(scene)
+    return replace(scene, camera=camera, lights=lights)
 
 
 def lit(draws: tuple[DrawItem, ...], lights: tuple[EyeLight, ...], global_ambient: np.ndarray) -> bool:

@@ -119,3 +119,61 @@ def test_the_command_renders_a_glb_with_the_default_rig(tmp_path):
     covered = frame.object_id > 0
     rgb = frame.color[covered][:, :3].astype(int)
     assert covered.mean() > 0.1 and rgb[:, 0].mean() > 2 * rgb[:, 2].mean() and rgb[:, 0].mean() > 60
+
+
+def lit_quad_file(tmp_path, lights, light_nodes) -> str:
+    """The quad (a rough dielectric) with KHR_lights_punctual lights at nodes given as (light, fields)."""
+    gltf = GltfBuilder()
+    gltf.node(gltf.mesh(QUAD, [0, 1, 2, 0, 2, 3], normals=np.tile([0, 0, 1], (4, 1)).astype(np.float32),
+                        material=gltf.material(pbrMetallicRoughness={"baseColorFactor": [0.8, 0.8, 0.8, 1],
+                                                                     "metallicFactor": 0.0, "roughnessFactor": 0.6})))
+    for light, fields in light_nodes:
+        gltf.node(extensions={"KHR_lights_punctual": {"light": light}}, **fields)
+    gltf.doc["extensions"] = {"KHR_lights_punctual": {"lights": lights}}
+    gltf.doc["extensionsUsed"] = ["KHR_lights_punctual"]
+    return str(gltf.write(tmp_path / "lit.glb"))
+
+
+def test_khr_lights_punctual_become_the_scene_lights_when_it_has_none(renderer_for, tmp_path):
+    """A point light 1.5 above the quad (intensity 6, a red colour) and a directional light down
+    -z (the node rotated): the same frame as the scene lights they map to, C = I c / pi, 1 / d^2;
+    a scene with lights of its own ignores them."""
+    import math
+    s = math.sqrt(0.5)
+    lights = [{"type": "point", "color": [1.0, 0.5, 0.5], "intensity": 6.0},
+              {"type": "directional", "intensity": 2.0}]
+    path = lit_quad_file(tmp_path, lights, [(0, {"translation": [0.3, 0.2, 1.5]}),
+                                            (1, {"rotation": [s, 0.0, 0.0, s]})])
+    base = {"camera": {"eye": [0, 0, 3], "target": [0, 0, 0]}, "objects": [{"mesh": path}]}
+    prepared = prepare_frame(Scene.from_dict(base), *SIZE)
+    assert len(prepared.lights) == 2
+    # 90 degrees about +x takes the node's -z to +y: the directional light travels up, behind the quad
+    expected = Scene.from_dict({**base, "lights": [
+        {"type": "point", "position": [0.3, 0.2, 1.5], "diffuse": [6 / math.pi, 3 / math.pi, 3 / math.pi],
+         "specular": [0, 0, 0], "attenuation": [1e-20, 0, 1]},
+        {"type": "directional", "direction": [0, 1, 0], "diffuse": [2 / math.pi] * 3, "specular": [0, 0, 0]}]})
+    gpu = renderer_for(*SIZE).render(Scene.from_dict(base))
+    np.testing.assert_array_equal(gpu.color, renderer_for(*SIZE).render(expected).color)
+    assert gpu.color[24, 24, 0] > gpu.color[24, 24, 1] > 20                   # the red point light
+    from renderer.errors import RendererWarning
+    with pytest.warns(RendererWarning, match="nothing lights"):
+        own = renderer_for(*SIZE).render(Scene.from_dict({**base, "lights": []}))
+    assert own.color[24, 24, :3].max() == 0
+
+
+def test_a_punctual_light_the_file_cannot_give_is_a_warning(tmp_path):
+    path = lit_quad_file(tmp_path, [{"type": "area"}], [(0, {}), (5, {})])
+    prepared = prepare_frame(Scene.from_dict({"objects": [{"mesh": path}]}), *SIZE)
+    assert len(prepared.warnings) == 2 and "type 'area' is not point, directional or spot" in prepared.warnings[0]
+    assert "light 5 is not one of its 1 lights" in prepared.warnings[1]
+    assert len(prepared.lights) == 2                                          # the default rig
+
+
+def test_a_completed_glTF_scene_keeps_its_lights_to_be_found_when_prepared(tmp_path):
+    """complete_scene (orbits, camera overrides) fills in the camera; the lights of a scene with
+    a glTF object stay unset, so each view is lit by the file's KHR_lights_punctual lights."""
+    from renderer.prepare import complete_scene
+    path = lit_quad_file(tmp_path, [{"type": "directional"}], [(0, {})])
+    completed = complete_scene(Scene.from_dict({"objects": [{"mesh": path}]}), *SIZE)
+    assert completed.camera is not None and completed.lights is None
+    assert len(prepare_frame(completed, *SIZE).lights) == 1
