@@ -6,6 +6,8 @@ caches and GPU buffers, and changing the caller's array later cannot make a fram
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 try:
@@ -423,7 +425,7 @@ class FilePbrMaterial(_ContentKeyed):
 
     __slots__ = ("base_color", "metallic", "roughness", "emissive", "alpha_mode", "alpha_cutoff", "double_sided",
                  "occlusion_strength", "base_color_texture", "metallic_roughness_texture", "occlusion_texture",
-                 "emissive_texture", "unlit", "key")
+                 "emissive_texture", "unlit", "normal_texture", "normal_scale", "key")
     model = "pbr"
     texture_filter = "mipmap"
     texture_wrap = "repeat"
@@ -432,7 +434,7 @@ class FilePbrMaterial(_ContentKeyed):
     def __init__(self, base_color=(1.0, 1.0, 1.0, 1.0), metallic=1.0, roughness=1.0, emissive=(0.0, 0.0, 0.0),
                  alpha_mode="opaque", alpha_cutoff=0.5, double_sided=False, occlusion_strength=1.0,
                  base_color_texture=None, metallic_roughness_texture=None, occlusion_texture=None,
-                 emissive_texture=None, unlit=False):
+                 emissive_texture=None, unlit=False, normal_texture=None, normal_scale=1.0):
         values = {}
         for name, value, size, upper in (("base_color", base_color, 4, 1.0), ("metallic", metallic, 1, 1.0),
                                          ("roughness", roughness, 1, 1.0), ("emissive", emissive, 3, COLOUR_MAX),
@@ -449,9 +451,13 @@ class FilePbrMaterial(_ContentKeyed):
             values[name] = tuple(float(x) for x in array) if size > 1 else float(array[0])
         if alpha_mode not in self.ALPHA_MODES:
             raise SceneError(f"alpha_mode: expected one of {', '.join(self.ALPHA_MODES)}, got {alpha_mode!r}")
-        values.update(alpha_mode=alpha_mode, double_sided=bool(double_sided), unlit=bool(unlit))
+        scale = float(normal_scale) if isinstance(normal_scale, (int, float)) else math.nan
+        if not abs(scale) <= 100.0:
+            raise SceneError(f"normal_scale: must be within +-100, got {_shown_numbers(normal_scale)}")
+        values.update(alpha_mode=alpha_mode, double_sided=bool(double_sided), unlit=bool(unlit), normal_scale=scale)
         textures = {"base_color_texture": base_color_texture, "metallic_roughness_texture": metallic_roughness_texture,
-                    "occlusion_texture": occlusion_texture, "emissive_texture": emissive_texture}
+                    "occlusion_texture": occlusion_texture, "emissive_texture": emissive_texture,
+                    "normal_texture": normal_texture}
         for name, value in {**values, **textures}.items():
             object.__setattr__(self, name, value)
         text = repr(sorted(values.items())) + "".join(t.key if t is not None else "-" for t in textures.values())
@@ -461,7 +467,7 @@ class FilePbrMaterial(_ContentKeyed):
         return FilePbrMaterial, (self.base_color, self.metallic, self.roughness, self.emissive, self.alpha_mode,
                                  self.alpha_cutoff, self.double_sided, self.occlusion_strength, self.base_color_texture,
                                  self.metallic_roughness_texture, self.occlusion_texture, self.emissive_texture,
-                                 self.unlit)
+                                 self.unlit, self.normal_texture, self.normal_scale)
 
     def __repr__(self):
         return f"FilePbrMaterial(base_color={self.base_color}, metallic={self.metallic}, roughness={self.roughness})"

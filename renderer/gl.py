@@ -37,8 +37,8 @@ PROGRAM_CAPACITY = 64        # shader variants
 FRAMEBUFFER_CAPACITY = 8     # (depth mode, output attachments): at most 2 x 4 exist
 COMPILED_FRAME_CAPACITY = 16
 FRAME_BINDING, DRAW_BINDING = 0, 1   # the uniform blocks' binding points
-# A PBR draw's samplers after the base colour's (u_texture, unit 0): units 1, 2, 3.
-PBR_SAMPLERS = ("u_metallic_roughness_texture", "u_occlusion_texture", "u_emissive_texture")
+# A PBR draw's samplers after the base colour's (u_texture, unit 0): units 1 to 4.
+PBR_SAMPLERS = ("u_metallic_roughness_texture", "u_occlusion_texture", "u_emissive_texture", "u_normal_texture")
 
 # GL enums for the calls ModernGL does not wrap.
 _GL_RENDERBUFFER = 0x8D41
@@ -109,10 +109,11 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
                 "PLAIN_LENGTHS": draw.plain_lengths}
     if material.model == "pbr":       # glTF metallic-roughness: its own switches, none of Phong's colour terms
         del switches["HAS_SPECULAR"]
-        _, mr, occlusion, emissive = material.pbr_textures()
+        _, mr, occlusion, emissive, normal = material.pbr_textures()
         switches.update(PBR=True, ALPHA_MASK=material.alpha_mode == "mask", ALPHA_BLEND=material.alpha_mode == "blend",
                         HAS_MR_TEXTURE=mr is not None, HAS_OCCLUSION_TEXTURE=occlusion is not None,
-                        HAS_EMISSIVE_TEXTURE=emissive is not None, UNLIT=material.unlit,
+                        HAS_EMISSIVE_TEXTURE=emissive is not None, HAS_NORMAL_TEXTURE=normal is not None,
+                        UNLIT=material.unlit,
                         PBR_TEXTURES=any(t is not None for t in material.pbr_textures()))
     defines.update((name, True) for name, on in switches.items() if on)
     defines.update((OUTPUT_DEFINES[name], True) for name in (prepared.output_encoding, prepared.tonemap)
@@ -542,9 +543,9 @@ class GLBackend:
 
     def _vertex_array(self, mesh, program_key, program, used: dict):
         def buffers():
-            # Interleaved per vertex: position (3 floats), normal (3), then the RGBA colour (4) and
-            # the texture coordinates (2) if any.
-            columns = [mesh.positions, mesh.normals] + [a for a in (mesh.colors, mesh.uvs) if a is not None]
+            # Interleaved per vertex: position (3 floats), normal (3), then the RGBA colour (4), the
+            # texture coordinates (2) and the tangent with its handedness (4) if any.
+            columns = [mesh.positions, mesh.normals] + [a for a in (mesh.colors, mesh.uvs, mesh.tangents) if a is not None]
             interleaved = np.hstack(columns).astype("f4", copy=False)   # float32 already: no second copy
             return self.ctx.buffer(interleaved.tobytes()), self.ctx.buffer(mesh.indices.tobytes())
         vbo, ibo = self._meshes.get(mesh.key, buffers, used[self._meshes])
@@ -552,7 +553,7 @@ class GLBackend:
         def vertex_array():
             # An attribute the variant compiled out (in_normal without lights) is skipped, not bound.
             attributes = [("in_position", 3), ("in_normal", 3)] + ([("in_color", 4)] if mesh.colors is not None else []) \
-                + ([("in_uv", 2)] if mesh.uvs is not None else [])
+                + ([("in_uv", 2)] if mesh.uvs is not None else []) + ([("in_tangent", 4)] if mesh.tangents is not None else [])
             bound = [name for name, _ in attributes if program.get(name, None) is not None]
             formats = " ".join(f"{size}f" if name in bound else f"{size}x4" for name, size in attributes)
             return self.ctx.vertex_array(program, [(vbo, formats, *bound)], index_buffer=ibo, index_element_size=4)

@@ -466,6 +466,10 @@ class _Document:
                     textures[key] = self.texture_of(reference, index)
             strength = occlusion.get("strength", 1.0) if isinstance(occlusion, dict) else 1.0
             textures["occlusion_strength"] = _numbers(strength, 1, f"{name} occlusionTexture.strength")[0]
+            normal = item.get("normalTexture")
+            if isinstance(normal, dict):
+                textures["normal_texture"] = self.texture_of(normal, index)
+                textures["normal_scale"] = _numbers(normal.get("scale", 1.0), 1, f"{name} normalTexture.scale")[0]
         return geometry.FilePbrMaterial(base_color=base, metallic=metallic, roughness=roughness, emissive=emissive,
                                         alpha_mode=mode, alpha_cutoff=cutoff,
                                         double_sided=item.get("doubleSided", False) is True,
@@ -515,7 +519,7 @@ def _coordinates_reference(material: dict) -> dict | None:
     reference = _texture_reference(material)
     pbr = material.get("pbrMetallicRoughness")
     others = [pbr.get("metallicRoughnessTexture") if isinstance(pbr, dict) else None,
-              material.get("occlusionTexture"), material.get("emissiveTexture")]
+              material.get("occlusionTexture"), material.get("emissiveTexture"), material.get("normalTexture")]
     for other in others:
         if reference is None and isinstance(other, dict):
             reference = other

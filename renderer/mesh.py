@@ -8,7 +8,7 @@ MeshArrays through `build_mesh`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -29,6 +29,9 @@ class MeshArrays:
     uvs: np.ndarray | None = None      # (V, 2) float32 texture coordinates (v = 0 at the image's bottom), or None
     key: str = field(default="")   # content hash: the GPU buffer cache key
     bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)), repr=False)  # (2, 3) min, max
+    # (V, 4) float32 unit tangents (xyz, along increasing u) and handedness w (+-1: the bitangent,
+    # along increasing v, is w n x t), for normal maps (with_tangents); or None
+    tangents: np.ndarray | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "positions", np.ascontiguousarray(self.positions, dtype=np.float32))
@@ -38,6 +41,8 @@ class MeshArrays:
             object.__setattr__(self, "colors", np.ascontiguousarray(self.colors, dtype=np.float32).reshape(-1, 4))
         if self.uvs is not None:
             object.__setattr__(self, "uvs", np.ascontiguousarray(self.uvs, dtype=np.float32).reshape(-1, 2))
+        if self.tangents is not None:
+            object.__setattr__(self, "tangents", np.ascontiguousarray(self.tangents, dtype=np.float32).reshape(-1, 4))
         if len(self.positions):
             object.__setattr__(self, "bounds", bounds_of(self.positions))
         if not self.key:
@@ -48,6 +53,8 @@ class MeshArrays:
                 digest.update(b"colors" + self.colors.tobytes())
             if self.uvs is not None:
                 digest.update(b"uvs" + self.uvs.tobytes())
+            if self.tangents is not None:
+                digest.update(b"tangents" + self.tangents.tobytes())
             object.__setattr__(self, "key", digest.hexdigest())
 
     @property
@@ -126,6 +133,37 @@ def flat_mesh(mesh: MeshArrays) -> MeshArrays:
     colors = None if mesh.colors is None else mesh.colors[mesh.indices].reshape(-1, 4)
     uvs = None if mesh.uvs is None else mesh.uvs[mesh.indices].reshape(-1, 2)
     return MeshArrays(positions, normals, indices, closed=mesh.closed, colors=colors, uvs=uvs)
+
+
+def with_tangents(mesh: MeshArrays) -> MeshArrays:
+    """The mesh with per-vertex tangents for normal maps, from its texture coordinates: each
+    triangle's dp/du and dp/dv (from the uv derivatives), summed per vertex (so weighted by
+    area), the tangent made orthogonal to the vertex normal (Gram-Schmidt) and unit, and the
+    handedness w = sign((n x t) . dp/dv) (+1 where it is 0). A vertex whose triangles give no
+    direction gets any unit tangent orthogonal to its normal. Computed in float64."""
+    p, uv = mesh.positions.astype(np.float64), mesh.uvs.astype(np.float64)
+    n = mesh.normals.astype(np.float64)
+    i = mesh.indices.astype(np.int64)
+    e1, e2 = p[i[:, 1]] - p[i[:, 0]], p[i[:, 2]] - p[i[:, 0]]
+    d1, d2 = uv[i[:, 1]] - uv[i[:, 0]], uv[i[:, 2]] - uv[i[:, 0]]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    inverse = np.where(det != 0.0, 1.0 / np.where(det != 0.0, det, 1.0), 0.0)[:, None]
+    along_u = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * inverse
+    along_v = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * inverse
+    t, b = np.zeros_like(p), np.zeros_like(p)
+    for corner in range(3):
+        np.add.at(t, i[:, corner], along_u)
+        np.add.at(b, i[:, corner], along_v)
+    summed = np.linalg.norm(t, axis=1)
+    t -= n * np.einsum("ij,ij->i", n, t)[:, None]
+    length = np.linalg.norm(t, axis=1)
+    # No direction from the uvs (or only along n): any perpendicular, n x the axis least along n.
+    fallback = np.cross(n, np.eye(3)[np.argmin(np.abs(n), axis=1)])
+    fallback /= np.maximum(np.linalg.norm(fallback, axis=1), 1e-300)[:, None]
+    ok = (length > 1e-9 * summed) & (length > 0.0)
+    t = np.where(ok[:, None], t / np.where(ok, length, 1.0)[:, None], fallback)
+    w = np.where(np.einsum("ij,ij->i", np.cross(n, t), b) < 0.0, -1.0, 1.0)
+    return replace(mesh, key="", tangents=np.column_stack([t, w]))
 
 
 def plane() -> MeshArrays:

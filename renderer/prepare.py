@@ -127,14 +127,14 @@ def _power_of_two_scaled(matrix: np.ndarray, largest: float | None = None) -> np
     return matrix * 2.0 ** -exponent if exponent else matrix     # times 1.0 changes no bit
 
 
-def eye_material(material, texture=None, pbr_textures=(None, None, None)) -> EyeMaterial:
+def eye_material(material, texture=None, pbr_textures=(None, None, None, None)) -> EyeMaterial:
     """The material as the shaders take it; texture is the loaded geometry.Texture, if any (a PBR
-    material's base colour texture), pbr_textures a PBR material's other three (PBR_TEXTURES)."""
+    material's base colour texture), pbr_textures a PBR material's other four (PBR_TEXTURES)."""
     if getattr(material, "model", "phong") == "pbr":
         alpha = material.base_color[3] if material.alpha_mode == "blend" else 1.0
-        mr, occlusion, emissive = pbr_textures
+        mr, occlusion, emissive, normal = pbr_textures
         if getattr(material, "unlit", False):      # KHR_materials_unlit: the base colour as it is
-            mr = occlusion = emissive = None
+            mr = occlusion = emissive = normal = None
         return EyeMaterial(ambient=np.zeros(3), diffuse=np.zeros(3), specular=np.zeros(3),
                            emissive=np.asarray(material.emissive, float), shininess=0.0, alpha=float(alpha),
                            texture=texture, texture_filter=material.texture_filter, texture_wrap=material.texture_wrap,
@@ -142,7 +142,8 @@ def eye_material(material, texture=None, pbr_textures=(None, None, None)) -> Eye
                            roughness=float(material.roughness), alpha_mode=material.alpha_mode,
                            alpha_cutoff=float(material.alpha_cutoff), double_sided=material.double_sided,
                            occlusion_strength=float(material.occlusion_strength), metallic_roughness_texture=mr,
-                           occlusion_texture=occlusion, emissive_texture=emissive,
+                           occlusion_texture=occlusion, emissive_texture=emissive, normal_texture=normal,
+                           normal_scale=float(material.normal_scale),
                            unlit=bool(getattr(material, "unlit", False)))
     return EyeMaterial(ambient=np.asarray(material.ambient, float), diffuse=np.asarray(material.diffuse, float),
                        specular=np.asarray(material.specular, float), emissive=np.asarray(material.emissive, float),
@@ -318,7 +319,7 @@ def _piece_material(index: int, name: str, material, has_uvs: bool, cache: MeshC
                          f"are shaded per fragment only (shading = 'phong')")
     pbr = getattr(material, "model", "phong") == "pbr"
     texture = material_texture(material, name, cache, "base_color_texture" if pbr else "texture")
-    more = tuple(material_texture(material, name, cache, key) for key in PBR_TEXTURES[1:]) if pbr else (None,) * 3
+    more = tuple(material_texture(material, name, cache, key) for key in PBR_TEXTURES[1:]) if pbr else (None,) * 4
     if (texture is not None or any(t is not None for t in more)) and not has_uvs:
         raise SceneError(f"objects[{index}].material: {name!r} has a texture, but the object's mesh "
                          f"has no texture coordinates (uvs)")
@@ -359,7 +360,10 @@ def _pieces(obj, index: int, mesh: meshes.MeshArrays, scene, cache: MeshCache, o
     for piece, material, name in parts:
         if object_shading == "flat":
             piece = _flat(piece, cache)
-        pieces.append(Piece(piece, _piece_material(index, name, material, piece.uvs is not None, cache, object_shading)))
+        eye = _piece_material(index, name, material, piece.uvs is not None, cache, object_shading)
+        if eye.normal_texture is not None:       # a normal map: tangents from the uvs, once per mesh
+            piece = cache.get(("tangents", piece.key), lambda piece=piece: meshes.with_tangents(piece))
+        pieces.append(Piece(piece, eye))
     return tuple(pieces)
 
 

@@ -17,7 +17,7 @@ from .masks import dilate3x3, label_changes
 from .outputs import attachments, resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
 from . import sampling
-from .shading import (output_color, pbr_alpha, pbr_surface, safe_normalize, shade, shade_parts, shade_pbr, to_unorm8,
+from .shading import (output_color, pbr_alpha, pbr_surface, perturbed_normal, safe_normalize, shade, shade_parts, shade_pbr, to_unorm8,
                       view_vectors)
 from .transforms import clip_to_window
 
@@ -337,6 +337,10 @@ class _DrawShader:
         if any(t is not None for t in self.pbr_textures):
             self.uvs = draw.mesh.uvs.astype(np.float64)
             self.clip = clip_coordinates(draw)
+        if draw.mesh.tangents is not None:          # eye space, the handedness flipped by a mirroring model-view
+            tangents = draw.mesh.tangents.astype(np.float64)
+            self.tangents = np.column_stack([tangents[:, :3] @ draw.model_view[:3, :3].T,
+                                             tangents[:, 3] * (-1.0 if draw.mirrored else 1.0)])
         self.chains = {t.key: sampling.mipmaps(t.rgba) for t in self.pbr_textures
                        if t is not None and material.texture_filter == "mipmap"}
 
@@ -450,6 +454,10 @@ class _DrawShader:
         color = None if self.base is None else np.einsum("fk,fkc->fc", b, self.base[idx])
         texels = tuple(None if t is None else self.texels(tri, b, pixel, t) for t in self.pbr_textures)
         base, metallic, roughness, occlusion, emissive = pbr_surface(material, len(tri), color, texels)
+        if texels[4] is not None:                          # the normal map (mesh.frag's perturbed_normal)
+            tangent = np.einsum("fk,fkc->fc", b, self.tangents[idx])
+            tangent[back, :3] *= -1.0
+            normal = perturbed_normal(normal, tangent, texels[4], material.normal_scale)
         rgba = np.empty((len(tri), 4))
         if material.unlit:                                 # KHR_materials_unlit: untouched by light
             rgba[:, :3] = np.clip(base[:, :3], 0.0, 1.0)

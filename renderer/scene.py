@@ -68,9 +68,11 @@ ALPHA_MODES = ("opaque", "mask", "blend")
 PHONG_FIELDS = ("ambient", "diffuse", "specular", "shininess", "alpha", "texture")
 # The PBR textures, glTF's: base colour and emissive sRGB-encoded RGB(A), the others linear data
 # (metallic in B, roughness in G; occlusion in R).
-PBR_TEXTURES = ("base_color_texture", "metallic_roughness_texture", "occlusion_texture", "emissive_texture")
+PBR_TEXTURES = ("base_color_texture", "metallic_roughness_texture", "occlusion_texture", "emissive_texture",
+                "normal_texture")
 PBR_FIELDS = ("base_color", "metallic", "roughness", "alpha_mode", "alpha_cutoff", "double_sided",
-              "occlusion_strength") + PBR_TEXTURES
+              "occlusion_strength", "normal_scale") + PBR_TEXTURES
+NORMAL_SCALE_MAX = 100.0          # |normal_scale|: glTF sets no bound; beyond this it is surely a mistake
 
 # |up x dir| <= _PARALLEL_TOL * |up| |dir| counts as parallel: look_at would divide by ~0.
 _PARALLEL_TOL = 1e-12
@@ -582,6 +584,8 @@ class Material:
     metallic_roughness_texture: Any = None
     occlusion_texture: Any = None
     emissive_texture: Any = None
+    normal_texture: Any = None
+    normal_scale: float = 1.0
 
     def __post_init__(self) -> None:
         _set(self, "model", _choice(self.model, MATERIAL_MODELS, "model"))
@@ -597,6 +601,7 @@ class Material:
             if not 0.0 <= x <= 1.0:
                 raise _err(name, f"must be in [0, 1], got {_show(getattr(self, name))}")
             _set(self, name, x)
+        _set(self, "normal_scale", _bounded(self.normal_scale, "normal_scale", NORMAL_SCALE_MAX))
         _set(self, "alpha_mode", _choice(self.alpha_mode, ALPHA_MODES, "alpha_mode"))
         _set(self, "double_sided", _flag(self.double_sided, "double_sided"))
         for name in ("ambient", "diffuse", "specular", "emissive"):
@@ -638,7 +643,7 @@ class Material:
             d = {"model": "pbr", "base_color": list(self.base_color), "metallic": self.metallic,
                  "roughness": self.roughness, "emissive": list(self.emissive), "alpha_mode": self.alpha_mode,
                  "alpha_cutoff": self.alpha_cutoff, "double_sided": self.double_sided,
-                 "occlusion_strength": self.occlusion_strength}
+                 "occlusion_strength": self.occlusion_strength, "normal_scale": self.normal_scale}
             textures = {name: getattr(self, name) for name in PBR_TEXTURES if getattr(self, name) is not None}
             if textures:
                 d.update(textures, texture_filter=self.texture_filter, texture_wrap=self.texture_wrap)

@@ -67,6 +67,8 @@ class EyeMaterial:
     metallic_roughness_texture: object = None
     occlusion_texture: object = None
     emissive_texture: object = None
+    normal_texture: object = None       # tangent-space normals (RGB: x, y, z mapped to [0, 1]), linear
+    normal_scale: float = 1.0
     unlit: bool = False                 # KHR_materials_unlit: the base colour, untouched by light
     key: tuple = field(init=False, repr=False)
 
@@ -81,7 +83,7 @@ class EyeMaterial:
         object.__setattr__(self, "base_color", tuple(float(c) for c in self.base_color))
         if self.model == "pbr":
             numbers += np.array([*self.base_color, self.metallic, self.roughness, self.alpha_cutoff,
-                                 self.occlusion_strength]).tobytes()
+                                 self.occlusion_strength, self.normal_scale]).tobytes()
             textures = tuple(None if t is None else t.key for t in self.pbr_textures()[1:])
             object.__setattr__(self, "key", (numbers, texture, self.model, self.alpha_mode, self.double_sided,
                                              textures, self.unlit))
@@ -90,9 +92,10 @@ class EyeMaterial:
 
 
     def pbr_textures(self) -> tuple:
-        """(base colour, metallic-roughness, occlusion, emissive) textures, None where absent:
-        texture units 0 to 3 on the GPU."""
-        return (self.texture, self.metallic_roughness_texture, self.occlusion_texture, self.emissive_texture)
+        """(base colour, metallic-roughness, occlusion, emissive, normal) textures, None where
+        absent: texture units 0 to 4 on the GPU."""
+        return (self.texture, self.metallic_roughness_texture, self.occlusion_texture, self.emissive_texture,
+                self.normal_texture)
 
 
 def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -252,7 +255,18 @@ def srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, np.power((np.maximum(c, 0.04045) + 0.055) / 1.055, 2.4))
 
 
-def pbr_surface(material: EyeMaterial, count: int, color=None, texels=(None, None, None, None)):
+def perturbed_normal(normal: np.ndarray, tangent: np.ndarray, texel: np.ndarray, scale: float) -> np.ndarray:
+    """(N, 3) the normal a normal map gives (glTF's): n unit, t made orthogonal to it and unit
+    (Gram-Schmidt), b = w n x t; the texel's (2 rgb - 1) scaled by (scale, scale, 1) in the
+    frame (t, b, n), unit. tangent: (N, 4) eye-space xyz and handedness w."""
+    n = safe_normalize(normal)
+    t = safe_normalize(tangent[:, :3] - n * dot3(n, tangent[:, :3])[:, None])
+    b = np.cross(n, t) * tangent[:, 3:4]
+    m = np.asarray(texel, dtype=np.float64)[:, :3] * 2.0 - 1.0
+    return safe_normalize(t * (m[:, 0:1] * scale) + b * (m[:, 1:2] * scale) + n * m[:, 2:3])
+
+
+def pbr_surface(material: EyeMaterial, count: int, color=None, texels=(None, None, None, None, None)):
     """Per point (count of them) the BRDF's inputs: (N, 4) base colour (the material's times the
     vertex colour `color` and the decoded base colour texel), (N,) metallic, roughness and
     occlusion, (N, 3) emissive; texels: the (N, 4) samples of pbr_textures(), None where absent."""
@@ -261,7 +275,7 @@ def pbr_surface(material: EyeMaterial, count: int, color=None, texels=(None, Non
     occlusion, emissive = np.ones(count), np.broadcast_to(material.emissive, (count, 3)).copy()
     if color is not None:
         base *= np.asarray(color, dtype=np.float64)
-    base_texel, mr_texel, occlusion_texel, emissive_texel = texels
+    base_texel, mr_texel, occlusion_texel, emissive_texel = texels[:4]
     if base_texel is not None:
         base[:, :3] *= srgb_to_linear(base_texel[:, :3])
         base[:, 3] *= base_texel[:, 3]

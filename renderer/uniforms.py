@@ -34,7 +34,7 @@ DRAW_REST = (("u_ka", "vec3", False), ("u_shininess", "float", False), ("u_kd", 
              ("u_alpha", "float", False), ("u_ke", "vec3", False), ("u_object_id", "int", False),
              ("u_ambient_emissive", "vec3", False), ("u_base_color", "vec4", False), ("u_metallic", "float", False),
              ("u_roughness", "float", False), ("u_alpha_cutoff", "float", False), ("u_occlusion_strength", "float", False),
-             ("u_diffuse_product", "vec3", True),
+             ("u_normal_scale", "float", False), ("u_diffuse_product", "vec3", True),
              ("u_specular_product", "vec3", True))
 
 
@@ -106,5 +106,6 @@ def draw_rest(prepared, draw, part: Layout) -> bytes:
     specular = np.array([light.specular for light in lights], dtype="f4").reshape(-1, 3)
     return part.struct.pack(*ka.tolist(), material.shininess, *kd.tolist(), material.alpha, *ke.tolist(),
                             draw.object_index + 1, *(ke + ka * ambient).tolist(), *material.base_color,
-                            material.metallic, material.roughness, material.alpha_cutoff, material.occlusion_strength, *(kd * diffuse).ravel().tolist(),
+                            material.metallic, material.roughness, material.alpha_cutoff, material.occlusion_strength,
+                            material.normal_scale, *(kd * diffuse).ravel().tolist(),
                             *(ks * specular).ravel().tolist())

@@ -40,6 +40,7 @@ layout(std140) uniform Draw {
     float u_roughness;
     float u_alpha_cutoff;
     float u_occlusion_strength;
+    float u_normal_scale;
 #if NUM_LIGHTS > 0
     vec3 u_diffuse_product[NUM_LIGHTS];       // kd Ld
     vec3 u_specular_product[NUM_LIGHTS];      // ks Ls

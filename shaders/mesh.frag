@@ -73,6 +73,25 @@ uniform sampler2D u_occlusion_texture;            // unit 2: occlusion in R
 #ifdef HAS_EMISSIVE_TEXTURE
 uniform sampler2D u_emissive_texture;             // unit 3: sRGB
 #endif
+#ifdef HAS_NORMAL_TEXTURE
+uniform sampler2D u_normal_texture;               // unit 4: tangent-space normals
+in vec4 v_tangent;
+
+// glTF's normal map: the texel (2 rgb - 1, x and y times u_normal_scale) in the frame of the
+// tangent (made orthogonal to n), b = w n x t and n; on a back face of a two-sided draw (n
+// already flipped) the tangent flips too, so the whole frame is the front's turned over.
+vec3 perturbed_normal(vec3 normal) {
+    vec3 n = safe_normalize(normal);
+    vec3 tangent = v_tangent.xyz;
+#ifdef TWO_SIDED
+    if (!gl_FrontFacing) tangent = -tangent;
+#endif
+    vec3 t = safe_normalize(tangent - n * dot(n, tangent));
+    vec3 b = cross(n, t) * v_tangent.w;
+    vec3 m = texture(u_normal_texture, v_uv).rgb * 2.0 - 1.0;
+    return safe_normalize(t * (m.x * u_normal_scale) + b * (m.y * u_normal_scale) + n * m.z);
+}
+#endif
 // The PBR inputs at this fragment (textures sampled, sRGB ones decoded after filtering), shaded,
 // with the alpha of alpha_mode; base is the vertex colour (1 without).
 vec4 pbr_fragment(vec3 normal, vec4 base) {
@@ -97,6 +116,9 @@ vec4 pbr_fragment(vec3 normal, vec4 base) {
 #ifdef UNLIT
     vec3 rgb = clamp(color.rgb, 0.0, 1.0);         // KHR_materials_unlit: untouched by light
 #else
+#ifdef HAS_NORMAL_TEXTURE
+    normal = perturbed_normal(normal);
+#endif
     vec3 rgb = shade_pbr(v_position, normal, view_vector(v_position), color.rgb, metallic, roughness, occlusion,
                          emissive);
 #endif

@@ -16,6 +16,10 @@ in vec4 in_color;
 in vec2 in_uv;
 out vec2 v_uv;
 #endif
+#ifdef HAS_NORMAL_TEXTURE
+in vec4 in_tangent;
+out vec4 v_tangent;            // eye space (the model-view's 3 x 3: a surface direction), w the handedness
+#endif
 
 #ifdef OUT_NORMAL
 // The normal output: world space, the shaded normal rotated back by the inverse view rotation.
@@ -65,6 +69,11 @@ void main() {
 #endif
 #if defined(HAS_TEXTURE) || defined(PBR_TEXTURES)
     v_uv = in_uv;
+#endif
+#ifdef HAS_NORMAL_TEXTURE
+    mat3 linear = mat3(u_model_view);
+    // A mirroring model-view turns the frame: the bitangent n x t flips, so the handedness does too.
+    v_tangent = vec4(linear * in_tangent.xyz, determinant(linear) < 0.0 ? -in_tangent.w : in_tangent.w);
 #endif
 #ifdef HAS_VERTEX_COLOR
     vec4 base = in_color;

@@ -106,7 +106,8 @@ def state_variants() -> list[Scene]:
                  "blue": Material(diffuse=(0.1, 0.3, 0.9)), "glass": Material(diffuse=(0.2, 0.5, 0.9), alpha=0.5),
                  "tiles": Material(texture=checker, diffuse=(1.0, 1.0, 1.0)),
                  "pbr_tiles": Material(model="pbr", base_color_texture=checker, metallic_roughness_texture=checker[::-1],
-                                       emissive_texture=checker[:, ::-1], emissive=(0.2, 0.2, 0.2), metallic=0.5)}
+                                       emissive_texture=checker[:, ::-1], emissive=(0.2, 0.2, 0.2), metallic=0.5,
+                                       normal_texture=checker[..., ::-1])}
     sphere = SceneObject(mesh="sphere", material="red", translate=(-0.6, 0.0, 0.0), scale=(0.6, 0.6, 0.6))
     cube = SceneObject(mesh="cube", material="blue", translate=(0.7, 0.0, 0.0), scale=(0.4, 0.4, 0.4),
                        rotate=(30.0, 1.0, 1.0, 0.0), shading="flat")
@@ -117,7 +118,7 @@ def state_variants() -> list[Scene]:
         scene(sphere),
         scene(sphere, cube),
         scene(SceneObject(mesh=floor, material="tiles")),
-        scene(SceneObject(mesh=floor, material="pbr_tiles")),       # textures on units 1 to 3 too
+        scene(SceneObject(mesh=floor, material="pbr_tiles")),       # textures on units 1 to 4, tangents
         scene(sphere, cube, camera=Camera(eye=(0.3, 1.0, 4.0), reverse_z=True)),
         scene(sphere, dataclasses.replace(cube, material="glass", shading="phong")),
         scene(sphere, dataclasses.replace(sphere, translate=(0.8, 0.0, 0.0))),
@@ -222,7 +223,7 @@ def test_a_new_camera_rewrites_the_camera_parts_and_a_repeat_reissues_the_comman
 
 
 def test_prepared_frames_from_warm_caches_equal_cold_ones():
-    scenes = varied_scenes()
+    scenes = varied_scenes() + state_variants()          # with a PBR normal map: the tangents cached
     cold = [frame_arrays(prepare_frame(scene, WIDTH, HEIGHT)) for scene in scenes]
     warm_cache = MeshCache()
     order = list(range(len(scenes))) * 2

@@ -286,3 +286,74 @@ def test_the_command_encodes_with_srgb(tmp_path, capsys):
     assert (np.asarray(Image.open(tmp_path / "a.png").convert("RGBA")) == expected).all()
     with pytest.raises(SceneError, match=r"^output_encoding: unknown value 'gamma' \(allowed: linear, srgb\)"):
         Scene.from_dict({"output_encoding": "gamma"})
+
+
+# --- normal maps -----------------------------------------------------------------------------------
+TEXEL = np.array([200, 128, 220], np.uint8)          # a tilt towards +u: (0.569, 0.004, 0.725) before scaling
+
+
+def tilted(uvs, scale: float = 1.0) -> np.ndarray:
+    """The unit normal TEXEL gives on the quad facing +z with these uvs (u along +x or -x, v along +y or -y)."""
+    m = TEXEL / 255.0 * 2.0 - 1.0
+    t = np.array([np.sign(uvs[1][0] - uvs[0][0]), 0.0, 0.0])
+    b = np.array([0.0, np.sign(uvs[3][1] - uvs[0][1]), 0.0])
+    n = t * m[0] * scale + b * m[1] * scale + np.array([0.0, 0.0, 1.0]) * m[2]
+    return n / np.linalg.norm(n)
+
+
+@pytest.mark.parametrize("uvs, scale", [([[0, 0], [1, 0], [1, 1], [0, 1]], 1.0),     # u right, v up
+                                        ([[1, 0], [0, 0], [0, 1], [1, 1]], 1.0),     # u mirrored
+                                        ([[0, 1], [1, 1], [1, 0], [0, 0]], 1.0),     # v mirrored
+                                        ([[0, 0], [1, 0], [1, 1], [0, 1]], 0.4)])
+def test_a_normal_map_tilts_the_normal_as_its_tangent_frame_says(renderer_for, uvs, scale):
+    """A constant normal map on a quad draws as the quad with that normal (tangent along +u,
+    bitangent along +v, mirrored uvs included: the handedness), within one level."""
+    positions = [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]
+    mapped = Mesh(positions, [[0, 1, 2], [0, 2, 3]], normals=np.tile([0.0, 0.0, 1.0], (4, 1)), uvs=uvs)
+    plain = Mesh(positions, [[0, 1, 2], [0, 2, 3]], normals=np.tile(tilted(uvs, scale), (4, 1)))
+    lights = [{"type": "point", "position": [1.5, 0.5, 2.0], "diffuse": [1, 1, 1]},
+              {"type": "directional", "direction": [0.3, 0.5, -1.0], "diffuse": [0.4, 0.4, 0.4]}]
+    material = {"model": "pbr", "base_color": [0.8, 0.6, 0.4], "metallic": 0.3, "roughness": 0.45}
+
+    def draw(mesh, extra):
+        return renderer_for(32, 32).render(Scene.from_dict({
+            "camera": {"eye": [0, 0, 2.4], "target": [0, 0, 0]}, "lights": lights,
+            "materials": {"m": {**material, **extra}}, "objects": [{"mesh": mesh, "material": "m"}]})).color
+    with_map = draw(mapped, {"normal_texture": np.tile(TEXEL, (2, 2, 1)), "normal_scale": scale,
+                             "texture_filter": "nearest"})
+    without = draw(plain, {})
+    assert np.abs(with_map.astype(int) - without.astype(int)).max() <= 1
+    flat = draw(Mesh(positions, [[0, 1, 2], [0, 2, 3]], normals=np.tile([0.0, 0.0, 1.0], (4, 1))), {})
+    assert np.abs(with_map.astype(int) - flat.astype(int)).max() > 20       # the map does something
+
+
+def uv_sphere(rows: int = 24, columns: int = 48) -> Mesh:
+    theta, phi = np.meshgrid(np.linspace(0, np.pi, rows + 1), np.linspace(0, 2 * np.pi, columns + 1), indexing="ij")
+    positions = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), np.sin(theta) * np.cos(phi)], -1).reshape(-1, 3)
+    uvs = np.stack([phi / (2 * np.pi), 1 - theta / np.pi], -1).reshape(-1, 2)
+    index = np.arange((rows + 1) * (columns + 1)).reshape(rows + 1, columns + 1)
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, :-1], index[1:, 1:]
+    faces = np.concatenate([np.stack([a, c, d], -1).reshape(-1, 3), np.stack([a, d, b], -1).reshape(-1, 3)])
+    return Mesh(positions, faces, normals=positions, uvs=uvs)
+
+
+@pytest.mark.parametrize("scale", [(1.0, 1.0, 1.0), (-1.0, 1.0, 1.0)])
+def test_a_normal_mapped_sphere_matches_the_reference(renderer_for, scale):
+    """Bumps of a mipmapped normal map on a sphere (and on its mirror image), GPU against the
+    reference within 2/255 at the 99th percentile."""
+    rng = np.random.default_rng(11)
+    bumps = np.zeros((16, 32, 3))
+    bumps[..., :2] = rng.uniform(-0.6, 0.6, (16, 32, 2))
+    bumps[..., 2] = np.sqrt(1.0 - (bumps[..., :2] ** 2).sum(-1))
+    image = np.kron(np.rint((bumps + 1.0) / 2.0 * 255.0), np.ones((4, 4, 1))).astype(np.uint8)
+    scene = Scene.from_dict({
+        "ambient": [0.05, 0.05, 0.05], "camera": {"eye": [0, 0.6, 3.0], "target": [0, 0, 0]},
+        "lights": LIGHTS["point"] + LIGHTS["directional"],
+        "materials": {"m": {"model": "pbr", "base_color": [0.7, 0.7, 0.75], "metallic": 0.5, "roughness": 0.4,
+                            "normal_texture": image, "normal_scale": 0.8}},
+        "objects": [{"mesh": uv_sphere(), "material": "m", "scale": list(scale)}]})
+    prepared = prepare_frame(scene, 96, 96)
+    assert prepared.draws[0].mesh.tangents is not None and prepared.draws[0].mirrored == (scale[0] < 0)
+    gpu, ref = renderer_for(96, 96).render_prepared(prepared), reference.render_prepared(prepared)
+    errors = off_edge_errors(gpu, ref)
+    assert np.percentile(errors, 99) <= 2 and len(np.unique(ref.color[..., 0])) > 40

@@ -98,7 +98,8 @@ def test_gltf_alpha_modes(renderer_for, tmp_path, mode, cutoff, seen):
 def test_a_gltf_with_every_texture_matches_the_reference(renderer_for, tmp_path):
     rng = np.random.default_rng(7)
     textures = {slot: np.kron(rng.integers(0, 256, (4, 4, 3)), np.ones((4, 4, 1))).astype(np.uint8)
-                for slot in ("baseColorTexture", "metallicRoughnessTexture", "occlusionTexture", "emissiveTexture")}
+                for slot in ("baseColorTexture", "metallicRoughnessTexture", "occlusionTexture", "emissiveTexture",
+                             "normalTexture")}
     path = quad_file(tmp_path, textures=textures, emissiveFactor=[0.3, 0.3, 0.3])
     material = prepare_frame(view(path), *SIZE).draws[0].material
     assert all(t is not None for t in material.pbr_textures())
