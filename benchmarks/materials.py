@@ -37,25 +37,57 @@ def grid_scene(model: str, segments: int = 64):
         "materials": materials, "objects": objects})
 
 
+def sky(height: int) -> "np.ndarray":
+    """An equirectangular sky of height x 2 height texels: a gradient, a ground and a sun."""
+    import numpy as np
+
+    theta = (np.arange(height) + 0.5) / height * np.pi
+    phi = (np.arange(2 * height) + 0.5) / (2 * height) * 2 * np.pi
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    d = np.stack([np.sin(t) * np.sin(p), np.cos(t), -np.sin(t) * np.cos(p)], -1)
+    env = (0.15 + 0.6 * np.clip(d[..., 1], 0, 1))[..., None] * np.array([0.6, 0.75, 1.0])
+    env += (d[..., 1] < 0)[..., None] * np.array([0.25, 0.2, 0.15])
+    towards = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
+    return env + 4.0 * np.exp((d @ towards - 1.0) / 0.02)[..., None]
+
+
 def pbr_vs_phong(bench) -> str:
+    import dataclasses
+    import time
+
+    from renderer import environment
     from renderer.prepare import prepare_frame
 
     config = bench.config
+    env_height = 512 if config.name == "full" else 64
+    lit_by = environment.Environment(sky(env_height))
     rows = []
     for width, height in config.warm_sizes:
         with bench.renderer(width, height) as r:
-            frames = {model: prepare_frame(grid_scene(model), width, height, cache=r.mesh_cache)
-                      for model in ("phong", "pbr")}
-            times = alternate({model: (lambda p: lambda: r.render_prepared(p))(p) for model, p in frames.items()},
+            scenes = {model: grid_scene(model) for model in ("phong", "pbr")}
+            scenes["pbr + environment"] = dataclasses.replace(scenes["pbr"], environment=lit_by)
+            frames = {name: prepare_frame(scene, width, height, cache=r.mesh_cache) for name, scene in scenes.items()}
+            times = alternate({name: (lambda p: lambda: r.render_prepared(p))(p) for name, p in frames.items()},
                               config.repeats)
-        phong, pbr = median_ms(times["phong"]), median_ms(times["pbr"])
-        rows.append([f"{width}x{height}", f(phong), f(pbr), f(pbr / phong)])
+        phong, pbr, ibl = (median_ms(times[name]) for name in ("phong", "pbr", "pbr + environment"))
+        rows.append([f"{width}x{height}", f(phong), f(pbr), f(pbr / phong), f(ibl)])
     bench.results["pbr"] = rows
+    samples = []
+    for _ in range(max(3, config.repeats // 3)):
+        start = time.perf_counter()
+        environment.prefilter(lit_by)
+        samples.append(time.perf_counter() - start)
+    precompute = median_ms(samples)
     return f"""One scene of 15 spheres (64 segments each; metallic 0, 0.5, 1 against roughness 0.15 to 1)
 under a point and a directional light, filling most of the view, drawn with glTF metallic-roughness
-materials (`model = "pbr"`) and with their Blinn-Phong mapping (the `materials = "phong"` numbers of
-a glTF file), per fragment both. Frame = `render_prepared` (draw and read-back), median of
-{config.repeats}, the two alternating. Image-based lighting is not implemented, so there is no
-precomputation to time.
+materials (`model = "pbr"`), with their Blinn-Phong mapping (the `materials = "phong"` numbers of
+a glTF file), per fragment both, and with PBR lit by an environment as well ({2 * env_height}x{env_height}
+sky, split sum). Frame = `render_prepared` (draw and read-back), median of {config.repeats}, the three
+alternating.
 
-{table(["size", "Phong frame ms", "PBR frame ms", "PBR / Phong"], rows)}"""
+{table(["size", "Phong frame ms", "PBR frame ms", "PBR / Phong", "PBR + environment frame ms"], rows)}
+
+Image-based lighting's precomputation (`environment.prefilter`: irradiance, the prefiltered layers
+and the BRDF table, made once per environment and cached by content) of that {2 * env_height}x{env_height}
+environment: {f(precompute)} ms, median of {len(samples)} (the BRDF table, made once per process, not
+included after the first)."""

@@ -97,6 +97,68 @@ def materials_grid() -> None:
           f"{int((error > 0).sum())} of {error.size} pixels differ")
 
 
+def sky(height: int = 64, sun: float = 0.0) -> np.ndarray:
+    """An equirectangular sky (as tests/test_environment.py's): blue brightening upwards, a brown
+    ground below the horizon, and a sun of peak radiance `sun` above +x+z."""
+    theta = (np.arange(height) + 0.5) / height * np.pi
+    phi = (np.arange(2 * height) + 0.5) / (2 * height) * 2 * np.pi
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    d = np.stack([np.sin(t) * np.sin(p), np.cos(t), -np.sin(t) * np.cos(p)], -1)
+    env = (0.15 + 0.6 * np.clip(d[..., 1], 0, 1))[..., None] * np.array([0.6, 0.75, 1.0])
+    env += (d[..., 1] < 0)[..., None] * np.array([0.25, 0.2, 0.15])
+    towards = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
+    return env + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
+
+
+def environment_table(sun: float, size: int = 40) -> None:
+    """docs/materials.md: the GPU's split sum against the reference's integral, one sphere (64
+    segments, base colour (0.9, 0.6, 0.3)) per metallic and roughness, lit by sky(sun = sun)
+    alone at size x size: prints a Markdown table of the 99th percentile / max error in 8-bit
+    levels off the reference's edge mask."""
+    from renderer import reference
+    from renderer.environment import Environment
+    from renderer.prepare import prepare_frame
+
+    environment = Environment(sky(sun=sun))
+    roughness = (0.05, 0.15, 0.3, 0.5, 0.75, 1.0)
+    print(f"sky(sun = {sun:g}), {size}x{size}: 99th percentile / max error, 8-bit levels")
+    print("| metallic | " + " | ".join(f"r = {r:g}" for r in roughness) + " |")
+    print("|---" * (len(roughness) + 1) + "|")
+    with renderer.Renderer(size, size) as gpu:
+        for metallic in (0.0, 0.5, 1.0):
+            cells = []
+            for r in roughness:
+                scene = Scene.from_dict({"camera": {"eye": [0, 0, 3], "target": [0, 0, 0]}, "lights": [],
+                                         "materials": {"m": {"model": "pbr", "base_color": [0.9, 0.6, 0.3],
+                                                             "metallic": metallic, "roughness": r}},
+                                         "objects": [{"mesh": "sphere", "segments": 64, "material": "m"}]})
+                scene = Scene(**{**scene.__dict__, "environment": environment})
+                prepared = prepare_frame(scene, size, size)
+                ref = reference.render_prepared(prepared)
+                keep = ~ref.edge_mask & (ref.color[..., 3] > 0)
+                error = np.abs(gpu.render_prepared(prepared).color.astype(int)
+                               - ref.color.astype(int))[..., :3].max(-1)[keep]
+                cells.append(f"{np.percentile(error, 99):.0f} / {error.max()}")
+            print(f"| {metallic:g} | " + " | ".join(cells) + " |", flush=True)
+
+
+def environment_grid() -> None:
+    """docs/materials.md: the materials grid lit by sky(sun = 4) alone (no lights)."""
+    from renderer.environment import Environment
+
+    scene = {"camera": {"eye": [0.0, 0.0, 9.5], "target": [0.0, 0.0, 0.0], "fovy": 45.0}, "lights": [],
+             "background": [0.12, 0.12, 0.13, 1.0], "materials": {}, "objects": []}
+    for i, metallic in enumerate((0.0, 0.5, 1.0)):
+        for j, roughness in enumerate((0.15, 0.3, 0.5, 0.75, 1.0)):
+            scene["materials"][f"m{i}{j}"] = {"model": "pbr", "base_color": [0.9, 0.6, 0.3], "metallic": metallic,
+                                              "roughness": roughness}
+            scene["objects"].append({"mesh": "sphere", "segments": 64, "material": f"m{i}{j}",
+                                     "translate": [2.2 * (j - 2), 2.2 * (1 - i), 0.0]})
+    scene = Scene.from_dict(scene)
+    scene = Scene(**{**scene.__dict__, "environment": Environment(sky(sun=4.0)), "output_encoding": "srgb"})
+    renderer.render(scene, 640, 400).save(OUT / "materials_environment.png")
+
+
 def main() -> None:
     OUT.mkdir(exist_ok=True)
     renderer.render(scenes_dir() / "teapot.toml", 640, 480).save(OUT / "teapot.png")
@@ -107,6 +169,9 @@ def main() -> None:
     renderer.render(vertex_coloured_torus(), 480, 320).save(OUT / "vertex_colors.png")
     renderer.render(textured_globe(), 480, 320).save(OUT / "textured.png")
     materials_grid()
+    environment_grid()
+    for sun in (0.0, 6.0):
+        environment_table(sun)
     outputs_example()
 
 

@@ -37,8 +37,9 @@ PROGRAM_CAPACITY = 64        # shader variants
 FRAMEBUFFER_CAPACITY = 8     # (depth mode, output attachments): at most 2 x 4 exist
 COMPILED_FRAME_CAPACITY = 16
 FRAME_BINDING, DRAW_BINDING = 0, 1   # the uniform blocks' binding points
-# A PBR draw's samplers after the base colour's (u_texture, unit 0): units 1 to 4.
-PBR_SAMPLERS = ("u_metallic_roughness_texture", "u_occlusion_texture", "u_emissive_texture", "u_normal_texture")
+# A PBR draw's samplers after the base colour's (u_texture, unit 0): units 1 to 4, then the environment's.
+PBR_SAMPLERS = ("u_metallic_roughness_texture", "u_occlusion_texture", "u_emissive_texture", "u_normal_texture",
+                "u_irradiance", "u_prefiltered", "u_brdf_lut")   # the environment's: units 5 to 7
 
 # GL enums for the calls ModernGL does not wrap.
 _GL_RENDERBUFFER = 0x8D41
@@ -113,7 +114,7 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
         switches.update(PBR=True, ALPHA_MASK=material.alpha_mode == "mask", ALPHA_BLEND=material.alpha_mode == "blend",
                         HAS_MR_TEXTURE=mr is not None, HAS_OCCLUSION_TEXTURE=occlusion is not None,
                         HAS_EMISSIVE_TEXTURE=emissive is not None, HAS_NORMAL_TEXTURE=normal is not None,
-                        UNLIT=material.unlit,
+                        UNLIT=material.unlit, HAS_ENVIRONMENT=prepared.environment is not None and not material.unlit,
                         PBR_TEXTURES=any(t is not None for t in material.pbr_textures()))
     defines.update((name, True) for name, on in switches.items() if on)
     defines.update((OUTPUT_DEFINES[name], True) for name in (prepared.output_encoding, prepared.tonemap)
@@ -180,6 +181,8 @@ def frame_key(prepared, names: tuple[str, ...]) -> tuple:
     values alone (the matrices, the lights' eye-space positions and axes)."""
     return (names, prepared.reverse_z, prepared.blinn, prepared.viewer_at_infinity, prepared.background.tobytes(),
             prepared.output_encoding, prepared.tonemap,
+            None if prepared.environment is None else (prepared.environment.key, prepared.environment_intensity,
+                                                       prepared.environment_rotation),
             prepared.global_ambient.tobytes(), tuple(light.key for light in prepared.lights),
             tuple((draw.mesh.key, draw.material.key, draw.shading, draw.two_sided, draw.cull_back, draw.mirrored,
                    draw.plain_lengths, draw.object_index) for draw in prepared.draws))
@@ -492,6 +495,8 @@ class GLBackend:
             more = () if material.model != "pbr" else tuple(
                 (unit, self._texture(material, used, image)) for unit, image in enumerate(material.pbr_textures())
                 if unit > 0 and image is not None)
+            if material.model == "pbr" and prepared.environment is not None and not material.unlit:
+                more += self._environment_textures(prepared, used)
             transparent = draw.transparent
             state = RasterState(prepared.reverse_z, True, not transparent, transparent, draw.mirrored, draw.cull_back)
             commands.append(DrawCommand(self._vertex_array(draw.mesh, program_key, program, used), texture,
@@ -558,6 +563,27 @@ class GLBackend:
             formats = " ".join(f"{size}f" if name in bound else f"{size}x4" for name, size in attributes)
             return self.ctx.vertex_array(program, [(vbo, formats, *bound)], index_buffer=ibo, index_element_size=4)
         return self._arrays.get((mesh.key, program_key), vertex_array, used[self._arrays])
+
+    def _environment_textures(self, prepared, used: dict) -> tuple:
+        """The environment's irradiance map, prefiltered layers (a texture array) and BRDF table
+        as float textures on units 5 to 7, bilinear, repeating in u and clamped in v, uploaded
+        once per environment (the maps' rows reversed: GL's t = 0 is the bottom)."""
+        inputs, key = prepared.prefiltered, prepared.environment.key
+
+        def upload(which):
+            if which == "specular":
+                layers = np.ascontiguousarray(inputs.specular[:, ::-1])
+                texture = self.ctx.texture_array((layers.shape[2], layers.shape[1], layers.shape[0]), 3,
+                                                  layers.tobytes(), dtype="f4")
+            else:       # the table's rows are roughness upwards from t = 0 (not an image: not reversed)
+                image = np.ascontiguousarray(inputs.irradiance[::-1] if which == "irradiance" else inputs.lut)
+                texture = self.ctx.texture((image.shape[1], image.shape[0]), 3, image.tobytes(), dtype="f4")
+            texture.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
+            texture.repeat_x, texture.repeat_y = which != "lut", False
+            return texture
+        return tuple((unit, self._textures.get(("environment", key, which), lambda w=which: upload(w),
+                                               used[self._textures]))
+                     for unit, which in ((5, "irradiance"), (6, "specular"), (7, "lut")))
 
     def _texture(self, material, used: dict, image=None):
         """The material's texture (or its `image`, another of its textures) on the GPU, uploaded

@@ -80,6 +80,10 @@ class PreparedFrame:
     warnings: tuple[str, ...] = ()
     output_encoding: str = "linear"   # the colour output: scene.OUTPUT_ENCODINGS, after the tone map
     tonemap: str = "none"             # scene.TONEMAPS
+    environment: object = None        # environment.Environment lighting PBR draws, or None
+    prefiltered: object = None        # its environment.Prefiltered (the GPU's split-sum inputs)
+    environment_intensity: float = 1.0
+    environment_rotation: float = 0.0  # degrees about +y
 
     def output_background(self) -> np.ndarray:
         """(4,) the background colour as the colour output holds it: tone-mapped and encoded."""
@@ -475,7 +479,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     draws = tuple(opaque + transparent)
     global_ambient = np.asarray(scene.ambient, float)
     warnings = tuple(line for planned in plan for line in planned.warnings)
-    if not lit(draws, lights, global_ambient):
+    if not lit(draws, lights, global_ambient, getattr(scene, "environment", None) is not None):
         warnings += (unlit_message(scene, draws),)
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),
@@ -483,7 +487,31 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         blinn=scene.lighting == "blinn", viewer_at_infinity=camera.projection == "ortho",
         reverse_z=bool(camera.reverse_z), draws=draws, warnings=warnings,
         output_encoding=getattr(scene, "output_encoding", "linear"), tonemap=getattr(scene, "tonemap", "none"),
+        **scene_environment(scene, cache),
     )
+
+
+def scene_environment(scene, cache: MeshCache) -> dict:
+    """The PreparedFrame fields of the scene's environment: the map (a file read once per path,
+    modification time and size) and its prefiltered inputs (made once per content), from the cache."""
+    given = getattr(scene, "environment", None)
+    if given is None:
+        return {}
+    from . import environment as environments
+
+    if isinstance(given, environments.Environment):
+        found = given
+    else:
+        try:
+            stat = Path(given).stat()
+        except OSError as error:
+            raise SceneError(f"environment: file not found: {given}") from error
+        found = cache.get(("environment", given, stat.st_mtime_ns, stat.st_size),
+                          lambda: environments.load_environment(given))
+    return {"environment": found, "prefiltered": cache.get(("prefiltered", found.key),
+                                                            lambda: environments.prefilter(found)),
+            "environment_intensity": float(scene.environment_intensity),
+            "environment_rotation": float(scene.environment_rotation)}
 
 
 # --- what a scene leaves out: its camera and its lights -----------------------------------------
@@ -582,7 +610,8 @@ def complete_scene(scene, width: int, height: int, cache: MeshCache | None = Non
     return replace(scene, camera=camera, lights=lights)
 
 
-def lit(draws: tuple[DrawItem, ...], lights: tuple[EyeLight, ...], global_ambient: np.ndarray) -> bool:
+def lit(draws: tuple[DrawItem, ...], lights: tuple[EyeLight, ...], global_ambient: np.ndarray,
+        environment: bool = False) -> bool:
     """Whether something could light a draw of the frame (or there is none): emission, ambient
     (global or a light's, times ka), or a light whose diffuse or specular product is not zero and
     whose spot cone (if any) meets the draw's bounding sphere. Vertex colours and textures are
@@ -591,7 +620,7 @@ def lit(draws: tuple[DrawItem, ...], lights: tuple[EyeLight, ...], global_ambien
         material = draw.material
         pbr = material.model == "pbr"          # lit by global ambient and lights' diffuse colours (any base)
         ambient, diffuse = (np.ones(3), np.ones(3)) if pbr else (material.ambient, material.diffuse)
-        if material.emissive.any() or (global_ambient * ambient).any() or material.unlit:
+        if material.emissive.any() or (global_ambient * ambient).any() or material.unlit or (pbr and environment):
             return True
         for light in lights:
             if not pbr and (light.ambient * ambient).any():

@@ -17,6 +17,7 @@ from .masks import dilate3x3, label_changes
 from .outputs import attachments, resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
 from . import sampling
+from .environment import integrate
 from .shading import (output_color, pbr_alpha, pbr_surface, perturbed_normal, safe_normalize, shade, shade_parts, shade_pbr, to_unorm8,
                       view_vectors)
 from .transforms import clip_to_window
@@ -462,9 +463,15 @@ class _DrawShader:
         if material.unlit:                                 # KHR_materials_unlit: untouched by light
             rgba[:, :3] = np.clip(base[:, :3], 0.0, 1.0)
         else:
-            rgba[:, :3] = shade_pbr(position, normal, view_vectors(position, prepared.viewer_at_infinity),
-                                    prepared.lights, prepared.global_ambient, base, metallic, roughness, occlusion,
-                                    emissive, clamp=prepared.tonemap == "none")
+            view = view_vectors(position, prepared.viewer_at_infinity)
+            rgb = shade_pbr(position, normal, view, prepared.lights, prepared.global_ambient, base, metallic,
+                            roughness, occlusion, emissive, clamp=False)
+            if prepared.environment is not None:          # integrated, not split-summed
+                rgb += occlusion[:, None] * integrate(prepared.environment, safe_normalize(normal),
+                                                      safe_normalize(view), base, metallic, roughness,
+                                                      prepared.view[:3, :3].T, prepared.environment_rotation,
+                                                      prepared.environment_intensity)
+            rgba[:, :3] = np.clip(rgb, 0.0, 1.0) if prepared.tonemap == "none" else rgb
         rgba[:, 3] = pbr_alpha(material, base[:, 3])
         return rgba
 

@@ -810,6 +810,9 @@ class Scene:
     ``source`` is the file the scene came from; it does not take part in ==. output_encoding
     ("linear" | "srgb") and tonemap ("none" | "khronos-pbr-neutral" | "aces") shape the colour
     output: the tone map first, then the encoding, per fragment and for the background.
+    environment: an equirectangular Radiance .hdr (or in Python an environment.Environment) that
+    lights PBR materials, scaled by environment_intensity and turned environment_rotation degrees
+    about +y.
     """
     background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -821,6 +824,9 @@ class Scene:
     source: Path | None = field(default=None, compare=False)
     output_encoding: str = "linear"
     tonemap: str = "none"
+    environment: Any = None
+    environment_intensity: float = 1.0
+    environment_rotation: float = 0.0
 
     def __post_init__(self) -> None:
         _set(self, "background", _colour(self.background, 4, "background", upper=1.0))
@@ -828,6 +834,20 @@ class Scene:
         _set(self, "lighting", _choice(self.lighting, LIGHTING_MODELS, "lighting"))
         _set(self, "output_encoding", _choice(self.output_encoding, OUTPUT_ENCODINGS, "output_encoding"))
         _set(self, "tonemap", _choice(self.tonemap, TONEMAPS, "tonemap"))
+        if self.environment is not None and type(self.environment).__name__ != "Environment":
+            if isinstance(self.environment, (str, os.PathLike)):
+                _set(self, "environment", _image_file(self.environment, "environment"))
+            else:
+                raise _err("environment", f"expected a Radiance .hdr file path, got {_show(self.environment)}")
+        intensity = _bounded(self.environment_intensity, "environment_intensity", COLOUR_MAX)
+        if intensity < 0.0:
+            raise _err("environment_intensity", f"must be >= 0, got {_show(self.environment_intensity)}")
+        _set(self, "environment_intensity", intensity)
+        _set(self, "environment_rotation", _bounded(self.environment_rotation, "environment_rotation", 1e6))
+        if self.environment is None:
+            for name, default in (("environment_intensity", 1.0), ("environment_rotation", 0.0)):
+                if getattr(self, name) != default:
+                    raise _err(name, f"only with an environment (the scene has none), got {_show(getattr(self, name))}")
         if self.camera is not None and not isinstance(self.camera, Camera):
             raise _err("camera", f"expected a Camera (or None: framed when rendered), got {_show(self.camera)}")
 
@@ -886,6 +906,9 @@ class Scene:
             d["output_encoding"] = self.output_encoding
         if self.tonemap != "none":
             d["tonemap"] = self.tonemap
+        if self.environment is not None:
+            d.update(environment=self.environment, environment_intensity=self.environment_intensity,
+                     environment_rotation=self.environment_rotation)
         if self.camera is not None:             # absent: framed when rendered
             d["camera"] = self.camera.to_dict()
         if self.lights is not None:             # absent: the default rig; [] is no lights
@@ -898,7 +921,7 @@ class Scene:
 # --------------------------------------------------------------------------- dict parsing
 
 _SCENE_KEYS = ("background", "ambient", "lighting", "camera", "lights", "materials", "objects", "output_encoding",
-               "tonemap")
+               "tonemap", "environment", "environment_intensity", "environment_rotation")
 _CAMERA_KEYS = tuple(f.name for f in fields(Camera))
 _LIGHT_KEYS = tuple(f.name for f in fields(Light))
 _MATERIAL_KEYS = tuple(f.name for f in fields(Material))
@@ -983,8 +1006,10 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
     top = _table(d, "scene")
     _check_keys(top, _SCENE_KEYS, "")
 
-    kwargs: dict[str, Any] = {k: top[k] for k in ("background", "ambient", "lighting", "output_encoding", "tonemap")
-                              if k in top}
+    kwargs: dict[str, Any] = {k: top[k] for k in ("background", "ambient", "lighting", "output_encoding", "tonemap",
+                                                  "environment_intensity", "environment_rotation") if k in top}
+    if "environment" in top:                 # relative to the scene file, as mesh paths are
+        kwargs["environment"] = _resolve(top["environment"], (), base)
     if "camera" in top:
         kwargs["camera"] = _camera_from_dict(top["camera"])
     if "lights" in top:

@@ -34,9 +34,16 @@ PBR_MIN_ALPHA = 1e-3
 # Schlick's Fresnel reflectance at normal incidence of every dielectric (glTF: IOR 1.5).
 PBR_DIELECTRIC_F0 = 0.04
 
+# Image-based lighting: the environment's radiance prefiltered at this many roughnesses, evenly
+# from 0 to 1 (renderer/environment.py), layers of one texture array.
+PREFILTER_LAYERS = 6
+# ...and the BRDF table's side: n.v and roughness at i / (BRDF_LUT_SIZE - 1), 0 to 1 inclusive.
+BRDF_LUT_SIZE = 32
+
 GLSL_CONSTANTS = {**{f"LIGHT_{kind.name.upper()}": kind.number for kind in LIGHT_KINDS.values()},
                   "MIN_LENGTH": MIN_LENGTH, "POSITION_REL_EPS": POSITION_REL_EPS,
-                  "PBR_MIN_ALPHA": PBR_MIN_ALPHA, "PBR_DIELECTRIC_F0": PBR_DIELECTRIC_F0}
+                  "PBR_MIN_ALPHA": PBR_MIN_ALPHA, "PBR_DIELECTRIC_F0": PBR_DIELECTRIC_F0,
+                  "PREFILTER_LAYERS": PREFILTER_LAYERS, "BRDF_LUT_SIZE": BRDF_LUT_SIZE}
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,6 +10,7 @@ and their products in NumPy float32, each product rounded once as the shaders wo
 """
 from __future__ import annotations
 
+import math
 import struct
 from typing import NamedTuple
 
@@ -27,7 +28,7 @@ FRAME_CAMERA = (("u_projection", "mat4", False), ("u_view_rotation", "mat3", Fal
                 ("u_light_position", "vec3", True), ("u_light_axis", "vec3", True))
 FRAME_REST = (("u_light_kind", "int", True), ("u_light_ambient", "vec3", True), ("u_light_diffuse", "vec3", True),
               ("u_light_attenuation", "vec3", True), ("u_light_cos_cutoff", "float", True),
-              ("u_light_exponent", "float", True), ("u_global_ambient", "vec3", False))
+              ("u_light_exponent", "float", True), ("u_global_ambient", "vec3", False), ("u_environment", "vec4", False))
 DRAW_CAMERA = (("u_mvp", "mat4", False), ("u_model_view", "mat4", False), ("u_normal_matrix", "mat3", False),
                ("u_world_normal_matrix", "mat3", False))
 DRAW_REST = (("u_ka", "vec3", False), ("u_shininess", "float", False), ("u_kd", "vec3", False),
@@ -85,7 +86,13 @@ def frame_rest(prepared, part: Layout) -> bytes:
     return part.struct.pack(*[light.kind for light in lights], *_flat(light.ambient for light in lights),
                             *_flat(light.diffuse for light in lights), *_flat(light.attenuation for light in lights),
                             *[light.cos_cutoff for light in lights], *[light.exponent for light in lights],
-                            *prepared.global_ambient.tolist())
+                            *prepared.global_ambient.tolist(), *environment_numbers(prepared))
+
+
+def environment_numbers(prepared) -> tuple:
+    """u_environment: cos and sin of the environment's rotation about +y, its intensity, 0."""
+    angle = math.radians(getattr(prepared, "environment_rotation", 0.0))
+    return math.cos(angle), math.sin(angle), getattr(prepared, "environment_intensity", 1.0), 0.0
 
 
 def draw_camera(draw, part: Layout) -> bytes:

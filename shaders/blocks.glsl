@@ -18,6 +18,7 @@ layout(std140) uniform Frame {
     float u_light_exponent[NUM_LIGHTS];
 #endif
     vec3 u_global_ambient;
+    vec4 u_environment;                       // cos, sin of its rotation about +y; its intensity; 0
 };
 
 // One per draw: its matrices (built in float64, uploaded once as float32), its material and the

@@ -186,9 +186,49 @@ float smith_visibility(float alpha2, float n_dot_l, float n_dot_v) {
     return total > 0.0 ? 0.5 / total : 0.0;
 }
 
+#ifdef HAS_ENVIRONMENT
+// Image-based lighting by the split-sum approximation (renderer/environment.py makes the maps;
+// the reference integrates the environment instead, measuring this).
+uniform sampler2D u_irradiance;          // unit 5: E(n), equirectangular
+uniform sampler2DArray u_prefiltered;    // unit 6: GGX-prefiltered radiance, PREFILTER_LAYERS roughnesses 0..1
+uniform sampler2D u_brdf_lut;            // unit 7: A, B, G by (n.v, roughness)
+
+// (s, t) of an eye-space direction in the environment's maps: to world (the inverse view
+// rotation), turned by the environment's rotation about +y, then u = atan2(x, -z) / 2 pi,
+// v = acos(y) / pi with t = 1 - v (the rows went up reversed).
+vec2 environment_st(vec3 eye) {
+    vec3 d = transpose(u_view_rotation) * eye;
+    vec3 e = safe_normalize(vec3(u_environment.x * d.x - u_environment.y * d.z, d.y,
+                                 u_environment.y * d.x + u_environment.x * d.z));
+    float u = atan(e.x, -e.z) * (0.5 / 3.14159265358979);
+    return vec2(u - floor(u), 1.0 - acos(clamp(e.y, -1.0, 1.0)) / 3.14159265358979);
+}
+
+// Diffuse c_diff (1 - f0) (1 - G) E / pi plus specular prefiltered(r, roughness) (f0 A + B),
+// times the intensity and the occlusion.
+vec3 environment_light(vec3 n, vec3 v, vec3 c_diff, vec3 f0, float roughness, float occlusion) {
+    float n_dot_v = clamp(dot(n, v), 0.0, 1.0);
+    // the table's samples at i / (BRDF_LUT_SIZE - 1): texel centres
+    vec2 at = (vec2(n_dot_v, clamp(roughness, 0.0, 1.0)) * float(BRDF_LUT_SIZE - 1) + 0.5) / float(BRDF_LUT_SIZE);
+    vec3 lut = texture(u_brdf_lut, at).rgb;
+    vec3 irradiance = texture(u_irradiance, environment_st(n)).rgb;
+    // The lobe's dominant direction: towards n as it widens (Frostbite's fit, for GGX with Smith)
+    float a = roughness * roughness;
+    float smooth_ = 1.0 - a;
+    vec2 st = environment_st(mix(n, 2.0 * dot(n, v) * n - v, smooth_ * (sqrt(smooth_) + a)));
+    float layer = clamp(roughness, 0.0, 1.0) * float(PREFILTER_LAYERS - 1);
+    float below = min(floor(layer), float(PREFILTER_LAYERS - 2));
+    vec3 prefiltered = mix(texture(u_prefiltered, vec3(st, below)).rgb, texture(u_prefiltered, vec3(st, below + 1.0)).rgb,
+                           layer - below);
+    vec3 diffuse = c_diff * (1.0 - f0) * (1.0 - lut.b) * irradiance * (1.0 / 3.14159265358979);
+    return (diffuse + prefiltered * (f0 * lut.r + lut.g)) * (u_environment.z * occlusion);
+}
+#endif
+
 // Per light (f_diffuse + f_specular) pi C max(n.l, 0) f, C the light's diffuse colour and f its
-// attenuation times spot factor; plus Ga c_diff occlusion and the emissive. base is the base
-// colour (the material's times the vertex colour and texel); the alpha is the caller's (alpha_mode).
+// attenuation times spot factor; plus Ga c_diff occlusion, the environment's light (if any) and
+// the emissive. base is the base colour (the material's times the vertex colour and texel); the
+// alpha is the caller's (alpha_mode).
 vec3 shade_pbr(vec3 position, vec3 normal, vec3 view, vec3 base, float metallic, float roughness,
                float occlusion, vec3 emissive) {
     vec3 n = safe_normalize(normal);
@@ -199,6 +239,9 @@ vec3 shade_pbr(vec3 position, vec3 normal, vec3 view, vec3 base, float metallic,
     float alpha = max(roughness * roughness, PBR_MIN_ALPHA);
     float alpha2 = alpha * alpha;
     vec3 rgb = emissive + u_global_ambient * c_diff * occlusion;
+#ifdef HAS_ENVIRONMENT
+    rgb += environment_light(n, v, c_diff, f0, roughness, occlusion);
+#endif
 #if NUM_LIGHTS > 0
     float n_dot_v = clamp(dot(n, v), 0.0, 1.0);
     for (int i = 0; i < NUM_LIGHTS; ++i) {

@@ -1,0 +1,149 @@
+"""Image-based lighting (renderer/environment.py): the GPU's split-sum approximation against the
+reference's numerical integration of the same BRDF (a white furnace within 1 %, a sky), the
+environment's rotation and intensity, its cache, and bad environment files."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from renderer import reference
+from renderer.environment import Environment, prefilter
+from renderer.errors import SceneError
+from renderer.hdr import write_hdr
+from renderer.prepare import prepare_frame
+from renderer.scene import Scene
+
+
+def sky(height: int = 32, sun: float = 0.0) -> np.ndarray:
+    """An equirectangular sky: blue brightening upwards, a brown ground, optionally a sun."""
+    theta = (np.arange(height) + 0.5) / height * math.pi
+    phi = (np.arange(2 * height) + 0.5) / (2 * height) * 2 * math.pi
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    d = np.stack([np.sin(t) * np.sin(p), np.cos(t), -np.sin(t) * np.cos(p)], -1)
+    env = (0.15 + 0.6 * np.clip(d[..., 1], 0, 1))[..., None] * np.array([0.6, 0.75, 1.0])
+    env += (d[..., 1] < 0)[..., None] * np.array([0.25, 0.2, 0.15])
+    towards = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
+    return env + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
+
+
+def spheres(environment, materials, size, **scene) -> Scene:
+    """Spheres in a row, one per (metallic, roughness), lit by the environment alone."""
+    count = len(materials)
+    table = {f"m{k}": {"model": "pbr", "base_color": [0.9, 0.6, 0.3], "metallic": m, "roughness": r}
+             for k, (m, r) in enumerate(materials)}
+    objects = [{"mesh": "sphere", "segments": 48, "material": f"m{k}", "translate": [2.2 * k - 1.1 * (count - 1), 0, 0]}
+               for k in range(count)]
+    half = 1.1 * count
+    return Scene(**{**Scene.from_dict({
+        "camera": {"projection": "ortho", "eye": [0, 0, 4], "target": [0, 0, 0], "left": -half, "right": half,
+                   "bottom": -half * size[1] / size[0], "top": half * size[1] / size[0]},
+        "lights": [], "materials": table, "objects": objects}).__dict__, "environment": environment, **scene})
+
+
+def per_sphere_errors(renderer_for, scene, size):
+    prepared = prepare_frame(scene, *size)
+    gpu, ref = renderer_for(*size).render_prepared(prepared), reference.render_prepared(prepared)
+    frame = renderer_for(*size).render_prepared(prepared, ("color", "object_id"))
+    keep = ~ref.edge_mask & (frame.object_id > 0)
+    g, r = gpu.color[..., :3].astype(int), ref.color[..., :3].astype(int)
+    return [(g[keep & (frame.object_id == k + 1)], r[keep & (frame.object_id == k + 1)])
+            for k in range(len(scene.objects))]
+
+
+def test_a_white_furnace_agrees_within_one_percent(default_backend, gl_factory):
+    """Base colour 1 in a uniform environment of radiance 1: what the BRDF keeps of the light
+    (nearly all of it for a smooth metal, about 0.3 for a metal of roughness 1 at normal incidence),
+    split-summed on the GPU and integrated by the reference, within 1 % (and 1 level for 8 bits)."""
+    materials = [(0.0, 0.3), (0.0, 1.0), (1.0, 0.2), (1.0, 0.6), (1.0, 1.0)]
+    size = (70, 14)                # one GL backend: the reference's integration is the cost here
+    scene = spheres(Environment(np.ones((16, 32, 3))), materials, size)
+    scene = Scene(**{**scene.__dict__, "materials": {k: Scene.from_dict({"materials": {k: {**v.to_dict(), "base_color": [1, 1, 1]}}}).materials[k]
+                                                     for k, v in scene.materials.items() if k != "default"}})
+    for gpu, ref in per_sphere_errors(lambda w, h: gl_factory.renderer(None, w, h), scene, size):
+        assert len(ref) > 30 and ref.min() > 40
+        assert (np.abs(gpu - ref) <= 0.01 * ref + 1).all()
+
+
+@pytest.mark.slow
+def test_a_sky_against_the_integral(renderer_for):
+    """A sky with a ground (no sun): dielectrics within 3/255 at the 99th percentile for roughness
+    0.3 and up; metals, where the split sum is furthest from the integral at grazing angles,
+    within 7/255 (docs/materials.md has the table, with a sun too)."""
+    materials = [(0.0, 0.3), (0.0, 0.6), (0.0, 1.0), (1.0, 0.3), (1.0, 0.6), (1.0, 1.0)]
+    for (metallic, _), (gpu, ref) in zip(materials, per_sphere_errors(renderer_for, spheres(Environment(sky()), materials, (192, 32)), (192, 32))):
+        error = np.abs(gpu - ref).max(axis=1)
+        assert np.percentile(error, 99) <= (3 if metallic == 0.0 else 7), (metallic, np.percentile(error, 99))
+
+
+def test_rotation_and_intensity_turn_and_scale_the_environment(renderer_for):
+    """environment_rotation 90 (about +y, right-handed: what was down -z, u = 0, is then along
+    -x, u = 0.75) draws as the map rolled a quarter turn towards -u, and environment_intensity 0.5
+    as the map halved, within one level."""
+    env = sky(16, sun=1.0)
+    size = (48, 24)
+    base = spheres(Environment(env), [(1.0, 0.5), (0.0, 0.5)], size)
+    turned = Scene(**{**base.__dict__, "environment_rotation": 90.0, "environment_intensity": 0.5})
+    rolled = Scene(**{**base.__dict__, "environment": Environment(np.roll(env, -env.shape[1] // 4, axis=1) * 0.5)})
+    a, b = (renderer_for(*size).render(s).color.astype(int) for s in (turned, rolled))
+    assert np.abs(a - b).max() <= 1
+    assert np.abs(a - renderer_for(*size).render(base).color.astype(int)).max() > 20
+
+
+def test_the_prefiltered_environment_is_cached_by_content_and_changes_no_pixel(gl_factory, backend, tmp_path,
+                                                                              monkeypatch):
+    """Renders of two environments (one a file) and none, in a shuffled order by one Renderer,
+    equal fresh renders byte for byte; the file's precomputation is made once."""
+    write_hdr(tmp_path / "sky.hdr", sky(16, sun=2.0))
+    size = (32, 16)
+    scenes = [spheres(str(tmp_path / "sky.hdr"), [(1.0, 0.4)], size), spheres(Environment(sky(16)), [(0.5, 0.7)], size),
+              Scene(**{**spheres(None, [(0.0, 0.5)], size).__dict__, "lights": None})]
+    fresh = [gl_factory.new_renderer(backend, *size).render(s).color for s in scenes]
+    from renderer import environment
+    made = []
+    monkeypatch.setattr(environment, "prefilter", lambda env, made_by=environment.prefilter: made.append(env.key)
+                        or made_by(env))
+    shared = gl_factory.new_renderer(backend, *size)
+    for k in [0, 1, 2, 0, 2, 1, 1, 0]:
+        np.testing.assert_array_equal(shared.render(scenes[k]).color, fresh[k])
+    assert len(made) == 2 == len(set(made))
+
+
+@pytest.mark.parametrize("write, message", [
+    (lambda p: p.write_bytes(b"P6 not a radiance file"), "is not a readable Radiance .hdr file: it does not start with"),
+    (lambda p: p.write_bytes(open(p.with_name("good.hdr"), "rb").read()[:-100]), "is not a readable Radiance .hdr file"),
+    (lambda p: write_hdr(p, np.ones((16, 16, 3))), "expected a 2:1 equirectangular RGB image, got 16 x 16"),
+])
+def test_bad_environment_files_are_one_line_errors_naming_the_file(tmp_path, write, message):
+    write_hdr(tmp_path / "good.hdr", sky(8))
+    path = tmp_path / "bad.hdr"
+    write(path)
+    scene = Scene.from_dict({"environment": str(path), "objects": [{"mesh": "sphere"}]})
+    with pytest.raises(SceneError) as error:
+        prepare_frame(scene, 16, 16)
+    text = str(error.value)
+    assert text.startswith("environment: ") and message in text and "bad.hdr" in text
+    assert "\n" not in text and len(text) <= 300
+
+
+@pytest.mark.parametrize("values, message", [(np.full((4, 8, 3), np.nan), "not finite"),
+                                             (-np.ones((4, 8, 3)), "negative texels")])
+def test_nan_and_negative_texels_are_refused(values, message):
+    with pytest.raises(SceneError, match=f"^environment: environment: has .*{message}"):
+        Environment(values)
+
+
+def test_environment_keys_are_checked():
+    with pytest.raises(SceneError, match=r"^environment_rotation: only with an environment \(the scene has none\)"):
+        Scene.from_dict({"environment_rotation": 30})
+    with pytest.raises(SceneError, match=r"^environment_intensity: must be >= 0, got -1"):
+        Scene.from_dict({"environment_intensity": -1})
+    with pytest.raises(SceneError, match=r"^environment: "):
+        Scene.from_dict({"environment": "/nonexistent/studio.hdr"})
+
+
+def test_prefiltering_keeps_a_uniform_environment_uniform():
+    """Irradiance pi and every prefiltered layer 1 for radiance 1 (the quadrature's weights sum right)."""
+    inputs = prefilter(Environment(np.ones((16, 32, 3))))
+    assert np.allclose(inputs.irradiance, math.pi, rtol=1e-3) and np.allclose(inputs.specular, 1.0, rtol=1e-5)
