@@ -21,11 +21,13 @@ import numpy as np
 
 from . import limits, outputs, uniforms
 from .context import ThreadGuard, create_context, forked_after_gl
-from .errors import ContextError
+from .errors import ContextError, SceneError
 from .frame import Frame, linear_depth_from
-from .lights import LIGHT_KINDS, NO_ATTENUATION
+from .lights import LIGHT_KINDS, MAX_LIGHTS as _MAX_LIGHTS, NO_ATTENUATION
 from .outputs import resolve as outputs_of
 from .shaders import build_program
+from .shadows import DEPTH_SLACK
+from .transforms import to_gl_each
 
 SAMPLE_COUNTS = (1, 2, 4)
 # How many of each GPU object a GLBackend keeps (the least recently used beyond are released; a
@@ -35,7 +37,9 @@ GPU_TEXTURE_CAPACITY = 16
 PROGRAM_CAPACITY = 64        # shader variants
 FRAMEBUFFER_CAPACITY = 8     # (depth mode, output attachments): at most 2 x 4 exist
 COMPILED_FRAME_CAPACITY = 16
-FRAME_BINDING, DRAW_BINDING = 0, 1   # the uniform blocks' binding points
+SHADOW_MAP_CAPACITY = 8      # rendered shadow maps, by ShadowMap.key (kept while light and casters stay put)
+FRAME_BINDING, DRAW_BINDING, SHADOW_BINDING = 0, 1, 2   # the uniform blocks' binding points
+SHADOW_UNIT = 1              # light i's 2D map is on unit 1 + i, its cube map on 1 + MAX_LIGHTS + i
 
 # GL enums for the calls ModernGL does not wrap.
 _GL_RENDERBUFFER = 0x8D41
@@ -49,6 +53,9 @@ _GL_TEXTURE_WRAP_S = 0x2802
 _GL_TEXTURE_WRAP_T = 0x2803
 _GL_MIRRORED_REPEAT = 0x8370
 _GL_COLOR = 0x1800
+_GL_FRAMEBUFFER = 0x8D40
+_GL_DEPTH_ATTACHMENT = 0x8D00
+_GL_TEXTURE_CUBE_MAP_POSITIVE_X = 0x8515
 
 
 class _RawGL:
@@ -72,6 +79,9 @@ class _RawGL:
                                         ctypes.POINTER(ctypes.c_float))
         self.clear_buffer_iv = function("glClearBufferiv", ctypes.c_uint, ctypes.c_int,
                                         ctypes.POINTER(ctypes.c_int))
+        # A cube map face as the bound framebuffer's depth attachment (ModernGL attaches whole textures).
+        self.framebuffer_texture_2d = function("glFramebufferTexture2D", ctypes.c_uint, ctypes.c_uint, ctypes.c_uint,
+                                               ctypes.c_uint, ctypes.c_int)
 
     def clear_attachment(self, index: int, output: outputs.Output) -> None:
         """Clear colour attachment `index` (of the bound draw framebuffer) to the output's clear value."""
@@ -103,7 +113,8 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
                                                                              for light in lights),
                 "TWO_SIDED": draw.two_sided, "HAS_VERTEX_COLOR": draw.mesh.colors is not None,
                 "HAS_TEXTURE": material.texture is not None, "VIEWER_AT_INFINITY": prepared.viewer_at_infinity,
-                "PLAIN_LENGTHS": draw.plain_lengths}
+                "PLAIN_LENGTHS": draw.plain_lengths,
+                "HAS_SHADOWS": bool(prepared.shadows) and draw.receives_shadows and bool(lights)}
     defines.update((name, True) for name, on in switches.items() if on)
     return {**defines, **output_defines}
 
@@ -142,14 +153,18 @@ class CompiledFrame:
     The camera-free parts (`rests`: the frame's, then each draw's, padded to the next block) are
     packed once; only `camera` changes after compiling: a weak reference to the PreparedFrame whose
     camera the buffer holds (weak: a kept frame does not keep a prepared frame's meshes alive)."""
-    __slots__ = ("passes", "plan", "target", "buffer", "frame_block", "layouts", "rests", "camera")
+    __slots__ = ("passes", "plan", "target", "buffer", "frame_block", "layouts", "rests", "camera",
+                 "shadow_block", "shadow_layout", "shadow_rest", "shadow_textures")
 
     def write_camera(self, prepared) -> None:
-        """Rewrite the camera parts of every block: the frame's, then each draw's matrices."""
+        """Rewrite the camera parts of every block: the frame's, then each draw's matrices, then
+        the Shadows block's eye-to-map matrices (where the frame has maps)."""
         frame_camera, draw_camera = self.layouts
         parts = [uniforms.frame_camera(prepared, frame_camera), self.rests[0]]
         for draw, rest in zip(prepared.draws, self.rests[1:]):
             parts += [uniforms.draw_camera(draw, draw_camera), rest]
+        if self.shadow_block is not None:
+            parts += [uniforms.shadow_camera(prepared, self.shadow_layout), self.shadow_rest]
         self.buffer.write(b"".join(parts))
         self.camera = weakref.ref(prepared)
 
@@ -166,7 +181,9 @@ def frame_key(prepared, names: tuple[str, ...]) -> tuple:
     return (names, prepared.reverse_z, prepared.blinn, prepared.viewer_at_infinity, prepared.background.tobytes(),
             prepared.global_ambient.tobytes(), tuple(light.key for light in prepared.lights),
             tuple((draw.mesh.key, draw.material.key, draw.shading, draw.two_sided, draw.cull_back, draw.mirrored,
-                   draw.plain_lengths, draw.object_index) for draw in prepared.draws))
+                   draw.plain_lengths, draw.object_index, draw.receives_shadows) for draw in prepared.draws),
+            tuple(None if shadow is None else (shadow.key, shadow.bias, shadow.texel, shadow.near, shadow.far)
+                  for shadow in prepared.shadows))
 
 
 class _Kept:
@@ -254,6 +271,7 @@ class GLBackend:
         self._programs = _Kept(PROGRAM_CAPACITY)      # (vertex, fragment, sorted defines) -> Program
         self._targets = _Kept(FRAMEBUFFER_CAPACITY, lambda target: target.release())
         self._frames = _Kept(COMPILED_FRAME_CAPACITY, lambda frame: frame.buffer.release())   # frame_key -> CompiledFrame
+        self._shadow_maps = _Kept(SHADOW_MAP_CAPACITY)   # ShadowMap.key -> _ShadowTexture (rendered)
         # The context is this backend's alone, so the state it set stays in force between frames:
         # set once here, then per draw only what differs (_use_state).
         ctx.provoking_vertex = ctx.LAST_VERTEX_CONVENTION
@@ -273,7 +291,7 @@ class GLBackend:
             self._raw.pixel_store(_GL_PACK_INVERT_MESA, 1)
 
     def _caches(self) -> tuple[_Kept, ...]:
-        return self._frames, self._arrays, self._meshes, self._textures, self._programs, self._targets
+        return self._frames, self._arrays, self._meshes, self._textures, self._programs, self._targets, self._shadow_maps
 
     # --- lifetime -------------------------------------------------------------------------------
     def close(self) -> None:
@@ -303,6 +321,7 @@ class GLBackend:
         """GPU objects this backend holds (buffers, vertex arrays, textures, programs, framebuffers)."""
         return (2 * len(self._meshes.objects) + len(self._arrays.objects) + len(self._textures.objects)
                 + len(self._programs.objects) + len(self._frames.objects)
+                + sum(len(kept.objects) for kept in self._shadow_maps.objects.values())
                 + sum(len(target.objects) for target in self._targets.objects.values()))
 
     # --- rendering ------------------------------------------------------------------------------
@@ -346,6 +365,11 @@ class GLBackend:
         blocks, triangles = self._blocks, self.ctx.TRIANGLES
         if blocks.get(FRAME_BINDING) != compiled.frame_block:
             self._bind(FRAME_BINDING, compiled.frame_block)
+        if compiled.shadow_block is not None:
+            if blocks.get(SHADOW_BINDING) != compiled.shadow_block:
+                self._bind(SHADOW_BINDING, compiled.shadow_block)
+            for unit, texture in compiled.shadow_textures:
+                texture.use(unit)
         for step in compiled.passes:
             framebuffer = step.framebuffer
             framebuffer.use()                    # also sets the viewport, and its depth mask (True)
@@ -439,7 +463,18 @@ class GLBackend:
         frame_size = compiled.layouts[0].struct.size + frame_rest.struct.size
         draw_size = compiled.layouts[1].struct.size + draw_rest.struct.size
         frame_stride, draw_stride = (-(-size // self._alignment) * self._alignment for size in (frame_size, draw_size))
-        buffer = compiled.buffer = self.ctx.buffer(reserve=frame_stride + draw_stride * len(prepared.draws))
+        shadow_offset = frame_stride + draw_stride * len(prepared.draws)
+        compiled.shadow_block, compiled.shadow_textures = None, ()
+        shadow_size = 0
+        if prepared.shadows:
+            compiled.shadow_layout = uniforms.layout(uniforms.SHADOW_CAMERA, lights)
+            shadow_rest = uniforms.layout(uniforms.SHADOW_REST, lights)
+            compiled.shadow_rest = uniforms.shadow_rest(prepared, shadow_rest, DEPTH_SLACK)
+            shadow_size = compiled.shadow_layout.struct.size + shadow_rest.struct.size
+            compiled.shadow_textures = self._shadow_textures(prepared, used)
+        buffer = compiled.buffer = self.ctx.buffer(reserve=shadow_offset + shadow_size)
+        if shadow_size:
+            compiled.shadow_block = (buffer, shadow_offset, shadow_size)
         compiled.frame_block = (buffer, 0, frame_size)
         compiled.rests = ((uniforms.frame_rest(prepared, frame_rest) + bytes(frame_stride - frame_size),)
                           + tuple(uniforms.draw_rest(prepared, draw, draw_rest) + bytes(draw_stride - draw_size)
@@ -492,6 +527,68 @@ class GLBackend:
                          for draw, block in zip(prepared.draws, blocks) if not draw.transparent)
         return Pass(target.outputs, clear, commands)
 
+    def _shadow_textures(self, prepared, used: dict) -> tuple:
+        """(texture unit, rendered map) of each light's shadow map, rendered where not kept."""
+        limit = int(self.ctx.info["GL_MAX_TEXTURE_SIZE"])
+        bound = []
+        for index, shadow in enumerate(prepared.shadows):
+            if shadow is None:
+                continue
+            if shadow.size > limit:
+                raise SceneError(f"lights[{index}].shadow_map_size: {shadow.size} is above the GPU's largest texture "
+                                 f"({limit}, {self.info.renderer})")
+            kept = self._shadow_maps.get(shadow.key, lambda: self._render_shadow_map(prepared, shadow, used),
+                                         used[self._shadow_maps])
+            unit = SHADOW_UNIT + index + (_MAX_LIGHTS if shadow.cube else 0)
+            bound.append((unit, kept.texture))
+        return tuple(bound)
+
+    def _render_shadow_map(self, prepared, shadow, used: dict) -> "_ShadowTexture":
+        """A shadow map's depth passes: every caster meeting a face, depth only (the depth
+        program, a Draw block per caster and face holding its light-space u_mvp), no culling."""
+        ctx, size = self.ctx, shadow.size
+        program_key, program = self._program("depth.vert", "depth.frag", {"NUM_LIGHTS": 0}, used)
+        block_size = uniforms.layout(uniforms.DRAW_CAMERA, 0).struct.size + uniforms.layout(uniforms.DRAW_REST, 0).struct.size
+        stride = -(-block_size // self._alignment) * self._alignment
+        draws = [(face, k) for face, (_, meeting) in enumerate(shadow.faces) for k in meeting]
+        matrices = to_gl_each([shadow.faces[face][0] @ prepared.casters[k].model for face, k in draws])
+        buffer = ctx.buffer(b"".join(m + bytes(stride - len(m)) for m in matrices))
+        kept = _ShadowTexture()
+        try:
+            if shadow.cube:
+                texture = kept.own(ctx.depth_texture_cube((size, size)))
+                framebuffer = kept.own(ctx.framebuffer(depth_attachment=kept.own(ctx.depth_renderbuffer((1, 1)))))
+                framebuffer.viewport = (0, 0, size, size)
+            else:
+                texture = kept.own(ctx.depth_texture((size, size)))
+                texture.repeat_x = texture.repeat_y = False
+                framebuffer = kept.own(ctx.framebuffer(depth_attachment=texture))
+            texture.compare_func = ""            # read as depth values, compared in the shader
+            texture.filter = (ctx.NEAREST, ctx.NEAREST)
+            kept.texture = texture
+            state = RasterState()
+            for face in range(len(shadow.faces)):
+                framebuffer.use()
+                self._state = self._state._replace(depth_write=True)
+                if shadow.cube:
+                    self._raw.framebuffer_texture_2d(_GL_FRAMEBUFFER, _GL_DEPTH_ATTACHMENT,
+                                                     _GL_TEXTURE_CUBE_MAP_POSITIVE_X + face, texture.glo, 0)
+                framebuffer.clear(depth=1.0)
+                if state != self._state:
+                    self._use_state(state, framebuffer)
+                for slot, (drawn_face, k) in enumerate(draws):
+                    if drawn_face != face:
+                        continue
+                    self._bind(DRAW_BINDING, (buffer, slot * stride, block_size))
+                    self._vertex_array(prepared.casters[k].mesh, program_key, program, used).render(ctx.TRIANGLES)
+        except BaseException:
+            kept.release()
+            raise
+        finally:
+            buffer.release()
+            self._blocks.pop(DRAW_BINDING, None)
+        return kept
+
     def _trim(self, used: dict) -> None:
         """Each cache back to its bound. A vertex array goes with its mesh or program; a compiled
         frame that read anything released is dropped (all but the one in hand: they are rare)."""
@@ -500,7 +597,8 @@ class GLBackend:
         self._arrays.drop([key for key in self._arrays.objects
                            if key[0] in released_meshes or key[1] in released_programs])
         released = [released_meshes, released_programs, self._arrays.trim(used[self._arrays]),
-                    self._textures.trim(used[self._textures]), self._targets.trim(used[self._targets])]
+                    self._textures.trim(used[self._textures]), self._targets.trim(used[self._targets]),
+                    self._shadow_maps.trim(used[self._shadow_maps])]
         if any(released):
             self._frames.drop([key for key in self._frames.objects if key not in used[self._frames]])
         else:
@@ -511,9 +609,14 @@ class GLBackend:
 
         def build():
             program = build_program(self.ctx, vertex, fragment, defines)
-            for name, binding in (("Frame", FRAME_BINDING), ("Draw", DRAW_BINDING)):
+            for name, binding in (("Frame", FRAME_BINDING), ("Draw", DRAW_BINDING), ("Shadows", SHADOW_BINDING)):
                 if program.get(name, None) is not None:
                     program[name].binding = binding
+            lights = int(defines.get("NUM_LIGHTS", 0))
+            for name, first in (("u_shadow_maps", SHADOW_UNIT), ("u_shadow_cubes", SHADOW_UNIT + _MAX_LIGHTS)):
+                samplers = program.get(name, None)
+                if samplers is not None:          # each on its own unit: two sampler types never share one
+                    samplers.value = list(range(first, first + lights)) if lights > 1 else first
             return program
         return key, self._programs.get(key, build, used[self._programs])
 
@@ -557,6 +660,25 @@ class GLBackend:
             return texture
         key = (material.texture.key, material.texture_filter, material.texture_wrap)
         return self._textures.get(key, upload, used[self._textures])
+
+
+class _ShadowTexture:
+    """A rendered shadow map: its depth texture (2D or cube) and the objects that drew it."""
+
+    def __init__(self):
+        self.objects: list = []
+        self.texture = None
+
+    def own(self, obj):
+        self.objects.append(obj)
+        return obj
+
+    def release(self) -> None:
+        for obj in reversed(self.objects):
+            obj.release()
+
+    def __len__(self) -> int:
+        return len(self.objects)
 
 
 class _OutputPlan:

@@ -26,6 +26,7 @@ from .errors import SceneError
 from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light
 from .scene import SHADINGS, Camera
 from .shading import PLAIN_LENGTH_RANGE, EyeMaterial
+from . import shadows as shadow_maps
 
 
 
@@ -46,6 +47,7 @@ class DrawItem:
     # view is the identity) means normal_matrix itself.
     world_normal_matrix: np.ndarray | None = None
     plain_lengths: bool = False  # the shaders may measure vectors without scaling (plain_lengths)
+    receives_shadows: bool = True  # the object's receives_shadows (read only where a light has a map)
 
     def __post_init__(self):
         if self.world_normal_matrix is None:
@@ -75,6 +77,10 @@ class PreparedFrame:
     # One line each: what could be drawn but not as given (a scene that nothing lights, a mesh
     # file's missing texture); whoever renders the frame warns with them (errors where strict).
     warnings: tuple[str, ...] = ()
+    # Shadows (renderer.shadows): one entry per light, its ShadowMap or None (no shadows, or no
+    # caster meets it); empty where no light has shadows, as then are the casters.
+    shadows: tuple = ()
+    casters: tuple = ()
 
 
 def projection_matrix(camera, width: int, height: int) -> np.ndarray:
@@ -357,6 +363,10 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             _check_float32(f"lights[{index}]", "the eye-space position", light.position, "check position")
     light_reach = [math.hypot(*position) for position, light in zip(positions, lights)
                    if light.kind != LIGHT_DIRECTIONAL]
+    scene_light_list = scene_lights(scene)
+    shadowed = any(light.shadows for light in scene_light_list)
+    casters: list = []
+    receivers: list = []
     opaque, transparent = [], []
     triangles = 0                         # drawn so far this frame (each mesh's size is known before upload)
     for index, (obj, planned) in enumerate(zip(scene.objects, plan, strict=True)):
@@ -390,6 +400,8 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         mesh, corners = planned.mesh, planned.corners
         if mesh is None:                  # Bezier: tessellated for this camera
             mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z, cull)
+            if mesh is None and shadowed:   # no patch in view, but it may cast into the view
+                mesh = object_mesh(obj, index, cache, model_view, projection, width, height, camera.reverse_z, False)
             if mesh is None:
                 continue                  # no patch in view
             # Vertices transform linearly, so the bounding box's corners bound every vertex on
@@ -405,6 +417,9 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
             for space, extent in (("eye", eye_corners), ("clip", clip_corners)):
                 _check_float32(field, f"the mesh's {space}-space extent", extent,
                                "check scale, translate and the size of the mesh")
+        if shadowed:
+            world = corners @ model.matrix[:3, :3].T + model.matrix[:3, 3]
+            _add_casters(obj, index, mesh, planned, world, model.matrix, casters, receivers, cache)
         if mesh.triangle_count == 0 or (cull and box_outside_clip(clip_list, camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
@@ -424,19 +439,61 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                             model_view=model_view, mvp=mvp, normal_matrix=normal_matrix, object_index=index,
                             # the inverse view rotation after the eye-space normal matrix: the world
                             # normal is the shaded normal rotated back (look_at's rotation is orthonormal)
-                            world_normal_matrix=view[:3, :3].T @ normal_matrix, plain_lengths=plain)
+                            world_normal_matrix=view[:3, :3].T @ normal_matrix, plain_lengths=plain,
+                            receives_shadows=obj.receives_shadows)
             (transparent if draw.transparent else opaque).append(draw)
     draws = tuple(opaque + transparent)
     global_ambient = np.asarray(scene.ambient, float)
     warnings = tuple(line for planned in plan for line in planned.warnings)
     if not lit(draws, lights, global_ambient):
         warnings += (unlit_message(scene, draws),)
+    maps = ()
+    if shadowed:
+        maps, shadow_warnings = _shadow_maps(scene_light_list, lights, view, tuple(casters), receivers)
+        warnings += shadow_warnings
     return PreparedFrame(
         width=width, height=height, background=np.asarray(scene.background, float),
         projection=projection, view=view, lights=lights, global_ambient=global_ambient,
         blinn=scene.lighting == "blinn", viewer_at_infinity=camera.projection == "ortho",
         reverse_z=bool(camera.reverse_z), draws=draws, warnings=warnings,
+        shadows=maps, casters=tuple(casters) if any(maps) else (),
     )
+
+
+def _add_casters(obj, index: int, mesh, planned: ObjectPlan, world: np.ndarray, model: np.ndarray,
+                 casters: list, receivers: list, cache: MeshCache) -> None:
+    """The object's pieces that cast (renderer.shadows.casts) as Casters, its world box as a
+    receiver's if it receives. A Bezier object casts its mesh of this frame."""
+    pieces = planned.pieces if planned.pieces is not None else (Piece(mesh, planned.material),)
+    for piece, material in pieces:
+        texture = material.texture
+        transparent = material.alpha < 1.0 or piece.translucent or (texture is not None and texture.translucent)
+        if piece.triangle_count and shadow_maps.casts(obj, transparent):
+            casters.append(shadow_maps.Caster(piece, model, world, index))
+    if obj.receives_shadows:
+        receivers.append(world)
+
+
+def _shadow_maps(scene_light_list, lights, view, casters: tuple, receivers: list):
+    """(a ShadowMap or None per light, warnings): a shadowed light with no caster, or nothing
+    to receive, gets none and a warning; the maps' bytes are checked against the limit first."""
+    total = sum(shadow_maps.map_bytes(light) for light in scene_light_list if light.shadows)
+    if total > shadow_maps.MAX_SHADOW_MAP_BYTES:
+        index = max((k for k, light in enumerate(scene_light_list) if light.shadows),
+                    key=lambda k: shadow_maps.map_bytes(scene_light_list[k]))
+        raise SceneError(f"lights[{index}].shadow_map_size: the frame's shadow maps would take {total / 2**20:.0f} MiB, "
+                         f"above the limit of {shadow_maps.MAX_SHADOW_MAP_BYTES / 2**20:.0f} MiB (MAX_SHADOW_MAP_BYTES); "
+                         f"use smaller maps")
+    maps, warnings = [], []
+    for index, (light, eye) in enumerate(zip(scene_light_list, lights)):
+        shadow = None
+        if light.shadows and casters and receivers:
+            shadow = shadow_maps.shadow_map(index, light, eye.kind, view, casters, receivers)
+        maps.append(shadow)
+    if not casters:
+        warnings.append("lights: shadows are on, but no object casts a shadow (casts_shadows, or every object "
+                        "transparent): no shadow is drawn")
+    return (tuple(maps) if any(maps) else ()), tuple(warnings)
 
 
 # --- what a scene leaves out: its camera and its lights -----------------------------------------

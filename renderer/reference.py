@@ -17,7 +17,8 @@ from .masks import dilate3x3, label_changes
 from .outputs import attachments, resolve as outputs_of
 from .prepare import DrawItem, PreparedFrame
 from . import sampling
-from .shading import safe_normalize, shade, shade_parts, to_unorm8, view_vectors
+from .shading import dot3, light_vector, safe_normalize, shade, shade_parts, to_unorm8, view_vectors
+from .shadows import Visibility
 from .transforms import clip_to_window
 
 GL_RENDERER = "reference (NumPy float64)"
@@ -319,9 +320,14 @@ def read_back_depth(stored: np.ndarray, reverse_z: bool) -> np.ndarray:
 class _DrawShader:
     """Vertex-stage values of one draw (eye positions, normals, lit vertex colours), made once."""
 
-    def __init__(self, draw: DrawItem, prepared: PreparedFrame):
+    def __init__(self, draw: DrawItem, prepared: PreparedFrame, visibility: "Visibility | None" = None):
         self.draw = draw
         self.prepared = prepared
+        # Exact shadows (renderer.shadows.Visibility) where the draw receives them; what the
+        # shadow band of the exclusion mask needs of each shaded fragment is kept in `shadow_band`.
+        self.visibility = visibility if draw.receives_shadows else None
+        self.shadow_band: list[tuple] = []
+        self._vertex_shadows: dict[bool, list] = {}
         p = draw.mesh.positions.astype(np.float64)
         self.eye_position = p @ draw.model_view[:3, :3].T + draw.model_view[:3, 3]
         self.eye_normal = draw.mesh.normals.astype(np.float64) @ draw.normal_matrix.T
@@ -371,11 +377,44 @@ class _DrawShader:
         slack = TEXEL_TIE_ULPS * np.spacing(np.maximum(largest, 1.0).astype(np.float32)).astype(np.float64)
         return (np.abs(texel - np.rint(texel)) <= slack).any(axis=1)
 
-    def _shade(self, position, normal, base=None, parts: bool = False):
+    def _lit(self, position: np.ndarray) -> list | None:
+        """Per light, the exact visibility (1 lit, 0 shadowed) of eye-space points; None without shadows."""
+        if self.visibility is None:
+            return None
+        to_world = self.visibility.to_world
+        world = position @ to_world[:3, :3].T + to_world[:3, 3]
+        return [self.visibility.lit(k, world) for k in range(len(self.prepared.lights))]
+
+    def _shade(self, position, normal, base=None, parts: bool = False, shadows=None):
         prepared = self.prepared
         light = shade_parts if parts else shade
         return light(position, normal, view_vectors(position, prepared.viewer_at_infinity),
-                     self.draw.material, prepared.lights, prepared.global_ambient, prepared.blinn, base)
+                     self.draw.material, prepared.lights, prepared.global_ambient, prepared.blinn, base,
+                     shadows=shadows)
+
+    def _record_band(self, pixel, position, normal, shadows, mixed=None) -> None:
+        """For the shadow band (render_prepared): each fragment's visibility per light (0.5 where
+        a Gouraud or flat triangle's vertices disagree) and its band half-width in pixels."""
+        if shadows is None:
+            return
+        visibility, prepared = self.visibility, self.prepared
+        to_world = visibility.to_world
+        world = position @ to_world[:3, :3].T + to_world[:3, 3]
+        clip_w = position @ prepared.projection[3, :3] + prepared.projection[3, 3]
+        pixel_size = 2.0 * np.abs(clip_w) / (abs(prepared.projection[1, 1]) * prepared.height)
+        n = safe_normalize(normal)
+        values, widths = [], []
+        for k, light in enumerate(prepared.lights):
+            if shadows[k] is None:
+                values.append(np.ones(len(pixel)))
+                widths.append(np.zeros(len(pixel)))
+                continue
+            l, _ = light_vector(light, position)
+            cos = np.maximum(np.abs(dot3(l, n)), 0.2)
+            texel = visibility.texel_at(k, world)
+            values.append(np.where(mixed[k], 0.5, shadows[k]) if mixed is not None else shadows[k])
+            widths.append(1.0 + np.ceil(texel / (pixel_size * cos)))
+        self.shadow_band.append((pixel, np.stack(values, axis=1), np.stack(widths, axis=1)))
 
     def _vertex_colors(self, kind: str, which: np.ndarray, back: bool) -> np.ndarray:
         """Colours the vertex shader computes for vertices `which` (back: with -normal), cached by kind."""
@@ -384,8 +423,10 @@ class _DrawShader:
         if found is None:
             sign = -1.0 if back else 1.0
             base = None if self.base is None else self.base[which]
+            shadows = self._lit(self.eye_position[which])
+            self._vertex_shadows[kind] = shadows
             found = self._shade(self.eye_position[which], sign * self.eye_normal[which], base,
-                                parts=self.texture is not None)
+                                parts=self.texture is not None, shadows=shadows)
             if self.texture is not None:          # Gouraud and flat: modulated and added terms side by side
                 found = np.concatenate(found, axis=-1)
             self._colors[key] = found
@@ -405,7 +446,9 @@ class _DrawShader:
             base = None if self.base is None else np.einsum("fk,fkc->fc", b, self.base[idx])
             if t is not None:
                 base = t if base is None else base * t
-            return self._shade(position, normal, base)
+            shadows = self._lit(position)
+            self._record_band(pixel, position, normal, shadows)
+            return self._shade(position, normal, base, shadows=shadows)
         out = np.empty((len(tri), 7 if t is not None else 4))
         all_vertices = np.arange(len(self.eye_position))
         for is_back in (False, True):
@@ -419,6 +462,14 @@ class _DrawShader:
             else:                                          # gouraud: interpolate clamped vertex colours
                 vertex = self._vertex_colors("all", all_vertices, is_back)
                 out[sel] = np.einsum("fk,fkc->fc", b[sel], vertex[idx[sel]])
+        if self.visibility is not None:
+            position = np.einsum("fk,fki->fi", b, self.eye_position[idx])
+            normal = np.einsum("fk,fki->fi", b, self.eye_normal[idx])
+            per_vertex = self._vertex_shadows["provoking" if draw.shading == "flat" else "all"]
+            mixed = [None if v is None or draw.shading == "flat" else (v[idx].min(axis=1) != v[idx].max(axis=1))
+                     for v in per_vertex]
+            mixed = [np.zeros(len(tri), bool) if m is None else m for m in mixed]
+            self._record_band(pixel, position, normal, self._lit(position), mixed)
         if t is None:
             return out
         modulated, added = out[:, :4], out[:, 4:]
@@ -671,6 +722,35 @@ def _exclusion_mask(prepared: PreparedFrame, geometries, target: _Target) -> np.
     return edges
 
 
+# The widest shadow band marked, in pixels each side of a boundary (a map far coarser than the
+# image's pixels has no say at this size anyway).
+SHADOW_BAND_MAX_PX = 64
+
+
+def shadow_band(prepared: PreparedFrame, shaders) -> np.ndarray:
+    """(H, W) bool in GL rows: the pixels a shadow map of the frame's sizes cannot decide. For
+    each shadowed light, the pixels next to a change of exact visibility (lit, shadowed, or a
+    Gouraud or flat triangle whose vertices disagree), widened by the largest half-width among
+    them: 1 + ceil(T / (S max(|n.l|, 0.2))) pixels, where T is the map's texel footprint at the
+    point times (1 + its normal offset in texels), S a pixel's size there (docs/shadows.md)."""
+    height, width = prepared.height, prepared.width
+    band = np.zeros((height, width), dtype=bool)
+    for k in range(len(prepared.lights)):
+        values = np.full(height * width, 1.0)
+        widths = np.zeros(height * width)
+        for shader in shaders:
+            for pixel, value, half in shader.shadow_band:
+                values[pixel], widths[pixel] = value[:, k], half[:, k]
+        changes = label_changes(np.rint(values * 1024).astype(np.int64).reshape(height, width))
+        if not changes.any():
+            continue
+        reach = int(min(widths.reshape(height, width)[changes].max(), SHADOW_BAND_MAX_PX))
+        for _ in range(reach):
+            changes = dilate3x3(changes)
+        band |= changes
+    return band
+
+
 # How the reference makes each output of renderer.outputs (the GPU reads them in gl.py).
 def _color_image(prepared: PreparedFrame, target: _Target) -> np.ndarray:
     return target.color.reshape(prepared.height, prepared.width, 4)[::-1].copy()
@@ -742,7 +822,8 @@ def render_prepared(prepared: PreparedFrame, outputs=None) -> Frame:
     limits.check_reference_size(prepared.width, prepared.height)   # before any per-pixel array
     target = _Target.cleared(prepared, surface=bool(attachments(names)))   # normal, object_id
     fragments, geometries = _rasterize_draws(prepared)
-    shaders = [_DrawShader(draw, prepared) for draw in prepared.draws]
+    visibility = Visibility(prepared.shadows, prepared.casters, prepared.view) if prepared.shadows else None
+    shaders = [_DrawShader(draw, prepared, visibility) for draw in prepared.draws]
     opaque = [d for d, draw in enumerate(prepared.draws) if not draw.transparent]
     transparent = [d for d, draw in enumerate(prepared.draws) if draw.transparent]
     if opaque:
@@ -751,6 +832,8 @@ def render_prepared(prepared: PreparedFrame, outputs=None) -> Frame:
         _blend_transparent(target, fragments, shaders, transparent, prepared.reverse_z)
     target.tied = np.concatenate([target.tied, *[tie for shader in shaders for tie in shader.ties]])
     edges = _exclusion_mask(prepared, geometries, target)
+    if visibility is not None:
+        edges |= shadow_band(prepared, shaders)
     arrays = {name: _PRODUCERS[name](prepared, target) for name in names}
     return Frame(**arrays, gl_renderer=GL_RENDERER, projection=prepared.projection,
                  reverse_z=prepared.reverse_z, edge_mask=edges[::-1].copy())

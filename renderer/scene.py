@@ -26,6 +26,8 @@ from renderer.errors import SceneError
 from renderer.formats import BEZIER_EXTENSIONS, MESH_EXTENSIONS
 from renderer.inputs import check_regular, read_regular, show_path
 from renderer.lights import KIND_FIELDS, LIGHT_KINDS, MAX_LIGHTS, NO_ATTENUATION
+from renderer.shadows import (DEFAULT_MAP_SIZE, DEFAULT_PCF_RADIUS, DEFAULT_SHADOW_BIAS, MAP_SIZE_RANGE,
+                              PCF_RADIUS_MAX, SHADOW_BIAS_MAX, SHADOW_FILTERS)
 from renderer.ranges import (ATTENUATION_MIN_A, COLOUR_MAX, EXPONENT_MAX, FLOAT32_MAX, SCALE_RATIO_MAX,
                              SIZE_MIN)
 
@@ -436,6 +438,10 @@ class Light:
     and exponent (falloff cos^exponent, >= 0). attenuation (a, b, c) gives
     1 / (a + b d + c d^2) for point and spot lights. space "camera" means the
     position and direction are in eye space (the light moves with the camera).
+    shadows: whether the light casts shadows (docs/shadows.md), from a shadow map of
+    shadow_map_size texels a side (a power of two in [256, 16384]) on the GPU, compared with a
+    normal offset of shadow_bias texels (>= 0) per texel of filter radius; shadow_filter "hard"
+    (one texel) or "pcf" (the lit share of (2 r + 1)^2 texels, r = shadow_pcf_radius).
     """
     type: str
     position: tuple[float, float, float] | None = None
@@ -447,6 +453,11 @@ class Light:
     cutoff: float = 30.0
     exponent: float = 10.0
     space: str = "world"
+    shadows: bool = False
+    shadow_map_size: int = DEFAULT_MAP_SIZE
+    shadow_bias: float = DEFAULT_SHADOW_BIAS
+    shadow_filter: str = "hard"
+    shadow_pcf_radius: int = DEFAULT_PCF_RADIUS
 
     def __post_init__(self) -> None:
         kind = _choice(self.type, LIGHT_TYPES, "type")
@@ -496,6 +507,29 @@ class Light:
             raise _err("exponent", f"must be >= 0, got {_show(self.exponent)}")
         _set(self, "exponent", exponent)
         _set(self, "space", _choice(self.space, LIGHT_SPACES, "space"))
+        self._check_shadow_fields()
+
+    def _check_shadow_fields(self) -> None:
+        _set(self, "shadows", _flag(self.shadows, "shadows"))
+        size = _integer(self.shadow_map_size, "shadow_map_size", 1)
+        low, high = MAP_SIZE_RANGE
+        if not (low <= size <= high and size & (size - 1) == 0):
+            raise _err("shadow_map_size", f"must be a power of two in [{low}, {high}], got {_show(self.shadow_map_size)}")
+        _set(self, "shadow_map_size", size)
+        bias = _number(self.shadow_bias, "shadow_bias")
+        if not 0.0 <= bias <= SHADOW_BIAS_MAX:
+            raise _err("shadow_bias", f"must be in [0, {SHADOW_BIAS_MAX:g}] (texels of normal offset), "
+                                      f"got {_show(self.shadow_bias)}")
+        _set(self, "shadow_bias", bias)
+        _set(self, "shadow_filter", _choice(self.shadow_filter, SHADOW_FILTERS, "shadow_filter"))
+        radius = _integer(self.shadow_pcf_radius, "shadow_pcf_radius", 1)
+        limits.check_at_most("shadow_pcf_radius", radius, PCF_RADIUS_MAX, "PCF_RADIUS_MAX", "texels of filter radius")
+        _set(self, "shadow_pcf_radius", radius)
+
+    def shadow_dict(self) -> dict[str, Any]:
+        """The shadow fields that differ from their defaults (to_dict writes only those)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name.startswith("shadow") and getattr(self, f.name) != f.default}
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped table; only the fields that this light type uses."""
@@ -511,6 +545,7 @@ class Light:
         if self.type == "spot":
             d.update(cutoff=self.cutoff, exponent=self.exponent)
         d["space"] = self.space
+        d.update(self.shadow_dict())
         return d
 
 
@@ -581,6 +616,9 @@ class SceneObject:
     fix_winding are for mesh files and meshes from Python. material None (the default) draws
     each piece of a mesh file (or trimesh.Scene) with its own material, and anything else with
     the scene's "default" material; a name overrides the file's materials.
+    casts_shadows (None: true for an opaque object, false for a transparent one; true makes a
+    transparent object cast as if opaque) and receives_shadows (default true) choose how the
+    object takes part in the shadows of lights with `shadows`.
     """
     mesh: Any = None
     bezier: str | None = None
@@ -596,6 +634,8 @@ class SceneObject:
     tolerance_px: float | None = None
     crease_angle: float | None = None
     fix_winding: bool = False
+    casts_shadows: bool | None = None
+    receives_shadows: bool = True
 
     def __post_init__(self) -> None:
         if (self.mesh is None) == (self.bezier is None):
@@ -671,6 +711,9 @@ class SceneObject:
                 raise _err("crease_angle", f"must be in [0, 180] degrees, got {_show(self.crease_angle)}")
             _set(self, "crease_angle", angle)
         _set(self, "fix_winding", _flag(self.fix_winding, "fix_winding"))
+        if self.casts_shadows is not None:
+            _set(self, "casts_shadows", _flag(self.casts_shadows, "casts_shadows"))
+        _set(self, "receives_shadows", _flag(self.receives_shadows, "receives_shadows"))
         if self.fix_winding and not user_mesh:
             raise _err("fix_winding", f"only for mesh files and meshes from Python, got true for "
                                       f"{self._source_text()}")
@@ -693,6 +736,10 @@ class SceneObject:
                 d[name] = value
         if self.fix_winding:
             d["fix_winding"] = True
+        if self.casts_shadows is not None:
+            d["casts_shadows"] = self.casts_shadows
+        if not self.receives_shadows:
+            d["receives_shadows"] = False
         return d
 
 

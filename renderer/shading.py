@@ -140,18 +140,20 @@ def _surface(position, normal, view, material: EyeMaterial, color):
 
 
 def shade(position, normal, view, material: EyeMaterial, lights, global_ambient, blinn: bool,
-          color: np.ndarray | None = None) -> np.ndarray:
+          color: np.ndarray | None = None, shadows=None) -> np.ndarray:
     """The lighting formula of docs/lighting.md at (N, 3) eye-space points; returns (N, 4) RGBA in [0, 1].
 
     normal: (N, 3), need not be unit (it is normalized here, as per fragment in GLSL);
     view: (N, 3) vectors towards the eye (normalized here); color: (N, 4) vertex colours c
-    (None: 1), so that ka' = ka c, kd' = kd c and alpha' = alpha c_a.
+    (None: 1), so that ka' = ka c, kd' = kd c and alpha' = alpha c_a; shadows: None, or per
+    light None or (N,) the share of it that reaches each point (lighting.glsl's shadow_factor),
+    which multiplies the light's f (attenuation times spot factor).
     """
     position, n, v, ka, kd, alpha = _surface(position, normal, view, material, color)
     rgb = np.broadcast_to(material.emissive + ka * np.asarray(global_ambient), position.shape).copy()
-    for light in lights:
+    for index, light in enumerate(lights):
         l, distance = light_vector(light, position)
-        f = attenuation_factor(light, distance) * spot_factor(light, l)
+        f = _shadowed(attenuation_factor(light, distance) * spot_factor(light, l), shadows, index)
         diffuse = np.maximum(dot3(l, n), 0.0)
         specular = specular_term(n, l, v, material.shininess, blinn)
         rgb += ka * light.ambient
@@ -163,8 +165,15 @@ def shade(position, normal, view, material: EyeMaterial, lights, global_ambient,
     return rgba
 
 
+def _shadowed(f: np.ndarray, shadows, index: int) -> np.ndarray:
+    """f times light `index`'s shadow factor, where there is one."""
+    if shadows is None or shadows[index] is None:
+        return f
+    return f * shadows[index]
+
+
 def shade_parts(position, normal, view, material: EyeMaterial, lights, global_ambient, blinn: bool,
-                color: np.ndarray | None = None):
+                color: np.ndarray | None = None, shadows=None):
     """Gouraud and flat with a texture (lighting.glsl's shade_parts): ((N, 4) the terms the
     texture modulates, ka' Ga + sum(ka' La + f kd' Ld max(l.n, 0)), clamped, with alpha;
     (N, 3) those it does not, ke + sum(f ks Ls S), clamped). The fragment stage draws
@@ -172,9 +181,9 @@ def shade_parts(position, normal, view, material: EyeMaterial, lights, global_am
     position, n, v, ka, kd, alpha = _surface(position, normal, view, material, color)
     modulated = np.broadcast_to(ka * np.asarray(global_ambient), position.shape).copy()
     added = np.broadcast_to(material.emissive, position.shape).copy()
-    for light in lights:
+    for index, light in enumerate(lights):
         l, distance = light_vector(light, position)
-        f = attenuation_factor(light, distance) * spot_factor(light, l)
+        f = _shadowed(attenuation_factor(light, distance) * spot_factor(light, l), shadows, index)
         diffuse = np.maximum(dot3(l, n), 0.0)
         specular = specular_term(n, l, v, material.shininess, blinn)
         modulated += ka * light.ambient + f[..., None] * kd * light.diffuse * diffuse[..., None]

@@ -19,7 +19,7 @@ from .transforms import to_gl_each
 
 # std140 (GLSL 4.6 spec, 7.6.2.2): per type, its struct code and base alignment. Matrices come as
 # to_gl's column-major bytes; a mat3's three columns are each padded to a vec4.
-_TYPES = {"int": ("i", 4), "float": ("f", 4), "vec3": ("3f", 16), "mat3": ("12s4x12s4x12s4x", 16),
+_TYPES = {"int": ("i", 4), "float": ("f", 4), "vec3": ("3f", 16), "vec4": ("4f", 16), "mat3": ("12s4x12s4x12s4x", 16),
           "mat4": ("64s", 16)}
 
 # (GLSL name, type, array of one element per light?) in block order: the camera part, then the rest.
@@ -34,6 +34,11 @@ DRAW_REST = (("u_ka", "vec3", False), ("u_shininess", "float", False), ("u_kd", 
              ("u_alpha", "float", False), ("u_ke", "vec3", False), ("u_object_id", "int", False),
              ("u_ambient_emissive", "vec3", False), ("u_diffuse_product", "vec3", True),
              ("u_specular_product", "vec3", True))
+
+# The Shadows block (only in variants with HAS_SHADOWS): per light, eye space to its map (the
+# camera's part), then its map's numbers.
+SHADOW_CAMERA = (("u_shadow_matrix", "mat4", True),)
+SHADOW_REST = (("u_shadow_map", "vec4", True), ("u_shadow_depth", "vec4", True))
 
 
 class Layout(NamedTuple):
@@ -105,3 +110,40 @@ def draw_rest(prepared, draw, part: Layout) -> bytes:
     return part.struct.pack(*ka.tolist(), material.shininess, *kd.tolist(), material.alpha, *ke.tolist(),
                             draw.object_index + 1, *(ke + ka * ambient).tolist(), *(kd * diffuse).ravel().tolist(),
                             *(ks * specular).ravel().tolist())
+
+
+def shadow_matrices(prepared) -> list[np.ndarray]:
+    """Per light, eye space to its map, float64: to the light's clip space (one face), or to
+    world space less the light's position (a cube map, sampled by direction); the identity for
+    a light without a map."""
+    to_world = np.linalg.inv(prepared.view)
+    matrices = []
+    for shadow in prepared.shadows:
+        if shadow is None:
+            matrices.append(np.eye(4))
+        elif shadow.cube:
+            relative = to_world.copy()
+            relative[:3, 3] -= shadow.position
+            matrices.append(relative)
+        else:
+            matrices.append(shadow.faces[0][0] @ to_world)
+    return matrices
+
+
+def shadow_camera(prepared, part: Layout) -> bytes:
+    """The Shadows block's camera part: each light's eye-to-map matrix."""
+    return part.struct.pack(*to_gl_each(shadow_matrices(prepared)))
+
+
+def shadow_rest(prepared, part: Layout, slack: float) -> bytes:
+    """The Shadows block's camera-free part: per light (map size, 0 for none; texel footprint;
+    filter radius; normal offset in texels) and (near, far, depth slack, 1 for a cube map)."""
+    numbers, depths = [], []
+    for shadow in prepared.shadows:
+        if shadow is None:
+            numbers += [0.0, 0.0, 0.0, 0.0]
+            depths += [1.0, 2.0, 0.0, 0.0]
+        else:
+            numbers += [float(shadow.size), shadow.texel, float(shadow.pcf_radius), shadow.offset]
+            depths += [shadow.near, shadow.far, slack, 1.0 if shadow.cube else 0.0]
+    return part.struct.pack(*numbers, *depths)

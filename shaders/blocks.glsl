@@ -40,3 +40,19 @@ layout(std140) uniform Draw {
     vec3 u_specular_product[NUM_LIGHTS];      // ks Ls
 #endif
 };
+
+#if defined(HAS_SHADOWS) && NUM_LIGHTS > 0
+// Only where the draw receives shadows (renderer/uniforms.py SHADOW_CAMERA, SHADOW_REST): per
+// light, eye space to its map (a cube map: to world space less the light's position), then
+// (map size, 0 for none; texel footprint, world units, per unit of distance for a positional
+// light; filter radius in texels, 0 for hard; normal offset in texels) and (near, far, depth
+// slack, 1 for a cube map).
+layout(std140) uniform Shadows {
+    mat4 u_shadow_matrix[NUM_LIGHTS];
+    vec4 u_shadow_map[NUM_LIGHTS];
+    vec4 u_shadow_depth[NUM_LIGHTS];
+};
+// Light i's map on texture unit 1 + i (a 2D map) or 1 + MAX_LIGHTS + i (a cube map).
+uniform sampler2D u_shadow_maps[NUM_LIGHTS];
+uniform samplerCube u_shadow_cubes[NUM_LIGHTS];
+#endif

@@ -1,7 +1,9 @@
 // Lighting shared by every shading variant; NumPy twins in renderer/shading.py
 // (same names, same guards). The formula is written out in docs/lighting.md.
 // Defines: NUM_LIGHTS (0..8), BLINN, HAS_DIRECTIONAL, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY,
-// HAS_TEXTURE (shade_parts for Gouraud and flat), PLAIN_LENGTHS (prepare.plain_lengths proved
+// HAS_TEXTURE (shade_parts for Gouraud and flat), HAS_SHADOWS (shadow_factor: the draw receives the
+// shadows of lights with maps; the vertex and fragment stages enable GL_ARB_gpu_shader5 for the
+// maps' sampler arrays, indexed by the light's index), PLAIN_LENGTHS (prepare.plain_lengths proved
 // that no length this draw takes can overflow or underflow: safe_length is length()).
 // Constants, injected from Python (renderer/shading.py GLSL_CONSTANTS, the light kind table in
 // renderer/lights.py) so that GLSL and NumPy cannot drift: LIGHT_POINT, LIGHT_DIRECTIONAL,
@@ -86,6 +88,60 @@ vec3 light_vector(int i, vec3 position, float position_length, out float f) {
     return l;
 }
 
+#ifdef HAS_SHADOWS
+// The share of light i's map that sees the point: 1 lit, 0 in shadow, between for PCF; 1 for a
+// light without a map and outside its map. The point first moves along its normal n (unit,
+// turned to the light's side) by the normal offset; it is in shadow where a texel's stored depth
+// is below its own less the slack. renderer/shadows.py Visibility is the exact twin the reference
+// shades with (docs/shadows.md).
+float shadow_factor(int i, vec3 position, vec3 n, vec3 l) {
+    vec4 map = u_shadow_map[i];
+    if (map.x == 0.0) return 1.0;
+    vec4 depth = u_shadow_depth[i];
+    float texel = map.y;
+#ifdef HAS_DIRECTIONAL
+    if (u_light_kind[i] != LIGHT_DIRECTIONAL)
+#endif
+        texel *= length(u_light_position[i] - position);
+    vec3 p = position + (dot(n, l) < 0.0 ? -n : n) * (map.w * texel);
+    vec4 moved = u_shadow_matrix[i] * vec4(p, 1.0);
+    int radius = int(map.z);
+    float lit = 0.0;
+    if (depth.w > 0.0) {
+        // A cube map: the face is the largest component's; its perspective depth of that component.
+        vec3 d = moved.xyz;
+        vec3 a = abs(d);
+        float major = max(max(a.x, a.y), a.z);
+        float near = depth.x, far = depth.y;
+        float ndc = (far + near) / (far - near) - 2.0 * far * near / ((far - near) * major);
+        float own = 0.5 * ndc + 0.5 - depth.z;
+        if (own >= 1.0) return 1.0;
+        // PCF: texel steps across the face, along the two axes other than the major one.
+        vec3 s = vec3(0.0, 1.0, 0.0), t = vec3(0.0, 0.0, 1.0);
+        if (a.y >= a.x && a.y >= a.z) s = vec3(1.0, 0.0, 0.0);
+        else if (a.z >= a.x) { s = vec3(1.0, 0.0, 0.0); t = vec3(0.0, 1.0, 0.0); }
+        float spacing = 2.0 * major / map.x;
+        for (int u = -radius; u <= radius; ++u)
+            for (int v = -radius; v <= radius; ++v)
+                lit += own <= texture(u_shadow_cubes[i], d + spacing * (float(u) * s + float(v) * t)).r ? 1.0 : 0.0;
+    } else {
+        if (moved.w <= 0.0) return 1.0;
+        vec3 ndc = moved.xyz / moved.w;
+        if (any(greaterThan(abs(ndc), vec3(1.0)))) return 1.0;   // outside the map, or beyond its far plane
+        float own = 0.5 * ndc.z + 0.5 - depth.z;
+        int size = int(map.x);
+        ivec2 centre = ivec2(floor((0.5 * ndc.xy + 0.5) * map.x));
+        for (int u = -radius; u <= radius; ++u)
+            for (int v = -radius; v <= radius; ++v) {
+                ivec2 at = clamp(centre + ivec2(u, v), ivec2(0), ivec2(size - 1));
+                lit += own <= texelFetch(u_shadow_maps[i], at, 0).r ? 1.0 : 0.0;
+            }
+    }
+    float taps = float(2 * radius + 1);
+    return lit / (taps * taps);
+}
+#endif
+
 #ifdef HAS_SPECULAR
 // S: max(r.v, 0)^shininess (max(n.h, 0)^shininess for BLINN), 0 where l.n <= 0.
 float specular_factor(vec3 n, vec3 l, vec3 v, float l_dot_n) {
@@ -118,6 +174,9 @@ vec4 shade(vec3 position, vec3 normal, vec3 view, vec4 base) {
         float f;
         vec3 l = light_vector(i, position, position_length, f);
         float l_dot_n = dot(l, n);
+#ifdef HAS_SHADOWS
+        f *= shadow_factor(i, position, n, l);
+#endif
 #ifdef BASE_IS_ONE
         vec3 lit = u_diffuse_product[i] * max(l_dot_n, 0.0);
 #else
@@ -150,6 +209,9 @@ vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 adde
         float f;
         vec3 l = light_vector(i, position, position_length, f);
         float l_dot_n = dot(l, n);
+#ifdef HAS_SHADOWS
+        f *= shadow_factor(i, position, n, l);
+#endif
         modulated += ka * u_light_ambient[i] + f * (kd * u_light_diffuse[i] * max(l_dot_n, 0.0));
 #ifdef HAS_SPECULAR
         added += f * (u_specular_product[i] * specular_factor(n, l, v, l_dot_n));

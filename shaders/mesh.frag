@@ -1,4 +1,7 @@
 #version 330 core
+#ifdef HAS_SHADOWS
+#extension GL_ARB_gpu_shader5 : require
+#endif
 // Fragment stage of every shading variant: Phong lights here with the interpolated
 // (renormalized) normal; Gouraud and flat pick the front or back vertex colour.
 // HAS_TEXTURE: t = texture(u_texture, v_uv) multiplies ka, kd and alpha (Phong: in shade();

@@ -1,4 +1,7 @@
 #version 330 core
+#ifdef HAS_SHADOWS
+#extension GL_ARB_gpu_shader5 : require
+#endif
 // One vertex shader for every shading variant (SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG).
 // Gouraud and flat light here, per vertex; Phong passes eye-space position and normal on.
 // HAS_VERTEX_COLOR: each vertex carries an RGBA colour c (Gouraud and flat light with it here,

@@ -1,0 +1,243 @@
+"""Shadows (issue 30, docs/shadows.md): the scene fields, byte-identical frames without them, the
+GPU's shadow maps against the reference's exact ray-cast shadows for every light kind, acne,
+peter-panning, the closed room, and the maps kept across cameras."""
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+
+from renderer import Renderer
+from renderer.errors import SceneError
+from renderer.masks import dilate3x3
+from renderer.scene import Light, Scene, SceneObject
+
+LIGHTS = {
+    "directional": {"type": "directional", "direction": [-0.5, -1.0, -0.3]},
+    "spot": {"type": "spot", "position": [1.0, 4.0, 1.0], "direction": [-0.25, -1.0, -0.25], "cutoff": 35.0,
+             "exponent": 0.0},
+    "point": {"type": "point", "position": [1.0, 3.0, 1.0]},
+}
+SIZE = 128
+
+
+def sphere_over_plane(kind: str, shadows: bool = True, shading: str = "phong", eye=(0.0, 4.0, 6.0), **light) -> dict:
+    return {"camera": {"eye": list(eye), "target": [0.0, -0.5, 0.0]}, "ambient": [0.1, 0.1, 0.1],
+            "lights": [{**LIGHTS[kind], "shadows": shadows, **light}],
+            "objects": [{"mesh": "plane", "scale": [5.0, 1.0, 5.0], "translate": [0.0, -1.0, 0.0], "shading": shading},
+                        {"mesh": "sphere", "scale": [0.6] * 3, "translate": [0.0, 0.2, 0.0], "shading": shading}]}
+
+
+@pytest.fixture(scope="module")
+def reference():
+    with Renderer(SIZE, SIZE, backend="reference") as r:
+        yield r
+
+
+def shadowed(on: np.ndarray, off: np.ndarray) -> np.ndarray:
+    """Pixels a shadow darkened: the frame with shadows differs from the one without."""
+    return (on[..., :3] != off[..., :3]).any(axis=2)
+
+
+# --- the scene format ------------------------------------------------------------------------------
+
+def test_shadow_fields_default_off_and_round_trip():
+    light = Light(type="point", position=(0, 1, 0))
+    assert (light.shadows, light.shadow_map_size, light.shadow_bias, light.shadow_filter,
+            light.shadow_pcf_radius) == (False, 2048, 1.0, "hard", 1)
+    assert "shadows" not in light.to_dict()
+    obj = SceneObject(mesh="cube")
+    assert obj.casts_shadows is None and obj.receives_shadows
+    scene = Scene.from_dict({"lights": [{**LIGHTS["spot"], "shadows": True, "shadow_map_size": 512,
+                                         "shadow_filter": "pcf", "shadow_pcf_radius": 2, "shadow_bias": 0.5}],
+                             "objects": [{"mesh": "cube", "casts_shadows": False, "receives_shadows": False}]})
+    assert Scene.from_dict(scene.to_dict()) == scene
+    assert scene.lights[0].to_dict()["shadow_map_size"] == 512
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("shadow_map_size", 1000, "lights[0].shadow_map_size: must be a power of two in [256, 16384], got 1000"),
+    ("shadow_map_size", 128, "lights[0].shadow_map_size: must be a power of two in [256, 16384], got 128"),
+    ("shadow_map_size", 32768, "lights[0].shadow_map_size: must be a power of two in [256, 16384], got 32768"),
+    ("shadow_bias", -0.5, "lights[0].shadow_bias: must be in [0, 64] (texels of normal offset), got -0.5"),
+    ("shadow_filter", "soft", "lights[0].shadow_filter: unknown value 'soft' (allowed: hard, pcf)"),
+    ("shadows", 1, "lights[0].shadows: expected true or false, got 1"),
+    ("shadow_pcf_radius", 0, "lights[0].shadow_pcf_radius: must be >= 1, got 0"),
+    ("shadow_sizes", 2, "lights[0]: unknown key 'shadow_sizes'"),
+])
+def test_bad_shadow_fields_are_one_line_errors(field, value, message):
+    with pytest.raises(SceneError) as error:
+        Scene.from_dict({"lights": [{**LIGHTS["point"], field: value}], "objects": [{"mesh": "cube"}]})
+    assert str(error.value).startswith(message) and "\n" not in str(error.value) and len(str(error.value)) <= 300
+
+
+def test_bad_object_shadow_fields_name_the_field():
+    with pytest.raises(SceneError, match=r"^objects\[0\]\.receives_shadows: expected true or false, got 'no'$"):
+        Scene.from_dict({"objects": [{"mesh": "cube", "receives_shadows": "no"}]})
+
+
+def test_shadows_without_a_caster_warn(renderer_for):
+    scene = sphere_over_plane("point")
+    for obj in scene["objects"]:
+        obj["casts_shadows"] = False
+    with pytest.warns(Warning, match="no object casts a shadow"):
+        frame = renderer_for(64, 64).render(scene)
+    assert frame.color.any()
+
+
+def test_maps_beyond_the_memory_limit_are_refused_before_allocating(renderer_for):
+    scene = sphere_over_plane("point", shadow_map_size=16384)
+    with pytest.raises(SceneError, match=r"^lights\[0\]\.shadow_map_size: the frame's shadow maps would take"):
+        renderer_for(64, 64).render(scene)
+
+
+# --- without shadows nothing changes ---------------------------------------------------------------
+
+def test_shadows_off_or_not_received_render_byte_identical(renderer_for):
+    """A light with shadows = false, and shadows on where no object receives them (the maps are
+    rendered, the draws compile the variant without them), give the frame of a scene without
+    the fields, in every output."""
+    renderer = renderer_for(96, 96)
+    outputs = ("color", "depth", "normal", "object_id")
+    for kind in LIGHTS:
+        plain = sphere_over_plane(kind)
+        del plain["lights"][0]["shadows"]
+        truth = renderer.render(plain, outputs=outputs)
+        off = renderer.render(sphere_over_plane(kind, shadows=False), outputs=outputs)
+        unreceived = sphere_over_plane(kind)
+        for obj in unreceived["objects"]:
+            obj["receives_shadows"] = False
+        none_received = renderer.render(unreceived, outputs=outputs)
+        on = renderer.render(sphere_over_plane(kind), outputs=outputs)
+        for name in outputs:
+            assert np.array_equal(getattr(off, name), getattr(truth, name)), (kind, name)
+            assert np.array_equal(getattr(none_received, name), getattr(truth, name)), (kind, name)
+            if name != "color":      # only colour is shadowed
+                assert np.array_equal(getattr(on, name), getattr(truth, name)), (kind, name)
+        assert shadowed(on.color, truth.color).sum() > 100, kind
+
+
+# --- accuracy against the exact reference ---------------------------------------------------------
+
+@pytest.mark.parametrize("kind", list(LIGHTS))
+def test_the_plane_s_shadow_agrees_with_the_exact_one(renderer_for, reference, kind):
+    """The plane's shadowed/lit pixels on the GPU (default map) against the reference's exact
+    ray-cast shadows: at least 99.9 % agree outside a 2-pixel band around the exact boundary."""
+    gpu = renderer_for(SIZE, SIZE)
+    on = gpu.render(sphere_over_plane(kind), outputs=("color", "object_id"))
+    off = gpu.render(sphere_over_plane(kind, shadows=False)).color
+    exact_on = reference.render(sphere_over_plane(kind)).color
+    exact_off = reference.render(sphere_over_plane(kind, shadows=False)).color
+    exact = shadowed(exact_on, exact_off)
+    plane = on.object_id == 1
+    band = exact & dilate3x3(~exact) | ~exact & dilate3x3(exact)      # the boundary itself
+    band = dilate3x3(dilate3x3(band))
+    judged = plane & ~band
+    assert exact[judged].sum() > 50                                    # a shadow is there to judge
+    agree = (shadowed(on.color, off) == exact)[judged].mean()
+    assert agree >= 0.999, f"{kind}: {agree:.5f}"
+
+
+@pytest.mark.parametrize("kind", list(LIGHTS))
+@pytest.mark.parametrize("shading, light", [("phong", {}), ("gouraud", {}), ("phong", {"shadow_filter": "pcf"})])
+def test_the_gpu_matches_the_reference_outside_its_mask(renderer_for, reference, kind, shading, light):
+    """As `renderer check` compares: outside the reference's exclusion mask (which holds the
+    band a map of this size cannot decide) the shadowed frames agree within 2 levels."""
+    scene = sphere_over_plane(kind, shading=shading, **light)
+    gpu = renderer_for(SIZE, SIZE).render(scene).color
+    exact = reference.render(scene)
+    difference = np.abs(gpu.astype(int) - exact.color.astype(int)).max(axis=2)
+    assert difference[~exact.edge_mask].max() <= 2
+    assert exact.edge_mask.mean() < 0.25
+
+
+def test_no_acne_under_a_grazing_light(renderer_for):
+    """A plane under a light 80 degrees from its normal and a lit sphere: the same pixels with
+    shadows on and off wherever n.l > 0.1."""
+    renderer = renderer_for(SIZE, SIZE)
+    angle = np.radians(80.0)
+    light = {"type": "directional", "direction": [float(np.sin(angle)), -float(np.cos(angle)), 0.0]}
+    plane = {"camera": {"eye": [0.0, 5.0, 5.0], "target": [0.0, 0.0, 0.0]}, "lights": [light],
+             "objects": [{"mesh": "plane", "scale": [4.0, 1.0, 4.0]}]}
+    sphere = {"camera": {"eye": [0.0, 0.0, 5.0], "target": [0.0, 0.0, 0.0]},
+              "lights": [{"type": "directional", "direction": [-1.0, -0.5, -1.0]}], "objects": [{"mesh": "sphere"}]}
+    for scene in (plane, sphere):
+        off = renderer.render(scene, outputs=("color", "normal"))
+        scene["lights"][0]["shadows"] = True
+        on = renderer.render(scene).color
+        travel = np.array(scene["lights"][0]["direction"], float)
+        n_dot_l = off.normal @ (-travel / np.linalg.norm(travel))
+        lit = n_dot_l > 0.1
+        assert lit.sum() > 1000
+        assert np.array_equal(on[lit], off.color[lit])
+
+
+def test_no_peter_panning(renderer_for, reference):
+    """A box resting on a plane: its shadow on the GPU touches its base within 1 pixel: every
+    plane pixel next to the box that the exact shadow darkens is within a pixel of the GPU's."""
+    scene = {"camera": {"eye": [3.0, 3.0, 5.0], "target": [0.0, 0.0, 0.0]},
+             "lights": [{"type": "directional", "direction": [-1.0, -1.0, 0.3], "shadows": True}],
+             "objects": [{"mesh": "plane", "scale": [4.0, 1.0, 4.0]},
+                         {"mesh": "cube", "scale": [0.5] * 3, "translate": [0.0, 0.5, 0.0]}]}
+    off_scene = {**scene, "lights": [{**scene["lights"][0], "shadows": False}]}
+    gpu = renderer_for(SIZE, SIZE)
+    on = gpu.render(scene, outputs=("color", "object_id"))
+    gpu_shadow = shadowed(on.color, gpu.render(off_scene).color)
+    exact = shadowed(reference.render(scene).color, reference.render(off_scene).color)
+    plane, box = on.object_id == 1, on.object_id == 2
+    contact = plane & dilate3x3(dilate3x3(box)) & exact
+    assert contact.sum() > 10
+    assert dilate3x3(gpu_shadow)[contact].all()
+
+
+def test_a_point_light_in_a_closed_room_shadows_all_six_walls(renderer_for, reference):
+    """A point light at the centre of a closed box room, a small sphere towards each wall: each
+    wall, seen from inside, has a shadow, and the GPU's agrees with the exact one."""
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    objects = [{"mesh": "cube", "scale": [2.0] * 3, "two_sided": True}]
+    objects += [{"mesh": "sphere", "scale": [0.25] * 3, "translate": (0.9 * axis).tolist(), "segments": 16}
+                for axis in axes]
+    light = {"type": "point", "position": [0.0, 0.0, 0.0], "attenuation": [1.0, 0.0, 0.0]}
+    gpu = renderer_for(64, 64)
+    with Renderer(64, 64, backend="reference") as exact_renderer:
+        for axis in axes:
+            side = np.roll(axis, 1)
+            eye = (-1.5 * axis + 1.2 * side).tolist()
+            scenes = [{"camera": {"eye": eye, "target": (2.0 * axis).tolist(), "up": np.roll(axis, 2).tolist(),
+                                  "fovy": 70.0},
+                       "ambient": [0.2, 0.2, 0.2], "lights": [{**light, "shadows": shadows}], "objects": objects}
+                      for shadows in (True, False)]
+            on = gpu.render(scenes[0], outputs=("color", "object_id"))
+            room = on.object_id == 1
+            gpu_shadow = shadowed(on.color, gpu.render(scenes[1]).color) & room
+            exact = shadowed(exact_renderer.render(scenes[0]).color, exact_renderer.render(scenes[1]).color) & room
+            assert gpu_shadow.sum() > 30, axis
+            band = dilate3x3(dilate3x3(exact & dilate3x3(~exact) | ~exact & dilate3x3(exact)))
+            assert (gpu_shadow == exact)[room & ~band].mean() >= 0.995, axis
+
+
+# --- the maps are kept while the light and casters stay put -----------------------------------------
+
+def test_shadow_maps_are_kept_across_cameras_and_frames_match_fresh_renders(renderer_for, gl_factory, backend):
+    """A new camera keeps the map (none is rendered again); every frame of a shuffled sequence
+    with repeats (cameras, lights, casters, filters, shadows off) equals a fresh Renderer's."""
+    scenes = [sphere_over_plane(kind, eye=eye, **light)
+              for kind in LIGHTS for eye in ((0.0, 4.0, 6.0), (3.0, 3.0, 4.0))
+              for light in ({}, {"shadow_filter": "pcf", "shadow_map_size": 512})]
+    moved = sphere_over_plane("spot")
+    moved["objects"][1]["translate"] = [0.5, 0.2, 0.0]
+    scenes += [moved, sphere_over_plane("point", shadows=False)]
+    truth = []
+    for scene in scenes:
+        with gl_factory.new_renderer(backend, 64, 64) as fresh:
+            truth.append(fresh.render(scene).color)
+    shared = renderer_for(64, 64)
+    shared.render(scenes[0])
+    kept = dict(shared.backend._shadow_maps.objects)
+    shared.render(scenes[2])                     # the same light and casters, another camera
+    assert dict(shared.backend._shadow_maps.objects) == kept
+    order = [i for i in range(len(scenes)) for _ in range(1 + i % 2)]
+    random.Random(30).shuffle(order)
+    differing = [i for i in order if not np.array_equal(shared.render(scenes[i]).color, truth[i])]
+    assert differing == []
