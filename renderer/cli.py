@@ -308,7 +308,12 @@ _CAMERA_OPTIONS = ("eye", "target", "fovy")
 
 
 def _camera_arguments(parser) -> None:
-    """--eye, --target, --fovy: the camera of any scene, a scene file or a mesh file (_render_scene)."""
+    """--eye, --target, --fovy: the camera of any scene, a scene file or a mesh file (_render_scene);
+    --shadows and --ground (docs/shadows.md)."""
+    parser.add_argument("--shadows", action="store_true",
+                        help="shadows from every light of the scene (the default lights of a mesh file too)")
+    parser.add_argument("--ground", action="store_true",
+                        help="a mesh file only: a white ground plane under the framed model, receiving its shadow")
     parser.add_argument("--eye", type=float, nargs=3, metavar=("X", "Y", "Z"), help="camera position (overrides the scene's)")
     parser.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "Z"), help="point the camera looks at")
     parser.add_argument("--fovy", type=float, metavar="DEGREES", help="vertical field of view (perspective cameras)")
@@ -327,18 +332,32 @@ def _camera_options(args, renderer, scene, complete: bool = False):
     (Renderer.framed: a framed scene's new eye looks at its objects); complete: also where none
     is given (a turntable orbits the camera). Errors about the camera name the option."""
     from .errors import SceneError
+    from .formats import is_mesh_file
 
     given = {name: getattr(args, name) for name in _CAMERA_OPTIONS if getattr(args, name) is not None}
-    if not given and not complete:
+    if args.ground and (scene.camera is not None or not is_mesh_file(args.scene or "")):
+        raise SceneError(f"--ground: only for a mesh file (framed by default), got {args.scene or 'teapot'!r}")
+    if args.shadows:
+        from .framing import with_shadows
+
+        scene = with_shadows(scene)
+    if not given and not complete and not args.ground:
         return scene
     try:
-        return renderer.framed(scene, shading=args.shading, **given)
+        framed = renderer.framed(scene, shading=args.shading, **given)
     except SceneError as error:
         message = str(error)
         for name in _CAMERA_OPTIONS:
             if message.startswith(f"camera.{name}: ") and name in given:
                 raise SceneError(f"--{name}: " + message.split(": ", 1)[1]) from None
         raise
+    if args.ground:
+        from .framing import with_ground
+        from .prepare import scene_plan, world_corners
+
+        corners = world_corners(scene, scene_plan(scene, args.shading, renderer.mesh_cache), renderer.mesh_cache)
+        framed = with_ground(framed, corners)
+    return framed
 
 
 def _cmd_info(args) -> int:

@@ -139,3 +139,32 @@ def moved_camera(camera: Camera, corners: np.ndarray, *, eye=None, target=None, 
         return camera
     radius = float(np.linalg.norm(high - low)) / 2 or 1.0
     return _clip_planes(camera, centre, radius)
+
+
+# --ground: a white plane that receives shadows under a framed model (GROUND_SIZE times its box's
+# larger horizontal side across, at the box's lowest y), so that its shadow has somewhere to fall.
+GROUND_SIZE = 4.0
+GROUND_MATERIAL = Material(ambient=(1.0, 1.0, 1.0), diffuse=(1.0, 1.0, 1.0), specular=(0.0, 0.0, 0.0))
+
+
+def with_shadows(scene: Scene) -> Scene:
+    """The scene with `shadows = true` on every light (the default rig's where it sets none)."""
+    lights = LIGHTS if scene.lights is None else scene.lights
+    return replace(scene, lights=tuple(replace(light, shadows=True) for light in lights))
+
+
+def with_ground(scene: Scene, corners: np.ndarray) -> Scene:
+    """A complete scene (camera and lights set) with a ground plane under the objects whose world
+    box corners are given; the camera's far plane moved out to hold the whole plane."""
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    half = GROUND_SIZE / 2 * max(float(high[0] - low[0]), float(high[2] - low[2]), 1e-6)
+    centre = ((low[0] + high[0]) / 2, float(low[1]), (low[2] + high[2]) / 2)
+    materials = {**scene.materials, "ground": GROUND_MATERIAL}
+    # The model's lowest point rests on the plane: the plane casts no shadow (nothing is below it).
+    ground = SceneObject(mesh="plane", material="ground", translate=centre, scale=(half, 1.0, half),
+                         casts_shadows=False)
+    camera = scene.camera
+    reach = float(np.linalg.norm(np.asarray(camera.eye) - np.asarray(centre))) + half * math.sqrt(2.0)
+    if camera.far != math.inf and camera.far < reach:
+        camera = replace(camera, far=reach)
+    return replace(scene, camera=camera, materials=materials, objects=scene.objects + (ground,))

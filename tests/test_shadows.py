@@ -241,3 +241,90 @@ def test_shadow_maps_are_kept_across_cameras_and_frames_match_fresh_renders(rend
     random.Random(30).shuffle(order)
     differing = [i for i in order if not np.array_equal(shared.render(scenes[i]).color, truth[i])]
     assert differing == []
+
+
+# --- every output, MSAA, reverse-Z and the infinite far plane ---------------------------------------
+
+@pytest.mark.parametrize("camera", [{"reverse_z": True, "far": float("inf")}, {"far": float("inf")},
+                                    {"reverse_z": True}])
+def test_shadows_with_reverse_z_and_the_infinite_far_plane_match_the_reference(renderer_for, reference, camera):
+    scene = sphere_over_plane("spot")
+    scene["camera"].update(camera)
+    gpu = renderer_for(SIZE, SIZE).render(scene).color
+    exact = reference.render(scene)
+    assert np.abs(gpu.astype(int) - exact.color.astype(int)).max(axis=2)[~exact.edge_mask].max() <= 2
+    assert shadowed(exact.color, reference.render(sphere_over_plane("spot", shadows=False)).color).sum() > 100
+
+
+def test_msaa_shadows_the_colour_as_one_sample_does(renderer_for):
+    """With 4 samples the shadow falls where it falls at one sample: the interior of each side
+    of its boundary is the same class; the other outputs are those of the frame without shadows."""
+    outputs = ("color", "depth", "normal", "object_id")
+    one = renderer_for(SIZE, SIZE)
+    four = renderer_for(SIZE, SIZE, 4)
+    on1, off1 = (one.render(sphere_over_plane("point", shadows=s)).color for s in (True, False))
+    on4 = four.render(sphere_over_plane("point"), outputs=outputs)
+    off4 = four.render(sphere_over_plane("point", shadows=False), outputs=outputs)
+    for name in outputs[1:]:
+        assert np.array_equal(getattr(on4, name), getattr(off4, name))
+    single, multi = shadowed(on1, off1), shadowed(on4.color, off4.color)
+    inside = ~dilate3x3(dilate3x3(single & dilate3x3(~single) | ~single & dilate3x3(single)))
+    plane = on4.object_id == 1
+    assert single[plane & inside].sum() > 100
+    assert np.array_equal(single[plane & inside], multi[plane & inside])
+
+
+# --- work skipped ------------------------------------------------------------------------------------
+
+def test_no_map_without_shadows_without_casters_or_for_casters_outside_it(renderer_for):
+    """A light without shadows and a scene without casters get no map (and no pass); a spot's
+    map draws only the casters in its cone."""
+    renderer = renderer_for(64, 64)
+    assert renderer.prepare(sphere_over_plane("spot", shadows=False)).shadows == ()
+    uncast = sphere_over_plane("spot")
+    for obj in uncast["objects"]:
+        obj["casts_shadows"] = False
+    with pytest.warns(Warning):
+        assert renderer.prepare(uncast).shadows == ()
+    aside = sphere_over_plane("spot")
+    aside["objects"].append({"mesh": "cube", "scale": [0.3] * 3, "translate": [-4.0, 0.0, 4.0]})
+    shadow, = renderer.prepare(aside).shadows
+    (_, meeting), = shadow.faces
+    assert meeting == (0, 1)                 # the plane and the sphere, not the cube far outside the cone
+    before = len(renderer.backend._shadow_maps.objects)
+    renderer.render(sphere_over_plane("spot", shadows=False))
+    assert len(renderer.backend._shadow_maps.objects) == before
+
+
+def test_a_transparent_object_casts_only_when_asked(renderer_for):
+    renderer = renderer_for(64, 64)
+    glass = sphere_over_plane("directional")
+    glass["materials"] = {"glass": {"alpha": 0.5}}
+    glass["objects"][1]["material"] = "glass"
+    assert [c.object_index for c in renderer.prepare(glass).casters] == [0]
+    glass["objects"][1]["casts_shadows"] = True
+    assert [c.object_index for c in renderer.prepare(glass).casters] == [0, 1]
+
+
+# --- the command ---------------------------------------------------------------------------------------
+
+def test_the_command_s_shadows_and_ground(tmp_path, capsys):
+    from helpers import run_command
+
+    import trimesh
+
+    model = tmp_path / "box.stl"
+    trimesh.creation.box(extents=(1.0, 1.0, 1.0)).export(model)
+    code, out, _ = run_command(["render", "--help"], capsys)
+    assert code == 0 and "--shadows" in out and "--ground" in out
+    images = {}
+    for name, extra in (("plain", []), ("ground", ["--ground"]), ("both", ["--ground", "--shadows"])):
+        path = tmp_path / f"{name}.png"
+        code, _, err = run_command(["render", model, "-o", path, "--width", 96, "--height", 72, *extra], capsys)
+        assert code == 0, err
+        from PIL import Image
+        images[name] = np.asarray(Image.open(path))
+    assert not np.array_equal(images["plain"], images["ground"])
+    assert shadowed(images["both"], images["ground"]).sum() > 50           # the box's shadow on the ground
+    code, _, err = run_command(["render", "teapot", "-o", tmp_path / "no.png", "--ground"], capsys)
+    assert code == 2 and "--ground: only for a mesh file" in err and not (tmp_path / "no.png").exists()
