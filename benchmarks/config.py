@@ -35,6 +35,11 @@ class Config:
     skip_size: tuple = (1920, 1080)
     row_spheres: int = 100
     backface_sphere: int = 7
+    shadow_size: tuple = (640, 480)             # the map-size sweep's frames
+    shadow_error_size: tuple = (320, 240)       # its error against the reference
+    shadow_map_sizes: tuple = (512, 1024, 2048, 4096, 8192)
+    shadow_big_size: tuple = (1920, 1080)       # the 1080p frame of the large model
+    shadow_big_sphere: int = 7                  # 327,680 triangles
 
 
 CONFIGS = {
@@ -42,13 +47,15 @@ CONFIGS = {
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
                     warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, small_processes=1, cold_repeats=3,
                     tess_repeats=3, tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003),
-                    shading_size=(640, 480), skip_size=(640, 480), backface_sphere=5),
+                    shading_size=(640, 480), skip_size=(640, 480), backface_sphere=5,
+                    shadow_map_sizes=(512, 2048, 8192)),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
     "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
                     warm_sizes=((96, 72),), warm_spheres=(2,), warm_sets=2, warm_set_rounds=1, cold_repeats=1,
                     tess_repeats=1, tess_size=(96, 72), n_values=(2, 4), tolerances=(0.03,), shading_size=(96, 72),
                     reference_n=8, skip_size=(96, 72), row_spheres=8, backface_sphere=2,
-                    small_views=8, small_processes=2),
+                    small_views=8, small_processes=2, shadow_size=(96, 72), shadow_error_size=(64, 48),
+                    shadow_map_sizes=(256, 512), shadow_big_size=(96, 72), shadow_big_sphere=2),
 }
 
 
@@ -59,6 +66,7 @@ class Bench:
     def __init__(self, config: Config, context: str | None, tmp: Path, kept_memory: bool = False):
         self.config, self.context, self.tmp, self.kept_memory = config, context, tmp, kept_memory
         self.results: dict[str, object] = {}
+        self.sections: tuple[str, ...] = ()      # run only these (and the machine); empty: all
         with self.renderer(8, 8) as r:
             self.machine = machine.detect(r.info)
 

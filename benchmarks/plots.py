@@ -43,6 +43,18 @@ def plot(results: dict, directory: Path) -> list[Path]:
                 for x in chosen:
                     ax.annotate(notes(x), (xs(x), ys(x)), fontsize=7)
             save(fig, ax, name, *labels)
+    shadow_points = results.get("shadows", [])
+    if shadow_points:
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        for kind, marker in (("directional", "o"), ("spot", "s"), ("point", "^")):
+            for filter_, style in (("hard", "-"), ("pcf", "--")):
+                chosen = [x for x in shadow_points if x["kind"] == kind and x["filter"] == filter_]
+                ax.semilogy([x["kept_ms"] / x["off_ms"] for x in chosen], [max(100 * x["error"], 1e-3) for x in chosen],
+                            marker + style, label=f"{kind}, {filter_}")
+                for x in chosen:
+                    ax.annotate(str(x["size"]), (x["kept_ms"] / x["off_ms"], max(100 * x["error"], 1e-3)), fontsize=6)
+        save(fig, ax, "shadows", "frame time / frame without shadows (map kept)",
+             "misclassified pixels (%) vs the exact reference", "Shadow maps: run time against error")
     frames = results.get("small_viewport", []) + results.get("warm_frames", [])
     if frames:
         fig, ax = plt.subplots(figsize=(7.5, 4.4))

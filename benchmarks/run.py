@@ -18,7 +18,7 @@ from pathlib import Path
 if __package__ in (None, ""):          # run as a script: make the checkout's packages importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import accuracy, cold_start, first_image, frames, machine, skipping  # noqa: E402
+from benchmarks import accuracy, cold_start, first_image, frames, machine, shadows, skipping  # noqa: E402
 from benchmarks.config import CONFIGS, Bench  # noqa: E402
 from renderer.files import atomic_write  # noqa: E402
 from renderer.heap import keep_freed_memory  # noqa: E402
@@ -43,6 +43,7 @@ SECTIONS = (
     ("Tessellation", accuracy.tessellation),
     ("Shading: Gouraud vs Phong", accuracy.shading),
     ("Skip what a scene doesn't need", skipping.skipping),
+    ("Shadows: run time against error", shadows.shadows),
 )
 
 KEPT_NOTE = ("This process fixes glibc's malloc thresholds first (`renderer.heap.keep_freed_memory()`, as the "
@@ -59,6 +60,8 @@ def document(bench, command: str) -> str:
              f"{KEPT_NOTE if bench.kept_memory else ''}"
              f"{quick.get(bench.config.name, '')}", ""]
     for title, section in SECTIONS:
+        if bench.sections and title not in bench.sections + ("Machine",):
+            continue
         started = time.perf_counter()
         text = f"## {title}\n\n{section(bench)}\n"
         print(text, flush=True)
@@ -76,6 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--plot", metavar="DIR", help="also write PNG plots here (needs matplotlib)")
     parser.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None,
                         help="GL context (default: $RENDERER_GL_BACKEND or auto)")
+    parser.add_argument("--section", action="append", metavar="TITLE", choices=[title for title, _ in SECTIONS],
+                        help="run only this section (repeatable; default: every one): "
+                             + "; ".join(f"'{title}'" for title, _ in SECTIONS))
     return parser
 
 
@@ -91,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python benchmarks/run.py " + " ".join(shlex.quote(a) for a in argv)
     with tempfile.TemporaryDirectory(prefix="renderer-bench-") as tmp:
         bench = Bench(config, args.backend, Path(tmp), kept_memory=keep_freed_memory())
+        bench.sections = tuple(args.section or ())
         text = document(bench, command)
     if args.plot:
         from benchmarks.plots import plot

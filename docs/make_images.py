@@ -74,6 +74,47 @@ def textured_globe() -> dict:
     }
 
 
+# docs/shadows.md: the shipped Utah teapot over a white ground plane under each light kind, with
+# shadows; the teapot scene with `renderer render teapot --shadows`; a trimesh model with --ground.
+SHADOW_LIGHTS = {
+    "directional": {"type": "directional", "direction": [-1.0, -2.0, -0.7]},
+    "spot": {"type": "spot", "position": [3.0, 8.0, 4.0], "direction": [-3.0, -7.0, -4.0], "cutoff": 30.0,
+             "exponent": 2.0},
+    "point": {"type": "point", "position": [2.5, 5.5, 3.0]},
+}
+SHADOW_COMMANDS = ("render teapot --shadows -o teapot_shadows.png --width 480 --height 360",
+                   "render knot.stl --shadows --ground -o knot_ground.png --width 480 --height 360")
+
+
+def teapot_on_ground(light: dict) -> dict:
+    return {"background": [0.08, 0.09, 0.11, 1.0], "ambient": [0.1, 0.1, 0.1],
+            "camera": {"eye": [5.5, 4.5, 8.0], "target": [0.2, 1.0, 0.0], "fovy": 38.0, "near": 1.0, "far": 40.0},
+            "lights": [{**light, "shadows": True}],
+            "materials": {"porcelain": {"ambient": [0.35, 0.12, 0.10], "diffuse": [0.80, 0.22, 0.16],
+                                        "specular": [0.9, 0.9, 0.9], "shininess": 60.0},
+                          "ground": {"ambient": [1.0, 1.0, 1.0], "diffuse": [1.0, 1.0, 1.0]}},
+            "objects": [{"bezier": "teapot", "material": "porcelain", "rotate": [-90.0, 1.0, 0.0, 0.0],
+                         "tolerance_px": 0.5},
+                        {"mesh": "plane", "material": "ground", "scale": [8.0, 1.0, 8.0]}]}
+
+
+def shadow_images() -> None:
+    for kind, light in SHADOW_LIGHTS.items():
+        renderer.render(teapot_on_ground(light), 480, 360).save(OUT / f"shadows_{kind}.png")
+    here = os.getcwd()
+    os.chdir(OUT)
+    try:
+        knot = trimesh.creation.torus(major_radius=1.0, minor_radius=0.3, major_sections=96, minor_sections=32)
+        knot.apply_transform(trimesh.transformations.rotation_matrix(np.radians(60), [1, 0, 0]))
+        knot.export("knot.stl")
+        for line in SHADOW_COMMANDS:
+            if command(line.split()) != 0:
+                raise SystemExit(f"renderer {line} failed")
+    finally:
+        os.remove("knot.stl")
+        os.chdir(here)
+
+
 def main() -> None:
     OUT.mkdir(exist_ok=True)
     renderer.render(scenes_dir() / "teapot.toml", 640, 480).save(OUT / "teapot.png")
@@ -84,6 +125,7 @@ def main() -> None:
     renderer.render(vertex_coloured_torus(), 480, 320).save(OUT / "vertex_colors.png")
     renderer.render(textured_globe(), 480, 320).save(OUT / "textured.png")
     outputs_example()
+    shadow_images()
 
 
 def outputs_example() -> None:

@@ -23,7 +23,7 @@ from . import limits, outputs, uniforms
 from .context import ThreadGuard, create_context, forked_after_gl
 from .errors import ContextError, SceneError
 from .frame import Frame, linear_depth_from
-from .lights import LIGHT_KINDS, MAX_LIGHTS as _MAX_LIGHTS, NO_ATTENUATION
+from .lights import LIGHT_DIRECTIONAL, LIGHT_KINDS, MAX_LIGHTS as _MAX_LIGHTS, NO_ATTENUATION
 from .outputs import resolve as outputs_of
 from .shaders import build_program
 from .shadows import DEPTH_SLACK
@@ -56,6 +56,10 @@ _GL_COLOR = 0x1800
 _GL_FRAMEBUFFER = 0x8D40
 _GL_DEPTH_ATTACHMENT = 0x8D00
 _GL_TEXTURE_CUBE_MAP_POSITIVE_X = 0x8515
+_GL_TEXTURE_CUBE_MAP = 0x8513
+_GL_TEXTURE_COMPARE_MODE, _GL_TEXTURE_COMPARE_FUNC, _GL_COMPARE_REF_TO_TEXTURE = 0x884C, 0x884D, 0x884E
+_GL_LEQUAL = 0x0203
+_GL_TEXTURE_MIN_FILTER, _GL_TEXTURE_MAG_FILTER, _GL_NEAREST = 0x2801, 0x2800, 0x2600
 
 
 class _RawGL:
@@ -79,6 +83,12 @@ class _RawGL:
                                         ctypes.POINTER(ctypes.c_float))
         self.clear_buffer_iv = function("glClearBufferiv", ctypes.c_uint, ctypes.c_int,
                                         ctypes.POINTER(ctypes.c_int))
+        # Sampler arrays' texture units (ModernGL's setter leaves an array of samplers at unit 0).
+        self.use_program = function("glUseProgram", ctypes.c_uint)
+        self.uniform_1iv = function("glUniform1iv", ctypes.c_int, ctypes.c_int, ctypes.POINTER(ctypes.c_int))
+        # Texture parameters of a texture by name (GL 4.5): ModernGL sets compare mode and filter
+        # on the 2D target only.
+        self.texture_parameter = function("glTextureParameteri", ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
         # A cube map face as the bound framebuffer's depth attachment (ModernGL attaches whole textures).
         self.framebuffer_texture_2d = function("glFramebufferTexture2D", ctypes.c_uint, ctypes.c_uint, ctypes.c_uint,
                                                ctypes.c_uint, ctypes.c_int)
@@ -115,6 +125,11 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
                 "HAS_TEXTURE": material.texture is not None, "VIEWER_AT_INFINITY": prepared.viewer_at_infinity,
                 "PLAIN_LENGTHS": draw.plain_lengths,
                 "HAS_SHADOWS": bool(prepared.shadows) and draw.receives_shadows and bool(lights)}
+    if switches["HAS_SHADOWS"]:
+        maps = [shadow for shadow in prepared.shadows if shadow is not None]
+        switches.update(HAS_SHADOW_2D=any(not m.cube for m in maps), HAS_SHADOW_CUBE=any(m.cube for m in maps),
+                        HAS_SHADOW_POSITIONAL=any(m.kind != LIGHT_DIRECTIONAL for m in maps),
+                        SHADOW_PCF=any(m.pcf_radius for m in maps))
     defines.update((name, True) for name, on in switches.items() if on)
     return {**defines, **output_defines}
 
@@ -563,8 +578,16 @@ class GLBackend:
                 texture = kept.own(ctx.depth_texture((size, size)))
                 texture.repeat_x = texture.repeat_y = False
                 framebuffer = kept.own(ctx.framebuffer(depth_attachment=texture))
-            texture.compare_func = ""            # read as depth values, compared in the shader
+            texture.compare_func = "<="          # shadow samplers: lit where the point's depth <= the stored one
             texture.filter = (ctx.NEAREST, ctx.NEAREST)
+            if shadow.cube:                      # ModernGL sets these on the 2D target only: set on the cube's
+                if self._raw.texture_parameter is None:
+                    raise ContextError(f"shadows: point lights need glTextureParameteri (GL 4.5), not on "
+                                       f"{self.info.renderer}")
+                for name, value in ((_GL_TEXTURE_COMPARE_MODE, _GL_COMPARE_REF_TO_TEXTURE),
+                                    (_GL_TEXTURE_COMPARE_FUNC, _GL_LEQUAL), (_GL_TEXTURE_MIN_FILTER, _GL_NEAREST),
+                                    (_GL_TEXTURE_MAG_FILTER, _GL_NEAREST)):
+                    self._raw.texture_parameter(texture.glo, name, value)
             kept.texture = texture
             state = RasterState()
             for face in range(len(shadow.faces)):
@@ -581,6 +604,10 @@ class GLBackend:
                         continue
                     self._bind(DRAW_BINDING, (buffer, slot * stride, block_size))
                     self._vertex_array(prepared.casters[k].mesh, program_key, program, used).render(ctx.TRIANGLES)
+            error = ctx.error                    # a map the driver could not allocate reads as all shadow
+            if error != "GL_NO_ERROR":
+                raise SceneError(f"lights[{shadow.light_index}].shadow_map_size: the GPU could not make a shadow map "
+                                 f"of {size} ({error}, {self.info.renderer}); use a smaller one")
         except BaseException:
             kept.release()
             raise
@@ -616,7 +643,10 @@ class GLBackend:
             for name, first in (("u_shadow_maps", SHADOW_UNIT), ("u_shadow_cubes", SHADOW_UNIT + _MAX_LIGHTS)):
                 samplers = program.get(name, None)
                 if samplers is not None:          # each on its own unit: two sampler types never share one
-                    samplers.value = list(range(first, first + lights)) if lights > 1 else first
+                    self._raw.use_program(program.glo)
+                    units = (ctypes.c_int * lights)(*range(first, first + lights))
+                    self._raw.uniform_1iv(samplers.location, lights, units)
+                    self._raw.use_program(0)
             return program
         return key, self._programs.get(key, build, used[self._programs])
 

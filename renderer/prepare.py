@@ -477,6 +477,13 @@ def _add_casters(obj, index: int, mesh, planned: ObjectPlan, world: np.ndarray, 
 def _shadow_maps(scene_light_list, lights, view, casters: tuple, receivers: list):
     """(a ShadowMap or None per light, warnings): a shadowed light with no caster, or nothing
     to receive, gets none and a warning; the maps' bytes are checked against the limit first."""
+    for index, light in enumerate(scene_light_list):
+        if light.shadows and shadow_maps.map_bytes(light) > shadow_maps.MAX_SHADOW_TEXTURE_BYTES:
+            raise SceneError(f"lights[{index}].shadow_map_size: a cube map (6 faces) of {light.shadow_map_size} takes "
+                             f"{shadow_maps.map_bytes(light) / 2**20:.0f} MiB, above the "
+                             f"{shadow_maps.MAX_SHADOW_TEXTURE_BYTES / 2**20:.0f} MiB one texture may hold "
+                             f"(MAX_SHADOW_TEXTURE_BYTES): at most 4096 for point lights and spots wider than "
+                             f"{shadow_maps.SPOT_MAP_CUTOFF_MAX:g} degrees, got {light.shadow_map_size}")
     total = sum(shadow_maps.map_bytes(light) for light in scene_light_list if light.shadows)
     if total > shadow_maps.MAX_SHADOW_MAP_BYTES:
         index = max((k for k, light in enumerate(scene_light_list) if light.shadows),

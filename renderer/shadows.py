@@ -37,8 +37,11 @@ SPOT_MAP_CUTOFF_MAX = 80.0
 # The six faces of a cube map in GL's order (+X, -X, +Y, -Y, +Z, -Z): where each looks and its up.
 CUBE_FACES = (((1, 0, 0), (0, -1, 0)), ((-1, 0, 0), (0, -1, 0)), ((0, 1, 0), (0, 0, 1)),
               ((0, -1, 0), (0, 0, -1)), ((0, 0, 1), (0, -1, 0)), ((0, 0, -1), (0, -1, 0)))
-# Shadow maps of one frame hold at most this many bytes (4 per texel, 6 faces for a cube map).
+# Shadow maps of one frame hold at most this many bytes (4 per texel, 6 faces for a cube map),
+# and one map at most MAX_SHADOW_TEXTURE_BYTES: llvmpipe's largest texture (a 16384 2D map; a cube
+# map of 8192 a side, 1.5 GiB, fails to allocate there), so cube maps go up to 4096.
 MAX_SHADOW_MAP_BYTES = 2 ** 31
+MAX_SHADOW_TEXTURE_BYTES = 2 ** 30
 
 
 @dataclass(frozen=True, eq=False)

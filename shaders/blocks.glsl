@@ -52,7 +52,7 @@ layout(std140) uniform Shadows {
     vec4 u_shadow_map[NUM_LIGHTS];
     vec4 u_shadow_depth[NUM_LIGHTS];
 };
-// Light i's map on texture unit 1 + i (a 2D map) or 1 + MAX_LIGHTS + i (a cube map).
-uniform sampler2D u_shadow_maps[NUM_LIGHTS];
-uniform samplerCube u_shadow_cubes[NUM_LIGHTS];
+// Compared (LEQUAL) by the sampler. Light i's map on texture unit 1 + i (a 2D map) or 1 + MAX_LIGHTS + i (a cube map).
+uniform sampler2DShadow u_shadow_maps[NUM_LIGHTS];
+uniform samplerCubeShadow u_shadow_cubes[NUM_LIGHTS];
 #endif

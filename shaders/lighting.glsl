@@ -92,54 +92,108 @@ vec3 light_vector(int i, vec3 position, float position_length, out float f) {
 // The share of light i's map that sees the point: 1 lit, 0 in shadow, between for PCF; 1 for a
 // light without a map and outside its map. The point first moves along its normal n (unit,
 // turned to the light's side) by the normal offset; it is in shadow where a texel's stored depth
-// is below its own less the slack. renderer/shadows.py Visibility is the exact twin the reference
-// shades with (docs/shadows.md).
-float shadow_factor(int i, vec3 position, vec3 n, vec3 l) {
+// is below its own less the slack (a shadow sampler's LEQUAL comparison, nearest texel). renderer/shadows.py Visibility is the exact twin the reference
+// shades with (docs/shadows.md). Only the kinds of map the frame has are compiled in
+// (HAS_SHADOW_2D, HAS_SHADOW_CUBE), and the filter loop only where a light filters (SHADOW_PCF):
+// SIMD shaders run both sides of a branch.
+#ifdef SHADOW_PCF
+#define SHADOW_RADIUS int(map.z)
+#else
+#define SHADOW_RADIUS 0
+#endif
+
+#ifdef HAS_SHADOW_2D
+// A 2D map (directional: orthographic; spot: perspective): the nearest texel's comparison
+// (a shadow sampler, LEQUAL, clamped to the edge), and its neighbours' for PCF; outside the
+// map's volume: lit.
+float map_visibility(int i, vec4 moved, vec4 map, float slack) {
+    vec3 ndc = moved.xyz / moved.w;
+    bool inside = moved.w > 0.0 && all(lessThanEqual(abs(ndc), vec3(1.0)));
+    vec3 at = vec3(0.5 * ndc.xy + 0.5, 0.5 * ndc.z + 0.5 - slack);
+#ifdef SHADOW_PCF
+    int radius = SHADOW_RADIUS;
+    float spacing = 1.0 / map.x;
+    float lit = 0.0;
+    for (int u = -radius; u <= radius; ++u)
+        for (int v = -radius; v <= radius; ++v)
+            lit += texture(u_shadow_maps[i], at + vec3(spacing * vec2(u, v), 0.0));
+    float taps = float(2 * radius + 1);
+    lit /= taps * taps;
+#else
+    float lit = texture(u_shadow_maps[i], at);
+#endif
+    return inside ? lit : 1.0;
+}
+#endif
+
+#ifdef HAS_SHADOW_CUBE
+// A cube map (point lights, wide spots) of light-relative world directions d: the face is the
+// largest component's, the stored depth that face's perspective depth of that component.
+float cube_visibility(int i, vec3 d, vec4 map, vec4 depth) {
+    vec3 a = abs(d);
+    float major = max(max(a.x, a.y), a.z);
+    float near = depth.x, far = depth.y;
+    float own = 0.5 * ((far + near) / (far - near) - 2.0 * far * near / ((far - near) * major)) + 0.5 - depth.z;
+#ifdef SHADOW_PCF
+    // Texel steps across the face, along the two axes other than the major one.
+    vec3 s = vec3(0.0, 1.0, 0.0), t = vec3(0.0, 0.0, 1.0);
+    if (a.y >= a.x && a.y >= a.z) s = vec3(1.0, 0.0, 0.0);
+    else if (a.z >= a.x) { s = vec3(1.0, 0.0, 0.0); t = vec3(0.0, 1.0, 0.0); }
+    float spacing = 2.0 * major / map.x;
+    int radius = SHADOW_RADIUS;
+    float lit = 0.0;
+    for (int u = -radius; u <= radius; ++u)
+        for (int v = -radius; v <= radius; ++v)
+            lit += texture(u_shadow_cubes[i], vec4(d + spacing * (float(u) * s + float(v) * t), own));
+    float taps = float(2 * radius + 1);
+    lit /= taps * taps;
+#else
+    float lit = texture(u_shadow_cubes[i], vec4(d, own));
+#endif
+    return own < 1.0 ? lit : 1.0;
+}
+#endif
+
+// Where the point falls in light i's map: its eye-space position moved along the normal (unit,
+// turned to the light's side) by the normal offset, through the eye-to-map matrix. Affine in the
+// position, so Phong's vertex stage computes it and the fragment stage reads it interpolated
+// (SHADOWS_FROM_VERTEX: perspective-correct interpolation is exact for it on a triangle but for the
+// offset, which varies smoothly); Gouraud and flat light at vertices anyway.
+vec4 shadow_coordinates(int i, vec3 position, vec3 n, vec3 l) {
     vec4 map = u_shadow_map[i];
-    if (map.x == 0.0) return 1.0;
-    vec4 depth = u_shadow_depth[i];
     float texel = map.y;
+#ifdef HAS_SHADOW_POSITIONAL
 #ifdef HAS_DIRECTIONAL
     if (u_light_kind[i] != LIGHT_DIRECTIONAL)
 #endif
         texel *= length(u_light_position[i] - position);
+#endif
     vec3 p = position + (dot(n, l) < 0.0 ? -n : n) * (map.w * texel);
-    vec4 moved = u_shadow_matrix[i] * vec4(p, 1.0);
-    int radius = int(map.z);
-    float lit = 0.0;
-    if (depth.w > 0.0) {
-        // A cube map: the face is the largest component's; its perspective depth of that component.
-        vec3 d = moved.xyz;
-        vec3 a = abs(d);
-        float major = max(max(a.x, a.y), a.z);
-        float near = depth.x, far = depth.y;
-        float ndc = (far + near) / (far - near) - 2.0 * far * near / ((far - near) * major);
-        float own = 0.5 * ndc + 0.5 - depth.z;
-        if (own >= 1.0) return 1.0;
-        // PCF: texel steps across the face, along the two axes other than the major one.
-        vec3 s = vec3(0.0, 1.0, 0.0), t = vec3(0.0, 0.0, 1.0);
-        if (a.y >= a.x && a.y >= a.z) s = vec3(1.0, 0.0, 0.0);
-        else if (a.z >= a.x) { s = vec3(1.0, 0.0, 0.0); t = vec3(0.0, 1.0, 0.0); }
-        float spacing = 2.0 * major / map.x;
-        for (int u = -radius; u <= radius; ++u)
-            for (int v = -radius; v <= radius; ++v)
-                lit += own <= texture(u_shadow_cubes[i], d + spacing * (float(u) * s + float(v) * t)).r ? 1.0 : 0.0;
-    } else {
-        if (moved.w <= 0.0) return 1.0;
-        vec3 ndc = moved.xyz / moved.w;
-        if (any(greaterThan(abs(ndc), vec3(1.0)))) return 1.0;   // outside the map, or beyond its far plane
-        float own = 0.5 * ndc.z + 0.5 - depth.z;
-        int size = int(map.x);
-        ivec2 centre = ivec2(floor((0.5 * ndc.xy + 0.5) * map.x));
-        for (int u = -radius; u <= radius; ++u)
-            for (int v = -radius; v <= radius; ++v) {
-                ivec2 at = clamp(centre + ivec2(u, v), ivec2(0), ivec2(size - 1));
-                lit += own <= texelFetch(u_shadow_maps[i], at, 0).r ? 1.0 : 0.0;
-            }
-    }
-    float taps = float(2 * radius + 1);
-    return lit / (taps * taps);
+    return u_shadow_matrix[i] * vec4(p, 1.0);
 }
+
+// The visibility at map coordinates `moved` (shadow_coordinates).
+float shadow_lookup(int i, vec4 moved) {
+    vec4 map = u_shadow_map[i];
+    if (map.x == 0.0) return 1.0;
+    vec4 depth = u_shadow_depth[i];
+#if defined(HAS_SHADOW_CUBE) && defined(HAS_SHADOW_2D)
+    return depth.w > 0.0 ? cube_visibility(i, moved.xyz, map, depth) : map_visibility(i, moved, map, depth.z);
+#elif defined(HAS_SHADOW_CUBE)
+    return cube_visibility(i, moved.xyz, map, depth);
+#else
+    return map_visibility(i, moved, map, depth.z);
+#endif
+}
+
+#ifdef SHADOWS_FROM_VERTEX
+in vec4 v_shadow[NUM_LIGHTS];
+#define shadow_factor(i, position, n, l) shadow_lookup(i, v_shadow[i])
+#else
+float shadow_factor(int i, vec3 position, vec3 n, vec3 l) {
+    return shadow_lookup(i, shadow_coordinates(i, position, n, l));
+}
+#endif
 #endif
 
 #ifdef HAS_SPECULAR

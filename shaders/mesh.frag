@@ -7,6 +7,9 @@
 // HAS_TEXTURE: t = texture(u_texture, v_uv) multiplies ka, kd and alpha (Phong: in shade();
 // Gouraud and flat: the modulated terms of the vertex stage, plus the added ones, clamped).
 #include "blocks.glsl"
+#if defined(SHADING_PHONG) && defined(HAS_SHADOWS) && NUM_LIGHTS > 0
+#define SHADOWS_FROM_VERTEX     // the map coordinates come interpolated from the vertex stage
+#endif
 #include "lighting.glsl"
 
 #ifdef HAS_TEXTURE

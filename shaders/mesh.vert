@@ -32,6 +32,9 @@ out vec3 v_world_normal;
 #if defined(SHADING_PHONG)
 out vec3 v_position;
 out vec3 v_normal;
+#if defined(HAS_SHADOWS) && NUM_LIGHTS > 0
+out vec4 v_shadow[NUM_LIGHTS];   // each light's map coordinates (lighting.glsl shadow_coordinates)
+#endif
 #ifdef HAS_VERTEX_COLOR
 out vec4 v_vertex_color;
 #endif
@@ -77,6 +80,14 @@ void main() {
 #if defined(SHADING_PHONG)
     v_position = position;
     v_normal = normal;
+#if defined(HAS_SHADOWS) && NUM_LIGHTS > 0
+    vec3 n = safe_normalize(normal);
+    float position_length = safe_length(position);
+    for (int i = 0; i < NUM_LIGHTS; ++i) {
+        float f;
+        v_shadow[i] = shadow_coordinates(i, position, n, light_vector(i, position, position_length, f));
+    }
+#endif
 #ifdef HAS_VERTEX_COLOR
     v_vertex_color = base;
 #endif

@@ -86,9 +86,13 @@ def test_shadows_without_a_caster_warn(renderer_for):
     assert frame.color.any()
 
 
-def test_maps_beyond_the_memory_limit_are_refused_before_allocating(renderer_for):
-    scene = sphere_over_plane("point", shadow_map_size=16384)
-    with pytest.raises(SceneError, match=r"^lights\[0\]\.shadow_map_size: the frame's shadow maps would take"):
+def test_maps_beyond_the_memory_limits_are_refused_before_allocating(renderer_for):
+    """A cube map above one texture's bytes (8192: 1.5 GiB), and maps above the frame's total."""
+    with pytest.raises(SceneError, match=r"^lights\[0\]\.shadow_map_size: a cube map \(6 faces\) of 8192 takes 1536 MiB"):
+        renderer_for(64, 64).render(sphere_over_plane("point", shadow_map_size=8192))
+    scene = sphere_over_plane("directional", shadow_map_size=16384)
+    scene["lights"] *= 3                         # 3 GiB of maps
+    with pytest.raises(SceneError, match=r"^lights\[0\]\.shadow_map_size: the frame's shadow maps would take 3072 MiB"):
         renderer_for(64, 64).render(scene)
 
 
