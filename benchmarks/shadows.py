@@ -12,13 +12,15 @@ import numpy as np
 
 from benchmarks.scenes import icosphere_file
 from benchmarks.timing import alternate, f, median_ms, table
-from renderer.shadows import DEFAULT_MAP_SIZE
+from renderer.shadows import DEFAULT_MAP_SIZE, MAX_SHADOW_TEXTURE_BYTES
+
+MAX_CUBE_MAP = int((MAX_SHADOW_TEXTURE_BYTES // 24) ** 0.5)     # 6 faces of 4-byte texels: 6,688, so 4096
 
 LIGHTS = {
-    "directional": {"type": "directional", "direction": [-1.0, -2.0, -0.7]},
-    "spot": {"type": "spot", "position": [3.0, 8.0, 4.0], "direction": [-3.0, -7.0, -4.0], "cutoff": 30.0,
+    "directional": {"type": "directional", "direction": [1.2, -2.0, -0.4]},
+    "spot": {"type": "spot", "position": [-3.0, 7.0, 2.0], "direction": [3.0, -7.0, -2.0], "cutoff": 30.0,
              "exponent": 2.0},
-    "point": {"type": "point", "position": [2.5, 5.5, 3.0]},
+    "point": {"type": "point", "position": [-2.0, 5.0, 2.5]},
 }
 
 
@@ -83,6 +85,8 @@ def shadows(bench) -> str:
             judged = covered & ~_band(exact[kind], 2)
             for filter_ in ("hard", "pcf"):
                 for size in config.shadow_map_sizes:
+                    if kind == "point" and size > MAX_CUBE_MAP:
+                        continue
                     gpu = _classes(r.render(teapot_on_ground(kind, shadow_map_size=size, shadow_filter=filter_)).color,
                                    gpu_off[kind])
                     wrong = gpu != exact[kind]
@@ -96,6 +100,10 @@ def shadows(bench) -> str:
             off_ms, moving_off_ms = median_ms(base["off"]), median_ms(base["off, light moving"])
             for filter_ in ("hard", "pcf"):
                 for size in config.shadow_map_sizes:
+                    if kind == "point" and size > MAX_CUBE_MAP:
+                        rows.append([kind, filter_, size, "-", "refused: a cube map of 6 faces above 1 GiB "
+                                     "(MAX_SHADOW_TEXTURE_BYTES)", "-", "-", "-", "-", "-"])
+                        continue
                     scene = teapot_on_ground(kind, shadow_map_size=size, shadow_filter=filter_)
                     moving = _moving(scene)
                     repeats = config.repeats if size <= 2048 else max(2, config.repeats // 3)

@@ -77,10 +77,10 @@ def textured_globe() -> dict:
 # docs/shadows.md: the shipped Utah teapot over a white ground plane under each light kind, with
 # shadows; the teapot scene with `renderer render teapot --shadows`; a trimesh model with --ground.
 SHADOW_LIGHTS = {
-    "directional": {"type": "directional", "direction": [-1.0, -2.0, -0.7]},
-    "spot": {"type": "spot", "position": [3.0, 8.0, 4.0], "direction": [-3.0, -7.0, -4.0], "cutoff": 30.0,
+    "directional": {"type": "directional", "direction": [1.2, -2.0, -0.4]},
+    "spot": {"type": "spot", "position": [-3.0, 7.0, 2.0], "direction": [3.0, -7.0, -2.0], "cutoff": 30.0,
              "exponent": 2.0},
-    "point": {"type": "point", "position": [2.5, 5.5, 3.0]},
+    "point": {"type": "point", "position": [-2.0, 5.0, 2.5]},
 }
 SHADOW_COMMANDS = ("render teapot --shadows -o teapot_shadows.png --width 480 --height 360",
                    "render knot.stl --shadows --ground -o knot_ground.png --width 480 --height 360")

@@ -179,7 +179,7 @@ class CompiledFrame:
         for draw, rest in zip(prepared.draws, self.rests[1:]):
             parts += [uniforms.draw_camera(draw, draw_camera), rest]
         if self.shadow_block is not None:
-            parts += [uniforms.shadow_camera(prepared, self.shadow_layout), self.shadow_rest]
+            parts += [uniforms.shadow_camera(prepared, self.shadow_layout, DEPTH_SLACK), self.shadow_rest]
         self.buffer.write(b"".join(parts))
         self.camera = weakref.ref(prepared)
 

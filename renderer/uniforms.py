@@ -112,10 +112,17 @@ def draw_rest(prepared, draw, part: Layout) -> bytes:
                             *(ks * specular).ravel().tolist())
 
 
-def shadow_matrices(prepared) -> list[np.ndarray]:
-    """Per light, eye space to its map, float64: to the light's clip space (one face), or to
-    world space less the light's position (a cube map, sampled by direction); the identity for
-    a light without a map."""
+def _texture_space(slack: float) -> np.ndarray:
+    """Clip space to a 2D map's texture space, [-1, 1] to [0, 1] in x, y and depth, the depth
+    less `slack` (x' = (x + w) / 2, ..., z' = z / 2 + (1/2 - slack) w): a projective look-up's
+    coordinates."""
+    return np.array([[0.5, 0.0, 0.0, 0.5], [0.0, 0.5, 0.0, 0.5], [0.0, 0.0, 0.5, 0.5 - slack], [0.0, 0.0, 0.0, 1.0]])
+
+
+def shadow_matrices(prepared, slack: float = 0.0) -> list[np.ndarray]:
+    """Per light, eye space to its map, float64: to the map's texture space, its depth less
+    `slack` (one face), or to world space less the light's position (a cube map, sampled by
+    direction); the identity for a light without a map."""
     to_world = np.linalg.inv(prepared.view)
     matrices = []
     for shadow in prepared.shadows:
@@ -126,13 +133,13 @@ def shadow_matrices(prepared) -> list[np.ndarray]:
             relative[:3, 3] -= shadow.position
             matrices.append(relative)
         else:
-            matrices.append(shadow.faces[0][0] @ to_world)
+            matrices.append(_texture_space(slack) @ shadow.faces[0][0] @ to_world)
     return matrices
 
 
-def shadow_camera(prepared, part: Layout) -> bytes:
+def shadow_camera(prepared, part: Layout, slack: float) -> bytes:
     """The Shadows block's camera part: each light's eye-to-map matrix."""
-    return part.struct.pack(*to_gl_each(shadow_matrices(prepared)))
+    return part.struct.pack(*to_gl_each(shadow_matrices(prepared, slack)))
 
 
 def shadow_rest(prepared, part: Layout, slack: float) -> bytes:

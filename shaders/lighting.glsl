@@ -103,14 +103,14 @@ vec3 light_vector(int i, vec3 position, float position_length, out float f) {
 #endif
 
 #ifdef HAS_SHADOW_2D
-// A 2D map (directional: orthographic; spot: perspective): the nearest texel's comparison
-// (a shadow sampler, LEQUAL, clamped to the edge), and its neighbours' for PCF; outside the
-// map's volume: lit.
-float map_visibility(int i, vec4 moved, vec4 map, float slack) {
-    vec3 ndc = moved.xyz / moved.w;
-    bool inside = moved.w > 0.0 && all(lessThanEqual(abs(ndc), vec3(1.0)));
-    vec3 at = vec3(0.5 * ndc.xy + 0.5, 0.5 * ndc.z + 0.5 - slack);
+// A 2D map (directional: orthographic; spot: perspective): `moved` is already in the map's
+// texture space, its depth less the slack (uniforms.shadow_matrices folds both into the matrix),
+// so a projective look-up of a shadow sampler (LEQUAL, nearest texel, clamped to the edge) is the
+// hard comparison; PCF adds the texels around it. Points outside the map need no test: a
+// directional map holds every receiver, and outside a spot's map lies outside its cone (f = 0).
+float map_visibility(int i, vec4 moved, vec4 map) {
 #ifdef SHADOW_PCF
+    vec3 at = moved.xyz / moved.w;
     int radius = SHADOW_RADIUS;
     float spacing = 1.0 / map.x;
     float lit = 0.0;
@@ -118,11 +118,10 @@ float map_visibility(int i, vec4 moved, vec4 map, float slack) {
         for (int v = -radius; v <= radius; ++v)
             lit += texture(u_shadow_maps[i], at + vec3(spacing * vec2(u, v), 0.0));
     float taps = float(2 * radius + 1);
-    lit /= taps * taps;
+    return lit / (taps * taps);
 #else
-    float lit = texture(u_shadow_maps[i], at);
+    return textureProj(u_shadow_maps[i], moved);
 #endif
-    return inside ? lit : 1.0;
 }
 #endif
 
@@ -178,11 +177,11 @@ float shadow_lookup(int i, vec4 moved) {
     if (map.x == 0.0) return 1.0;
     vec4 depth = u_shadow_depth[i];
 #if defined(HAS_SHADOW_CUBE) && defined(HAS_SHADOW_2D)
-    return depth.w > 0.0 ? cube_visibility(i, moved.xyz, map, depth) : map_visibility(i, moved, map, depth.z);
+    return depth.w > 0.0 ? cube_visibility(i, moved.xyz, map, depth) : map_visibility(i, moved, map);
 #elif defined(HAS_SHADOW_CUBE)
     return cube_visibility(i, moved.xyz, map, depth);
 #else
-    return map_visibility(i, moved, map, depth.z);
+    return map_visibility(i, moved, map);
 #endif
 }
 
