@@ -27,7 +27,7 @@ TEAPOT = teapot_patches()
 # The sections of benchmarks/run.py, in order.
 SECTIONS = ("Machine", "The floor", "Small viewports against the floor", "Warm frames against the floor",
             "Cold start", "First image of a mesh file", "Tessellation", "Shading: Gouraud vs Phong",
-            "Skip what a scene doesn't need")
+            "Skip what a scene doesn't need", "Shadows: run time against error")
 
 
 def _tables(markdown: str) -> dict[str, list[list[str]]]:
@@ -266,3 +266,23 @@ def test_cull_false_draws_everything_and_the_same_image(renderer_for):
 
 
 # --- tessellation helpers ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_one_section_runs_alone_and_the_shadow_table_is_consistent(tmp_path, egl):
+    """--section runs the machine and the section named; the shadow table's ratios are its own
+    times' (to rounding), and each light has its row without shadows."""
+    result = run_benchmark("--smoke", "--section", "Shadows: run time against error", "--output",
+                           str(tmp_path / "b.md"), "--plot", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    text = (tmp_path / "b.md").read_text()
+    assert re.findall(r"^## (.+)$", text, re.M) == ["Machine", "Shadows: run time against error", "Plots"]
+    assert (tmp_path / "shadows.png").exists()
+    rows = _body_rows(text)["Shadows: run time against error"]
+    sweep = [row for row in rows if len(row) == 10 and row[1] in ("hard", "pcf")]
+    assert {row[0] for row in sweep} == {"directional", "spot", "point"}
+    for row in sweep:
+        (off, e_off), (kept, e_kept), (ratio, e_ratio) = (_rounded(row[k]) for k in (3, 4, 5))
+        assert abs(kept / off - ratio) <= e_ratio + (e_kept + kept * e_off / off) / off + 1e-9, row
+        assert 0.0 <= _number(row[8]) <= 100.0
+    assert sum(row[1] == "none" for row in rows) == 3

@@ -144,7 +144,8 @@ def test_the_plane_s_shadow_agrees_with_the_exact_one(renderer_for, reference, k
 
 
 @pytest.mark.parametrize("kind", list(LIGHTS))
-@pytest.mark.parametrize("shading, light", [("phong", {}), ("gouraud", {}), ("phong", {"shadow_filter": "pcf"})])
+@pytest.mark.parametrize("shading, light", [("phong", {}), ("gouraud", {}), ("flat", {}),
+                                            ("phong", {"shadow_filter": "pcf"})])
 def test_the_gpu_matches_the_reference_outside_its_mask(renderer_for, reference, kind, shading, light):
     """As `renderer check` compares: outside the reference's exclusion mask (which holds the
     band a map of this size cannot decide) the shadowed frames agree within 2 levels."""
@@ -332,3 +333,49 @@ def test_the_command_s_shadows_and_ground(tmp_path, capsys):
     assert shadowed(images["both"], images["ground"]).sum() > 50           # the box's shadow on the ground
     code, _, err = run_command(["render", "teapot", "-o", tmp_path / "no.png", "--ground"], capsys)
     assert code == 2 and "--ground: only for a mesh file" in err and not (tmp_path / "no.png").exists()
+
+
+def test_several_shadowed_lights_of_every_kind_and_a_texture_match_the_reference(renderer_for, reference):
+    """A directional, a spot and a point light, each with its map (2D and cube maps in one
+    variant), over a textured plane of 32 x 32 quads (Phong, and Gouraud's modulated and added
+    parts: per vertex, so the plane needs vertices inside the shadows)."""
+    from renderer import Mesh
+
+    texture = np.random.default_rng(30).integers(0, 255, (8, 8, 3), dtype=np.uint8)
+    n = 32
+    u, v = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    positions = np.stack([2 * u - 1, np.zeros_like(u), 1 - 2 * v], axis=-1).reshape(-1, 3)
+    index = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, 1:], index[1:, :-1]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    quad = Mesh(positions, faces, uvs=np.stack([u, v], axis=-1).reshape(-1, 2))
+    for shading in ("phong", "gouraud"):
+        scene = sphere_over_plane("directional", shading=shading)
+        scene["lights"] = [{**LIGHTS[kind], "shadows": True, "diffuse": [0.4, 0.4, 0.4], "specular": [0.3] * 3}
+                           for kind in LIGHTS]
+        scene["materials"] = {"checks": {"texture": texture, "texture_filter": "nearest", "specular": [0.5] * 3}}
+        scene["objects"][0].update(mesh=quad, material="checks")
+        gpu = renderer_for(SIZE, SIZE).render(scene).color
+        exact = reference.render(scene)
+        off = reference.render({**scene, "lights": [{**light, "shadows": False} for light in scene["lights"]]}).color
+        assert shadowed(exact.color, off).sum() > 300
+        assert np.abs(gpu.astype(int) - exact.color.astype(int)).max(axis=2)[~exact.edge_mask].max() <= 2, shading
+
+
+def test_a_map_above_the_gpu_s_largest_texture_is_an_error(gl_factory, backend):
+    with gl_factory.new_renderer(backend, 64, 64) as renderer:
+        renderer.backend.ctx.info["GL_MAX_TEXTURE_SIZE"] = 1024      # as a GPU with smaller textures reports
+        with pytest.raises(SceneError, match=r"^lights\[0\]\.shadow_map_size: 2048 is above the GPU's largest "
+                                             r"texture \(1024, "):
+            renderer.render(sphere_over_plane("spot"))
+
+
+def test_a_bad_shadow_field_in_a_scene_file_exits_2_and_writes_nothing(tmp_path, capsys):
+    from helpers import run_command
+
+    scene = tmp_path / "bad.toml"
+    scene.write_text('[[lights]]\ntype = "point"\nposition = [0, 2, 0]\nshadows = true\nshadow_map_size = 3000\n\n'
+                     '[[objects]]\nmesh = "cube"\n')
+    code, _, err = run_command(["render", scene, "-o", tmp_path / "out.png"], capsys)
+    assert code == 2 and "lights[0].shadow_map_size: must be a power of two in [256, 16384], got 3000" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out.png").exists()
