@@ -117,7 +117,6 @@ def shadow_map(light_index: int, light, kind: int, view: np.ndarray, casters: tu
     position, direction = world_light(light, view)
     boxes = [c.corners for c in casters] + list(receivers)
     everything = np.concatenate(boxes)
-    radius = 0.0
     size = light.shadow_map_size
     pcf = light.shadow_pcf_radius if light.shadow_filter == "pcf" else 0
     cube = kind == LIGHT_POINT or (kind == LIGHT_SPOT and light.cutoff > SPOT_MAP_CUTOFF_MAX)

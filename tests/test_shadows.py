@@ -224,9 +224,12 @@ def test_a_point_light_in_a_closed_room_shadows_all_six_walls(renderer_for, refe
 
 # --- the maps are kept while the light and casters stay put -----------------------------------------
 
-def test_shadow_maps_are_kept_across_cameras_and_frames_match_fresh_renders(renderer_for, gl_factory, backend):
+@pytest.mark.parametrize("shrunk", [False, True])
+def test_shadow_maps_are_kept_across_cameras_and_frames_match_fresh_renders(renderer_for, gl_factory, backend,
+                                                                          monkeypatch, shrunk):
     """A new camera keeps the map (none is rendered again); every frame of a shuffled sequence
-    with repeats (cameras, lights, casters, filters, shadows off) equals a fresh Renderer's."""
+    with repeats (cameras, lights, casters, filters, shadows off) equals a fresh Renderer's, with
+    the caches as shipped and with one map and one compiled frame kept (every frame evicts)."""
     scenes = [sphere_over_plane(kind, eye=eye, **light)
               for kind in LIGHTS for eye in ((0.0, 4.0, 6.0), (3.0, 3.0, 4.0))
               for light in ({}, {"shadow_filter": "pcf", "shadow_map_size": 512})]
@@ -237,7 +240,14 @@ def test_shadow_maps_are_kept_across_cameras_and_frames_match_fresh_renders(rend
     for scene in scenes:
         with gl_factory.new_renderer(backend, 64, 64) as fresh:
             truth.append(fresh.render(scene).color)
-    shared = renderer_for(64, 64)
+    if shrunk:
+        import renderer.gl
+
+        monkeypatch.setattr(renderer.gl, "SHADOW_MAP_CAPACITY", 1)
+        monkeypatch.setattr(renderer.gl, "COMPILED_FRAME_CAPACITY", 1)
+        shared = gl_factory.new_renderer(backend, 64, 64)
+    else:
+        shared = renderer_for(64, 64)
     shared.render(scenes[0])
     kept = dict(shared.backend._shadow_maps.objects)
     shared.render(scenes[2])                     # the same light and casters, another camera
@@ -246,6 +256,7 @@ def test_shadow_maps_are_kept_across_cameras_and_frames_match_fresh_renders(rend
     random.Random(30).shuffle(order)
     differing = [i for i in order if not np.array_equal(shared.render(scenes[i]).color, truth[i])]
     assert differing == []
+    assert len(shared.backend._shadow_maps.objects) == 1 if shrunk else len(shared.backend._shadow_maps.objects) > 1
 
 
 # --- every output, MSAA, reverse-Z and the infinite far plane ---------------------------------------
@@ -379,3 +390,21 @@ def test_a_bad_shadow_field_in_a_scene_file_exits_2_and_writes_nothing(tmp_path,
     code, _, err = run_command(["render", scene, "-o", tmp_path / "out.png"], capsys)
     assert code == 2 and "lights[0].shadow_map_size: must be a power of two in [256, 16384], got 3000" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out.png").exists()
+
+
+def test_an_orbit_keeps_one_map_and_equals_each_view_rendered_alone(gl_factory, backend):
+    """render_views of an orbit renders the light's map once, and each view equals a fresh render."""
+    import dataclasses
+
+    from renderer import orbit
+    from renderer.scene import Scene
+
+    scene = Scene.from_dict(sphere_over_plane("directional"))
+    cameras = orbit(scene, 3, 30.0)
+    with gl_factory.new_renderer(backend, 64, 64) as renderer:
+        views = [frame.color for frame in renderer.render_views(scene, cameras)]
+        assert len(renderer.backend._shadow_maps.objects) == 1
+    for camera, view in zip(cameras, views):
+        with gl_factory.new_renderer(backend, 64, 64) as fresh:
+            assert np.array_equal(fresh.render(dataclasses.replace(scene, camera=camera)).color, view)
+    assert not np.array_equal(views[0], views[1])
