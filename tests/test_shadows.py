@@ -408,3 +408,19 @@ def test_an_orbit_keeps_one_map_and_equals_each_view_rendered_alone(gl_factory, 
         with gl_factory.new_renderer(backend, 64, 64) as fresh:
             assert np.array_equal(fresh.render(dataclasses.replace(scene, camera=camera)).color, view)
     assert not np.array_equal(views[0], views[1])
+
+
+@pytest.mark.parametrize("kind", list(LIGHTS))
+def test_renderer_check_passes_on_shadowed_scenes(tmp_path, capsys, kind):
+    """`renderer check` (the GPU against the reference, its tolerances and exclusion mask) at the
+    default shadow settings, the scene written as a file."""
+    from helpers import run_command
+
+    light = "\n".join(f"{key} = {value!r}".replace("'", '"') for key, value in LIGHTS[kind].items())
+    scene = tmp_path / "shadowed.toml"
+    scene.write_text(f"ambient = [0.1, 0.1, 0.1]\n[camera]\neye = [0.0, 4.0, 6.0]\ntarget = [0.0, -0.5, 0.0]\n\n"
+                     f"[[lights]]\n{light}\nshadows = true\n\n"
+                     f"[[objects]]\nmesh = \"plane\"\nscale = [5.0, 1.0, 5.0]\ntranslate = [0.0, -1.0, 0.0]\n\n"
+                     f"[[objects]]\nmesh = \"sphere\"\nscale = [0.6, 0.6, 0.6]\ntranslate = [0.0, 0.2, 0.0]\n")
+    code, out, err = run_command(["check", scene, "--width", 128, "--height", 96], capsys)
+    assert code == 0 and "result: PASS" in out, out + err
