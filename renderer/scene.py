@@ -524,6 +524,9 @@ class Light:
         _set(self, "shadow_filter", _choice(self.shadow_filter, SHADOW_FILTERS, "shadow_filter"))
         radius = _integer(self.shadow_pcf_radius, "shadow_pcf_radius", 1)
         limits.check_at_most("shadow_pcf_radius", radius, PCF_RADIUS_MAX, "PCF_RADIUS_MAX", "texels of filter radius")
+        if radius != DEFAULT_PCF_RADIUS and self.shadow_filter != "pcf":
+            raise _err("shadow_pcf_radius", f"only with shadow_filter = \"pcf\" (the filter is "
+                                            f"{self.shadow_filter!r}), got {_show(self.shadow_pcf_radius)}")
         _set(self, "shadow_pcf_radius", radius)
 
     def shadow_dict(self) -> dict[str, Any]:
@@ -912,6 +915,9 @@ def _light_from_dict(table: Mapping[str, Any], path: str) -> Light:
         if key in table:
             raise _err(f"{path}.{key}", f"not used by {kind} lights (only "
                                         f"{_light_users(key)}), got {_show(table[key])}")
+    if "shadow_pcf_radius" in table and table.get("shadow_filter") != "pcf":   # given, even as the default
+        raise _err(f"{path}.shadow_pcf_radius", f"only with shadow_filter = \"pcf\", got "
+                                                f"{_show(table['shadow_pcf_radius'])}")
     with _within(path):
         return Light(**table)
 

@@ -64,11 +64,16 @@ def test_shadow_fields_default_off_and_round_trip():
     ("shadow_filter", "soft", "lights[0].shadow_filter: unknown value 'soft' (allowed: hard, pcf)"),
     ("shadows", 1, "lights[0].shadows: expected true or false, got 1"),
     ("shadow_pcf_radius", 0, "lights[0].shadow_pcf_radius: must be >= 1, got 0"),
+    ("shadow_pcf_radius", 2, 'lights[0].shadow_pcf_radius: only with shadow_filter = "pcf", got 2'),
+    ("shadow_pcf_radius", 9, "lights[0].shadow_pcf_radius: 9"),
     ("shadow_sizes", 2, "lights[0]: unknown key 'shadow_sizes'"),
 ])
 def test_bad_shadow_fields_are_one_line_errors(field, value, message):
+    light = {**LIGHTS["point"], field: value}
+    if field == "shadow_pcf_radius" and "only with" not in message:
+        light["shadow_filter"] = "pcf"
     with pytest.raises(SceneError) as error:
-        Scene.from_dict({"lights": [{**LIGHTS["point"], field: value}], "objects": [{"mesh": "cube"}]})
+        Scene.from_dict({"lights": [light], "objects": [{"mesh": "cube"}]})
     assert str(error.value).startswith(message) and "\n" not in str(error.value) and len(str(error.value)) <= 300
 
 
