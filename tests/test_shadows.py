@@ -3,6 +3,7 @@ GPU's shadow maps against the reference's exact ray-cast shadows for every light
 peter-panning, the closed room, and the maps kept across cameras."""
 from __future__ import annotations
 
+import functools
 import random
 
 import numpy as np
@@ -27,6 +28,20 @@ def sphere_over_plane(kind: str, shadows: bool = True, shading: str = "phong", e
             "lights": [{**LIGHTS[kind], "shadows": shadows, **light}],
             "objects": [{"mesh": "plane", "scale": [5.0, 1.0, 5.0], "translate": [0.0, -1.0, 0.0], "shading": shading},
                         {"mesh": "sphere", "scale": [0.6] * 3, "translate": [0.0, 0.2, 0.0], "shading": shading}]}
+
+
+# Shadows do not depend on how the context was made: these tests run on the default backend only
+# (EGL, else OSMesa; the conftest's `backend` would run each on both), to keep the default run short.
+@pytest.fixture
+def backend():
+    from gl_helpers import require_backend
+
+    require_backend(None)
+
+
+@pytest.fixture
+def renderer_for(backend, gl_factory):
+    return functools.partial(gl_factory.renderer, None)
 
 
 @pytest.fixture(scope="module")
