@@ -19,7 +19,7 @@ from .transforms import to_gl_each
 
 # std140 (GLSL 4.6 spec, 7.6.2.2): per type, its struct code and base alignment. Matrices come as
 # to_gl's column-major bytes; a mat3's three columns are each padded to a vec4.
-_TYPES = {"int": ("i", 4), "float": ("f", 4), "vec3": ("3f", 16), "mat3": ("12s4x12s4x12s4x", 16),
+_TYPES = {"int": ("i", 4), "float": ("f", 4), "vec3": ("3f", 16), "vec4": ("4f", 16), "mat3": ("12s4x12s4x12s4x", 16),
           "mat4": ("64s", 16)}
 
 # (GLSL name, type, array of one element per light?) in block order: the camera part, then the rest.
@@ -34,6 +34,11 @@ DRAW_REST = (("u_ka", "vec3", False), ("u_shininess", "float", False), ("u_kd", 
              ("u_alpha", "float", False), ("u_ke", "vec3", False), ("u_object_id", "int", False),
              ("u_ambient_emissive", "vec3", False), ("u_diffuse_product", "vec3", True),
              ("u_specular_product", "vec3", True))
+
+# The Shadows block (only in variants with HAS_SHADOWS): per light, eye space to its map (the
+# camera's part), then its map's numbers.
+SHADOW_CAMERA = (("u_shadow_matrix", "mat4", True),)
+SHADOW_REST = (("u_shadow_map", "vec4", True), ("u_shadow_depth", "vec4", True))
 
 
 class Layout(NamedTuple):
@@ -105,3 +110,47 @@ def draw_rest(prepared, draw, part: Layout) -> bytes:
     return part.struct.pack(*ka.tolist(), material.shininess, *kd.tolist(), material.alpha, *ke.tolist(),
                             draw.object_index + 1, *(ke + ka * ambient).tolist(), *(kd * diffuse).ravel().tolist(),
                             *(ks * specular).ravel().tolist())
+
+
+def _texture_space(slack: float) -> np.ndarray:
+    """Clip space to a 2D map's texture space, [-1, 1] to [0, 1] in x, y and depth, the depth
+    less `slack` (x' = (x + w) / 2, ..., z' = z / 2 + (1/2 - slack) w): a projective look-up's
+    coordinates."""
+    return np.array([[0.5, 0.0, 0.0, 0.5], [0.0, 0.5, 0.0, 0.5], [0.0, 0.0, 0.5, 0.5 - slack], [0.0, 0.0, 0.0, 1.0]])
+
+
+def shadow_matrices(prepared, slack: float = 0.0) -> list[np.ndarray]:
+    """Per light, eye space to its map, float64: to the map's texture space, its depth less
+    `slack` (one face), or to world space less the light's position (a cube map, sampled by
+    direction); the identity for a light without a map."""
+    to_world = np.linalg.inv(prepared.view)
+    matrices = []
+    for shadow in prepared.shadows:
+        if shadow is None:
+            matrices.append(np.eye(4))
+        elif shadow.cube:
+            relative = to_world.copy()
+            relative[:3, 3] -= shadow.position
+            matrices.append(relative)
+        else:
+            matrices.append(_texture_space(slack) @ shadow.faces[0][0] @ to_world)
+    return matrices
+
+
+def shadow_camera(prepared, part: Layout, slack: float) -> bytes:
+    """The Shadows block's camera part: each light's eye-to-map matrix."""
+    return part.struct.pack(*to_gl_each(shadow_matrices(prepared, slack)))
+
+
+def shadow_rest(prepared, part: Layout, slack: float) -> bytes:
+    """The Shadows block's camera-free part: per light (map size, 0 for none; texel footprint;
+    filter radius; normal offset in texels) and (near, far, depth slack, 1 for a cube map)."""
+    numbers, depths = [], []
+    for shadow in prepared.shadows:
+        if shadow is None:
+            numbers += [0.0, 0.0, 0.0, 0.0]
+            depths += [1.0, 2.0, 0.0, 0.0]
+        else:
+            numbers += [float(shadow.size), shadow.texel, float(shadow.pcf_radius), shadow.offset]
+            depths += [shadow.near, shadow.far, slack, 1.0 if shadow.cube else 0.0]
+    return part.struct.pack(*numbers, *depths)

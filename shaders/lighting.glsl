@@ -1,7 +1,9 @@
 // Lighting shared by every shading variant; NumPy twins in renderer/shading.py
 // (same names, same guards). The formula is written out in docs/lighting.md.
 // Defines: NUM_LIGHTS (0..8), BLINN, HAS_DIRECTIONAL, HAS_SPOT, HAS_ATTENUATION, HAS_SPECULAR, VIEWER_AT_INFINITY,
-// HAS_TEXTURE (shade_parts for Gouraud and flat), PLAIN_LENGTHS (prepare.plain_lengths proved
+// HAS_TEXTURE (shade_parts for Gouraud and flat), HAS_SHADOWS (shadow_factor: the draw receives the
+// shadows of lights with maps; the vertex and fragment stages enable GL_ARB_gpu_shader5 for the
+// maps' sampler arrays, indexed by the light's index), PLAIN_LENGTHS (prepare.plain_lengths proved
 // that no length this draw takes can overflow or underflow: safe_length is length()).
 // Constants, injected from Python (renderer/shading.py GLSL_CONSTANTS, the light kind table in
 // renderer/lights.py) so that GLSL and NumPy cannot drift: LIGHT_POINT, LIGHT_DIRECTIONAL,
@@ -86,6 +88,113 @@ vec3 light_vector(int i, vec3 position, float position_length, out float f) {
     return l;
 }
 
+#ifdef HAS_SHADOWS
+// The share of light i's map that sees the point: 1 lit, 0 in shadow, between for PCF; 1 for a
+// light without a map and outside its map. The point first moves along its normal n (unit,
+// turned to the light's side) by the normal offset; it is in shadow where a texel's stored depth
+// is below its own less the slack (a shadow sampler's LEQUAL comparison, nearest texel). renderer/shadows.py Visibility is the exact twin the reference
+// shades with (docs/shadows.md). Only the kinds of map the frame has are compiled in
+// (HAS_SHADOW_2D, HAS_SHADOW_CUBE), and the filter loop only where a light filters (SHADOW_PCF):
+// SIMD shaders run both sides of a branch.
+#ifdef SHADOW_PCF
+#define SHADOW_RADIUS int(map.z)
+#else
+#define SHADOW_RADIUS 0
+#endif
+
+#ifdef HAS_SHADOW_2D
+// A 2D map (directional: orthographic; spot: perspective): `moved` is already in the map's
+// texture space, its depth less the slack (uniforms.shadow_matrices folds both into the matrix),
+// so a projective look-up of a shadow sampler (LEQUAL, nearest texel, clamped to the edge) is the
+// hard comparison; PCF adds the texels around it. Points outside the map need no test: a
+// directional map holds every receiver, and outside a spot's map lies outside its cone (f = 0).
+float map_visibility(int i, vec4 moved, vec4 map) {
+#ifdef SHADOW_PCF
+    vec3 at = moved.xyz / moved.w;
+    int radius = SHADOW_RADIUS;
+    float spacing = 1.0 / map.x;
+    float lit = 0.0;
+    for (int u = -radius; u <= radius; ++u)
+        for (int v = -radius; v <= radius; ++v)
+            lit += texture(u_shadow_maps[i], at + vec3(spacing * vec2(u, v), 0.0));
+    float taps = float(2 * radius + 1);
+    return lit / (taps * taps);
+#else
+    return textureProj(u_shadow_maps[i], moved);
+#endif
+}
+#endif
+
+#ifdef HAS_SHADOW_CUBE
+// A cube map (point lights, wide spots) of light-relative world directions d: the face is the
+// largest component's, the stored depth that face's perspective depth of that component.
+float cube_visibility(int i, vec3 d, vec4 map, vec4 depth) {
+    vec3 a = abs(d);
+    float major = max(max(a.x, a.y), a.z);
+    float near = depth.x, far = depth.y;
+    float own = 0.5 * ((far + near) / (far - near) - 2.0 * far * near / ((far - near) * major)) + 0.5 - depth.z;
+#ifdef SHADOW_PCF
+    // Texel steps across the face, along the two axes other than the major one.
+    vec3 s = vec3(0.0, 1.0, 0.0), t = vec3(0.0, 0.0, 1.0);
+    if (a.y >= a.x && a.y >= a.z) s = vec3(1.0, 0.0, 0.0);
+    else if (a.z >= a.x) { s = vec3(1.0, 0.0, 0.0); t = vec3(0.0, 1.0, 0.0); }
+    float spacing = 2.0 * major / map.x;
+    int radius = SHADOW_RADIUS;
+    float lit = 0.0;
+    for (int u = -radius; u <= radius; ++u)
+        for (int v = -radius; v <= radius; ++v)
+            lit += texture(u_shadow_cubes[i], vec4(d + spacing * (float(u) * s + float(v) * t), own));
+    float taps = float(2 * radius + 1);
+    lit /= taps * taps;
+#else
+    float lit = texture(u_shadow_cubes[i], vec4(d, own));
+#endif
+    return own < 1.0 ? lit : 1.0;
+}
+#endif
+
+// Where the point falls in light i's map: its eye-space position moved along the normal (unit,
+// turned to the light's side) by the normal offset, through the eye-to-map matrix. Affine in the
+// position, so Phong's vertex stage computes it and the fragment stage reads it interpolated
+// (SHADOWS_FROM_VERTEX: perspective-correct interpolation is exact for it on a triangle but for the
+// offset, which varies smoothly); Gouraud and flat light at vertices anyway.
+vec4 shadow_coordinates(int i, vec3 position, vec3 n, vec3 l) {
+    vec4 map = u_shadow_map[i];
+    float texel = map.y;
+#ifdef HAS_SHADOW_POSITIONAL
+#ifdef HAS_DIRECTIONAL
+    if (u_light_kind[i] != LIGHT_DIRECTIONAL)
+#endif
+        texel *= length(u_light_position[i] - position);
+#endif
+    vec3 p = position + (dot(n, l) < 0.0 ? -n : n) * (map.w * texel);
+    return u_shadow_matrix[i] * vec4(p, 1.0);
+}
+
+// The visibility at map coordinates `moved` (shadow_coordinates).
+float shadow_lookup(int i, vec4 moved) {
+    vec4 map = u_shadow_map[i];
+    if (map.x == 0.0) return 1.0;
+    vec4 depth = u_shadow_depth[i];
+#if defined(HAS_SHADOW_CUBE) && defined(HAS_SHADOW_2D)
+    return depth.w > 0.0 ? cube_visibility(i, moved.xyz, map, depth) : map_visibility(i, moved, map);
+#elif defined(HAS_SHADOW_CUBE)
+    return cube_visibility(i, moved.xyz, map, depth);
+#else
+    return map_visibility(i, moved, map);
+#endif
+}
+
+#ifdef SHADOWS_FROM_VERTEX
+in vec4 v_shadow[NUM_LIGHTS];
+#define shadow_factor(i, position, n, l) shadow_lookup(i, v_shadow[i])
+#else
+float shadow_factor(int i, vec3 position, vec3 n, vec3 l) {
+    return shadow_lookup(i, shadow_coordinates(i, position, n, l));
+}
+#endif
+#endif
+
 #ifdef HAS_SPECULAR
 // S: max(r.v, 0)^shininess (max(n.h, 0)^shininess for BLINN), 0 where l.n <= 0.
 float specular_factor(vec3 n, vec3 l, vec3 v, float l_dot_n) {
@@ -118,6 +227,9 @@ vec4 shade(vec3 position, vec3 normal, vec3 view, vec4 base) {
         float f;
         vec3 l = light_vector(i, position, position_length, f);
         float l_dot_n = dot(l, n);
+#ifdef HAS_SHADOWS
+        f *= shadow_factor(i, position, n, l);
+#endif
 #ifdef BASE_IS_ONE
         vec3 lit = u_diffuse_product[i] * max(l_dot_n, 0.0);
 #else
@@ -150,6 +262,9 @@ vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 adde
         float f;
         vec3 l = light_vector(i, position, position_length, f);
         float l_dot_n = dot(l, n);
+#ifdef HAS_SHADOWS
+        f *= shadow_factor(i, position, n, l);
+#endif
         modulated += ka * u_light_ambient[i] + f * (kd * u_light_diffuse[i] * max(l_dot_n, 0.0));
 #ifdef HAS_SPECULAR
         added += f * (u_specular_product[i] * specular_factor(n, l, v, l_dot_n));
