@@ -38,6 +38,11 @@ DRAW_REST = (("u_ka", "vec3", False), ("u_shininess", "float", False), ("u_kd", 
              ("u_normal_scale", "float", False), ("u_diffuse_product", "vec3", True),
              ("u_specular_product", "vec3", True))
 
+# The Shadows block (only in variants with HAS_SHADOWS): per light, eye space to its map (the
+# camera's part), then its map's numbers.
+SHADOW_CAMERA = (("u_shadow_matrix", "mat4", True),)
+SHADOW_REST = (("u_shadow_map", "vec4", True), ("u_shadow_depth", "vec4", True))
+
 
 class Layout(NamedTuple):
     """A std140 block part: its packer and each member's offset from the part's start."""
@@ -116,3 +121,47 @@ def draw_rest(prepared, draw, part: Layout) -> bytes:
                             material.metallic, material.roughness, material.alpha_cutoff, material.occlusion_strength,
                             material.normal_scale, *(kd * diffuse).ravel().tolist(),
                             *(ks * specular).ravel().tolist())
+
+
+def _texture_space(slack: float) -> np.ndarray:
+    """Clip space to a 2D map's texture space, [-1, 1] to [0, 1] in x, y and depth, the depth
+    less `slack` (x' = (x + w) / 2, ..., z' = z / 2 + (1/2 - slack) w): a projective look-up's
+    coordinates."""
+    return np.array([[0.5, 0.0, 0.0, 0.5], [0.0, 0.5, 0.0, 0.5], [0.0, 0.0, 0.5, 0.5 - slack], [0.0, 0.0, 0.0, 1.0]])
+
+
+def shadow_matrices(prepared, slack: float = 0.0) -> list[np.ndarray]:
+    """Per light, eye space to its map, float64: to the map's texture space, its depth less
+    `slack` (one face), or to world space less the light's position (a cube map, sampled by
+    direction); the identity for a light without a map."""
+    to_world = np.linalg.inv(prepared.view)
+    matrices = []
+    for shadow in prepared.shadows:
+        if shadow is None:
+            matrices.append(np.eye(4))
+        elif shadow.cube:
+            relative = to_world.copy()
+            relative[:3, 3] -= shadow.position
+            matrices.append(relative)
+        else:
+            matrices.append(_texture_space(slack) @ shadow.faces[0][0] @ to_world)
+    return matrices
+
+
+def shadow_camera(prepared, part: Layout, slack: float) -> bytes:
+    """The Shadows block's camera part: each light's eye-to-map matrix."""
+    return part.struct.pack(*to_gl_each(shadow_matrices(prepared, slack)))
+
+
+def shadow_rest(prepared, part: Layout, slack: float) -> bytes:
+    """The Shadows block's camera-free part: per light (map size, 0 for none; texel footprint;
+    filter radius; normal offset in texels) and (near, far, depth slack, 1 for a cube map)."""
+    numbers, depths = [], []
+    for shadow in prepared.shadows:
+        if shadow is None:
+            numbers += [0.0, 0.0, 0.0, 0.0]
+            depths += [1.0, 2.0, 0.0, 0.0]
+        else:
+            numbers += [float(shadow.size), shadow.texel, float(shadow.pcf_radius), shadow.offset]
+            depths += [shadow.near, shadow.far, slack, 1.0 if shadow.cube else 0.0]
+    return part.struct.pack(*numbers, *depths)

@@ -1,4 +1,7 @@
 #version 330 core
+#ifdef HAS_SHADOWS
+#extension GL_ARB_gpu_shader5 : require
+#endif
 // Fragment stage of every shading variant: Phong lights here with the interpolated
 // (renormalized) normal; Gouraud and flat pick the front or back vertex colour. PBR (Phong
 // shading only): glTF's metallic-roughness BRDF instead (shade_pbr), the alpha by ALPHA_MASK
@@ -6,6 +9,9 @@
 // HAS_TEXTURE: t = texture(u_texture, v_uv) multiplies ka, kd and alpha (Phong: in shade();
 // Gouraud and flat: the modulated terms of the vertex stage, plus the added ones, clamped).
 #include "blocks.glsl"
+#if defined(SHADING_PHONG) && defined(HAS_SHADOWS) && NUM_LIGHTS > 0
+#define SHADOWS_FROM_VERTEX     // the map coordinates come interpolated from the vertex stage
+#endif
 #include "lighting.glsl"
 
 #if defined(HAS_TEXTURE) || defined(PBR_TEXTURES)

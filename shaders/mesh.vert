@@ -1,4 +1,7 @@
 #version 330 core
+#ifdef HAS_SHADOWS
+#extension GL_ARB_gpu_shader5 : require
+#endif
 // One vertex shader for every shading variant (SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG).
 // Gouraud and flat light here, per vertex; Phong passes eye-space position and normal on.
 // HAS_VERTEX_COLOR: each vertex carries an RGBA colour c (Gouraud and flat light with it here,
@@ -33,6 +36,9 @@ out vec3 v_world_normal;
 #if defined(SHADING_PHONG)
 out vec3 v_position;
 out vec3 v_normal;
+#if defined(HAS_SHADOWS) && NUM_LIGHTS > 0
+out vec4 v_shadow[NUM_LIGHTS];   // each light's map coordinates (lighting.glsl shadow_coordinates)
+#endif
 #ifdef HAS_VERTEX_COLOR
 out vec4 v_vertex_color;
 #endif
@@ -83,6 +89,14 @@ void main() {
 #if defined(SHADING_PHONG)
     v_position = position;
     v_normal = normal;
+#if defined(HAS_SHADOWS) && NUM_LIGHTS > 0
+    vec3 n = safe_normalize(normal);
+    float position_length = safe_length(position);
+    for (int i = 0; i < NUM_LIGHTS; ++i) {
+        float f;
+        v_shadow[i] = shadow_coordinates(i, position, n, light_vector(i, position, position_length, f));
+    }
+#endif
 #ifdef HAS_VERTEX_COLOR
     v_vertex_color = base;
 #endif

@@ -357,3 +357,30 @@ def test_a_normal_mapped_sphere_matches_the_reference(renderer_for, scale):
     gpu, ref = renderer_for(96, 96).render_prepared(prepared), reference.render_prepared(prepared)
     errors = off_edge_errors(gpu, ref)
     assert np.percentile(errors, 99) <= 2 and len(np.unique(ref.color[..., 0])) > 40
+
+
+# --- shadows -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["directional", "spot", "point"])
+def test_pbr_materials_take_the_shadows_of_every_light_kind(renderer_for, kind):
+    """A PBR sphere over a PBR plane with a shadowed light: each light's shadow factor multiplies
+    its PBR contribution, GPU as reference outside the reference's mask (which holds the band a
+    map cannot decide), and the shadow is there."""
+    lights = {"directional": {"type": "directional", "direction": [-0.4, -1.0, -0.3]},
+              "spot": {"type": "spot", "position": [1.0, 3.0, 1.0], "direction": [-1.0, -3.0, -1.0], "cutoff": 40.0,
+                       "exponent": 0.0},
+              "point": {"type": "point", "position": [1.0, 3.0, 1.0]}}
+
+    def scene(shadows: bool) -> Scene:
+        return Scene.from_dict({
+            "camera": {"eye": [0.0, 4.0, 6.0], "target": [0.0, -0.5, 0.0]}, "ambient": [0.05, 0.05, 0.05],
+            "lights": [{**lights[kind], "shadows": shadows}],
+            "materials": {"floor": {"model": "pbr", "base_color": [0.8, 0.8, 0.8], "metallic": 0.0, "roughness": 0.6},
+                          "ball": {"model": "pbr", "base_color": [0.9, 0.5, 0.2], "metallic": 0.5, "roughness": 0.3}},
+            "objects": [{"mesh": "plane", "material": "floor", "scale": [5.0, 1.0, 5.0], "translate": [0.0, -1.0, 0.0]},
+                        {"mesh": "sphere", "material": "ball", "scale": [0.6] * 3, "translate": [0.0, 0.2, 0.0]}]})
+    prepared = prepare_frame(scene(True), 96, 96)
+    gpu, ref = renderer_for(96, 96).render_prepared(prepared), reference.render_prepared(prepared)
+    difference = np.abs(gpu.color.astype(int) - ref.color.astype(int))[..., :3].max(axis=2)
+    assert difference[~ref.edge_mask].max() <= 2 and ref.edge_mask.mean() < 0.25
+    off = renderer_for(96, 96).render(scene(False)).color
+    assert (gpu.color[..., :3] != off[..., :3]).any(axis=2).sum() > 100
