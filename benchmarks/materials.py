@@ -37,7 +37,7 @@ def grid_scene(model: str, segments: int = 64):
         "materials": materials, "objects": objects})
 
 
-def sky(height: int) -> "np.ndarray":
+def sky(height: int):
     """An equirectangular sky of height x 2 height texels: a gradient, a ground and a sun."""
     import numpy as np
 

@@ -1,9 +1,8 @@
 """PBR materials (model = "pbr", glTF's metallic-roughness BRDF; docs/materials.md): the scene
 format, a closed form, the GPU against the float64 reference for every light kind over metallic
-and roughness, alpha modes, and the refusals."""
+and roughness, alpha modes, textures, the colour output's encoding and tone maps, normal maps,
+shadows, and the refusals."""
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pytest
