@@ -143,7 +143,7 @@ def environment_table(sun: float, size: int = 40) -> None:
 
 
 def environment_grid() -> None:
-    """docs/materials.md: the materials grid lit by sky(sun = 4) alone (no lights)."""
+    """docs/materials.md: the materials grid lit by sky(sun = 4) alone (no lights), the sky behind it."""
     from renderer.environment import Environment
 
     scene = {"camera": {"eye": [0.0, 0.0, 9.5], "target": [0.0, 0.0, 0.0], "fovy": 45.0}, "lights": [],
@@ -155,7 +155,8 @@ def environment_grid() -> None:
             scene["objects"].append({"mesh": "sphere", "segments": 64, "material": f"m{i}{j}",
                                      "translate": [2.2 * (j - 2), 2.2 * (1 - i), 0.0]})
     scene = Scene.from_dict(scene)
-    scene = Scene(**{**scene.__dict__, "environment": Environment(sky(sun=4.0)), "output_encoding": "srgb"})
+    scene = Scene(**{**scene.__dict__, "environment": Environment(sky(sun=4.0)), "output_encoding": "srgb",
+                     "background": "environment"})
     renderer.render(scene, 640, 400).save(OUT / "materials_environment.png")
 
 # docs/shadows.md: the shipped Utah teapot over a white ground plane under each light kind, with

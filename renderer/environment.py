@@ -249,3 +249,25 @@ def integrate(environment: Environment, n: np.ndarray, v: np.ndarray, base: np.n
         light = lookup(radiance, (l @ frame) @ world.T)
         out[k] = diffuse + np.mean(fresnel * weight * light, axis=0)
     return out * intensity
+
+
+def background_colors(prepared) -> np.ndarray:
+    """(H * W, 3) background = "environment" (shaders/background.frag's twin): each pixel
+    centre's eye ray, in GL's row order (row 0 at the bottom), through the near plane of the
+    inverse projection (-z for an ortho camera), looked up bilinearly in the environment, times its
+    intensity; linear, unclamped (the colour output's steps follow)."""
+    width, height = prepared.width, prepared.height
+    x = (np.arange(width) + 0.5) / width * 2.0 - 1.0
+    y = (np.arange(height) + 0.5) / height * 2.0 - 1.0
+    ndc_x, ndc_y = (a.reshape(-1) for a in np.meshgrid(x, y))
+    if prepared.viewer_at_infinity:
+        eye = np.broadcast_to([0.0, 0.0, -1.0], (len(ndc_x), 3))
+    else:
+        near = np.column_stack([ndc_x, ndc_y, np.full(len(ndc_x), 1.0 if prepared.reverse_z else -1.0),
+                                np.ones(len(ndc_x))]) @ np.linalg.inv(prepared.projection).T
+        eye = near[:, :3] / near[:, 3:4]
+    eye = eye / np.linalg.norm(eye, axis=1, keepdims=True)
+    angle = math.radians(prepared.environment_rotation)
+    turn = np.array([[math.cos(angle), 0.0, -math.sin(angle)], [0.0, 1.0, 0.0], [math.sin(angle), 0.0, math.cos(angle)]])
+    world = eye @ (turn @ prepared.view[:3, :3].T).T
+    return lookup(prepared.environment.radiance.astype(np.float64), world) * prepared.environment_intensity

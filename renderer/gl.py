@@ -212,7 +212,7 @@ def frame_key(prepared, names: tuple[str, ...]) -> tuple:
     material, shading state and object. Two prepared frames with one key differ in the camera's
     values alone (the matrices, the lights' eye-space positions and axes)."""
     return (names, prepared.reverse_z, prepared.blinn, prepared.viewer_at_infinity, prepared.background.tobytes(),
-            prepared.output_encoding, prepared.tonemap,
+            prepared.output_encoding, prepared.tonemap, prepared.environment_background,
             None if prepared.environment is None else (prepared.environment.key, prepared.environment_intensity,
                                                        prepared.environment_rotation),
             prepared.global_ambient.tobytes(), tuple(light.key for light in prepared.lights),
@@ -523,13 +523,15 @@ class GLBackend:
         depth = 0.0 if prepared.reverse_z else 1.0
         clear = (background, depth, tuple(enumerate(plan.extras, start=1)))
         if target.outputs is target.draw:        # one sample: every output from one pass
-            compiled.passes = (Pass(target.draw, clear, self._commands(prepared, blocks, plan.defines, used)),)
+            compiled.passes = (Pass(target.draw, clear, self._background_commands(prepared, plan.defines, used)
+                                    + self._commands(prepared, blocks, plan.defines, used)),)
         else:
             # MSAA: depth, normals and IDs at each pixel centre, as at one sample, from a pass at one
             # sample (its colour is overwritten by the resolve), then the colour, multisampled.
             compiled.passes = ((self._outputs_pass(prepared, blocks, plan, target, clear, used),)
                                if plan.extras or plan.needs_depth else ())
-            compiled.passes += (Pass(target.draw, (background, depth, ()), self._commands(prepared, blocks, {}, used)),)
+            compiled.passes += (Pass(target.draw, (background, depth, ()), self._background_commands(prepared, {}, used)
+                                     + self._commands(prepared, blocks, {}, used)),)
         compiled.plan, compiled.target, compiled.camera = plan, target, _NO_CAMERA
         self._frames.objects[key] = compiled
         used[self._frames].add(key)
@@ -698,6 +700,33 @@ class GLBackend:
             formats = " ".join(f"{size}f" if name in bound else f"{size}x4" for name, size in attributes)
             return self.ctx.vertex_array(program, [(vbo, formats, *bound)], index_buffer=ibo, index_element_size=4)
         return self._arrays.get((mesh.key, program_key), vertex_array, used[self._arrays])
+
+    def _background_commands(self, prepared, output_defines: dict, used: dict) -> tuple:
+        """background = "environment": a draw of one triangle over the viewport before the
+        objects (shaders/background.frag), the environment at its full size on unit 0; else none."""
+        if not prepared.environment_background:
+            return ()
+        defines = {"NUM_LIGHTS": len(prepared.lights), "ENVIRONMENT_BACKGROUND": True, **output_defines}
+        defines.update((name, True) for name, on in (("VIEWER_AT_INFINITY", prepared.viewer_at_infinity),
+                                                     ("REVERSE_Z", prepared.reverse_z)) if on)
+        defines.update((OUTPUT_DEFINES[name], True) for name in (prepared.output_encoding, prepared.tonemap)
+                       if name in OUTPUT_DEFINES)
+        program_key, program = self._program("background.vert", "background.frag", defines, used)
+        if program.get("u_size", None) is not None:
+            program["u_size"].value = (float(self.width), float(self.height))
+        array = self._arrays.get(("background", program_key), lambda: self.ctx.vertex_array(program, []),
+                                 used[self._arrays])
+        radiance = prepared.environment.radiance
+
+        def upload():
+            texture = self.ctx.texture((radiance.shape[1], radiance.shape[0]), 3,
+                                       np.ascontiguousarray(radiance[::-1]).tobytes(), dtype="f4")
+            texture.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
+            texture.repeat_x, texture.repeat_y = True, False
+            return texture
+        texture = self._textures.get(("environment", prepared.environment.key, "full"), upload, used[self._textures])
+        state = RasterState(prepared.reverse_z, depth_test=False, depth_write=False)
+        return (DrawCommand(array, texture, state, None, vertices=3),)
 
     def _environment_textures(self, prepared, used: dict) -> tuple:
         """The environment's irradiance map, prefiltered layers (a texture array) and BRDF table

@@ -86,6 +86,7 @@ class PreparedFrame:
     prefiltered: object = None        # its environment.Prefiltered (the GPU's split-sum inputs)
     environment_intensity: float = 1.0
     environment_rotation: float = 0.0  # degrees about +y
+    environment_background: bool = False   # the environment behind the objects (background then black)
 
     # Shadows (renderer.shadows): one entry per light, its ShadowMap or None (no shadows, or no
     # caster meets it); empty where no light has shadows, as then are the casters.
@@ -503,7 +504,9 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
         maps, shadow_warnings = _shadow_maps(scene_light_list, lights, view, tuple(casters), receivers)
         warnings += shadow_warnings
     return PreparedFrame(
-        width=width, height=height, background=np.asarray(scene.background, float),
+        width=width, height=height,
+        background=np.array([0.0, 0.0, 0.0, 1.0]) if isinstance(scene.background, str) else np.asarray(scene.background, float),
+        environment_background=isinstance(scene.background, str),
         projection=projection, view=view, lights=lights, global_ambient=global_ambient,
         blinn=scene.lighting == "blinn", viewer_at_infinity=camera.projection == "ortho",
         reverse_z=bool(camera.reverse_z), draws=draws, warnings=warnings,

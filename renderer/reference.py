@@ -663,7 +663,13 @@ class _Target:
         # D32F is cleared to 0 for reverse-Z, D24 to 1.0 (D24_MAX) otherwise.
         n_pixels = prepared.width * prepared.height
         color = np.empty((n_pixels, 4), dtype=np.uint8)
-        color[:] = to_unorm8(prepared.output_background())
+        if prepared.environment_background:            # the environment behind the objects
+            from .environment import background_colors
+
+            rgb = output_color(background_colors(prepared), prepared.output_encoding, prepared.tonemap)
+            color[:] = to_unorm8(np.column_stack([np.clip(rgb, 0.0, 1.0), np.ones(n_pixels)]))
+        else:
+            color[:] = to_unorm8(prepared.output_background())
         depth = (np.zeros(n_pixels, dtype=np.float32) if prepared.reverse_z
                  else np.full(n_pixels, D24_MAX, dtype=np.int64))
         none = np.full(n_pixels, -1, dtype=np.int64)

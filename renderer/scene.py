@@ -862,7 +862,7 @@ class Scene:
     output: the tone map first, then the encoding, per fragment and for the background.
     environment: an equirectangular Radiance .hdr (or in Python an environment.Environment) that
     lights PBR materials, scaled by environment_intensity and turned environment_rotation degrees
-    about +y.
+    about +y; background = "environment" shows it behind the objects.
     """
     background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -879,7 +879,10 @@ class Scene:
     environment_rotation: float = 0.0
 
     def __post_init__(self) -> None:
-        _set(self, "background", _colour(self.background, 4, "background", upper=1.0))
+        if not (isinstance(self.background, str) and self.background == "environment"):
+            _set(self, "background", _colour(self.background, 4, "background", upper=1.0))
+        elif self.environment is None:
+            raise _err("background", "'environment' only with an environment (the scene has none)")
         _set(self, "ambient", _colour(self.ambient, 3, "ambient"))
         _set(self, "lighting", _choice(self.lighting, LIGHTING_MODELS, "lighting"))
         _set(self, "output_encoding", _choice(self.output_encoding, OUTPUT_ENCODINGS, "output_encoding"))
@@ -950,7 +953,8 @@ class Scene:
 
     def to_dict(self) -> dict[str, Any]:
         """The TOML-shaped dict; ``Scene.from_dict(s.to_dict()) == s``."""
-        d: dict[str, Any] = {"background": list(self.background), "ambient": list(self.ambient),
+        background = self.background if isinstance(self.background, str) else list(self.background)
+        d: dict[str, Any] = {"background": background, "ambient": list(self.ambient),
                              "lighting": self.lighting}
         if self.output_encoding != "linear":
             d["output_encoding"] = self.output_encoding

@@ -276,6 +276,19 @@ vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 adde
 }
 #endif
 
+#if defined(HAS_ENVIRONMENT) || defined(ENVIRONMENT_BACKGROUND)
+// (s, t) of an eye-space direction in the environment's maps: to world (the inverse view
+// rotation), turned by the environment's rotation about +y, then u = atan2(x, -z) / 2 pi,
+// v = acos(y) / pi with t = 1 - v (the rows went up reversed).
+vec2 environment_st(vec3 eye) {
+    vec3 d = transpose(u_view_rotation) * eye;
+    vec3 e = safe_normalize(vec3(u_environment.x * d.x - u_environment.y * d.z, d.y,
+                                 u_environment.y * d.x + u_environment.x * d.z));
+    float u = atan(e.x, -e.z) * (0.5 / 3.14159265358979);
+    return vec2(u - floor(u), 1.0 - acos(clamp(e.y, -1.0, 1.0)) / 3.14159265358979);
+}
+#endif
+
 #ifdef PBR
 // glTF 2.0's metallic-roughness BRDF (the specification's Appendix B; docs/materials.md), per
 // fragment only; NumPy twins in renderer/shading.py (shade_pbr and the functions before it).
@@ -301,23 +314,13 @@ float smith_visibility(float alpha2, float n_dot_l, float n_dot_v) {
     return total > 0.0 ? 0.5 / total : 0.0;
 }
 
+
 #ifdef HAS_ENVIRONMENT
 // Image-based lighting by the split-sum approximation (renderer/environment.py makes the maps;
 // the reference integrates the environment instead, measuring this).
-uniform sampler2D u_irradiance;          // unit 5: E(n), equirectangular
-uniform sampler2DArray u_prefiltered;    // unit 6: GGX-prefiltered radiance, PREFILTER_LAYERS roughnesses 0..1
-uniform sampler2D u_brdf_lut;            // unit 7: A, B, G by (n.v, roughness)
-
-// (s, t) of an eye-space direction in the environment's maps: to world (the inverse view
-// rotation), turned by the environment's rotation about +y, then u = atan2(x, -z) / 2 pi,
-// v = acos(y) / pi with t = 1 - v (the rows went up reversed).
-vec2 environment_st(vec3 eye) {
-    vec3 d = transpose(u_view_rotation) * eye;
-    vec3 e = safe_normalize(vec3(u_environment.x * d.x - u_environment.y * d.z, d.y,
-                                 u_environment.y * d.x + u_environment.x * d.z));
-    float u = atan(e.x, -e.z) * (0.5 / 3.14159265358979);
-    return vec2(u - floor(u), 1.0 - acos(clamp(e.y, -1.0, 1.0)) / 3.14159265358979);
-}
+uniform sampler2D u_irradiance;          // E(n), equirectangular (units from PBR_UNIT: gl.py)
+uniform sampler2DArray u_prefiltered;    // GGX-prefiltered radiance, PREFILTER_LAYERS roughnesses 0..1
+uniform sampler2D u_brdf_lut;            // A, B, G by (n.v, roughness)
 
 // Diffuse c_diff (1 - f0) (1 - G) E / pi plus specular prefiltered(r, roughness) (f0 A + B),
 // times the intensity and the occlusion.

@@ -147,3 +147,37 @@ def test_prefiltering_keeps_a_uniform_environment_uniform():
     """Irradiance pi and every prefiltered layer 1 for radiance 1 (the quadrature's weights sum right)."""
     inputs = prefilter(Environment(np.ones((16, 32, 3))))
     assert np.allclose(inputs.irradiance, math.pi, rtol=1e-3) and np.allclose(inputs.specular, 1.0, rtol=1e-5)
+
+
+@pytest.mark.parametrize("camera", [{"eye": [0, 0.5, 3], "target": [0, 0, 0], "fovy": 70},
+                                    {"eye": [0, 0.5, 3], "target": [0, 0, 0], "fovy": 70, "reverse_z": True,
+                                     "far": math.inf},
+                                    {"projection": "ortho", "eye": [0, 0.5, 3], "target": [0, 0, 0], "left": -2,
+                                     "right": 2, "bottom": -1.5, "top": 1.5}])
+@pytest.mark.parametrize("samples", [1, 4])
+def test_the_environment_as_the_background(gl_factory, default_backend, camera, samples):
+    """background = "environment": every pixel the objects leave shows the environment along its
+    eye ray (sRGB-encoded here, turned 30 degrees), GPU as the reference within 2 levels, with the
+    normal and object ID outputs as on the background."""
+    env = np.random.default_rng(1).random((16, 32, 3))
+    scene = Scene(**{**Scene.from_dict({
+        "camera": camera, "lights": [], "output_encoding": "srgb",
+        "materials": {"m": {"model": "pbr", "base_color": [1, 1, 1], "metallic": 1.0, "roughness": 0.6}},
+        "objects": [{"mesh": "sphere", "material": "m"}]}).__dict__,
+        "environment": Environment(env), "environment_rotation": 30.0, "background": "environment"})
+    prepared = prepare_frame(scene, 48, 36)
+    outputs = ("color", "normal", "object_id")
+    gpu = gl_factory.renderer(None, 48, 36, samples=samples).render_prepared(prepared, outputs)
+    ref = reference.render_prepared(prepared, outputs)
+    seen = (ref.object_id == 0) & ~ref.edge_mask
+    shades = len(np.unique(ref.color[seen][:, 0]))
+    assert seen.mean() > 0.3 and (shades == 1 if "projection" in camera else shades > 20)   # ortho: one ray direction
+    assert np.abs(gpu.color.astype(int) - ref.color.astype(int))[seen].max() <= 2
+    assert (gpu.object_id[seen] == 0).all() and (gpu.normal[seen] == 0).all()
+
+
+def test_the_environment_background_needs_an_environment():
+    with pytest.raises(SceneError, match=r"^background: 'environment' only with an environment"):
+        Scene.from_dict({"background": "environment"})
+    scene = Scene(environment=Environment(np.ones((4, 8, 3))), background="environment")
+    assert scene.to_dict()["background"] == "environment"
