@@ -98,7 +98,7 @@ def test_a_run_writes_only_where_it_is_told(smoke_run):
     written = sorted(p.name for p in directory.iterdir())
     try:
         import matplotlib  # noqa: F401
-        assert written == ["benchmarks.md", "frames.png", "shading.png", "tessellation.png"]
+        assert written == ["benchmarks.md", "frames.png", "shading.png", "shadows.png", "tessellation.png"]
         assert "![frames](frames.png)" in text
     except ImportError:
         assert written == ["benchmarks.md"]
