@@ -71,16 +71,16 @@ layout(location = OUT_OBJECT_ID) out int f_object_id;
 
 #ifdef PBR
 #ifdef HAS_MR_TEXTURE
-uniform sampler2D u_metallic_roughness_texture;   // unit 1: roughness in G, metallic in B
+uniform sampler2D u_metallic_roughness_texture;   // unit PBR_UNIT (gl.py): roughness in G, metallic in B
 #endif
 #ifdef HAS_OCCLUSION_TEXTURE
-uniform sampler2D u_occlusion_texture;            // unit 2: occlusion in R
+uniform sampler2D u_occlusion_texture;            // PBR_UNIT + 1: occlusion in R
 #endif
 #ifdef HAS_EMISSIVE_TEXTURE
-uniform sampler2D u_emissive_texture;             // unit 3: sRGB
+uniform sampler2D u_emissive_texture;             // PBR_UNIT + 2: sRGB
 #endif
 #ifdef HAS_NORMAL_TEXTURE
-uniform sampler2D u_normal_texture;               // unit 4: tangent-space normals
+uniform sampler2D u_normal_texture;               // PBR_UNIT + 3: tangent-space normals
 in vec4 v_tangent;
 
 // glTF's normal map: the texel (2 rgb - 1, x and y times u_normal_scale) in the frame of the
