@@ -181,3 +181,20 @@ def test_the_environment_background_needs_an_environment():
         Scene.from_dict({"background": "environment"})
     scene = Scene(environment=Environment(np.ones((4, 8, 3))), background="environment")
     assert scene.to_dict()["background"] == "environment"
+
+
+def test_the_brdf_table_is_made_once_and_meets_its_closed_forms():
+    """The process-wide BRDF table (docs/architecture.md, caches): made once; at roughness 0 the
+    specular lobe is a mirror, so A + B (the lobe's albedo with F = 1) is 1 and B (Schlick's
+    (1 - v.h)^5 at v.h = 1) is 0 at normal incidence; the diffuse Fresnel term G at n.v = 1 is
+    the integral of (1 - cos(theta / 2))^5 2 cos(theta) sin(theta) over [0, pi / 2], by quadrature."""
+    from renderer.environment import brdf_lut
+
+    table = brdf_lut()
+    assert brdf_lut() is table
+    assert np.isfinite(table).all() and table.min() >= 0.0
+    np.testing.assert_allclose(table[0, 1:, 0] + table[0, 1:, 1], 1.0, atol=5e-4)
+    assert table[0, -1, 1] < 1e-9
+    theta = np.linspace(0.0, math.pi / 2, 200_001)
+    closed = np.trapezoid((1 - np.cos(theta / 2)) ** 5 * 2 * np.cos(theta) * np.sin(theta), theta)
+    np.testing.assert_allclose(table[:, -1, 2], closed, rtol=1e-3)
