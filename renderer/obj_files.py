@@ -14,7 +14,7 @@ from . import geometry, limits
 from .errors import SceneError
 from .inputs import FileProblem, MeshFileError, NoTriangles
 from .named_files import NamedFiles, shown
-from .text_tables import Lines, fans
+from .text_tables import Lines, fans, ints
 
 _SLASH, _SPACE, _NEWLINE = ord("/"), 32, 10
 
@@ -111,7 +111,8 @@ def _corners(lines: Lines, face_lines: np.ndarray, where: dict, sizes: tuple,
     corners = np.zeros((count, 3), dtype=np.int64)
     written = np.zeros((count, 3), dtype=bool)
     if b"/" not in text:
-        corners[:, 0] = lines.numbers(face_lines, b"f", np.int64)
+        values = ints(text)                      # the text's numbers, or None for a word that is not one
+        corners[:, 0] = lines.numbers(face_lines, b"f", np.int64) if values is None else values
         written[:, 0] = True
     else:
         corner, place = _places(text, count, face_lines, per_face)
@@ -120,7 +121,6 @@ def _corners(lines: Lines, face_lines: np.ndarray, where: dict, sizes: tuple,
         if not written[:, 0].all():
             line = _line_of_corner(face_lines, per_face, int(np.flatnonzero(~written[:, 0])[0]))
             raise MeshFileError(f"line {line}: a corner without its vertex index (v/vt/vn)")
-    face_of = np.repeat(np.arange(len(per_face)), per_face)
     for k, (name, size) in enumerate(zip((b"v", b"vt", b"vn"), sizes)):
         chosen = written[:, k]
         if not chosen.any():
@@ -132,19 +132,22 @@ def _corners(lines: Lines, face_lines: np.ndarray, where: dict, sizes: tuple,
                        f"without them")
             chosen[:] = False
             continue
+        if chosen.all():
+            chosen = slice(None)                 # every corner: a view, not a boolean gather
         values = corners[chosen, k]
         if (values == 0).any():
-            corner = np.flatnonzero(chosen)[np.flatnonzero(values == 0)[0]]
+            corner = np.flatnonzero(written[:, k])[np.flatnonzero(values == 0)[0]]
             raise MeshFileError(f"line {_line_of_corner(face_lines, per_face, corner)}: index 0 "
                                 f"(OBJ indices start at 1)")
         if values.min(initial=1) > 0:
             resolved = values - 1
         else:
+            face_of = np.repeat(np.arange(len(per_face)), per_face)
             before = np.searchsorted(where[name], face_lines)[face_of[chosen]]    # of its kind before the face
             resolved = np.where(values > 0, values - 1, before + values)
         bad = (resolved < 0) | (resolved >= size)
         if bad.any():
-            corner = np.flatnonzero(chosen)[np.flatnonzero(bad)[0]]
+            corner = np.flatnonzero(written[:, k])[np.flatnonzero(bad)[0]]
             raise MeshFileError(f"line {_line_of_corner(face_lines, per_face, corner)}: index "
                                 f"{int(values[np.flatnonzero(bad)[0]])} refers to none of the {size} "
                                 f"`{name.decode()}` lines")
