@@ -20,6 +20,13 @@ EXPONENT_MAX = 1e6        # shininess and spot exponent
 
 
 def largest_magnitude(values) -> float:
-    """max |x| over an array, 0.0 for an empty one (float64, never warns)."""
-    values = np.asarray(values, dtype=np.float64)
-    return float(np.max(np.abs(values))) if values.size else 0.0
+    """max |x| over an array, 0.0 for an empty one, NaN if it holds one (never warns). Taken as
+    max(max x, -min x) in the array's own float type (exact): no float64 copy and no array of
+    |x|, which for a large mesh file's first frame cost more than the maximum (fresh pages)."""
+    values = np.asarray(values)
+    if not values.size:
+        return 0.0
+    if values.dtype.kind != "f":
+        values = values.astype(np.float64)
+    high, low = float(values.max()), float(values.min())
+    return high if high != high else low if low != low else max(high, -low) + 0.0   # + 0.0: no -0.0

@@ -2,6 +2,7 @@
 one-line error naming the field and the limit, and the command exits 2 writing nothing."""
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -321,3 +322,18 @@ def test_mesh_file_counts_are_limited_before_anything_is_built(tmp_path, monkeyp
         Scene.from_dict({"objects": [{"mesh": scene}]})
     monkeypatch.setattr(limits, "MAX_TRIANGLES", 60)
     assert len(Scene.from_dict({"objects": [{"mesh": scene}]}).objects[0].mesh.faces) == 60
+
+
+@pytest.mark.parametrize("values", [[], [-0.0], [0.0, -0.0], [np.nan, 1.0], [1.0, np.nan], [-np.inf, 2.0], [3, -7],
+                                    [True, False], np.int8([-5]), [1e39, -1e300], np.float32([-3.3e38, 1.0]),
+                                    np.float16([-2.0, 65504.0]), [[1.0, -2.0], [3.0, 4.0]], 5.0],
+                         ids=lambda values: repr(np.asarray(values).tolist()))
+def test_largest_magnitude_is_the_largest_absolute_value(values):
+    """ranges.largest_magnitude (max(max x, -min x), no copies) is max |x| in float64 by definition,
+    the sign of a zero included, NaN where the array holds one."""
+    from renderer.ranges import largest_magnitude
+
+    array = np.asarray(values, dtype=np.float64)
+    expected = float(np.max(np.abs(array))) if array.size else 0.0
+    got = largest_magnitude(values)
+    assert (got != got) if expected != expected else (got == expected and math.copysign(1, got) == 1)
