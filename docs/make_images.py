@@ -74,20 +74,26 @@ def textured_globe() -> dict:
     }
 
 
-def materials_grid() -> None:
-    """docs/materials.md: metallic (rows 0, 0.5, 1, top to bottom) against roughness (columns 0.15,
-    0.3, 0.5, 0.75, 1) on the GPU; prints its error against the float64 reference off the edge mask."""
-    scene = {"ambient": [0.03, 0.03, 0.03], "background": [0.12, 0.12, 0.13, 1.0],
-             "camera": {"eye": [0.0, 0.0, 9.5], "target": [0.0, 0.0, 0.0], "fovy": 45.0},
-             "lights": [{"type": "point", "position": [4.0, 5.0, 8.0], "diffuse": [1.0, 1.0, 1.0]},
-                        {"type": "directional", "direction": [1.0, 0.3, -1.0], "diffuse": [0.5, 0.5, 0.6]}],
-             "materials": {}, "objects": []}
+def grid_scene(lights: list, **more) -> dict:
+    """Metallic 0, 0.5, 1 (rows, top to bottom) against roughness 0.15, 0.3, 0.5, 0.75, 1 (columns):
+    one PBR sphere each, base colour (0.9, 0.6, 0.3), under the lights given."""
+    scene = {"background": [0.12, 0.12, 0.13, 1.0], "camera": {"eye": [0.0, 0.0, 9.5], "target": [0.0, 0.0, 0.0],
+             "fovy": 45.0}, "lights": lights, "materials": {}, "objects": [], **more}
     for i, metallic in enumerate((0.0, 0.5, 1.0)):
         for j, roughness in enumerate((0.15, 0.3, 0.5, 0.75, 1.0)):
             scene["materials"][f"m{i}{j}"] = {"model": "pbr", "base_color": [0.9, 0.6, 0.3], "metallic": metallic,
                                               "roughness": roughness}
             scene["objects"].append({"mesh": "sphere", "segments": 64, "material": f"m{i}{j}",
                                      "translate": [2.2 * (j - 2), 2.2 * (1 - i), 0.0]})
+    return scene
+
+
+def materials_grid() -> None:
+    """docs/materials.md: metallic (rows 0, 0.5, 1, top to bottom) against roughness (columns 0.15,
+    0.3, 0.5, 0.75, 1) on the GPU; prints its error against the float64 reference off the edge mask."""
+    scene = grid_scene([{"type": "point", "position": [4.0, 5.0, 8.0], "diffuse": [1.0, 1.0, 1.0]},
+                        {"type": "directional", "direction": [1.0, 0.3, -1.0], "diffuse": [0.5, 0.5, 0.6]}],
+                       ambient=[0.03, 0.03, 0.03])
     gpu = renderer.render(scene, 640, 400)
     gpu.save(OUT / "materials_grid.png")
     ref = renderer.render(scene, 640, 400, backend="reference")
@@ -146,15 +152,7 @@ def environment_grid() -> None:
     """docs/materials.md: the materials grid lit by sky(sun = 4) alone (no lights), the sky behind it."""
     from renderer.environment import Environment
 
-    scene = {"camera": {"eye": [0.0, 0.0, 9.5], "target": [0.0, 0.0, 0.0], "fovy": 45.0}, "lights": [],
-             "background": [0.12, 0.12, 0.13, 1.0], "materials": {}, "objects": []}
-    for i, metallic in enumerate((0.0, 0.5, 1.0)):
-        for j, roughness in enumerate((0.15, 0.3, 0.5, 0.75, 1.0)):
-            scene["materials"][f"m{i}{j}"] = {"model": "pbr", "base_color": [0.9, 0.6, 0.3], "metallic": metallic,
-                                              "roughness": roughness}
-            scene["objects"].append({"mesh": "sphere", "segments": 64, "material": f"m{i}{j}",
-                                     "translate": [2.2 * (j - 2), 2.2 * (1 - i), 0.0]})
-    scene = Scene.from_dict(scene)
+    scene = Scene.from_dict(grid_scene([]))
     scene = Scene(**{**scene.__dict__, "environment": Environment(sky(sun=4.0)), "output_encoding": "srgb",
                      "background": "environment"})
     renderer.render(scene, 640, 400).save(OUT / "materials_environment.png")
