@@ -7,6 +7,7 @@ checks and the quick run are marked slow (deselected by default, run by .ci/run)
 from __future__ import annotations
 
 import ast
+import importlib.util
 import os
 import re
 import shutil
@@ -277,8 +278,9 @@ def test_one_section_runs_alone_and_the_shadow_table_is_consistent(tmp_path, egl
                            str(tmp_path / "b.md"), "--plot", str(tmp_path))
     assert result.returncode == 0, result.stderr
     text = (tmp_path / "b.md").read_text()
-    assert re.findall(r"^## (.+)$", text, re.M) == ["Machine", "Shadows: run time against error", "Plots"]
-    assert (tmp_path / "shadows.png").exists()
+    plots = importlib.util.find_spec("matplotlib") is not None          # the bench extra's
+    assert re.findall(r"^## (.+)$", text, re.M) == ["Machine", "Shadows: run time against error"] + ["Plots"] * plots
+    assert (tmp_path / "shadows.png").exists() == plots
     rows = _body_rows(text)["Shadows: run time against error"]
     sweep = [row for row in rows if len(row) == 10 and row[1] in ("hard", "pcf")]
     assert {row[0] for row in sweep} == {"directional", "spot", "point"}
