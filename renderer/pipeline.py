@@ -21,7 +21,7 @@ from .inputs import file_stamp
 from .outputs import resolve as outputs_of
 from .prepare import (MeshCache, ObjectPlan, PreparedFrame, complete_scene, lens, prepare_frame, scene_plan,
                       world_corners)
-from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, Scene
+from .scene import BUILTIN_BEZIERS, BUILTIN_MESHES, PBR_TEXTURES, Scene
 from .views import cameras_of, with_camera
 
 
@@ -216,11 +216,11 @@ _BUILTIN_SOURCES = frozenset(BUILTIN_MESHES + BUILTIN_BEZIERS)
 
 
 def file_sources(scene: Scene) -> list[str]:
-    """The paths of every mesh, patch and texture file the scene reads (in-memory meshes and
-    images take part in == by content hash)."""
-    textures = [m.texture for m in scene.materials.values()]
+    """The paths of every mesh, patch, texture and environment file the scene reads (in-memory
+    meshes, images and environments take part in == by content hash)."""
+    textures = [getattr(m, key, None) for m in scene.materials.values() for key in ("texture",) + PBR_TEXTURES]
     return [source for source in [s for obj in scene.objects for s in (obj.mesh, obj.bezier)] + textures
-            if isinstance(source, str) and source not in _BUILTIN_SOURCES]
+            + [scene.environment] if isinstance(source, str) and source not in _BUILTIN_SOURCES]
 
 
 def stamps_of(sources: list[str], named=None) -> tuple | None:

@@ -91,12 +91,14 @@ class EyeMaterial:
         if self.model == "pbr":
             numbers += np.array([*self.base_color, self.metallic, self.roughness, self.alpha_cutoff,
                                  self.occlusion_strength, self.normal_scale]).tobytes()
+            # Every texture is sampled with the material's filter and wrap, so they are part of the
+            # key whenever any texture is (not only the base colour's).
             textures = tuple(None if t is None else t.key for t in self.pbr_textures()[1:])
+            sampling = (self.texture_filter, self.texture_wrap) if any(self.pbr_textures()) else None
             object.__setattr__(self, "key", (numbers, texture, self.model, self.alpha_mode, self.double_sided,
-                                             textures, self.unlit))
+                                             textures, sampling, self.unlit))
         else:
             object.__setattr__(self, "key", (numbers, texture))
-
 
     def pbr_textures(self) -> tuple:
         """(base colour, metallic-roughness, occlusion, emissive, normal) textures, None where

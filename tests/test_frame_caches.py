@@ -351,6 +351,57 @@ def test_a_file_changed_under_the_same_scene_object_is_read_again(renderer_for, 
         assert not np.array_equal(moved, other.render(views[1]).color)
 
 
+def test_a_pbr_texture_or_environment_file_changed_under_the_same_scene_object_is_read_again(
+        renderer_for, gl_factory, backend, tmp_path):
+    """As above for the files only PBR materials read: a metallic-roughness texture and the
+    environment (.hdr) rewritten between two frames of one Scene object show in the second, as in
+    a fresh Renderer's frame (they were missing from the files whose stamps the last frame keeps)."""
+    from PIL import Image
+
+    from renderer.hdr import write_hdr
+
+    texture_path, sky_path = tmp_path / "mr.png", tmp_path / "sky.hdr"
+    Image.fromarray(np.full((4, 4, 3), (0, 200, 0), np.uint8)).save(texture_path)       # rough dielectric
+    write_hdr(sky_path, np.full((8, 16, 3), 0.5, np.float32))
+    quad = Mesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]],
+                normals=np.tile([0.0, 0.0, 1.0], (4, 1)), uvs=[[0, 0], [1, 0], [1, 1], [0, 1]])
+    scene = Scene.from_dict({
+        "camera": {"eye": [0.0, 0.0, 3.0]}, "environment": str(sky_path),
+        "materials": {"m": {"model": "pbr", "base_color": [0.9, 0.6, 0.3], "metallic_roughness_texture": str(texture_path)}},
+        "objects": [{"mesh": quad, "material": "m"}],
+        "lights": [{"type": "point", "position": [2.0, 3.0, 4.0]}],
+    })
+    renderer = renderer_for(WIDTH, HEIGHT)
+    first = renderer.render(scene).color
+
+    def fresh() -> np.ndarray:
+        with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as other:
+            return other.render(scene).color
+
+    Image.fromarray(np.full((4, 4, 3), (0, 40, 255), np.uint8)).save(texture_path)      # smooth metal
+    metal = renderer.render(scene).color
+    assert not np.array_equal(metal, first) and np.array_equal(metal, fresh())
+    write_hdr(sky_path, np.full((8, 16, 3), 2.0, np.float32))
+    brighter = renderer.render(scene).color
+    assert not np.array_equal(brighter, metal) and np.array_equal(brighter, fresh())
+
+
+def test_a_pbr_material_key_holds_its_sampling_whichever_texture_it_has():
+    """Every texture of a PBR material is sampled with its texture_filter and texture_wrap: two
+    materials that differ only there have different keys (so different compiled frames) even
+    where the base colour has no texture."""
+    from renderer.geometry import Texture
+    from renderer.shading import EyeMaterial
+
+    texture = Texture(np.full((4, 4, 3), 128, np.uint8))
+    keys = {EyeMaterial(ambient=[0, 0, 0], diffuse=[1, 1, 1], specular=[0, 0, 0], emissive=[0, 0, 0], shininess=1.0,
+                        alpha=1.0, model="pbr",
+                        **{name: texture}, texture_filter=filter_, texture_wrap=wrap).key
+            for name in ("metallic_roughness_texture", "occlusion_texture", "emissive_texture", "normal_texture")
+            for filter_, wrap in (("mipmap", "repeat"), ("nearest", "clamp"))}
+    assert len(keys) == 8
+
+
 def test_a_bezier_mesh_key_stands_for_its_content():
     """A tessellated Bezier mesh is keyed by its patches and matched grid instead of a hash of
     its arrays: over cameras and image sizes that choose several grids, one key always comes
