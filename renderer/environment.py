@@ -42,8 +42,10 @@ class Environment:
         radiance = np.ascontiguousarray(self.radiance, dtype=np.float32)
         shown = self.name
         if radiance.ndim != 3 or radiance.shape[2] != 3 or radiance.shape[1] != 2 * radiance.shape[0]:
-            raise SceneError(f"environment: {shown}: expected a 2:1 equirectangular RGB image, got "
-                             f"{' x '.join(map(str, radiance.shape[1::-1]))}")
+            size = (f"{radiance.shape[1]} x {radiance.shape[0]} with {radiance.shape[2]} channels"
+                    if radiance.ndim == 3 else f"an array of shape {radiance.shape}")
+            raise SceneError(f"environment: {shown}: expected a 2:1 equirectangular RGB image (width = 2 x "
+                             f"height, 3 channels), got {size}")
         if not np.isfinite(radiance).all():
             raise SceneError(f"environment: {shown}: has texels that are not finite (NaN or inf)")
         if (radiance < 0).any():

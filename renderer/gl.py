@@ -489,6 +489,7 @@ class GLBackend:
         if prepared.reverse_z and self._raw.clip_control is None:
             raise ContextError(f"reverse_z: glClipControl (GL 4.5 / ARB_clip_control) is not available on "
                                f"{self.info.renderer}; without it reverse-Z gains little")
+        self._check_shadow_sizes(prepared)
         used = {cache: set() for cache in self._caches()}
         plan = _OutputPlan(names)
         target = self._targets.get((prepared.reverse_z, plan.attachment_names), lambda: _Target(
@@ -572,16 +573,24 @@ class GLBackend:
                          for draw, block in zip(prepared.draws, blocks) if not draw.transparent)
         return Pass(target.outputs, clear, commands)
 
+    def _check_shadow_sizes(self, prepared) -> None:
+        """Every light's map within the GPU's largest texture (a cube map's: its largest cube map),
+        before anything of the frame is made."""
+        for index, shadow in enumerate(prepared.shadows):
+            if shadow is None:
+                continue
+            name = "GL_MAX_CUBE_MAP_TEXTURE_SIZE" if shadow.cube else "GL_MAX_TEXTURE_SIZE"
+            limit = int(self.ctx.info[name])
+            if shadow.size > limit:
+                raise SceneError(f"lights[{index}].shadow_map_size: {shadow.size} is above the GPU's largest "
+                                 f"{'cube map' if shadow.cube else 'texture'} ({limit}, {self.info.renderer})")
+
     def _shadow_textures(self, prepared, used: dict) -> tuple:
         """(texture unit, rendered map) of each light's shadow map, rendered where not kept."""
-        limit = int(self.ctx.info["GL_MAX_TEXTURE_SIZE"])
         bound = []
         for index, shadow in enumerate(prepared.shadows):
             if shadow is None:
                 continue
-            if shadow.size > limit:
-                raise SceneError(f"lights[{index}].shadow_map_size: {shadow.size} is above the GPU's largest texture "
-                                 f"({limit}, {self.info.renderer})")
             kept = self._shadow_maps.get(shadow.key, lambda: self._render_shadow_map(prepared, shadow, used),
                                          used[self._shadow_maps])
             unit = SHADOW_UNIT + index + (_MAX_LIGHTS if shadow.cube else 0)

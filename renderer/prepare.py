@@ -56,10 +56,17 @@ class DrawItem:
 
     @cached_property                             # asked by every frame that draws it
     def transparent(self) -> bool:
-        if self.material.model == "pbr":       # glTF: only alpha mode "blend" blends, whatever the alphas
-            return self.material.alpha_mode == "blend"
-        texture = self.material.texture
-        return self.material.alpha < 1.0 or self.mesh.translucent or (texture is not None and texture.translucent)
+        return is_transparent(self.material, self.mesh)
+
+
+def is_transparent(material, mesh) -> bool:
+    """Whether a draw of the material and mesh blends (after the opaque draws) and, by default,
+    casts no shadow: for PBR alpha mode "blend" alone, whatever the alphas (glTF); for Phong an
+    alpha below 1 in the material, the vertex colours or the texture."""
+    if material.model == "pbr":
+        return material.alpha_mode == "blend"
+    texture = material.texture
+    return material.alpha < 1.0 or mesh.translucent or (texture is not None and texture.translucent)
 
 
 @dataclass(frozen=True, eq=False)
@@ -471,7 +478,7 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
                                "check scale, translate and the size of the mesh")
         if shadowed:
             world = corners @ model.matrix[:3, :3].T + model.matrix[:3, 3]
-            _add_casters(obj, index, mesh, planned, world, model.matrix, casters, receivers, cache)
+            _add_casters(obj, index, mesh, planned, world, model.matrix, casters, receivers)
         if mesh.triangle_count == 0 or (cull and box_outside_clip(clip_list, camera.reverse_z)):
             continue                      # frustum culling: nothing of this object can be seen
         triangles += mesh.triangle_count
@@ -540,14 +547,12 @@ def scene_environment(scene, cache: MeshCache) -> dict:
 
 
 def _add_casters(obj, index: int, mesh, planned: ObjectPlan, world: np.ndarray, model: np.ndarray,
-                 casters: list, receivers: list, cache: MeshCache) -> None:
+                 casters: list, receivers: list) -> None:
     """The object's pieces that cast (renderer.shadows.casts) as Casters, its world box as a
     receiver's if it receives. A Bezier object casts its mesh of this frame."""
     pieces = planned.pieces if planned.pieces is not None else (Piece(mesh, planned.material),)
     for piece, material in pieces:
-        texture = material.texture
-        transparent = material.alpha < 1.0 or piece.translucent or (texture is not None and texture.translucent)
-        if piece.triangle_count and shadow_maps.casts(obj, transparent):
+        if piece.triangle_count and shadow_maps.casts(obj, is_transparent(material, piece)):
             casters.append(shadow_maps.Caster(piece, model, world, index))
     if obj.receives_shadows:
         receivers.append(world)

@@ -113,7 +113,8 @@ def test_the_prefiltered_environment_is_cached_by_content_and_changes_no_pixel(g
 @pytest.mark.parametrize("write, message", [
     (lambda p: p.write_bytes(b"P6 not a radiance file"), "is not a readable Radiance .hdr file: it does not start with"),
     (lambda p: p.write_bytes(open(p.with_name("good.hdr"), "rb").read()[:-100]), "is not a readable Radiance .hdr file"),
-    (lambda p: write_hdr(p, np.ones((16, 16, 3))), "expected a 2:1 equirectangular RGB image, got 16 x 16"),
+    (lambda p: write_hdr(p, np.ones((16, 16, 3))), "expected a 2:1 equirectangular RGB image (width = 2 x height, "
+                                                   "3 channels), got 16 x 16 with 3 channels"),
 ])
 def test_bad_environment_files_are_one_line_errors_naming_the_file(tmp_path, write, message):
     write_hdr(tmp_path / "good.hdr", sky(8))
@@ -198,3 +199,13 @@ def test_the_brdf_table_is_made_once_and_meets_its_closed_forms():
     theta = np.linspace(0.0, math.pi / 2, 200_001)
     closed = np.trapezoid((1 - np.cos(theta / 2)) ** 5 * 2 * np.cos(theta) * np.sin(theta), theta)
     np.testing.assert_allclose(table[:, -1, 2], closed, rtol=1e-3)
+
+
+@pytest.mark.parametrize("values, got", [(np.ones((4, 8, 4)), "got 8 x 4 with 4 channels"),
+                                         (np.ones((4, 8)), "got an array of shape (4, 8)"),
+                                         (np.ones((4, 4, 3)), "got 4 x 4 with 3 channels")])
+def test_an_environment_of_the_wrong_shape_says_what_it_got(values, got):
+    """A 2:1 image of 4 channels or none is named as such, not as the 2:1 size it has."""
+    with pytest.raises(SceneError) as error:
+        Environment(values)
+    assert str(error.value).endswith(got)

@@ -342,6 +342,20 @@ def test_a_transparent_object_casts_only_when_asked(renderer_for):
     assert [c.object_index for c in renderer.prepare(glass).casters] == [0, 1]
 
 
+def test_pbr_materials_cast_by_their_alpha_mode(renderer_for):
+    """A PBR material casts unless its alpha mode is "blend" (the draw's own rule, prepare.is_transparent),
+    whatever its alphas: a mask or opaque material whose base colour has alpha below 1 casts, a
+    blend one with alpha 1 does not."""
+    renderer = renderer_for(64, 64)
+    casting = {"opaque": [0.8, 0.8, 0.8, 0.4], "mask": [0.8, 0.8, 0.8, 0.6], "blend": [0.8, 0.8, 0.8, 1.0]}
+    for mode, base in casting.items():
+        scene = sphere_over_plane("directional")
+        scene["materials"] = {"m": {"model": "pbr", "base_color": base, "alpha_mode": mode}}
+        scene["objects"][1]["material"] = "m"
+        expected = [0] if mode == "blend" else [0, 1]
+        assert [c.object_index for c in renderer.prepare(scene).casters] == expected, mode
+
+
 # --- the command ---------------------------------------------------------------------------------------
 
 def test_the_command_s_shadows_and_ground(tmp_path, capsys):
@@ -399,6 +413,12 @@ def test_a_map_above_the_gpu_s_largest_texture_is_an_error(gl_factory, backend):
         with pytest.raises(SceneError, match=r"^lights\[0\]\.shadow_map_size: 2048 is above the GPU's largest "
                                              r"texture \(1024, "):
             renderer.render(sphere_over_plane("spot"))
+        renderer.backend.ctx.info["GL_MAX_CUBE_MAP_TEXTURE_SIZE"] = 512   # a point light's map is a cube map
+        objects = len(renderer.backend._targets.objects)
+        with pytest.raises(SceneError, match=r"^lights\[0\]\.shadow_map_size: 1024 is above the GPU's largest "
+                                             r"cube map \(512, "):
+            renderer.render(sphere_over_plane("point", shadow_map_size=1024))
+        assert len(renderer.backend._targets.objects) == objects          # refused before the frame's target
 
 
 def test_a_bad_shadow_field_in_a_scene_file_exits_2_and_writes_nothing(tmp_path, capsys):
