@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import SceneError
 from .hdr import read_hdr
-from .shading import BRDF_LUT_SIZE, PBR_DIELECTRIC_F0, PBR_MIN_ALPHA, PREFILTER_LAYERS
+from .shading import BRDF_LUT_SIZE, PBR_DIELECTRIC_F0, PBR_MIN_ALPHA, PREFILTER_LAYERS, smith_visibility
 
 SOURCE_SIZE = (64, 32)          # the environment as the precomputation reads it (area-averaged)
 IRRADIANCE_SIZE = (32, 16)
@@ -135,12 +135,6 @@ def _hammersley(count: int) -> np.ndarray:
     return np.column_stack([(np.arange(count) + 0.5) / count, bits * 2.3283064365386963e-10])
 
 
-def _visibility(alpha2, n_dot_l, n_dot_v):
-    total = n_dot_l * np.sqrt(n_dot_v * n_dot_v * (1 - alpha2) + alpha2) + \
-        n_dot_v * np.sqrt(n_dot_l * n_dot_l * (1 - alpha2) + alpha2)
-    return np.where(total > 0, 0.5 / np.where(total > 0, total, 1.0), 0.0)
-
-
 _LUT: list = []
 
 
@@ -163,7 +157,7 @@ def brdf_lut() -> np.ndarray:
             n_dot_l, n_dot_h, v_dot_h = l[:, 2], h[:, 2], np.clip(h @ v, 0.0, 1.0)
             ok = n_dot_l > 0
             # estimator of int f n.l: D V n.l / pdf, pdf = D n.h / (4 v.h)
-            weight = np.where(ok, _visibility(a2, np.clip(n_dot_l, 0, 1), n_dot_v) * n_dot_l * 4 * v_dot_h
+            weight = np.where(ok, smith_visibility(a2, np.clip(n_dot_l, 0, 1), n_dot_v) * n_dot_l * 4 * v_dot_h
                               / np.maximum(n_dot_h, 1e-12), 0.0)
             x5 = (1.0 - v_dot_h) ** 5
             lut[j, i, 0] = np.mean(weight * (1 - x5))
@@ -245,7 +239,7 @@ def integrate(environment: Environment, n: np.ndarray, v: np.ndarray, base: np.n
         h, l = _ggx_samples(xi, a2, local_v)
         n_dot_l, n_dot_h, v_dot_h = l[:, 2], h[:, 2], np.clip(h @ local_v, 0.0, 1.0)
         ok = n_dot_l > 0
-        weight = np.where(ok, _visibility(a2, np.clip(n_dot_l, 0, 1), n_dot_v) * n_dot_l * 4 * v_dot_h
+        weight = np.where(ok, smith_visibility(a2, np.clip(n_dot_l, 0, 1), n_dot_v) * n_dot_l * 4 * v_dot_h
                           / np.maximum(n_dot_h, 1e-12), 0.0)[:, None]
         fresnel = f0[k] + (1 - f0[k]) * ((1.0 - v_dot_h) ** 5)[:, None]
         light = lookup(radiance, (l @ frame) @ world.T)

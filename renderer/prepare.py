@@ -335,7 +335,7 @@ def _piece_material(index: int, name: str, material, has_uvs: bool, cache: MeshC
     and so is a PBR material shaded other than per fragment."""
     if getattr(material, "model", "phong") == "pbr" and shading != "phong":
         raise SceneError(f"objects[{index}].shading: {shading!r} with the PBR material {name!r}; PBR materials "
-                         f"are shaded per fragment only (shading = 'phong')")
+                         f"are shaded per fragment only (shading = 'phong'; a glTF file's as Phong materials with materials = 'phong')")
     pbr = getattr(material, "model", "phong") == "pbr"
     texture = material_texture(material, name, cache, "base_color_texture" if pbr else "texture")
     more = tuple(material_texture(material, name, cache, key) for key in PBR_TEXTURES[1:]) if pbr else (None,) * 4
