@@ -608,7 +608,10 @@ def file_lights(scene, plan: tuple[ObjectPlan, ...], cache: MeshCache) -> tuple:
 
     lights = []
     for index, (obj, planned) in enumerate(zip(scene.objects, plan)):
-        source = object_source(obj, index, cache) if planned.mesh is not None else None
+        # Only a glTF file carries lights: other objects are not looked up again (a stat a frame).
+        if planned.mesh is None or not (isinstance(obj.mesh, str) and obj.mesh.lower().endswith((".gltf", ".glb"))):
+            continue
+        source = object_source(obj, index, cache)
         model = planned.model.matrix
         for kind, position, direction, colour, outer in getattr(source, "lights", ()):
             world = model[:3, :3] @ np.asarray(position) + model[:3, 3]
