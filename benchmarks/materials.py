@@ -37,8 +37,9 @@ def grid_scene(model: str, segments: int = 64):
         "materials": materials, "objects": objects})
 
 
-def sky(height: int):
-    """An equirectangular sky of height x 2 height texels: a gradient, a ground and a sun."""
+def sky(height: int = 64, sun: float = 4.0):
+    """An equirectangular sky of height x 2 height texels: a gradient, a ground and a sun of peak
+    radiance `sun` above +x+z (docs/make_images.py shows and measures it too)."""
     import numpy as np
 
     theta = (np.arange(height) + 0.5) / height * np.pi
@@ -48,7 +49,7 @@ def sky(height: int):
     env = (0.15 + 0.6 * np.clip(d[..., 1], 0, 1))[..., None] * np.array([0.6, 0.75, 1.0])
     env += (d[..., 1] < 0)[..., None] * np.array([0.25, 0.2, 0.15])
     towards = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
-    return env + 4.0 * np.exp((d @ towards - 1.0) / 0.02)[..., None]
+    return env + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
 
 
 def pbr_vs_phong(bench) -> str:

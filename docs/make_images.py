@@ -1,16 +1,21 @@
 """Render the images shown in README.md and docs/: `python docs/make_images.py`."""
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 import trimesh
 
-import renderer
-from renderer.cli import main as command
-from renderer.files import save_png
-from renderer.scene import Scene
-from renderer.resources import scenes_dir
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))    # the checkout's benchmarks: their scenes
+
+import renderer  # noqa: E402
+from benchmarks.materials import sky  # noqa: E402
+from benchmarks.shadows import LIGHTS as SHADOW_LIGHTS, teapot_on_ground  # noqa: E402
+from renderer.cli import main as command  # noqa: E402
+from renderer.files import save_png  # noqa: E402
+from renderer.scene import Scene  # noqa: E402
+from renderer.resources import scenes_dir  # noqa: E402
 
 OUT = Path(__file__).parent / "images"
 
@@ -103,19 +108,6 @@ def materials_grid() -> None:
           f"{int((error > 0).sum())} of {error.size} pixels differ")
 
 
-def sky(height: int = 64, sun: float = 0.0) -> np.ndarray:
-    """An equirectangular sky (as tests/test_environment.py's): blue brightening upwards, a brown
-    ground below the horizon, and a sun of peak radiance `sun` above +x+z."""
-    theta = (np.arange(height) + 0.5) / height * np.pi
-    phi = (np.arange(2 * height) + 0.5) / (2 * height) * 2 * np.pi
-    t, p = np.meshgrid(theta, phi, indexing="ij")
-    d = np.stack([np.sin(t) * np.sin(p), np.cos(t), -np.sin(t) * np.cos(p)], -1)
-    env = (0.15 + 0.6 * np.clip(d[..., 1], 0, 1))[..., None] * np.array([0.6, 0.75, 1.0])
-    env += (d[..., 1] < 0)[..., None] * np.array([0.25, 0.2, 0.15])
-    towards = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
-    return env + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
-
-
 def environment_table(sun: float, size: int = 40) -> None:
     """docs/materials.md: the GPU's split sum against the reference's integral, one sphere (64
     segments, base colour (0.9, 0.6, 0.3)) per metallic and roughness, lit by sky(sun = sun)
@@ -157,33 +149,16 @@ def environment_grid() -> None:
                      "background": "environment"})
     renderer.render(scene, 640, 400).save(OUT / "materials_environment.png")
 
-# docs/shadows.md: the shipped Utah teapot over a white ground plane under each light kind, with
-# shadows; the teapot scene with `renderer render teapot --shadows`; a trimesh model with --ground.
-SHADOW_LIGHTS = {
-    "directional": {"type": "directional", "direction": [1.2, -2.0, -0.4]},
-    "spot": {"type": "spot", "position": [-3.0, 7.0, 2.0], "direction": [3.0, -7.0, -2.0], "cutoff": 30.0,
-             "exponent": 2.0},
-    "point": {"type": "point", "position": [-2.0, 5.0, 2.5]},
-}
+# docs/shadows.md: the benchmark's scene (benchmarks/shadows.py: the shipped Utah teapot over a white
+# ground plane) under each light kind, with shadows; the teapot scene with `renderer render teapot
+# --shadows`; a trimesh model with --ground.
 SHADOW_COMMANDS = ("render teapot --shadows -o teapot_shadows.png --width 480 --height 360",
                    "render knot.stl --shadows --ground -o knot_ground.png --width 480 --height 360")
 
 
-def teapot_on_ground(light: dict) -> dict:
-    return {"background": [0.08, 0.09, 0.11, 1.0], "ambient": [0.1, 0.1, 0.1],
-            "camera": {"eye": [5.5, 4.5, 8.0], "target": [0.2, 1.0, 0.0], "fovy": 38.0, "near": 1.0, "far": 40.0},
-            "lights": [{**light, "shadows": True}],
-            "materials": {"porcelain": {"ambient": [0.35, 0.12, 0.10], "diffuse": [0.80, 0.22, 0.16],
-                                        "specular": [0.9, 0.9, 0.9], "shininess": 60.0},
-                          "ground": {"ambient": [1.0, 1.0, 1.0], "diffuse": [1.0, 1.0, 1.0]}},
-            "objects": [{"bezier": "teapot", "material": "porcelain", "rotate": [-90.0, 1.0, 0.0, 0.0],
-                         "tolerance_px": 0.5},
-                        {"mesh": "plane", "material": "ground", "scale": [8.0, 1.0, 8.0]}]}
-
-
 def shadow_images() -> None:
-    for kind, light in SHADOW_LIGHTS.items():
-        renderer.render(teapot_on_ground(light), 480, 360).save(OUT / f"shadows_{kind}.png")
+    for kind in SHADOW_LIGHTS:
+        renderer.render(teapot_on_ground(kind), 480, 360).save(OUT / f"shadows_{kind}.png")
     here = os.getcwd()
     os.chdir(OUT)
     try:
