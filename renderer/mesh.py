@@ -217,18 +217,47 @@ def sphere(segments: int = 32) -> MeshArrays:
 
 def weld(positions: np.ndarray) -> np.ndarray:
     """(V,) id of each vertex's position: vertices at exactly the same position share one.
-    STL and polygon soups repeat a position once per triangle, bit for bit. (Sorted by the
-    coordinates' bit patterns, -0.0 made 0.0: much faster than np.unique(axis=0).)"""
+    STL and polygon soups repeat a position once per triangle, bit for bit. (One sort of a 64-bit
+    hash of the coordinates' bit patterns, -0.0 made 0.0, checked for collisions: several times
+    faster than a lexsort of the three, and than np.unique(axis=0). The ids are numbered in the
+    hash's order; what they are used for depends only on which vertices share one.)"""
     p = np.ascontiguousarray(np.asarray(positions, dtype=np.float64).reshape(-1, 3) + 0.0)
     if len(p) == 0:
         return np.zeros(0, dtype=np.int64)
     bits = p.view(np.int64)
-    order = np.lexsort((bits[:, 2], bits[:, 1], bits[:, 0]))
-    ordered = bits[order]
-    starts = np.concatenate([[True], (ordered[1:] != ordered[:-1]).any(axis=1)])
+    hashed = _mixed(bits[:, 0])
+    for k in (1, 2):
+        hashed += bits[:, k].view(np.uint64)
+        hashed = _mixed(hashed)
+    order = np.argsort(hashed)
+    ordered = hashed[order]
+    starts = np.empty(len(p), dtype=bool)
+    starts[0] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
+    # Neighbours in that order whose bits differ under one hash: a collision (column by column:
+    # much faster than NumPy's row gathers and reductions along a row of three).
+    collided = np.zeros(len(p) - 1, dtype=bool)
+    for k in range(3):
+        column = bits[:, k].take(order)
+        collided |= column[1:] != column[:-1]
+    collided &= ~starts[1:]
+    if collided.any():
+        order = np.lexsort((bits[:, 2], bits[:, 1], bits[:, 0]))     # sort by the bits themselves
+        ordered = bits[order]
+        starts[1:] = (ordered[1:] != ordered[:-1]).any(axis=1)
     ids = np.empty(len(p), dtype=np.int64)
     ids[order] = np.cumsum(starts) - 1
     return ids
+
+
+def _mixed(x: np.ndarray) -> np.ndarray:
+    """splitmix64's finaliser of (N,) 64-bit patterns, as uint64: every input bit moves every output bit."""
+    x = x.view(np.uint64) ^ (x.view(np.uint64) >> np.uint64(30))
+    x *= np.uint64(0xBF58476D1CE4E5B9)
+    x ^= x >> np.uint64(27)
+    x *= np.uint64(0x94D049BB133111EB)
+    x ^= x >> np.uint64(31)
+    return x
 
 
 def _edge_pairs(welded: np.ndarray):
@@ -322,11 +351,13 @@ def consistent_winding(positions: np.ndarray, indices: np.ndarray) -> np.ndarray
     h1, h2, same_way, _ = _edge_pairs(weld(p)[indices])
     t1, t2 = h1 // 3, h2 // 3
     count = len(indices)
-    # Breadth-first over triangles: a neighbour across a same-way edge is flipped relative to us.
-    neighbours = np.concatenate([t1, t2])
-    order = np.argsort(np.concatenate([t2, t1]), kind="stable")
+    # Depth-first over triangles: a neighbour across a same-way edge is flipped relative to us.
+    # Each triangle's neighbours in their own order, so that where a piece cannot be wound one way
+    # (a Moebius strip) the result does not depend on the order of the pairs (weld's numbering).
+    neighbours, of = np.concatenate([t1, t2]), np.concatenate([t2, t1])
+    order = np.lexsort((neighbours, of))
     others, relation = neighbours[order], np.concatenate([same_way, same_way])[order]
-    starts = np.searchsorted(np.concatenate([t2, t1])[order], np.arange(count + 1))
+    starts = np.searchsorted(of[order], np.arange(count + 1))
     flip = np.zeros(count, dtype=bool)
     seen = np.zeros(count, dtype=bool)
     for root in range(count):

@@ -163,6 +163,49 @@ def test_soups_are_welded_into_smooth_normals():
     assert np.einsum("ij,ij->i", m.normals, radial).min() > 0.9999
 
 
+def _same_partition(ids, other):
+    """Whether two labellings group the same vertices together (whatever their numbering)."""
+    pairs = np.unique(np.column_stack([ids, other]), axis=0)
+    return len(pairs) == len(np.unique(ids)) == len(np.unique(other))
+
+
+@pytest.mark.parametrize("collide", [False, True])
+def test_weld_joins_exactly_the_equal_positions(monkeypatch, collide):
+    """weld's hash sort against np.unique(axis=0) of the bits: duplicates, -0.0 and 0.0 alike,
+    float32-born coordinates (29 zero bits at the bottom); every hash the same (collide) takes
+    the path that sorts by the bits themselves, and must give the same grouping."""
+    rng = np.random.default_rng(5)
+    points = rng.normal(size=(500, 3)).astype(np.float32).astype(np.float64)
+    points[:50, 0] = 0.0
+    positions = points[rng.integers(0, 500, 4000)]
+    positions[::7][positions[::7] == 0.0] = -0.0
+    if collide:
+        monkeypatch.setattr(meshes, "_mixed", lambda x: np.zeros(len(x), dtype=np.uint64))
+    ids = meshes.weld(positions)
+    _, expected = np.unique((positions + 0.0).view(np.int64), axis=0, return_inverse=True)
+    assert _same_partition(ids, expected.reshape(-1))
+    assert sorted(np.unique(ids)) == list(range(len(np.unique(ids))))          # ids 0 .. count - 1
+
+
+def test_winding_a_moebius_strip_does_not_depend_on_the_weld_numbering(monkeypatch):
+    """A piece that cannot be wound one way: consistent_winding's walk visits each triangle's
+    neighbours in their own order, so a different numbering of welded vertices (a reversed one
+    here) changes nothing."""
+    n = 24
+    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    positions = np.array([[(1 + s * np.cos(a / 2)) * np.cos(a), (1 + s * np.cos(a / 2)) * np.sin(a), s * np.sin(a / 2)]
+                          for a in angle for s in (-0.3, 0.3)])
+    faces = []
+    for k in range(n):
+        b0, b1 = (2 * k + 2) % (2 * n), (2 * k + 3) % (2 * n)
+        b0, b1 = (b1, b0) if k == n - 1 else (b0, b1)          # the half twist
+        faces += [[2 * k, b0, 2 * k + 1], [2 * k + 1, b0, b1]]
+    wound = meshes.consistent_winding(positions, np.array(faces))
+    weld = meshes.weld
+    monkeypatch.setattr(meshes, "weld", lambda p: weld(p).max() - weld(p))
+    np.testing.assert_array_equal(meshes.consistent_winding(positions, np.array(faces)), wound)
+
+
 def test_a_block_keeps_its_edges_sharp_and_180_degrees_smooths_everything(tmp_path):
     box = trimesh.creation.box((2, 2, 2))
     path = tmp_path / "block.stl"
