@@ -81,9 +81,27 @@ def face_normals(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
     return _unit_normals(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross of (N, 3) float64 rows, the same bits (the same products and differences, in the
+    same order), by columns: several times faster."""
+    a0, a1, a2, b0, b1, b2 = a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2]
+    n = np.empty((len(a), 3))
+    np.subtract(a1 * b2, a2 * b1, out=n[:, 0])
+    np.subtract(a2 * b0, a0 * b2, out=n[:, 1])
+    np.subtract(a0 * b1, a1 * b0, out=n[:, 2])
+    return n
+
+
+def norms(x: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(x, axis=1) of (N, 3) float64 rows, the same bits ((x0^2 + x1^2) + x2^2, then
+    the root), by columns: several times faster than a reduction along rows of three."""
+    x0, x1, x2 = x[:, 0], x[:, 1], x[:, 2]
+    return np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+
+
 def _unit_normals(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    n = np.cross(a, b)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
+    n = cross(a, b)
+    length = norms(n)[:, None]
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
@@ -99,7 +117,7 @@ def corner_angles(corners: np.ndarray, edges: list[np.ndarray] | None = None) ->
     edges negated exactly (the same bits as forming each corner's two vectors anew)."""
     weights = np.empty(corners.shape[:2])
     edges = _edges(corners) if edges is None else edges
-    lengths = [np.linalg.norm(e, axis=1) for e in edges]
+    lengths = [norms(e) for e in edges]
     for k in range(3):
         a, b = edges[k], -edges[(k + 2) % 3]
         cos = np.einsum("ij,ij->i", a, b) / np.maximum(lengths[k] * lengths[(k + 2) % 3], 1e-300)
@@ -266,15 +284,20 @@ def _edge_pairs(welded: np.ndarray):
     whether the two run the same way (inconsistent winding). Boundary and non-manifold edges
     (one, or three or more, triangles) join nothing."""
     start = welded.reshape(-1)
-    corner = np.arange(len(start))
-    following = corner - corner % 3 + (corner + 1) % 3
+    following = np.empty(len(start), dtype=np.int64)   # 3 t + (k + 1) % 3, without int64 division
+    firsts = np.arange(0, len(start), 3)
+    for k in range(3):
+        np.add(firsts, (k + 1) % 3, out=following[k::3])
     end = start[following]
     real = start != end
-    ids = corner[real]
-    if len(ids) == 0:
+    if real.all():                                       # no edge from a vertex to itself
+        ids, low, high = None, np.minimum(start, end), np.maximum(start, end)
+    else:
+        ids = np.flatnonzero(real)
+        low, high = np.minimum(start, end)[real], np.maximum(start, end)[real]
+    if len(low) == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty, np.zeros(0, dtype=bool), following
-    low, high = np.minimum(start, end)[real], np.maximum(start, end)[real]
     key = low * (int(start.max()) + 1) + high          # one integer per undirected edge
     # The half-edges in edge order, one sort; the two of an edge met twice in corner order.
     order = np.argsort(key)
@@ -284,10 +307,18 @@ def _edge_pairs(welded: np.ndarray):
     twice = run_starts[counts == 2]
     first = np.minimum(order[twice], order[twice + 1])
     second = np.maximum(order[twice], order[twice + 1])
-    h1, h2 = ids[first], ids[second]
-    keep = h1 // 3 != h2 // 3                  # a triangle folded onto itself joins nothing
+    h1, h2 = (first, second) if ids is None else (ids[first], ids[second])
+    keep = triangle_of(h1) != triangle_of(h2)          # a triangle folded onto itself joins nothing
     h1, h2 = h1[keep], h2[keep]
     return h1, h2, start[h1] == start[h2], following
+
+
+def triangle_of(corner: np.ndarray) -> np.ndarray:
+    """corner // 3 of (N,) int64 corner ids: for ids below 2^31 (MAX_TRIANGLES keeps them there)
+    by a multiply and a shift, exact there and several times faster than int64 division."""
+    if len(corner) and int(corner.max()) >= 1 << 31:
+        return corner // 3
+    return (corner * 0xAAAAAAAB) >> 33
 
 
 def connected_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -320,11 +351,12 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     # face_normals' (p1 - p0) x (p2 - p0): p2 - p0 is -e_2 bit for bit (IEEE subtraction is antisymmetric)
     faces = _unit_normals(edges[0], -edges[2])
     h1, h2, same_way, following = pairs if pairs is not None else _edge_pairs(weld(p)[indices])
-    t1, t2 = h1 // 3, h2 // 3
-    cosine = np.einsum("ij,ij->i", faces[t1], faces[t2])
+    t1, t2 = triangle_of(h1), triangle_of(h2)
+    cosine = np.einsum("ij,ij->i", np.take(faces, t1, axis=0), np.take(faces, t2, axis=0))
     # A small slack so that a flat region split into triangles (angle 0 up to rounding) is smooth at 0.
     smooth = cosine >= np.cos(np.radians(crease_angle)) - 1e-12
-    h1, h2, same_way = h1[smooth], h2[smooth], same_way[smooth]
+    if not smooth.all():
+        h1, h2, same_way = h1[smooth], h2[smooth], same_way[smooth]
     # Join the corners at each end of a smooth edge: same-way edges pair start with start.
     a = np.concatenate([h1, following[h1]])
     b = np.concatenate([np.where(same_way, h2, following[h2]), np.where(same_way, following[h2], h2)])
@@ -338,7 +370,7 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     weighted = np.repeat(faces, 3, axis=0) * weights[:, None]
     # bincount adds each group's terms in corner order, as np.add.at does: the same sums, faster.
     accumulated = np.stack([np.bincount(group, weighted[:, k], minlength=count) for k in range(3)], axis=1)
-    length = np.linalg.norm(accumulated, axis=1, keepdims=True)
+    length = norms(accumulated)[:, None]
     normals = np.where(length > 0, accumulated / np.where(length > 0, length, 1.0), [0.0, 0.0, 1.0])
     return group, normals
 
@@ -349,7 +381,7 @@ def consistent_winding(positions: np.ndarray, indices: np.ndarray) -> np.ndarray
     p = np.asarray(positions, dtype=np.float64)
     indices = np.array(indices, dtype=np.int64)
     h1, h2, same_way, _ = _edge_pairs(weld(p)[indices])
-    t1, t2 = h1 // 3, h2 // 3
+    t1, t2 = triangle_of(h1), triangle_of(h2)
     count = len(indices)
     # Depth-first over triangles: a neighbour across a same-way edge is flipped relative to us.
     # Each triangle's neighbours in their own order, so that where a piece cannot be wound one way
@@ -377,7 +409,7 @@ def consistent_winding(positions: np.ndarray, indices: np.ndarray) -> np.ndarray
     piece = connected_components(count, t1, t2)
     welded = weld(p)[indices]
     h1, h2, same_way, _ = _edge_pairs(welded)
-    paired_edges = np.bincount(np.concatenate([h1 // 3, h2 // 3]), minlength=count)
+    paired_edges = np.bincount(np.concatenate([triangle_of(h1), triangle_of(h2)]), minlength=count)
     open_piece = np.zeros(count, dtype=bool)
     np.logical_or.at(open_piece, piece, paired_edges != 3)
     corners = p[indices]

@@ -187,6 +187,18 @@ def test_weld_joins_exactly_the_equal_positions(monkeypatch, collide):
     assert sorted(np.unique(ids)) == list(range(len(np.unique(ids))))          # ids 0 .. count - 1
 
 
+def test_column_cross_norms_and_triangle_of_are_numpys_bit_for_bit():
+    """mesh.cross and mesh.norms (by columns) against np.cross and np.linalg.norm, and
+    triangle_of (a multiply and a shift) against // 3, on values of every magnitude."""
+    rng = np.random.default_rng(9)
+    a = rng.normal(size=(5000, 3)) * 10.0 ** rng.integers(-30, 30, (5000, 1))
+    b = rng.normal(size=(5000, 3)) * 10.0 ** rng.integers(-30, 30, (5000, 1))
+    assert meshes.cross(a, b).tobytes() == np.cross(a, b).tobytes()
+    assert meshes.norms(a).tobytes() == np.linalg.norm(a, axis=1).tobytes()
+    corners = np.concatenate([np.arange(10 ** 6), rng.integers(0, 1 << 31, 10 ** 6), [(1 << 31) - 1, 1 << 31, 1 << 40]])
+    np.testing.assert_array_equal(meshes.triangle_of(corners), corners // 3)
+
+
 def test_winding_a_moebius_strip_does_not_depend_on_the_weld_numbering(monkeypatch):
     """A piece that cannot be wound one way: consistent_winding's walk visits each triangle's
     neighbours in their own order, so a different numbering of welded vertices (a reversed one
