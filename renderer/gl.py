@@ -45,7 +45,7 @@ SHADOW_UNIT = 1              # light i's 2D map is on unit 1 + i, its cube map o
 # its other textures, then the environment's.
 PBR_UNIT = SHADOW_UNIT + 2 * _MAX_LIGHTS
 PBR_SAMPLERS = ("u_metallic_roughness_texture", "u_occlusion_texture", "u_emissive_texture", "u_normal_texture",
-                "u_irradiance", "u_prefiltered", "u_brdf_lut")
+                "u_irradiance", "u_prefiltered", "u_brdf_lut", "u_environment_map")
 
 # GL enums for the calls ModernGL does not wrap.
 _GL_RENDERBUFFER = 0x8D41
@@ -145,6 +145,8 @@ def shader_variant(prepared, draw, output_defines: dict[str, int]) -> dict[str, 
                         UNLIT=material.unlit, HAS_ENVIRONMENT=prepared.environment is not None and not material.unlit,
                         PBR_TEXTURES=any(t is not None for t in material.pbr_textures()))
     defines.update((name, True) for name, on in switches.items() if on)
+    if switches.get("HAS_ENVIRONMENT") and prepared.environment_samples:
+        defines["ENVIRONMENT_SAMPLES"] = int(prepared.environment_samples)
     defines.update((OUTPUT_DEFINES[name], True) for name in (prepared.output_encoding, prepared.tonemap)
                    if name in OUTPUT_DEFINES)
     return {**defines, **output_defines}
@@ -214,7 +216,7 @@ def frame_key(prepared, names: tuple[str, ...]) -> tuple:
     return (names, prepared.reverse_z, prepared.blinn, prepared.viewer_at_infinity, prepared.background.tobytes(),
             prepared.output_encoding, prepared.tonemap, prepared.environment_background,
             None if prepared.environment is None else (prepared.environment.key, prepared.environment_intensity,
-                                                       prepared.environment_rotation),
+                                                       prepared.environment_rotation, prepared.environment_samples),
             prepared.global_ambient.tobytes(), tuple(light.key for light in prepared.lights),
             tuple((draw.mesh.key, draw.material.key, draw.shading, draw.two_sided, draw.cull_back, draw.mirrored,
                    draw.plain_lengths, draw.object_index, draw.receives_shadows) for draw in prepared.draws),
@@ -740,10 +742,20 @@ class GLBackend:
     def _environment_textures(self, prepared, used: dict) -> tuple:
         """The environment's irradiance map, prefiltered layers (a texture array) and BRDF table
         as float textures on units PBR_UNIT + 4 to + 6, bilinear, repeating in u and clamped in v, uploaded
-        once per environment (the maps' rows reversed: GL's t = 0 is the bottom)."""
+        once per environment (the maps' rows reversed: GL's t = 0 is the bottom). With
+        environment_samples, the radiance at its full size with GL-built mipmaps (trilinear) on
+        PBR_UNIT + 7 instead of the prefiltered layers."""
         inputs, key = prepared.prefiltered, prepared.environment.key
 
         def upload(which):
+            if which == "mipmapped":
+                radiance = prepared.environment.radiance
+                texture = self.ctx.texture((radiance.shape[1], radiance.shape[0]), 3,
+                                           np.ascontiguousarray(radiance[::-1]).tobytes(), dtype="f4")
+                texture.build_mipmaps()
+                texture.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+                texture.repeat_x, texture.repeat_y = True, False
+                return texture
             if which == "specular":
                 layers = np.ascontiguousarray(inputs.specular[:, ::-1])
                 texture = self.ctx.texture_array((layers.shape[2], layers.shape[1], layers.shape[0]), 3,
@@ -756,7 +768,9 @@ class GLBackend:
             return texture
         return tuple((unit, self._textures.get(("environment", key, which), lambda w=which: upload(w),
                                                used[self._textures]))
-                     for unit, which in ((PBR_UNIT + 4, "irradiance"), (PBR_UNIT + 5, "specular"), (PBR_UNIT + 6, "lut")))
+                     for unit, which in ((PBR_UNIT + 4, "irradiance"),
+                                         (PBR_UNIT + 7, "mipmapped") if prepared.environment_samples
+                                         else (PBR_UNIT + 5, "specular"), (PBR_UNIT + 6, "lut")))
 
     def _texture(self, material, used: dict, image=None):
         """The material's texture (or its `image`, another of its textures) on the GPU, uploaded

@@ -93,6 +93,7 @@ class PreparedFrame:
     prefiltered: object = None        # its environment.Prefiltered (the GPU's split-sum inputs)
     environment_intensity: float = 1.0
     environment_rotation: float = 0.0  # degrees about +y
+    environment_samples: int = 0       # 0: the split sum; N: the specular term by N GGX samples a fragment
     environment_background: bool = False   # the environment behind the objects (background then black)
 
     # Shadows (renderer.shadows): one entry per light, its ShadowMap or None (no shadows, or no
@@ -543,7 +544,8 @@ def scene_environment(scene, cache: MeshCache) -> dict:
     return {"environment": found, "prefiltered": cache.get(("prefiltered", found.key),
                                                             lambda: environments.prefilter(found)),
             "environment_intensity": float(scene.environment_intensity),
-            "environment_rotation": float(scene.environment_rotation)}
+            "environment_rotation": float(scene.environment_rotation),
+            "environment_samples": int(getattr(scene, "environment_samples", 0))}
 
 
 def _add_casters(obj, index: int, mesh, planned: ObjectPlan, world: np.ndarray, model: np.ndarray,

@@ -26,6 +26,7 @@ from renderer.errors import SceneError
 from renderer.formats import BEZIER_EXTENSIONS, MESH_EXTENSIONS
 from renderer.inputs import check_regular, read_regular, show_path
 from renderer.lights import KIND_FIELDS, LIGHT_KINDS, MAX_LIGHTS, NO_ATTENUATION
+from renderer.shading import ENVIRONMENT_SAMPLES_MAX
 from renderer.shadows import (DEFAULT_MAP_SIZE, DEFAULT_PCF_RADIUS, DEFAULT_SHADOW_BIAS, MAP_SIZE_RANGE,
                               PCF_RADIUS_MAX, SHADOW_BIAS_MAX, SHADOW_FILTERS)
 from renderer.ranges import (ATTENUATION_MIN_A, COLOUR_MAX, EXPONENT_MAX, FLOAT32_MAX, SCALE_RATIO_MAX,
@@ -862,7 +863,9 @@ class Scene:
     output: the tone map first, then the encoding, per fragment and for the background.
     environment: an equirectangular Radiance .hdr (or in Python an environment.Environment) that
     lights PBR materials, scaled by environment_intensity and turned environment_rotation degrees
-    about +y; background = "environment" shows it behind the objects.
+    about +y; background = "environment" shows it behind the objects. environment_samples 0 lights
+    them by the split sum; N in 1..ENVIRONMENT_SAMPLES_MAX, the specular term by N GGX samples of
+    the environment per fragment (filtered importance sampling; docs/materials.md).
     """
     background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -877,6 +880,7 @@ class Scene:
     environment: Any = None
     environment_intensity: float = 1.0
     environment_rotation: float = 0.0
+    environment_samples: int = 0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.background, str) and self.background == "environment"):
@@ -897,8 +901,13 @@ class Scene:
             raise _err("environment_intensity", f"must be >= 0, got {_show(self.environment_intensity)}")
         _set(self, "environment_intensity", intensity)
         _set(self, "environment_rotation", _bounded(self.environment_rotation, "environment_rotation", 1e6))
+        samples = _integer(self.environment_samples, "environment_samples", 0)
+        limits.check_at_most("environment_samples", samples, ENVIRONMENT_SAMPLES_MAX, "ENVIRONMENT_SAMPLES_MAX",
+                             "samples")
+        _set(self, "environment_samples", samples)
         if self.environment is None:
-            for name, default in (("environment_intensity", 1.0), ("environment_rotation", 0.0)):
+            for name, default in (("environment_intensity", 1.0), ("environment_rotation", 0.0),
+                                  ("environment_samples", 0)):
                 if getattr(self, name) != default:
                     raise _err(name, f"only with an environment (the scene has none), got {_show(getattr(self, name))}")
         if self.camera is not None and not isinstance(self.camera, Camera):
@@ -963,6 +972,8 @@ class Scene:
         if self.environment is not None:
             d.update(environment=self.environment, environment_intensity=self.environment_intensity,
                      environment_rotation=self.environment_rotation)
+            if self.environment_samples:
+                d["environment_samples"] = self.environment_samples
         if self.camera is not None:             # absent: framed when rendered
             d["camera"] = self.camera.to_dict()
         if self.lights is not None:             # absent: the default rig; [] is no lights
@@ -975,7 +986,7 @@ class Scene:
 # --------------------------------------------------------------------------- dict parsing
 
 _SCENE_KEYS = ("background", "ambient", "lighting", "camera", "lights", "materials", "objects", "output_encoding",
-               "tonemap", "environment", "environment_intensity", "environment_rotation")
+               "tonemap", "environment", "environment_intensity", "environment_rotation", "environment_samples")
 _CAMERA_KEYS = tuple(f.name for f in fields(Camera))
 _LIGHT_KEYS = tuple(f.name for f in fields(Light))
 _MATERIAL_KEYS = tuple(f.name for f in fields(Material))
@@ -1064,7 +1075,8 @@ def _scene_from_dict(d: Any, base_dir: str | os.PathLike | None, source: Path | 
     _check_keys(top, _SCENE_KEYS, "")
 
     kwargs: dict[str, Any] = {k: top[k] for k in ("background", "ambient", "lighting", "output_encoding", "tonemap",
-                                                  "environment_intensity", "environment_rotation") if k in top}
+                                                  "environment_intensity", "environment_rotation",
+                                                  "environment_samples") if k in top}
     if "environment" in top:                 # relative to the scene file, as mesh paths are
         kwargs["environment"] = _resolve(top["environment"], (), base)
     if "camera" in top:

@@ -39,11 +39,17 @@ PBR_DIELECTRIC_F0 = 0.04
 PREFILTER_LAYERS = 6
 # ...and the BRDF table's side: n.v and roughness at i / (BRDF_LUT_SIZE - 1), 0 to 1 inclusive.
 BRDF_LUT_SIZE = 32
+# The scene's environment_samples (the specular term by GGX importance sampling, docs/materials.md):
+# at most this many per fragment (each a texture read; 1024 took about ... at 640x480 on llvmpipe).
+ENVIRONMENT_SAMPLES_MAX = 1024
+# Filtered importance sampling reads each sample at mip level 0.5 log2(omega_s / omega_p) + this.
+ENVIRONMENT_LOD_BIAS = 0.0
 
 GLSL_CONSTANTS = {**{f"LIGHT_{kind.name.upper()}": kind.number for kind in LIGHT_KINDS.values()},
                   "MIN_LENGTH": MIN_LENGTH, "POSITION_REL_EPS": POSITION_REL_EPS,
                   "PBR_MIN_ALPHA": PBR_MIN_ALPHA, "PBR_DIELECTRIC_F0": PBR_DIELECTRIC_F0,
-                  "PREFILTER_LAYERS": PREFILTER_LAYERS, "BRDF_LUT_SIZE": BRDF_LUT_SIZE}
+                  "PREFILTER_LAYERS": PREFILTER_LAYERS, "BRDF_LUT_SIZE": BRDF_LUT_SIZE,
+                  "ENVIRONMENT_LOD_BIAS": ENVIRONMENT_LOD_BIAS}
 
 
 @dataclass(frozen=True, eq=False)

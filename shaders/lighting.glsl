@@ -289,6 +289,16 @@ vec2 environment_st(vec3 eye) {
 }
 #endif
 
+#ifdef ENVIRONMENT_SAMPLES
+// environment_st of a world-space direction d (not turned by the view).
+vec2 environment_world_st(vec3 d) {
+    vec3 e = safe_normalize(vec3(u_environment.x * d.x - u_environment.y * d.z, d.y,
+                                 u_environment.y * d.x + u_environment.x * d.z));
+    float u = atan(e.x, -e.z) * (0.5 / 3.14159265358979);
+    return vec2(u - floor(u), 1.0 - acos(clamp(e.y, -1.0, 1.0)) / 3.14159265358979);
+}
+#endif
+
 #ifdef PBR
 // glTF 2.0's metallic-roughness BRDF (the specification's Appendix B; docs/materials.md), per
 // fragment only; NumPy twins in renderer/shading.py (shade_pbr and the functions before it).
@@ -322,14 +332,78 @@ uniform sampler2D u_irradiance;          // E(n), equirectangular (units from PB
 uniform sampler2DArray u_prefiltered;    // GGX-prefiltered radiance, PREFILTER_LAYERS roughnesses 0..1
 uniform sampler2D u_brdf_lut;            // A, B, G by (n.v, roughness)
 
-// Diffuse c_diff (1 - f0) (1 - G) E / pi plus specular prefiltered(r, roughness) (f0 A + B),
-// times the intensity and the occlusion.
+#ifdef ENVIRONMENT_SAMPLES
+uniform sampler2D u_environment_map;     // the radiance at its full size, mipmapped (trilinear)
+
+// Hammersley's point i of ENVIRONMENT_SAMPLES: ((i + 0.5) / N, the radical inverse of i in base
+// 2), renderer/environment.py's _hammersley; the same set at every fragment.
+vec2 hammersley(int i) {
+    uint bits = uint(i);
+    bits = (bits << 16u) | (bits >> 16u);
+    bits = ((bits & 0x55555555u) << 1u) | ((bits & 0xAAAAAAAAu) >> 1u);
+    bits = ((bits & 0x33333333u) << 2u) | ((bits & 0xCCCCCCCCu) >> 2u);
+    bits = ((bits & 0x0F0F0F0Fu) << 4u) | ((bits & 0xF0F0F0F0u) >> 4u);
+    bits = ((bits & 0x00FF00FFu) << 8u) | ((bits & 0xFF00FF00u) >> 8u);
+    return vec2((float(i) + 0.5) / float(ENVIRONMENT_SAMPLES), float(bits) * 2.3283064365386963e-10);
+}
+
+// The specular int F D V n.l L by GGX importance sampling with filtered importance sampling
+// (Krivanek and Colbert, GPU Gems 3, ch. 20): E[F V n.l 4 v.h / n.h L(l)] over ENVIRONMENT_SAMPLES
+// half vectors h of pdf D n.h (l = reflect(-v, h): pdf D n.h / (4 v.h)), each L read at mip level
+// 0.5 log2(omega_s / omega_p) + ENVIRONMENT_LOD_BIAS (at least 0), omega_s = 1 / (N pdf) the
+// sample's solid angle and omega_p = (2 pi / W) (pi / H) sin(theta) a level-0 texel's at l's
+// latitude. World space (the environment's y is the world's), so the latitude is l.y.
+vec3 environment_specular(vec3 n, vec3 v, vec3 f0, float roughness) {
+    mat3 to_world = transpose(u_view_rotation);
+    vec3 nw = to_world * n, vw = to_world * v;
+    vec3 up = abs(nw.z) < 0.999 ? vec3(0.0, 0.0, 1.0) : vec3(1.0, 0.0, 0.0);
+    vec3 t = safe_normalize(cross(up, nw));
+    vec3 b = cross(nw, t);
+    float n_dot_v = clamp(dot(nw, vw), 0.0, 1.0);
+    float alpha = max(roughness * roughness, PBR_MIN_ALPHA);
+    float alpha2 = alpha * alpha;
+    vec2 size = vec2(textureSize(u_environment_map, 0));
+    float texel = (2.0 * 3.14159265358979 / size.x) * (3.14159265358979 / size.y);
+    float pole = sin(0.5 * 3.14159265358979 / size.y);          // the polar rows' centres
+    vec3 sum = vec3(0.0);
+    for (int i = 0; i < ENVIRONMENT_SAMPLES; ++i) {
+        vec2 xi = hammersley(i);
+        float cos_h = sqrt((1.0 - xi.x) / (1.0 + (alpha2 - 1.0) * xi.x));
+        float sin_h = sqrt(max(1.0 - cos_h * cos_h, 0.0));
+        float phi = 2.0 * 3.14159265358979 * xi.y;
+        vec3 h = t * (sin_h * cos(phi)) + b * (sin_h * sin(phi)) + nw * cos_h;
+        float v_dot_h = dot(vw, h);
+        vec3 l = 2.0 * v_dot_h * h - vw;
+        float n_dot_l = dot(nw, l);
+        if (n_dot_l > 0.0) {
+            n_dot_l = min(n_dot_l, 1.0);
+            v_dot_h = clamp(v_dot_h, 0.0, 1.0);
+            float k = alpha2 * cos_h * cos_h + sin_h * sin_h;
+            float d = alpha2 / (3.14159265358979 * k * k);
+            float omega_s = 4.0 * v_dot_h / (float(ENVIRONMENT_SAMPLES) * d * cos_h);
+            float omega_p = texel * max(sqrt(max(1.0 - l.y * l.y, 0.0)), pole);
+            float lod = max(0.5 * log2(omega_s / omega_p) + ENVIRONMENT_LOD_BIAS, 0.0);
+            vec3 radiance = textureLod(u_environment_map, environment_world_st(l), lod).rgb;
+            float weight = smith_visibility(alpha2, n_dot_l, n_dot_v) * n_dot_l * 4.0 * v_dot_h / cos_h;
+            sum += fresnel_schlick(f0, v_dot_h) * (weight * radiance);
+        }
+    }
+    return sum * (1.0 / float(ENVIRONMENT_SAMPLES));
+}
+#endif
+
+// Diffuse c_diff (1 - f0) (1 - G) E / pi plus specular prefiltered(r, roughness) (f0 A + B)
+// (with ENVIRONMENT_SAMPLES: environment_specular), times the intensity and the occlusion.
 vec3 environment_light(vec3 n, vec3 v, vec3 c_diff, vec3 f0, float roughness, float occlusion) {
     float n_dot_v = clamp(dot(n, v), 0.0, 1.0);
     // the table's samples at i / (BRDF_LUT_SIZE - 1): texel centres
     vec2 at = (vec2(n_dot_v, clamp(roughness, 0.0, 1.0)) * float(BRDF_LUT_SIZE - 1) + 0.5) / float(BRDF_LUT_SIZE);
     vec3 lut = texture(u_brdf_lut, at).rgb;
     vec3 irradiance = texture(u_irradiance, environment_st(n)).rgb;
+#ifdef ENVIRONMENT_SAMPLES
+    vec3 diffuse = c_diff * (1.0 - f0) * (1.0 - lut.b) * irradiance * (1.0 / 3.14159265358979);
+    return (diffuse + environment_specular(n, v, f0, roughness)) * (u_environment.z * occlusion);
+#else
     // The lobe's dominant direction: towards n as it widens (Frostbite's fit, for GGX with Smith)
     float a = roughness * roughness;
     float smooth_ = 1.0 - a;
@@ -340,6 +414,7 @@ vec3 environment_light(vec3 n, vec3 v, vec3 c_diff, vec3 f0, float roughness, fl
                            layer - below);
     vec3 diffuse = c_diff * (1.0 - f0) * (1.0 - lut.b) * irradiance * (1.0 / 3.14159265358979);
     return (diffuse + prefiltered * (f0 * lut.r + lut.g)) * (u_environment.z * occlusion);
+#endif
 }
 #endif
 
