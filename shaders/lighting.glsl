@@ -348,12 +348,16 @@ vec2 hammersley(int i) {
 }
 
 // The specular int F D V n.l L by GGX importance sampling with filtered importance sampling
-// (Krivanek and Colbert, GPU Gems 3, ch. 20): E[F V n.l 4 v.h / n.h L(l)] over ENVIRONMENT_SAMPLES
-// half vectors h of pdf D n.h (l = reflect(-v, h): pdf D n.h / (4 v.h)), each L read at mip level
-// 0.5 log2(omega_s / omega_p) + ENVIRONMENT_LOD_BIAS (at least 0), omega_s = 1 / (N pdf) the
-// sample's solid angle and omega_p = (2 pi / W) (pi / H) sin(theta) a level-0 texel's at l's
-// latitude. World space (the environment's y is the world's), so the latitude is l.y.
-vec3 environment_specular(vec3 n, vec3 v, vec3 f0, float roughness) {
+// (Krivanek and Colbert, GPU Gems 3, ch. 20), over ENVIRONMENT_SAMPLES half vectors h of pdf
+// D n.h (l = reflect(-v, h): pdf D n.h / (4 v.h)), each sample's radiance L read at mip level
+// 0.5 log2(omega_s / omega_p) + ENVIRONMENT_LOD_BIAS (at least 0), omega_s = 1 / (N pdf) its solid
+// angle and omega_p = (2 pi / W) (pi / H) sin(theta) a level-0 texel's at l's latitude. With
+// w = F V n.l 4 v.h / n.h, sum(w L) / N estimates the integral and sum(w) / N the lobe's albedo,
+// which the BRDF table holds exactly (`albedo`, f0 A + B): the estimate is albedo sum(w L) / sum(w),
+// so the fixed sample set's error in the lobe's energy (grazing angles, where samples fall below
+// the horizon) cancels, and a uniform environment is exact at any N. World space (the
+// environment's y is the world's), so the latitude is l.y.
+vec3 environment_specular(vec3 n, vec3 v, vec3 f0, float roughness, vec3 albedo) {
     mat3 to_world = transpose(u_view_rotation);
     vec3 nw = to_world * n, vw = to_world * v;
     vec3 up = abs(nw.z) < 0.999 ? vec3(0.0, 0.0, 1.0) : vec3(1.0, 0.0, 0.0);
@@ -365,7 +369,7 @@ vec3 environment_specular(vec3 n, vec3 v, vec3 f0, float roughness) {
     vec2 size = vec2(textureSize(u_environment_map, 0));
     float texel = (2.0 * 3.14159265358979 / size.x) * (3.14159265358979 / size.y);
     float pole = sin(0.5 * 3.14159265358979 / size.y);          // the polar rows' centres
-    vec3 sum = vec3(0.0);
+    vec3 sum = vec3(0.0), wsum = vec3(0.0);
     for (int i = 0; i < ENVIRONMENT_SAMPLES; ++i) {
         vec2 xi = hammersley(i);
         float cos_h = sqrt((1.0 - xi.x) / (1.0 + (alpha2 - 1.0) * xi.x));
@@ -382,13 +386,15 @@ vec3 environment_specular(vec3 n, vec3 v, vec3 f0, float roughness) {
             float d = alpha2 / (3.14159265358979 * k * k);
             float omega_s = 4.0 * v_dot_h / (float(ENVIRONMENT_SAMPLES) * d * cos_h);
             float omega_p = texel * max(sqrt(max(1.0 - l.y * l.y, 0.0)), pole);
-            float lod = max(0.5 * log2(omega_s / omega_p) + ENVIRONMENT_LOD_BIAS, 0.0);
+            float lod = max(0.5 * log2(max(omega_s / omega_p, 1e-30)) + ENVIRONMENT_LOD_BIAS, 0.0);
             vec3 radiance = textureLod(u_environment_map, environment_world_st(l), lod).rgb;
-            float weight = smith_visibility(alpha2, n_dot_l, n_dot_v) * n_dot_l * 4.0 * v_dot_h / cos_h;
-            sum += fresnel_schlick(f0, v_dot_h) * (weight * radiance);
+            vec3 w = fresnel_schlick(f0, v_dot_h)
+                     * (smith_visibility(alpha2, n_dot_l, n_dot_v) * n_dot_l * 4.0 * v_dot_h / cos_h);
+            sum += w * radiance;
+            wsum += w;
         }
     }
-    return sum * (1.0 / float(ENVIRONMENT_SAMPLES));
+    return albedo * (sum / max(wsum, vec3(1e-30)));
 }
 #endif
 
@@ -402,7 +408,7 @@ vec3 environment_light(vec3 n, vec3 v, vec3 c_diff, vec3 f0, float roughness, fl
     vec3 irradiance = texture(u_irradiance, environment_st(n)).rgb;
 #ifdef ENVIRONMENT_SAMPLES
     vec3 diffuse = c_diff * (1.0 - f0) * (1.0 - lut.b) * irradiance * (1.0 / 3.14159265358979);
-    return (diffuse + environment_specular(n, v, f0, roughness)) * (u_environment.z * occlusion);
+    return (diffuse + environment_specular(n, v, f0, roughness, f0 * lut.r + lut.g)) * (u_environment.z * occlusion);
 #else
     // The lobe's dominant direction: towards n as it widens (Frostbite's fit, for GGX with Smith)
     float a = roughness * roughness;
