@@ -45,7 +45,7 @@ SHADOW_UNIT = 1              # light i's 2D map is on unit 1 + i, its cube map o
 # its other textures, then the environment's.
 PBR_UNIT = SHADOW_UNIT + 2 * _MAX_LIGHTS
 PBR_SAMPLERS = ("u_metallic_roughness_texture", "u_occlusion_texture", "u_emissive_texture", "u_normal_texture",
-                "u_irradiance", "u_prefiltered", "u_brdf_lut", "u_environment_map")
+                "u_irradiance", "u_prefiltered", "u_brdf_lut", "u_environment_mipmaps")
 
 # GL enums for the calls ModernGL does not wrap.
 _GL_RENDERBUFFER = 0x8D41

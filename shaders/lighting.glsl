@@ -333,7 +333,7 @@ uniform sampler2DArray u_prefiltered;    // GGX-prefiltered radiance, PREFILTER_
 uniform sampler2D u_brdf_lut;            // A, B, G by (n.v, roughness)
 
 #ifdef ENVIRONMENT_SAMPLES
-uniform sampler2D u_environment_map;     // the radiance at its full size, mipmapped (trilinear)
+uniform sampler2D u_environment_mipmaps;     // the radiance at its full size, mipmapped (trilinear)
 
 // Hammersley's point i of ENVIRONMENT_SAMPLES: ((i + 0.5) / N, the radical inverse of i in base
 // 2), renderer/environment.py's _hammersley; the same set at every fragment.
@@ -366,7 +366,7 @@ vec3 environment_specular(vec3 n, vec3 v, vec3 f0, float roughness, vec3 albedo)
     float n_dot_v = clamp(dot(nw, vw), 0.0, 1.0);
     float alpha = max(roughness * roughness, PBR_MIN_ALPHA);
     float alpha2 = alpha * alpha;
-    vec2 size = vec2(textureSize(u_environment_map, 0));
+    vec2 size = vec2(textureSize(u_environment_mipmaps, 0));
     float texel = (2.0 * 3.14159265358979 / size.x) * (3.14159265358979 / size.y);
     float pole = sin(0.5 * 3.14159265358979 / size.y);          // the polar rows' centres
     vec3 sum = vec3(0.0), wsum = vec3(0.0);
@@ -387,7 +387,7 @@ vec3 environment_specular(vec3 n, vec3 v, vec3 f0, float roughness, vec3 albedo)
             float omega_s = 4.0 * v_dot_h / (float(ENVIRONMENT_SAMPLES) * d * cos_h);
             float omega_p = texel * max(sqrt(max(1.0 - l.y * l.y, 0.0)), pole);
             float lod = max(0.5 * log2(max(omega_s / omega_p, 1e-30)) + ENVIRONMENT_LOD_BIAS, 0.0);
-            vec3 radiance = textureLod(u_environment_map, environment_world_st(l), lod).rgb;
+            vec3 radiance = textureLod(u_environment_mipmaps, environment_world_st(l), lod).rgb;
             vec3 w = fresnel_schlick(f0, v_dot_h)
                      * (smith_visibility(alpha2, n_dot_l, n_dot_v) * n_dot_l * 4.0 * v_dot_h / cos_h);
             sum += w * radiance;
