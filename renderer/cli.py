@@ -87,6 +87,9 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--shading", choices=SHADINGS, help="override every object's shading")
     render.add_argument("--srgb", action="store_true",
                         help="sRGB-encode the colour output (the scene's output_encoding = \"srgb\")")
+    render.add_argument("--environment-samples", type=int, metavar="N", default=None,
+                        help="light PBR materials' specular term by N GGX samples of the scene's environment a "
+                             "fragment, 0 to 1024 (the scene's environment_samples; 0: the split sum)")
     render.add_argument("--depth", metavar="D.npy", help="also write window depth (H, W) float32")
     render.add_argument("--linear-depth", metavar="L.npy",
                         help="also write the distance along the view axis (eye-space -z), (H, W) float32, inf on background")
@@ -323,14 +326,17 @@ def _camera_arguments(parser) -> None:
 
 def _render_scene(args):
     """The scene to render (framing.scene_of): a shipped scene's name, a .toml file or a mesh
-    file (framed and lit by default when rendered); the teapot without one. --srgb encodes it."""
+    file (framed and lit by default when rendered); the teapot without one. --srgb encodes it;
+    --environment-samples sets its environment_samples (the scene's checks name the field)."""
+    import dataclasses
+
     from .framing import scene_of
 
     scene = scene_of(args.scene or "teapot")
     if getattr(args, "srgb", False):
-        import dataclasses
-
         scene = dataclasses.replace(scene, output_encoding="srgb")
+    if getattr(args, "environment_samples", None) is not None:
+        scene = dataclasses.replace(scene, environment_samples=args.environment_samples)
     return scene
 
 
