@@ -209,3 +209,171 @@ def test_an_environment_of_the_wrong_shape_says_what_it_got(values, got):
     with pytest.raises(SceneError) as error:
         Environment(values)
     assert str(error.value).endswith(got)
+
+
+# --- environment_samples: the specular term by GGX importance sampling ---------------------------
+# The power of two docs/materials.md chose: 3/255 at the 99th percentile on the grid below (64 is not).
+SAMPLES = 128
+
+
+def with_furnace_materials(scene: Scene) -> Scene:
+    """The scene with every material's base colour 1."""
+    return Scene(**{**scene.__dict__, "materials": {
+        k: Scene.from_dict({"materials": {k: {**v.to_dict(), "base_color": [1, 1, 1]}}}).materials[k]
+        for k, v in scene.materials.items() if k != "default"}})
+
+
+def test_a_white_furnace_is_exact_with_environment_samples(default_backend, gl_factory):
+    """Base colour 1 in a uniform environment of radiance 1 with as few as 16 samples: the
+    estimate is normalised by the BRDF table's albedo, so within 1 % of the reference's integral
+    (and 1 level) as the split sum is."""
+    materials = [(0.0, 0.3), (0.0, 1.0), (1.0, 0.2), (1.0, 0.6), (1.0, 1.0)]
+    size = (70, 14)
+    scene = with_furnace_materials(spheres(Environment(np.ones((16, 32, 3))), materials, size, environment_samples=16))
+    for gpu, ref in per_sphere_errors(lambda w, h: gl_factory.renderer(None, w, h), scene, size):
+        assert len(ref) > 30 and ref.min() > 40
+        assert (np.abs(gpu - ref) <= 0.01 * ref + 1).all()
+
+
+def test_environment_samples_meet_the_integral_on_metals_under_a_sun(renderer_for):
+    """Metals of roughness 0.3 and 0.75 under sky(sun = 6), where the split sum is 16/255 off at
+    the 99th percentile: within 3/255 there with SAMPLES samples (and visibly lit, not black)."""
+    size = (64, 32)
+    scene = spheres(Environment(sky(32, sun=6.0)), [(1.0, 0.3), (1.0, 0.75)], size, environment_samples=SAMPLES)
+    for gpu, ref in per_sphere_errors(renderer_for, scene, size):
+        error = np.abs(gpu - ref).max(axis=1)
+        assert len(ref) > 200 and ref.mean() > 25 and gpu.mean() > 25
+        assert np.percentile(error, 99) <= 3, np.percentile(error, 99)
+
+
+def sphere_in_sky(sun: float, metallic: float, roughness: float, samples: int) -> Scene:
+    """docs/make_images.py environment_table's scene: one sphere (64 segments, base colour (0.9, 0.6,
+    0.3)) in sky(64, sun) alone, a perspective camera at +3 z."""
+    scene = Scene.from_dict({"camera": {"eye": [0, 0, 3], "target": [0, 0, 0]}, "lights": [],
+                             "materials": {"m": {"model": "pbr", "base_color": [0.9, 0.6, 0.3],
+                                                 "metallic": metallic, "roughness": roughness}},
+                             "objects": [{"mesh": "sphere", "segments": 64, "material": "m"}]})
+    return Scene(**{**scene.__dict__, "environment": Environment(sky(64, sun=sun)), "environment_samples": samples})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sun", [0.0, 6.0])
+def test_environment_samples_meet_the_target_on_the_grid(renderer_for, sun):
+    """The issue's target with SAMPLES samples: within 3/255 at the 99th percentile off the
+    reference's edge mask, metallic 0, 0.5, 1 by roughness 0.3, 0.5, 0.75, 1, 40x40, in the sky with
+    and without a sun (docs/materials.md's tables)."""
+    worst = {}
+    for metallic in (0.0, 0.5, 1.0):
+        for roughness in (0.3, 0.5, 0.75, 1.0):
+            prepared = prepare_frame(sphere_in_sky(sun, metallic, roughness, SAMPLES), 40, 40)
+            ref = reference.render_prepared(prepared)
+            gpu = renderer_for(40, 40).render_prepared(prepared)
+            keep = ~ref.edge_mask & (ref.color[..., 3] > 0)
+            error = np.abs(gpu.color.astype(int) - ref.color.astype(int))[..., :3].max(-1)[keep]
+            assert keep.sum() > 500 and ref.color[keep][:, :3].mean() > 10 and gpu.color[keep][:, :3].mean() > 10
+            worst[metallic, roughness] = np.percentile(error, 99)
+    assert max(worst.values()) <= 3, worst
+
+
+def test_environment_samples_zero_is_the_split_sum_byte_for_byte(renderer_for):
+    """environment_samples = 0 (given) renders the bytes of a scene without the key, with the
+    environment behind too; N > 0 differs; the key round-trips through to_dict (absent at 0)."""
+    size = (48, 24)
+    base = spheres(Environment(sky(16, sun=2.0)), [(1.0, 0.4), (0.0, 0.6)], size, background="environment")
+    zero, sampled = (Scene(**{**base.__dict__, "environment_samples": n}) for n in (0, 32))
+    render = renderer_for(*size).render
+    np.testing.assert_array_equal(render(zero).color, render(base).color)
+    assert np.abs(render(sampled).color.astype(int) - render(base).color.astype(int)).max() > 0
+    assert "environment_samples" not in zero.to_dict() and sampled.to_dict()["environment_samples"] == 32
+    assert Scene.from_dict(sampled.to_dict()) == sampled and Scene.from_dict(zero.to_dict()) == zero
+
+
+@pytest.mark.parametrize("value, message", [
+    (True, "expected an integer, got true"), (16.0, "expected an integer, got 16.0"),
+    (-1, "must be >= 0, got -1"), (1025, "1025 exceeds the limit of 1024 samples (ENVIRONMENT_SAMPLES_MAX)"),
+    ("16", "expected an integer, got '16'"), (2 ** 70, "more than 2**70 exceeds the limit of 1024")])
+def test_bad_environment_samples_are_one_line_errors(tmp_path, value, message):
+    """Not an integer in 0..1024, from Python and from a scene's table: one line naming the field and the value."""
+    write_hdr(tmp_path / "sky.hdr", sky(8))
+    for make in (lambda: Scene(environment=Environment(np.ones((4, 8, 3))), environment_samples=value),
+                 lambda: Scene.from_dict({"environment": str(tmp_path / "sky.hdr"), "environment_samples": value})):
+        with pytest.raises(SceneError) as error:
+            make()
+        text = str(error.value)
+        assert text.startswith("environment_samples: ") and message in text
+        assert "\n" not in text and len(text) <= 300
+
+
+def test_environment_samples_need_an_environment(tmp_path):
+    with pytest.raises(SceneError, match=r"^environment_samples: only with an environment \(the scene has none\), "
+                                         r"got 64$"):
+        Scene.from_dict({"environment_samples": 64})
+    write_hdr(tmp_path / "sky.hdr", sky(8))
+    scene = Scene.from_dict({"environment": str(tmp_path / "sky.hdr"), "environment_samples": 64})
+    assert scene.environment_samples == 64
+    with pytest.raises(SceneError, match=r"^environment_samples: must be >= 0, got -3"):
+        Scene.from_dict({"environment": str(tmp_path / "sky.hdr"), "environment_samples": -3})
+
+
+def test_the_command_takes_environment_samples(tmp_path, capsys):
+    """render --environment-samples N draws the scene with environment_samples = N; a scene
+    without an environment, or N out of range, exits 2 with the scene's one-line error."""
+    from PIL import Image
+
+    import renderer
+    from helpers import run_command
+
+    write_hdr(tmp_path / "sky.hdr", sky(16, sun=2.0))
+    (tmp_path / "s.toml").write_text('environment = "sky.hdr"\nlights = []\n[camera]\neye = [0, 0, 3]\n'
+                                     'target = [0, 0, 0]\n[materials.m]\nmodel = "pbr"\nmetallic = 1.0\n'
+                                     'roughness = 0.4\n[[objects]]\nmesh = "sphere"\nmaterial = "m"\n')
+    code, _, _ = run_command(["render", str(tmp_path / "s.toml"), "-o", str(tmp_path / "a.png"), "--width", "32",
+                              "--height", "32", "--environment-samples", "16"], capsys)
+    assert code == 0
+    scene = renderer.load_scene(tmp_path / "s.toml")
+    expected = renderer.render(Scene(**{**scene.__dict__, "environment_samples": 16}), 32, 32).color
+    split = renderer.render(scene, 32, 32).color
+    got = np.asarray(Image.open(tmp_path / "a.png").convert("RGBA"))
+    assert (got == expected).all() and (got != split).any()
+    for argv, message in ((["render", "teapot", "--environment-samples", "16"],
+                           "environment_samples: only with an environment"),
+                          (["render", str(tmp_path / "s.toml"), "--environment-samples", "2000"],
+                           "environment_samples: 2000 exceeds the limit of 1024")):
+        code, _, err = run_command(argv + ["-o", str(tmp_path / "b.png"), "--width", "16", "--height", "16"], capsys)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("samples", [1, 4])
+def test_environment_samples_are_cached_by_value_and_change_no_pixel(gl_factory, backend, monkeypatch, tmp_path,
+                                                                     samples):
+    """Scenes with environment_samples 0, 16 and 64 (one with the environment behind, one from a
+    file), one of 16 in another environment and one without an environment, in a shuffled order
+    with repeats on one Renderer with the caches as shipped and on one whose caches evict at every
+    frame, equal fresh Renderers' frames byte for byte; 0, 16 and 64 are three different images."""
+    import random
+
+    from renderer import gl
+
+    write_hdr(tmp_path / "sky.hdr", sky(16, sun=2.0))
+    size = (32, 16)
+    lit = Environment(sky(16, sun=2.0))
+    base = spheres(lit, [(1.0, 0.4), (0.5, 0.7)], size)
+    scenes = [Scene(**{**base.__dict__, "environment_samples": n}) for n in (0, 16, 64)]
+    scenes += [Scene(**{**scenes[1].__dict__, "background": "environment", "output_encoding": "srgb"}),
+               Scene(**{**scenes[2].__dict__, "environment": str(tmp_path / "sky.hdr")}),
+               Scene(**{**scenes[1].__dict__, "environment": Environment(sky(16))}),
+               Scene(**{**spheres(None, [(0.0, 0.5)], size).__dict__, "lights": None})]
+    fresh = []
+    for scene in scenes:
+        with gl_factory.new_renderer(backend, *size, samples) as renderer:
+            fresh.append(renderer.render(scene).color)
+    assert len({fresh[k].tobytes() for k in (0, 1, 2)}) == 3
+    shipped = gl_factory.new_renderer(backend, *size, samples)
+    for name in ("GPU_TEXTURE_CAPACITY", "PROGRAM_CAPACITY", "COMPILED_FRAME_CAPACITY"):
+        monkeypatch.setattr(gl, name, 1)
+    tiny = gl_factory.new_renderer(backend, *size, samples)
+    order = [k for k in range(len(scenes)) for _ in range(2)]
+    random.Random(31 + samples).shuffle(order)
+    for k in order:
+        for shared in (shipped, tiny):
+            np.testing.assert_array_equal(shared.render(scenes[k]).color, fresh[k], err_msg=f"scene {k}")
