@@ -52,6 +52,10 @@ def sky(height: int = 64, sun: float = 4.0):
     return env + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
 
 
+# docs/materials.md's sample count for image-based lighting within 3/255 (environment_samples).
+ENVIRONMENT_SAMPLES = 128
+
+
 def pbr_vs_phong(bench) -> str:
     import dataclasses
     import time
@@ -67,11 +71,14 @@ def pbr_vs_phong(bench) -> str:
         with bench.renderer(width, height) as r:
             scenes = {model: grid_scene(model) for model in ("phong", "pbr")}
             scenes["pbr + environment"] = dataclasses.replace(scenes["pbr"], environment=lit_by)
+            scenes["pbr + sampled environment"] = dataclasses.replace(scenes["pbr + environment"],
+                                                                      environment_samples=ENVIRONMENT_SAMPLES)
             frames = {name: prepare_frame(scene, width, height, cache=r.mesh_cache) for name, scene in scenes.items()}
             times = alternate({name: (lambda p: lambda: r.render_prepared(p))(p) for name, p in frames.items()},
                               config.repeats)
-        phong, pbr, ibl = (median_ms(times[name]) for name in ("phong", "pbr", "pbr + environment"))
-        rows.append([f"{width}x{height}", f(phong), f(pbr), f(pbr / phong), f(ibl)])
+        phong, pbr, ibl, sampled = (median_ms(times[name]) for name in ("phong", "pbr", "pbr + environment",
+                                                                        "pbr + sampled environment"))
+        rows.append([f"{width}x{height}", f(phong), f(pbr), f(pbr / phong), f(ibl), f(sampled)])
     bench.results["pbr"] = rows
     samples = []
     for _ in range(max(3, config.repeats // 3)):
@@ -83,10 +90,11 @@ def pbr_vs_phong(bench) -> str:
 under a point and a directional light, filling most of the view, drawn with glTF metallic-roughness
 materials (`model = "pbr"`), with their Blinn-Phong mapping (the `materials = "phong"` numbers of
 a glTF file), per fragment both, and with PBR lit by an environment as well ({2 * env_height}x{env_height}
-sky, split sum). Frame = `render_prepared` (draw and read-back), median of {config.repeats}, the three
-alternating.
+sky: by the split sum, and with `environment_samples = {ENVIRONMENT_SAMPLES}`, GGX importance sampling).
+Frame = `render_prepared` (draw and read-back), median of {config.repeats}, the four alternating.
 
-{table(["size", "Phong frame ms", "PBR frame ms", "PBR / Phong", "PBR + environment frame ms"], rows)}
+{table(["size", "Phong frame ms", "PBR frame ms", "PBR / Phong", "PBR + environment frame ms",
+        f"PBR + environment, {ENVIRONMENT_SAMPLES} samples, frame ms"], rows)}
 
 Image-based lighting's precomputation (`environment.prefilter`: irradiance, the prefiltered layers
 and the BRDF table, made once per environment and cached by content) of that {2 * env_height}x{env_height}

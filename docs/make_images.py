@@ -1,4 +1,5 @@
-"""Render the images shown in README.md and docs/: `python docs/make_images.py`."""
+"""Render the images shown in README.md and docs/: `python docs/make_images.py`; `--tables` prints
+docs/materials.md's image-based lighting tables alone."""
 import os
 import sys
 from pathlib import Path
@@ -108,18 +109,20 @@ def materials_grid() -> None:
           f"{int((error > 0).sum())} of {error.size} pixels differ")
 
 
-def environment_table(sun: float, size: int = 40) -> None:
-    """docs/materials.md: the GPU's split sum against the reference's integral, one sphere (64
-    segments, base colour (0.9, 0.6, 0.3)) per metallic and roughness, lit by sky(sun = sun)
-    alone at size x size: prints a Markdown table of the 99th percentile / max error in 8-bit
-    levels off the reference's edge mask."""
+def environment_table(sun: float, size: int = 40, samples: int = 0) -> None:
+    """docs/materials.md: the GPU's image-based lighting against the reference's integral, one
+    sphere (64 segments, base colour (0.9, 0.6, 0.3)) per metallic and roughness, lit by sky(sun =
+    sun) alone at size x size, by the split sum (samples 0) or with environment_samples = samples:
+    prints a Markdown table of the 99th percentile / max error in 8-bit levels off the reference's
+    edge mask."""
     from renderer import reference
     from renderer.environment import Environment
     from renderer.prepare import prepare_frame
 
     environment = Environment(sky(sun=sun))
     roughness = (0.05, 0.15, 0.3, 0.5, 0.75, 1.0)
-    print(f"sky(sun = {sun:g}), {size}x{size}: 99th percentile / max error, 8-bit levels")
+    method = f"environment_samples = {samples}" if samples else "split sum"
+    print(f"sky(sun = {sun:g}), {size}x{size}, {method}: 99th percentile / max error, 8-bit levels")
     print("| metallic | " + " | ".join(f"r = {r:g}" for r in roughness) + " |")
     print("|---" * (len(roughness) + 1) + "|")
     with renderer.Renderer(size, size) as gpu:
@@ -130,7 +133,7 @@ def environment_table(sun: float, size: int = 40) -> None:
                                          "materials": {"m": {"model": "pbr", "base_color": [0.9, 0.6, 0.3],
                                                              "metallic": metallic, "roughness": r}},
                                          "objects": [{"mesh": "sphere", "segments": 64, "material": "m"}]})
-                scene = Scene(**{**scene.__dict__, "environment": environment})
+                scene = Scene(**{**scene.__dict__, "environment": environment, "environment_samples": samples})
                 prepared = prepare_frame(scene, size, size)
                 ref = reference.render_prepared(prepared)
                 keep = ~ref.edge_mask & (ref.color[..., 3] > 0)
@@ -138,6 +141,14 @@ def environment_table(sun: float, size: int = 40) -> None:
                                - ref.color.astype(int))[..., :3].max(-1)[keep]
                 cells.append(f"{np.percentile(error, 99):.0f} / {error.max()}")
             print(f"| {metallic:g} | " + " | ".join(cells) + " |", flush=True)
+
+
+def environment_tables() -> None:
+    """docs/materials.md's tables: the split sum and environment_samples = 128, each sky."""
+    for samples in (0, 128):
+        for sun in (0.0, 6.0):
+            environment_table(sun, samples=samples)
+            print()
 
 
 def environment_grid() -> None:
@@ -184,8 +195,7 @@ def main() -> None:
     renderer.render(textured_globe(), 480, 320).save(OUT / "textured.png")
     materials_grid()
     environment_grid()
-    for sun in (0.0, 6.0):
-        environment_table(sun)
+    environment_tables()
     outputs_example()
     shadow_images()
 
@@ -205,4 +215,7 @@ def outputs_example() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:] == ["--tables"]:         # docs/materials.md's error tables alone, no image written
+        environment_tables()
+    else:
+        main()
