@@ -77,13 +77,14 @@ def test_a_sky_against_the_integral(renderer_for):
         assert np.percentile(error, 99) <= (3 if metallic == 0.0 else 7), (metallic, np.percentile(error, 99))
 
 
-def test_rotation_and_intensity_turn_and_scale_the_environment(renderer_for):
+@pytest.mark.parametrize("samples", [0, 32])
+def test_rotation_and_intensity_turn_and_scale_the_environment(renderer_for, samples):
     """environment_rotation 90 (about +y, right-handed: what was down -z, u = 0, is then along
     -x, u = 0.75) draws as the map rolled a quarter turn towards -u, and environment_intensity 0.5
-    as the map halved, within one level."""
+    as the map halved, within one level, by the split sum and with environment_samples."""
     env = sky(16, sun=1.0)
     size = (48, 24)
-    base = spheres(Environment(env), [(1.0, 0.5), (0.0, 0.5)], size)
+    base = spheres(Environment(env), [(1.0, 0.5), (0.0, 0.5)], size, environment_samples=samples)
     turned = Scene(**{**base.__dict__, "environment_rotation": 90.0, "environment_intensity": 0.5})
     rolled = Scene(**{**base.__dict__, "environment": Environment(np.roll(env, -env.shape[1] // 4, axis=1) * 0.5)})
     a, b = (renderer_for(*size).render(s).color.astype(int) for s in (turned, rolled))
