@@ -41,7 +41,8 @@ def test_glsl_constants_come_from_python_only():
                               "LIGHT_SPOT": lights.LIGHT_SPOT, "MIN_LENGTH": shading.MIN_LENGTH,
                               "POSITION_REL_EPS": shading.POSITION_REL_EPS, "PBR_MIN_ALPHA": shading.PBR_MIN_ALPHA,
                               "PBR_DIELECTRIC_F0": shading.PBR_DIELECTRIC_F0,
-                              "PREFILTER_LAYERS": shading.PREFILTER_LAYERS, "BRDF_LUT_SIZE": shading.BRDF_LUT_SIZE}
+                              "PREFILTER_LAYERS": shading.PREFILTER_LAYERS, "BRDF_LUT_SIZE": shading.BRDF_LUT_SIZE,
+                              "ENVIRONMENT_LOD_BIAS": shading.ENVIRONMENT_LOD_BIAS}
     for name in ("mesh.vert", "mesh.frag"):
         source, _ = shaders.expand(name, {"NUM_LIGHTS": 1})
         for key, value in GLSL_CONSTANTS.items():
