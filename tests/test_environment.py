@@ -347,10 +347,10 @@ def test_the_command_takes_environment_samples(tmp_path, capsys):
 @pytest.mark.parametrize("samples", [1, 4])
 def test_environment_samples_are_cached_by_value_and_change_no_pixel(gl_factory, backend, monkeypatch, tmp_path,
                                                                      samples):
-    """Scenes with environment_samples 0, 16 and 64 (one with the environment behind, one from a
+    """Scenes with environment_samples 0, 16 and 32 (one with the environment behind, one from a
     file), one of 16 in another environment and one without an environment, in a shuffled order
     with repeats on one Renderer with the caches as shipped and on one whose caches evict at every
-    frame, equal fresh Renderers' frames byte for byte; 0, 16 and 64 are three different images."""
+    frame, equal fresh Renderers' frames byte for byte; 0, 16 and 32 are three different images."""
     import random
 
     from renderer import gl
@@ -359,7 +359,7 @@ def test_environment_samples_are_cached_by_value_and_change_no_pixel(gl_factory,
     size = (32, 16)
     lit = Environment(sky(16, sun=2.0))
     base = spheres(lit, [(1.0, 0.4), (0.5, 0.7)], size)
-    scenes = [Scene(**{**base.__dict__, "environment_samples": n}) for n in (0, 16, 64)]
+    scenes = [Scene(**{**base.__dict__, "environment_samples": n}) for n in (0, 16, 32)]
     scenes += [Scene(**{**scenes[1].__dict__, "background": "environment", "output_encoding": "srgb"}),
                Scene(**{**scenes[2].__dict__, "environment": str(tmp_path / "sky.hdr")}),
                Scene(**{**scenes[1].__dict__, "environment": Environment(sky(16))}),
