@@ -1,47 +1,51 @@
-"""Cold start: `renderer render -o out.png` of the default scene against scripts/bare_cold_start.py
-(numpy, moderngl and PIL only: one lit sphere to a PNG), alternating."""
+"""Fresh processes, process start to PNG written: `renderer render -o out.png` of the default scene
+against scripts/bare_cold_start.py (numpy, moderngl and PIL only), and the first image of one mesh
+file as OBJ, PLY, STL and GLB; each command's runs alternate with the others'."""
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+from importlib.util import find_spec
 from pathlib import Path
 
 from benchmarks.timing import alternate, f, median_ms, table
 
 REPO = Path(__file__).resolve().parent.parent
 BARE_SCRIPT = REPO / "scripts" / "bare_cold_start.py"
+FORMATS = ("obj", "ply", "stl", "glb")
 
 
 def _environment(bench) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    # Byte-compiled modules, as an installed package has them (pip compiles at install time);
-    # the untimed first run of each command compiles them into this temporary prefix.
+    # Byte-compiled modules, as an installed package has them (pip compiles at install time): the
+    # untimed first run of each command compiles them into this temporary prefix.
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     env["PYTHONPYCACHEPREFIX"] = str(bench.tmp / "pycache")
-    env["RENDERER_GL_BACKEND"] = "egl"          # the bare script's backend
     return env
 
 
+def _processes(bench, env: dict, commands: dict[str, list[str]], repeats: int) -> dict[str, list[float]]:
+    """Seconds from start to exit of each command in fresh processes, alternating."""
+    def launch(argv):
+        return lambda: subprocess.run(argv, env=env, cwd=bench.tmp, check=True, stdout=subprocess.DEVNULL)
+
+    return alternate({name: launch(argv) for name, argv in commands.items()}, repeats)
+
+
 def cold_start(bench) -> str:
-    env = _environment(bench)
-    ours_png, bare_png = bench.tmp / "ours.png", bench.tmp / "bare.png"
+    env = dict(_environment(bench), RENDERER_GL_BACKEND="egl")     # the bare script's backend
     # The installed command where this interpreter has one (what a user types), else python -m;
     # PYTHONPATH puts this checkout's package first either way.
     script = Path(sys.executable).parent / "renderer"
     ours, shown = (([str(script)], "renderer") if script.is_file() and os.access(script, os.X_OK)
                    else ([sys.executable, "-m", "renderer"], "python -m renderer"))
-    commands = {"renderer render": ours + ["render", "-o", str(ours_png)],
-                "bare script": [sys.executable, str(BARE_SCRIPT), str(bare_png)]}
-
-    def launcher(argv):
-        return lambda: subprocess.run(argv, env=env, cwd=bench.tmp, check=True, stdout=subprocess.DEVNULL)
-
+    commands = {"renderer render": ours + ["render", "-o", str(bench.tmp / "ours.png")],
+                "bare script": [sys.executable, str(BARE_SCRIPT), str(bench.tmp / "bare.png")]}
     repeats = bench.config.cold_repeats
-    times = alternate({name: launcher(argv) for name, argv in commands.items()}, repeats)
+    times = _processes(bench, env, commands, repeats)
     ours_ms, bare_ms = median_ms(times["renderer render"]), median_ms(times["bare script"])
-    bench.results["cold_start"] = {"ours_ms": ours_ms, "bare_ms": bare_ms, "ratio": ours_ms / bare_ms}
     rows = [[f"`{shown} render -o out.png` (default scene, 640x480)", f(ours_ms, 1)],
             ["`python scripts/bare_cold_start.py out.png` (640x480)", f(bare_ms, 1)],
             ["ratio", f"**{ours_ms / bare_ms:.2f}**"]]
@@ -51,3 +55,41 @@ installed package has them). The bare script imports numpy, moderngl and PIL, cr
 context, draws one Phong-lit sphere (64 x 32 segments) into a 640x480 framebuffer and writes it.
 
 {table(["command", "ms"], rows)}"""
+
+
+def _imports_trimesh(path: Path, out: Path, env: dict) -> bool:
+    """Whether rendering the file imports trimesh: a mesh file is read without it, so whether SciPy
+    is installed (trimesh imports scipy.spatial) must not matter."""
+    code = ("import sys; from renderer.cli import main; "
+            f"main(['render', {str(path)!r}, '-o', {str(out)!r}]); print('trimesh' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    return result.stdout.strip().splitlines()[-1] == "True"
+
+
+def first_image(bench, width: int = 640, height: int = 480) -> str:
+    """`renderer render MODEL -o out.png` of an 81,920-triangle icosphere written by trimesh in each
+    format, against the default scene."""
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=6)
+    files = {kind: bench.tmp / f"model.{kind}" for kind in FORMATS}
+    for path in files.values():
+        mesh.export(path)
+    env, out = _environment(bench), bench.tmp / "out.png"
+    render = [sys.executable, "-m", "renderer", "render"]
+    size = ["-o", str(out), "--width", str(width), "--height", str(height)]
+    commands = {"`renderer render -o out.png`": render + size}
+    commands.update({f"`renderer render model.{kind}`": render + [str(path)] + size for kind, path in files.items()})
+    runs = bench.config.cold_repeats
+    times = _processes(bench, env, commands, runs)
+    imports = ["", *("yes" if _imports_trimesh(path, out, env) else "no" for path in files.values())]
+    default = median_ms(times["`renderer render -o out.png`"])
+    rows = [[name, f(median_ms(seconds) / 1e3, 3), f(min(seconds), 3), f(max(seconds), 3),
+             f(median_ms(seconds) / default), trimesh_imported]
+            for (name, seconds), trimesh_imported in zip(times.items(), imports, strict=True)]
+    return f"""First image of `icosphere (trimesh.creation, 6 subdivisions)` ({len(mesh.faces):,} triangles) at \
+{width} x {height}: median wall time of {runs} fresh processes each; SciPy \
+{'installed' if find_spec('scipy') else 'not installed'}.
+
+{table(["command", "median s", "min s", "max s", "ratio to the default scene", "imports trimesh"], rows,
+       right=(1, 2, 3, 4))}"""

@@ -147,8 +147,5 @@ class Floor:
         source.read_into(self.out, components=4, alignment=1)
         return self.out
 
-    def info(self) -> dict[str, str]:
-        return {"GL_RENDERER": self.ctx.info["GL_RENDERER"], "GL_VERSION": self.ctx.info["GL_VERSION"]}
-
     def close(self) -> None:
         self.ctx.release()

@@ -1,8 +1,5 @@
-"""Frames against the floor: small viewports (64x64, where the renderer's own CPU work shows: the
-same Scene, a new camera every frame, render_views) and warm frames at the larger sizes, MSAA off
-and on. Each row: the renderer's and the floor's median time, their ratio, the GL calls each
-makes per frame and whether the two drew the same image; the runs compared alternate.
-"""
+"""Frames against the floor (benchmarks/floor.py): the small viewports, where the renderer's own
+CPU work shows, and the warm frames at the larger sizes, MSAA off and on."""
 from __future__ import annotations
 
 import dataclasses
@@ -11,6 +8,7 @@ import subprocess
 import sys
 import tempfile
 from collections import deque
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +17,7 @@ from benchmarks.cold_start import REPO
 from benchmarks.config import Bench, Config
 from benchmarks.floor import Floor
 from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, orbit_eyes, teapot_scene, with_eye
-from benchmarks.timing import alternate, f, median_ms, rounds_for, table
+from benchmarks.timing import alternate, f, median_ms, medians, rounds_for, table
 
 ORBIT_STEP = 0.05          # degrees the camera turns about the target between frames of a moving run
 
@@ -63,17 +61,37 @@ def gl_calls(frame) -> int:
     return count[0]
 
 
+@contextmanager
 def _pair(bench, scene, width: int, height: int, samples: int = 1):
-    """A Renderer, its prepared frame of `scene` and a Floor drawing the same triangles."""
-    renderer = bench.renderer(width, height, samples)
-    prepared = renderer.prepare(scene)
-    return renderer, prepared, Floor(floor_spec(scene, prepared), width, height, samples)
+    """A Renderer, its prepared frame of `scene` and a Floor drawing the same triangles, closed after."""
+    with bench.renderer(width, height, samples) as renderer:
+        prepared = renderer.prepare(scene)
+        floor = Floor(floor_spec(scene, prepared), width, height, samples)
+        try:
+            yield renderer, prepared, floor
+        finally:
+            floor.close()
 
 
-def _row(case, size, triangles, ours_ms, floor_ms, difference, runs, calls, **extra) -> dict:
-    return {"case": case, "size": size, "triangles": triangles, "ours_ms": ours_ms, "floor_ms": floor_ms,
-            "ratio": ours_ms / floor_ms, "overhead_us": 1e3 * (ours_ms - floor_ms), "max_diff": difference[0],
-            "diff_pixels": difference[1], "runs": runs, "ours_calls": calls[0], "floor_calls": calls[1], **extra}
+def _row(case, size, prepared, ours_ms, floor_ms, difference, runs, calls, **extra) -> dict:
+    return {"case": case, "size": size, "triangles": sum(d.mesh.triangle_count for d in prepared.draws),
+            "ours_ms": ours_ms, "floor_ms": floor_ms, "ratio": ours_ms / floor_ms,
+            "overhead_us": 1e3 * (ours_ms - floor_ms), "max_diff": difference[0], "diff_pixels": difference[1],
+            "runs": runs, "ours_calls": calls[0], "floor_calls": calls[1], **extra}
+
+
+def _cells(r: dict, ms_digits: int, ratio_digits: int) -> list:
+    """The cells of a frame table after its first columns, `_headers`' columns."""
+    low, high = min(r["ratios"]), max(r["ratios"])
+    return [f(r["ours_ms"], ms_digits), f(r["floor_ms"], ms_digits), f"**{f(r['ratio'], ratio_digits)}**",
+            f"{f(low, ratio_digits)} - {f(high, ratio_digits)}", f"{r['overhead_us']:.0f}", r["ours_calls"],
+            r["floor_calls"], f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
+
+
+def _headers(spread_over: str, rounds: str) -> list[str]:
+    return ["renderer ms", "floor ms", "renderer / floor", f"renderer / floor over the {spread_over}",
+            "overhead us / frame", "renderer GL calls / frame", "floor GL calls / frame",
+            "max diff / pixels differing", rounds]
 
 
 def small_viewport_runs(bench) -> list[dict]:
@@ -84,9 +102,8 @@ def small_viewport_runs(bench) -> list[dict]:
     path, faces = icosphere_file(bench.tmp, config.small_sphere)
     results = []
     for name, scene in ((f"icosphere, {faces:,} triangles", mesh_scene(path)), ("default teapot", teapot_scene())):
-        still_r, prepared, still_floor = _pair(bench, scene, size, size)
-        moving_r, _, moving_floor = _pair(bench, scene, size, size)
-        try:
+        with _pair(bench, scene, size, size) as (still_r, prepared, still_floor), \
+                _pair(bench, scene, size, size) as (moving_r, _, moving_floor):
             rounds = rounds_for(still_floor.frame, config.repeats, config.small_rounds, config.frame_seconds)
             eyes = orbit_eyes(scene, rounds + 4, ORBIT_STEP)         # + the warm-up and the counted frames
             scenes = [with_eye(scene, eye) for eye in eyes]           # built before the timing
@@ -94,18 +111,14 @@ def small_viewport_runs(bench) -> list[dict]:
             runs = {"same": (lambda: still_r.render(scene), still_floor.frame),
                     "moving": (lambda: moving_r.render(scenes[next(counters["ours"])]),
                                lambda: moving_floor.frame(eyes[next(counters["floor"])]))}
-            times = alternate({f"{who}, {kind}": run[k] for kind, run in runs.items()
-                               for k, who in enumerate(("ours", "floor"))}, rounds)
+            times = medians({f"{who}, {kind}": run[k] for kind, run in runs.items()
+                             for k, who in enumerate(("ours", "floor"))}, rounds)
             differences = {"same": image_difference(still_r.render(scene).color, still_floor.frame()),
                            "moving": image_difference(moving_r.render(scenes[-2]).color, moving_floor.frame(eyes[-2]))}
             calls = {kind: (gl_calls(ours), gl_calls(floor)) for kind, (ours, floor) in runs.items()}
-        finally:
-            for closing in (still_r, moving_r, still_floor, moving_floor):
-                closing.close()
-        triangles = sum(d.mesh.triangle_count for d in prepared.draws)
         for kind, label in (("same", "same Scene every frame"), ("moving", "new camera every frame")):
-            results.append(_row(f"{name}: {label}", f"{size}x{size}", triangles, median_ms(times[f"ours, {kind}"]),
-                                median_ms(times[f"floor, {kind}"]), differences[kind], rounds, calls[kind]))
+            results.append(_row(f"{name}: {label}", f"{size}x{size}", prepared, times[f"ours, {kind}"],
+                                times[f"floor, {kind}"], differences[kind], rounds, calls[kind]))
     return results
 
 
@@ -126,11 +139,9 @@ def small_viewport(bench) -> str:
                             diff_pixels=max(row["diff_pixels"] for row in rows)))
     path, faces = icosphere_file(bench.tmp, config.small_sphere)
     views = _many_views(bench, mesh_scene(path), config.small_size, faces)
-    bench.results["small_viewport"] = results + [views]
-    rows = [[r["case"], r["size"], f"{r['triangles']:,}", f(r["ours_ms"], 3), f(r["floor_ms"], 3),
-             f"**{r['ratio']:.2f}**", f"{min(r['ratios']):.2f} - {max(r['ratios']):.2f}", f"{r['overhead_us']:.0f}",
-             r["ours_calls"], r["floor_calls"], f"{r['max_diff']} / {r['diff_pixels']}", r["runs"]]
-            for r in results + [views]]
+    results.append(views)
+    bench.results["small_viewport"] = results
+    rows = [[r["case"], r["size"], f"{r['triangles']:,}", *_cells(r, 3, 2)] for r in results]
     return f"""Where rasterizing is cheap, so a frame costs mostly the renderer's own CPU work. "Same Scene":
 `Renderer.render(scene)` of one Scene object every frame, against the floor drawing the same
 triangles with its uniforms unchanged. "New camera": a new Scene every frame, its camera turned
@@ -142,9 +153,7 @@ floor drawing the same cameras one at a time, {views['runs']} rounds: **{views['
 {views['floor_per_s']:.0f}, {views['speed_ratio']:.2f} times its throughput**. GL calls: the ModernGL calls of one frame
 (`gl_calls`). A moving teapot may be tessellated anew; the floor keeps the first frame's mesh.
 
-{table(["case", "size", "triangles", "renderer ms", "floor ms", "renderer / floor",
-        "renderer / floor over the processes", "overhead us / frame", "renderer GL calls / frame",
-        "floor GL calls / frame", "max diff / pixels differing", "rounds per process"], rows)}"""
+{table(["case", "size", "triangles", *_headers("processes", "rounds per process")], rows)}"""
 
 
 def _many_views(bench, scene, size: int, faces: int) -> dict:
@@ -155,42 +164,35 @@ def _many_views(bench, scene, size: int, faces: int) -> dict:
     config = bench.config
     cameras = orbit(scene, config.small_views)
     eyes = [camera.eye for camera in cameras]        # orbit keeps target, up and the lens: the floor's
-    renderer, prepared, floor = _pair(bench, scene, size, size)
-    try:
+    with _pair(bench, scene, size, size) as (renderer, prepared, floor):
         differences = [image_difference(frame.color, floor.frame(eye))
                        for frame, eye in zip(renderer.render_views(scene, cameras), eyes, strict=True)]
         runs = {"ours": lambda: deque(renderer.render_views(scene, cameras), maxlen=0),   # each Frame dropped
                 "floor": lambda: deque(map(floor.frame, eyes), maxlen=0)}
-        times = alternate(runs, config.repeats)
+        times = medians(runs, config.repeats)
         calls = tuple(gl_calls(runs[run]) // len(cameras) for run in ("ours", "floor"))
-    finally:
-        renderer.close(), floor.close()
-    ours_ms, floor_ms = (median_ms(times[run]) / len(cameras) for run in ("ours", "floor"))
-    return _row(f"icosphere, {faces:,} triangles: render_views, per view", f"{size}x{size}",
-                sum(d.mesh.triangle_count for d in prepared.draws), ours_ms, floor_ms,
-                (max(d[0] for d in differences), sum(d[1] for d in differences)), config.repeats, calls,
+    ours_ms, floor_ms = (times[run] / len(cameras) for run in ("ours", "floor"))
+    return _row(f"icosphere, {faces:,} triangles: render_views, per view", f"{size}x{size}", prepared, ours_ms,
+                floor_ms, (max(d[0] for d in differences), sum(d[1] for d in differences)), config.repeats, calls,
                 views=len(cameras), ours_per_s=1e3 / ours_ms, floor_per_s=1e3 / floor_ms, speed_ratio=floor_ms / ours_ms,
                 ratios=[ours_ms / floor_ms])
 
 
 def _warm_set(bench, scene, width: int, height: int, samples: int, times: dict) -> tuple:
     """One set of the warm frames: a Renderer and the floor made anew, alternating; their seconds
-    are added to `times`. Returns the image difference, the triangles, the set's own ratio and
+    are added to `times`. Returns the image difference, the prepared frame, the set's own ratio and
     the GL calls of one frame of each."""
     config = bench.config
-    renderer, prepared, floor = _pair(bench, scene, width, height, samples)
-    try:
+    with _pair(bench, scene, width, height, samples) as (renderer, prepared, floor):
         difference = image_difference(renderer.render(scene).color, floor.frame())
         rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
         rounds = max(config.warm_set_rounds, -(-rounds // config.warm_sets))
         measured = alternate({"ours": lambda: renderer.render(scene), "floor": floor.frame}, rounds)
         calls = (gl_calls(lambda: renderer.render(scene)), gl_calls(floor.frame))
-    finally:
-        renderer.close(), floor.close()
     for run, seconds in measured.items():
         times[run] += seconds
     ratio = median_ms(measured["ours"]) / median_ms(measured["floor"])
-    return difference, sum(d.mesh.triangle_count for d in prepared.draws), ratio, calls
+    return difference, prepared, ratio, calls
 
 
 def warm_frames(bench) -> str:
@@ -209,12 +211,9 @@ def warm_frames(bench) -> str:
                 difference = tuple(max(one[0][i] for one in sets) for i in range(2))
                 results.append(_row(name, f"{width}x{height}", sets[0][1], median_ms(times["ours"]),
                                     median_ms(times["floor"]), difference, len(times["ours"]), sets[0][3],
-                                    samples=samples, set_ratios=[one[2] for one in sets]))
+                                    samples=samples, ratios=[one[2] for one in sets]))
     bench.results["warm_frames"] = results
-    rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", f(r["ours_ms"]), f(r["floor_ms"]),
-             f"**{r['ratio']:.3f}**", f"{min(r['set_ratios']):.3f} - {max(r['set_ratios']):.3f}",
-             f"{r['overhead_us']:.0f}", r["ours_calls"], r["floor_calls"], f"{r['max_diff']} / {r['diff_pixels']}",
-             r["runs"]] for r in results]
+    rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", *_cells(r, 2, 3)] for r in results]
     sets = (f"medians over {config.warm_sets} sets, each with the renderer and the floor made anew in contexts of "
             f"their own (two instances of one program can come out a few percent apart), the two alternating "
             f"within a set; beside each ratio its range over the sets" if config.warm_sets > 1
@@ -223,20 +222,13 @@ def warm_frames(bench) -> str:
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
 (rows bottom first), MSAA resolve included where samples = 4; {sets}.
 
-{table(["scene", "size", "MSAA", "triangles", "renderer ms", "floor ms", "renderer / floor",
-        "renderer / floor over the sets", "overhead us / frame", "renderer GL calls / frame", "floor GL calls / frame",
-        "max diff / pixels differing", "rounds"], rows)}"""
+{table(["scene", "size", "MSAA", "triangles", *_headers("sets", "rounds")], rows)}"""
 
 
 def floor_note(bench) -> str:
     """The floor, and the context it had in this run."""
-    from renderer.prepare import prepare_frame
-
-    floor = Floor(floor_spec(teapot_scene(), prepare_frame(teapot_scene(), 8, 8)), 8, 8)
-    try:
-        info = floor.info()
-    finally:
-        floor.close()
+    with _pair(bench, teapot_scene(), 8, 8) as (_, _, floor):
+        info = floor.ctx.info
     return f"""The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its
 own context (EGL), its own GLSL (per-fragment Phong with one point light), its own view, projection
 and normal matrices built with NumPy, and per frame only make-current, clear, draw (depth test, and

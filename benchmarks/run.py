@@ -18,7 +18,7 @@ from pathlib import Path
 if __package__ in (None, ""):          # run as a script: make the checkout's packages importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import accuracy, cold_start, first_image, frames, machine, materials, shadows, skipping  # noqa: E402
+from benchmarks import accuracy, cold_start, frames, machine, materials, shadows, skipping  # noqa: E402
 from benchmarks.config import CONFIGS, Bench  # noqa: E402
 from renderer.files import atomic_write  # noqa: E402
 from renderer.heap import keep_freed_memory  # noqa: E402
@@ -39,7 +39,7 @@ SECTIONS = (
     ("Small viewports against the floor", _on_egl(frames.small_viewport)),
     ("Warm frames against the floor", _on_egl(frames.warm_frames)),
     ("Cold start", _on_egl(cold_start.cold_start)),
-    ("First image of a mesh file", lambda bench: first_image.first_image(runs=bench.config.cold_repeats)),
+    ("First image of a mesh file", cold_start.first_image),
     ("Tessellation", accuracy.tessellation),
     ("Shading: Gouraud vs Phong", accuracy.shading),
     ("Skip what a scene doesn't need", skipping.skipping),

@@ -28,6 +28,16 @@ def alternate(functions: dict, repeats: int, warmup: int = 1) -> dict[str, list[
     return times
 
 
+def medians(functions: dict, repeats: int) -> dict[str, float]:
+    """The median ms per call of each function, the functions alternating (see `alternate`)."""
+    return {name: median_ms(seconds) for name, seconds in alternate(functions, repeats).items()}
+
+
+def rendering(renderer, prepared: dict) -> dict:
+    """For each prepared frame, a function drawing it (`render_prepared`) with `renderer`."""
+    return {key: (lambda frame: lambda: renderer.render_prepared(frame))(frame) for key, frame in prepared.items()}
+
+
 def rounds_for(function, least: int, most: int, seconds: float) -> int:
     """How many rounds give about `seconds` of calls to `function`, clamped to [least, most] (short
     frames are the noisiest); the second call is timed (the first may compile shaders)."""
@@ -38,9 +48,11 @@ def rounds_for(function, least: int, most: int, seconds: float) -> int:
     return int(min(most, max(least, seconds / once)))
 
 
-def table(headers: list[str], rows: list[list]) -> str:
-    """A Markdown table; cells are formatted by the caller (strings pass through)."""
-    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+def table(headers: list[str], rows: list[list], right: tuple[int, ...] = ()) -> str:
+    """A Markdown table, the columns numbered in `right` right-aligned; cells are formatted by the
+    caller (strings pass through)."""
+    rule = "|" + "|".join("---:" if i in right else "---" for i in range(len(headers))) + "|"
+    lines = ["| " + " | ".join(headers) + " |", rule]
     lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
     return "\n".join(lines)
 
