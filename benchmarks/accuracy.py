@@ -1,13 +1,11 @@
-"""Run time against error: the teapot's tessellations (uniform and error-bounded grids: measured
-error, CPU time, frame time) and its shading (Gouraud and Phong over uniform grids: frame time
-against the error from a fine Phong frame).
-"""
+"""Run time against error of the teapot: its tessellations (uniform and error-bounded grids) and
+its shading (Gouraud and Phong over the uniform grids)."""
 from __future__ import annotations
 
 import numpy as np
 
 from benchmarks.scenes import teapot_scene
-from benchmarks.timing import alternate, f, g, median_ms, table
+from benchmarks.timing import f, g, medians, rendering, table
 
 
 def tessellation(bench) -> str:
@@ -20,22 +18,18 @@ def tessellation(bench) -> str:
     width, height = config.tess_size
     specs = [("uniform", f"n = {n}", {"subdivisions": n}) for n in config.n_values]
     specs += [("tolerance", f"tol = {t:g}", {"tolerance": t}) for t in config.tolerances]
-    rows, results = [], []
     with bench.renderer(width, height) as r:
-        cpu = alternate({label: (lambda o: lambda: tessellate.tessellate(patches, **o))(option)
-                         for _, label, option in specs}, repeats)
-        frames = {label: prepare_frame(teapot_scene(**option), width, height, cache=r.mesh_cache)
-                  for _, label, option in specs}
-        gpu = alternate({label: (lambda p: lambda: r.render_prepared(p))(frames[label])
-                         for _, label, _ in specs}, repeats)
+        cpu = medians({label: (lambda o: lambda: tessellate.tessellate(patches, **o))(option)
+                       for _, label, option in specs}, repeats)
+        gpu = medians(rendering(r, {label: prepare_frame(teapot_scene(**option), width, height, cache=r.mesh_cache)
+                                    for _, label, option in specs}), repeats)
+    rows, results = [], []
     for kind, label, option in specs:
         mesh = tessellate.tessellate(patches, **option)
         error = tessellate.max_error(mesh, patches)
-        cpu_ms, gpu_ms = median_ms(cpu[label]), median_ms(gpu[label])
-        results.append({"kind": kind, "label": label, "triangles": mesh.triangle_count, "error": error,
-                        "cpu_ms": cpu_ms, "gpu_ms": gpu_ms})
+        results.append({"kind": kind, "label": label, "error": error, "cpu_ms": cpu[label], "gpu_ms": gpu[label]})
         rows.append([kind, label, f"{mesh.triangle_count:,}", g(error),
-                     g(option["tolerance"]) if kind == "tolerance" else "", f(cpu_ms), f(gpu_ms)])
+                     g(option["tolerance"]) if kind == "tolerance" else "", f(cpu[label]), f(gpu[label])])
     bench.results["tessellation"] = results
     return f"""The 32 Utah teapot patches. Measured error = `tessellate.max_error` (largest distance between
 mesh and surface at the same (u, v), sampled both ways), object units; the teapot is about 6
@@ -59,15 +53,14 @@ def shading(bench) -> str:
         reference = r.render(teapot_scene(subdivisions=config.reference_n), shading="phong").color
         frames = {(n, s): prepare_frame(teapot_scene(subdivisions=n), width, height, shading=s, cache=r.mesh_cache)
                   for n in config.n_values for s in ("gouraud", "phong")}
-        times = alternate({key: (lambda p: lambda: r.render_prepared(p))(p) for key, p in frames.items()}, repeats)
+        times = medians(rendering(r, frames), repeats)
         images = {key: r.render_prepared(frame).color for key, frame in frames.items()}
     for (n, kind), image in images.items():
-        ms = median_ms(times[(n, kind)])
         report = compare(image, reference)
         mean = float(np.mean(report.mean_abs_error[:3]))
-        worst = max(report.max_abs_error[:3])
-        results.append({"n": n, "shading": kind, "ms": ms, "mean_error": mean})
-        rows.append([n, kind, f(ms), f(mean, 3), worst, "inf" if np.isinf(report.psnr) else f(report.psnr, 1),
+        results.append({"n": n, "shading": kind, "ms": times[(n, kind)], "mean_error": mean})
+        rows.append([n, kind, f(times[(n, kind)]), f(mean, 3), max(report.max_abs_error[:3]),
+                     "inf" if np.isinf(report.psnr) else f(report.psnr, 1),
                      "n/a" if report.flip_mean is None else f(report.flip_mean, 4)])
     bench.results["shading"] = results
     return f"""Each uniform teapot tessellation drawn with per-vertex (Gouraud) and per-fragment (Phong)

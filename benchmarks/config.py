@@ -1,11 +1,14 @@
-"""One benchmark run: the sizes and repeats of each kind of run (Config) and what its sections
-share (Bench: the configuration, GL context kind, scratch directory, machine and results)."""
+"""One benchmark run: the sizes and repeats of each kind of run (Config), what its sections share
+(Bench: the configuration, GL context kind, scratch directory, machine and results) and the
+machine it detects (CPU, load, GL context, versions), described from those values alone."""
 from __future__ import annotations
 
+import os
+import platform
 from dataclasses import dataclass
 from pathlib import Path
 
-from benchmarks import machine
+from benchmarks.timing import table
 
 
 @dataclass(frozen=True)
@@ -68,9 +71,54 @@ class Bench:
         self.results: dict[str, object] = {}
         self.sections: tuple[str, ...] = ()      # run only these (and the machine); empty: all
         with self.renderer(8, 8) as r:
-            self.machine = machine.detect(r.info)
+            self.machine = detect_machine(r.info)
 
     def renderer(self, width: int, height: int, samples: int = 1):
         from renderer.pipeline import Renderer
 
         return Renderer(width, height, backend=self.context, samples=samples)
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def detect_machine(info) -> dict:
+    """info: the renderer's ContextInfo (its context kind as `backend`, GL strings, software flag)."""
+    import moderngl
+    import numpy as np
+
+    try:
+        load = f"{os.getloadavg()[0]:.2f}"
+    except (AttributeError, OSError):
+        load = "unknown"
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        usable = os.cpu_count() or 1
+    return {"cpu": _cpu_model(), "cpus": os.cpu_count() or 1, "usable_cpus": usable, "load": load,
+            "os": platform.platform(), "context": info.backend, "gl_renderer": info.renderer,
+            "gl_version": info.version, "gl_vendor": info.vendor, "software": bool(info.software),
+            "versions": f"{platform.python_version()} / {np.__version__} / {moderngl.__version__}"}
+
+
+def machine_markdown(machine: dict) -> str:
+    """The table of what was detected and one sentence about it."""
+    rows = [["CPU", machine["cpu"]], ["logical CPUs (usable)", f"{machine['cpus']} ({machine['usable_cpus']})"],
+            ["1-minute load average at the start", machine["load"]], ["OS", machine["os"]],
+            ["GL context", machine["context"]], ["GL_RENDERER", machine["gl_renderer"]],
+            ["GL_VERSION", machine["gl_version"]], ["GL_VENDOR", machine["gl_vendor"]],
+            ["Python / NumPy / ModernGL", machine["versions"]]]
+    cpus = f"{machine['cpus']} logical CPUs"
+    if machine["usable_cpus"] != machine["cpus"]:
+        cpus += f" ({machine['usable_cpus']} usable by this process)"
+    raster = ("a software rasterizer, so every frame below is rasterized on those CPUs" if machine["software"]
+              else "a hardware renderer")
+    return (table(["", ""], rows) + f"\n\n{machine['cpu']}, {cpus}; the 1-minute load average was {machine['load']} "
+            f"when the run started. The {machine['context']} context's GL_RENDERER is {machine['gl_renderer']}: {raster}.")

@@ -1,9 +1,6 @@
-"""The documentation benchmark: `python benchmarks/run.py [--quick] --output FILE [--plot DIR]`.
-
-Runs every section on the machine at hand and writes one Markdown document (and, with --plot,
-PNG plots) only where it is told. Every figure in the document comes from this run; the
-sentence about the machine is built from what the run detected.
-"""
+"""The documentation benchmark: `python benchmarks/run.py [--quick] --output FILE [--plot DIR]` runs
+every section on the machine at hand and writes one Markdown document (and PNG plots) only where
+it is told."""
 from __future__ import annotations
 
 import argparse
@@ -18,8 +15,8 @@ from pathlib import Path
 if __package__ in (None, ""):          # run as a script: make the checkout's packages importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks import accuracy, cold_start, frames, machine, materials, shadows, skipping  # noqa: E402
-from benchmarks.config import CONFIGS, Bench  # noqa: E402
+from benchmarks import accuracy, cold_start, frames, materials, shadows, skipping  # noqa: E402
+from benchmarks.config import CONFIGS, Bench, machine_markdown  # noqa: E402
 from renderer.files import atomic_write  # noqa: E402
 from renderer.heap import keep_freed_memory  # noqa: E402
 
@@ -34,7 +31,7 @@ def _on_egl(section):
 
 
 SECTIONS = (
-    ("Machine", lambda bench: machine.markdown(bench.machine)),
+    ("Machine", lambda bench: machine_markdown(bench.machine)),
     ("The floor", _on_egl(frames.floor_note)),
     ("Small viewports against the floor", _on_egl(frames.small_viewport)),
     ("Warm frames against the floor", _on_egl(frames.warm_frames)),

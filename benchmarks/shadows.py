@@ -1,8 +1,5 @@
-"""Shadows: run time against error. For each light kind, filter and map size, the teapot over a
-ground plane drawn with the light's map kept (a repeated frame or a new camera) and with a new
-map each frame (the light moving), beside the frame without shadows; and the share of the
-receivers' pixels whose shadowed/lit class differs from the reference's exact ray-cast shadows.
-Then the 1080p frame of the 328k-triangle icosphere under one shadowed directional light."""
+"""Shadows: run time against error, for each light kind, filter and map size, of the teapot over
+a ground plane (its map kept, or new each frame); then a large model's 1080p frame."""
 from __future__ import annotations
 
 import dataclasses
@@ -11,10 +8,11 @@ import itertools
 import numpy as np
 
 from benchmarks.scenes import icosphere_file
-from benchmarks.timing import alternate, f, median_ms, table
+from benchmarks.timing import f, medians, table
 from renderer.shadows import DEFAULT_MAP_SIZE, MAX_SHADOW_TEXTURE_BYTES
 
 MAX_CUBE_MAP = int((MAX_SHADOW_TEXTURE_BYTES // 24) ** 0.5)     # 6 faces of 4-byte texels: 6,688, so 4096
+FILTERS = ("hard", "pcf")
 
 LIGHTS = {
     "directional": {"type": "directional", "direction": [1.2, -2.0, -0.4]},
@@ -40,22 +38,24 @@ def teapot_on_ground(kind: str, shadows: bool = True, **light) -> dict:
 def _moving(scene: dict):
     """A function returning `scene` with its light nudged by a new 1e-6 each call: a new map
     every frame, the image the same to the eye."""
-    count = [0]
+    count = itertools.count(1)
 
     def next_scene():
-        count[0] += 1
+        nudge = 1e-6 * next(count)
         light = dict(scene["lights"][0])
         key = "position" if "position" in light else "direction"
-        light[key] = [light[key][0] + 1e-6 * count[0], *light[key][1:]]
+        light[key] = [light[key][0] + nudge, *light[key][1:]]
         return {**scene, "lights": [light]}
     return next_scene
 
 
-def _classes(on: np.ndarray, off: np.ndarray) -> np.ndarray:
+def _shadowed(on: np.ndarray, off: np.ndarray) -> np.ndarray:
+    """The pixels a shadow darkens: their colour differs from the frame without shadows."""
     return (on[..., :3] != off[..., :3]).any(axis=2)
 
 
 def _band(exact: np.ndarray, pixels: int) -> np.ndarray:
+    """The pixels within `pixels` of the boundary of the `exact` shadow."""
     from renderer.masks import dilate3x3
 
     band = exact & dilate3x3(~exact) | ~exact & dilate3x3(exact)
@@ -64,60 +64,59 @@ def _band(exact: np.ndarray, pixels: int) -> np.ndarray:
     return band
 
 
+def _errors(bench) -> dict:
+    """(light, filter, map) -> the share of covered pixels misclassified against the reference's
+    exact ray-cast shadows, everywhere and outside a 2-pixel band around their boundary."""
+    from renderer.pipeline import Renderer
+
+    width, height = bench.config.shadow_error_size
+    errors = {}
+    with bench.renderer(width, height) as r, Renderer(width, height, backend="reference") as reference:
+        covered = r.render(teapot_on_ground("directional", shadows=False), outputs=("object_id",)).object_id > 0
+        for kind in LIGHTS:
+            off = teapot_on_ground(kind, shadows=False)
+            exact = _shadowed(reference.render(teapot_on_ground(kind), outputs=("color",)).color,
+                              reference.render(off).color)
+            judged = covered & ~_band(exact, 2)
+            gpu_off = r.render(off).color
+            for filter_, size in itertools.product(FILTERS, bench.config.shadow_map_sizes):
+                if kind != "point" or size <= MAX_CUBE_MAP:
+                    scene = teapot_on_ground(kind, shadow_map_size=size, shadow_filter=filter_)
+                    wrong = _shadowed(r.render(scene).color, gpu_off) != exact
+                    errors[(kind, filter_, size)] = (float(wrong[covered].mean()), float(wrong[judged].mean()))
+    return errors
+
+
 def shadows(bench) -> str:
     config = bench.config
     width, height = config.shadow_size
-    error_width, error_height = config.shadow_error_size
+    errors = _errors(bench)
     rows, results = [], []
-    exact = {}
-    with bench.renderer(error_width, error_height) as r:
-        from renderer.pipeline import Renderer
-
-        with Renderer(error_width, error_height, backend="reference") as reference:
-            for kind in LIGHTS:
-                on = reference.render(teapot_on_ground(kind), outputs=("color",)).color
-                off = reference.render(teapot_on_ground(kind, shadows=False)).color
-                exact[kind] = _classes(on, off)
-        covered = r.render(teapot_on_ground("directional", shadows=False), outputs=("object_id",)).object_id > 0
-        gpu_off = {kind: r.render(teapot_on_ground(kind, shadows=False)).color for kind in LIGHTS}
-        errors = {}
-        for kind in LIGHTS:
-            judged = covered & ~_band(exact[kind], 2)
-            for filter_ in ("hard", "pcf"):
-                for size in config.shadow_map_sizes:
-                    if kind == "point" and size > MAX_CUBE_MAP:
-                        continue
-                    gpu = _classes(r.render(teapot_on_ground(kind, shadow_map_size=size, shadow_filter=filter_)).color,
-                                   gpu_off[kind])
-                    wrong = gpu != exact[kind]
-                    errors[(kind, filter_, size)] = (float(wrong[covered].mean()), float(wrong[judged].mean()))
     with bench.renderer(width, height) as r:
         for kind in LIGHTS:
             off_scene = teapot_on_ground(kind, shadows=False)
             moving_off = _moving(off_scene)
-            base = alternate({"off": lambda: r.render(off_scene), "off, light moving": lambda: r.render(moving_off())},
-                             config.repeats)
-            off_ms, moving_off_ms = median_ms(base["off"]), median_ms(base["off, light moving"])
-            for filter_ in ("hard", "pcf"):
-                for size in config.shadow_map_sizes:
-                    if kind == "point" and size > MAX_CUBE_MAP:
-                        rows.append([kind, filter_, size, "-", "refused: a cube map of 6 faces above 1 GiB "
-                                     "(MAX_SHADOW_TEXTURE_BYTES)", "-", "-", "-", "-", "-"])
-                        continue
-                    scene = teapot_on_ground(kind, shadow_map_size=size, shadow_filter=filter_)
-                    moving = _moving(scene)
-                    repeats = config.repeats if size <= 2048 else max(2, config.repeats // 3)
-                    t = alternate({"kept": lambda: r.render(scene), "new": lambda: r.render(moving()),
-                                   "off": lambda: r.render(off_scene)}, repeats)
-                    kept, new, off = (median_ms(t[name]) for name in ("kept", "new", "off"))
-                    everywhere, outside = errors[(kind, filter_, size)]
-                    results.append({"kind": kind, "filter": filter_, "size": size, "kept_ms": kept, "new_ms": new,
-                                    "off_ms": off, "error": everywhere, "outside_band": outside})
-                    rows.append([kind, filter_, size, f(off), f(kept), f(kept / off), f(new), f(new / off),
-                                 f(100 * everywhere, 3), f(100 * outside, 3)])
-            rows.append([kind, "none", "-", f(off_ms), "-", "-", f"{f(moving_off_ms)} (light moving)", "-", "-", "-"])
+            base = medians({"off": lambda: r.render(off_scene), "moving": lambda: r.render(moving_off())},
+                           config.repeats)
+            for filter_, size in itertools.product(FILTERS, config.shadow_map_sizes):
+                if (kind, filter_, size) not in errors:
+                    rows.append([kind, filter_, size, "-", "refused: a cube map of 6 faces above 1 GiB "
+                                 "(MAX_SHADOW_TEXTURE_BYTES)", "-", "-", "-", "-", "-"])
+                    continue
+                scene = teapot_on_ground(kind, shadow_map_size=size, shadow_filter=filter_)
+                moving = _moving(scene)
+                repeats = config.repeats if size <= 2048 else max(2, config.repeats // 3)
+                t = medians({"kept": lambda: r.render(scene), "new": lambda: r.render(moving()),
+                             "off": lambda: r.render(off_scene)}, repeats)
+                everywhere, outside = errors[(kind, filter_, size)]
+                results.append({"kind": kind, "filter": filter_, "size": size, "kept_ms": t["kept"],
+                                "off_ms": t["off"], "error": everywhere})
+                rows.append([kind, filter_, size, f(t["off"]), f(t["kept"]), f(t["kept"] / t["off"]), f(t["new"]),
+                             f(t["new"] / t["off"]), f(100 * everywhere, 3), f(100 * outside, 3)])
+            rows.append([kind, "none", "-", f(base["off"]), "-", "-", f"{f(base['moving'])} (light moving)",
+                         "-", "-", "-"])
     bench.results["shadows"] = results
-    big = _large_frame(bench)
+    error_width, error_height = config.shadow_error_size
     return f"""The teapot (tolerance_px 0.5) over a white 16 x 16 ground plane, one light with `shadows = true`
 at {width}x{height}. "off" is the same frame without shadows; "kept" repeats the frame, its map kept (as a
 new camera does: an orbit, `render_views`); "new" nudges the light by 1e-6 each frame, so every frame
@@ -130,42 +129,39 @@ around the exact boundary.
 {table(["light", "filter", "map", "off ms", "kept ms", "kept / off", "new ms", "new / off", "wrong %",
         "wrong % outside 2 px"], rows)}
 
-{big}"""
+{_large_frame(bench)}"""
 
 
 def _large_frame(bench) -> str:
-    """The 1080p frame (config.shadow_big_size) of the icosphere of config.shadow_big_sphere
-    subdivisions over a plane, one directional light, default map, with and without shadows."""
+    """The icosphere of config.shadow_big_sphere subdivisions over a plane at config.shadow_big_size,
+    one directional light, default map, with and without shadows."""
     from renderer.scene import Scene
 
     config = bench.config
     width, height = config.shadow_big_size
     path, triangles = icosphere_file(bench.tmp, config.shadow_big_sphere)
-
-    def scene(shadows: bool) -> Scene:
-        return Scene.from_dict({
-            "ambient": [0.1, 0.1, 0.1],
-            "camera": {"eye": [0.0, 1.5, 3.5], "target": [0.0, -0.2, 0.0], "fovy": 45.0, "near": 0.5, "far": 20.0},
-            "lights": [{**LIGHTS["directional"], "shadows": shadows}],
-            "objects": [{"mesh": path, "shading": "phong"},
-                        {"mesh": "plane", "scale": [4.0, 1.0, 4.0], "translate": [0.0, -1.0, 0.0]}]})
-
-    on, off = scene(True), scene(False)
+    on, off = (Scene.from_dict({
+        "ambient": [0.1, 0.1, 0.1],
+        "camera": {"eye": [0.0, 1.5, 3.5], "target": [0.0, -0.2, 0.0], "fovy": 45.0, "near": 0.5, "far": 20.0},
+        "lights": [{**LIGHTS["directional"], "shadows": shadows}],
+        "objects": [{"mesh": path, "shading": "phong"},
+                    {"mesh": "plane", "scale": [4.0, 1.0, 4.0], "translate": [0.0, -1.0, 0.0]}]})
+        for shadows in (True, False))
+    cameras = itertools.cycle([dataclasses.replace(on, camera=dataclasses.replace(on.camera, eye=(0.001 * k, 1.5, 3.5)))
+                               for k in range(2)])
+    lights = (dataclasses.replace(on, lights=(dataclasses.replace(on.lights[0], direction=(-1.0 + 1e-6 * k, -2.0, -0.7)),))
+              for k in itertools.count(1))
+    new_map_repeats = max(2, config.repeats // 3)
     with bench.renderer(width, height) as r:
-        cameras = itertools.cycle([dataclasses.replace(on, camera=dataclasses.replace(on.camera, eye=(0.001 * k, 1.5, 3.5)))
-                                   for k in range(2)])
-        lights = (dataclasses.replace(on, lights=(dataclasses.replace(on.lights[0], direction=(-1.0 + 1e-6 * k, -2.0, -0.7)),))
-                  for k in itertools.count(1))
-        t = alternate({"off": lambda: r.render(off), "on": lambda: r.render(on),
-                       "on, new camera": lambda: r.render(next(cameras))}, config.repeats)
-        fresh = alternate({"new map": lambda: r.render(next(lights))}, max(2, config.repeats // 3))
-    off_ms, on_ms, camera_ms, new_ms = (median_ms(x) for x in (t["off"], t["on"], t["on, new camera"], fresh["new map"]))
-    bench.results["shadows_big"] = {"off_ms": off_ms, "on_ms": on_ms}
-    rows = [["without shadows", f(off_ms), "1.00"], ["shadows, map kept (the same frame)", f(on_ms), f(on_ms / off_ms)],
-            ["shadows, map kept (a new camera)", f(camera_ms), f(camera_ms / off_ms)],
-            ["shadows, a new map each frame (the light moving)", f(new_ms), f(new_ms / off_ms)]]
+        t = medians({"off": lambda: r.render(off), "on": lambda: r.render(on),
+                     "on, new camera": lambda: r.render(next(cameras))}, config.repeats)
+        t |= medians({"new map": lambda: r.render(next(lights))}, new_map_repeats)
+    rows = [[label, f(t[name]), f(t[name] / t["off"])] for name, label in (
+        ("off", "without shadows"), ("on", "shadows, map kept (the same frame)"),
+        ("on, new camera", "shadows, map kept (a new camera)"),
+        ("new map", "shadows, a new map each frame (the light moving)"))]
     return f"""A {width}x{height} frame of the icosphere of {triangles:,} triangles on a plane under one directional
 light, default map ({DEFAULT_MAP_SIZE}, hard), medians of {config.repeats} alternating rounds (the new-map row: of
-{max(2, config.repeats // 3)}):
+{new_map_repeats}):
 
 {table(["frame", "ms", "/ without shadows"], rows)}"""

@@ -1,5 +1,5 @@
-"""Skip what a scene doesn't need: each saving measured off and on, alternating, with the largest
-image difference between the two (0: it changes no pixel); one function per saving, its table rows."""
+"""Skip what a scene doesn't need: each saving's frame off and on, alternating, and the largest
+image difference between the two (0: the saving changes no pixel)."""
 from __future__ import annotations
 
 import dataclasses
@@ -7,15 +7,16 @@ import dataclasses
 import numpy as np
 
 from benchmarks.scenes import icosphere_file, mesh_scene, teapot_scene
-from benchmarks.timing import alternate, f, median_ms, table
+from benchmarks.timing import f, medians, table
 
 
 def _diff(a: np.ndarray, b: np.ndarray) -> int:
     return int(np.abs(a.astype(np.int16) - b.astype(np.int16)).max())
 
 
-def _row(what, before, before_times, after, after_times, note="") -> list:
-    b, a = median_ms(before_times), median_ms(after_times)
+def _row(bench, what: str, before: str, after: str, functions: dict, note: str = "") -> list:
+    """A saving's table row: `functions` draw its frame before and after, in that order."""
+    b, a = medians(functions, bench.config.repeats).values()
     return [what, before, f(b), after, f(a), f(b / a), note]
 
 
@@ -38,10 +39,10 @@ def shader_variant(bench, width, height) -> list:
             diff = _diff(specialized, general.render_prepared(padded).color)
         finally:
             renderer.gl.shader_variant = variant
-        t = alternate({"general": lambda: general.render_prepared(padded),
-                       "specialized": lambda: special.render_prepared(prepared)}, bench.config.repeats)
-    return [_row("shader variant (teapot, Phong, 1 point light)", "all features: 8 lights, spot, attenuation, "
-                 "specular", t["general"], "specialized by #define", t["specialized"], f"max image diff {diff}")]
+        return _row(bench, "shader variant (teapot, Phong, 1 point light)",
+                    "all features: 8 lights, spot, attenuation, specular", "specialized by #define",
+                    {"general": lambda: general.render_prepared(padded),
+                     "specialized": lambda: special.render_prepared(prepared)}, f"max image diff {diff}")
 
 
 def _culling_row(bench, what, scene, width, height, count) -> list:
@@ -55,9 +56,9 @@ def _culling_row(bench, what, scene, width, height, count) -> list:
         culled = prepare_frame(scene, width, height, cache=on.mesh_cache)
         unculled = prepare_frame(scene, width, height, cache=off.mesh_cache, cull=False)
         diff = _diff(on.render_prepared(culled).color, off.render_prepared(unculled).color)
-        t = alternate({"off": lambda: frame(off, False), "on": lambda: frame(on, True)}, bench.config.repeats)
-    return [_row(what, f"off: {count(unculled)}", t["off"], f"on: {count(culled)}", t["on"],
-                 f"prepare + draw; max image diff {diff}")]
+        return _row(bench, what, f"off: {count(unculled)}", f"on: {count(culled)}",
+                    {"off": lambda: frame(off, False), "on": lambda: frame(on, True)},
+                    f"prepare + draw; max image diff {diff}")
 
 
 def culling(bench, width, height) -> list:
@@ -73,10 +74,10 @@ def culling(bench, width, height) -> list:
         "objects": [{"mesh": "sphere", "segments": 96, "material": "m", "translate": [3.0 * i, 0, 0]} for i in range(n)]})
     spout = dataclasses.replace(teapot, camera=dataclasses.replace(teapot.camera, eye=(4.5, 2.4, 1.8),
                                                                    target=(3.0, 2.0, 0.0), fovy=30.0))
-    return (_culling_row(bench, f"frustum culling of objects ({n} spheres of {sphere(96).triangle_count:,} triangles "
-                                f"in a row)", row, width, height, lambda p: f"{len(p.draws)} drawn")
-            + _culling_row(bench, "culling of Bezier patches by control net (spout close-up)", spout, width, height,
-                           lambda p: f"{sum(d.mesh.triangle_count for d in p.draws):,} triangles"))
+    return [_culling_row(bench, f"frustum culling of objects ({n} spheres of {sphere(96).triangle_count:,} triangles "
+                                f"in a row)", row, width, height, lambda p: f"{len(p.draws)} drawn"),
+            _culling_row(bench, "culling of Bezier patches by control net (spout close-up)", spout, width, height,
+                         lambda p: f"{sum(d.mesh.triangle_count for d in p.draws):,} triangles")]
 
 
 def backface_culling(bench) -> list:
@@ -87,26 +88,22 @@ def backface_culling(bench) -> list:
         no_cull = dataclasses.replace(prepared, draws=tuple(dataclasses.replace(d, cull_back=False)
                                                             for d in prepared.draws))
         diff = _diff(r.render_prepared(prepared).color, r.render_prepared(no_cull).color)
-        t = alternate({"off": lambda: r.render_prepared(no_cull), "on": lambda: r.render_prepared(prepared)},
-                      bench.config.repeats)
-    return [_row(f"back-face culling (closed icosphere, {faces:,} triangles, 640x480)", "off", t["off"], "on",
-                 t["on"], f"max image diff {diff}")]
+        return _row(bench, f"back-face culling (closed icosphere, {faces:,} triangles, 640x480)", "off", "on",
+                    {"off": lambda: r.render_prepared(no_cull), "on": lambda: r.render_prepared(prepared)},
+                    f"max image diff {diff}")
 
 
 def depth_readback(bench, width, height) -> list:
     scene = teapot_scene()
     with bench.renderer(width, height) as r:
-        t = alternate({"on": lambda: r.render(scene, outputs=("color", "depth")), "off": lambda: r.render(scene)},
-                      bench.config.repeats)
-    return [_row(f"depth read-back (teapot, {width}x{height})", "outputs color, depth", t["on"], "outputs color",
-                 t["off"])]
+        return _row(bench, f"depth read-back (teapot, {width}x{height})", "outputs color, depth", "outputs color",
+                    {"on": lambda: r.render(scene, outputs=("color", "depth")), "off": lambda: r.render(scene)})
 
 
 def skipping(bench) -> str:
     width, height = bench.config.skip_size
-    rows = (shader_variant(bench, width, height) + culling(bench, width, height) + backface_culling(bench)
-            + depth_readback(bench, width, height))
-    bench.results["skipping"] = rows
+    rows = [shader_variant(bench, width, height), *culling(bench, width, height), backface_culling(bench),
+            depth_readback(bench, width, height)]
     return f"""Each row: the same frame with the saving off and on, alternating, median ms of {bench.config.repeats}
 (warm frames, read-back included, {width}x{height} unless stated). "max image diff" checks that the
 saving does not change the image (0 = identical). Culling off is `prepare_frame(..., cull=False)`.
