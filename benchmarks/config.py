@@ -69,7 +69,6 @@ class Bench:
     def __init__(self, config: Config, context: str | None, tmp: Path, kept_memory: bool = False):
         self.config, self.context, self.tmp, self.kept_memory = config, context, tmp, kept_memory
         self.results: dict[str, object] = {}
-        self.sections: tuple[str, ...] = ()      # run only these (and the machine); empty: all
         with self.renderer(8, 8) as r:
             self.machine = detect_machine(r.info)
 

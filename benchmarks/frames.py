@@ -23,16 +23,14 @@ ORBIT_STEP = 0.05          # degrees the camera turns about the target between f
 
 
 def image_difference(ours: np.ndarray, floor_bottom_first: np.ndarray) -> tuple[int, int]:
-    """(largest channel difference, pixels that differ) between the renderer's frame (rows top
-    first) and the floor's (rows bottom first)."""
+    """(largest channel difference, pixels that differ) of the renderer's and the floor's frame."""
     difference = np.abs(ours.astype(np.int16) - floor_bottom_first[::-1].astype(np.int16))
     return int(difference.max()), int((difference.max(axis=-1) > 0).sum())
 
 
 def gl_calls(frame) -> int:
     """The ModernGL calls one call of `frame()` makes: every method of a ModernGL object called
-    and every property set (the floor's and the renderer's alike; the renderer's few raw GL
-    calls, glFlush and glClearBuffer, are not ModernGL's and not counted)."""
+    and every property set (the renderer's raw glFlush and glClearBuffer are not counted)."""
     import _moderngl
     import moderngl
 
@@ -81,7 +79,7 @@ def _row(case, size, prepared, ours_ms, floor_ms, difference, runs, calls, **ext
 
 
 def _cells(r: dict, ms_digits: int, ratio_digits: int) -> list:
-    """The cells of a frame table after its first columns, `_headers`' columns."""
+    """A frame table's cells under `_headers`."""
     low, high = min(r["ratios"]), max(r["ratios"])
     return [f(r["ours_ms"], ms_digits), f(r["floor_ms"], ms_digits), f"**{f(r['ratio'], ratio_digits)}**",
             f"{f(low, ratio_digits)} - {f(high, ratio_digits)}", f"{r['overhead_us']:.0f}", r["ours_calls"],
@@ -95,8 +93,7 @@ def _headers(spread_over: str, rounds: str) -> list[str]:
 
 
 def small_viewport_runs(bench) -> list[dict]:
-    """One process's small viewports: a 5,120-triangle icosphere and the default teapot, the same
-    Scene every frame and a new Scene (a new camera) every frame, the four runs alternating."""
+    """One process's small viewports: the same Scene and a new camera every frame, alternating."""
     config = bench.config
     size = config.small_size
     path, faces = icosphere_file(bench.tmp, config.small_sphere)
@@ -123,9 +120,8 @@ def small_viewport_runs(bench) -> list[dict]:
 
 
 def small_viewport(bench) -> str:
-    """The small viewports, each figure the median over config.small_processes fresh processes
-    (how fast a process runs Python code can depend on where its code and data land in memory),
-    and render_views against the floor drawing the same cameras one at a time."""
+    # Medians over fresh processes: how fast a process runs Python code can depend on where its
+    # code and data land in memory.
     config = bench.config
     argv = [sys.executable, "-m", "benchmarks.frames", json.dumps(dataclasses.asdict(config)),
             bench.context or "auto", "kept" if bench.kept_memory else "default"]
@@ -157,8 +153,6 @@ floor drawing the same cameras one at a time, {views['runs']} rounds: **{views['
 
 
 def _many_views(bench, scene, size: int, faces: int) -> dict:
-    """render_views of config.small_views orbit cameras against the floor drawing the same
-    cameras one at a time; per-view medians and views per second."""
     from renderer.views import orbit
 
     config = bench.config
@@ -179,9 +173,8 @@ def _many_views(bench, scene, size: int, faces: int) -> dict:
 
 
 def _warm_set(bench, scene, width: int, height: int, samples: int, times: dict) -> tuple:
-    """One set of the warm frames: a Renderer and the floor made anew, alternating; their seconds
-    are added to `times`. Returns the image difference, the prepared frame, the set's own ratio and
-    the GL calls of one frame of each."""
+    """One set of the warm frames, its seconds added to `times`: (image difference, prepared frame,
+    the set's own ratio, GL calls per frame)."""
     config = bench.config
     with _pair(bench, scene, width, height, samples) as (renderer, prepared, floor):
         difference = image_difference(renderer.render(scene).color, floor.frame())
@@ -196,7 +189,6 @@ def _warm_set(bench, scene, width: int, height: int, samples: int, times: dict) 
 
 
 def warm_frames(bench) -> str:
-    """The same Scene every frame at the larger sizes, MSAA off and on, in sets of fresh contexts."""
     config = bench.config
     cases = [("default teapot", teapot_scene())]
     for subdivisions in config.warm_spheres:
@@ -226,7 +218,6 @@ row 0 at the top each time) against the floor drawing the same triangles into a 
 
 
 def floor_note(bench) -> str:
-    """The floor, and the context it had in this run."""
     with _pair(bench, teapot_scene(), 8, 8) as (_, _, floor):
         info = floor.ctx.info
     return f"""The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its

@@ -1,8 +1,26 @@
-"""PNG plots of a run's tessellation, shading and frame figures (matplotlib, the `bench` extra)."""
+"""PNG plots of a run's tessellation, shading, shadow and frame figures (matplotlib, the `bench` extra)."""
 from __future__ import annotations
 
 import sys
 from pathlib import Path
+
+SHADOW_SERIES = [((kind, filter_), marker + style, f"{kind}, {filter_}")
+                 for kind, marker in (("directional", "o"), ("spot", "s"), ("point", "^"))
+                 for filter_, style in (("hard", "-"), ("pcf", "--"))]
+# Each curve plot: the results it draws, a point's series, the series (key, marker, label), a point's
+# x, y and note, the axes' scale, the notes' font size, and the x label, y label and title.
+CURVES = (
+    ("tessellation", lambda x: x["kind"], (("uniform", "o-", "uniform n"), ("tolerance", "s-", "error-bounded (tolerance)")),
+     lambda x: x["cpu_ms"] + x["gpu_ms"], lambda x: x["error"], lambda x: x["label"].split("= ")[1], "loglog", 7,
+     ("tessellation + frame time (ms)", "measured geometric error (object units)", "Teapot: error vs time")),
+    ("shading", lambda x: x["shading"], (("gouraud", "o-", "gouraud"), ("phong", "s-", "phong")),
+     lambda x: x["ms"], lambda x: max(x["mean_error"], 1e-3), lambda x: f"n={x['n']}", "semilogy", 7,
+     ("frame time (ms)", "mean abs error vs the reference image (8-bit levels)", "Gouraud vs Phong")),
+    ("shadows", lambda x: (x["kind"], x["filter"]), SHADOW_SERIES, lambda x: x["kept_ms"] / x["off_ms"],
+     lambda x: max(100 * x["error"], 1e-3), lambda x: str(x["size"]), "semilogy", 6,
+     ("frame time / frame without shadows (map kept)", "misclassified pixels (%) vs the exact reference",
+      "Shadow maps: run time against error")),
+)
 
 
 def plot(results: dict, directory: Path) -> list[Path]:
@@ -27,34 +45,16 @@ def plot(results: dict, directory: Path) -> list[Path]:
         plt.close(fig)
         written.append(directory / f"{name}.png")
 
-    lines = (("tessellation", "kind", (("uniform", "o-", "uniform n"), ("tolerance", "s-", "error-bounded (tolerance)")),
-              lambda x: x["cpu_ms"] + x["gpu_ms"], lambda x: x["error"], lambda x: x["label"].split("= ")[1], "loglog",
-              ("tessellation + frame time (ms)", "measured geometric error (object units)", "Teapot: error vs time")),
-             ("shading", "shading", (("gouraud", "o-", "gouraud"), ("phong", "s-", "phong")),
-              lambda x: x["ms"], lambda x: max(x["mean_error"], 1e-3), lambda x: f"n={x['n']}", "semilogy",
-              ("frame time (ms)", "mean abs error vs the reference image (8-bit levels)", "Gouraud vs Phong")))
-    for name, field, kinds, xs, ys, notes, scale, labels in lines:
+    for name, series_of, series, xs, ys, notes, scale, fontsize, labels in CURVES:
         points = results.get(name, [])
         if points:
             fig, ax = plt.subplots(figsize=(6.4, 4.2))
-            for kind, marker, label in kinds:
-                chosen = [x for x in points if x[field] == kind]
+            for key, marker, label in series:
+                chosen = [x for x in points if series_of(x) == key]
                 getattr(ax, scale)([xs(x) for x in chosen], [ys(x) for x in chosen], marker, label=label)
                 for x in chosen:
-                    ax.annotate(notes(x), (xs(x), ys(x)), fontsize=7)
+                    ax.annotate(notes(x), (xs(x), ys(x)), fontsize=fontsize)
             save(fig, ax, name, *labels)
-    shadow_points = results.get("shadows", [])
-    if shadow_points:
-        fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        for kind, marker in (("directional", "o"), ("spot", "s"), ("point", "^")):
-            for filter_, style in (("hard", "-"), ("pcf", "--")):
-                chosen = [x for x in shadow_points if x["kind"] == kind and x["filter"] == filter_]
-                ax.semilogy([x["kept_ms"] / x["off_ms"] for x in chosen], [max(100 * x["error"], 1e-3) for x in chosen],
-                            marker + style, label=f"{kind}, {filter_}")
-                for x in chosen:
-                    ax.annotate(str(x["size"]), (x["kept_ms"] / x["off_ms"], max(100 * x["error"], 1e-3)), fontsize=6)
-        save(fig, ax, "shadows", "frame time / frame without shadows (map kept)",
-             "misclassified pixels (%) vs the exact reference", "Shadow maps: run time against error")
     frames = results.get("small_viewport", []) + results.get("warm_frames", [])
     if frames:
         fig, ax = plt.subplots(figsize=(7.5, 4.4))

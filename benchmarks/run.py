@@ -48,7 +48,8 @@ KEPT_NOTE = ("This process fixes glibc's malloc thresholds first (`renderer.heap
              "`renderer` command does), for the floor and the renderer alike.")
 
 
-def document(bench, command: str) -> str:
+def document(bench, command: str, sections: tuple[str, ...]) -> str:
+    """The Markdown of the sections named (and the machine's), or of every one where none is."""
     quick = {"quick": " **Quick run: few repeats, smaller sizes; not the published figures.**",
              "smoke": " **Smoke run: tiny sizes and one or two rounds; the figures mean nothing.**"}
     parts = ["# Benchmarks", "",
@@ -58,7 +59,7 @@ def document(bench, command: str) -> str:
              f"{KEPT_NOTE if bench.kept_memory else ''}"
              f"{quick.get(bench.config.name, '')}", ""]
     for title, section in SECTIONS:
-        if bench.sections and title not in bench.sections + ("Machine",):
+        if sections and title not in sections + ("Machine",):
             continue
         started = time.perf_counter()
         text = f"## {title}\n\n{section(bench)}\n"
@@ -95,8 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python benchmarks/run.py " + " ".join(shlex.quote(a) for a in argv)
     with tempfile.TemporaryDirectory(prefix="renderer-bench-") as tmp:
         bench = Bench(config, args.backend, Path(tmp), kept_memory=keep_freed_memory())
-        bench.sections = tuple(args.section or ())
-        text = document(bench, command)
+        text = document(bench, command, tuple(args.section or ()))
     if args.plot:
         from benchmarks.plots import plot
 

@@ -23,13 +23,13 @@ def teapot_scene(**object_options):
     return dataclasses.replace(scene, objects=(dataclasses.replace(scene.objects[0], **options),))
 
 
-def mesh_scene(path: str, eye=(0.0, 0.6, 3.2)):
+def mesh_scene(path: str):
     """One Phong-lit closed mesh (a unit icosphere file) filling most of the view."""
     from renderer.scene import Scene
 
     return Scene.from_dict({
         "background": [0.08, 0.09, 0.11, 1.0], "ambient": [0.06, 0.06, 0.07],
-        "camera": {"eye": list(eye), "target": [0, 0, 0], "up": [0, 1, 0], "fovy": 45.0, "near": 0.5, "far": 20.0},
+        "camera": {"eye": [0.0, 0.6, 3.2], "target": [0, 0, 0], "up": [0, 1, 0], "fovy": 45.0, "near": 0.5, "far": 20.0},
         "lights": [{"type": "point", "position": [3.0, 4.0, 5.0], "specular": [1, 1, 1]}],
         "materials": {"m": {"ambient": [0.3, 0.1, 0.1], "diffuse": [0.8, 0.25, 0.2], "specular": [0.6, 0.6, 0.6],
                             "shininess": 40.0}},
@@ -48,9 +48,8 @@ def icosphere_file(directory: Path, subdivisions: int) -> tuple[str, int]:
     return str(path), len(sphere.faces)
 
 
-def orbit_eyes(scene, count: int, step_degrees: float = 0.25) -> list[tuple]:
-    """`count` camera positions turned about the target's vertical axis in small steps (a slow
-    orbit): every one differs from the one before, none repeats within a run of `count`."""
+def orbit_eyes(scene, count: int, step_degrees: float) -> list[tuple]:
+    """`count` camera positions, each turned `step_degrees` further about the target's vertical axis."""
     target = np.asarray(scene.camera.target, dtype=np.float64)
     x, y, z = np.asarray(scene.camera.eye, dtype=np.float64) - target
     angles = [math.radians(step_degrees * k) for k in range(count)]
@@ -59,13 +58,12 @@ def orbit_eyes(scene, count: int, step_degrees: float = 0.25) -> list[tuple]:
 
 
 def with_eye(scene, eye):
-    """A new Scene: `scene` with the camera at `eye`."""
     return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, eye=tuple(eye)))
 
 
 def floor_spec(scene, prepared) -> FloorSpec:
-    """The floor's inputs: the prepared frame's one draw (its triangles, cull state) and the
-    scene's camera, light and material numbers. Scenes the floor cannot draw are refused."""
+    """The floor's inputs: the prepared frame's one draw and the scene's camera, light and material
+    numbers; a scene the floor cannot draw is refused."""
     from renderer.prepare import model_matrix
 
     if len(scene.objects) != 1 or len(prepared.draws) != 1 or len(scene.lights) != 1:

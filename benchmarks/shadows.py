@@ -7,7 +7,7 @@ import itertools
 
 import numpy as np
 
-from benchmarks.scenes import icosphere_file
+from benchmarks.scenes import icosphere_file, with_eye
 from benchmarks.timing import f, medians, table
 from renderer.shadows import DEFAULT_MAP_SIZE, MAX_SHADOW_TEXTURE_BYTES
 
@@ -54,19 +54,10 @@ def _shadowed(on: np.ndarray, off: np.ndarray) -> np.ndarray:
     return (on[..., :3] != off[..., :3]).any(axis=2)
 
 
-def _band(exact: np.ndarray, pixels: int) -> np.ndarray:
-    """The pixels within `pixels` of the boundary of the `exact` shadow."""
-    from renderer.masks import dilate3x3
-
-    band = exact & dilate3x3(~exact) | ~exact & dilate3x3(exact)
-    for _ in range(pixels):
-        band = dilate3x3(band)
-    return band
-
-
 def _errors(bench) -> dict:
     """(light, filter, map) -> the share of covered pixels misclassified against the reference's
     exact ray-cast shadows, everywhere and outside a 2-pixel band around their boundary."""
+    from renderer.masks import dilate3x3, edge_band
     from renderer.pipeline import Renderer
 
     width, height = bench.config.shadow_error_size
@@ -77,7 +68,10 @@ def _errors(bench) -> dict:
             off = teapot_on_ground(kind, shadows=False)
             exact = _shadowed(reference.render(teapot_on_ground(kind), outputs=("color",)).color,
                               reference.render(off).color)
-            judged = covered & ~_band(exact, 2)
+            band = edge_band(exact)
+            for _ in range(2):                    # the boundary's pixels and 2 more each side
+                band = dilate3x3(band)
+            judged = covered & ~band
             gpu_off = r.render(off).color
             for filter_, size in itertools.product(FILTERS, bench.config.shadow_map_sizes):
                 if kind != "point" or size <= MAX_CUBE_MAP:
@@ -147,8 +141,7 @@ def _large_frame(bench) -> str:
         "objects": [{"mesh": path, "shading": "phong"},
                     {"mesh": "plane", "scale": [4.0, 1.0, 4.0], "translate": [0.0, -1.0, 0.0]}]})
         for shadows in (True, False))
-    cameras = itertools.cycle([dataclasses.replace(on, camera=dataclasses.replace(on.camera, eye=(0.001 * k, 1.5, 3.5)))
-                               for k in range(2)])
+    cameras = itertools.cycle([with_eye(on, (0.001 * k, 1.5, 3.5)) for k in range(2)])
     lights = (dataclasses.replace(on, lights=(dataclasses.replace(on.lights[0], direction=(-1.0 + 1e-6 * k, -2.0, -0.7)),))
               for k in itertools.count(1))
     new_map_repeats = max(2, config.repeats // 3)
