@@ -1,9 +1,6 @@
-"""The floor: a plain ModernGL program with none of the renderer's code in it.
-
-Its own GLSL (per-fragment Phong or Blinn-Phong, one point light), its own matrices in NumPy,
-its own context, framebuffer and glReadPixels into a preallocated array. It draws triangle
-arrays handed to it once (FloorSpec); per frame only what any program must do is left.
-"""
+"""The floor: a plain ModernGL program with none of the renderer's code in it (its own context,
+GLSL and matrices), drawing triangle arrays handed to it once (FloorSpec); per frame only what
+any program must do is left."""
 from __future__ import annotations
 
 import math
@@ -42,11 +39,7 @@ void main() {
     vec3 l = normalize(u_light_position - v_position);
     float l_dot_n = dot(l, n);
     vec3 lit = u_kd * u_light_diffuse * max(l_dot_n, 0.0);
-#ifdef BLINN
-    float cos_spec = dot(n, normalize(l + v));
-#else
     float cos_spec = dot(2.0 * l_dot_n * n - l, v);
-#endif
     float s = l_dot_n > 0.0 ? pow(max(cos_spec, 0.0), u_shininess) : 0.0;
     lit += u_ks * u_light_specular * s;
     vec3 rgb = u_ke + u_ka * u_global_ambient + (u_ka * u_light_ambient + lit);
@@ -67,7 +60,6 @@ class FloorSpec:
     background: tuple            # RGBA
     light_position: tuple        # world space
     constants: dict              # the fragment shader's other uniforms: name -> value (colours, u_shininess)
-    blinn: bool
 
 
 def look_at(eye, target, up) -> np.ndarray:
@@ -101,11 +93,9 @@ class Floor:
     """`Floor(spec, width, height).frame()` -> (H, W, 4) uint8, rows bottom first (GL's order)."""
 
     def __init__(self, spec: FloorSpec, width: int, height: int, samples: int = 1):
-        self.spec, self.width, self.height = spec, width, height
+        self.spec = spec
         self.ctx = ctx = moderngl.create_context(standalone=True, backend="egl", require=330)
-        defines = "#define BLINN\n" if spec.blinn else ""
-        self.program = program = ctx.program(vertex_shader=VERTEX,
-                                             fragment_shader=FRAGMENT.replace("\n", "\n" + defines, 1))
+        self.program = program = ctx.program(vertex_shader=VERTEX, fragment_shader=FRAGMENT)
         for name, value in spec.constants.items():
             program[name].write(np.asarray(value, dtype="f4").tobytes())
         vertices = np.hstack([spec.positions, spec.normals]).astype("f4")

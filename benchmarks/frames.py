@@ -3,6 +3,7 @@ CPU work shows, and the warm frames at the larger sizes, MSAA off and on."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import subprocess
 import sys
@@ -172,22 +173,6 @@ def _many_views(bench, scene, size: int, faces: int) -> dict:
                 ratios=[ours_ms / floor_ms])
 
 
-def _warm_set(bench, scene, width: int, height: int, samples: int, times: dict) -> tuple:
-    """One set of the warm frames, its seconds added to `times`: (image difference, prepared frame,
-    the set's own ratio, GL calls per frame)."""
-    config = bench.config
-    with _pair(bench, scene, width, height, samples) as (renderer, prepared, floor):
-        difference = image_difference(renderer.render(scene).color, floor.frame())
-        rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
-        rounds = max(config.warm_set_rounds, -(-rounds // config.warm_sets))
-        measured = alternate({"ours": lambda: renderer.render(scene), "floor": floor.frame}, rounds)
-        calls = (gl_calls(lambda: renderer.render(scene)), gl_calls(floor.frame))
-    for run, seconds in measured.items():
-        times[run] += seconds
-    ratio = median_ms(measured["ours"]) / median_ms(measured["floor"])
-    return difference, prepared, ratio, calls
-
-
 def warm_frames(bench) -> str:
     config = bench.config
     cases = [("default teapot", teapot_scene())]
@@ -195,15 +180,21 @@ def warm_frames(bench) -> str:
         path, faces = icosphere_file(bench.tmp, subdivisions)
         cases.append((f"icosphere, {faces:,} triangles", mesh_scene(path)))
     results = []
-    for samples in config.warm_samples:
-        for width, height in config.warm_sizes:
-            for name, scene in cases:
-                times = {"ours": [], "floor": []}
-                sets = [_warm_set(bench, scene, width, height, samples, times) for _ in range(config.warm_sets)]
-                difference = tuple(max(one[0][i] for one in sets) for i in range(2))
-                results.append(_row(name, f"{width}x{height}", sets[0][1], median_ms(times["ours"]),
-                                    median_ms(times["floor"]), difference, len(times["ours"]), sets[0][3],
-                                    samples=samples, ratios=[one[2] for one in sets]))
+    for samples, (width, height), (name, scene) in itertools.product(config.warm_samples, config.warm_sizes, cases):
+        times, differences, ratios = {"ours": [], "floor": []}, [], []
+        for _ in range(config.warm_sets):            # each set: a Renderer and the floor made anew
+            with _pair(bench, scene, width, height, samples) as (renderer, prepared, floor):
+                differences.append(image_difference(renderer.render(scene).color, floor.frame()))
+                rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
+                rounds = max(config.warm_set_rounds, -(-rounds // config.warm_sets))
+                measured = alternate({"ours": lambda: renderer.render(scene), "floor": floor.frame}, rounds)
+                calls = (gl_calls(lambda: renderer.render(scene)), gl_calls(floor.frame))
+            ratios.append(median_ms(measured["ours"]) / median_ms(measured["floor"]))
+            for run, seconds in measured.items():
+                times[run] += seconds
+        difference = (max(d[0] for d in differences), max(d[1] for d in differences))
+        results.append(_row(name, f"{width}x{height}", prepared, median_ms(times["ours"]), median_ms(times["floor"]),
+                            difference, len(times["ours"]), calls, samples=samples, ratios=ratios))
     bench.results["warm_frames"] = results
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", *_cells(r, 2, 3)] for r in results]
     sets = (f"medians over {config.warm_sets} sets, each with the renderer and the floor made anew in contexts of "

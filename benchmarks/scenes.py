@@ -71,9 +71,9 @@ def floor_spec(scene, prepared) -> FloorSpec:
     obj, draw, light = scene.objects[0], prepared.draws[0], scene.lights[0]
     camera, material = scene.camera, scene.materials[obj.material]
     if (light.type != "point" or light.space != "world" or tuple(light.attenuation) != (1.0, 0.0, 0.0)
-            or draw.shading != "phong" or draw.two_sided or draw.mirrored or material.alpha != 1.0
+            or scene.lighting != "phong" or draw.shading != "phong" or draw.two_sided or draw.mirrored or material.alpha != 1.0
             or camera.projection != "perspective" or camera.reverse_z or camera.aspect is not None):
-        raise ValueError("the floor draws a Phong-shaded opaque object, one world point light "
+        raise ValueError("the floor draws a Phong-shaded and -lit opaque object, one world point light "
                          "without attenuation, a plain perspective camera")
     constants = {"u_global_ambient": scene.ambient, "u_light_ambient": light.ambient, "u_light_diffuse": light.diffuse,
                  "u_light_specular": light.specular, "u_ka": material.ambient, "u_kd": material.diffuse,
@@ -82,4 +82,4 @@ def floor_spec(scene, prepared) -> FloorSpec:
                      cull_back=draw.cull_back, model=model_matrix(obj),
                      camera=(camera.eye, camera.target, camera.up, camera.fovy, camera.near, camera.far),
                      background=tuple(float(c) for c in scene.background), light_position=tuple(light.position),
-                     constants=constants, blinn=scene.lighting == "blinn")
+                     constants=constants)
