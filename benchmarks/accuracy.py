@@ -15,7 +15,7 @@ def tessellation(bench) -> str:
     config = bench.config
     patches = bezier.teapot_patches()
     repeats = config.tess_repeats
-    width, height = config.tess_size
+    width, height = config.large_size
     specs = [("uniform", f"n = {n}", {"subdivisions": n}) for n in config.n_values]
     specs += [("tolerance", f"tol = {t:g}", {"tolerance": t}) for t in config.tolerances]
     with bench.renderer(width, height) as r:
@@ -46,7 +46,7 @@ def shading(bench) -> str:
     from renderer.prepare import prepare_frame
 
     config = bench.config
-    width, height = config.shading_size
+    width, height = config.large_size
     repeats = config.tess_repeats
     rows, results = [], []
     with bench.renderer(width, height) as r:

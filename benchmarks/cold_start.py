@@ -1,6 +1,5 @@
-"""Fresh processes, process start to PNG written: `renderer render -o out.png` of the default scene
-against scripts/bare_cold_start.py (numpy, moderngl and PIL only), and the first image of one mesh
-file as OBJ, PLY, STL and GLB; each command's runs alternate with the others'."""
+"""Fresh processes, process start to PNG written: `renderer render` of the default scene against
+scripts/bare_cold_start.py, and of one mesh file in four formats."""
 from __future__ import annotations
 
 import os
@@ -12,22 +11,20 @@ from pathlib import Path
 from benchmarks.timing import alternate, f, median_ms, table
 
 REPO = Path(__file__).resolve().parent.parent
-BARE_SCRIPT = REPO / "scripts" / "bare_cold_start.py"
-FORMATS = ("obj", "ply", "stl", "glb")
 
 
-def _environment(bench) -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    # Byte-compiled modules, as an installed package has them (pip compiles at install time): the
-    # untimed first run of each command compiles them into this temporary prefix.
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
-    env["PYTHONPYCACHEPREFIX"] = str(bench.tmp / "pycache")
+def _environment(bench, **variables) -> dict:
+    """This checkout's package first, `variables` set, and modules byte-compiled as an installed
+    package has them (pip compiles at install time): the untimed first run of each command
+    compiles them into a temporary prefix."""
+    env = {key: value for key, value in os.environ.items() if key != "PYTHONDONTWRITEBYTECODE"}
+    env.update(PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")])),
+               PYTHONPYCACHEPREFIX=str(bench.tmp / "pycache"), **variables)
     return env
 
 
-def _processes(bench, env: dict, commands: dict[str, list[str]], repeats: int) -> dict[str, list[float]]:
-    """Seconds from start to exit of each command in fresh processes, alternating."""
+def _run_fresh(bench, env: dict, commands: dict[str, list[str]], repeats: int) -> dict[str, list[float]]:
+    """Seconds from start to exit of each command in a fresh process, alternating."""
     def launch(argv):
         return lambda: subprocess.run(argv, env=env, cwd=bench.tmp, check=True, stdout=subprocess.DEVNULL)
 
@@ -35,17 +32,16 @@ def _processes(bench, env: dict, commands: dict[str, list[str]], repeats: int) -
 
 
 def cold_start(bench) -> str:
-    env = dict(_environment(bench), RENDERER_GL_BACKEND="egl")     # the bare script's backend
-    # The installed command where this interpreter has one (what a user types), else python -m;
-    # PYTHONPATH puts this checkout's package first either way.
+    # The installed command where this interpreter has one (what a user types), else python -m.
     script = Path(sys.executable).parent / "renderer"
     ours, shown = (([str(script)], "renderer") if script.is_file() and os.access(script, os.X_OK)
                    else ([sys.executable, "-m", "renderer"], "python -m renderer"))
-    commands = {"renderer render": ours + ["render", "-o", str(bench.tmp / "ours.png")],
-                "bare script": [sys.executable, str(BARE_SCRIPT), str(bench.tmp / "bare.png")]}
+    commands = {"ours": ours + ["render", "-o", str(bench.tmp / "ours.png")],
+                "bare": [sys.executable, str(REPO / "scripts" / "bare_cold_start.py"), str(bench.tmp / "bare.png")]}
     repeats = bench.config.cold_repeats
-    times = _processes(bench, env, commands, repeats)
-    ours_ms, bare_ms = median_ms(times["renderer render"]), median_ms(times["bare script"])
+    env = _environment(bench, RENDERER_GL_BACKEND="egl")     # the bare script's backend
+    times = _run_fresh(bench, env, commands, repeats)
+    ours_ms, bare_ms = median_ms(times["ours"]), median_ms(times["bare"])
     rows = [[f"`{shown} render -o out.png` (default scene, 640x480)", f(ours_ms, 1)],
             ["`python scripts/bare_cold_start.py out.png` (640x480)", f(bare_ms, 1)],
             ["ratio", f"**{ours_ms / bare_ms:.2f}**"]]
@@ -67,21 +63,20 @@ def _imports_trimesh(path: Path, out: Path, env: dict) -> bool:
 
 
 def first_image(bench, width: int = 640, height: int = 480) -> str:
-    """`renderer render MODEL -o out.png` of an 81,920-triangle icosphere written by trimesh in each
-    format, against the default scene."""
     import trimesh
 
     mesh = trimesh.creation.icosphere(subdivisions=6)
-    files = {kind: bench.tmp / f"model.{kind}" for kind in FORMATS}
+    files = {kind: bench.tmp / f"model.{kind}" for kind in ("obj", "ply", "stl", "glb")}
     for path in files.values():
         mesh.export(path)
-    env, out = _environment(bench), bench.tmp / "out.png"
+    out = bench.tmp / "out.png"
     render = [sys.executable, "-m", "renderer", "render"]
-    size = ["-o", str(out), "--width", str(width), "--height", str(height)]
-    commands = {"`renderer render -o out.png`": render + size}
-    commands.update({f"`renderer render model.{kind}`": render + [str(path)] + size for kind, path in files.items()})
+    options = ["-o", str(out), "--width", str(width), "--height", str(height)]
+    commands = {"`renderer render -o out.png`": render + options}
+    commands.update({f"`renderer render model.{kind}`": render + [str(path)] + options for kind, path in files.items()})
     runs = bench.config.cold_repeats
-    times = _processes(bench, env, commands, runs)
+    env = _environment(bench)
+    times = _run_fresh(bench, env, commands, runs)
     imports = ["", *("yes" if _imports_trimesh(path, out, env) else "no" for path in files.values())]
     default = median_ms(times["`renderer render -o out.png`"])
     rows = [[name, f(median_ms(seconds) / 1e3, 3), f(min(seconds), 3), f(max(seconds), 3),

@@ -29,13 +29,11 @@ class Config:
     warm_sets: int = 5                    # the warm frames: sets of fresh contexts per row...
     warm_set_rounds: int = 7              # ...of at least this many rounds each
     cold_repeats: int = 15
+    large_size: tuple = (1920, 1080)      # the tessellation, shading and skipping frames
     tess_repeats: int = 9
-    tess_size: tuple = (1920, 1080)
     n_values: tuple = (2, 4, 8, 16, 32, 64)
     tolerances: tuple = (0.1, 0.03, 0.01, 0.003, 0.001)   # object units; the teapot is about 6 x 3 x 4
-    shading_size: tuple = (1920, 1080)
     reference_n: int = 64
-    skip_size: tuple = (1920, 1080)
     row_spheres: int = 100
     backface_sphere: int = 7
     shadow_size: tuple = (640, 480)             # the map-size sweep's frames
@@ -49,14 +47,13 @@ CONFIGS = {
     "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
                     warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, small_processes=1, cold_repeats=3,
-                    tess_repeats=3, tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003),
-                    shading_size=(640, 480), skip_size=(640, 480), backface_sphere=5,
-                    shadow_map_sizes=(512, 2048, 8192)),
+                    tess_repeats=3, large_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003),
+                    backface_sphere=5, shadow_map_sizes=(512, 2048, 8192)),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
     "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
                     warm_sizes=((96, 72),), warm_spheres=(2,), warm_sets=2, warm_set_rounds=1, cold_repeats=1,
-                    tess_repeats=1, tess_size=(96, 72), n_values=(2, 4), tolerances=(0.03,), shading_size=(96, 72),
-                    reference_n=8, skip_size=(96, 72), row_spheres=8, backface_sphere=2,
+                    tess_repeats=1, large_size=(96, 72), n_values=(2, 4), tolerances=(0.03,),
+                    reference_n=8, row_spheres=8, backface_sphere=2,
                     small_views=8, small_processes=2, shadow_size=(96, 72), shadow_error_size=(64, 48),
                     shadow_map_sizes=(256, 512), shadow_big_size=(96, 72), shadow_big_sphere=2),
 }

@@ -21,27 +21,20 @@ from renderer.files import atomic_write  # noqa: E402
 from renderer.heap import keep_freed_memory  # noqa: E402
 
 
-def _on_egl(section):
-    """A section comparing with EGL programs (the floor, the bare script), or a note without EGL."""
-    def run(bench) -> str:
-        if bench.machine["context"] != "egl":
-            return f"Not measured: it compares with EGL programs and this run's GL context is {bench.machine['context']}."
-        return section(bench)
-    return run
-
-
+# Each section: its title, the function writing it, and whether it compares with EGL programs (the
+# floor, the bare script), so that it is measured only where the run's GL context is EGL.
 SECTIONS = (
-    ("Machine", lambda bench: machine_markdown(bench.machine)),
-    ("The floor", _on_egl(frames.floor_note)),
-    ("Small viewports against the floor", _on_egl(frames.small_viewport)),
-    ("Warm frames against the floor", _on_egl(frames.warm_frames)),
-    ("Cold start", _on_egl(cold_start.cold_start)),
-    ("First image of a mesh file", cold_start.first_image),
-    ("Tessellation", accuracy.tessellation),
-    ("Shading: Gouraud vs Phong", accuracy.shading),
-    ("Skip what a scene doesn't need", skipping.skipping),
-    ("Shadows: run time against error", shadows.shadows),
-    ("Materials: PBR vs Phong", materials.pbr_vs_phong),
+    ("Machine", lambda bench: machine_markdown(bench.machine), False),
+    ("The floor", frames.floor_note, True),
+    ("Small viewports against the floor", frames.small_viewport, True),
+    ("Warm frames against the floor", frames.warm_frames, True),
+    ("Cold start", cold_start.cold_start, True),
+    ("First image of a mesh file", cold_start.first_image, False),
+    ("Tessellation", accuracy.tessellation, False),
+    ("Shading: Gouraud vs Phong", accuracy.shading, False),
+    ("Skip what a scene doesn't need", skipping.skipping, False),
+    ("Shadows: run time against error", shadows.shadows, False),
+    ("Materials: PBR vs Phong", materials.pbr_vs_phong, False),
 )
 
 KEPT_NOTE = ("This process fixes glibc's malloc thresholds first (`renderer.heap.keep_freed_memory()`, as the "
@@ -58,11 +51,14 @@ def document(bench, command: str, sections: tuple[str, ...]) -> str:
              f"medians of repeated runs, and runs that are compared alternate in one process. "
              f"{KEPT_NOTE if bench.kept_memory else ''}"
              f"{quick.get(bench.config.name, '')}", ""]
-    for title, section in SECTIONS:
+    context = bench.machine["context"]
+    for title, section, on_egl in SECTIONS:
         if sections and title not in sections + ("Machine",):
             continue
         started = time.perf_counter()
-        text = f"## {title}\n\n{section(bench)}\n"
+        body = (f"Not measured: it compares with EGL programs and this run's GL context is {context}."
+                if on_egl and context != "egl" else section(bench))
+        text = f"## {title}\n\n{body}\n"
         print(text, flush=True)
         print(f"({title}: {time.perf_counter() - started:.1f} s)\n", file=sys.stderr, flush=True)
         parts.append(text)
@@ -78,9 +74,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--plot", metavar="DIR", help="also write PNG plots here (needs matplotlib)")
     parser.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None,
                         help="GL context (default: $RENDERER_GL_BACKEND or auto)")
-    parser.add_argument("--section", action="append", metavar="TITLE", choices=[title for title, _ in SECTIONS],
+    parser.add_argument("--section", action="append", metavar="TITLE", choices=[section[0] for section in SECTIONS],
                         help="run only this section (repeatable; default: every one): "
-                             + "; ".join(f"'{title}'" for title, _ in SECTIONS))
+                             + "; ".join(f"'{section[0]}'" for section in SECTIONS))
     return parser
 
 

@@ -101,7 +101,7 @@ def depth_readback(bench, width, height) -> list:
 
 
 def skipping(bench) -> str:
-    width, height = bench.config.skip_size
+    width, height = bench.config.large_size
     rows = [shader_variant(bench, width, height), *culling(bench, width, height), backface_culling(bench),
             depth_readback(bench, width, height)]
     return f"""Each row: the same frame with the saving off and on, alternating, median ms of {bench.config.repeats}
