@@ -1,2 +1,1 @@
-"""The documentation benchmark of a source checkout (not part of the wheel): `python
-benchmarks/run.py [--quick] --output FILE`; the floor (floor.py) shares no code with the renderer."""
+"""The documentation benchmark of a source checkout (not part of the wheel): see run.py."""

@@ -60,8 +60,8 @@ CONFIGS = {
 
 
 class Bench:
-    """One run: its configuration, GL context kind (None: the renderer's default), scratch
-    directory, detected machine and results (for the plots)."""
+    """One run: its configuration, GL context kind (None: the renderer's default), scratch directory,
+    detected machine and results (for the plots)."""
 
     def __init__(self, config: Config, context: str | None, tmp: Path, kept_memory: bool = False):
         self.config, self.context, self.tmp, self.kept_memory = config, context, tmp, kept_memory
@@ -90,14 +90,8 @@ def detect_machine(info) -> dict:
     import moderngl
     import numpy as np
 
-    try:
-        load = f"{os.getloadavg()[0]:.2f}"
-    except (AttributeError, OSError):
-        load = "unknown"
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        usable = os.cpu_count() or 1
+    load = f"{os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "unknown"
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     return {"cpu": _cpu_model(), "cpus": os.cpu_count() or 1, "usable_cpus": usable, "load": load,
             "os": platform.platform(), "context": info.backend, "gl_renderer": info.renderer,
             "gl_version": info.version, "gl_vendor": info.vendor, "software": bool(info.software),

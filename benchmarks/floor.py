@@ -10,13 +10,10 @@ import moderngl
 import numpy as np
 
 VERTEX = """#version 330 core
-in vec3 in_position;
-in vec3 in_normal;
-uniform mat4 u_mvp;
-uniform mat4 u_model_view;
+in vec3 in_position, in_normal;
+uniform mat4 u_mvp, u_model_view;
 uniform mat3 u_normal_matrix;
-out vec3 v_position;
-out vec3 v_normal;
+out vec3 v_position, v_normal;
 void main() {
     v_position = (u_model_view * vec4(in_position, 1.0)).xyz;
     v_normal = u_normal_matrix * in_normal;
@@ -25,8 +22,7 @@ void main() {
 """
 
 FRAGMENT = """#version 330 core
-in vec3 v_position;
-in vec3 v_normal;
+in vec3 v_position, v_normal;
 uniform vec3 u_light_position;      // eye space
 uniform vec3 u_light_ambient, u_light_diffuse, u_light_specular;
 uniform vec3 u_global_ambient;

@@ -38,15 +38,9 @@ def teapot_on_ground(kind: str, shadows: bool = True, **light) -> dict:
 def _moving(scene: dict):
     """A function returning `scene` with its light nudged by a new 1e-6 each call: a new map
     every frame, the image the same to the eye."""
-    count = itertools.count(1)
-
-    def next_scene():
-        nudge = 1e-6 * next(count)
-        light = dict(scene["lights"][0])
-        key = "position" if "position" in light else "direction"
-        light[key] = [light[key][0] + nudge, *light[key][1:]]
-        return {**scene, "lights": [light]}
-    return next_scene
+    light, nudges = scene["lights"][0], itertools.count(1)
+    key = "position" if "position" in light else "direction"
+    return lambda: {**scene, "lights": [{**light, key: [light[key][0] + 1e-6 * next(nudges), *light[key][1:]]}]}
 
 
 def _shadowed(on: np.ndarray, off: np.ndarray) -> np.ndarray:
