@@ -6,12 +6,12 @@ import numpy as np
 
 from benchmarks.scenes import teapot_scene
 from benchmarks.timing import f, g, medians, rendering, table
+from renderer import bezier, tessellate
+from renderer.compare import compare
+from renderer.prepare import prepare_frame
 
 
 def tessellation(bench) -> str:
-    from renderer import bezier, tessellate
-    from renderer.prepare import prepare_frame
-
     config = bench.config
     patches = bezier.teapot_patches()
     repeats = config.tess_repeats
@@ -42,9 +42,6 @@ the settings.
 
 
 def shading(bench) -> str:
-    from renderer.compare import compare
-    from renderer.prepare import prepare_frame
-
     config = bench.config
     width, height = config.large_size
     repeats = config.tess_repeats

@@ -9,6 +9,9 @@ import numpy as np
 
 from benchmarks.scenes import icosphere_file, with_eye
 from benchmarks.timing import f, medians, table
+from renderer.masks import dilate3x3, edge_band
+from renderer.pipeline import Renderer
+from renderer.scene import Scene
 from renderer.shadows import DEFAULT_MAP_SIZE, MAX_SHADOW_TEXTURE_BYTES
 
 MAX_CUBE_MAP = int((MAX_SHADOW_TEXTURE_BYTES // 24) ** 0.5)     # 6 faces of 4-byte texels: 6,688, so 4096
@@ -51,9 +54,6 @@ def _shadowed(on: np.ndarray, off: np.ndarray) -> np.ndarray:
 def _errors(bench) -> dict:
     """(light, filter, map) -> the share of covered pixels misclassified against the reference's
     exact ray-cast shadows, everywhere and outside a 2-pixel band around their boundary."""
-    from renderer.masks import dilate3x3, edge_band
-    from renderer.pipeline import Renderer
-
     width, height = bench.config.shadow_error_size
     errors = {}
     with bench.renderer(width, height) as r, Renderer(width, height, backend="reference") as reference:
@@ -123,8 +123,6 @@ around the exact boundary.
 def _large_frame(bench) -> str:
     """The icosphere of config.shadow_big_sphere subdivisions over a plane at config.shadow_big_size,
     one directional light, default map, with and without shadows."""
-    from renderer.scene import Scene
-
     config = bench.config
     width, height = config.shadow_big_size
     path, triangles = icosphere_file(bench.tmp, config.shadow_big_sphere)

@@ -6,8 +6,13 @@ import dataclasses
 
 import numpy as np
 
+import renderer.gl
 from benchmarks.scenes import icosphere_file, mesh_scene, teapot_scene
 from benchmarks.timing import f, medians, table
+from renderer.lights import EyeLight
+from renderer.mesh import sphere
+from renderer.prepare import prepare_frame
+from renderer.scene import Scene
 
 
 def _diff(a: np.ndarray, b: np.ndarray) -> int:
@@ -24,9 +29,6 @@ def shader_variant(bench, width, height) -> list:
     """The variant the scene needs against one with every feature compiled in that leaves the
     image as it is (8 lights, 7 of them dark, spot, attenuation; two-sided lighting would relight
     the visible inside of the open teapot), both drawn by a GLBackend."""
-    import renderer.gl
-    from renderer.lights import EyeLight
-
     with bench.renderer(width, height) as special, bench.renderer(width, height) as general:
         prepared = special.prepare(teapot_scene())
         dark = EyeLight(0, np.zeros(3), np.array([0.0, 0.0, -1.0]), np.zeros(3), np.zeros(3), np.zeros(3),
@@ -47,8 +49,6 @@ def shader_variant(bench, width, height) -> list:
 
 def _culling_row(bench, what, scene, width, height, count) -> list:
     """prepare_frame + draw with cull=False against cull=True, on two Renderers."""
-    from renderer.prepare import prepare_frame
-
     def frame(renderer, cull: bool):
         return renderer.render_prepared(prepare_frame(scene, width, height, cache=renderer.mesh_cache, cull=cull))
 
@@ -64,9 +64,6 @@ def _culling_row(bench, what, scene, width, height, count) -> list:
 def culling(bench, width, height) -> list:
     """Frustum culling of objects (a row of spheres of which the camera sees a few) and of Bezier
     patches by their control nets (a close-up of the teapot's spout)."""
-    from renderer.mesh import sphere
-    from renderer.scene import Scene
-
     n, teapot = bench.config.row_spheres, teapot_scene()
     row = Scene.from_dict({
         "camera": {"eye": [0, 1, 8], "target": [0, 0, 0], "fovy": 40.0, "near": 0.5, "far": 400.0},
