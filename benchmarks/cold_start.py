@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from functools import partial
 from importlib.util import find_spec
 from pathlib import Path
 
@@ -25,10 +26,8 @@ def _environment(bench, **variables) -> dict:
 
 def _run_fresh(bench, env: dict, commands: dict[str, list[str]], repeats: int) -> dict[str, list[float]]:
     """Seconds from start to exit of each command in a fresh process, alternating."""
-    def launch(argv):
-        return lambda: subprocess.run(argv, env=env, cwd=bench.tmp, check=True, stdout=subprocess.DEVNULL)
-
-    return alternate({name: launch(argv) for name, argv in commands.items()}, repeats)
+    return alternate({name: partial(subprocess.run, argv, env=env, cwd=bench.tmp, check=True, stdout=subprocess.DEVNULL)
+                      for name, argv in commands.items()}, repeats)
 
 
 def cold_start(bench) -> str:

@@ -75,24 +75,19 @@ class Bench:
         return Renderer(width, height, backend=self.context, samples=samples)
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
-
-
 def detect_machine(info) -> dict:
     """info: the renderer's ContextInfo (its context kind as `backend`, GL strings, software flag)."""
     import moderngl
     import numpy as np
 
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        cpu = platform.processor() or platform.machine() or "unknown"
     load = f"{os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "unknown"
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    return {"cpu": _cpu_model(), "cpus": os.cpu_count() or 1, "usable_cpus": usable, "load": load,
+    return {"cpu": cpu, "cpus": os.cpu_count() or 1, "usable_cpus": usable, "load": load,
             "os": platform.platform(), "context": info.backend, "gl_renderer": info.renderer,
             "gl_version": info.version, "gl_vendor": info.vendor, "software": bool(info.software),
             "versions": f"{platform.python_version()} / {np.__version__} / {moderngl.__version__}"}
