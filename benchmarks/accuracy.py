@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from benchmarks.scenes import teapot_scene
-from benchmarks.timing import f, g, medians, rendering, table
+from benchmarks.timing import f, medians, rendering, table
 from renderer import bezier, tessellate
 from renderer.compare import compare
 from renderer.prepare import prepare_frame
@@ -28,8 +28,8 @@ def tessellation(bench) -> str:
         mesh = tessellate.tessellate(patches, **option)
         error = tessellate.max_error(mesh, patches)
         results.append({"kind": kind, "label": label, "error": error, "cpu_ms": cpu[label], "gpu_ms": gpu[label]})
-        rows.append([kind, label, f"{mesh.triangle_count:,}", g(error),
-                     g(option["tolerance"]) if kind == "tolerance" else "", f(cpu[label]), f(gpu[label])])
+        rows.append([kind, label, f"{mesh.triangle_count:,}", f"{error:.3g}",
+                     f"{option['tolerance']:.3g}" if kind == "tolerance" else "", f(cpu[label]), f(gpu[label])])
     bench.results["tessellation"] = results
     return f"""The 32 Utah teapot patches. Measured error = `tessellate.max_error` (largest distance between
 mesh and surface at the same (u, v), sampled both ways), object units; the teapot is about 6

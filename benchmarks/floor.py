@@ -126,11 +126,9 @@ class Floor:
         self.fbo.clear(*self.spec.background, depth=1.0)
         ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if self.spec.cull_back else 0))
         self.vao.render()
-        source = self.fbo
         if self.resolve is not None:
             ctx.copy_framebuffer(self.resolve, self.fbo)
-            source = self.resolve
-        source.read_into(self.out, components=4, alignment=1)
+        (self.fbo if self.resolve is None else self.resolve).read_into(self.out, components=4, alignment=1)
         return self.out
 
     def close(self) -> None:

@@ -59,7 +59,3 @@ def table(headers: list[str], rows: list[list], right: tuple[int, ...] = ()) -> 
 
 def f(value: float, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
-
-
-def g(value: float) -> str:
-    return f"{value:.3g}"
