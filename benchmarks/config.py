@@ -1,11 +1,14 @@
-"""One benchmark run: the sizes and repeats of each kind of run (Config) and what its sections
-share (Bench: the configuration, GL context kind, scratch directory, machine and results)."""
+"""One benchmark run: the sizes and repeats of each kind of run (Config), what its sections share
+(Bench: the configuration, GL context kind, scratch directory, machine and results) and the
+machine it detects (CPU, load, GL context, versions), described from those values alone."""
 from __future__ import annotations
 
+import os
+import platform
 from dataclasses import dataclass
 from pathlib import Path
 
-from benchmarks import machine
+from benchmarks.timing import table
 
 
 @dataclass(frozen=True)
@@ -26,13 +29,11 @@ class Config:
     warm_sets: int = 5                    # the warm frames: sets of fresh contexts per row...
     warm_set_rounds: int = 7              # ...of at least this many rounds each
     cold_repeats: int = 15
+    large_size: tuple = (1920, 1080)      # the tessellation, shading and skipping frames
     tess_repeats: int = 9
-    tess_size: tuple = (1920, 1080)
     n_values: tuple = (2, 4, 8, 16, 32, 64)
     tolerances: tuple = (0.1, 0.03, 0.01, 0.003, 0.001)   # object units; the teapot is about 6 x 3 x 4
-    shading_size: tuple = (1920, 1080)
     reference_n: int = 64
-    skip_size: tuple = (1920, 1080)
     row_spheres: int = 100
     backface_sphere: int = 7
     shadow_size: tuple = (640, 480)             # the map-size sweep's frames
@@ -46,31 +47,63 @@ CONFIGS = {
     "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
     "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
                     warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, small_processes=1, cold_repeats=3,
-                    tess_repeats=3, tess_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003),
-                    shading_size=(640, 480), skip_size=(640, 480), backface_sphere=5,
-                    shadow_map_sizes=(512, 2048, 8192)),
+                    tess_repeats=3, large_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003),
+                    backface_sphere=5, shadow_map_sizes=(512, 2048, 8192)),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
     "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
                     warm_sizes=((96, 72),), warm_spheres=(2,), warm_sets=2, warm_set_rounds=1, cold_repeats=1,
-                    tess_repeats=1, tess_size=(96, 72), n_values=(2, 4), tolerances=(0.03,), shading_size=(96, 72),
-                    reference_n=8, skip_size=(96, 72), row_spheres=8, backface_sphere=2,
+                    tess_repeats=1, large_size=(96, 72), n_values=(2, 4), tolerances=(0.03,),
+                    reference_n=8, row_spheres=8, backface_sphere=2,
                     small_views=8, small_processes=2, shadow_size=(96, 72), shadow_error_size=(64, 48),
                     shadow_map_sizes=(256, 512), shadow_big_size=(96, 72), shadow_big_sphere=2),
 }
 
 
 class Bench:
-    """One run: its configuration, GL context kind (None: the renderer's default), scratch
-    directory, detected machine and results (for the plots)."""
+    """One run: its configuration, GL context kind (None: the renderer's default), scratch directory,
+    detected machine and results (for the plots)."""
 
     def __init__(self, config: Config, context: str | None, tmp: Path, kept_memory: bool = False):
         self.config, self.context, self.tmp, self.kept_memory = config, context, tmp, kept_memory
         self.results: dict[str, object] = {}
-        self.sections: tuple[str, ...] = ()      # run only these (and the machine); empty: all
         with self.renderer(8, 8) as r:
-            self.machine = machine.detect(r.info)
+            self.machine = detect_machine(r.info)
 
     def renderer(self, width: int, height: int, samples: int = 1):
         from renderer.pipeline import Renderer
 
         return Renderer(width, height, backend=self.context, samples=samples)
+
+
+def detect_machine(info) -> dict:
+    """info: the renderer's ContextInfo (its context kind as `backend`, GL strings, software flag)."""
+    import moderngl
+    import numpy as np
+
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        cpu = platform.processor() or platform.machine() or "unknown"
+    load = f"{os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "unknown"
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return {"cpu": cpu, "cpus": os.cpu_count() or 1, "usable_cpus": usable, "load": load,
+            "os": platform.platform(), "context": info.backend, "gl_renderer": info.renderer,
+            "gl_version": info.version, "gl_vendor": info.vendor, "software": bool(info.software),
+            "versions": f"{platform.python_version()} / {np.__version__} / {moderngl.__version__}"}
+
+
+def machine_markdown(machine: dict) -> str:
+    """The table of what was detected and one sentence about it."""
+    rows = [["CPU", machine["cpu"]], ["logical CPUs (usable)", f"{machine['cpus']} ({machine['usable_cpus']})"],
+            ["1-minute load average at the start", machine["load"]], ["OS", machine["os"]],
+            ["GL context", machine["context"]], ["GL_RENDERER", machine["gl_renderer"]],
+            ["GL_VERSION", machine["gl_version"]], ["GL_VENDOR", machine["gl_vendor"]],
+            ["Python / NumPy / ModernGL", machine["versions"]]]
+    cpus = f"{machine['cpus']} logical CPUs"
+    if machine["usable_cpus"] != machine["cpus"]:
+        cpus += f" ({machine['usable_cpus']} usable by this process)"
+    raster = ("a software rasterizer, so every frame below is rasterized on those CPUs" if machine["software"]
+              else "a hardware renderer")
+    return (table(["", ""], rows) + f"\n\n{machine['cpu']}, {cpus}; the 1-minute load average was {machine['load']} "
+            f"when the run started. The {machine['context']} context's GL_RENDERER is {machine['gl_renderer']}: {raster}.")

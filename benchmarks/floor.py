@@ -1,9 +1,6 @@
-"""The floor: a plain ModernGL program with none of the renderer's code in it.
-
-Its own GLSL (per-fragment Phong or Blinn-Phong, one point light), its own matrices in NumPy,
-its own context, framebuffer and glReadPixels into a preallocated array. It draws triangle
-arrays handed to it once (FloorSpec); per frame only what any program must do is left.
-"""
+"""The floor: a plain ModernGL program with none of the renderer's code in it (its own context,
+GLSL and matrices), drawing triangle arrays handed to it once (FloorSpec); per frame only what
+any program must do is left."""
 from __future__ import annotations
 
 import math
@@ -13,13 +10,10 @@ import moderngl
 import numpy as np
 
 VERTEX = """#version 330 core
-in vec3 in_position;
-in vec3 in_normal;
-uniform mat4 u_mvp;
-uniform mat4 u_model_view;
+in vec3 in_position, in_normal;
+uniform mat4 u_mvp, u_model_view;
 uniform mat3 u_normal_matrix;
-out vec3 v_position;
-out vec3 v_normal;
+out vec3 v_position, v_normal;
 void main() {
     v_position = (u_model_view * vec4(in_position, 1.0)).xyz;
     v_normal = u_normal_matrix * in_normal;
@@ -28,8 +22,7 @@ void main() {
 """
 
 FRAGMENT = """#version 330 core
-in vec3 v_position;
-in vec3 v_normal;
+in vec3 v_position, v_normal;
 uniform vec3 u_light_position;      // eye space
 uniform vec3 u_light_ambient, u_light_diffuse, u_light_specular;
 uniform vec3 u_global_ambient;
@@ -42,11 +35,7 @@ void main() {
     vec3 l = normalize(u_light_position - v_position);
     float l_dot_n = dot(l, n);
     vec3 lit = u_kd * u_light_diffuse * max(l_dot_n, 0.0);
-#ifdef BLINN
-    float cos_spec = dot(n, normalize(l + v));
-#else
     float cos_spec = dot(2.0 * l_dot_n * n - l, v);
-#endif
     float s = l_dot_n > 0.0 ? pow(max(cos_spec, 0.0), u_shininess) : 0.0;
     lit += u_ks * u_light_specular * s;
     vec3 rgb = u_ke + u_ka * u_global_ambient + (u_ka * u_light_ambient + lit);
@@ -67,7 +56,6 @@ class FloorSpec:
     background: tuple            # RGBA
     light_position: tuple        # world space
     constants: dict              # the fragment shader's other uniforms: name -> value (colours, u_shininess)
-    blinn: bool
 
 
 def look_at(eye, target, up) -> np.ndarray:
@@ -101,11 +89,9 @@ class Floor:
     """`Floor(spec, width, height).frame()` -> (H, W, 4) uint8, rows bottom first (GL's order)."""
 
     def __init__(self, spec: FloorSpec, width: int, height: int, samples: int = 1):
-        self.spec, self.width, self.height = spec, width, height
+        self.spec = spec
         self.ctx = ctx = moderngl.create_context(standalone=True, backend="egl", require=330)
-        defines = "#define BLINN\n" if spec.blinn else ""
-        self.program = program = ctx.program(vertex_shader=VERTEX,
-                                             fragment_shader=FRAGMENT.replace("\n", "\n" + defines, 1))
+        self.program = program = ctx.program(vertex_shader=VERTEX, fragment_shader=FRAGMENT)
         for name, value in spec.constants.items():
             program[name].write(np.asarray(value, dtype="f4").tobytes())
         vertices = np.hstack([spec.positions, spec.normals]).astype("f4")
@@ -140,15 +126,10 @@ class Floor:
         self.fbo.clear(*self.spec.background, depth=1.0)
         ctx.enable_only(ctx.DEPTH_TEST | (ctx.CULL_FACE if self.spec.cull_back else 0))
         self.vao.render()
-        source = self.fbo
         if self.resolve is not None:
             ctx.copy_framebuffer(self.resolve, self.fbo)
-            source = self.resolve
-        source.read_into(self.out, components=4, alignment=1)
+        (self.fbo if self.resolve is None else self.resolve).read_into(self.out, components=4, alignment=1)
         return self.out
-
-    def info(self) -> dict[str, str]:
-        return {"GL_RENDERER": self.ctx.info["GL_RENDERER"], "GL_VERSION": self.ctx.info["GL_VERSION"]}
 
     def close(self) -> None:
         self.ctx.release()
