@@ -277,25 +277,19 @@ vec4 shade_parts(vec3 position, vec3 normal, vec3 view, vec4 base, out vec3 adde
 #endif
 
 #if defined(HAS_ENVIRONMENT) || defined(ENVIRONMENT_BACKGROUND)
-// (s, t) of an eye-space direction in the environment's maps: to world (the inverse view
-// rotation), turned by the environment's rotation about +y, then u = atan2(x, -z) / 2 pi,
-// v = acos(y) / pi with t = 1 - v (the rows went up reversed).
-vec2 environment_st(vec3 eye) {
-    vec3 d = transpose(u_view_rotation) * eye;
-    vec3 e = safe_normalize(vec3(u_environment.x * d.x - u_environment.y * d.z, d.y,
-                                 u_environment.y * d.x + u_environment.x * d.z));
-    float u = atan(e.x, -e.z) * (0.5 / 3.14159265358979);
-    return vec2(u - floor(u), 1.0 - acos(clamp(e.y, -1.0, 1.0)) / 3.14159265358979);
-}
-#endif
-
-#ifdef ENVIRONMENT_SAMPLES
-// environment_st of a world-space direction d (not turned by the view).
+// (s, t) of a world-space direction in the environment's maps: turned by the environment's
+// rotation about +y, then u = atan2(x, -z) / 2 pi, v = acos(y) / pi with t = 1 - v (the rows went
+// up reversed).
 vec2 environment_world_st(vec3 d) {
     vec3 e = safe_normalize(vec3(u_environment.x * d.x - u_environment.y * d.z, d.y,
                                  u_environment.y * d.x + u_environment.x * d.z));
     float u = atan(e.x, -e.z) * (0.5 / 3.14159265358979);
     return vec2(u - floor(u), 1.0 - acos(clamp(e.y, -1.0, 1.0)) / 3.14159265358979);
+}
+
+// The same of an eye-space direction: to world first (the inverse view rotation).
+vec2 environment_st(vec3 eye) {
+    return environment_world_st(transpose(u_view_rotation) * eye);
 }
 #endif
 
