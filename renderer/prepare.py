@@ -545,7 +545,7 @@ def scene_environment(scene, cache: MeshCache) -> dict:
                                                             lambda: environments.prefilter(found)),
             "environment_intensity": float(scene.environment_intensity),
             "environment_rotation": float(scene.environment_rotation),
-            "environment_samples": int(getattr(scene, "environment_samples", 0))}
+            "environment_samples": scene.environment_samples}
 
 
 def _add_casters(obj, index: int, mesh, planned: ObjectPlan, world: np.ndarray, model: np.ndarray,
