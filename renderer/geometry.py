@@ -47,7 +47,7 @@ def _floats(value, name: str, columns: tuple[int, ...], rows: int | None = None)
     array = _array(value, name, columns, rows)
     if array.dtype.kind not in "fiu":
         raise SceneError(f"{name}: expected numbers, got dtype {array.dtype}")
-    array = array.astype(np.float64)
+    array = array.astype(np.float64, copy=False)      # Mesh copies it once, into its frozen array
     if not np.isfinite(array).all():
         bad = int(np.flatnonzero(~np.isfinite(array).all(axis=1))[0])
         raise SceneError(f"{name}: row {bad} is not finite: {array[bad].tolist()}")
@@ -103,7 +103,7 @@ class Mesh(_ContentKeyed):
         if len(faces) and (faces.min() < 0 or faces.max() >= n):
             bad = faces.min() if faces.min() < 0 else faces.max()
             raise SceneError(f"faces: index {int(bad)} out of range for {n} positions")
-        faces = faces.astype(np.int64)
+        faces = faces.astype(np.int64, copy=False)
         if normals is not None:
             normals = _within_float32(_floats(normals, "normals", (3,), n), "normals")
         if colors is not None:
@@ -117,19 +117,17 @@ class Mesh(_ContentKeyed):
             groups = np.asarray(groups, dtype=np.int64).reshape(-1)
             if len(groups) != len(faces) or (len(groups) and (groups.min() < 0 or groups.max() >= len(materials))):
                 raise SceneError(f"groups: expected one index into materials ({len(materials)}) per face")
+        set_ = object.__setattr__
         digest = blake2b(digest_size=16)
-        for name, array in (("p", positions), ("f", faces), ("n", normals), ("c", colors), ("t", uvs), ("g", groups)):
-            if array is not None:
-                digest.update(name.encode() + str(array.shape).encode() + array.tobytes())
+        for name, tag, array in (("positions", "p", positions), ("faces", "f", faces), ("normals", "n", normals),
+                                 ("colors", "c", colors), ("uvs", "t", uvs), ("groups", "g", groups)):
+            frozen = None if array is None else _frozen(array)
+            set_(self, name, frozen)
+            if frozen is not None:                 # the frozen copy itself is hashed: no copy for the hash
+                digest.update(tag.encode() + str(frozen.shape).encode())
+                digest.update(frozen)
         for material in materials:
             digest.update(b"default" if material is None else material.key.encode())
-        set_ = object.__setattr__
-        set_(self, "positions", _frozen(positions))
-        set_(self, "faces", _frozen(faces))
-        set_(self, "normals", None if normals is None else _frozen(normals))
-        set_(self, "colors", None if colors is None else _frozen(colors))
-        set_(self, "uvs", None if uvs is None else _frozen(uvs))
-        set_(self, "groups", None if groups is None else _frozen(groups))
         set_(self, "materials", materials)
         set_(self, "key", digest.hexdigest())
 
