@@ -125,19 +125,21 @@ def _parsed(text: bytes, dtype) -> np.ndarray:
 
 
 _AS_SPACE = bytes.maketrans(b"\r\t\f\v", b"    ")
-_DIGIT_OR_SIGN = np.zeros(256, dtype=np.int8)      # 1 digit, 2 sign, 0 blank, -1 anything else
-_DIGIT_OR_SIGN[:] = -1
-_DIGIT_OR_SIGN[ord("0"):ord("9") + 1] = 1
-_DIGIT_OR_SIGN[[ord("-"), ord("+")]] = 2
-_DIGIT_OR_SIGN[[_SPACE, _NEWLINE]] = 0
+_DIGIT_OR_SIGN = bytearray(b"\xff" * 256)       # as int8: 1 digit, 2 sign, 0 blank, -1 anything else
+_DIGIT_OR_SIGN[ord("0"):ord("9") + 1] = b"\x01" * 10
+_DIGIT_OR_SIGN[ord("-")] = _DIGIT_OR_SIGN[ord("+")] = 2
+_DIGIT_OR_SIGN[_SPACE] = _DIGIT_OR_SIGN[_NEWLINE] = 0
+_DIGIT_OR_SIGN = bytes(_DIGIT_OR_SIGN)
 
 
 def ints(text: bytes) -> np.ndarray | None:
     """The whitespace-separated integers of `text` as int64, converted with NumPy alone (digit
     column by digit column from the right, some three times faster than int() per word); None if
     a word is not `[+-]digits` of at most 18 digits (the caller then reports it)."""
-    array = np.frombuffer(b" " + text, np.uint8)        # a blank before the first word
-    kind = np.take(_DIGIT_OR_SIGN, array)
+    text = b" " + text                                   # a blank before the first word
+    array = np.frombuffer(text, np.uint8)
+    # bytes.translate looks the table up without np.take's intp copy of the indices (8 bytes a byte)
+    kind = np.frombuffer(text.translate(_DIGIT_OR_SIGN), np.int8)
     if (kind < 0).any():
         return None
     digit = kind == 1
@@ -153,7 +155,7 @@ def ints(text: bytes) -> np.ndarray | None:
         if (kind[signs - 1] != 0).any() or signs[-1] == len(kind) - 1 or (kind[signs + 1] != 1).any():
             return None                      # a sign only at a word's start, right before digits
     values = np.zeros(len(starts), dtype=np.int64)
-    digits = np.take(_DIGIT_VALUE, array)
+    digits = np.frombuffer(text.translate(_DIGIT_VALUE), np.uint8)
     floor = starts - 1                        # the blank (or sign) before each word: value 0
     for k in range(int(lengths.max(initial=0))):
         values += np.take(digits, np.maximum(ends - 1 - k, floor)).astype(np.int64) * (10 ** k)
@@ -164,8 +166,7 @@ def ints(text: bytes) -> np.ndarray | None:
     return values
 
 
-_DIGIT_VALUE = np.zeros(256, dtype=np.uint8)
-_DIGIT_VALUE[ord("0"):ord("9") + 1] = np.arange(10)
+_DIGIT_VALUE = bytes(ord("0")) + bytes(range(10)) + bytes(255 - ord("9"))     # a digit's byte to its value, others to 0
 
 
 def fans(counts: np.ndarray) -> np.ndarray:
