@@ -1,7 +1,7 @@
 """STL, PLY and OFF files, read by the renderer itself: tables of vertices and faces.
 
 STL: binary (known by its size, 84 + 50 bytes a triangle) or ASCII (`vertex` lines); every
-triangle its own three corners, welded later (mesh.build_mesh). PLY: ASCII or binary of either
+triangle its own three corners, those at one position welded into one vertex. PLY: ASCII or binary of either
 byte order, `vertex` x y z with optional normals (nx ny nz), colours (red green blue [alpha]) and
 texture coordinates (s t, u v, texture_u texture_v), `face` vertex_indices (polygons as fans)
 with optional per-corner `texcoord`, and a `comment TextureFile` image; other elements are
@@ -16,6 +16,7 @@ import numpy as np
 
 from . import geometry, limits
 from .inputs import MeshFileError, NoTriangles
+from .mesh import weld
 from .named_files import NamedFiles
 from .text_tables import Lines, fans
 
@@ -51,7 +52,20 @@ def read_stl(data: bytes, files: NamedFiles) -> dict:
 
 
 def _soup(positions: np.ndarray) -> dict:
-    return {"positions": positions, "faces": np.arange(len(positions), dtype=np.int64).reshape(-1, 3)}
+    """The mesh of triangles given corner by corner: corners at one position, bit for bit, made one
+    vertex (numbered in order of first use), so that the mesh is hashed and checked at its own
+    size, not three times it. build_mesh welds again (0.0 and -0.0 alike), with the same result: a
+    file with a -0.0 keeps its soup, so each vertex keeps its own corner's bits."""
+    corners = len(positions)
+    if not corners or ((positions == 0) & np.signbit(positions)).any():
+        return {"positions": positions, "faces": np.arange(corners, dtype=np.int64).reshape(-1, 3)}
+    ids = weld(positions)
+    first = np.full(int(ids.max()) + 1, corners, dtype=np.int64)
+    np.minimum.at(first, ids, np.arange(corners))       # each vertex's first corner
+    by_first_use = np.argsort(first)
+    number = np.empty_like(by_first_use)
+    number[by_first_use] = np.arange(len(by_first_use))
+    return {"positions": positions[first[by_first_use]], "faces": number[ids].reshape(-1, 3)}
 
 
 # --------------------------------------------------------------------------- OFF
