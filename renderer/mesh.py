@@ -27,7 +27,7 @@ class MeshArrays:
     closed: bool = False    # watertight and consistently wound: back faces are never visible
     colors: np.ndarray | None = None   # (V, 4) float32 RGBA vertex colours c, or None (c = 1)
     uvs: np.ndarray | None = None      # (V, 2) float32 texture coordinates (v = 0 at the image's bottom), or None
-    key: str = field(default="")   # content hash: the GPU buffer cache key
+    key: str = field(default="")   # content hash (the GPU buffer cache key); build_mesh's derives from its source's
     bounds: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)), repr=False)  # (2, 3) min, max
     # (V, 4) float32 unit tangents (xyz, along increasing u) and handedness w (+-1: the bitangent,
     # along increasing v, is w n x t), for normal maps (with_tangents); or None
@@ -48,13 +48,11 @@ class MeshArrays:
         if not self.key:
             digest = geometry.blake2b(digest_size=16)
             for array in (self.positions, self.normals, self.indices):
-                digest.update(array.tobytes())
-            if self.colors is not None:
-                digest.update(b"colors" + self.colors.tobytes())
-            if self.uvs is not None:
-                digest.update(b"uvs" + self.uvs.tobytes())
-            if self.tangents is not None:
-                digest.update(b"tangents" + self.tangents.tobytes())
+                digest.update(array)                 # contiguous arrays, hashed without a bytes copy
+            for name in ("colors", "uvs", "tangents"):
+                if getattr(self, name) is not None:
+                    digest.update(name.encode())
+                    digest.update(getattr(self, name))
             object.__setattr__(self, "key", digest.hexdigest())
 
     @property
@@ -339,7 +337,8 @@ def connected_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray
 
 def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: float, pairs=None):
     """Normals that are smooth across edges whose dihedral angle is at most crease_angle and
-    split at sharper ones: ((T * 3,) smoothing group of each corner, (G, 3) unit group normals).
+    split at sharper ones: ((T * 3,) smoothing group of each corner, numbered in order of their
+    first corners, (G,) those first corners, (G, 3) unit group normals).
 
     Corners of the same welded vertex on triangles joined by smooth edges form one group, whose
     normal is the corner-angle-weighted average of its faces' normals (as vertex_normals).
@@ -361,18 +360,19 @@ def crease_normals(positions: np.ndarray, indices: np.ndarray, crease_angle: flo
     a = np.concatenate([h1, following[h1]])
     b = np.concatenate([np.where(same_way, h2, following[h2]), np.where(same_way, following[h2], h2)])
     labels = connected_components(3 * len(indices), a, b)
-    # Groups numbered in the order of their labels (np.unique's inverse, without its sort).
+    # Groups numbered in the order of their labels (np.unique's inverse, without its sort); a
+    # label is its group's smallest corner, so the labels in order are the groups' first corners.
     present = np.zeros(len(labels), dtype=bool)
     present[labels] = True
     group = (np.cumsum(present) - 1)[labels]
+    first = np.flatnonzero(present)
     weights = corner_angles(corners, edges).reshape(-1)
-    count = int(group.max()) + 1 if len(group) else 0
-    weighted = np.repeat(faces, 3, axis=0) * weights[:, None]
     # bincount adds each group's terms in corner order, as np.add.at does: the same sums, faster.
-    accumulated = np.stack([np.bincount(group, weighted[:, k], minlength=count) for k in range(3)], axis=1)
+    accumulated = np.stack([np.bincount(group, np.repeat(faces[:, k], 3) * weights, minlength=len(first))
+                            for k in range(3)], axis=1)
     length = norms(accumulated)[:, None]
     normals = np.where(length > 0, accumulated / np.where(length > 0, length, 1.0), [0.0, 0.0, 1.0])
-    return group, normals
+    return group, first, normals
 
 
 def consistent_winding(positions: np.ndarray, indices: np.ndarray) -> np.ndarray:
@@ -438,6 +438,10 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     position and split where a crease or a colour seam needs it.
     """
     positions, indices, colors, uvs = source.positions, source.faces, source.colors, source.uvs
+    # The result is a function of the source's content and the options: its key is derived from
+    # theirs, without hashing the arrays built.
+    key = geometry.blake2b(f"build_mesh {source.key} {crease_angle!r} {fix_winding!r}".encode(),
+                           digest_size=16).hexdigest()
     if fix_winding:
         indices = consistent_winding(positions, indices)
     pairs = _edge_pairs(weld(positions)[np.asarray(indices, dtype=np.int64)])   # shared by both uses
@@ -445,24 +449,22 @@ def build_mesh(source: geometry.Mesh, crease_angle: float | None = None, fix_win
     if source.normals is not None and crease_angle is None:
         length = np.linalg.norm(source.normals, axis=1, keepdims=True)
         if np.isfinite(source.normals).all() and (length > 0).all():
-            return MeshArrays(positions, source.normals / length, indices, closed=closed, colors=colors, uvs=uvs)
+            return MeshArrays(positions, source.normals / length, indices, closed=closed, colors=colors, uvs=uvs,
+                              key=key)
     angle = DEFAULT_CREASE_ANGLE if crease_angle is None else crease_angle
-    group, normals = crease_normals(positions, indices, angle, pairs)
+    group, first, normals = crease_normals(positions, indices, angle, pairs)
     corner_vertex = np.asarray(indices, dtype=np.int64).reshape(-1)
     # One output vertex per smoothing group, or per (group, source vertex) where vertices at
     # one position carry different colours (uvs alike).
     if colors is None and uvs is None:
-        # Groups are numbered in the order of their first corners (crease_normals): np.unique's
-        # first occurrences and inverse of them, without its sort.
-        new_index = group
-        first = np.flatnonzero(np.diff(np.maximum.accumulate(group), prepend=-1) > 0)
+        new_index = group          # np.unique's first occurrences and inverse, without its sort
     else:
         _, first, new_index = np.unique(group * len(positions) + corner_vertex, return_index=True,
                                         return_inverse=True)
     source_vertex = corner_vertex[first]
     return MeshArrays(positions[source_vertex], normals[group[first]], new_index.reshape(-1, 3), closed=closed,
-                colors=None if colors is None else colors[source_vertex],
-                uvs=None if uvs is None else uvs[source_vertex])
+                      colors=None if colors is None else colors[source_vertex],
+                      uvs=None if uvs is None else uvs[source_vertex], key=key)
 
 
 def select_faces(mesh: MeshArrays, chosen: np.ndarray) -> MeshArrays:

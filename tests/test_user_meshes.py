@@ -163,6 +163,49 @@ def test_soups_are_welded_into_smooth_normals():
     assert np.einsum("ij,ij->i", m.normals, radial).min() > 0.9999
 
 
+@pytest.mark.parametrize("file_type", ["stl", "stl_ascii"])
+@pytest.mark.parametrize("negative_zero", [False, True])
+def test_an_stl_file_is_welded_when_read_and_builds_as_its_soup(tmp_path, file_type, negative_zero):
+    """An STL file's corners at one position become one vertex when it is read (numbered in order
+    of first use); build_mesh gives the same bytes as for the soup itself. A file with a -0.0 is
+    kept a soup (build_mesh welds 0.0 and -0.0 alike, and each vertex keeps its corner's bits)."""
+    tm = trimesh.creation.icosphere(3)
+    tm.vertices[np.abs(tm.vertices) < 1e-12] = -0.0 if negative_zero else 0.0
+    data = tm.export(file_type=file_type)
+    data = data.encode() if isinstance(data, str) else data
+    (tmp_path / "ball.stl").write_bytes(data)
+    loaded = mesh_files.load_geometry(tmp_path / "ball.stl")
+    # The file's corners, read here on their own: float32 records, or the words of `vertex` lines.
+    if file_type == "stl":
+        points = np.frombuffer(data, np.dtype([("n", "<f4", 3), ("c", "<f4", (3, 3)), ("a", "<u2")]), offset=84)["c"]
+    else:
+        points = [[float(w) for w in line.split()[1:]] for line in data.decode().splitlines()
+                  if line.split()[:1] == ["vertex"]]
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    corners = renderer.Mesh(points, np.arange(len(points)).reshape(-1, 3))
+    assert len(loaded.positions) == (3 * len(tm.faces) if negative_zero else len(tm.vertices))
+    np.testing.assert_array_equal(loaded.positions[loaded.faces], corners.positions[corners.faces])
+    first_use = np.unique(loaded.faces.reshape(-1), return_index=True)[1]
+    assert (np.diff(first_use) > 0).all()
+    for options in ({}, {"crease_angle": 10.0}, {"fix_winding": True}):
+        built, expected = meshes.build_mesh(loaded, **options), meshes.build_mesh(corners, **options)
+        for name in ("positions", "normals", "indices"):
+            assert getattr(built, name).tobytes() == getattr(expected, name).tobytes(), (options, name)
+        assert built.closed == expected.closed
+
+
+def test_built_meshes_are_keyed_by_their_source_and_options():
+    """build_mesh derives its result's key from the source's content key and its options."""
+    tm = trimesh.creation.icosphere(2)
+    a, b = renderer.Mesh(tm.vertices, tm.faces), renderer.Mesh(tm.vertices.copy(), tm.faces.astype(np.int32))
+    keys = {meshes.build_mesh(a).key, meshes.build_mesh(b).key}
+    assert len(keys) == 1
+    for options in ({"crease_angle": 10.0}, {"fix_winding": True}):
+        keys.add(meshes.build_mesh(a, **options).key)
+    keys.add(meshes.build_mesh(renderer.Mesh(tm.vertices * 2.0, tm.faces)).key)
+    assert len(keys) == 4
+
+
 def _same_partition(ids, other):
     """Whether two labellings group the same vertices together (whatever their numbering)."""
     pairs = np.unique(np.column_stack([ids, other]), axis=0)
