@@ -3,11 +3,20 @@ roughness materials and with their Blinn-Phong mapping (the materials = "phong" 
 glTF file: ks = 0.04 (1 - m) + base m, shininess = 2 / r^4 - 2), at the warm frames' sizes."""
 from __future__ import annotations
 
-from benchmarks.timing import alternate, f, median_ms, table
+import dataclasses
+
+import numpy as np
+
+from benchmarks.timing import f, medians, rendering, table
+from renderer import environment
+from renderer.prepare import prepare_frame
+from renderer.scene import Scene
 
 METALLIC = (0.0, 0.5, 1.0)
 ROUGHNESS = (0.15, 0.3, 0.5, 0.75, 1.0)
 BASE = (0.9, 0.6, 0.3)
+# docs/materials.md's sample count for image-based lighting within 3/255 (environment_samples).
+ENVIRONMENT_SAMPLES = 128
 
 
 def _material(model: str, metallic: float, roughness: float) -> dict:
@@ -18,16 +27,14 @@ def _material(model: str, metallic: float, roughness: float) -> dict:
             "shininess": min(2.0 / max(roughness, 1e-3) ** 4 - 2.0, 1e6)}
 
 
-def grid_scene(model: str, segments: int = 64):
-    """15 spheres (metallic rows, roughness columns), two lights, filling the view."""
-    from renderer.scene import Scene
-
+def grid_scene(model: str):
+    """15 spheres of 64 segments (metallic rows, roughness columns), two lights, filling the view."""
     materials, objects = {}, []
     for i, metallic in enumerate(METALLIC):
         for j, roughness in enumerate(ROUGHNESS):
             name = f"m{i}{j}"
             materials[name] = _material(model, metallic, roughness)
-            objects.append({"mesh": "sphere", "segments": segments, "material": name,
+            objects.append({"mesh": "sphere", "segments": 64, "material": name,
                             "translate": [2.2 * (j - 2), 2.2 * (1 - i), 0.0]})
     return Scene.from_dict({
         "ambient": [0.03, 0.03, 0.03], "camera": {"eye": [0, 0, 9.5], "target": [0, 0, 0], "fovy": 45.0},
@@ -40,8 +47,6 @@ def grid_scene(model: str, segments: int = 64):
 def sky(height: int = 64, sun: float = 4.0):
     """An equirectangular sky of height x 2 height texels: a gradient, a ground and a sun of peak
     radiance `sun` above +x+z (docs/make_images.py shows and measures it too)."""
-    import numpy as np
-
     theta = (np.arange(height) + 0.5) / height * np.pi
     phi = (np.arange(2 * height) + 0.5) / (2 * height) * 2 * np.pi
     t, p = np.meshgrid(theta, phi, indexing="ij")
@@ -52,40 +57,22 @@ def sky(height: int = 64, sun: float = 4.0):
     return env + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
 
 
-# docs/materials.md's sample count for image-based lighting within 3/255 (environment_samples).
-ENVIRONMENT_SAMPLES = 128
-
-
 def pbr_vs_phong(bench) -> str:
-    import dataclasses
-    import time
-
-    from renderer import environment
-    from renderer.prepare import prepare_frame
-
     config = bench.config
     env_height = 512 if config.name == "full" else 64
     lit_by = environment.Environment(sky(env_height))
+    pbr_scene = grid_scene("pbr")
+    ibl_scene = dataclasses.replace(pbr_scene, environment=lit_by)
+    scenes = {"phong": grid_scene("phong"), "pbr": pbr_scene, "pbr + environment": ibl_scene,
+              "pbr + sampled environment": dataclasses.replace(ibl_scene, environment_samples=ENVIRONMENT_SAMPLES)}
     rows = []
     for width, height in config.warm_sizes:
         with bench.renderer(width, height) as r:
-            scenes = {model: grid_scene(model) for model in ("phong", "pbr")}
-            scenes["pbr + environment"] = dataclasses.replace(scenes["pbr"], environment=lit_by)
-            scenes["pbr + sampled environment"] = dataclasses.replace(scenes["pbr + environment"],
-                                                                      environment_samples=ENVIRONMENT_SAMPLES)
             frames = {name: prepare_frame(scene, width, height, cache=r.mesh_cache) for name, scene in scenes.items()}
-            times = alternate({name: (lambda p: lambda: r.render_prepared(p))(p) for name, p in frames.items()},
-                              config.repeats)
-        phong, pbr, ibl, sampled = (median_ms(times[name]) for name in ("phong", "pbr", "pbr + environment",
-                                                                        "pbr + sampled environment"))
+            phong, pbr, ibl, sampled = medians(rendering(r, frames), config.repeats).values()
         rows.append([f"{width}x{height}", f(phong), f(pbr), f(pbr / phong), f(ibl), f(sampled)])
-    bench.results["pbr"] = rows
-    samples = []
-    for _ in range(max(3, config.repeats // 3)):
-        start = time.perf_counter()
-        environment.prefilter(lit_by)
-        samples.append(time.perf_counter() - start)
-    precompute = median_ms(samples)
+    runs = max(3, config.repeats // 3)
+    precompute = medians({"prefilter": lambda: environment.prefilter(lit_by)}, runs, warmup=0)["prefilter"]
     return f"""One scene of 15 spheres (64 segments each; metallic 0, 0.5, 1 against roughness 0.15 to 1)
 under a point and a directional light, filling most of the view, drawn with glTF metallic-roughness
 materials (`model = "pbr"`), with their Blinn-Phong mapping (the `materials = "phong"` numbers of
@@ -98,5 +85,5 @@ Frame = `render_prepared` (draw and read-back), median of {config.repeats}, the 
 
 Image-based lighting's precomputation (`environment.prefilter`: irradiance, the prefiltered layers
 and the BRDF table, made once per environment and cached by content) of that {2 * env_height}x{env_height}
-environment: {f(precompute)} ms, median of {len(samples)} (the BRDF table, made once per process, not
+environment: {f(precompute)} ms, median of {runs} (the BRDF table, made once per process, not
 included after the first)."""

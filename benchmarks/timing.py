@@ -12,12 +12,11 @@ def median_ms(samples) -> float:
 
 
 def alternate(functions: dict, repeats: int, warmup: int = 1) -> dict[str, list[float]]:
-    """Seconds per call of each function, run in turn `repeats` times (the order rotates each
-    round, so no function always follows the same one); warm-up calls are not timed."""
+    """Seconds per call of each function, run in turn `repeats` times after `warmup` untimed calls
+    of each (the order rotates each round, so no function always follows the same one)."""
     names = list(functions)
-    for _ in range(warmup):
-        for name in names:
-            functions[name]()
+    for name in names * warmup:
+        functions[name]()
     times = {name: [] for name in names}
     for round_ in range(repeats):
         shift = round_ % len(names)
@@ -28,9 +27,9 @@ def alternate(functions: dict, repeats: int, warmup: int = 1) -> dict[str, list[
     return times
 
 
-def medians(functions: dict, repeats: int) -> dict[str, float]:
+def medians(functions: dict, repeats: int, warmup: int = 1) -> dict[str, float]:
     """The median ms per call of each function, the functions alternating (see `alternate`)."""
-    return {name: median_ms(seconds) for name, seconds in alternate(functions, repeats).items()}
+    return {name: median_ms(seconds) for name, seconds in alternate(functions, repeats, warmup).items()}
 
 
 def rendering(renderer, prepared: dict) -> dict:
