@@ -72,6 +72,14 @@ def _pair(bench, scene, width: int, height: int, samples: int = 1):
             floor.close()
 
 
+def _compare(pairs: list, rounds: int) -> list[tuple]:
+    """(renderer, floor) frame functions, all of them alternating `rounds` times: for each pair the
+    seconds of each, the image difference of one more frame of each and the GL calls of one more."""
+    seconds = alternate({(i, k): pair[k] for i, pair in enumerate(pairs) for k in (0, 1)}, rounds)
+    return [(seconds[i, 0], seconds[i, 1], image_difference(ours().color, floor()), (gl_calls(ours), gl_calls(floor)))
+            for i, (ours, floor) in enumerate(pairs)]
+
+
 def _row(case, size, prepared, ours_ms, floor_ms, difference, runs, calls, **extra) -> dict:
     return {"case": case, "size": size, "triangles": sum(d.mesh.triangle_count for d in prepared.draws),
             "ours_ms": ours_ms, "floor_ms": floor_ms, "ratio": ours_ms / floor_ms,
@@ -95,28 +103,21 @@ def _headers(spread_over: str, rounds: str) -> list[str]:
 
 def small_viewport_runs(bench) -> list[dict]:
     """One process's small viewports: the same Scene and a new camera every frame, alternating."""
-    config = bench.config
-    size = config.small_size
+    config, size = bench.config, bench.config.small_size
     path, faces = icosphere_file(bench.tmp, config.small_sphere)
     results = []
     for name, scene in ((f"icosphere, {faces:,} triangles", mesh_scene(path)), ("default teapot", teapot_scene())):
         with _pair(bench, scene, size, size) as (still_r, prepared, still_floor), \
                 _pair(bench, scene, size, size) as (moving_r, _, moving_floor):
             rounds = rounds_for(still_floor.frame, config.repeats, config.small_rounds, config.frame_seconds)
-            eyes = orbit_eyes(scene, rounds + 4, ORBIT_STEP)         # + the warm-up and the counted frames
-            scenes = [with_eye(scene, eye) for eye in eyes]           # built before the timing
-            counters = {"ours": iter(range(len(eyes))), "floor": iter(range(len(eyes)))}
-            runs = {"same": (lambda: still_r.render(scene), still_floor.frame),
-                    "moving": (lambda: moving_r.render(scenes[next(counters["ours"])]),
-                               lambda: moving_floor.frame(eyes[next(counters["floor"])]))}
-            times = medians({f"{who}, {kind}": run[k] for kind, run in runs.items()
-                             for k, who in enumerate(("ours", "floor"))}, rounds)
-            differences = {"same": image_difference(still_r.render(scene).color, still_floor.frame()),
-                           "moving": image_difference(moving_r.render(scenes[-2]).color, moving_floor.frame(eyes[-2]))}
-            calls = {kind: (gl_calls(ours), gl_calls(floor)) for kind, (ours, floor) in runs.items()}
-        for kind, label in (("same", "same Scene every frame"), ("moving", "new camera every frame")):
-            results.append(_row(f"{name}: {label}", f"{size}x{size}", prepared, times[f"ours, {kind}"],
-                                times[f"floor, {kind}"], differences[kind], rounds, calls[kind]))
+            eyes = orbit_eyes(scene, rounds + 3, ORBIT_STEP)          # + the warm-up, compared and counted frames
+            scenes, floor_eyes = iter([with_eye(scene, eye) for eye in eyes]), iter(eyes)   # built before the timing
+            compared = _compare([(lambda: still_r.render(scene), still_floor.frame),
+                                 (lambda: moving_r.render(next(scenes)), lambda: moving_floor.frame(next(floor_eyes)))],
+                                rounds)
+        for label, (ours, floor, difference, calls) in zip(("same Scene every frame", "new camera every frame"), compared):
+            results.append(_row(f"{name}: {label}", f"{size}x{size}", prepared, median_ms(ours), median_ms(floor),
+                                difference, rounds, calls))
     return results
 
 
@@ -181,20 +182,17 @@ def warm_frames(bench) -> str:
         cases.append((f"icosphere, {faces:,} triangles", mesh_scene(path)))
     results = []
     for samples, (width, height), (name, scene) in itertools.product(config.warm_samples, config.warm_sizes, cases):
-        times, differences, ratios = {"ours": [], "floor": []}, [], []
+        sets = []
         for _ in range(config.warm_sets):            # each set: a Renderer and the floor made anew
             with _pair(bench, scene, width, height, samples) as (renderer, prepared, floor):
-                differences.append(image_difference(renderer.render(scene).color, floor.frame()))
                 rounds = rounds_for(floor.frame, config.repeats, config.warm_rounds, config.frame_seconds)
                 rounds = max(config.warm_set_rounds, -(-rounds // config.warm_sets))
-                measured = alternate({"ours": lambda: renderer.render(scene), "floor": floor.frame}, rounds)
-                calls = (gl_calls(lambda: renderer.render(scene)), gl_calls(floor.frame))
-            ratios.append(median_ms(measured["ours"]) / median_ms(measured["floor"]))
-            for run, seconds in measured.items():
-                times[run] += seconds
-        difference = (max(d[0] for d in differences), max(d[1] for d in differences))
-        results.append(_row(name, f"{width}x{height}", prepared, median_ms(times["ours"]), median_ms(times["floor"]),
-                            difference, len(times["ours"]), calls, samples=samples, ratios=ratios))
+                sets += _compare([(lambda: renderer.render(scene), floor.frame)], rounds)
+        ours, floors, differences, calls = zip(*sets)
+        results.append(_row(name, f"{width}x{height}", prepared, median_ms(np.concatenate(ours)),
+                            median_ms(np.concatenate(floors)), tuple(map(max, zip(*differences))),
+                            sum(map(len, ours)), calls[-1], samples=samples,
+                            ratios=[median_ms(o) / median_ms(fl) for o, fl in zip(ours, floors)]))
     bench.results["warm_frames"] = results
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", *_cells(r, 2, 3)] for r in results]
     sets = (f"medians over {config.warm_sets} sets, each with the renderer and the floor made anew in contexts of "
