@@ -16,18 +16,17 @@ REPO = Path(__file__).resolve().parent.parent
 
 def _environment(bench, **variables) -> dict:
     """This checkout's package first, `variables` set, and modules byte-compiled as an installed
-    package has them (pip compiles at install time): the untimed first run of each command
-    compiles them into a temporary prefix."""
+    package has them: the untimed first run of each command compiles them into a temporary prefix."""
     env = {key: value for key, value in os.environ.items() if key != "PYTHONDONTWRITEBYTECODE"}
     env.update(PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")])),
                PYTHONPYCACHEPREFIX=str(bench.tmp / "pycache"), **variables)
     return env
 
 
-def _run_fresh(bench, env: dict, commands: dict[str, list[str]], repeats: int) -> dict[str, list[float]]:
+def _run_fresh(bench, env: dict, commands: dict[str, list[str]]) -> dict[str, list[float]]:
     """Seconds from start to exit of each command in a fresh process, alternating."""
     return alternate({name: partial(subprocess.run, argv, env=env, cwd=bench.tmp, check=True, stdout=subprocess.DEVNULL)
-                      for name, argv in commands.items()}, repeats)
+                      for name, argv in commands.items()}, bench.config.cold_repeats)
 
 
 def cold_start(bench) -> str:
@@ -38,8 +37,7 @@ def cold_start(bench) -> str:
     commands = {"ours": ours + ["render", "-o", str(bench.tmp / "ours.png")],
                 "bare": [sys.executable, str(REPO / "scripts" / "bare_cold_start.py"), str(bench.tmp / "bare.png")]}
     repeats = bench.config.cold_repeats
-    env = _environment(bench, RENDERER_GL_BACKEND="egl")     # the bare script's backend
-    times = _run_fresh(bench, env, commands, repeats)
+    times = _run_fresh(bench, _environment(bench, RENDERER_GL_BACKEND="egl"), commands)   # the bare script's backend
     ours_ms, bare_ms = median_ms(times["ours"]), median_ms(times["bare"])
     rows = [[f"`{shown} render -o out.png` (default scene, 640x480)", f(ours_ms, 1)],
             ["`python scripts/bare_cold_start.py out.png` (640x480)", f(bare_ms, 1)],
@@ -61,28 +59,28 @@ def _imports_trimesh(path: Path, out: Path, env: dict) -> bool:
     return result.stdout.strip().splitlines()[-1] == "True"
 
 
-def first_image(bench, width: int = 640, height: int = 480) -> str:
+def first_image(bench) -> str:
     import trimesh
 
+    width, height = 640, 480
     mesh = trimesh.creation.icosphere(subdivisions=6)
     files = {kind: bench.tmp / f"model.{kind}" for kind in ("obj", "ply", "stl", "glb")}
     for path in files.values():
         mesh.export(path)
     out = bench.tmp / "out.png"
-    render = [sys.executable, "-m", "renderer", "render"]
+    inputs = {"`renderer render -o out.png`": [], **{f"`renderer render model.{kind}`": [str(path)]
+                                                      for kind, path in files.items()}}
     options = ["-o", str(out), "--width", str(width), "--height", str(height)]
-    commands = {"`renderer render -o out.png`": render + options}
-    commands.update({f"`renderer render model.{kind}`": render + [str(path)] + options for kind, path in files.items()})
-    runs = bench.config.cold_repeats
     env = _environment(bench)
-    times = _run_fresh(bench, env, commands, runs)
+    times = _run_fresh(bench, env, {name: [sys.executable, "-m", "renderer", "render", *argv, *options]
+                                    for name, argv in inputs.items()})
     imports = ["", *("yes" if _imports_trimesh(path, out, env) else "no" for path in files.values())]
     default = median_ms(times["`renderer render -o out.png`"])
     rows = [[name, f(median_ms(seconds) / 1e3, 3), f(min(seconds), 3), f(max(seconds), 3),
              f(median_ms(seconds) / default), trimesh_imported]
             for (name, seconds), trimesh_imported in zip(times.items(), imports, strict=True)]
     return f"""First image of `icosphere (trimesh.creation, 6 subdivisions)` ({len(mesh.faces):,} triangles) at \
-{width} x {height}: median wall time of {runs} fresh processes each; SciPy \
+{width} x {height}: median wall time of {bench.config.cold_repeats} fresh processes each; SciPy \
 {'installed' if find_spec('scipy') else 'not installed'}.
 
 {table(["command", "median s", "min s", "max s", "ratio to the default scene", "imports trimesh"], rows,

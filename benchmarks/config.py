@@ -1,6 +1,5 @@
 """One benchmark run: the sizes and repeats of each kind of run (Config), what its sections share
-(Bench: the configuration, GL context kind, scratch directory, machine and results) and the
-machine it detects (CPU, load, GL context, versions), described from those values alone."""
+(Bench) and the machine it detects (CPU, load, GL context, versions), described from those alone."""
 from __future__ import annotations
 
 import os

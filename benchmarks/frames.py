@@ -112,10 +112,10 @@ def small_viewport_runs(bench) -> list[dict]:
             rounds = rounds_for(still_floor.frame, config.repeats, config.small_rounds, config.frame_seconds)
             eyes = orbit_eyes(scene, rounds + 3, ORBIT_STEP)          # + the warm-up, compared and counted frames
             scenes, floor_eyes = iter([with_eye(scene, eye) for eye in eyes]), iter(eyes)   # built before the timing
-            compared = _compare([(lambda: still_r.render(scene), still_floor.frame),
-                                 (lambda: moving_r.render(next(scenes)), lambda: moving_floor.frame(next(floor_eyes)))],
-                                rounds)
-        for label, (ours, floor, difference, calls) in zip(("same Scene every frame", "new camera every frame"), compared):
+            same = (lambda: still_r.render(scene), still_floor.frame)
+            moving = (lambda: moving_r.render(next(scenes)), lambda: moving_floor.frame(next(floor_eyes)))
+            compared = zip(("same Scene every frame", "new camera every frame"), _compare([same, moving], rounds))
+        for label, (ours, floor, difference, calls) in compared:
             results.append(_row(f"{name}: {label}", f"{size}x{size}", prepared, median_ms(ours), median_ms(floor),
                                 difference, rounds, calls))
     return results
