@@ -15,8 +15,8 @@ from renderer.prepare import prepare_frame
 from renderer.scene import Scene
 
 
-def _diff(a: np.ndarray, b: np.ndarray) -> int:
-    return int(np.abs(a.astype(np.int16) - b.astype(np.int16)).max())
+def _diff(a: np.ndarray, b: np.ndarray) -> str:
+    return f"max image diff {int(np.abs(a.astype(np.int16) - b.astype(np.int16)).max())}"
 
 
 def _row(bench, what: str, before: str, after: str, functions: dict, note: str = "") -> list:
@@ -38,32 +38,19 @@ def shader_variant(bench, width, height) -> list:
         renderer.gl.shader_variant = lambda frame, draw, outputs: dict(
             variant(frame, draw, outputs), HAS_SPOT=True, HAS_ATTENUATION=True, HAS_SPECULAR=True)
         try:                                              # the general frame is compiled now, once
-            diff = _diff(specialized, general.render_prepared(padded).color)
+            note = _diff(specialized, general.render_prepared(padded).color)
         finally:
             renderer.gl.shader_variant = variant
         return _row(bench, "shader variant (teapot, Phong, 1 point light)",
                     "all features: 8 lights, spot, attenuation, specular", "specialized by #define",
                     {"general": lambda: general.render_prepared(padded),
-                     "specialized": lambda: special.render_prepared(prepared)}, f"max image diff {diff}")
-
-
-def _culling_row(bench, what, scene, width, height, count) -> list:
-    """prepare_frame + draw with cull=False against cull=True, on two Renderers."""
-    def frame(renderer, cull: bool):
-        return renderer.render_prepared(prepare_frame(scene, width, height, cache=renderer.mesh_cache, cull=cull))
-
-    with bench.renderer(width, height) as on, bench.renderer(width, height) as off:
-        culled = prepare_frame(scene, width, height, cache=on.mesh_cache)
-        unculled = prepare_frame(scene, width, height, cache=off.mesh_cache, cull=False)
-        diff = _diff(on.render_prepared(culled).color, off.render_prepared(unculled).color)
-        return _row(bench, what, f"off: {count(unculled)}", f"on: {count(culled)}",
-                    {"off": lambda: frame(off, False), "on": lambda: frame(on, True)},
-                    f"prepare + draw; max image diff {diff}")
+                     "specialized": lambda: special.render_prepared(prepared)}, note)
 
 
 def culling(bench, width, height) -> list:
     """Frustum culling of objects (a row of spheres of which the camera sees a few) and of Bezier
-    patches by their control nets (a close-up of the teapot's spout)."""
+    patches by their control nets (a close-up of the teapot's spout): prepare_frame + draw with
+    cull=False against cull=True, on two Renderers."""
     n, teapot = bench.config.row_spheres, teapot_scene()
     row = Scene.from_dict({
         "camera": {"eye": [0, 1, 8], "target": [0, 0, 0], "fovy": 40.0, "near": 0.5, "far": 400.0},
@@ -71,23 +58,33 @@ def culling(bench, width, height) -> list:
         "objects": [{"mesh": "sphere", "segments": 96, "material": "m", "translate": [3.0 * i, 0, 0]} for i in range(n)]})
     spout = dataclasses.replace(teapot, camera=dataclasses.replace(teapot.camera, eye=(4.5, 2.4, 1.8),
                                                                    target=(3.0, 2.0, 0.0), fovy=30.0))
-    return [_culling_row(bench, f"frustum culling of objects ({n} spheres of {sphere(96).triangle_count:,} triangles "
-                                f"in a row)", row, width, height, lambda p: f"{len(p.draws)} drawn"),
-            _culling_row(bench, "culling of Bezier patches by control net (spout close-up)", spout, width, height,
-                         lambda p: f"{sum(d.mesh.triangle_count for d in p.draws):,} triangles")]
+    rows = []
+    for what, scene, count in (
+            (f"frustum culling of objects ({n} spheres of {sphere(96).triangle_count:,} triangles in a row)", row,
+             lambda p: f"{len(p.draws)} drawn"),
+            ("culling of Bezier patches by control net (spout close-up)", spout,
+             lambda p: f"{sum(d.mesh.triangle_count for d in p.draws):,} triangles")):
+        def frame(r, cull: bool):
+            return r.render_prepared(prepare_frame(scene, width, height, cache=r.mesh_cache, cull=cull))
+
+        with bench.renderer(width, height) as on, bench.renderer(width, height) as off:
+            culled = prepare_frame(scene, width, height, cache=on.mesh_cache)
+            unculled = prepare_frame(scene, width, height, cache=off.mesh_cache, cull=False)
+            note = "prepare + draw; " + _diff(on.render_prepared(culled).color, off.render_prepared(unculled).color)
+            rows.append(_row(bench, what, f"off: {count(unculled)}", f"on: {count(culled)}",
+                             {"off": lambda: frame(off, False), "on": lambda: frame(on, True)}, note))
+    return rows
 
 
 def backface_culling(bench) -> list:
-    """Back-face culling of a closed mesh at 640x480."""
     path, faces = icosphere_file(bench.tmp, bench.config.backface_sphere)
     with bench.renderer(640, 480) as r:
         prepared = r.prepare(mesh_scene(path))
         no_cull = dataclasses.replace(prepared, draws=tuple(dataclasses.replace(d, cull_back=False)
                                                             for d in prepared.draws))
-        diff = _diff(r.render_prepared(prepared).color, r.render_prepared(no_cull).color)
         return _row(bench, f"back-face culling (closed icosphere, {faces:,} triangles, 640x480)", "off", "on",
                     {"off": lambda: r.render_prepared(no_cull), "on": lambda: r.render_prepared(prepared)},
-                    f"max image diff {diff}")
+                    _diff(r.render_prepared(prepared).color, r.render_prepared(no_cull).color))
 
 
 def depth_readback(bench, width, height) -> list:
