@@ -121,8 +121,6 @@ around the exact boundary.
 
 
 def _large_frame(bench) -> str:
-    """The icosphere of config.shadow_big_sphere subdivisions over a plane at config.shadow_big_size,
-    one directional light, default map, with and without shadows."""
     config = bench.config
     width, height = config.shadow_big_size
     path, triangles = icosphere_file(bench.tmp, config.shadow_big_sphere)
