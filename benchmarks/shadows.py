@@ -132,7 +132,8 @@ def _large_frame(bench) -> str:
                     {"mesh": "plane", "scale": [4.0, 1.0, 4.0], "translate": [0.0, -1.0, 0.0]}]})
         for shadows in (True, False))
     cameras = itertools.cycle([with_eye(on, (0.001 * k, 1.5, 3.5)) for k in range(2)])
-    lights = (dataclasses.replace(on, lights=(dataclasses.replace(on.lights[0], direction=(-1.0 + 1e-6 * k, -2.0, -0.7)),))
+    (x, y, z), light = on.lights[0].direction, on.lights[0]          # a new map each frame: the light nudged
+    lights = (dataclasses.replace(on, lights=(dataclasses.replace(light, direction=(x + 1e-6 * k, y, z)),))
               for k in itertools.count(1))
     new_map_repeats = max(2, config.repeats // 3)
     with bench.renderer(width, height) as r:
