@@ -1,5 +1,5 @@
 """One benchmark run: the sizes and repeats of each kind of run (Config), what its sections share
-(Bench) and the machine it detects (CPU, load, GL context, versions), described from those alone."""
+(Bench) and the machine it detects (CPU, load, GL context, versions)."""
 from __future__ import annotations
 
 import os
@@ -66,7 +66,7 @@ class Bench:
         self.config, self.context, self.tmp, self.kept_memory = config, context, tmp, kept_memory
         self.results: dict[str, object] = {}
         with self.renderer(8, 8) as r:
-            self.machine = detect_machine(r.info)
+            self.gl_context, self.machine = r.info.backend, machine_markdown(r.info)
 
     def renderer(self, width: int, height: int, samples: int = 1):
         from renderer.pipeline import Renderer
@@ -74,8 +74,9 @@ class Bench:
         return Renderer(width, height, backend=self.context, samples=samples)
 
 
-def detect_machine(info) -> dict:
-    """info: the renderer's ContextInfo (its context kind as `backend`, GL strings, software flag)."""
+def machine_markdown(info) -> str:
+    """The table of the machine detected and one sentence about it (info: the renderer's ContextInfo:
+    its context kind as `backend`, GL strings, software flag)."""
     import moderngl
     import numpy as np
 
@@ -85,24 +86,14 @@ def detect_machine(info) -> dict:
     except (OSError, StopIteration):
         cpu = platform.processor() or platform.machine() or "unknown"
     load = f"{os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "unknown"
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-    return {"cpu": cpu, "cpus": os.cpu_count() or 1, "usable_cpus": usable, "load": load,
-            "os": platform.platform(), "context": info.backend, "gl_renderer": info.renderer,
-            "gl_version": info.version, "gl_vendor": info.vendor, "software": bool(info.software),
-            "versions": f"{platform.python_version()} / {np.__version__} / {moderngl.__version__}"}
-
-
-def machine_markdown(machine: dict) -> str:
-    """The table of what was detected and one sentence about it."""
-    rows = [["CPU", machine["cpu"]], ["logical CPUs (usable)", f"{machine['cpus']} ({machine['usable_cpus']})"],
-            ["1-minute load average at the start", machine["load"]], ["OS", machine["os"]],
-            ["GL context", machine["context"]], ["GL_RENDERER", machine["gl_renderer"]],
-            ["GL_VERSION", machine["gl_version"]], ["GL_VENDOR", machine["gl_vendor"]],
-            ["Python / NumPy / ModernGL", machine["versions"]]]
-    cpus = f"{machine['cpus']} logical CPUs"
-    if machine["usable_cpus"] != machine["cpus"]:
-        cpus += f" ({machine['usable_cpus']} usable by this process)"
-    raster = ("a software rasterizer, so every frame below is rasterized on those CPUs" if machine["software"]
+    count = os.cpu_count() or 1
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else count
+    rows = [["CPU", cpu], ["logical CPUs (usable)", f"{count} ({usable})"], ["1-minute load average at the start", load],
+            ["OS", platform.platform()], ["GL context", info.backend], ["GL_RENDERER", info.renderer],
+            ["GL_VERSION", info.version], ["GL_VENDOR", info.vendor],
+            ["Python / NumPy / ModernGL", f"{platform.python_version()} / {np.__version__} / {moderngl.__version__}"]]
+    cpus = f"{count} logical CPUs" + (f" ({usable} usable by this process)" if usable != count else "")
+    raster = ("a software rasterizer, so every frame below is rasterized on those CPUs" if info.software
               else "a hardware renderer")
-    return (table(["", ""], rows) + f"\n\n{machine['cpu']}, {cpus}; the 1-minute load average was {machine['load']} "
-            f"when the run started. The {machine['context']} context's GL_RENDERER is {machine['gl_renderer']}: {raster}.")
+    return (table(["", ""], rows) + f"\n\n{cpu}, {cpus}; the 1-minute load average was {load} when the run started. "
+            f"The {info.backend} context's GL_RENDERER is {info.renderer}: {raster}.")

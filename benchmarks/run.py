@@ -16,7 +16,7 @@ if __package__ in (None, ""):          # run as a script: make the checkout's pa
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks import accuracy, cold_start, frames, materials, shadows, skipping  # noqa: E402
-from benchmarks.config import CONFIGS, Bench, machine_markdown  # noqa: E402
+from benchmarks.config import CONFIGS, Bench  # noqa: E402
 from renderer.files import atomic_write  # noqa: E402
 from renderer.heap import keep_freed_memory  # noqa: E402
 
@@ -24,7 +24,7 @@ from renderer.heap import keep_freed_memory  # noqa: E402
 # Each section: its title, the function writing it, and whether it compares with EGL programs (the
 # floor, the bare script), so that it is measured only where the run's GL context is EGL.
 SECTIONS = (
-    ("Machine", lambda bench: machine_markdown(bench.machine), False),
+    ("Machine", lambda bench: bench.machine, False),
     ("The floor", frames.floor_note, True),
     ("Small viewports against the floor", frames.small_viewport, True),
     ("Warm frames against the floor", frames.warm_frames, True),
@@ -51,13 +51,12 @@ def document(bench, command: str, sections: tuple[str, ...]) -> str:
              f"medians of repeated runs, and runs that are compared alternate in one process. "
              f"{KEPT_NOTE if bench.kept_memory else ''}"
              f"{quick.get(bench.config.name, '')}", ""]
-    context = bench.machine["context"]
     for title, section, on_egl in SECTIONS:
         if sections and title not in sections + ("Machine",):
             continue
         started = time.perf_counter()
-        body = (f"Not measured: it compares with EGL programs and this run's GL context is {context}."
-                if on_egl and context != "egl" else section(bench))
+        body = (f"Not measured: it compares with EGL programs and this run's GL context is {bench.gl_context}."
+                if on_egl and bench.gl_context != "egl" else section(bench))
         text = f"## {title}\n\n{body}\n"
         print(text, flush=True)
         print(f"({title}: {time.perf_counter() - started:.1f} s)\n", file=sys.stderr, flush=True)
