@@ -37,20 +37,17 @@ SECTIONS = (
     ("Materials: PBR vs Phong", materials.pbr_vs_phong, False),
 )
 
-KEPT_NOTE = ("This process fixes glibc's malloc thresholds first (`renderer.heap.keep_freed_memory()`, as the "
-             "`renderer` command does), for the floor and the renderer alike.")
-
-
 def document(bench, command: str, sections: tuple[str, ...]) -> str:
     """The Markdown of the sections named (and the machine's), or of every one where none is."""
+    kept = ("This process fixes glibc's malloc thresholds first (`renderer.heap.keep_freed_memory()`, as the "
+            "`renderer` command does), for the floor and the renderer alike." if bench.kept_memory else "")
     quick = {"quick": " **Quick run: few repeats, smaller sizes; not the published figures.**",
              "smoke": " **Smoke run: tiny sizes and one or two rounds; the figures mean nothing.**"}
     parts = ["# Benchmarks", "",
              f"Every figure below was produced by `{command}` (run from the repository root) on "
              f"{datetime.date.today().isoformat()}, on the machine described in the first section; times are "
              f"medians of repeated runs, and runs that are compared alternate in one process. "
-             f"{KEPT_NOTE if bench.kept_memory else ''}"
-             f"{quick.get(bench.config.name, '')}", ""]
+             f"{kept}{quick.get(bench.config.name, '')}", ""]
     for title, section, on_egl in SECTIONS:
         if sections and title not in sections + ("Machine",):
             continue
@@ -64,7 +61,8 @@ def document(bench, command: str, sections: tuple[str, ...]) -> str:
     return "\n".join(parts)
 
 
-def _parser() -> argparse.ArgumentParser:
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(prog="python benchmarks/run.py", description=__doc__.splitlines()[0])
     kind = parser.add_mutually_exclusive_group()
     kind.add_argument("--quick", action="store_true", help="fewer sizes and repeats: a check, not the published figures")
@@ -76,12 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--section", action="append", metavar="TITLE", choices=[section[0] for section in SECTIONS],
                         help="run only this section (repeatable; default: every one): "
                              + "; ".join(f"'{section[0]}'" for section in SECTIONS))
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    args = _parser().parse_args(argv)
+    args = parser.parse_args(argv)
     output = Path(args.output)
     for option, directory in (("--output", output.parent), ("--plot", args.plot and Path(args.plot))):
         if directory and not directory.is_dir():
