@@ -84,7 +84,7 @@ def _row(case, size, prepared, ours_ms, floor_ms, difference, runs, calls, **ext
     return {"case": case, "size": size, "triangles": sum(d.mesh.triangle_count for d in prepared.draws),
             "ours_ms": ours_ms, "floor_ms": floor_ms, "ratio": ours_ms / floor_ms,
             "overhead_us": 1e3 * (ours_ms - floor_ms), "max_diff": difference[0], "diff_pixels": difference[1],
-            "runs": runs, "ours_calls": calls[0], "floor_calls": calls[1], **extra}
+            "runs": runs, "ours_calls": calls[0], "floor_calls": calls[1], "ratios": [ours_ms / floor_ms], **extra}
 
 
 def _cells(r: dict, ms_digits: int, ratio_digits: int) -> list:
@@ -135,8 +135,7 @@ def small_viewport(bench) -> str:
         results.append(dict(rows[0], ours_ms=ours, floor_ms=floor, ratio=ours / floor, overhead_us=1e3 * (ours - floor),
                             ratios=[row["ratio"] for row in rows], max_diff=max(row["max_diff"] for row in rows),
                             diff_pixels=max(row["diff_pixels"] for row in rows)))
-    path, faces = icosphere_file(bench.tmp, config.small_sphere)
-    views = _many_views(bench, mesh_scene(path), config.small_size, faces)
+    views = _many_views(bench)
     results.append(views)
     bench.results["small_viewport"] = results
     rows = [[r["case"], r["size"], f"{r['triangles']:,}", *_cells(r, 3, 2)] for r in results]
@@ -154,10 +153,12 @@ floor drawing the same cameras one at a time, {views['runs']} rounds: **{views['
 {table(["case", "size", "triangles", *_headers("processes", "rounds per process")], rows)}"""
 
 
-def _many_views(bench, scene, size: int, faces: int) -> dict:
+def _many_views(bench) -> dict:
     from renderer.views import orbit
 
-    config = bench.config
+    config, size = bench.config, bench.config.small_size
+    path, faces = icosphere_file(bench.tmp, config.small_sphere)
+    scene = mesh_scene(path)
     cameras = orbit(scene, config.small_views)
     eyes = [camera.eye for camera in cameras]        # orbit keeps target, up and the lens: the floor's
     with _pair(bench, scene, size, size) as (renderer, prepared, floor):
@@ -170,8 +171,7 @@ def _many_views(bench, scene, size: int, faces: int) -> dict:
     ours_ms, floor_ms = (times[run] / len(cameras) for run in ("ours", "floor"))
     return _row(f"icosphere, {faces:,} triangles: render_views, per view", f"{size}x{size}", prepared, ours_ms,
                 floor_ms, (max(d[0] for d in differences), sum(d[1] for d in differences)), config.repeats, calls,
-                views=len(cameras), ours_per_s=1e3 / ours_ms, floor_per_s=1e3 / floor_ms, speed_ratio=floor_ms / ours_ms,
-                ratios=[ours_ms / floor_ms])
+                views=len(cameras), ours_per_s=1e3 / ours_ms, floor_per_s=1e3 / floor_ms, speed_ratio=floor_ms / ours_ms)
 
 
 def warm_frames(bench) -> str:
