@@ -66,19 +66,15 @@ def look_at(eye, target, up) -> np.ndarray:
     u /= np.linalg.norm(u)
     v = np.cross(n, u)
     view = np.eye(4)
-    view[0, :3], view[1, :3], view[2, :3] = u, v, n
+    view[:3, :3] = u, v, n
     view[:3, 3] = -view[:3, :3] @ eye
     return view
 
 
 def perspective(fovy: float, aspect: float, near: float, far: float) -> np.ndarray:
     top = near * math.tan(math.radians(fovy) / 2.0)
-    right = top * aspect
-    projection = np.zeros((4, 4))
-    projection[0, 0], projection[1, 1] = near / right, near / top
-    projection[2, 2], projection[2, 3] = -(far + near) / (far - near), -2.0 * far * near / (far - near)
-    projection[3, 2] = -1.0
-    return projection
+    return np.array([[near / (top * aspect), 0.0, 0.0, 0.0], [0.0, near / top, 0.0, 0.0],
+                     [0.0, 0.0, -(far + near) / (far - near), -2.0 * far * near / (far - near)], [0.0, 0.0, -1.0, 0.0]])
 
 
 def _gl(matrix: np.ndarray) -> bytes:
