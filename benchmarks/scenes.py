@@ -52,9 +52,8 @@ def orbit_eyes(scene, count: int, step_degrees: float) -> list[tuple]:
     """`count` camera positions, each turned `step_degrees` further about the target's vertical axis."""
     target = np.asarray(scene.camera.target, dtype=np.float64)
     x, y, z = np.asarray(scene.camera.eye, dtype=np.float64) - target
-    angles = [math.radians(step_degrees * k) for k in range(count)]
     return [tuple(target + np.array([math.cos(a) * x + math.sin(a) * z, y, -math.sin(a) * x + math.cos(a) * z]))
-            for a in angles]
+            for a in (math.radians(step_degrees * k) for k in range(count))]
 
 
 def with_eye(scene, eye):

@@ -38,8 +38,8 @@ def rendering(renderer, prepared: dict) -> dict:
 
 
 def rounds_for(function, least: int, most: int, seconds: float) -> int:
-    """How many rounds give about `seconds` of calls to `function`, clamped to [least, most] (short
-    frames are the noisiest); the second call is timed (the first may compile shaders)."""
+    """Rounds giving about `seconds` of calls to `function` (its second call timed: the first may
+    compile shaders), clamped to [least, most]."""
     function()
     start = time.perf_counter()
     function()
@@ -48,8 +48,7 @@ def rounds_for(function, least: int, most: int, seconds: float) -> int:
 
 
 def table(headers: list[str], rows: list[list], right: tuple[int, ...] = ()) -> str:
-    """A Markdown table, the columns numbered in `right` right-aligned; cells are formatted by the
-    caller (strings pass through)."""
+    """A Markdown table of cells formatted by the caller, the columns numbered in `right` right-aligned."""
     rule = "|" + "|".join("---:" if i in right else "---" for i in range(len(headers))) + "|"
     lines = ["| " + " | ".join(headers) + " |", rule]
     lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
