@@ -19,6 +19,7 @@ from benchmarks.config import Bench, Config
 from benchmarks.floor import Floor
 from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, orbit_eyes, teapot_scene, with_eye
 from benchmarks.timing import alternate, f, median_ms, medians, rounds_for, table
+from renderer.gl_calls import counted_gl_calls
 
 ORBIT_STEP = 0.05          # degrees the camera turns about the target between frames of a moving run
 
@@ -30,34 +31,11 @@ def image_difference(ours: np.ndarray, floor_bottom_first: np.ndarray) -> tuple[
 
 
 def gl_calls(frame) -> int:
-    """The ModernGL calls one call of `frame()` makes: every method of a ModernGL object called
-    and every property set (the renderer's raw glFlush and glClearBuffer are not counted)."""
-    import _moderngl
-    import moderngl
-
-    count, originals = [0], []
-
-    def counting(function):
-        def wrapper(*args, **kwargs):
-            count[0] += 1
-            return function(*args, **kwargs)
-        return wrapper
-
-    for cls in (moderngl.Context, moderngl.Buffer, moderngl.Framebuffer, moderngl.VertexArray, moderngl.Texture,
-                moderngl.Program, _moderngl.Uniform, _moderngl.UniformBlock):
-        for name, attribute in list(vars(cls).items()):
-            if isinstance(attribute, property) and attribute.fset is not None:
-                originals.append((cls, name, attribute))
-                setattr(cls, name, property(attribute.fget, counting(attribute.fset)))
-            elif callable(attribute) and not isinstance(attribute, type) and not name.startswith("_") and name != "get":
-                originals.append((cls, name, attribute))
-                setattr(cls, name, counting(attribute))
-    try:
+    """The ModernGL calls one call of `frame()` makes (renderer.gl_calls: every method of a ModernGL
+    object called and every property set; the renderer's raw glFlush and glClearBuffer not counted)."""
+    with counted_gl_calls() as counts:
         frame()
-    finally:
-        for cls, name, attribute in originals:
-            setattr(cls, name, attribute)
-    return count[0]
+    return sum(counts.values())
 
 
 @contextmanager

@@ -9,6 +9,7 @@ import numpy as np
 
 from benchmarks.timing import f, medians, rendering, table
 from renderer import environment
+from renderer.environment import sky
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene
 
@@ -42,19 +43,6 @@ def grid_scene(model: str):
                    {"type": "directional", "direction": [1.0, 0.3, -1.0], "diffuse": [0.5, 0.5, 0.6],
                     "specular": [0.5, 0.5, 0.6]}],
         "materials": materials, "objects": objects})
-
-
-def sky(height: int = 64, sun: float = 4.0):
-    """An equirectangular sky of height x 2 height texels: a gradient, a ground and a sun of peak
-    radiance `sun` above +x+z (docs/make_images.py shows and measures it too)."""
-    theta = (np.arange(height) + 0.5) / height * np.pi
-    phi = (np.arange(2 * height) + 0.5) / (2 * height) * 2 * np.pi
-    t, p = np.meshgrid(theta, phi, indexing="ij")
-    d = np.stack([np.sin(t) * np.sin(p), np.cos(t), -np.sin(t) * np.cos(p)], -1)
-    env = (0.15 + 0.6 * np.clip(d[..., 1], 0, 1))[..., None] * np.array([0.6, 0.75, 1.0])
-    env += (d[..., 1] < 0)[..., None] * np.array([0.25, 0.2, 0.15])
-    towards = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
-    return env + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
 
 
 def pbr_vs_phong(bench) -> str:

@@ -11,7 +11,6 @@ import trimesh
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))    # the checkout's benchmarks: their scenes
 
 import renderer  # noqa: E402
-from benchmarks.materials import sky  # noqa: E402
 from benchmarks.shadows import LIGHTS as SHADOW_LIGHTS, teapot_on_ground  # noqa: E402
 from renderer.cli import main as command  # noqa: E402
 from renderer.files import save_png  # noqa: E402
@@ -116,7 +115,7 @@ def environment_table(sun: float, size: int = 40, samples: int = 0) -> None:
     prints a Markdown table of the 99th percentile / max error in 8-bit levels off the reference's
     edge mask."""
     from renderer import reference
-    from renderer.environment import Environment
+    from renderer.environment import Environment, sky
     from renderer.prepare import prepare_frame
 
     environment = Environment(sky(sun=sun))
@@ -153,7 +152,7 @@ def environment_tables() -> None:
 
 def environment_grid() -> None:
     """docs/materials.md: the materials grid lit by sky(sun = 4) alone (no lights), the sky behind it."""
-    from renderer.environment import Environment
+    from renderer.environment import Environment, sky
 
     scene = Scene.from_dict(grid_scene([]))
     scene = Scene(**{**scene.__dict__, "environment": Environment(sky(sun=4.0)), "output_encoding": "srgb",

@@ -71,6 +71,22 @@ def directions(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     return d, solid
 
 
+def sky(height: int = 64, sun: float = 4.0) -> np.ndarray:
+    """A procedural sky, (height, 2 height, 3) float64 linear radiance for an Environment where no
+    .hdr file is at hand: blue brightening towards +y, a brown ground below the horizon, and a sun
+    of peak radiance `sun` above +x +z (exp((cos - 1) / 0.02) about its direction). The figures of
+    docs/materials.md are lit by it."""
+    if isinstance(height, bool) or not isinstance(height, int) or not 1 <= height <= 8192:
+        raise SceneError(f"sky: height: expected an integer from 1 to 8192, got {height!r}")
+    if isinstance(sun, bool) or not isinstance(sun, (int, float)) or not 0.0 <= sun <= 1e6:
+        raise SceneError(f"sky: sun: expected a number from 0 to 1e6, got {sun!r}")
+    d = directions(2 * height, height)[0].reshape(height, 2 * height, 3)
+    radiance = (0.15 + 0.6 * np.clip(d[..., 1], 0, 1))[..., None] * np.array([0.6, 0.75, 1.0])
+    radiance += (d[..., 1] < 0)[..., None] * np.array([0.25, 0.2, 0.15])
+    towards = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
+    return radiance + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
+
+
 def to_uv(d: np.ndarray) -> np.ndarray:
     """(N, 2) equirectangular (u, v) of (N, 3) unit directions, v = 0 at the top (+y)."""
     u = np.arctan2(d[:, 0], -d[:, 2]) / (2.0 * math.pi)

@@ -6,13 +6,9 @@ counter of the GL calls a GLBackend makes.
 """
 from __future__ import annotations
 
-import contextlib
-from collections import Counter
-
 import numpy as np
-import pytest
 
-from renderer import transforms
+from renderer import gl_calls, transforms
 from renderer.mesh import MeshArrays
 from renderer.prepare import DrawItem, PreparedFrame
 from renderer.shading import LIGHT_DIRECTIONAL, EyeLight, EyeMaterial
@@ -192,43 +188,9 @@ def icosphere_scene(directory, subdivisions: int = 4):
 
 
 # --- GL calls ---------------------------------------------------------------------------------------
-@contextlib.contextmanager
 def counted_gl_calls(backend):
-    """A Counter of the GL work `backend` (a GLBackend) asks for inside the block, by name: every
-    call of a ModernGL object's method and every property it sets ("Buffer.write",
-    "Context.enable", "Framebuffer.depth_mask = ", ...), and each call of the raw GL functions
-    the backend resolved itself ("raw GL clip_control", ...). ModernGL's own bookkeeping (Program.get,
-    object creation's argument checks) is not GL work and is not counted."""
-    import _moderngl
-    import moderngl
-
-    counts: Counter = Counter()
-    patches = pytest.MonkeyPatch()
-
-    def counting(name, function):
-        def wrapper(*args, **kwargs):
-            counts[name] += 1
-            return function(*args, **kwargs)
-        return wrapper
-
-    for cls in (moderngl.Context, moderngl.Buffer, moderngl.Framebuffer, moderngl.VertexArray, moderngl.Texture,
-                moderngl.Program, moderngl.Renderbuffer, _moderngl.Uniform, _moderngl.UniformBlock):
-        for name, attribute in list(vars(cls).items()):
-            if name.startswith("_") or name == "get":
-                continue
-            if isinstance(attribute, property) and attribute.fset is not None:
-                patches.setattr(cls, name, property(attribute.fget, counting(f"{cls.__name__}.{name} = ",
-                                                                           attribute.fset)))
-            elif callable(attribute) and not isinstance(attribute, (type, property)):
-                patches.setattr(cls, name, counting(f"{cls.__name__}.{name}", attribute))
-    raw = backend._raw
-    for name, function in list(vars(raw).items()):
-        if function is not None and not name.startswith("_"):
-            patches.setattr(raw, name, counting(f"raw GL {name}", function))
-    try:
-        yield counts
-    finally:
-        patches.undo()
+    """renderer.gl_calls.counted_gl_calls of `backend` (a GLBackend), its raw GL functions included."""
+    return gl_calls.counted_gl_calls(backend._raw)
 
 
 # --- files for dataset batches --------------------------------------------------------------------

@@ -9,23 +9,11 @@ import numpy as np
 import pytest
 
 from renderer import reference
-from renderer.environment import Environment, prefilter
+from renderer.environment import Environment, prefilter, sky
 from renderer.errors import SceneError
 from renderer.hdr import write_hdr
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene
-
-
-def sky(height: int = 32, sun: float = 0.0) -> np.ndarray:
-    """An equirectangular sky: blue brightening upwards, a brown ground, optionally a sun."""
-    theta = (np.arange(height) + 0.5) / height * math.pi
-    phi = (np.arange(2 * height) + 0.5) / (2 * height) * 2 * math.pi
-    t, p = np.meshgrid(theta, phi, indexing="ij")
-    d = np.stack([np.sin(t) * np.sin(p), np.cos(t), -np.sin(t) * np.cos(p)], -1)
-    env = (0.15 + 0.6 * np.clip(d[..., 1], 0, 1))[..., None] * np.array([0.6, 0.75, 1.0])
-    env += (d[..., 1] < 0)[..., None] * np.array([0.25, 0.2, 0.15])
-    towards = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
-    return env + sun * np.exp((d @ towards - 1.0) / 0.02)[..., None]
 
 
 def spheres(environment, materials, size, **scene) -> Scene:
@@ -72,7 +60,7 @@ def test_a_sky_against_the_integral(renderer_for):
     0.3 and up; metals, where the split sum is furthest from the integral at grazing angles,
     within 7/255 (docs/materials.md has the table, with a sun too)."""
     materials = [(0.0, 0.3), (0.0, 0.6), (0.0, 1.0), (1.0, 0.3), (1.0, 0.6), (1.0, 1.0)]
-    for (metallic, _), (gpu, ref) in zip(materials, per_sphere_errors(renderer_for, spheres(Environment(sky()), materials, (192, 32)), (192, 32))):
+    for (metallic, _), (gpu, ref) in zip(materials, per_sphere_errors(renderer_for, spheres(Environment(sky(32, sun=0.0)), materials, (192, 32)), (192, 32))):
         error = np.abs(gpu - ref).max(axis=1)
         assert np.percentile(error, 99) <= (3 if metallic == 0.0 else 7), (metallic, np.percentile(error, 99))
 
@@ -98,7 +86,7 @@ def test_the_prefiltered_environment_is_cached_by_content_and_changes_no_pixel(g
     equal fresh renders byte for byte; the file's precomputation is made once."""
     write_hdr(tmp_path / "sky.hdr", sky(16, sun=2.0))
     size = (32, 16)
-    scenes = [spheres(str(tmp_path / "sky.hdr"), [(1.0, 0.4)], size), spheres(Environment(sky(16)), [(0.5, 0.7)], size),
+    scenes = [spheres(str(tmp_path / "sky.hdr"), [(1.0, 0.4)], size), spheres(Environment(sky(16, sun=0.0)), [(0.5, 0.7)], size),
               Scene(**{**spheres(None, [(0.0, 0.5)], size).__dict__, "lights": None})]
     fresh = [gl_factory.new_renderer(backend, *size).render(s).color for s in scenes]
     from renderer import environment
@@ -118,7 +106,7 @@ def test_the_prefiltered_environment_is_cached_by_content_and_changes_no_pixel(g
                                                    "3 channels), got 16 x 16 with 3 channels"),
 ])
 def test_bad_environment_files_are_one_line_errors_naming_the_file(tmp_path, write, message):
-    write_hdr(tmp_path / "good.hdr", sky(8))
+    write_hdr(tmp_path / "good.hdr", sky(8, sun=0.0))
     path = tmp_path / "bad.hdr"
     write(path)
     scene = Scene.from_dict({"environment": str(path), "objects": [{"mesh": "sphere"}]})
@@ -295,7 +283,7 @@ def test_environment_samples_zero_is_the_split_sum_byte_for_byte(renderer_for):
     ("16", "expected an integer, got '16'"), (2 ** 70, "more than 2**70 exceeds the limit of 1024")])
 def test_bad_environment_samples_are_one_line_errors(tmp_path, value, message):
     """Not an integer in 0..1024, from Python and from a scene's table: one line naming the field and the value."""
-    write_hdr(tmp_path / "sky.hdr", sky(8))
+    write_hdr(tmp_path / "sky.hdr", sky(8, sun=0.0))
     for make in (lambda: Scene(environment=Environment(np.ones((4, 8, 3))), environment_samples=value),
                  lambda: Scene.from_dict({"environment": str(tmp_path / "sky.hdr"), "environment_samples": value})):
         with pytest.raises(SceneError) as error:
@@ -309,7 +297,7 @@ def test_environment_samples_need_an_environment(tmp_path):
     with pytest.raises(SceneError, match=r"^environment_samples: only with an environment \(the scene has none\), "
                                          r"got 64$"):
         Scene.from_dict({"environment_samples": 64})
-    write_hdr(tmp_path / "sky.hdr", sky(8))
+    write_hdr(tmp_path / "sky.hdr", sky(8, sun=0.0))
     scene = Scene.from_dict({"environment": str(tmp_path / "sky.hdr"), "environment_samples": 64})
     assert scene.environment_samples == 64
     with pytest.raises(SceneError, match=r"^environment_samples: must be >= 0, got -3"):
@@ -362,7 +350,7 @@ def test_environment_samples_are_cached_by_value_and_change_no_pixel(gl_factory,
     scenes = [Scene(**{**base.__dict__, "environment_samples": n}) for n in (0, 16, 32)]
     scenes += [Scene(**{**scenes[1].__dict__, "background": "environment", "output_encoding": "srgb"}),
                Scene(**{**scenes[2].__dict__, "environment": str(tmp_path / "sky.hdr")}),
-               Scene(**{**scenes[1].__dict__, "environment": Environment(sky(16))}),
+               Scene(**{**scenes[1].__dict__, "environment": Environment(sky(16, sun=0.0))}),
                Scene(**{**spheres(None, [(0.0, 0.5)], size).__dict__, "lights": None})]
     fresh = []
     for scene in scenes:
@@ -378,3 +366,21 @@ def test_environment_samples_are_cached_by_value_and_change_no_pixel(gl_factory,
     for k in order:
         for shared in (shipped, tiny):
             np.testing.assert_array_equal(shared.render(scenes[k]).color, fresh[k], err_msg=f"scene {k}")
+
+
+def test_the_procedural_sky_is_its_formula_and_refuses_bad_arguments():
+    """sky(height, sun): at each texel centre (theta, phi) the gradient 0.15 + 0.6 max(cos theta, 0)
+    times (0.6, 0.75, 1), the ground's (0.25, 0.2, 0.15) below the horizon, and the sun's lobe
+    sun exp((cos - 1) / 0.02) about (0.5, 0.6, 0.62), written out here on its own."""
+    radiance = sky(16, sun=3.0)
+    assert radiance.shape == (16, 32, 3)
+    for row, column in ((0, 0), (3, 7), (7, 20), (8, 5), (15, 31)):
+        theta, phi = (row + 0.5) / 16 * math.pi, (column + 0.5) / 32 * 2 * math.pi
+        d = np.array([math.sin(theta) * math.sin(phi), math.cos(theta), -math.sin(theta) * math.cos(phi)])
+        sun_at = np.array([0.5, 0.6, 0.62]) / math.sqrt(0.5 ** 2 + 0.6 ** 2 + 0.62 ** 2)
+        expected = ((0.15 + 0.6 * max(d[1], 0.0)) * np.array([0.6, 0.75, 1.0])
+                    + (d[1] < 0) * np.array([0.25, 0.2, 0.15]) + 3.0 * math.exp((d @ sun_at - 1.0) / 0.02))
+        np.testing.assert_allclose(radiance[row, column], expected, rtol=1e-12)
+    for arguments, message in (((0,), "height"), ((True,), "height"), ((8, -1.0), "sun"), ((8, math.nan), "sun")):
+        with pytest.raises(SceneError, match=f"^sky: {message}: "):
+            sky(*arguments)

@@ -84,3 +84,24 @@ def test_a_new_camera_frame_of_one_object_makes_six_gl_calls(renderer_for):
     each = {"Framebuffer.use": 1, "Framebuffer.clear": 1, "VertexArray.render": 1, "raw GL flush": 1,
             "Framebuffer.read_into": 1}
     assert calls_of == {"new camera": {**each, "Buffer.write": 1}, "same Scene": each}
+
+
+def test_counting_gl_calls_leaves_moderngl_as_it_was(renderer_for):
+    """renderer.gl_calls patches ModernGL's classes (and the backend's raw functions) inside its
+    block only: afterwards every attribute is the one from before, and nothing more is counted."""
+    import _moderngl
+    import moderngl
+
+    from renderer.gl_calls import counted_gl_calls
+
+    renderer = renderer_for(16, 16)
+    classes = (moderngl.Context, moderngl.Buffer, moderngl.Framebuffer, moderngl.VertexArray, moderngl.Texture,
+               moderngl.Program, moderngl.Renderbuffer, _moderngl.Uniform, _moderngl.UniformBlock)
+    before = [dict(vars(cls)) for cls in classes], dict(vars(renderer.backend._raw))
+    with counted_gl_calls(renderer.backend._raw) as counts:
+        renderer.render(Scene(objects=(SceneObject(mesh="sphere"),)))
+    assert counts["VertexArray.render"] >= 1 and counts["Framebuffer.read_into"] == 1
+    assert ([dict(vars(cls)) for cls in classes], dict(vars(renderer.backend._raw))) == before
+    total = sum(counts.values())
+    renderer.render(Scene(objects=(SceneObject(mesh="sphere"),)))
+    assert sum(counts.values()) == total
