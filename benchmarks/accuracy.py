@@ -31,12 +31,11 @@ def tessellation(bench) -> str:
         rows.append([kind, label, f"{mesh.triangle_count:,}", f"{error:.3g}",
                      f"{option['tolerance']:.3g}" if kind == "tolerance" else "", f(cpu[label]), f(gpu[label])])
     bench.results["tessellation"] = results
-    return f"""The 32 Utah teapot patches. Measured error = `tessellate.max_error` (largest distance between
-mesh and surface at the same (u, v), sampled both ways), object units; the teapot is about 6
-units wide. CPU = `tessellate.tessellate` (welded, crack-free mesh with analytic normals), median
-of {repeats}. Frame = `render_prepared` of the default scene with that tessellation at {width}x{height}
-(draw and read-back; buffers cached), median of {repeats}. Each column's runs alternate over all
-the settings.
+    return f"""The 32 Utah teapot patches. Measured error = `tessellate.max_error` (the largest distance between mesh
+and surface at the same (u, v), sampled both ways), object units; the teapot is about 6 units wide. CPU =
+`tessellate.tessellate` (welded, crack-free, analytic normals). Frame = `render_prepared` of the default scene
+with that tessellation at {width}x{height} (draw and read-back; buffers cached). Medians of {repeats}, each
+column's runs alternating over all the settings.
 
 {table(["grid", "setting", "triangles", "measured error", "requested tolerance", "CPU ms", f"frame ms ({width}x{height})"], rows)}"""
 
@@ -60,10 +59,9 @@ def shading(bench) -> str:
                      "inf" if np.isinf(report.psnr) else f(report.psnr, 1),
                      "n/a" if report.flip_mean is None else f(report.flip_mean, 4)])
     bench.results["shading"] = results
-    return f"""Each uniform teapot tessellation drawn with per-vertex (Gouraud) and per-fragment (Phong)
-lighting at {width}x{height}, against Phong on n = {config.reference_n} (the same GPU path). Errors in
-8-bit levels over pixels covered in both images (mean of R, G, B; max over R, G, B), PSNR over the
-whole image, FLIP mean (`renderer.compare.compare`; n/a without flip-evaluator). Frame ms =
-`render_prepared` (draw and read-back), median of {repeats}, all rows alternating.
+    return f"""Each uniform teapot tessellation lit per vertex (Gouraud) and per fragment (Phong) at {width}x{height},
+against Phong on n = {config.reference_n} (the same GPU path): 8-bit levels over pixels covered in both (mean
+of R, G, B; max over them), PSNR over the image, FLIP mean (`renderer.compare.compare`; n/a without
+flip-evaluator). Frame ms = `render_prepared` (draw and read-back), median of {repeats}, all rows alternating.
 
 {table(["n", "shading", "frame ms", "mean abs error", "max abs error", "PSNR dB", "FLIP"], rows)}"""

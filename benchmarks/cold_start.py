@@ -42,10 +42,9 @@ def cold_start(bench) -> str:
     rows = [[f"`{shown} render -o out.png` (default scene, 640x480)", f(ours_ms, 1)],
             ["`python scripts/bare_cold_start.py out.png` (640x480)", f(bare_ms, 1)],
             ["ratio", f"**{ours_ms / bare_ms:.2f}**"]]
-    return f"""Process start to PNG written: medians of {repeats} alternating runs of each (ms), after one
-untimed run of each that byte-compiles the modules (into a temporary PYTHONPYCACHEPREFIX, as an
-installed package has them). The bare script imports numpy, moderngl and PIL, creates an EGL
-context, draws one Phong-lit sphere (64 x 32 segments) into a 640x480 framebuffer and writes it.
+    return f"""Process start to PNG written, ms: medians of {repeats} alternating runs, after an untimed one compiling
+the modules (into a temporary PYTHONPYCACHEPREFIX, as installed packages have them). The bare script imports numpy,
+moderngl and PIL, makes an EGL context, draws a Phong-lit sphere (64 x 32 segments) at 640x480 and writes it.
 
 {table(["command", "ms"], rows)}"""
 

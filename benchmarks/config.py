@@ -44,10 +44,6 @@ class Config:
 
 CONFIGS = {
     "full": Config("full", repeats=15, frame_seconds=3.0, small_rounds=401, warm_rounds=101, cold_repeats=31),
-    "quick": Config("quick", repeats=5, frame_seconds=0.3, small_rounds=101, warm_rounds=21,
-                    warm_sizes=((640, 480),), warm_spheres=(5,), warm_sets=1, small_processes=1, cold_repeats=3,
-                    tess_repeats=3, large_size=(640, 480), n_values=(2, 8, 32), tolerances=(0.03, 0.003),
-                    backface_sphere=5, shadow_map_sizes=(512, 2048, 8192)),
     # Every code path on tiny sizes with one or two rounds: checks the code, the figures mean nothing.
     "smoke": Config("smoke", repeats=2, frame_seconds=0.0, small_rounds=2, warm_rounds=2,
                     warm_sizes=((96, 72),), warm_spheres=(2,), warm_sets=2, warm_set_rounds=1, cold_repeats=1,
@@ -75,8 +71,8 @@ class Bench:
 
 
 def machine_markdown(info) -> str:
-    """The table of the machine detected and one sentence about it (info: the renderer's ContextInfo:
-    its context kind as `backend`, GL strings, software flag)."""
+    """The table of the machine detected (info: the renderer's ContextInfo: its context kind as
+    `backend`, GL strings, software flag)."""
     import moderngl
     import numpy as np
 
@@ -88,12 +84,9 @@ def machine_markdown(info) -> str:
     load = f"{os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "unknown"
     count = os.cpu_count() or 1
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else count
+    raster = "software: every frame below is rasterized on the CPUs above" if info.software else "hardware (a GPU)"
     rows = [["CPU", cpu], ["logical CPUs (usable)", f"{count} ({usable})"], ["1-minute load average at the start", load],
             ["OS", platform.platform()], ["GL context", info.backend], ["GL_RENDERER", info.renderer],
-            ["GL_VERSION", info.version], ["GL_VENDOR", info.vendor],
+            ["GL_VERSION", info.version], ["GL_VENDOR", info.vendor], ["rasterizer", raster],
             ["Python / NumPy / ModernGL", f"{platform.python_version()} / {np.__version__} / {moderngl.__version__}"]]
-    cpus = f"{count} logical CPUs" + (f" ({usable} usable by this process)" if usable != count else "")
-    raster = ("a software rasterizer, so every frame below is rasterized on those CPUs" if info.software
-              else "a hardware renderer")
-    return (table(["", ""], rows) + f"\n\n{cpu}, {cpus}; the 1-minute load average was {load} when the run started. "
-            f"The {info.backend} context's GL_RENDERER is {info.renderer}: {raster}.")
+    return table(["", ""], rows)

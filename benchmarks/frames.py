@@ -17,9 +17,10 @@ import numpy as np
 from benchmarks.cold_start import REPO
 from benchmarks.config import Bench, Config
 from benchmarks.floor import Floor
-from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, orbit_eyes, teapot_scene, with_eye
+from benchmarks.scenes import floor_spec, icosphere_file, mesh_scene, teapot_scene
 from benchmarks.timing import alternate, f, median_ms, medians, rounds_for, table
 from renderer.gl_calls import counted_gl_calls
+from renderer.views import orbit
 
 ORBIT_STEP = 0.05          # degrees the camera turns about the target between frames of a moving run
 
@@ -88,8 +89,9 @@ def small_viewport_runs(bench) -> list[dict]:
         with _pair(bench, scene, size, size) as (still_r, prepared, still_floor), \
                 _pair(bench, scene, size, size) as (moving_r, _, moving_floor):
             rounds = rounds_for(still_floor.frame, config.repeats, config.small_rounds, config.frame_seconds)
-            eyes = orbit_eyes(scene, rounds + 3, ORBIT_STEP)          # + the warm-up, compared and counted frames
-            scenes, floor_eyes = iter([with_eye(scene, eye) for eye in eyes]), iter(eyes)   # built before the timing
+            views = orbit(scene, round(360 / ORBIT_STEP))[:rounds + 3]   # + the warm-up, compared and counted frames
+            scenes = iter([dataclasses.replace(scene, camera=camera) for camera in views])   # built before the timing
+            floor_eyes = iter([camera.eye for camera in views])
             same = (lambda: still_r.render(scene), still_floor.frame)
             moving = (lambda: moving_r.render(next(scenes)), lambda: moving_floor.frame(next(floor_eyes)))
             compared = zip(("same Scene every frame", "new camera every frame"), _compare([same, moving], rounds))
@@ -117,23 +119,20 @@ def small_viewport(bench) -> str:
     results.append(views)
     bench.results["small_viewport"] = results
     rows = [[r["case"], r["size"], f"{r['triangles']:,}", *_cells(r, 3, 2)] for r in results]
-    return f"""Where rasterizing is cheap, so a frame costs mostly the renderer's own CPU work. "Same Scene":
-`Renderer.render(scene)` of one Scene object every frame, against the floor drawing the same
-triangles with its uniforms unchanged. "New camera": a new Scene every frame, its camera turned
-{ORBIT_STEP:g} degrees further about the target each time (built before the timing), against the floor
-uploading its new matrices every frame. The four runs of a scene alternate, {results[0]['runs']} rounds, in each of
-{config.small_processes} fresh processes: medians of the rounds, then over the processes (the ratio's range over
-them beside it). The last row, per view: `Renderer.render_views(scene, orbit(scene, {views['views']}))` against the
-floor drawing the same cameras one at a time, {views['runs']} rounds: **{views['ours_per_s']:.0f} views / s against the floor's
-{views['floor_per_s']:.0f}, {views['speed_ratio']:.2f} times its throughput**. GL calls: the ModernGL calls of one frame
-(`gl_calls`). A moving teapot may be tessellated anew; the floor keeps the first frame's mesh.
+    return f"""Where rasterizing is cheap, so a frame costs mostly the renderer's own CPU work. "Same Scene": one
+Scene object every frame (`Renderer.render`), the floor's uniforms unchanged. "New camera": a new Scene
+every frame, its camera {ORBIT_STEP:g} degrees further round the target (`orbit`, built before the timing), the
+floor uploading its new matrices. A scene's four runs alternate, {results[0]['runs']} rounds, in each of
+{config.small_processes} fresh processes: medians of the rounds, then over the processes (the ratio's range beside
+it). Last row, per view: `render_views(scene, orbit(scene, {views['views']}))` against the floor drawing the same
+cameras, {views['runs']} rounds: **{views['ours_per_s']:.0f} views / s against the floor's {views['floor_per_s']:.0f}, \
+{views['speed_ratio']:.2f} times its throughput**. GL calls: the ModernGL calls of one frame (`renderer.gl_calls`).
+A moving teapot may be tessellated anew; the floor keeps the first frame's mesh.
 
 {table(["case", "size", "triangles", *_headers("processes", "rounds per process")], rows)}"""
 
 
 def _many_views(bench) -> dict:
-    from renderer.views import orbit
-
     config, size = bench.config, bench.config.small_size
     path, faces = icosphere_file(bench.tmp, config.small_sphere)
     scene = mesh_scene(path)
@@ -173,10 +172,8 @@ def warm_frames(bench) -> str:
                             ratios=[median_ms(o) / median_ms(fl) for o, fl in zip(ours, floors)]))
     bench.results["warm_frames"] = results
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", *_cells(r, 2, 3)] for r in results]
-    sets = (f"medians over {config.warm_sets} sets, each with the renderer and the floor made anew in contexts of "
-            f"their own (two instances of one program can come out a few percent apart), the two alternating "
-            f"within a set; beside each ratio its range over the sets" if config.warm_sets > 1
-            else "medians, the runs alternating")
+    sets = (f"medians over {config.warm_sets} sets, each with the renderer and the floor made anew (two instances "
+            f"of one program can come out a few percent apart), alternating; beside each ratio its range over the sets")
     return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
 (rows bottom first), MSAA resolve included where samples = 4; {sets}.
@@ -187,14 +184,13 @@ row 0 at the top each time) against the floor drawing the same triangles into a 
 def floor_note(bench) -> str:
     with _pair(bench, teapot_scene(), 8, 8) as (_, _, floor):
         info = floor.ctx.info
-    return f"""The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its
-own context (EGL), its own GLSL (per-fragment Phong with one point light), its own view, projection
-and normal matrices built with NumPy, and per frame only make-current, clear, draw (depth test, and
-back-face culling where the renderer culls) and glReadPixels into a preallocated array. It draws the
-renderer's own triangle arrays, taken once before the timing. "max diff / pixels differing" compares
-the two images of the same frame byte by byte (8-bit levels; the floor normalizes vectors with GLSL's
-normalize, the renderer with an overflow-safe one, so a few pixels may round one level apart). The
-floor's context in this run: GL_RENDERER {info['GL_RENDERER']}, GL_VERSION {info['GL_VERSION']}."""
+    return f"""The floor (benchmarks/floor.py) is a plain ModernGL program with none of the renderer's code: its own
+EGL context, GLSL (per-fragment Phong, one point light) and NumPy matrices, and per frame only make-current,
+clear, draw (depth test; back-face culling where the renderer culls) and glReadPixels into a preallocated
+array, of the renderer's triangle arrays taken once before the timing. "max diff / pixels differing"
+compares the two images byte by byte (8-bit levels; the floor normalizes with GLSL's normalize, the renderer
+overflow-safely, so a few pixels may round one level apart). Its context: {info['GL_RENDERER']},
+{info['GL_VERSION']}."""
 
 
 if __name__ == "__main__":

@@ -61,17 +61,15 @@ def pbr_vs_phong(bench) -> str:
         rows.append([f"{width}x{height}", f(phong), f(pbr), f(pbr / phong), f(ibl), f(sampled)])
     runs = max(3, config.repeats // 3)
     precompute = medians({"prefilter": lambda: environment.prefilter(lit_by)}, runs, warmup=0)["prefilter"]
-    return f"""One scene of 15 spheres (64 segments each; metallic 0, 0.5, 1 against roughness 0.15 to 1)
-under a point and a directional light, filling most of the view, drawn with glTF metallic-roughness
-materials (`model = "pbr"`), with their Blinn-Phong mapping (the `materials = "phong"` numbers of
-a glTF file), per fragment both, and with PBR lit by an environment as well ({2 * env_height}x{env_height}
-sky: by the split sum, and with `environment_samples = {ENVIRONMENT_SAMPLES}`, GGX importance sampling).
+    return f"""15 spheres (64 segments; metallic 0, 0.5, 1 by roughness 0.15 to 1) under a point and a directional
+light, drawn per fragment with glTF metallic-roughness materials (`model = "pbr"`), with their Blinn-Phong
+mapping (a glTF file's `materials = "phong"`), and in PBR lit by an environment too ({2 * env_height}x{env_height}
+`sky`: by the split sum, and by `environment_samples = {ENVIRONMENT_SAMPLES}`, GGX importance sampling).
 Frame = `render_prepared` (draw and read-back), median of {config.repeats}, the four alternating.
 
 {table(["size", "Phong frame ms", "PBR frame ms", "PBR / Phong", "PBR + environment frame ms",
         f"PBR + environment, {ENVIRONMENT_SAMPLES} samples, frame ms"], rows)}
 
-Image-based lighting's precomputation (`environment.prefilter`: irradiance, the prefiltered layers
-and the BRDF table, made once per environment and cached by content) of that {2 * env_height}x{env_height}
-environment: {f(precompute)} ms, median of {runs} (the BRDF table, made once per process, not
-included after the first)."""
+Image-based lighting's precomputation of that environment (`environment.prefilter`: irradiance and the
+prefiltered layers, once per environment, cached by content; the BRDF table, once per process, only in the
+first): {f(precompute)} ms, median of {runs}."""

@@ -1,4 +1,4 @@
-"""The documentation benchmark: `python benchmarks/run.py [--quick] --output FILE [--plot DIR]` runs
+"""The documentation benchmark: `python benchmarks/run.py [--smoke] --output FILE [--plot DIR]` runs
 every section on the machine at hand and writes one Markdown document (and PNG plots) only where
 it is told."""
 from __future__ import annotations
@@ -41,13 +41,12 @@ def document(bench, command: str, sections: tuple[str, ...]) -> str:
     """The Markdown of the sections named (and the machine's), or of every one where none is."""
     kept = ("This process fixes glibc's malloc thresholds first (`renderer.heap.keep_freed_memory()`, as the "
             "`renderer` command does), for the floor and the renderer alike." if bench.kept_memory else "")
-    quick = {"quick": " **Quick run: few repeats, smaller sizes; not the published figures.**",
-             "smoke": " **Smoke run: tiny sizes and one or two rounds; the figures mean nothing.**"}
+    smoke = " **Smoke run: tiny sizes and one or two rounds; the figures mean nothing.**"
     parts = ["# Benchmarks", "",
              f"Every figure below was produced by `{command}` (run from the repository root) on "
              f"{datetime.date.today().isoformat()}, on the machine described in the first section; times are "
              f"medians of repeated runs, and runs that are compared alternate in one process. "
-             f"{kept}{quick.get(bench.config.name, '')}", ""]
+             f"{kept}{smoke if bench.config.name == 'smoke' else ''}", ""]
     for title, section, on_egl in SECTIONS:
         if sections and title not in sections + ("Machine",):
             continue
@@ -128,9 +127,7 @@ def plot(results: dict, directory: Path) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(prog="python benchmarks/run.py", description=__doc__.splitlines()[0])
-    kind = parser.add_mutually_exclusive_group()
-    kind.add_argument("--quick", action="store_true", help="fewer sizes and repeats: a check, not the published figures")
-    kind.add_argument("--smoke", action="store_true", help="tiny sizes, one or two rounds: checks the code only")
+    parser.add_argument("--smoke", action="store_true", help="tiny sizes, one or two rounds: checks the code only")
     parser.add_argument("--output", required=True, metavar="FILE", help="Markdown file to write")
     parser.add_argument("--plot", metavar="DIR", help="also write PNG plots here (needs matplotlib)")
     parser.add_argument("--backend", choices=("auto", "egl", "osmesa"), default=None,
@@ -144,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         if directory and not directory.is_dir():
             print(f"benchmarks: error: {option}: directory does not exist: {directory}", file=sys.stderr)
             return 2
-    config = CONFIGS["quick" if args.quick else "smoke" if args.smoke else "full"]
+    config = CONFIGS["smoke" if args.smoke else "full"]
     command = "python benchmarks/run.py " + " ".join(shlex.quote(a) for a in argv)
     with tempfile.TemporaryDirectory(prefix="renderer-bench-") as tmp:
         bench = Bench(config, args.backend, Path(tmp), kept_memory=keep_freed_memory())

@@ -1,12 +1,9 @@
-"""The benchmark's scenes, the cameras of its moving runs, and the floor's inputs taken from them
+"""The benchmark's scenes (and one with another eye), and the floor's inputs taken from them
 (`floor_spec`, the one place they come from the renderer, once, before anything is timed)."""
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
-
-import numpy as np
 
 from benchmarks.floor import FloorSpec
 
@@ -46,14 +43,6 @@ def icosphere_file(directory: Path, subdivisions: int) -> tuple[str, int]:
     if not path.exists():
         sphere.export(path)
     return str(path), len(sphere.faces)
-
-
-def orbit_eyes(scene, count: int, step_degrees: float) -> list[tuple]:
-    """`count` camera positions, each turned `step_degrees` further about the target's vertical axis."""
-    target = np.asarray(scene.camera.target, dtype=np.float64)
-    x, y, z = np.asarray(scene.camera.eye, dtype=np.float64) - target
-    return [tuple(target + np.array([math.cos(a) * x + math.sin(a) * z, y, -math.sin(a) * x + math.cos(a) * z]))
-            for a in (math.radians(step_degrees * k) for k in range(count))]
 
 
 def with_eye(scene, eye):

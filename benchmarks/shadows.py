@@ -62,10 +62,7 @@ def _errors(bench) -> dict:
             off = teapot_on_ground(kind, shadows=False)
             exact = _shadowed(reference.render(teapot_on_ground(kind), outputs=("color",)).color,
                               reference.render(off).color)
-            band = edge_band(exact)
-            for _ in range(2):                    # the boundary's pixels and 2 more each side
-                band = dilate3x3(band)
-            judged = covered & ~band
+            judged = covered & ~dilate3x3(dilate3x3(edge_band(exact)))   # the boundary's pixels and 2 more each side
             gpu_off = r.render(off).color
             for filter_, size in itertools.product(FILTERS, bench.config.shadow_map_sizes):
                 if kind != "point" or size <= MAX_CUBE_MAP:
@@ -105,14 +102,13 @@ def shadows(bench) -> str:
                          "-", "-", "-"])
     bench.results["shadows"] = results
     error_width, error_height = config.shadow_error_size
-    return f"""The teapot (tolerance_px 0.5) over a white 16 x 16 ground plane, one light with `shadows = true`
-at {width}x{height}. "off" is the same frame without shadows; "kept" repeats the frame, its map kept (as a
-new camera does: an orbit, `render_views`); "new" nudges the light by 1e-6 each frame, so every frame
-renders its map. Frame ms = `Renderer.render` (prepare, draw, read-back), medians of {config.repeats}
-rounds (a third of them, at least 2, for maps above 2048), each row's three alternating. Error: the share of
-covered pixels whose class (shadowed: the colour differs from the frame without shadows) differs from the
-reference's exact ray-cast shadows at {error_width}x{error_height}, everywhere and outside a 2-pixel band
-around the exact boundary.
+    return f"""The teapot (tolerance_px 0.5) over a white 16 x 16 plane, one light with `shadows = true`,
+{width}x{height}. "off": the frame without shadows; "kept": the frame again, its map kept (as a new camera
+keeps it); "new": the light nudged by 1e-6 each frame, so each frame renders its map. Frame ms =
+`Renderer.render`, medians of {config.repeats} rounds (a third, at least 2, for maps above 2048), a row's three
+alternating. Error: the share of covered pixels shadowed (their colour changed by the shadows) or not unlike
+the reference's exact ray-cast shadows at {error_width}x{error_height}, everywhere and outside a 2-pixel band
+around their boundary.
 
 {table(["light", "filter", "map", "off ms", "kept ms", "kept / off", "new ms", "new / off", "wrong %",
         "wrong % outside 2 px"], rows)}
@@ -144,8 +140,8 @@ def _large_frame(bench) -> str:
         ("off", "without shadows"), ("on", "shadows, map kept (the same frame)"),
         ("on, new camera", "shadows, map kept (a new camera)"),
         ("new map", "shadows, a new map each frame (the light moving)"))]
-    return f"""A {width}x{height} frame of the icosphere of {triangles:,} triangles on a plane under one directional
-light, default map ({DEFAULT_MAP_SIZE}, hard), medians of {config.repeats} alternating rounds (the new-map row: of
-{new_map_repeats}):
+    return f"""A {width}x{height} frame of a {triangles:,}-triangle icosphere on a plane, one directional light,
+the default map ({DEFAULT_MAP_SIZE}, hard); medians of {config.repeats} alternating rounds ({new_map_repeats} for
+a new map):
 
 {table(["frame", "ms", "/ without shadows"], rows)}"""

@@ -87,17 +87,13 @@ def backface_culling(bench) -> list:
                     _diff(r.render_prepared(prepared).color, r.render_prepared(no_cull).color))
 
 
-def depth_readback(bench, width, height) -> list:
-    scene = teapot_scene()
-    with bench.renderer(width, height) as r:
-        return _row(bench, f"depth read-back (teapot, {width}x{height})", "outputs color, depth", "outputs color",
-                    {"on": lambda: r.render(scene, outputs=("color", "depth")), "off": lambda: r.render(scene)})
-
-
 def skipping(bench) -> str:
     width, height = bench.config.large_size
-    rows = [shader_variant(bench, width, height), *culling(bench, width, height), backface_culling(bench),
-            depth_readback(bench, width, height)]
+    rows = [shader_variant(bench, width, height), *culling(bench, width, height), backface_culling(bench)]
+    with bench.renderer(width, height) as r:
+        scene = teapot_scene()
+        rows.append(_row(bench, f"depth read-back (teapot, {width}x{height})", "outputs color, depth", "outputs color",
+                         {"on": lambda: r.render(scene, outputs=("color", "depth")), "off": lambda: r.render(scene)}))
     return f"""Each row: the same frame with the saving off and on, alternating, median ms of {bench.config.repeats}
 (warm frames, read-back included, {width}x{height} unless stated). "max image diff" checks that the
 saving does not change the image (0 = identical). Culling off is `prepare_frame(..., cull=False)`.

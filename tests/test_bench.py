@@ -2,7 +2,7 @@
 section with measured numbers and only where it is told, its frame tables are consistent (ratios,
 overheads and GL calls as printed; the floor drew the same image), and the floors contain no
 project code. No test here asserts a time, and none imports benchmark code. The smoke run's
-checks and the quick run are marked slow (deselected by default, run by .ci/run).
+checks are marked slow (deselected by default, run by .ci/run).
 """
 from __future__ import annotations
 
@@ -127,8 +127,8 @@ def test_the_machine_is_described_from_what_was_detected(smoke_run):
     with create_context() as gl:
         info = gl.info
     assert f"| GL_RENDERER | {info.renderer} |" in text and f"| GL_VERSION | {info.version} |" in text
-    assert f", {os.cpu_count()} logical CPUs" in text and "| GL context | egl |" in text
-    assert ("a software rasterizer" in text) == info.software
+    assert f"| logical CPUs (usable) | {os.cpu_count()} (" in text and "| GL context | egl |" in text
+    assert ("| rasterizer | software: " in text) == info.software
     for stale in ("2-core", "no GPU", "not available to this task", "1.14 -> 1.03", "0.85 ms"):
         assert stale not in text
 
@@ -194,19 +194,6 @@ def test_a_missing_output_directory_is_one_line_and_exit_2(tmp_path):
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "--output: directory does not exist" in result.stderr
     assert not (tmp_path / "missing").exists()
-
-
-@pytest.mark.slow
-def test_quick_run_as_a_script_leaves_the_checkout_clean(tmp_path, egl):
-    before = _git_status()
-    output = tmp_path / "benchmarks.md"
-    result = run_benchmark("--quick", "--output", str(output))
-    assert result.returncode == 0, result.stderr
-    assert _git_status() == before
-    text = output.read_text()
-    assert "**Quick run" in text
-    for title in SECTIONS:
-        assert f"## {title}" in text
 
 
 def test_benchmarks_import_no_cycle():
