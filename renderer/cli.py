@@ -65,14 +65,24 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, prefix + one_line(message, MESSAGE_LIMIT - len(prefix) - len(hint)) + hint + "\n")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The command's parser. Given argv, only the named subcommand declares its arguments (all do
+    where argv names none): argparse formats and translates every argument's help as it is added,
+    a cold start's milliseconds for the four subcommands not run."""
     from . import __version__
 
     parser = _Parser(prog="renderer", description="Headless GLSL renderer on ModernGL.")
     parser.add_argument("--version", action="version", version=f"renderer {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
+    named = next((word for word in argv if not word.startswith("-")), None) if argv is not None else None
+    for name, (help_text, arguments) in _COMMANDS.items():
+        command = commands.add_parser(name, help=help_text)
+        if named not in _COMMANDS or named == name:
+            arguments(command)
+    return parser
 
-    render = commands.add_parser("render", help="render a scene file to an image")
+
+def _render_arguments(render) -> None:
     render.add_argument("scene", nargs="?", help=f"scene .toml, a shipped scene's name (teapot, teapots), or a mesh "
                                                  f"file ({listed(MESH_EXTENSIONS)}) framed and lit by default "
                                                  f"(default: teapot, the Utah teapot)")
@@ -106,12 +116,14 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--fps", type=float, default=None, help="turntable frames per second (default 25: GIF counts in hundredths of a second)")
     _camera_arguments(render)
 
-    info = commands.add_parser("info", help="print the GL backend and renderer")
+
+def _info_arguments(info) -> None:
     info.add_argument("--backend", choices=("auto",) + GL_CONTEXTS, default=None)
     info.add_argument("--json", action="store_true", help="machine-readable output")
     info.add_argument("--require-gpu", action="store_true", help="exit 2 if the renderer is a software one")
 
-    compare = commands.add_parser("compare", help="compare two PNGs (exit 0 pass, 1 fail)")
+
+def _compare_arguments(compare) -> None:
     compare.add_argument("actual")
     compare.add_argument("expected")
     # The default lives in renderer.compare, imported only by the compare command (a render's cold
@@ -128,7 +140,8 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--json", action="store_true",
                          help="print the metrics as one JSON object (max_abs, coverage, psnr, ssim, flip) instead of the table")
 
-    check = commands.add_parser("check", help="render on the GPU and with the NumPy reference, compare")
+
+def _check_arguments(check) -> None:
     check.add_argument("scene", nargs="?", help="scene .toml, a shipped scene's name or a mesh file (default: teapot)")
     _size_options(check, width=320, height=240)
     _camera_arguments(check)
@@ -137,7 +150,8 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--diff", metavar="OUT.png", help="write a diff heat map")
     _strict_option(check)
 
-    batch = commands.add_parser("batch", help="render many views of scenes into a dataset folder")
+
+def _batch_arguments(batch) -> None:
     batch.add_argument("scenes", nargs="+", metavar="SCENE",
                        help="scene .toml or mesh files, or shipped scenes' names (each writes DIR/<its stem>/)")
     source = batch.add_mutually_exclusive_group(required=True)
@@ -169,7 +183,13 @@ def _parser() -> argparse.ArgumentParser:
                        help="a warning (a mesh file's missing material library or texture, a scene nothing lights) "
                             "fails its scene as an error does (exit 1)")
 
-    return parser
+
+# Each subcommand: its help line and the function declaring its arguments.
+_COMMANDS = {"render": ("render a scene file to an image", _render_arguments),
+             "info": ("print the GL backend and renderer", _info_arguments),
+             "compare": ("compare two PNGs (exit 0 pass, 1 fail)", _compare_arguments),
+             "check": ("render on the GPU and with the NumPy reference, compare", _check_arguments),
+             "batch": ("render many views of scenes into a dataset folder", _batch_arguments)}
 
 
 def _strict_option(parser) -> None:
@@ -500,7 +520,8 @@ def _warnings_as_lines(prefix: str):
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = _parser(argv).parse_args(argv)
     handler = {"render": _cmd_render, "info": _cmd_info, "compare": _cmd_compare, "check": _cmd_check,
                "batch": _cmd_batch}[args.command]
     prefix = f"renderer {args.command}: error: "

@@ -193,3 +193,22 @@ def test_help_is_as_wide_as_argparse_makes_it(monkeypatch, columns):
     ours = helps()
     monkeypatch.setattr(cli, "_help_formatter", argparse.HelpFormatter)
     assert ours == helps()
+
+
+def test_the_command_run_declares_its_arguments_as_the_full_parser_does():
+    """cli._parser(argv) declares only the named subcommand's arguments: that subcommand's help
+    and parse are the full parser's, and a command line naming none gets every subcommand."""
+    import renderer.cli as cli
+
+    def subcommands(parser):
+        return parser._subparsers._group_actions[0].choices
+
+    full = subcommands(cli._parser())
+    for name in full:
+        declared = subcommands(cli._parser([name, "--help"]))
+        assert declared[name].format_help() == full[name].format_help()
+        assert all(not command._actions[1:] for other, command in declared.items() if other != name)
+    assert cli._parser(["render", "-o", "x.png", "--width", "8"]).parse_args(
+        ["render", "-o", "x.png", "--width", "8"]) == cli._parser().parse_args(["render", "-o", "x.png", "--width", "8"])
+    for argv in (["--help"], ["bogus"], []):
+        assert all(command._actions[1:] for command in subcommands(cli._parser(argv)).values())
