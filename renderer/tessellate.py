@@ -480,18 +480,23 @@ def _grid_triangles(nu: np.ndarray, nv: np.ndarray, grid_offset: np.ndarray, fin
     stride = nv[q_patch] + 1
     g00 = grid_offset[q_patch] + qa * stride + qb
     # Per cell the two corner triples (g00, g10, g11) and (g00, g11, g01), where g10 = g00 +
-    # stride, g11 = g10 + 1, g01 = g00 + 1: g00 + the cell's stride times one pattern plus another.
-    tri_g = (g00[:, None] + stride[:, None] * _CELL_STRIDES + _CELL_STEPS).reshape(-1, 3)
+    # stride, g11 = g10 + 1, g01 = g00 + 1 (stacked by columns: a broadcast over rows of six is slow).
+    g10 = g00 + stride
+    g11 = g10 + 1
+    tri_g = np.stack([g00, g10, g11, g00, g11, g00 + 1], axis=1).reshape(-1, 3)
     tri_patch = np.repeat(q_patch, 2)
     tri = final[tri_g]
     ok = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
     if not ok.all():
-        tri, tri_g, tri_patch = tri[ok], tri_g[ok], tri_patch[ok]
+        tri, tri_g, tri_patch = _rows(tri, ok), _rows(tri_g, ok), tri_patch[ok]
     return tri, tri_g, tri_patch
 
 
-_CELL_STRIDES = np.array([0, 1, 1, 0, 1, 0])      # rows of the cell's corners above g00
-_CELL_STEPS = np.array([0, 0, 1, 0, 1, 1])        # columns
+def _rows(array: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """array[chosen] of a C-contiguous (N, k) array, each row moved as one record of k items
+    (NumPy copies the rows of a 2-D array under a mask item by item, several times slower)."""
+    record = np.dtype((np.void, array.itemsize * array.shape[1]))
+    return array.view(record).reshape(-1)[chosen].view(array.dtype).reshape(-1, array.shape[1])
 
 
 def _weld_labels(ec: EdgeClasses, nu, nv, grid_offset, g_total: int) -> np.ndarray:
