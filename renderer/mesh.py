@@ -298,8 +298,7 @@ def _edge_pairs(welded: np.ndarray):
         return empty, empty, np.zeros(0, dtype=bool), following
     key = low * (int(start.max()) + 1) + high          # one integer per undirected edge
     # The half-edges in edge order, one sort; the two of an edge met twice in corner order.
-    order = np.argsort(key)
-    ordered = key[order]
+    order, ordered = sorted_with_order(key)
     run_starts = np.flatnonzero(np.concatenate([[True], ordered[1:] != ordered[:-1]]))
     counts = np.diff(np.concatenate([run_starts, [len(ordered)]]))
     twice = run_starts[counts == 2]
@@ -309,6 +308,18 @@ def _edge_pairs(welded: np.ndarray):
     keep = triangle_of(h1) != triangle_of(h2)          # a triangle folded onto itself joins nothing
     h1, h2 = h1[keep], h2[keep]
     return h1, h2, start[h1] == start[h2], following
+
+
+def sorted_with_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(order, key[order]) of (N,) int64 keys >= 0, equal keys in ascending index order. Where each
+    key and its index fit one int64 together, one plain sort of the two (some three times faster
+    than argsort and the gather); else a stable argsort."""
+    index_bits = max(int(len(key) - 1).bit_length(), 1)
+    if len(key) and int(key.max()) < 1 << (62 - index_bits):
+        packed = np.sort((key << index_bits) | np.arange(len(key)))
+        return packed & ((1 << index_bits) - 1), packed >> index_bits
+    order = np.argsort(key, kind="stable")
+    return order, key[order]
 
 
 def triangle_of(corner: np.ndarray) -> np.ndarray:

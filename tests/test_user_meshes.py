@@ -332,3 +332,16 @@ def test_stl_under_phong_is_smooth_and_a_block_is_flat(renderer_for, tmp_path):
     assert len(np.unique(flat_faces.reshape(-1, 4), axis=0)) <= 4   # background and three faces
     rounded, _ = _render_pair(renderer_for, str(block), crease_angle=180)
     assert len(np.unique(rounded.reshape(-1, 4), axis=0)) > 20      # creases smeared
+
+
+def test_sorted_with_order_is_a_stable_argsort_for_small_and_large_keys():
+    """mesh.sorted_with_order packs key and index into one int64 where they fit, and sorts stably
+    where they do not: the same (order, sorted keys) as np.argsort(kind="stable") either way."""
+    rng = np.random.default_rng(11)
+    for high in (2, 1000, 1 << 40, 1 << 62):
+        key = rng.integers(0, high, 5000, dtype=np.int64)
+        order, ordered = meshes.sorted_with_order(key)
+        expected = np.argsort(key, kind="stable")
+        np.testing.assert_array_equal(order, expected)
+        np.testing.assert_array_equal(ordered, key[expected])
+    assert [a.tolist() for a in meshes.sorted_with_order(np.zeros(0, dtype=np.int64))] == [[], []]
