@@ -108,13 +108,14 @@ def _corners(lines: Lines, face_lines: np.ndarray, where: dict, sizes: tuple,
     per_face = lines.words[face_lines] - 1
     count = int(per_face.sum())
     text = lines.text(face_lines, b"f")
-    corners = np.zeros((count, 3), dtype=np.int64)
-    written = np.zeros((count, 3), dtype=bool)
-    if b"/" not in text:
+    if b"/" not in text:                         # positions alone: no mask of places written
         values = ints(text)                      # the text's numbers, or None for a word that is not one
+        corners = np.full((count, 3), -1, dtype=np.int64)
         corners[:, 0] = lines.numbers(face_lines, b"f", np.int64) if values is None else values
-        written[:, 0] = True
+        written = None
     else:
+        corners = np.zeros((count, 3), dtype=np.int64)
+        written = np.zeros((count, 3), dtype=bool)
         corner, place = _places(text, count, face_lines, per_face)
         corners[corner, place] = _face_ints(text.replace(b"/", b" "), lines, face_lines)
         written[corner, place] = True
@@ -122,7 +123,9 @@ def _corners(lines: Lines, face_lines: np.ndarray, where: dict, sizes: tuple,
             line = _line_of_corner(face_lines, per_face, int(np.flatnonzero(~written[:, 0])[0]))
             raise MeshFileError(f"line {line}: a corner without its vertex index (v/vt/vn)")
     for k, (name, size) in enumerate(zip((b"v", b"vt", b"vn"), sizes)):
-        chosen = written[:, k]
+        if written is None and k:
+            break                                # the places not given are -1 already
+        chosen = placed = np.ones(count, dtype=bool) if written is None else written[:, k]
         if not chosen.any():
             continue
         if k and size == 0 and chosen.any():
@@ -136,7 +139,7 @@ def _corners(lines: Lines, face_lines: np.ndarray, where: dict, sizes: tuple,
             chosen = slice(None)                 # every corner: a view, not a boolean gather
         values = corners[chosen, k]
         if (values == 0).any():
-            corner = np.flatnonzero(written[:, k])[np.flatnonzero(values == 0)[0]]
+            corner = np.flatnonzero(placed)[np.flatnonzero(values == 0)[0]]
             raise MeshFileError(f"line {_line_of_corner(face_lines, per_face, corner)}: index 0 "
                                 f"(OBJ indices start at 1)")
         if values.min(initial=1) > 0:
@@ -147,12 +150,13 @@ def _corners(lines: Lines, face_lines: np.ndarray, where: dict, sizes: tuple,
             resolved = np.where(values > 0, values - 1, before + values)
         bad = (resolved < 0) | (resolved >= size)
         if bad.any():
-            corner = np.flatnonzero(written[:, k])[np.flatnonzero(bad)[0]]
+            corner = np.flatnonzero(placed)[np.flatnonzero(bad)[0]]
             raise MeshFileError(f"line {_line_of_corner(face_lines, per_face, corner)}: index "
                                 f"{int(values[np.flatnonzero(bad)[0]])} refers to none of the {size} "
                                 f"`{name.decode()}` lines")
         corners[chosen, k] = resolved
-    corners[~written] = -1                       # not given
+    if written is not None:
+        corners[~written] = -1                   # not given
     return corners, per_face
 
 
