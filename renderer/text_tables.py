@@ -136,6 +136,13 @@ def ints(text: bytes) -> np.ndarray | None:
     """The whitespace-separated integers of `text` as int64, converted with NumPy alone (digit
     column by digit column from the right, some three times faster than int() per word); None if
     a word is not `[+-]digits` of at most 18 digits (the caller then reports it)."""
+    if text.strip() and not text.translate(None, _UNSIGNED):
+        # Unsigned words alone (most face lists): C's strtoll reads every one (np.fromstring, its
+        # text mode), about twice as fast as the digit columns below, which take a value of 10^18
+        # or more (and refuse it).
+        values = np.fromstring(text, dtype=np.int64, sep=" ")
+        if values.max() < 10 ** 18:
+            return values
     text = b" " + text                                   # a blank before the first word
     array = np.frombuffer(text, np.uint8)
     # bytes.translate looks the table up without np.take's intp copy of the indices (8 bytes a byte)
@@ -166,6 +173,7 @@ def ints(text: bytes) -> np.ndarray | None:
     return values
 
 
+_UNSIGNED = b"0123456789 \n"                     # the bytes of unsigned words and their separators
 _DIGIT_VALUE = bytes(ord("0")) + bytes(range(10)) + bytes(255 - ord("9"))     # a digit's byte to its value, others to 0
 
 

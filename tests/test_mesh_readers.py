@@ -325,3 +325,24 @@ def test_real_models_read_as_trimesh_reads_them():
                      corner_rows(theirs, *extra, decimals=int(3 - np.log10(scale)))))):
                 differing.append(f"{path.name} {name}")
     assert checked and not differing, differing
+
+
+def test_integer_words_read_alike_on_both_paths():
+    """text_tables.ints reads unsigned words with np.fromstring and the rest by digit columns: both
+    give int(word) for every word of up to 18 digits, none where a word is no integer or longer,
+    and nothing (not a 0) for a text of blanks alone."""
+    from renderer.text_tables import ints
+
+    rng = np.random.default_rng(3)
+    for signed in (False, True):
+        numbers = rng.integers(0, 10 ** rng.integers(1, 19, 4000), dtype=np.int64)
+        if signed:
+            numbers = np.where(rng.random(4000) < 0.5, -numbers, numbers)
+        separators = rng.choice([" ", "  ", "\n", " \n "], 4000)
+        text = "".join(f"{n}{s}" for n, s in zip(numbers.tolist(), separators)).encode()
+        np.testing.assert_array_equal(ints(text), numbers)
+        np.testing.assert_array_equal(ints(b"  " + text), numbers)        # leading blanks
+    for text in (b"", b" ", b" \n \n"):
+        assert ints(text).tolist() == []
+    for text in (b"1 2x 3", b"1 1000000000000000000", b"12345678901234567890", b"1 - 2", b"1-2", b"1.5"):
+        assert ints(text) is None, text
