@@ -245,8 +245,13 @@ def weld(positions: np.ndarray) -> np.ndarray:
     for k in (1, 2):
         hashed += bits[:, k].view(np.uint64)
         hashed = _mixed(hashed)
-    order = np.argsort(hashed)
-    ordered = hashed[order]
+    if len(p) <= 1 << 20:
+        # The hash's top _HASH_BITS bits and the index in one sort (some three times faster than
+        # argsort): two positions sharing those bits are a collision, found below like any other.
+        order, ordered = sorted_with_order((hashed >> np.uint64(64 - _HASH_BITS)).astype(np.int64))
+    else:
+        order = np.argsort(hashed)
+        ordered = hashed[order]
     starts = np.empty(len(p), dtype=bool)
     starts[0] = True
     np.not_equal(ordered[1:], ordered[:-1], out=starts[1:])
@@ -264,6 +269,9 @@ def weld(positions: np.ndarray) -> np.ndarray:
     ids = np.empty(len(p), dtype=np.int64)
     ids[order] = np.cumsum(starts) - 1
     return ids
+
+
+_HASH_BITS = 42        # of weld's hash, sorted with an index of up to 20 bits (sorted_with_order)
 
 
 def _mixed(x: np.ndarray) -> np.ndarray:
