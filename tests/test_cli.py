@@ -208,7 +208,7 @@ def test_the_command_run_declares_its_arguments_as_the_full_parser_does():
         declared = subcommands(cli._parser([name, "--help"]))
         assert declared[name].format_help() == full[name].format_help()
         assert all(not command._actions[1:] for other, command in declared.items() if other != name)
-    assert cli._parser(["render", "-o", "x.png", "--width", "8"]).parse_args(
-        ["render", "-o", "x.png", "--width", "8"]) == cli._parser().parse_args(["render", "-o", "x.png", "--width", "8"])
+    argv = ["render", "-o", "x.png", "--width", "8"]
+    assert cli._parser(argv).parse_args(argv) == cli._parser().parse_args(argv)
     for argv in (["--help"], ["bogus"], []):
         assert all(command._actions[1:] for command in subcommands(cli._parser(argv)).values())

@@ -60,7 +60,8 @@ def test_a_sky_against_the_integral(renderer_for):
     0.3 and up; metals, where the split sum is furthest from the integral at grazing angles,
     within 7/255 (docs/materials.md has the table, with a sun too)."""
     materials = [(0.0, 0.3), (0.0, 0.6), (0.0, 1.0), (1.0, 0.3), (1.0, 0.6), (1.0, 1.0)]
-    for (metallic, _), (gpu, ref) in zip(materials, per_sphere_errors(renderer_for, spheres(Environment(sky(32, sun=0.0)), materials, (192, 32)), (192, 32))):
+    scene = spheres(Environment(sky(32, sun=0.0)), materials, (192, 32))
+    for (metallic, _), (gpu, ref) in zip(materials, per_sphere_errors(renderer_for, scene, (192, 32))):
         error = np.abs(gpu - ref).max(axis=1)
         assert np.percentile(error, 99) <= (3 if metallic == 0.0 else 7), (metallic, np.percentile(error, 99))
 
@@ -86,7 +87,8 @@ def test_the_prefiltered_environment_is_cached_by_content_and_changes_no_pixel(g
     equal fresh renders byte for byte; the file's precomputation is made once."""
     write_hdr(tmp_path / "sky.hdr", sky(16, sun=2.0))
     size = (32, 16)
-    scenes = [spheres(str(tmp_path / "sky.hdr"), [(1.0, 0.4)], size), spheres(Environment(sky(16, sun=0.0)), [(0.5, 0.7)], size),
+    scenes = [spheres(str(tmp_path / "sky.hdr"), [(1.0, 0.4)], size),
+              spheres(Environment(sky(16, sun=0.0)), [(0.5, 0.7)], size),
               Scene(**{**spheres(None, [(0.0, 0.5)], size).__dict__, "lights": None})]
     fresh = [gl_factory.new_renderer(backend, *size).render(s).color for s in scenes]
     from renderer import environment
