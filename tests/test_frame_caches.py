@@ -16,6 +16,7 @@ import pytest
 
 from helpers import counted_gl_calls
 from renderer import Mesh, gl
+from renderer import mesh as meshes
 from renderer.outputs import OUTPUTS
 from renderer.prepare import MeshCache, prepare_frame
 from renderer.resources import scenes_dir
@@ -89,6 +90,12 @@ def content_variants() -> list[Scene]:
     variants += [dataclasses.replace(base, materials={**materials, "red": replaced})
                  for replaced in (pbr, dataclasses.replace(pbr, metallic=0.9), dataclasses.replace(pbr, roughness=0.8),
                                   dataclasses.replace(pbr, base_color=(0.2, 0.8, 0.1, 0.5), alpha_mode="blend"))]
+    # One soup of Python triangles (no normals) built at three crease angles: three meshes (three
+    # images) whose GPU keys build_mesh derives from the one source's key.
+    ball = meshes.sphere(8)
+    soup = Mesh(ball.positions[ball.indices].reshape(-1, 3), np.arange(3 * len(ball.indices)).reshape(-1, 3))
+    variants += [dataclasses.replace(base, objects=(dataclasses.replace(objects[0], mesh=soup, crease_angle=angle),
+                                                    objects[1])) for angle in (None, 10.0, 90.0)]
     return variants
 
 
