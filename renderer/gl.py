@@ -23,11 +23,10 @@ from . import limits, outputs, uniforms
 from .context import ThreadGuard, create_context, forked_after_gl
 from .errors import ContextError, SceneError
 from .frame import Frame, linear_depth_from
-from .lights import LIGHT_DIRECTIONAL, LIGHT_KINDS, MAX_LIGHTS as _MAX_LIGHTS, NO_ATTENUATION
+from .lights import DEPTH_SLACK, LIGHT_DIRECTIONAL, LIGHT_KINDS, MAX_LIGHTS as _MAX_LIGHTS, NO_ATTENUATION
 from .outputs import resolve as outputs_of
 from .shaders import build_program
 from .shading import OUTPUT_DEFINES
-from .shadows import DEPTH_SLACK
 from .transforms import to_gl_each
 
 SAMPLE_COUNTS = (1, 2, 4)

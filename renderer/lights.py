@@ -11,6 +11,24 @@ import numpy as np
 
 MAX_LIGHTS = 8          # the shaders' light arrays hold at most this many
 
+# A light's shadow settings (scene.Light; renderer.shadows makes the maps, imported only for a frame
+# with a shadowed light).
+SHADOW_FILTERS = ("hard", "pcf")
+DEFAULT_MAP_SIZE = 2048
+MAP_SIZE_RANGE = (256, 16384)        # powers of two; the GPU's GL_MAX_TEXTURE_SIZE may be lower
+# shadow_bias: the receiving point moves along its normal (towards the light's side) by
+# shadow_bias x (1 + pcf radius) texel footprints before the look-up. A hard look-up reads the
+# nearest texel, off by up to half a texel, which on a surface at angle theta to the light is
+# tan(theta) / 2 texels of depth; the offset separates the point from its own surface by
+# bias / cos(theta) texels along the ray, so any bias above 1/2 clears it at every angle (docs/shadows.md).
+DEFAULT_SHADOW_BIAS = 1.0
+SHADOW_BIAS_MAX = 64.0
+DEFAULT_PCF_RADIUS = 1
+PCF_RADIUS_MAX = 8
+# Beyond the normal offset, a stored depth must be below the point's by this much (D24 steps:
+# the map's depth buffer) to shadow it: the float32 rounding of the two depths.
+DEPTH_SLACK = 4.0 / (2 ** 24 - 1)
+
 
 @dataclass(frozen=True)
 class LightKind:

@@ -27,7 +27,6 @@ from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light
 from .ranges import ATTENUATION_MIN_A
 from .scene import PBR_TEXTURES, SHADINGS, Camera
 from .shading import PLAIN_LENGTH_RANGE, EyeMaterial, output_color
-from . import shadows as shadow_maps
 
 
 
@@ -552,6 +551,8 @@ def _add_casters(obj, index: int, mesh, planned: ObjectPlan, world: np.ndarray, 
                  casters: list, receivers: list) -> None:
     """The object's pieces that cast (renderer.shadows.casts) as Casters, its world box as a
     receiver's if it receives. A Bezier object casts its mesh of this frame."""
+    from . import shadows as shadow_maps          # a frame with a shadowed light only
+
     pieces = planned.pieces if planned.pieces is not None else (Piece(mesh, planned.material),)
     for piece, material in pieces:
         if piece.triangle_count and shadow_maps.casts(obj, is_transparent(material, piece)):
@@ -563,6 +564,8 @@ def _add_casters(obj, index: int, mesh, planned: ObjectPlan, world: np.ndarray, 
 def _shadow_maps(scene_light_list, lights, view, casters: tuple, receivers: list):
     """(a ShadowMap or None per light, warnings): a shadowed light with no caster, or nothing
     to receive, gets none and a warning; the maps' bytes are checked against the limit first."""
+    from . import shadows as shadow_maps
+
     for index, light in enumerate(scene_light_list):
         if light.shadows and shadow_maps.map_bytes(light) > shadow_maps.MAX_SHADOW_TEXTURE_BYTES:
             raise SceneError(f"lights[{index}].shadow_map_size: a cube map (6 faces) of {light.shadow_map_size} takes "

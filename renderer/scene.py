@@ -25,10 +25,10 @@ from renderer import geometry, limits
 from renderer.errors import SceneError
 from renderer.formats import BEZIER_EXTENSIONS, MESH_EXTENSIONS
 from renderer.inputs import check_regular, read_regular, show_path
-from renderer.lights import KIND_FIELDS, LIGHT_KINDS, MAX_LIGHTS, NO_ATTENUATION
+from renderer.lights import (DEFAULT_MAP_SIZE, DEFAULT_PCF_RADIUS, DEFAULT_SHADOW_BIAS, KIND_FIELDS, LIGHT_KINDS,
+                             MAP_SIZE_RANGE, MAX_LIGHTS, NO_ATTENUATION, PCF_RADIUS_MAX, SHADOW_BIAS_MAX,
+                             SHADOW_FILTERS)
 from renderer.shading import ENVIRONMENT_SAMPLES_MAX
-from renderer.shadows import (DEFAULT_MAP_SIZE, DEFAULT_PCF_RADIUS, DEFAULT_SHADOW_BIAS, MAP_SIZE_RANGE,
-                              PCF_RADIUS_MAX, SHADOW_BIAS_MAX, SHADOW_FILTERS)
 from renderer.ranges import (ATTENUATION_MIN_A, COLOUR_MAX, EXPONENT_MAX, FLOAT32_MAX, SCALE_RATIO_MAX,
                              SIZE_MIN)
 

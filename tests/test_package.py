@@ -75,15 +75,16 @@ def test_a_render_imports_no_process_or_temporary_file_modules(tmp_path):
     """`renderer render` on EGL imports neither subprocess, tempfile nor shutil (with ctypes.util,
     bz2, lzma and random: milliseconds of every cold start): the EGL loader is made without
     find_library, the output's temporary file without tempfile, argparse's help width without shutil.
-    Nor does it import mesh-file, comparison, reference or test code, or hashlib's OpenSSL bindings
-    (the content keys take blake2b from _blake2)."""
+    Nor does it import mesh-file, comparison, reference, shadow-map or test code, or hashlib's
+    OpenSSL bindings (the content keys take blake2b from _blake2)."""
     require_backend("egl")
     code = ("import sys\n"
             "from renderer.cli import main\n"
             f"code = main(['render', '-o', {str(tmp_path / 'out.png')!r}, '--width', '64', '--height', '48'])\n"
             "print('imported', sorted(m for m in ('subprocess', 'tempfile', 'shutil', 'ctypes.util', 'random',"
             " 'trimesh', 'scipy', 'flip_evaluator', 'renderer.compare', 'renderer.reference', 'matplotlib',"
-            " 'pyrr', 'hypothesis', 'glm', 'benchmarks', '_hashlib') if m in sys.modules))\n"
+            " 'pyrr', 'hypothesis', 'glm', 'benchmarks', '_hashlib', 'renderer.shadows', 'renderer.raycast',"
+            " 'renderer.obj_files', 'renderer.text_tables') if m in sys.modules))\n"
             "sys.exit(code)\n")
     env = {**os.environ, "RENDERER_GL_BACKEND": "egl"}
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env)
