@@ -133,9 +133,10 @@ _DIGIT_OR_SIGN = bytes(_DIGIT_OR_SIGN)
 
 
 def ints(text: bytes) -> np.ndarray | None:
-    """The whitespace-separated integers of `text` as int64, converted with NumPy alone (digit
-    column by digit column from the right, some three times faster than int() per word); None if
-    a word is not `[+-]digits` of at most 18 digits (the caller then reports it)."""
+    """The whitespace-separated integers of `text` as int64, converted with NumPy alone (np.fromstring
+    where every word is unsigned, else digit column by digit column from the right: some three
+    times faster than int() per word); None if a word is not `[+-]digits` of at most 18 digits
+    (the caller then reports it)."""
     if text.strip() and not text.translate(None, _UNSIGNED):
         # Unsigned words alone (most face lists): C's strtoll reads every one (np.fromstring, its
         # text mode), about twice as fast as the digit columns below, which take a value of 10^18
