@@ -41,8 +41,8 @@ PREFILTER_LAYERS = 6
 BRDF_LUT_SIZE = 32
 # The scene's environment_samples (the specular term by GGX importance sampling, docs/materials.md):
 # at most this many a fragment. Each is a texture read and a few dozen operations per fragment, so
-# a frame's cost grows with N (docs/benchmarks.md times 128); 1024 is 8 x the count that meets the
-# issue's target.
+# a frame's cost grows with N (docs/benchmarks.md times 128); 1024 is 8 x the 128 that brings
+# image-based lighting within 3/255 of the reference (docs/materials.md).
 ENVIRONMENT_SAMPLES_MAX = 1024
 # Filtered importance sampling reads each sample at mip level 0.5 log2(omega_s / omega_p) + this:
 # 0 was best on docs/materials.md's grid at 64 and 128 samples (+-0.25 to 1 more blur or more aliasing).
