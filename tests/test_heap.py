@@ -79,15 +79,32 @@ def test_kept_memory_leaves_frames_without_page_faults_and_the_same_pixels(backe
     assert runs["kept"]["digest"] == runs["default"]["digest"]
 
 
-def test_the_command_keeps_freed_memory_before_it_runs(monkeypatch):
-    """`renderer` (renderer.__main__.run) fixes the thresholds first: its process is its own."""
+@pytest.mark.parametrize("fails", [False, True])
+def test_the_command_keeps_freed_memory_before_it_runs_and_freezes_its_objects_after(monkeypatch, fails):
+    """`renderer` (renderer.__main__.run) fixes the thresholds first: its process is its own. When
+    the command returns or raises, every object is frozen, so the collection at exit skips them."""
     calls = []
+
+    def main():
+        calls.append(("main", gc.isenabled(), gc.get_freeze_count()))
+        if fails:
+            raise RuntimeError("the command failed")
+        return 0
+
     monkeypatch.setattr(renderer.heap, "keep_freed_memory", lambda: calls.append("heap") or True)
-    monkeypatch.setattr(renderer.cli, "main", lambda: calls.append("main") or 0)
+    monkeypatch.setattr(renderer.cli, "main", main)
     enabled = gc.isenabled()
+    gc.unfreeze()
     try:
-        assert renderer.__main__.run() == 0
+        if fails:
+            with pytest.raises(RuntimeError):
+                renderer.__main__.run()
+        else:
+            assert renderer.__main__.run() == 0
+        frozen = gc.get_freeze_count()
     finally:
+        gc.unfreeze()                            # this test's process goes on: undo what run() did
         if enabled:
             gc.enable()                          # run() turns the collector off for the command
-    assert calls == ["heap", "main"]
+    assert calls == ["heap", ("main", False, 0)]
+    assert frozen > 1000
