@@ -582,8 +582,14 @@ class GLContext:
             return
         if self._egl_binding is not None:
             lib, display, _, _, handle = self._egl_binding
-            if lib.eglGetCurrentContext() == handle and not lib.eglMakeCurrent(display, None, None, None):
-                raise ContextError("eglMakeCurrent(EGL_NO_CONTEXT) failed while releasing the context")
+            if lib.eglGetCurrentContext() == handle:
+                previous = self._restore_to
+                # Binding the caller's EGL context releases this one: one switch, not two.
+                if previous is not None and previous.api == "egl" and lib.eglMakeCurrent(*previous.handles):
+                    self._restore_to = None
+                    return
+                if not lib.eglMakeCurrent(display, None, None, None):
+                    raise ContextError("eglMakeCurrent(EGL_NO_CONTEXT) failed while releasing the context")
         if self._osmesa is not None:
             self._osmesa.release_current()
         self._restore()
