@@ -32,8 +32,7 @@ def image_difference(ours: np.ndarray, floor_bottom_first: np.ndarray) -> tuple[
 
 
 def gl_calls(frame) -> int:
-    """The ModernGL calls one call of `frame()` makes (renderer.gl_calls: every method of a ModernGL
-    object called and every property set; the renderer's raw glFlush and glClearBuffer not counted)."""
+    """The ModernGL calls one call of `frame()` makes, as renderer.gl_calls counts them."""
     with counted_gl_calls() as counts:
         frame()
     return sum(counts.values())
@@ -59,11 +58,18 @@ def _compare(pairs: list, rounds: int) -> list[tuple]:
             for i, (ours, floor) in enumerate(pairs)]
 
 
-def _row(case, size, prepared, ours_ms, floor_ms, difference, runs, calls, **extra) -> dict:
-    return {"case": case, "size": size, "triangles": sum(d.mesh.triangle_count for d in prepared.draws),
-            "ours_ms": ours_ms, "floor_ms": floor_ms, "ratio": ours_ms / floor_ms,
-            "overhead_us": 1e3 * (ours_ms - floor_ms), "max_diff": difference[0], "diff_pixels": difference[1],
-            "runs": runs, "ours_calls": calls[0], "floor_calls": calls[1], "ratios": [ours_ms / floor_ms], **extra}
+def _grouped(ours_ms: list[float], floor_ms: list[float]) -> dict:
+    """Medians over groups measured apart (sets, processes), the ratio the median of their own ratios: a
+    ratio of medians pooled across groups may pair one group's level with another's, outside them all."""
+    ratios = [ours / floor for ours, floor in zip(ours_ms, floor_ms, strict=True)]
+    return {"ours_ms": float(np.median(ours_ms)), "floor_ms": float(np.median(floor_ms)), "ratios": ratios,
+            "ratio": float(np.median(ratios)), "overhead_us": 1e3 * float(np.median(np.subtract(ours_ms, floor_ms)))}
+
+
+def _row(case, size, prepared, times: dict, difference, runs, calls, **extra) -> dict:
+    return {"case": case, "size": size, "triangles": sum(d.mesh.triangle_count for d in prepared.draws), **times,
+            "max_diff": difference[0], "diff_pixels": difference[1], "runs": runs, "ours_calls": calls[0],
+            "floor_calls": calls[1], **extra}
 
 
 def _cells(r: dict, ms_digits: int, ratio_digits: int) -> list:
@@ -96,8 +102,8 @@ def small_viewport_runs(bench) -> list[dict]:
             moving = (lambda: moving_r.render(next(scenes)), lambda: moving_floor.frame(next(floor_eyes)))
             compared = zip(("same Scene every frame", "new camera every frame"), _compare([same, moving], rounds))
         for label, (ours, floor, difference, calls) in compared:
-            results.append(_row(f"{name}: {label}", f"{size}x{size}", prepared, median_ms(ours), median_ms(floor),
-                                difference, rounds, calls))
+            results.append(_row(f"{name}: {label}", f"{size}x{size}", prepared,
+                                _grouped([median_ms(ours)], [median_ms(floor)]), difference, rounds, calls))
     return results
 
 
@@ -111,9 +117,8 @@ def small_viewport(bench) -> str:
                             .stdout.splitlines()[-1]) for _ in range(config.small_processes)]
     results = []
     for rows in zip(*processes, strict=True):
-        ours, floor = (float(np.median([row[key] for row in rows])) for key in ("ours_ms", "floor_ms"))
-        results.append(dict(rows[0], ours_ms=ours, floor_ms=floor, ratio=ours / floor, overhead_us=1e3 * (ours - floor),
-                            ratios=[row["ratio"] for row in rows], max_diff=max(row["max_diff"] for row in rows),
+        results.append(dict(rows[0], **_grouped([row["ours_ms"] for row in rows], [row["floor_ms"] for row in rows]),
+                            max_diff=max(row["max_diff"] for row in rows),
                             diff_pixels=max(row["diff_pixels"] for row in rows)))
     views = _many_views(bench)
     results.append(views)
@@ -123,9 +128,9 @@ def small_viewport(bench) -> str:
 Scene object every frame (`Renderer.render`), the floor's uniforms unchanged. "New camera": a new Scene
 every frame, its camera {ORBIT_STEP:g} degrees further round the target (`orbit`, built before the timing), the
 floor uploading its new matrices. A scene's four runs alternate, {results[0]['runs']} rounds, in each of
-{config.small_processes} fresh processes: medians of the rounds, then over the processes (the ratio's range beside
-it). Last row, per view: `render_views(scene, orbit(scene, {views['views']}))` against the floor drawing the same
-cameras, {views['runs']} rounds: **{views['ours_per_s']:.0f} views / s against the floor's {views['floor_per_s']:.0f}, \
+{config.small_processes} fresh processes: medians of the rounds, then over the processes; the ratio is the median of
+the processes' ratios (their range beside it). Last row, per view: `render_views(scene, orbit(scene,
+{views['views']}))` against the floor drawing the same cameras, {views['runs']} rounds: **{views['ours_per_s']:.0f} views / s against the floor's {views['floor_per_s']:.0f}, \
 {views['speed_ratio']:.2f} times its throughput**. GL calls: the ModernGL calls of one frame (`renderer.gl_calls`).
 A moving teapot may be tessellated anew; the floor keeps the first frame's mesh.
 
@@ -146,9 +151,10 @@ def _many_views(bench) -> dict:
         times = medians(runs, config.repeats)
         calls = tuple(gl_calls(runs[run]) // len(cameras) for run in ("ours", "floor"))
     ours_ms, floor_ms = (times[run] / len(cameras) for run in ("ours", "floor"))
-    return _row(f"icosphere, {faces:,} triangles: render_views, per view", f"{size}x{size}", prepared, ours_ms,
-                floor_ms, (max(d[0] for d in differences), sum(d[1] for d in differences)), config.repeats, calls,
-                views=len(cameras), ours_per_s=1e3 / ours_ms, floor_per_s=1e3 / floor_ms, speed_ratio=floor_ms / ours_ms)
+    return _row(f"icosphere, {faces:,} triangles: render_views, per view", f"{size}x{size}", prepared,
+                _grouped([ours_ms], [floor_ms]), (max(d[0] for d in differences), sum(d[1] for d in differences)),
+                config.repeats, calls, views=len(cameras), ours_per_s=1e3 / ours_ms, floor_per_s=1e3 / floor_ms,
+                speed_ratio=floor_ms / ours_ms)
 
 
 def warm_frames(bench) -> str:
@@ -166,14 +172,14 @@ def warm_frames(bench) -> str:
                 rounds = max(config.warm_set_rounds, -(-rounds // config.warm_sets))
                 sets += _compare([(lambda: renderer.render(scene), floor.frame)], rounds)
         ours, floors, differences, calls = zip(*sets)
-        results.append(_row(name, f"{width}x{height}", prepared, median_ms(np.concatenate(ours)),
-                            median_ms(np.concatenate(floors)), tuple(map(max, zip(*differences))),
-                            sum(map(len, ours)), calls[-1], samples=samples,
-                            ratios=[median_ms(o) / median_ms(fl) for o, fl in zip(ours, floors)]))
+        results.append(_row(name, f"{width}x{height}", prepared, _grouped(list(map(median_ms, ours)),
+                                                                         list(map(median_ms, floors))),
+                            tuple(map(max, zip(*differences))), sum(map(len, ours)), calls[-1], samples=samples))
     bench.results["warm_frames"] = results
     rows = [[r["case"], r["size"], r["samples"], f"{r['triangles']:,}", *_cells(r, 2, 3)] for r in results]
-    sets = (f"medians over {config.warm_sets} sets, each with the renderer and the floor made anew (two instances "
-            f"of one program can come out a few percent apart), alternating; beside each ratio its range over the sets")
+    sets = (f"{config.warm_sets} sets, each with the renderer and the floor made anew (two instances of one program "
+            f"can come out a few percent apart), alternating: medians of each set's rounds, then over the sets; the "
+            f"ratio is the median of the sets' ratios (their range beside it)")
     return f"""`Renderer.render(scene)` of one already parsed Scene every frame (a new (H, W, 4) array with
 row 0 at the top each time) against the floor drawing the same triangles into a preallocated array
 (rows bottom first), MSAA resolve included where samples = 4; {sets}.

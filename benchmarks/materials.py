@@ -9,7 +9,6 @@ import numpy as np
 
 from benchmarks.timing import f, medians, rendering, table
 from renderer import environment
-from renderer.environment import sky
 from renderer.prepare import prepare_frame
 from renderer.scene import Scene
 
@@ -48,7 +47,7 @@ def grid_scene(model: str):
 def pbr_vs_phong(bench) -> str:
     config = bench.config
     env_height = 512 if config.name == "full" else 64
-    lit_by = environment.Environment(sky(env_height))
+    lit_by = environment.Environment(environment.sky(env_height))
     pbr_scene = grid_scene("pbr")
     ibl_scene = dataclasses.replace(pbr_scene, environment=lit_by)
     scenes = {"phong": grid_scene("phong"), "pbr": pbr_scene, "pbr + environment": ibl_scene,

@@ -80,8 +80,7 @@ CURVES = (
 
 
 def plot(results: dict, directory: Path) -> list[Path]:
-    """PNG plots of a run's tessellation, shading, shadow and frame figures written into `directory`;
-    none (and a note) without matplotlib (the `bench` extra)."""
+    """PNG plots of a run's curves and frame ratios in `directory`; none, with a note, without matplotlib."""
     try:
         import matplotlib
     except ImportError:
@@ -120,7 +119,7 @@ def plot(results: dict, directory: Path) -> list[Path]:
         ax.set_xticks(range(len(frames)), [f"{x['case']}\n{x['size']}" + (f" x{x['samples']}" if x.get("samples", 1) > 1
                                                                            else "") for x in frames],
                       fontsize=5, rotation=70)
-        save(fig, ax, "frames", "", "renderer / floor (median frame time)", "Frame time relative to the plain ModernGL floor")
+        save(fig, ax, "frames", "", "renderer / floor (frame time)", "Frame time relative to the plain ModernGL floor")
     return written
 
 

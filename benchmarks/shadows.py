@@ -19,8 +19,7 @@ FILTERS = ("hard", "pcf")
 
 LIGHTS = {
     "directional": {"type": "directional", "direction": [1.2, -2.0, -0.4]},
-    "spot": {"type": "spot", "position": [-3.0, 7.0, 2.0], "direction": [3.0, -7.0, -2.0], "cutoff": 30.0,
-             "exponent": 2.0},
+    "spot": {"type": "spot", "position": [-3.0, 7.0, 2.0], "direction": [3.0, -7.0, -2.0], "cutoff": 30.0, "exponent": 2.0},
     "point": {"type": "point", "position": [-2.0, 5.0, 2.5]},
 }
 
@@ -39,8 +38,7 @@ def teapot_on_ground(kind: str, shadows: bool = True, **light) -> dict:
 
 
 def _moving(scene: dict):
-    """A function returning `scene` with its light nudged by a new 1e-6 each call: a new map
-    every frame, the image the same to the eye."""
+    """`scene` with its light nudged by a new 1e-6 at each call: a new map every frame, the same image to the eye."""
     light, nudges = scene["lights"][0], itertools.count(1)
     key = "position" if "position" in light else "direction"
     return lambda: {**scene, "lights": [{**light, key: [light[key][0] + 1e-6 * next(nudges), *light[key][1:]]}]}

@@ -12,8 +12,7 @@ def median_ms(samples) -> float:
 
 
 def alternate(functions: dict, repeats: int, warmup: int = 1) -> dict[str, list[float]]:
-    """Seconds per call of each function, run in turn `repeats` times after `warmup` untimed calls
-    of each (the order rotates each round, so no function always follows the same one)."""
+    """Seconds per call of each function, run in turn `repeats` times (the order rotating) after `warmup` untimed ones."""
     names = list(functions)
     for name in names * warmup:
         functions[name]()
@@ -38,8 +37,7 @@ def rendering(renderer, prepared: dict) -> dict:
 
 
 def rounds_for(function, least: int, most: int, seconds: float) -> int:
-    """Rounds giving about `seconds` of calls to `function` (its second call timed: the first may
-    compile shaders), clamped to [least, most]."""
+    """Rounds giving about `seconds` of `function` (its second call timed: the first may compile), in [least, most]."""
     function()
     start = time.perf_counter()
     function()
