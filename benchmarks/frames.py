@@ -59,11 +59,11 @@ def _compare(pairs: list, rounds: int) -> list[tuple]:
 
 
 def _grouped(ours_ms: list[float], floor_ms: list[float]) -> dict:
-    """Medians over groups measured apart (sets, processes), the ratio the median of their own ratios: a
-    ratio of medians pooled across groups may pair one group's level with another's, outside them all."""
+    """Medians over groups run apart (sets, processes), the ratio the median of theirs: pooled medians mix levels."""
     ratios = [ours / floor for ours, floor in zip(ours_ms, floor_ms, strict=True)]
-    return {"ours_ms": float(np.median(ours_ms)), "floor_ms": float(np.median(floor_ms)), "ratios": ratios,
-            "ratio": float(np.median(ratios)), "overhead_us": 1e3 * float(np.median(np.subtract(ours_ms, floor_ms)))}
+    ours, floor = float(np.median(ours_ms)), float(np.median(floor_ms))
+    return {"ours_ms": ours, "floor_ms": floor, "ratios": ratios, "ratio": float(np.median(ratios)),
+            "overhead_us": 1e3 * (ours - floor)}
 
 
 def _row(case, size, prepared, times: dict, difference, runs, calls, **extra) -> dict:

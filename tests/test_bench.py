@@ -135,8 +135,10 @@ def test_the_machine_is_described_from_what_was_detected(smoke_run):
 
 @pytest.mark.slow
 def test_frame_tables_hold_consistent_figures(smoke_run):
-    """Ratios and overheads are the printed times' (to their rounding), GL calls are counts, the
-    floor drew the same image (a level apart on a few pixels), and render_views' figures agree."""
+    """Overheads are the printed times' difference (to their rounding), a ratio (the median of its
+    groups': sets, processes) lies in their printed range and, for a row of one group, is the times'
+    ratio; GL calls are counts, the floor drew the same image (a level apart on a few pixels), and
+    render_views' figures agree."""
     _, text, _, _ = smoke_run
     tables = _tables(text)
     small, warm = tables["Small viewports against the floor"], tables["Warm frames against the floor"]
@@ -152,9 +154,11 @@ def test_frame_tables_hold_consistent_figures(smoke_run):
             (ours, d_ours), (floor, d_floor) = _rounded(cell(row, "renderer ms")), _rounded(cell(row, "floor ms"))
             assert ours > 0 and floor > d_floor
             ratio, d_ratio = _rounded(cell(row, "renderer / floor"))
-            assert (ours - d_ours) / (floor + d_floor) - d_ratio <= ratio <= (ours + d_ours) / (floor - d_floor) + d_ratio
             low, high = (float(x) for x in cell(row, "renderer / floor over").split(" - "))
-            assert 0 < low <= high
+            assert 0 < low <= high and low - d_ratio <= ratio <= high + d_ratio
+            if low == high:                      # one group (or groups of one ratio): the times' ratio
+                assert ((ours - d_ours) / (floor + d_floor) - d_ratio <= ratio
+                        <= (ours + d_ours) / (floor - d_floor) + d_ratio)
             assert abs(_number(cell(row, "overhead us")) - 1e3 * (ours - floor)) <= 1e3 * (d_ours + d_floor) + 0.5
             assert int(cell(row, "renderer GL calls")) > 0 and int(cell(row, "floor GL calls")) > 0
             assert _number(cell(row, "max diff / pixels differing")) <= 1
