@@ -111,6 +111,8 @@ def scene_of(source) -> Scene:
     """What every entry point renders, from what a user gives: a Scene; a dict (Scene.from_dict);
     the name of a shipped scene ("teapot", "teapots": resources.shipped_scenes); a .toml file;
     or a mesh file (mesh_file_scene: framed and lit by default)."""
+    if isinstance(source, Scene):                 # every frame of a Renderer's loop: first
+        return source
     if isinstance(source, str) and source in shipped_scenes():
         return load_scene(shipped_scenes()[source])
     if is_mesh_file(source):

@@ -385,14 +385,19 @@ class GLBackend:
             guard.release()
 
     def _render(self, prepared, names: tuple[str, ...], meanwhile) -> Frame:
-        key = frame_key(prepared, names)
-        compiled = self._frames.objects.get(key)
-        if compiled is None:
-            compiled = self._compile(prepared, names, key)
-        else:
-            self._frames.objects.move_to_end(key)
-        if compiled.camera() is not prepared:
-            compiled.write_camera(prepared)
+        frames = self._frames.objects
+        key, compiled = next(reversed(frames.items())) if frames else (None, None)
+        # The frame used last holds this prepared frame's camera and outputs: this frame again, and
+        # its key (one a camera was written under) is frame_key(prepared, names) without building it.
+        if compiled is None or compiled.camera() is not prepared or key[0] != names:
+            key = frame_key(prepared, names)
+            compiled = frames.get(key)
+            if compiled is None:
+                compiled = self._compile(prepared, names, key)
+            else:
+                frames.move_to_end(key)
+            if compiled.camera() is not prepared:
+                compiled.write_camera(prepared)
         self._issue(compiled)
         return self._finish(prepared, names, compiled, meanwhile)
 
@@ -410,7 +415,8 @@ class GLBackend:
         for step in compiled.passes:
             framebuffer = step.framebuffer
             framebuffer.use()                    # also sets the viewport, and its depth mask (True)
-            self._state = self._state._replace(depth_write=True)
+            if not self._state.depth_write:
+                self._state = self._state._replace(depth_write=True)
             if step.clear is not None:
                 colour, depth, attachments = step.clear
                 framebuffer.clear(*colour, depth=depth)

@@ -51,7 +51,7 @@ DEFAULT_OUTPUTS = ("color",)
 def resolve(outputs: Iterable[str] | str | None) -> tuple[str, ...]:
     """The outputs asked for, validated, in declaration order; "color" is always made (the frame's
     image). None means DEFAULT_OUTPUTS."""
-    if outputs is None:
+    if outputs is None or outputs is DEFAULT_OUTPUTS:
         return DEFAULT_OUTPUTS
     names = (outputs,) if isinstance(outputs, str) else tuple(outputs)
     for name in names:

@@ -229,6 +229,22 @@ def test_a_new_camera_rewrites_the_camera_parts_and_a_repeat_reissues_the_comman
     assert len(backend._frames.objects) == len(compiled) + 1 and calls["Context.buffer"] == 1
 
 
+def test_the_same_prepared_frame_again_skips_its_key_and_keeps_each_outputs_pixels(renderer_for, gl_factory,
+                                                                                   backend, monkeypatch):
+    """The frame drawn last holds a prepared frame's camera: drawn again with the same outputs its
+    key is not built; with other outputs in between, each comes out as a fresh Renderer's."""
+    renderer = renderer_for(WIDTH, HEIGHT)
+    prepared = renderer.prepare(content_variants()[0])
+    with gl_factory.new_renderer(backend, WIDTH, HEIGHT) as fresh:
+        truth = fresh.render_prepared(prepared, EVERY_OUTPUT)
+    keys, frame_key = [], gl.frame_key
+    monkeypatch.setattr(gl, "frame_key", lambda prepared, names: keys.append(names) or frame_key(prepared, names))
+    for names in (("color",), ("color",), EVERY_OUTPUT, EVERY_OUTPUT, ("color",), EVERY_OUTPUT):
+        frame = renderer.render_prepared(prepared, names)
+        assert all(np.array_equal(getattr(frame, name), getattr(truth, name)) for name in names), names
+    assert keys == [("color",), EVERY_OUTPUT, ("color",), EVERY_OUTPUT]     # built where the outputs change
+
+
 def test_prepared_frames_from_warm_caches_equal_cold_ones():
     scenes = varied_scenes() + state_variants()          # with a PBR normal map: the tangents cached
     cold = [frame_arrays(prepare_frame(scene, WIDTH, HEIGHT)) for scene in scenes]
