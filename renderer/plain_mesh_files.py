@@ -1,11 +1,11 @@
 """STL, PLY and OFF files, read by the renderer itself: tables of vertices and faces.
 
 STL: binary (known by its size, 84 + 50 bytes a triangle) or ASCII (`vertex` lines); every
-triangle its own three corners, those at one position welded into one vertex. PLY: ASCII or binary of either
-byte order, `vertex` x y z with optional normals (nx ny nz), colours (red green blue [alpha]) and
-texture coordinates (s t, u v, texture_u texture_v), `face` vertex_indices (polygons as fans)
-with optional per-corner `texcoord`, and a `comment TextureFile` image; other elements are
-skipped. OFF: `OFF` (or `COFF`, `NOFF`) with vertex and face counts; comments after `#`.
+triangle its own three corners, those at one position welded into one vertex. PLY: ASCII or binary
+of either byte order, `vertex` x y z with optional normals (nx ny nz), colours (red green blue
+[alpha]) and texture coordinates (s t, u v, texture_u texture_v), `face` vertex_indices (polygons
+as fans) with optional per-corner `texcoord`, and a `comment TextureFile` image; other elements
+are skipped. OFF: `OFF` (or `COFF`, `NOFF`) with vertex and face counts; comments after `#`.
 """
 from __future__ import annotations
 
