@@ -25,8 +25,8 @@ class Config:
     warm_sizes: tuple = ((640, 480), (1920, 1080))
     warm_spheres: tuple = (5, 7)          # 20,480 and 327,680 triangles
     warm_samples: tuple = (1, 4)
-    warm_sets: int = 5                    # the warm frames: sets of fresh contexts per row...
-    warm_set_rounds: int = 7              # ...of at least this many rounds each
+    warm_sets: int = 9                    # the warm frames: sets of fresh contexts per row (one set in
+    warm_set_rounds: int = 5              # four may come out apart)... of at least this many rounds each
     cold_repeats: int = 15
     large_size: tuple = (1920, 1080)      # the tessellation, shading and skipping frames
     tess_repeats: int = 9

@@ -109,7 +109,7 @@ class Renderer:
                 # or the lights moved): the files are taken to be the last frame's, their stamps
                 # are taken while this frame rasterizes, and the frame is kept only if they are
                 # the last frame's; else it is drawn anew from a fresh prepare.
-                same = last.scene is scene or last.scene == scene
+                same = last.scene is scene or (last.scene.camera == scene.camera and last.scene == scene)
                 prepared = last.prepared if same else prepare_frame(
                     scene, self.width, self.height, shading=shading, cache=self.mesh_cache, plan=last.plan,
                     projection=last.projection_for(scene))

@@ -10,8 +10,8 @@ import math
 import os
 from collections import OrderedDict
 from dataclasses import dataclass, fields
-from functools import cached_property
 from itertools import chain
+from operator import attrgetter
 from pathlib import Path
 from typing import NamedTuple
 
@@ -53,7 +53,7 @@ class DrawItem:
         if self.world_normal_matrix is None:
             object.__setattr__(self, "world_normal_matrix", self.normal_matrix)
 
-    @cached_property                             # asked by every frame that draws it
+    @property                    # (a cached_property's lock costs more than asking again)
     def transparent(self) -> bool:
         return is_transparent(self.material, self.mesh)
 
@@ -792,14 +792,14 @@ def model_of(obj) -> Model:
 
 
 # Every Camera field but where it stands and looks: what projection_matrix reads.
-_LENS_FIELDS = tuple(f.name for f in fields(Camera) if f.name not in ("eye", "target", "up"))
+_LENS_VALUES = attrgetter(*(f.name for f in fields(Camera) if f.name not in ("eye", "target", "up")))
 
 
 def lens(camera) -> tuple:
-    """What projection_matrix reads of a camera, each float with its sign (-0.0 == 0.0, but a
+    """What projection_matrix reads of a camera, with the sign of each zero (-0.0 == 0.0, but a
     projection made of one may differ in a bit from one made of the other)."""
-    return tuple((v, math.copysign(1.0, v)) if type(v) is float else v
-                 for v in map(camera.__getattribute__, _LENS_FIELDS))
+    values = _LENS_VALUES(camera)
+    return values, tuple(math.copysign(1.0, v) for v in values if type(v) is float and v == 0.0)
 
 
 def checked_projection(camera, width: int, height: int) -> np.ndarray:
