@@ -12,6 +12,7 @@ close() releases everything and is idempotent.
 from __future__ import annotations
 
 import ctypes
+import os
 import weakref
 from collections import OrderedDict
 from contextlib import nullcontext
@@ -65,6 +66,8 @@ _GL_TEXTURE_CUBE_MAP = 0x8513
 _GL_TEXTURE_COMPARE_MODE, _GL_TEXTURE_COMPARE_FUNC, _GL_COMPARE_REF_TO_TEXTURE = 0x884C, 0x884D, 0x884E
 _GL_LEQUAL = 0x0203
 _GL_TEXTURE_MIN_FILTER, _GL_TEXTURE_MAG_FILTER, _GL_NEAREST = 0x2801, 0x2800, 0x2600
+
+_SOFTWARE_BIN = 64     # llvmpipe bins a frame in tiles of 64x64 pixels, one thread per tile at a time
 
 
 class _RawGL:
@@ -322,6 +325,12 @@ class GLBackend:
             self._raw.clip_control(_GL_LOWER_LEFT, _GL_NEGATIVE_ONE_TO_ONE)
         self._state = RasterState()
         self._blocks: dict[int, tuple] = {}      # binding point -> the (buffer, offset, size) bound there
+        # `meanwhile` overlaps the rasterizing where that leaves it a core: always on a GPU; on a
+        # software rasterizer (llvmpipe: a thread per CPU, 64x64-pixel bins) only while the frame
+        # has fewer bins than there are CPUs, else its threads hold every core and the overlap
+        # came out slower than running the CPU work first (docs/architecture.md).
+        bins = -(-self.width // _SOFTWARE_BIN) * -(-self.height // _SOFTWARE_BIN)
+        self._overlap = not self.info.software or bins < (os.cpu_count() or 1)
         # Mesa reads rows top first on request (GL_MESA_pack_invert): no flipped copy of the image.
         self._pack_invert = self._raw.pixel_store is not None and "GL_MESA_pack_invert" in ctx.extensions
         if self._pack_invert:
@@ -364,9 +373,10 @@ class GLBackend:
     # --- rendering ------------------------------------------------------------------------------
     def render_prepared(self, prepared, outputs=None, meanwhile=None) -> Frame:
         """Draw a PreparedFrame of this backend's size; the Frame holds the named `outputs`
-        (renderer.outputs; default: colour only). `meanwhile()`, if given, runs after the draws
-        are sent and before the read-back waits for them: CPU work (the next view's prepare)
-        that overlaps the GPU's (or llvmpipe's threads') rasterizing; it must not use GL."""
+        (renderer.outputs; default: colour only). `meanwhile()`, if given, is CPU work (the next
+        view's prepare) that must not use GL: it runs after the draws are sent and before the
+        read-back waits for them, overlapping the rasterizing, where that leaves it a core (a
+        GPU, or a software frame of fewer 64x64 bins than CPUs); else before the draws."""
         names = outputs_of(outputs)
         guard = self._guard
         guard.acquire("render_prepared")
@@ -398,6 +408,9 @@ class GLBackend:
                 frames.move_to_end(key)
             if compiled.camera() is not prepared:
                 compiled.write_camera(prepared)
+        if meanwhile is not None and not self._overlap:
+            meanwhile()                          # first: the rasterizer's threads will take every core
+            meanwhile = None
         self._issue(compiled)
         return self._finish(prepared, names, compiled, meanwhile)
 

@@ -65,6 +65,8 @@ def test_a_new_camera_frame_of_one_object_makes_six_gl_calls(renderer_for):
     draw's camera parts; both blocks are bound already), one draw call, the flush that starts it
     before the Renderer checks the scene's files, and the read-back. No state is set (the one in
     force is the draw's), no uniform is written on its own. The same frame again: no write."""
+    import os
+
     from helpers import counted_gl_calls
     from renderer.views import orbit
 
@@ -83,7 +85,33 @@ def test_a_new_camera_frame_of_one_object_makes_six_gl_calls(renderer_for):
         assert frame.color[..., :3].max() > 0
     each = {"Framebuffer.use": 1, "Framebuffer.clear": 1, "VertexArray.render": 1, "raw GL flush": 1,
             "Framebuffer.read_into": 1}
+    if renderer.info.software and os.cpu_count() < 2:    # one 64x64 bin: the file stamps first, no flush
+        del each["raw GL flush"]
     assert calls_of == {"new camera": {**each, "Buffer.write": 1}, "same Scene": each}
+
+
+def test_cpu_work_overlaps_the_rasterizing_only_where_that_leaves_it_a_core(renderer_for):
+    """`meanwhile` (the scene's file stamps, the next view's prepare) runs after the draws are
+    sent, with a flush to start them, on a GPU and on a software rasterizer whose frame has fewer
+    64x64 bins than there are CPUs (llvmpipe runs a thread per CPU); otherwise before the draws.
+    The frame is the same either way."""
+    import os
+
+    from helpers import counted_gl_calls
+
+    scene = load_scene(scenes_dir() / "teapot.toml")
+    for width, height in ((64, 64), (640, 480)):
+        renderer = renderer_for(width, height)
+        bins = -(-width // 64) * -(-height // 64)
+        overlaps = not renderer.info.software or bins < os.cpu_count()
+        expected = renderer.render(scene).color
+        draws_before = []
+        with counted_gl_calls(renderer.backend) as calls:
+            frame = renderer.backend.render_prepared(renderer.prepare(scene),
+                                                     meanwhile=lambda: draws_before.append(calls["VertexArray.render"]))
+        assert draws_before == [1 if overlaps else 0], (width, height, bins, os.cpu_count())
+        assert calls["raw GL flush"] == (1 if overlaps else 0)
+        assert np.array_equal(frame.color, expected) and expected[..., :3].max() > 0
 
 
 def test_counting_gl_calls_leaves_moderngl_as_it_was(renderer_for):
