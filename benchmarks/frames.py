@@ -100,7 +100,8 @@ def small_viewport_runs(bench) -> list[dict]:
             floor_eyes = iter([camera.eye for camera in views])
             same = (lambda: still_r.render(scene), still_floor.frame)
             moving = (lambda: moving_r.render(next(scenes)), lambda: moving_floor.frame(next(floor_eyes)))
-            compared = zip(("same Scene every frame", "new camera every frame"), _compare([same, moving], rounds))
+            pairs = _compare([same], rounds) + _compare([moving], rounds)    # each alone: no other frames between
+            compared = zip(("same Scene every frame", "new camera every frame"), pairs)
         for label, (ours, floor, difference, calls) in compared:
             results.append(_row(f"{name}: {label}", f"{size}x{size}", prepared,
                                 _grouped([median_ms(ours)], [median_ms(floor)]), difference, rounds, calls))
@@ -108,8 +109,7 @@ def small_viewport_runs(bench) -> list[dict]:
 
 
 def small_viewport(bench) -> str:
-    # Medians over fresh processes: how fast a process runs Python code can depend on where its
-    # code and data land in memory.
+    # Medians over fresh processes: how fast one runs Python code can depend on where its code and data land.
     config = bench.config
     argv = [sys.executable, "-m", "benchmarks.frames", json.dumps(dataclasses.asdict(config)),
             bench.context or "auto", "kept" if bench.kept_memory else "default"]
@@ -127,8 +127,8 @@ def small_viewport(bench) -> str:
     return f"""Where rasterizing is cheap, so a frame costs mostly the renderer's own CPU work. "Same Scene": one
 Scene object every frame (`Renderer.render`), the floor's uniforms unchanged. "New camera": a new Scene
 every frame, its camera {ORBIT_STEP:g} degrees further round the target (`orbit`, built before the timing), the
-floor uploading its new matrices. A scene's four runs alternate, {results[0]['runs']} rounds, in each of
-{config.small_processes} fresh processes: medians of the rounds, then over the processes; the ratio is the median of
+floor uploading its new matrices. Each renderer and floor pair alternates on its own, {results[0]['runs']} rounds, in
+each of {config.small_processes} fresh processes: medians of the rounds, then over the processes; the ratio is the median of
 the processes' ratios (their range beside it). Last row, per view: `render_views(scene, orbit(scene,
 {views['views']}))` against the floor drawing the same cameras, {views['runs']} rounds: **{views['ours_per_s']:.0f} views / s against the floor's {views['floor_per_s']:.0f}, \
 {views['speed_ratio']:.2f} times its throughput**. GL calls: the ModernGL calls of one frame (`renderer.gl_calls`).
