@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -89,10 +90,38 @@ _IDENTITY = np.eye(4)                  # camera-space lights are in eye space al
 _ZERO.flags.writeable = _IDENTITY.flags.writeable = False
 
 
-def eye_light(light, view: np.ndarray) -> EyeLight:
-    """A scene light moved into eye space (world lights through V; camera lights as given):
-    a position moves as a point, a direction as a vector."""
+class LightTerms(NamedTuple):
+    """What a scene light gives the shaders whatever the camera: EyeLight's fields but the
+    position and the axis."""
+    kind: int
+    ambient: np.ndarray
+    diffuse: np.ndarray
+    specular: np.ndarray
+    attenuation: np.ndarray
+    cos_cutoff: float
+    exponent: float
+    key: tuple
+
+
+def light_terms(light) -> LightTerms:
+    """The camera-free half of eye_light: the colours, attenuation and spot terms, read-only."""
     kind = LIGHT_KINDS[light.type]
+    attenuation = light.attenuation if "attenuation" in kind.fields else NO_ATTENUATION
+    spot = kind.number == LIGHT_SPOT
+    numbers = (*light.ambient, *light.diffuse, *light.specular, *attenuation,
+               *((light.cutoff, light.exponent) if spot else ()))
+    ambient, diffuse, specular, attenuation = _read_only(np.array(numbers[:12], float).reshape(4, 3))
+    return LightTerms(kind.number, ambient, diffuse, specular, attenuation,
+                      float(np.cos(np.radians(light.cutoff))) if spot else -1.0,
+                      float(light.exponent) if spot else 0.0,
+                      (kind.number, struct.pack(f"{len(numbers)}d", *numbers)))   # the scene light's numbers
+
+
+def eye_light(light, view: np.ndarray, terms: LightTerms | None = None) -> EyeLight:
+    """A scene light moved into eye space (world lights through V; camera lights as given):
+    a position moves as a point, a direction as a vector. terms: its light_terms, made before."""
+    kind = LIGHT_KINDS[light.type]
+    terms = terms if terms is not None else light_terms(light)
     to_eye = view if light.space == "world" else _IDENTITY
     position = axis = _ZERO
     if "position" in kind.fields:
@@ -103,16 +132,7 @@ def eye_light(light, view: np.ndarray) -> EyeLight:
             position = -travel          # the shaders want the way towards the light
         else:
             axis = travel
-    attenuation = light.attenuation if "attenuation" in kind.fields else NO_ATTENUATION
-    spot = kind.number == LIGHT_SPOT
-    numbers = (*light.ambient, *light.diffuse, *light.specular, *attenuation,
-               *((light.cutoff, light.exponent) if spot else ()))
-    ambient, diffuse, specular, attenuation = _read_only(np.array(numbers[:12], float).reshape(4, 3))
-    return EyeLight(kind=kind.number, position=position, axis=axis, ambient=ambient, diffuse=diffuse,
-                    specular=specular, attenuation=attenuation,
-                    cos_cutoff=float(np.cos(np.radians(light.cutoff))) if spot else -1.0,
-                    exponent=float(light.exponent) if spot else 0.0,
-                    key=(kind.number, struct.pack(f"{len(numbers)}d", *numbers)))   # the scene light's numbers
+    return EyeLight(terms.kind, position, axis, *terms[1:])
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:

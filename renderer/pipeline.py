@@ -120,7 +120,7 @@ class Renderer:
                                                          stamps_of(last.sources, self.mesh_cache.named)))
                 if stamps and stamps[0] is not None and stamps[0] == last.key[2]:
                     if not same:
-                        self._last = last._replace(scene=scene, prepared=prepared)
+                        self._last = LastFrame(scene, last.key, prepared, last.plan, last.sources)
                     return frame
             return self.backend.render_prepared(_warned(self._prepare(scene, shading), strict), names)
         finally:

@@ -23,7 +23,7 @@ from .bezier_objects import bezier_mesh, control_corners
 from . import framing, transforms
 from .culling import box_corners, box_outside_clip
 from .errors import SceneError
-from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light
+from .lights import LIGHT_DIRECTIONAL, LIGHT_SPOT, EyeLight, eye_light, light_terms
 from .ranges import ATTENUATION_MIN_A
 from .scene import PBR_TEXTURES, SHADINGS, Camera
 from .shading import PLAIN_LENGTH_RANGE, EyeMaterial, output_color
@@ -416,7 +416,10 @@ def prepare_frame(scene, width: int, height: int, *, shading: str | None = None,
     except ValueError as error:
         raise SceneError(f"camera: {error}") from error
     scene_light_list = scene_lights(scene, plan, cache)
-    lights = tuple([eye_light(light, view) for light in scene_light_list])
+    # A light's camera-free terms by its fields (a sign of zero in a colour lights alike: 0 or -0
+    # times a colour adds nothing to a sum that is never -0).
+    lights = tuple([eye_light(light, view, cache.get(("light terms", light), lambda light=light: light_terms(light)))
+                    for light in scene_light_list])
     positions = [light.position.tolist() for light in lights]
     if not all(_within_float32(position) for position in positions):
         for index, light in enumerate(lights):

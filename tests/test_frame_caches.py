@@ -61,7 +61,7 @@ def varied_scenes() -> list[Scene]:
 
 def content_variants() -> list[Scene]:
     """Two objects and two lights seen from three cameras, and from one of them with a light's
-    colours, a material's colours, the ambient, the lighting model or the object order changed:
+    colours (two of them alike but for the sign of a zero), a material's colours, the ambient, the lighting model or the object order changed:
     each shares all but one part of its compiled frame's key with another; then the sphere's
     material a PBR one, and that with its metallic, roughness or base colour and alpha mode changed."""
     lights = (Light(type="point", position=(2.0, 3.0, 4.0), specular=(1.0, 1.0, 1.0)),
@@ -77,7 +77,12 @@ def content_variants() -> list[Scene]:
     brighter = (dataclasses.replace(lights[0], diffuse=(1.0, 0.9, 0.5)), lights[1])
     shinier = (dataclasses.replace(lights[0], specular=(0.4, 1.0, 0.2)), lights[1])
     glowing = Material(diffuse=(0.8, 0.2, 0.1), specular=(0.9, 0.1, 0.5), emissive=(0.1, 0.0, 0.2))
+    # Lights equal field by field but for the sign of a zero: one entry of the light terms' cache.
+    signed = (dataclasses.replace(lights[0], ambient=(0.1, -0.0, 0.0), diffuse=(1.0, 0.9, -0.0)), lights[1])
+    unsigned = (dataclasses.replace(lights[0], ambient=(0.1, 0.0, 0.0), diffuse=(1.0, 0.9, 0.0)), lights[1])
     variants += [
+        dataclasses.replace(base, lights=signed),
+        dataclasses.replace(base, lights=unsigned),
         dataclasses.replace(base, lights=brighter),
         dataclasses.replace(base, lights=shinier),            # ks Ls, formed on the CPU (renderer.uniforms)
         dataclasses.replace(base, materials={**materials, "red": Material(diffuse=(0.2, 0.8, 0.1))}),
