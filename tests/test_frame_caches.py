@@ -61,9 +61,10 @@ def varied_scenes() -> list[Scene]:
 
 def content_variants() -> list[Scene]:
     """Two objects and two lights seen from three cameras, and from one of them with a light's
-    colours (two of them alike but for the sign of a zero), a material's colours, the ambient, the lighting model or the object order changed:
-    each shares all but one part of its compiled frame's key with another; then the sphere's
-    material a PBR one, and that with its metallic, roughness or base colour and alpha mode changed."""
+    colours (twice alike but for the sign of a zero), a material's colours, the ambient, the
+    lighting model or the object order changed: each shares all but one part of its compiled
+    frame's key with another; then the sphere's material a PBR one, and that with its metallic,
+    roughness or base colour and alpha mode changed."""
     lights = (Light(type="point", position=(2.0, 3.0, 4.0), specular=(1.0, 1.0, 1.0)),
               Light(type="spot", position=(0.0, 2.5, 1.5), direction=(0.0, -1.0, -0.5), cutoff=30.0,
                     exponent=4.0, attenuation=(1.0, 0.1, 0.0)))

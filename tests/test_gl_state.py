@@ -85,7 +85,7 @@ def test_a_new_camera_frame_of_one_object_makes_six_gl_calls(renderer_for):
         assert frame.color[..., :3].max() > 0
     each = {"Framebuffer.use": 1, "Framebuffer.clear": 1, "VertexArray.render": 1, "raw GL flush": 1,
             "Framebuffer.read_into": 1}
-    if renderer.info.software and os.cpu_count() < 2:    # one 64x64 bin: the file stamps first, no flush
+    if renderer.info.software and (os.cpu_count() or 1) < 2:    # one 64x64 bin: the file stamps first, no flush
         del each["raw GL flush"]
     assert calls_of == {"new camera": {**each, "Buffer.write": 1}, "same Scene": each}
 
@@ -103,7 +103,7 @@ def test_cpu_work_overlaps_the_rasterizing_only_where_that_leaves_it_a_core(rend
     for width, height in ((64, 64), (640, 480)):
         renderer = renderer_for(width, height)
         bins = -(-width // 64) * -(-height // 64)
-        overlaps = not renderer.info.software or bins < os.cpu_count()
+        overlaps = not renderer.info.software or bins < (os.cpu_count() or 1)
         expected = renderer.render(scene).color
         draws_before = []
         with counted_gl_calls(renderer.backend) as calls:
