@@ -117,11 +117,10 @@ def light_terms(light) -> LightTerms:
                       (kind.number, struct.pack(f"{len(numbers)}d", *numbers)))   # the scene light's numbers
 
 
-def eye_light(light, view: np.ndarray, terms: LightTerms | None = None) -> EyeLight:
+def eye_light(light, view: np.ndarray, terms: LightTerms) -> EyeLight:
     """A scene light moved into eye space (world lights through V; camera lights as given):
-    a position moves as a point, a direction as a vector. terms: its light_terms, made before."""
+    a position moves as a point, a direction as a vector. terms: its light_terms (kept by the caller)."""
     kind = LIGHT_KINDS[light.type]
-    terms = terms if terms is not None else light_terms(light)
     to_eye = view if light.space == "world" else _IDENTITY
     position = axis = _ZERO
     if "position" in kind.fields:
